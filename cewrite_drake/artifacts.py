@@ -1,0 +1,194 @@
+"""Artifacts passed between stages: one ``.npz`` each, no object arrays, validated on load.
+
+Every artifact stores ``kind`` (a string) and ``format_version`` (an integer) so that a file of
+another stage or of a newer format is refused with a clear message. Files are written to a
+temporary name in the target folder and renamed, so a crash never leaves half a file.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .core.frames import local_to_global, tangent_normal
+from .errors import UserError
+
+COST_MODEL_KIND = "cost_model"
+COST_MODEL_VERSION = 1
+
+
+def atomic_savez(path, **arrays) -> Path:
+    """``np.savez_compressed`` to ``path`` through a temporary file and a rename."""
+    path = Path(path)
+    if path.suffix != ".npz":
+        raise UserError(f"output file must end in .npz: {path}")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".npz", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            np.savez_compressed(f, **arrays)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def atomic_write_text(path, text: str) -> Path:
+    """Write ``text`` to ``path`` through a temporary file and a rename."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def read_npz(path, *, kind: str, version: int) -> dict[str, np.ndarray]:
+    """Arrays of an artifact ``path`` of the given ``kind``, refusing pickles and other kinds.
+
+    Raises :class:`UserError` for a missing or unreadable file, an object array, a missing
+    ``kind``/``format_version``, another kind, or a newer format version.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise UserError(f"artifact not found: {path}")
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            arrays = {k: npz[k] for k in npz.files}
+    except (ValueError, OSError, zipfile.BadZipFile, EOFError) as e:
+        raise UserError(f"{path}: not a readable .npz artifact ({e})") from None
+    for key in ("kind", "format_version"):
+        if key not in arrays:
+            raise UserError(f"{path}: not a cewrite artifact (no '{key}')")
+    found = str(arrays["kind"])
+    if found != kind:
+        raise UserError(f"{path}: expected a {kind} artifact, got a {found} artifact")
+    v = int(arrays["format_version"])
+    if v > version:
+        raise UserError(f"{path}: format version {v} is newer than this cewrite reads ({version}); upgrade cewrite")
+    return arrays
+
+
+@dataclass
+class CostModel:
+    """The encoding artifact: the learned cost (3) of one letter.
+
+    Attributes:
+        t: (T,) phase in [0, 1].
+        x_ref: (T, 2) reference trajectory, the demos' units (LASA: treated as mm).
+        Q: (T, 2, 2) symmetric positive definite weights in the global frame, 1 / units^2.
+        q_local: (T, 2) the weights along (tangent, normal) of x_ref: ``Q_t = R_t diag(q) R_t^T``.
+        demos: (D, T, 2) exactly the demonstrations used for training.
+        nll_history: (iterations,) NLL (eq. 9, demos' units) of the CEM mean after each iteration.
+        meta: JSON-able dict (source, demo indices, seed, settings, package version, elapsed seconds, ...).
+        snapshot_iterations: (S,) iterations whose samples are kept (may be empty).
+        snapshots: (S, n, T, 2) x_ref of n CEM samples at those iterations (Fig. 7).
+    """
+
+    t: np.ndarray
+    x_ref: np.ndarray
+    Q: np.ndarray
+    q_local: np.ndarray
+    demos: np.ndarray
+    nll_history: np.ndarray
+    meta: dict
+    snapshot_iterations: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    snapshots: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.snapshots is None:
+            self.snapshots = np.zeros((0, 0, len(self.t), 2))
+        self.validate()
+
+    @property
+    def n_steps(self) -> int:
+        return len(self.t)
+
+    def frames(self):
+        """(tangent, normal), each (T, 2): the local frame of x_ref."""
+        return tangent_normal(self.x_ref)
+
+    def validate(self, where: str = "cost model") -> None:
+        """Raise :class:`UserError` naming the first inconsistency."""
+        T = np.asarray(self.t).shape[0] if np.ndim(self.t) == 1 else -1
+        expect = {
+            "t": (T,), "x_ref": (T, 2), "Q": (T, 2, 2), "q_local": (T, 2),
+        }
+        for name, shape in expect.items():
+            a = np.asarray(getattr(self, name))
+            if a.shape != shape or T < 2:
+                raise UserError(f"{where}: '{name}' has shape {a.shape}, expected {shape}")
+        demos = np.asarray(self.demos)
+        if demos.ndim != 3 or demos.shape[1:] != (T, 2) or demos.shape[0] < 1:
+            raise UserError(f"{where}: 'demos' has shape {demos.shape}, expected (D, {T}, 2)")
+        for name in ("t", "x_ref", "Q", "q_local", "demos", "nll_history"):
+            if not np.all(np.isfinite(np.asarray(getattr(self, name), dtype=float))):
+                raise UserError(f"{where}: '{name}' holds NaN or inf")
+        t = np.asarray(self.t)
+        if abs(t[0]) > 1e-9 or abs(t[-1] - 1.0) > 1e-9 or np.any(np.diff(t) <= 0):
+            raise UserError(f"{where}: 't' must increase from 0 to 1")
+        if np.any(np.asarray(self.q_local) <= 0):
+            raise UserError(f"{where}: 'q_local' must be positive")
+        Q = np.asarray(self.Q)
+        scale = np.max(np.abs(Q))
+        if np.max(np.abs(Q - np.swapaxes(Q, 1, 2))) > 1e-9 * scale:
+            raise UserError(f"{where}: 'Q' is not symmetric")
+        if np.any(np.linalg.eigvalsh(Q) <= 0):
+            raise UserError(f"{where}: 'Q' is not positive definite")
+        tangent, normal = self.frames()
+        rebuilt = local_to_global(self.q_local, tangent, normal)
+        if np.max(np.abs(rebuilt - Q)) > 1e-6 * scale:
+            raise UserError(f"{where}: 'Q' does not match 'q_local' in the frame of 'x_ref'")
+        if not isinstance(self.meta, dict):
+            raise UserError(f"{where}: 'meta' must be a JSON object")
+
+    def save(self, path) -> Path:
+        """Write the artifact atomically to ``path`` (.npz)."""
+        return atomic_savez(
+            path,
+            kind=np.array(COST_MODEL_KIND),
+            format_version=np.array(COST_MODEL_VERSION),
+            t=self.t, x_ref=self.x_ref, Q=self.Q, q_local=self.q_local, demos=self.demos,
+            nll_history=np.asarray(self.nll_history, dtype=float),
+            meta=np.array(json.dumps(self.meta)),
+            snapshot_iterations=np.asarray(self.snapshot_iterations, dtype=int),
+            snapshots=np.asarray(self.snapshots, dtype=float),
+        )
+
+    @classmethod
+    def load(cls, path) -> "CostModel":
+        """Read and validate a cost model written by :meth:`save` (or ``cewrite encode``)."""
+        a = read_npz(path, kind=COST_MODEL_KIND, version=COST_MODEL_VERSION)
+        missing = [k for k in ("t", "x_ref", "Q", "q_local", "demos", "nll_history", "meta") if k not in a]
+        if missing:
+            raise UserError(f"{path}: cost model lacks '{missing[0]}'")
+        try:
+            meta = json.loads(str(a["meta"]))
+        except json.JSONDecodeError as e:
+            raise UserError(f"{path}: 'meta' is not JSON ({e})") from None
+        try:
+            arrays = {k: np.asarray(a[k], dtype=float) for k in ("t", "x_ref", "Q", "q_local", "demos", "nll_history")}
+        except (TypeError, ValueError):
+            raise UserError(f"{path}: cost model arrays must be numeric") from None
+        snapshot_iterations = a.get("snapshot_iterations", np.zeros(0, dtype=int))
+        snapshots = a.get("snapshots", np.zeros((0, 0, len(arrays["t"]), 2)))
+        model = cls.__new__(cls)  # fields first, then one validation naming the file
+        model.__dict__.update(
+            arrays, meta=meta,
+            snapshot_iterations=np.asarray(snapshot_iterations, dtype=int),
+            snapshots=np.asarray(snapshots, dtype=float),
+        )
+        model.validate(where=str(path))
+        return model

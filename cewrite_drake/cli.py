@@ -1,0 +1,173 @@
+"""``cewrite``: the command line. Thin: parse, call the library, print, map errors to exit codes.
+
+A :class:`~cewrite_drake.errors.UserError` becomes ``error: <message>`` on stderr and exit
+status 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from .errors import UserError
+
+
+def _parse_indices(text: str) -> list[int]:
+    try:
+        return [int(s) for s in text.split(",") if s.strip() != ""]
+    except ValueError:
+        raise UserError(f"--demos expects comma-separated integers such as 0,1,2, got {text!r}") from None
+
+
+def load_training_demos(args):
+    """The demonstrations that ``--shape``, ``--demo-file`` or ``--synthetic`` name, selected by ``--demos``."""
+    import numpy as np
+
+    from .data import load_demo_file, load_lasa, particle_demos
+
+    given = [name for name in ("shape", "demo_file", "synthetic") if getattr(args, name) is not None]
+    if len(given) > 1:
+        flags = " and ".join("--" + g.replace("_", "-") for g in given)
+        raise UserError(f"{flags} conflict: give one source of demonstrations")
+    if not given:
+        raise UserError("give one of --shape NAME, --demo-file FILE or --synthetic particle")
+    if args.shape is not None:
+        demos = load_lasa(args.shape)
+    elif args.demo_file is not None:
+        demos = load_demo_file(args.demo_file)
+    else:
+        if args.synthetic != "particle":
+            raise UserError(f"unknown synthetic set {args.synthetic!r}; valid: particle")
+        demos = particle_demos(np.random.default_rng(args.seed))
+    if args.demos is not None:
+        demos = demos.select(_parse_indices(args.demos))
+    return demos
+
+
+def _add_demo_source(p) -> None:
+    p.add_argument("--shape", help="LASA shape name (see 'cewrite shapes'), e.g. GShape")
+    p.add_argument("--demo-file", help="your demonstrations: .npy (D, T, 2) or .csv with header demo,x,y")
+    p.add_argument("--synthetic", help="a synthetic set: 'particle' (paper Sec. IV-A)")
+    p.add_argument("--demos", help="comma-separated demo indices to train on, e.g. 0,1,2,3,4,5")
+
+
+def _add_encode_options(p) -> None:
+    from .encode import OPTIMIZERS, PARTITIONS, EncodeSettings
+
+    d = EncodeSettings()
+    p.add_argument("--seed", type=int, default=d.seed, help="random seed (default %(default)s)")
+    p.add_argument("--iterations", type=int, default=d.iterations, help="CEM iterations (default %(default)s)")
+    p.add_argument("--samples", type=int, default=d.samples, help="CEM samples per iteration (default %(default)s)")
+    p.add_argument("--partition", choices=PARTITIONS, default=d.partition, help="log Z estimator (default %(default)s)")
+    p.add_argument("--partition-samples", type=int, default=d.partition_samples, help="K for --partition sampled (default %(default)s)")
+    p.add_argument("--optimizer", choices=OPTIMIZERS, default=d.optimizer, help="cem (default) or cma (needs the bench extra)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def encode_settings(args):
+    from .encode import EncodeSettings
+
+    return EncodeSettings(
+        seed=args.seed, iterations=args.iterations, samples=args.samples, partition=args.partition,
+        partition_samples=args.partition_samples, optimizer=args.optimizer,
+    )
+
+
+def _cmd_shapes(args) -> int:
+    from .data import load_lasa, lasa_shapes
+
+    print(f"{'shape':<18} {'demos':>5} {'samples':>7} {'dt [s]':>9}")
+    for name in lasa_shapes():
+        d = load_lasa(name)
+        print(f"{name:<18} {d.n_demos:>5} {d.n_samples:>7} {d.dt:>9.5f}")
+    return 0
+
+
+def _cmd_encode(args) -> int:
+    from .encode import encode
+    from .report import FIG7_ITERATIONS
+
+    out = Path(args.out)
+    if out.suffix != ".npz":
+        raise UserError(f"--out must end in .npz, got {out}")
+    demos = load_training_demos(args)
+    settings = encode_settings(args)
+    model = encode(demos, settings, progress=not args.quiet, snapshot_iterations=FIG7_ITERATIONS)
+    model.save(out)
+    m = model.meta
+    print(
+        f"encoded {m['source']} demos {','.join(map(str, m['demo_indices']))}: "
+        f"NLL {model.nll_history[0]:.1f} -> {m['final_nll']:.1f} in {settings.iterations} iterations, "
+        f"{m['elapsed_seconds']:.1f} s; wrote {out}"
+    )
+    return 0
+
+
+def _cmd_report(args) -> int:
+    from .report import write_encoding_report
+
+    paths = write_encoding_report(
+        out_dir=Path(args.out), cost=args.cost, particle=args.particle, seed=args.seed,
+        progress=not args.quiet,
+    )
+    for p in paths:
+        print(p)
+    return 0
+
+
+def _cmd_demo(args) -> int:
+    from .report import write_encoding_report
+
+    out = Path(args.out)
+    paths = write_encoding_report(out_dir=out, cost=None, particle=None, seed=0, progress=True, save_costs=True)
+    print(json.dumps({"out": str(out), "files": [str(p) for p in paths]}, indent=1))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="cewrite",
+        description="Learn the cost of handwriting from demonstrations and write with Drake robots.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("shapes", help="list the 30 LASA shapes")
+    p.set_defaults(func=_cmd_shapes)
+
+    p = sub.add_parser("encode", help="learn x_ref and Q_t from demonstrations (Algorithm 1)")
+    _add_demo_source(p)
+    _add_encode_options(p)
+    p.add_argument("--out", required=True, help="output .npz cost model")
+    p.set_defaults(func=_cmd_encode)
+
+    p = sub.add_parser("report", help="write the encoding figures (Figs. 6-8, NLL curve) into a folder")
+    p.add_argument("--out", default="reports", help="folder (default %(default)s)")
+    p.add_argument("--cost", help="a GShape cost model to plot (default: encode GShape now)")
+    p.add_argument("--particle", help="a particle cost model to plot (default: encode it now)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=_cmd_report)
+
+    p = sub.add_parser("demo", help="the main job on built-in defaults")
+    p.add_argument("--out", default="runs/demo", help="folder (default %(default)s)")
+    p.set_defaults(func=_cmd_demo)
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except UserError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

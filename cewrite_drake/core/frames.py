@@ -1,0 +1,52 @@
+"""Tangent/normal frames along sampled 2-D trajectories."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def tangent_normal(x, *, rel_tol: float = 1e-9):
+    """Unit tangents and normals of trajectories ``x`` (..., T, 2), by central differences.
+
+    The normal is the tangent turned by +90 degrees, so ``R_t = [tangent_t, normal_t]`` is a
+    rotation. Where the trajectory stands still (speed below ``rel_tol`` times its largest
+    speed, e.g. a start or end at rest) the tangent is undefined; the nearest defined tangent
+    is used instead (the earlier one on ties). A trajectory that never moves gets the x axis.
+
+    Returns:
+        (tangent, normal), each (..., T, 2).
+    """
+    x = np.asarray(x, dtype=float)
+    if x.shape[-1] != 2 or x.ndim < 2 or x.shape[-2] < 2:
+        raise ValueError(f"expected trajectories of shape (..., T>=2, 2), got {x.shape}")
+    v = np.gradient(x, axis=-2)
+    speed = np.linalg.norm(v, axis=-1)
+    T = x.shape[-2]
+    defined = speed > rel_tol * np.max(speed, axis=-1, keepdims=True)
+    idx = np.arange(T)
+    # Index of the nearest defined sample before and after each t (forward / backward fill).
+    before = np.maximum.accumulate(np.where(defined, idx, -1), axis=-1)
+    after = np.flip(
+        np.minimum.accumulate(np.flip(np.where(defined, idx, T), axis=-1), axis=-1), axis=-1
+    )
+    use_before = (before >= 0) & ((after >= T) | (idx - before <= after - idx))
+    nearest = np.where(use_before, before, np.where(after < T, after, 0))
+    v = np.take_along_axis(v, nearest[..., None], axis=-2)
+    speed = np.take_along_axis(speed, nearest, axis=-1)
+    ok = speed > 0
+    tangent = np.where(ok[..., None], v / np.where(ok, speed, 1.0)[..., None], [1.0, 0.0])
+    normal = np.stack([-tangent[..., 1], tangent[..., 0]], axis=-1)
+    return tangent, normal
+
+
+def local_to_global(q_local, tangent, normal) -> np.ndarray:
+    """Weight matrices ``Q_t = R_t diag(q_tan, q_nor) R_t^T`` (..., T, 2, 2).
+
+    ``q_local`` (..., T, 2) holds the weights along (tangent, normal); ``tangent`` and
+    ``normal`` (..., T, 2) are the frame's unit axes.
+    """
+    q_local = np.asarray(q_local, dtype=float)
+    return (
+        q_local[..., 0, None, None] * tangent[..., :, None] * tangent[..., None, :]
+        + q_local[..., 1, None, None] * normal[..., :, None] * normal[..., None, :]
+    )
