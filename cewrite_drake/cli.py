@@ -126,6 +126,14 @@ def _cmd_demo(args) -> int:
     return 0
 
 
+def _cmd_simulate(args) -> int:
+    from .simulate import run_scenario_file
+
+    metrics = run_scenario_file(args.scenario, args.out)
+    print(json.dumps(metrics, indent=1))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="cewrite",
@@ -149,6 +157,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_cmd_report)
+
+    p = sub.add_parser("simulate", help="run a scenario (diagrams/*.yaml) and record it")
+    p.add_argument("scenario", help="scenario YAML file")
+    p.add_argument("--out", required=True, help="output folder (metrics.json, trace.npz, recording.html, figures)")
+    p.set_defaults(func=_cmd_simulate)
+
+    # Robot packages register their own subcommands (e.g. 'decode') here.
 
     p = sub.add_parser("demo", help="the main job on built-in defaults")
     p.add_argument("--out", default="runs/demo", help="folder (default %(default)s)")

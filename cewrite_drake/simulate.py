@@ -1,0 +1,58 @@
+"""``cewrite simulate SCENARIO.yaml --out DIR``: dispatch a scenario file to its robot's runner.
+
+Every scenario YAML names its robot in a top-level ``robot:`` key (``kuka`` or ``allegro``);
+the robot's own module loads the rest with ``yaml_load_typed`` into its scenario dataclass.
+Outputs are written into a temporary folder beside ``DIR`` and renamed at the end, so a failed
+run leaves no partial output folder.
+"""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+from pathlib import Path
+
+from .errors import UserError
+
+ROBOTS = ("kuka", "allegro")
+
+
+def scenario_robot(path) -> str:
+    """The ``robot`` key of a scenario file (raises :class:`UserError` if missing or unknown)."""
+    from pydrake.common.yaml import yaml_load
+
+    path = Path(path)
+    if not path.is_file():
+        raise UserError(f"scenario file not found: {path}")
+    try:
+        data = yaml_load(filename=str(path))
+    except Exception as e:  # noqa: BLE001 - any YAML syntax error is the user's
+        raise UserError(f"{path}: not valid YAML ({str(e).splitlines()[0]})") from None
+    if not isinstance(data, dict) or "robot" not in data:
+        raise UserError(f"{path}: a scenario needs a top-level 'robot:' key ({' or '.join(ROBOTS)})")
+    robot = data["robot"]
+    if robot not in ROBOTS:
+        raise UserError(f"{path}: unknown robot {robot!r}; valid: {', '.join(ROBOTS)}")
+    return robot
+
+
+def run_scenario_file(path, out_dir) -> dict:
+    """Simulate the scenario at ``path``, write its outputs into ``out_dir``, return its metrics."""
+    path = Path(path).resolve()
+    out_dir = Path(out_dir)
+    robot = scenario_robot(path)
+    if robot == "kuka":
+        from .kuka.simulate import run_scenario_file as run
+    else:
+        from .allegro.simulate import run_scenario_file as run
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
+    try:
+        metrics = run(path, tmp)
+        if out_dir.exists():
+            shutil.rmtree(out_dir)
+        tmp.rename(out_dir)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return metrics
