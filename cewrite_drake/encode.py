@@ -271,9 +271,10 @@ class EncodingProblem:
         estimate is bounded below and the NLL cannot run to minus infinity.
         """
         tangent, normal = frames
-        e = self._partition_points[None, :, :, :] - x_ref[:, None, :, :]  # (N, K + D, T, 2)
-        a = np.einsum("nktc,ntc->nkt", e, tangent)
-        b = np.einsum("nktc,ntc->nkt", e, normal)
+        # (p_j - x_ref) . u without forming the (N, K + D, T, 2) difference array.
+        pts = self._partition_points
+        a = np.einsum("ktc,ntc->nkt", pts, tangent) - np.sum(x_ref * tangent, axis=-1)[:, None, :]
+        b = np.einsum("ktc,ntc->nkt", pts, normal) - np.sum(x_ref * normal, axis=-1)[:, None, :]
         cost = q[:, None, :, 0] * a * a + q[:, None, :, 1] * b * b
         n_points = self._partition_points.shape[0]
         return logsumexp(-cost - self._partition_log_density[None], axis=1) - math.log(n_points)
