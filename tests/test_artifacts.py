@@ -1,0 +1,88 @@
+import numpy as np
+import pytest
+
+from cewrite_drake.artifacts import CostModel, atomic_savez
+from cewrite_drake.core.frames import local_to_global, tangent_normal
+from cewrite_drake.errors import UserError
+
+
+def make_model(T=50):
+    t = np.linspace(0, 1, T)
+    x_ref = np.stack([np.cos(3 * t), np.sin(3 * t)], axis=1) * 20
+    q = np.stack([np.full(T, 0.1), 1 + t], axis=1)
+    tangent, normal = tangent_normal(x_ref)
+    return CostModel(
+        t=t, x_ref=x_ref, Q=local_to_global(q, tangent, normal), q_local=q,
+        demos=np.stack([x_ref, x_ref + 1]), nll_history=np.linspace(10, 1, 5), meta={"seed": 1},
+    )
+
+
+def test_round_trip(tmp_path):
+    m = make_model()
+    m.save(tmp_path / "c.npz")
+    back = CostModel.load(tmp_path / "c.npz")
+    for name in ("t", "x_ref", "Q", "q_local", "demos", "nll_history"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(m, name))
+    assert back.meta == {"seed": 1}
+    assert not list(tmp_path.glob(".*"))  # no temporary file left behind
+
+
+def _rewrite(path, **changes):
+    with np.load(path, allow_pickle=False) as f:
+        arrays = {k: f[k] for k in f.files}
+    arrays.update(changes)
+    np.savez(path, **arrays)
+
+
+@pytest.mark.parametrize(
+    "changes, message",
+    [
+        ({"kind": np.array("joint_trajectory")}, "expected a cost_model artifact"),
+        ({"format_version": np.array(99)}, "newer"),
+        ({"x_ref": np.full((50, 2), np.nan)}, "NaN"),
+        ({"Q": np.zeros((50, 2, 2))}, "positive definite|match"),
+        ({"q_local": -np.ones((50, 2))}, "positive"),
+        ({"x_ref": np.zeros((49, 2))}, "shape"),
+        ({"meta": np.array("{not json")}, "JSON"),
+    ],
+)
+def test_malformed_artifacts_are_refused(tmp_path, changes, message):
+    path = tmp_path / "c.npz"
+    make_model().save(path)
+    _rewrite(path, **changes)
+    with pytest.raises(UserError, match=message):
+        CostModel.load(path)
+
+
+def test_object_arrays_are_never_unpickled(tmp_path):
+    path = tmp_path / "c.npz"
+    make_model().save(path)
+    _rewrite(path, meta=np.array([{"evil": 1}], dtype=object))
+    with pytest.raises(UserError, match="readable"):
+        CostModel.load(path)
+
+
+def test_missing_and_garbage_files(tmp_path):
+    with pytest.raises(UserError, match="not found"):
+        CostModel.load(tmp_path / "none.npz")
+    (tmp_path / "g.npz").write_bytes(b"garbage")
+    with pytest.raises(UserError, match="readable"):
+        CostModel.load(tmp_path / "g.npz")
+    np.savez(tmp_path / "plain.npz", x=np.zeros(3))
+    with pytest.raises(UserError, match="not a cewrite artifact"):
+        CostModel.load(tmp_path / "plain.npz")
+
+
+def test_atomic_save_leaves_the_old_file_when_writing_fails(tmp_path):
+    path = tmp_path / "c.npz"
+    atomic_savez(path, a=np.zeros(2))
+
+    class Boom:
+        def __array__(self, *a, **k):
+            raise RuntimeError("boom")
+
+    with pytest.raises(RuntimeError):
+        atomic_savez(path, a=Boom())
+    with np.load(path) as f:
+        np.testing.assert_array_equal(f["a"], np.zeros(2))
+    assert [p.name for p in tmp_path.iterdir()] == ["c.npz"]

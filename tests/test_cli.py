@@ -1,0 +1,96 @@
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from cewrite_drake.artifacts import CostModel
+from cewrite_drake.cli import main
+
+
+def run(capsys, *argv):
+    try:
+        code = main(list(argv))
+    except SystemExit as e:  # argparse usage errors
+        code = e.code
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_shapes_lists_all_thirty(capsys):
+    code, out, _ = run(capsys, "shapes")
+    assert code == 0
+    lines = out.strip().splitlines()
+    assert len(lines) == 31 and "GShape" in out and "heee" in out
+    assert lines[1].split()[1:3] == ["7", "1000"]
+
+
+def test_encode_writes_a_loadable_artifact_and_a_summary(tmp_path, capsys):
+    out = tmp_path / "runs" / "G.npz"
+    code, stdout, _ = run(capsys, "encode", "--shape", "GShape", "--demos", "0,1,2,3,4,5",
+                          "--iterations", "5", "--seed", "3", "--quiet", "--out", str(out))
+    assert code == 0, stdout
+    m = CostModel.load(out)
+    assert m.meta["demo_indices"] == [0, 1, 2, 3, 4, 5] and m.meta["seed"] == 3
+    assert m.demos.shape == (6, 1000, 2) and len(m.nll_history) == 5
+    assert stdout.count("\n") == 1 and "wrote" in stdout
+
+
+def test_encode_synthetic_and_report_figures(tmp_path, capsys):
+    g, p = tmp_path / "G.npz", tmp_path / "p.npz"
+    assert run(capsys, "encode", "--shape", "GShape", "--iterations", "12", "--quiet", "--out", str(g))[0] == 0
+    assert run(capsys, "encode", "--synthetic", "particle", "--iterations", "5", "--quiet", "--out", str(p))[0] == 0
+    code, out, _ = run(capsys, "report", "--cost", str(g), "--particle", str(p), "--out", str(tmp_path / "rep"))
+    assert code == 0
+    names = sorted(x.name for x in (tmp_path / "rep").iterdir())
+    assert names == ["fig6_particle.png", "fig7_G_iterations.png", "fig8_G_ellipses.png", "nll_curve.png"]
+
+
+def _bad_files(tmp_path):
+    np.save(tmp_path / "nan.npy", np.full((3, 20, 2), np.nan))
+    np.save(tmp_path / "one.npy", np.zeros((1, 20, 2)))
+    np.save(tmp_path / "shape.npy", np.zeros((3, 20, 3)))
+    np.save(tmp_path / "obj.npy", np.array([None, 1], dtype=object))
+    (tmp_path / "junk.npy").write_bytes(b"\x93NUMPY junk")
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--shape", "QShape"], "valid names"),
+        (["--shape", "GShape", "--synthetic", "particle"], "conflict"),
+        (["--demo-file", "{tmp}/missing.npy"], "not found"),
+        (["--demo-file", "{tmp}/nan.npy"], "NaN"),
+        (["--demo-file", "{tmp}/one.npy"], "at least 2"),
+        (["--demo-file", "{tmp}/shape.npy"], "shape"),
+        (["--demo-file", "{tmp}/obj.npy"], "numeric"),
+        (["--demo-file", "{tmp}/junk.npy"], "npy"),
+        (["--shape", "GShape", "--demos", "0,7"], "out of range"),
+        (["--shape", "GShape", "--demos", "a,b"], "integers"),
+        (["--shape", "GShape", "--iterations", "-3"], "iterations"),
+        (["--shape", "GShape", "--samples", "0"], "samples"),
+        (["--shape", "GShape", "--partition", "exact"], "invalid choice"),
+        (["--synthetic", "pendulum"], "unknown synthetic"),
+        ([], "give one of"),
+    ],
+)
+def test_bad_input_gives_one_line_and_no_output(tmp_path, capsys, args, message):
+    _bad_files(tmp_path)
+    out = tmp_path / "out.npz"
+    argv = ["encode", *[a.format(tmp=tmp_path) for a in args], "--quiet", "--out", str(out)]
+    code, _, err = run(capsys, *argv)
+    assert code == 2
+    assert err.count("\n") == 1 and err.startswith("error: ") and message in err, err
+    assert not out.exists()
+
+
+def test_out_must_be_npz(tmp_path, capsys):
+    code, _, err = run(capsys, "encode", "--shape", "GShape", "--out", str(tmp_path / "G.txt"))
+    assert code == 2 and ".npz" in err
+
+
+def test_console_script_exits_cleanly_without_traceback(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "cewrite_drake.cli", "encode", "--shape", "Nope", "--out",
+                        str(tmp_path / "x.npz")], capture_output=True, text=True)
+    assert r.returncode == 2
+    assert "Traceback" not in r.stderr and r.stderr.startswith("error: unknown LASA shape")
