@@ -1,0 +1,172 @@
+"""The KUKA writing diagram: one builder function.
+
+Plant: our iiwa14 with a pen (``models/kuka/iiwa14_pen.urdf``) and a table
+(``models/kuka/table.sdf``), a discrete MultibodyPlant with point contact between the pen tip and
+the writing surface (friction from the model files), and a SceneGraph. Systems (each named):
+``reference``, ``impedance_controller``, ``perturbations``, ``pen_trace``, ``pen_trace_log``,
+``push_log``, and, with a Meshcat, its visualizer and ``ink``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.math import RigidTransform
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
+from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput
+
+from ..errors import UserError
+from ..resources import add_package
+from .plan import SURFACE_Z, TABLE_XY, WritingPlan
+from .systems import (
+    PEN_BODY, PEN_TIP_FRAME, ImpedanceController, InkDrawer, PenTrace, PerturbationInjector, R_WPen_desired,
+    ReferenceSource,
+)
+
+ARM_URL = "package://cewrite_drake/kuka/iiwa14_pen.urdf"
+TABLE_URL = "package://cewrite_drake/kuka/table.sdf"
+#: A seed posture with the pen pointing down in front of the robot [rad].
+Q_SEED = np.array([0.0, 0.55, 0.0, -1.45, 0.0, 1.15, 0.0])
+#: How deep the pen tip starts below the surface [m] (the contact is already made at t = 0).
+START_PENETRATION = 1e-4
+
+
+def add_arm(plant) -> object:
+    """Add our iiwa14 + pen to ``plant`` with its base welded at the world origin; returns the model instance."""
+    parser = Parser(plant)
+    add_package(parser)
+    (iiwa,) = parser.AddModels(url=ARM_URL)
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("iiwa_link_0", iiwa))
+    return iiwa
+
+
+def make_controller_plant() -> MultibodyPlant:
+    """The arm with its pen and nothing else (no table, no contact), finalized: the controller's model."""
+    plant = MultibodyPlant(time_step=0.0)
+    add_arm(plant)
+    plant.Finalize()
+    return plant
+
+
+def solve_pen_pose(plant, p_WP, q_seed=Q_SEED, *, iterations: int = 200, tol: float = 1e-10) -> np.ndarray:
+    """Joint positions (7,) putting the pen tip at ``p_WP`` (3,) [m] with the pen pointing down.
+
+    Damped least squares on the 6-D error (orientation axis-angle, position) of the pen tip frame,
+    from ``q_seed``, respecting the joint limits. Raises :class:`UserError` if it does not converge.
+    """
+    ctx = plant.CreateDefaultContext()
+    frame = plant.GetFrameByName(PEN_TIP_FRAME)
+    lo, hi = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
+    q = np.array(q_seed, dtype=float)
+    err = np.inf
+    for _ in range(iterations):
+        plant.SetPositions(ctx, q)
+        X_WP = frame.CalcPoseInWorld(ctx)
+        aa = R_WPen_desired.multiply(X_WP.rotation().inverse()).ToAngleAxis()
+        e = np.concatenate([aa.angle() * aa.axis(), np.asarray(p_WP) - X_WP.translation()])
+        err = float(np.linalg.norm(e))
+        if err < tol:
+            break
+        J = plant.CalcJacobianSpatialVelocity(
+            ctx, JacobianWrtVariable.kQDot, frame, np.zeros(3), plant.world_frame(), plant.world_frame()
+        )
+        dq = J.T @ np.linalg.solve(J @ J.T + 1e-6 * np.eye(6), e)
+        dq += 0.05 * (np.eye(7) - np.linalg.pinv(J) @ J) @ (q_seed - q)
+        q = np.clip(q + dq, lo + 1e-3, hi - 1e-3)
+    if err > 1e-6:
+        raise UserError(f"no arm configuration puts the pen at {np.round(p_WP, 3).tolist()} (error {err:.2e})")
+    return q
+
+
+@dataclass
+class KukaWritingDiagram:
+    """The built diagram and the handles ``simulate`` needs."""
+
+    diagram: object
+    plant: MultibodyPlant
+    controller_plant: MultibodyPlant
+    iiwa: object
+    q_start: np.ndarray
+    trace_log: object
+    push_log: object
+    visualizer: object | None
+
+
+def build_kuka_writing_diagram(
+    *, plan: WritingPlan, perturbations=(), time_step: float = 1e-3, controller_period: float = 1e-3,
+    pen_force: float = 2.0, log_period: float = 5e-3, seed: int = 0, meshcat=None,
+) -> KukaWritingDiagram:
+    """Build the writing diagram for ``plan``.
+
+    Args:
+        plan: the letter on the table and its gains (:func:`cewrite_drake.kuka.plan.make_plan`).
+        perturbations: :class:`~cewrite_drake.kuka.scenario.Perturbation` list.
+        time_step: plant step [s]; controller_period: impedance controller period [s].
+        pen_force: normal pen force [N]; log_period: pen-trace log period [s].
+        seed: seed of the gaussian pushes.
+        meshcat: a ``Meshcat`` to visualise in (and draw the ink), or None.
+
+    Exported ports: ``iiwa.state`` (14), ``iiwa.torque`` (7), ``pen.trace`` (7: p_WP, f_contact, touching),
+    ``pen.push`` (3: the applied push [N]).
+    """
+    builder = DiagramBuilder()
+    config = MultibodyPlantConfig(time_step=time_step, contact_model="point", discrete_contact_approximation="lagged")
+    plant, scene_graph = AddMultibodyPlant(config, builder)
+    plant.set_name("plant")
+    iiwa = add_arm(plant)
+    parser = Parser(plant)
+    add_package(parser)
+    (table,) = parser.AddModels(url=TABLE_URL)
+    plant.WeldFrames(
+        plant.world_frame(), plant.GetFrameByName("__model__", table), RigidTransform([TABLE_XY[0], TABLE_XY[1], 0.0])
+    )
+    plant.Finalize()
+    pen = plant.GetBodyByName(PEN_BODY, iiwa).index()
+
+    controller_plant = make_controller_plant()
+    p_start = np.array([plan.p_ref[0, 0], plan.p_ref[0, 1], SURFACE_Z - START_PENETRATION])
+    q_start = solve_pen_pose(controller_plant, p_start)
+
+    reference = builder.AddNamedSystem("reference", ReferenceSource(plan))
+    controller = builder.AddNamedSystem(
+        "impedance_controller",
+        ImpedanceController(controller_plant, period=controller_period, pen_force=pen_force, q_nominal=q_start),
+    )
+    pushes = builder.AddNamedSystem(
+        "perturbations", PerturbationInjector(plan, list(perturbations), pen_body_index=pen, seed=seed)
+    )
+    trace = builder.AddNamedSystem("pen_trace", PenTrace(pen))
+    for name in ("x_ref", "xdot_ref", "xddot_ref", "K", "D"):
+        builder.Connect(reference.GetOutputPort(name), controller.GetInputPort(name))
+    builder.Connect(plant.get_state_output_port(iiwa), controller.GetInputPort("iiwa.state"))
+    builder.Connect(controller.GetOutputPort("iiwa.torque"), plant.get_actuation_input_port(iiwa))
+    builder.Connect(pushes.GetOutputPort("spatial_forces"), plant.get_applied_spatial_force_input_port())
+    builder.Connect(plant.get_body_poses_output_port(), trace.GetInputPort("body_poses"))
+    builder.Connect(plant.get_contact_results_output_port(), trace.GetInputPort("contact_results"))
+    trace_log = LogVectorOutput(trace.GetOutputPort("trace"), builder, log_period)
+    trace_log.set_name("pen_trace_log")
+    push_log = LogVectorOutput(pushes.GetOutputPort("force"), builder, log_period)
+    push_log.set_name("push_log")
+
+    builder.ExportOutput(plant.get_state_output_port(iiwa), "iiwa.state")
+    builder.ExportOutput(controller.GetOutputPort("iiwa.torque"), "iiwa.torque")
+    builder.ExportOutput(trace.GetOutputPort("trace"), "pen.trace")
+    builder.ExportOutput(pushes.GetOutputPort("force"), "pen.push")
+
+    visualizer = None
+    if meshcat is not None:
+        from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
+
+        visualizer = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat, MeshcatVisualizerParams())
+        ink = builder.AddNamedSystem("ink", InkDrawer(meshcat))
+        builder.Connect(trace.GetOutputPort("trace"), ink.GetInputPort("trace"))
+    diagram = builder.Build()
+    diagram.set_name("kuka_writing")
+    return KukaWritingDiagram(
+        diagram=diagram, plant=plant, controller_plant=controller_plant, iiwa=iiwa, q_start=q_start,
+        trace_log=trace_log, push_log=push_log, visualizer=visualizer,
+    )

@@ -1,0 +1,251 @@
+"""Simulate a KUKA writing scenario: ``simulate`` (library, no files) and ``run_scenario_file`` (CLI layer).
+
+``simulate`` builds the diagram, runs it in chunks while watching for divergence (NaN, blown
+joint limits, pen off the paper too long) and returns the logs and metrics. ``run_scenario_file``
+adds the Meshcat recording and writes ``metrics.json``, ``trace.npz``, ``recording.html`` and the
+figures into a folder.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..artifacts import atomic_savez, atomic_write_text
+from ..errors import UserError
+from .plan import WritingPlan, load_cost, make_plan
+from .scenario import KukaScenario, load_scenario, resolve
+
+#: Seconds after a push window in which its deviation still counts (the recovery).
+RECOVERY_S = 0.3
+#: Divergence checks: joint-limit overshoot [rad], pen height above the surface [m].
+LIMIT_MARGIN = 0.05
+LIFT_HEIGHT = 0.002
+CHECK_PERIOD = 0.01
+
+
+@dataclass
+class SimulationResult:
+    """Logs and metrics of one run.
+
+    Attributes:
+        t: (N,) log times [s]; p_WP: (N, 3) pen tip [m]; p_ref: (N, 2) reference [m];
+        f_contact: (N, 3) force of the table on the pen [N]; in_contact: (N,) 0/1;
+        push: (N, 3) applied push [N]; writing: (N,) bool, inside the writing time.
+        metrics: the JSON-able metrics (see :func:`metrics_of`).
+        plan: the writing plan.
+    """
+
+    t: np.ndarray
+    p_WP: np.ndarray
+    p_ref: np.ndarray
+    f_contact: np.ndarray
+    in_contact: np.ndarray
+    push: np.ndarray
+    writing: np.ndarray
+    metrics: dict
+    plan: WritingPlan
+
+    def trace_arrays(self) -> dict:
+        return dict(
+            time=self.t, pen_tip=self.p_WP, reference=self.p_ref, contact_force=self.f_contact,
+            in_contact=self.in_contact, applied_force=self.push, writing=self.writing,
+        )
+
+
+def plan_scenario(scenario: KukaScenario) -> WritingPlan:
+    """The writing plan of a (resolved) scenario: load or encode its cost models."""
+    letter = load_cost(scenario.letter, scenario.seed)
+    weights = None
+    if scenario.weights_from.artifact or scenario.weights_from.shape:
+        weights = load_cost(scenario.weights_from, scenario.seed)
+    return make_plan(scenario, letter, weights)
+
+
+def simulate(
+    *, scenario: KukaScenario, plan: WritingPlan | None = None, end_time: float | None = None,
+    meshcat=None, on_built=None,
+) -> SimulationResult:
+    """Run ``scenario`` (artifact paths already resolved) and measure it.
+
+    Args:
+        scenario: the scenario.
+        plan: its writing plan (default: :func:`plan_scenario`).
+        end_time: stop early at this simulated time [s] (default: the scenario's end).
+        meshcat: a ``Meshcat`` to draw in, or None.
+        on_built: optional callback ``f(built)`` called with the built diagram before simulating
+            (e.g. to start a Meshcat recording).
+
+    Raises:
+        UserError: if the simulation diverges (with the simulated time).
+    """
+    from pydrake.systems.analysis import Simulator
+
+    from .diagram import build_kuka_writing_diagram
+
+    plan = plan_scenario(scenario) if plan is None else plan
+    built = build_kuka_writing_diagram(
+        plan=plan, perturbations=scenario.perturbations, time_step=scenario.time_step,
+        controller_period=scenario.controller_period, pen_force=scenario.pen_force_N,
+        log_period=scenario.log_period, seed=scenario.seed, meshcat=meshcat,
+    )
+    if on_built is not None:
+        on_built(built)
+    diagram, plant = built.diagram, built.plant
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    plant.SetPositions(plant_context, built.iiwa, built.q_start)
+    simulator.Initialize()
+    t_final = scenario.end_time if end_time is None else min(float(end_time), scenario.end_time)
+    lo = plant.GetPositionLowerLimits()[:7] - LIMIT_MARGIN
+    hi = plant.GetPositionUpperLimits()[:7] + LIMIT_MARGIN
+    trace_port = diagram.GetOutputPort("pen.trace")
+    state_port = diagram.GetOutputPort("iiwa.state")
+    last_touch = 0.0
+    wall0 = time.perf_counter()
+    t = 0.0
+    while t < t_final - 1e-12:
+        t = min(t + CHECK_PERIOD, t_final)
+        try:
+            simulator.AdvanceTo(t)
+        except RuntimeError as e:
+            raise UserError(f"simulation failed at t = {context.get_time():.3f} s: {str(e).splitlines()[0]}") from None
+        x = state_port.Eval(context)
+        if not np.all(np.isfinite(x)):
+            raise UserError(f"simulation diverged at t = {t:.3f} s: the arm state is NaN")
+        q = x[:7]
+        if np.any(q < lo) or np.any(q > hi):
+            j = int(np.argmax(np.maximum(lo - q, q - hi)))
+            raise UserError(f"simulation diverged at t = {t:.3f} s: joint {j + 1} at {q[j]:.3f} rad is past its limit")
+        tr = trace_port.Eval(context)
+        if tr[6] > 0.5 or tr[2] < plan.surface_z + LIFT_HEIGHT:
+            last_touch = t
+        elif plan.t_start <= t <= plan.t_end and t - last_touch > scenario.max_lift_s:
+            raise UserError(
+                f"simulation diverged at t = {t:.3f} s: the pen left the paper for more than "
+                f"{scenario.max_lift_s:g} s (tip {1000 * (tr[2] - plan.surface_z):.1f} mm above it)"
+            )
+    wall = time.perf_counter() - wall0
+    log = built.trace_log.FindLog(context)
+    push = built.push_log.FindLog(context)
+    tt = log.sample_times()
+    data = log.data().T
+    p_ref = np.stack([np.interp(tt, plan.t, plan.p_ref[:, j]) for j in range(2)], axis=1)
+    writing = (tt >= plan.t_start) & (tt <= plan.t_end)
+    result = SimulationResult(
+        t=tt, p_WP=data[:, :3], p_ref=p_ref, f_contact=data[:, 3:6], in_contact=data[:, 6],
+        push=push.data().T, writing=writing, metrics={}, plan=plan,
+    )
+    result.metrics = metrics_of(result, scenario, sim_seconds=context.get_time(), wall_seconds=wall)
+    return result
+
+
+def metrics_of(r: SimulationResult, scenario: KukaScenario, *, sim_seconds: float, wall_seconds: float) -> dict:
+    """The run's metrics (mm, N, N/m, s).
+
+    ``tracking_rmse_mm``: pen tip to reference in the writing plane over the writing time;
+    ``tracking_rmse_unperturbed_mm``: the same without the push windows and their recovery;
+    ``perturbations``: per window, ``max_deviation_mm`` (largest distance to the reference from
+    t0 to t1 + recovery), ``push_deviation_mm`` (that distance minus the median distance in the
+    0.3 s before the push), ``stiffness_normal`` / ``stiffness_tangent`` (N/m at the window's
+    middle); ``contact_fraction`` (share of writing-time samples with the pen touching).
+    """
+    e = np.linalg.norm(r.p_WP[:, :2] - r.p_ref, axis=1) * 1000.0
+    w = r.writing
+    quiet = w.copy()
+    windows = []
+    for p in scenario.perturbations:
+        t0, t1 = p.window
+        quiet &= ~((r.t >= t0) & (r.t <= t1 + RECOVERY_S))
+        sel = (r.t >= t0) & (r.t <= t1 + RECOVERY_S)
+        before = (r.t >= t0 - 0.3) & (r.t < t0)
+        mid = 0.5 * (t0 + t1)
+        max_dev = float(e[sel].max()) if sel.any() else float("nan")
+        base = float(np.median(e[before])) if before.any() else 0.0
+        windows.append({
+            "window": [float(t0), float(t1)], "direction": p.direction, "magnitude_N": float(p.magnitude_N),
+            "profile": p.profile, "max_deviation_mm": max_dev, "push_deviation_mm": max_dev - base,
+            "stiffness_normal": r.plan.stiffness_normal(mid), "stiffness_tangent": r.plan.stiffness_tangent(mid),
+        })
+
+    def rms(mask):
+        return float(np.sqrt(np.mean(e[mask] ** 2))) if mask.any() else float("nan")
+
+    fz = r.f_contact[:, 2]
+    K = r.plan.gains.K
+    eig = np.linalg.eigvalsh(0.5 * (K + np.swapaxes(K, 1, 2)))
+    return {
+        "source": r.plan.source,
+        "gains": scenario.gains,
+        "letter_height_m": scenario.letter_height_m,
+        "friction_coefficient": 0.3,
+        "pen_force_command_N": scenario.pen_force_N,
+        "pen_force_mean_N": float(fz[w].mean()) if w.any() else float("nan"),
+        "tracking_rmse_mm": rms(w),
+        "tracking_rmse_unperturbed_mm": rms(quiet),
+        "tracking_max_error_mm": float(e[w].max()) if w.any() else float("nan"),
+        "contact_fraction": float(np.mean(r.in_contact[w] > 0.5)) if w.any() else float("nan"),
+        "perturbations": windows,
+        "stiffness_range_N_per_m": [float(eig.min()), float(eig.max())],
+        "stiffness_mean_N_per_m": float(np.mean(np.trace(K, axis1=1, axis2=2)) / 2),
+        "sim_seconds": float(sim_seconds),
+        "wall_seconds": float(wall_seconds),
+        "realtime_factor": float(sim_seconds / wall_seconds) if wall_seconds > 0 else float("nan"),
+    }
+
+
+def write_outputs(result: SimulationResult, out_dir, *, html: str | None = None, figures: bool = True) -> list[Path]:
+    """Write ``metrics.json``, ``trace.npz``, ``recording.html`` (if given) and figures into ``out_dir``."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = [
+        atomic_write_text(out_dir / "metrics.json", json.dumps(result.metrics, indent=1) + "\n"),
+        atomic_savez(out_dir / "trace.npz", **result.trace_arrays()),
+    ]
+    if html is not None:
+        paths.append(atomic_write_text(out_dir / "recording.html", html))
+    if figures:
+        from .report import trace_figure
+
+        paths.append(trace_figure(result, out_dir / "trace.png"))
+    return paths
+
+
+def run_scenario(scenario: KukaScenario, out_dir, *, end_time: float | None = None, record: bool = True) -> dict:
+    """Simulate a resolved ``scenario`` with a Meshcat recording and write every output into ``out_dir``."""
+    meshcat = None
+    if record:
+        from pydrake.geometry import Meshcat
+
+        meshcat = Meshcat()
+
+    def start(built):
+        if built.visualizer is not None:
+            built.visualizer.StartRecording(set_transforms_while_recording=False)
+
+    result = simulate(scenario=scenario, end_time=end_time, meshcat=meshcat, on_built=start)
+    html = None
+    if meshcat is not None:
+        meshcat.StopRecording()
+        meshcat.PublishRecording()
+        html = meshcat.StaticHtml()
+    write_outputs(result, out_dir, html=html)
+    return result.metrics
+
+
+def run_scenario_file(path: Path, out_dir: Path) -> dict:
+    """``cewrite simulate``: load the scenario at ``path`` and write its outputs into ``out_dir``."""
+    path = Path(path)
+    scenario = resolve(load_scenario(path), path.resolve().parent)
+    return run_scenario(scenario, out_dir)
+
+
+def shortened(scenario: KukaScenario, **changes) -> KukaScenario:
+    """A copy of ``scenario`` with ``changes`` (tests and benchmarks)."""
+    return dataclasses.replace(scenario, **changes)

@@ -1,0 +1,325 @@
+"""LeafSystems of the KUKA writing diagram.
+
+- :class:`ReferenceSource`: x_ref(t), xdot_ref(t), xddot_ref(t) and the LQR gains at time t.
+- :class:`ImpedanceController`: pen-tip Cartesian impedance (LQR gains) in the writing plane, a
+  force regulator along the surface normal, orientation hold, gravity and Coriolis compensation,
+  null-space posture; a 1 kHz discrete controller with its own contact-free plant.
+- :class:`PerturbationInjector`: ``ExternallyAppliedSpatialForce`` on the pen during windows.
+- :class:`PenTrace`: pen tip position, contact force and contact flag (for a log sink).
+- :class:`InkDrawer`: the ink on the table in Meshcat (and in its recording).
+
+Notation: monogram (p_WP: position of the pen tip P in the world W; X_WE: pose of E in W).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.geometry import Rgba
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.math import SpatialForce
+from pydrake.multibody.plant import ContactResults, ExternallyAppliedSpatialForce
+from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
+
+from .plan import WritingPlan
+
+#: The pen tip frame and the pen body of the model (models/kuka/iiwa14_pen.urdf).
+PEN_TIP_FRAME = "pen_tip"
+PEN_BODY = "pen"
+#: Pen tip offset in the pen body frame [m].
+p_PenTip = np.array([0.0, 0.0, 0.123])
+#: Desired pen orientation: pen z axis pointing down (world -z), pen x along world x.
+R_WPen_desired = RotationMatrix.MakeXRotation(np.pi)
+
+
+def _interp_rows(t_grid, values, t):
+    """Linear interpolation of ``values`` (T, ...) at time ``t`` on the uniform grid ``t_grid``, clamped."""
+    t0, t1 = t_grid[0], t_grid[-1]
+    if t <= t0:
+        return values[0]
+    if t >= t1:
+        return values[-1]
+    u = (t - t0) / (t1 - t0) * (len(t_grid) - 1)
+    i = min(int(u), len(t_grid) - 2)
+    w = u - i
+    return (1.0 - w) * values[i] + w * values[i + 1]
+
+
+def _rotation_error(R):
+    """Axis-angle vector (3,) of the rotation matrix ``R`` (3, 3) (the log map), angle in [0, pi]."""
+    c = min(max(0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0), -1.0), 1.0)
+    angle = np.arccos(c)
+    v = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    s = np.sin(angle)
+    if s > 1e-6:
+        return angle / s * v
+    if c > 0:
+        return v  # angle ~ 0: vee((R - R^T) / 2)
+    B = 0.5 * (R + np.eye(3))  # angle ~ pi: B = a a^T
+    k = int(np.argmax(np.diag(B)))
+    return angle * B[:, k] / np.sqrt(B[k, k])
+
+
+class ReferenceSource(LeafSystem):
+    """The reference and its gains as functions of time (no state).
+
+    Before writing it holds the start point, after writing the end point (zero velocity and
+    acceleration); gains are held at their first/last sample.
+
+    Output ports: ``x_ref`` (2) [m], ``xdot_ref`` (2) [m/s], ``xddot_ref`` (2) [m/s^2],
+    ``K`` (4) row-major 2x2 stiffness [N/m], ``D`` (4) row-major 2x2 damping [N s/m].
+    """
+
+    def __init__(self, plan: WritingPlan):
+        super().__init__()
+        self._t = np.asarray(plan.t, dtype=float)
+        self._p = np.asarray(plan.p_ref, dtype=float)
+        self._v = np.asarray(plan.v_ref, dtype=float)
+        self._a = np.asarray(plan.a_ref, dtype=float)
+        self._K = np.asarray(plan.gains.K, dtype=float).reshape(-1, 4)
+        self._D = np.asarray(plan.gains.D, dtype=float).reshape(-1, 4)
+        self._x_port = self.DeclareVectorOutputPort("x_ref", 2, self.CalcXRef)
+        self._xdot_port = self.DeclareVectorOutputPort("xdot_ref", 2, self.CalcXdotRef)
+        self._xddot_port = self.DeclareVectorOutputPort("xddot_ref", 2, self.CalcXddotRef)
+        self._K_port = self.DeclareVectorOutputPort("K", 4, self.CalcK)
+        self._D_port = self.DeclareVectorOutputPort("D", 4, self.CalcD)
+
+    def _inside(self, t) -> bool:
+        return self._t[0] < t < self._t[-1]
+
+    def CalcXRef(self, context, output):
+        output.SetFromVector(_interp_rows(self._t, self._p, context.get_time()))
+
+    def CalcXdotRef(self, context, output):
+        t = context.get_time()
+        output.SetFromVector(_interp_rows(self._t, self._v, t) if self._inside(t) else np.zeros(2))
+
+    def CalcXddotRef(self, context, output):
+        t = context.get_time()
+        output.SetFromVector(_interp_rows(self._t, self._a, t) if self._inside(t) else np.zeros(2))
+
+    def CalcK(self, context, output):
+        output.SetFromVector(_interp_rows(self._t, self._K, context.get_time()))
+
+    def CalcD(self, context, output):
+        output.SetFromVector(_interp_rows(self._t, self._D, context.get_time()))
+
+
+class ImpedanceController(LeafSystem):
+    """LQG Cartesian impedance of the pen tip, a discrete controller at ``period`` seconds.
+
+    With the pen tip P, its Jacobian J (6 x 7, [angular; translational] in W), the controller
+    plant's mass matrix M, bias C v and gravity tau_g, and the task inertia
+    Lambda = (J M^-1 J^T)^-1, the torque is
+
+        F = Lambda (a_ff + [a_rot; 0] - Jdot v) + [0; F_xy; F_z]
+        tau = J^T F + C v - tau_g + (I - J^T Lambda J M^-1) M (k_null (q0 - q) - d_null v)
+
+    with F_xy = K_t (x_ref - p_xy) + D_t (xdot_ref - v_xy) (the LQR gains), a_ff = (0, xddot_ref, 0),
+    F_z = -pen_force - d_z v_z (presses with ``pen_force`` N; no force sensor: on a rigid
+    table the static normal force equals the command because gravity is compensated),
+    a_rot = k_rot * axis_angle(R_des R_WP^T) - d_rot w (orientation hold and posture are set in
+    acceleration units [1/s^2, 1/s], so the light wrist stays stable at 1 kHz).
+
+    The controller plant is the arm with its pen and no table (no contact), as Drake practice does.
+
+    Input ports: ``iiwa.state`` (14) [rad, rad/s], ``x_ref`` (2), ``xdot_ref`` (2),
+    ``xddot_ref`` (2), ``K`` (4), ``D`` (4).
+    Output port: ``iiwa.torque`` (7) [N m], held between updates (the discrete state).
+    """
+
+    def __init__(
+        self, controller_plant, *, period: float, pen_force: float, q_nominal,
+        k_rot: float = 400.0, d_rot: float = 40.0, d_z: float = 40.0, k_null: float = 10.0, d_null: float = 6.0,
+    ):
+        super().__init__()
+        self._plant = controller_plant
+        self._plant_context = controller_plant.CreateDefaultContext()
+        self._frame_P = controller_plant.GetFrameByName(PEN_TIP_FRAME)
+        self._W = controller_plant.world_frame()
+        n = controller_plant.num_positions()
+        self._n = n
+        self._pen_force = float(pen_force)
+        self._q0 = np.asarray(q_nominal, dtype=float)
+        self._R_des = R_WPen_desired.matrix()
+        self._gains = dict(k_rot=k_rot, d_rot=d_rot, d_z=d_z, k_null=k_null, d_null=d_null)
+        self._state_port = self.DeclareVectorInputPort("iiwa.state", 2 * n)
+        self._x_port = self.DeclareVectorInputPort("x_ref", 2)
+        self._xdot_port = self.DeclareVectorInputPort("xdot_ref", 2)
+        self._xddot_port = self.DeclareVectorInputPort("xddot_ref", 2)
+        self._K_port = self.DeclareVectorInputPort("K", 4)
+        self._D_port = self.DeclareVectorInputPort("D", 4)
+        self._torque_state = self.DeclareDiscreteState(n)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self.UpdateTorque)
+        self.DeclareInitializationDiscreteUpdateEvent(self.UpdateTorque)  # no zero-torque first step
+        self._torque_port = self.DeclareStateOutputPort("iiwa.torque", self._torque_state)
+
+    def torque(self, x, x_ref, xdot_ref, xddot_ref, K, D) -> np.ndarray:
+        """The commanded torque (7,) for state ``x`` (14,) and reference/gains (see class doc)."""
+        plant, ctx, g = self._plant, self._plant_context, self._gains
+        n = self._n
+        q, v = x[:n], x[n:]
+        plant.SetPositionsAndVelocities(ctx, x)
+        X_WP = self._frame_P.CalcPoseInWorld(ctx)
+        J = plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, self._frame_P, np.zeros(3), self._W, self._W)
+        Jdot_v = plant.CalcBiasSpatialAcceleration(
+            ctx, JacobianWrtVariable.kV, self._frame_P, np.zeros(3), self._W, self._W
+        ).get_coeffs()
+        M = plant.CalcMassMatrix(ctx)
+        Cv = plant.CalcBiasTerm(ctx)
+        tau_g = plant.CalcGravityGeneralizedForces(ctx)
+        Minv = np.linalg.inv(M)
+        Lambda = np.linalg.inv(J @ Minv @ J.T)
+        V = J @ v
+        w_WP, v_WP = V[:3], V[3:]
+        p_WP = X_WP.translation()
+
+        K = np.reshape(K, (2, 2))
+        D = np.reshape(D, (2, 2))
+        F_xy = K @ (x_ref - p_WP[:2]) + D @ (xdot_ref - v_WP[:2])
+        F_z = -self._pen_force - g["d_z"] * v_WP[2]
+        R_err = self._R_des @ X_WP.rotation().matrix().T
+        a_rot = g["k_rot"] * _rotation_error(R_err) - g["d_rot"] * w_WP
+        a_ff = np.concatenate([a_rot, [xddot_ref[0], xddot_ref[1], 0.0]])
+        F = Lambda @ (a_ff - Jdot_v) + np.array([0.0, 0.0, 0.0, F_xy[0], F_xy[1], F_z])
+        tau_null = M @ (g["k_null"] * (self._q0 - q) - g["d_null"] * v)
+        N = np.eye(n) - J.T @ Lambda @ J @ Minv
+        return J.T @ F + Cv - tau_g + N @ tau_null
+
+    def UpdateTorque(self, context, discrete_state):
+        tau = self.torque(
+            self._state_port.Eval(context), self._x_port.Eval(context), self._xdot_port.Eval(context),
+            self._xddot_port.Eval(context), self._K_port.Eval(context), self._D_port.Eval(context),
+        )
+        discrete_state.set_value(self._torque_state, tau)
+        return EventStatus.Succeeded()
+
+
+class PerturbationInjector(LeafSystem):
+    """Pushes on the pen tip: an ``ExternallyAppliedSpatialForce`` list during time windows.
+
+    Each window is (t0, t1, mode, vector, magnitude, profile, hold, samples): ``mode`` ``normal``
+    / ``tangent`` takes the local frame of the reference at the current time, ``fixed`` the
+    world ``vector``; a ``gaussian`` profile multiplies the magnitude by seeded N(0, 1) draws
+    (precomputed at construction, held for ``hold`` seconds).
+
+    Output ports: ``spatial_forces`` (list of ExternallyAppliedSpatialForce), ``force`` (3) the
+    force on the pen tip in the world [N].
+    """
+
+    def __init__(self, plan: WritingPlan, perturbations, *, pen_body_index, seed: int):
+        super().__init__()
+        rng = np.random.default_rng(seed)
+        self._t = np.asarray(plan.t)
+        self._tangent = np.asarray(plan.tangent)
+        self._normal = np.asarray(plan.normal)
+        self._body = pen_body_index
+        windows = []
+        for p in perturbations:
+            t0, t1 = float(p.window[0]), float(p.window[1])
+            n_samples = int(np.ceil((t1 - t0) / p.hold_s)) + 1
+            draws = rng.standard_normal(n_samples) if p.profile == "gaussian" else np.ones(n_samples)
+            vector = np.asarray(p.vector, dtype=float)
+            vector = vector / np.linalg.norm(vector) if np.linalg.norm(vector) > 0 else vector
+            windows.append((t0, t1, p.direction, vector, float(p.magnitude_N), float(p.hold_s), draws))
+        self._windows = tuple(windows)
+        self._forces_port = self.DeclareAbstractOutputPort(
+            "spatial_forces", lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]), self.CalcSpatialForces
+        )
+        self._force_port = self.DeclareVectorOutputPort("force", 3, self.CalcForce)
+
+    def force_at(self, t: float) -> np.ndarray:
+        """The push (3,) [N] in the world at time ``t``."""
+        f = np.zeros(3)
+        for t0, t1, mode, vector, magnitude, hold, draws in self._windows:
+            if not (t0 <= t < t1):
+                continue
+            k = min(int((t - t0) / hold), len(draws) - 1)
+            if mode == "fixed":
+                d = vector
+            else:
+                i = int(np.clip(np.searchsorted(self._t, t), 0, len(self._t) - 1))
+                d2 = self._normal[i] if mode == "normal" else self._tangent[i]
+                d = np.array([d2[0], d2[1], 0.0])
+            f = f + magnitude * draws[k] * d
+        return f
+
+    def CalcForce(self, context, output):
+        output.SetFromVector(self.force_at(context.get_time()))
+
+    def CalcSpatialForces(self, context, output):
+        force = ExternallyAppliedSpatialForce()
+        force.body_index = self._body
+        force.p_BoBq_B = p_PenTip
+        force.F_Bq_W = SpatialForce(np.zeros(3), self.force_at(context.get_time()))
+        output.set_value([force])
+
+
+class PenTrace(LeafSystem):
+    """Pen tip position and the contact force the table applies on the pen.
+
+    Input ports: ``body_poses`` (the plant's body poses), ``contact_results``.
+    Output port: ``trace`` (7): p_WP (3) [m], f_contact_W (3) [N] (force on the pen), in_contact (1).
+    """
+
+    def __init__(self, pen_body_index):
+        super().__init__()
+        self._pen = pen_body_index
+        self._poses_port = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+        self._contact_port = self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults()))
+        self._trace_port = self.DeclareVectorOutputPort("trace", 7, self.CalcTrace)
+
+    def CalcTrace(self, context, output):
+        X_WPen = self._poses_port.Eval(context)[int(self._pen)]
+        p_WP = X_WPen.multiply(p_PenTip)
+        results = self._contact_port.Eval(context)
+        f = np.zeros(3)
+        touching = 0.0
+        for i in range(results.num_point_pair_contacts()):
+            info = results.point_pair_contact_info(i)
+            if info.bodyB_index() == self._pen:
+                f = f + info.contact_force()
+                touching = 1.0
+            elif info.bodyA_index() == self._pen:
+                f = f - info.contact_force()
+                touching = 1.0
+        output.SetFromVector(np.concatenate([p_WP, f, [touching]]))
+
+
+class InkDrawer(LeafSystem):
+    """Draws the ink: a short Meshcat line from the previous to the current pen tip while in contact.
+
+    Every ``period`` seconds a discrete update shifts (previous <- current <- input) and a publish
+    draws the segment previous -> current if the pen touched at both. Each segment is also made
+    visible at its time in a Meshcat recording (hidden before), so the HTML replay draws the ink.
+
+    Input port: ``trace`` (7) from :class:`PenTrace`. State: (prev p (3), prev touch, cur p (3), cur touch).
+    """
+
+    def __init__(self, meshcat, *, period: float = 0.05, path: str = "/ink", lift: float = 5e-4):
+        super().__init__()
+        self._meshcat = meshcat
+        self._path = path
+        self._lift = lift
+        self._trace_port = self.DeclareVectorInputPort("trace", 7)
+        self._state = self.DeclareDiscreteState(8)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self.Shift)
+        self.DeclarePeriodicPublishEvent(period, 0.0, self.Draw)
+
+    def Shift(self, context, discrete_state):
+        s = context.get_discrete_state(self._state).get_value()
+        u = self._trace_port.Eval(context)
+        discrete_state.set_value(self._state, np.concatenate([s[4:], u[:3], [u[6]]]))
+        return EventStatus.Succeeded()
+
+    def Draw(self, context):
+        s = context.get_discrete_state(self._state).get_value()
+        if s[3] > 0.5 and s[7] > 0.5:
+            t = context.get_time()
+            path = f"{self._path}/{int(round(t * 1000)):07d}"
+            pts = np.stack([s[0:3], s[4:7]], axis=1) + np.array([[0.0], [0.0], [self._lift]])
+            self._meshcat.SetLine(path, pts, 3.0, Rgba(0.05, 0.05, 0.3, 1.0))
+            self._meshcat.SetProperty(path, "visible", False, 0.0)
+            self._meshcat.SetProperty(path, "visible", True, t)
+        return EventStatus.Succeeded()

@@ -1,0 +1,25 @@
+# Baseline of Fig. 13: the same letter and pushes as kuka_write_G.yaml with constant isotropic
+# gains of the same mean stiffness (mean of trace(K_t) / 2 of the learned gains), damping from
+# the LQR of a constant weight with the same R and tool model.
+robot: kuka
+letter:
+  shape: GShape
+letter_height_m: 0.10
+center_xy: [0.6, 0.0]
+writing_duration_s: 10.0
+settle_s: 0.5
+hold_s: 0.5
+gains: constant
+control_cost_R: 0.01
+tool_mass_kg: 3.0
+pen_force_N: 2.0
+perturbations:
+  - window: [7.4, 7.6]
+    direction: normal
+    magnitude_N: 4.0
+  - window: [9.4, 9.6]
+    direction: normal
+    magnitude_N: 4.0
+time_step: 0.001
+controller_period: 0.001
+seed: 0
