@@ -21,6 +21,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 from scipy.special import logsumexp
+from threadpoolctl import threadpool_limits
 
 from . import __version__
 from .artifacts import CostModel
@@ -129,6 +130,8 @@ class EncodingProblem:
         self.mean = self.demos.mean(axis=0)
         dev = self.demos - self.mean
         self.cov = np.einsum("dti,dtj->tij", dev, dev) / D  # (T, 2, 2) demos' covariance
+        self._cxx, self._cxy, self._cyy = self.cov[:, 0, 0], self.cov[:, 0, 1], self.cov[:, 1, 1]
+        self._trace = self._cxx + self._cyy
         self.basis_ref = RBFBasis(settings.n_basis_ref, settings.rbf_width)
         self.basis_w = RBFBasis(settings.n_basis_weight, settings.rbf_width)
         self.phi_ref = self.basis_ref.features(self.t)
@@ -200,10 +203,12 @@ class EncodingProblem:
         """(N, T) sum over demos of C_t(x*_d), via the demos' mean and covariance."""
         tangent, normal = frames
         delta = self.mean - x_ref
-        a = np.sum(delta * tangent, axis=-1)
-        b = np.sum(delta * normal, axis=-1)
-        tct = np.einsum("nti,tij,ntj->nt", tangent, self.cov, tangent)
-        ncn = np.einsum("nti,tij,ntj->nt", normal, self.cov, normal)
+        a = delta[..., 0] * tangent[..., 0] + delta[..., 1] * tangent[..., 1]
+        b = delta[..., 0] * normal[..., 0] + delta[..., 1] * normal[..., 1]
+        # t^T Sigma t, and n^T Sigma n = trace(Sigma) - t^T Sigma t since (t, n) is orthonormal.
+        tx, ty = tangent[..., 0], tangent[..., 1]
+        tct = self._cxx * tx * tx + 2.0 * self._cxy * tx * ty + self._cyy * ty * ty
+        ncn = self._trace - tct
         return self.n_demos * (q[..., 0] * (tct + a * a) + q[..., 1] * (ncn + b * b))
 
     def local_nll(self, theta) -> np.ndarray:
@@ -321,6 +326,13 @@ def encode(
     Returns:
         the learned :class:`~cewrite_drake.artifacts.CostModel`, in the demos' units.
     """
+    # The population's matrix products are small; OpenBLAS threads only add synchronisation
+    # (40x slower per product measured here when another process holds the second core).
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _encode(demos, settings, progress, snapshot_iterations, snapshot_samples)
+
+
+def _encode(demos, settings, progress, snapshot_iterations, snapshot_samples) -> CostModel:
     start = time.perf_counter()
     rng = np.random.default_rng(settings.seed)
     partition_rng, cem_rng = rng.spawn(2)
@@ -373,21 +385,20 @@ def encode(
     )
 
 
-def _minimize_cma(problem, theta0, sigma0, settings, rng, progress, callback):
-    """pycma's separable CMA-ES on the same NLL, in the nullspace coordinates of the endpoint
-    constraints, with the same number of evaluations as the CEM (N + 1 per iteration)."""
+def _minimize_cma(problem, theta0, sigma0, settings, rng, progress, callback, diagonal=True):
+    """pycma's CMA-ES (separable by default) on the same NLL, in the nullspace coordinates of
+    the endpoint constraints, with the CEM's budget: N + 1 evaluations per iteration."""
     try:
         import cma
     except ImportError:
         raise UserError("--optimizer cma needs pycma: pip install 'cewrite-drake[bench]'") from None
     R = problem.constraints.basis()
-    scale = R.T @ sigma0  # sigma0 mapped into the nullspace coordinates
-    scale = np.abs(scale) + 1e-12 if False else None
     nll = lambda Y: problem.nll(theta0 + np.asarray(Y) @ R.T)  # noqa: E731
+    # The CEM's initial standard deviations, seen in the nullspace coordinates.
     std = np.sqrt(np.einsum("pk,p->k", R**2, sigma0**2))
     opts = {
         "seed": int(rng.integers(1, 2**31 - 1)), "popsize": settings.samples + 1,
-        "CMA_diagonal": True, "CMA_stds": std, "verbose": -9,
+        "CMA_diagonal": diagonal, "CMA_stds": std, "verbose": -9,
         "maxfevals": (settings.samples + 1) * settings.iterations,
     }
     es = cma.CMAEvolutionStrategy(np.zeros(R.shape[1]), 1.0, opts)

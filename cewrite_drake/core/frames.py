@@ -20,19 +20,20 @@ def tangent_normal(x, *, rel_tol: float = 1e-9):
     if x.shape[-1] != 2 or x.ndim < 2 or x.shape[-2] < 2:
         raise ValueError(f"expected trajectories of shape (..., T>=2, 2), got {x.shape}")
     v = np.gradient(x, axis=-2)
-    speed = np.linalg.norm(v, axis=-1)
+    speed = np.sqrt(v[..., 0] ** 2 + v[..., 1] ** 2)
     T = x.shape[-2]
     defined = speed > rel_tol * np.max(speed, axis=-1, keepdims=True)
-    idx = np.arange(T)
-    # Index of the nearest defined sample before and after each t (forward / backward fill).
-    before = np.maximum.accumulate(np.where(defined, idx, -1), axis=-1)
-    after = np.flip(
-        np.minimum.accumulate(np.flip(np.where(defined, idx, T), axis=-1), axis=-1), axis=-1
-    )
-    use_before = (before >= 0) & ((after >= T) | (idx - before <= after - idx))
-    nearest = np.where(use_before, before, np.where(after < T, after, 0))
-    v = np.take_along_axis(v, nearest[..., None], axis=-2)
-    speed = np.take_along_axis(speed, nearest, axis=-1)
+    if not defined.all():
+        idx = np.arange(T)
+        # Index of the nearest defined sample before and after each t (forward / backward fill).
+        before = np.maximum.accumulate(np.where(defined, idx, -1), axis=-1)
+        after = np.flip(
+            np.minimum.accumulate(np.flip(np.where(defined, idx, T), axis=-1), axis=-1), axis=-1
+        )
+        use_before = (before >= 0) & ((after >= T) | (idx - before <= after - idx))
+        nearest = np.where(use_before, before, np.where(after < T, after, 0))
+        v = np.take_along_axis(v, nearest[..., None], axis=-2)
+        speed = np.take_along_axis(speed, nearest, axis=-1)
     ok = speed > 0
     tangent = np.where(ok[..., None], v / np.where(ok, speed, 1.0)[..., None], [1.0, 0.0])
     normal = np.stack([-tangent[..., 1], tangent[..., 0]], axis=-1)
