@@ -62,16 +62,30 @@ def finite_horizon_lqr(A, B, Q, R, Q_final):
     L = np.empty((T, m, n))
     S = np.empty((T + 1, n, n))
     S[T] = Q_final
+    AT = np.ascontiguousarray(np.swapaxes(A, 1, 2))
+    BT = np.ascontiguousarray(np.swapaxes(B, 1, 2))
     for t in range(T - 1, -1, -1):
-        At, Bt, Sn = A[t], B[t], S[t + 1]
-        SB = Sn @ Bt
-        G = R + Bt.T @ SB
-        Lt = -np.linalg.solve(G, SB.T @ At)
+        Sn = S[t + 1]
+        SA = Sn @ A[t]
+        SB = Sn @ B[t]
+        Lt = _solve_small(-(R + BT[t] @ SB), BT[t] @ SA)
         L[t] = Lt
-        Acl = At + Bt @ Lt
-        St = Q[t] + At.T @ Sn @ Acl  # = Q + A^T S A - A^T S B G^-1 B^T S A
-        S[t] = 0.5 * (St + St.T)
+        S[t] = Q[t] + AT[t] @ (SA + SB @ Lt)  # = Q + A^T S A - A^T S B G^-1 B^T S A
+    # Round-off asymmetry stays at machine precision over the horizon; symmetrise once.
+    S = 0.5 * (S + np.swapaxes(S, 1, 2))
     return L, S
+
+
+def _solve_small(G, Y):
+    """G^-1 Y for a small invertible G (closed form for 1x1 and 2x2: the
+    recursion is dominated by call overheads, not flops)."""
+    if G.shape == (1, 1):
+        return Y / G[0, 0]
+    if G.shape == (2, 2):
+        a, b, c, d = G[0, 0], G[0, 1], G[1, 0], G[1, 1]
+        det = a * d - b * c
+        return np.array([[d, -b], [-c, a]]) @ Y / det
+    return np.linalg.solve(G, Y)
 
 
 def double_integrator(dt: float, mass: float, dim: int = 2):

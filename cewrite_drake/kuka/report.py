@@ -45,3 +45,155 @@ def trace_figure(result, path) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def _letter_axes(ax):
+    ax.set_aspect("equal")
+    ax.set_xlabel("-y [mm]")
+    ax.set_ylabel("x [mm]")
+
+
+def _ellipse_points(K, center, scale, n=40):
+    """Points (n, 2) of the ellipse {center + scale * K^(1/2) u}: long axis where the arm is stiff."""
+    Ks = 0.5 * (K + K.T)
+    w, V = np.linalg.eigh(Ks)
+    a = np.linspace(0, 2 * np.pi, n)
+    u = np.stack([np.cos(a), np.sin(a)], axis=1)
+    return center + scale * (u * np.sqrt(np.maximum(w, 0))) @ V.T
+
+
+def stiffness_ellipses_figure(plan, path, *, every: int = 40, title: str = "") -> Path:
+    """Stiffness ellipses K_t along the letter (axis lengths ~ sqrt of the stiffness)."""
+    plt = _plt()
+    path = Path(path)
+    fig, ax = plt.subplots(figsize=(5.5, 5.5))
+    p = plan.p_ref * 1000
+    ax.plot(-p[:, 1], p[:, 0], "r--", lw=1)
+    kmax = np.max(np.linalg.eigvalsh(0.5 * (plan.gains.K + np.swapaxes(plan.gains.K, 1, 2)))[:-every])
+    scale = 6.0 / np.sqrt(kmax)
+    for i in range(0, len(p) - every // 2, every):
+        e = _ellipse_points(plan.gains.K[i], p[i], scale)
+        ax.plot(-e[:, 1], e[:, 0], color="tab:blue", lw=0.8)
+    _letter_axes(ax)
+    ax.set_title(title or f"stiffness ellipses ({plan.source}); longest = {kmax:.0f} N/m", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def fig13(learned, constant, path) -> Path:
+    """Fig. 13: the pushed trace of G (learned gains) and deviation against local normal stiffness."""
+    plt = _plt()
+    path = Path(path)
+    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(11, 5))
+    for r, style, label in ((learned, "k", "learned Q_t"), (constant, "tab:green", "constant, same mean")):
+        w = r.writing
+        ax.plot(-r.p_WP[w, 1] * 1000, r.p_WP[w, 0] * 1000, color=style, lw=0.9, label=f"pen ({label})")
+    p = learned.plan.p_ref * 1000
+    ax.plot(-p[:, 1], p[:, 0], "r--", lw=1, label="reference")
+    for r in (learned,):
+        for win in r.metrics["perturbations"]:
+            t0, t1 = win["window"]
+            sel = (r.t >= t0) & (r.t <= t1 + 0.3)
+            ax.plot(-r.p_WP[sel, 1] * 1000, r.p_WP[sel, 0] * 1000, color="tab:orange", lw=2.5, alpha=0.6)
+            i = np.searchsorted(r.t, t0)
+            ax.annotate(f"k_n={win['stiffness_normal']:.0f} N/m", (-r.p_WP[i, 1] * 1000, r.p_WP[i, 0] * 1000),
+                        fontsize=7, xytext=(5, 5), textcoords="offset points")
+    _letter_axes(ax)
+    ax.legend(fontsize=7, loc="lower left")
+    ax.set_title("G written with pushes (orange: pushed + 0.3 s)", fontsize=9)
+    for r, marker, label in ((learned, "o", "learned Q_t"), (constant, "s", "constant stiffness")):
+        k = [w["stiffness_normal"] for w in r.metrics["perturbations"]]
+        d = [w["push_deviation_mm"] for w in r.metrics["perturbations"]]
+        ax2.plot(k, d, marker, ms=8, label=label)
+    kk = np.linspace(300, 3500, 50)
+    f = learned.metrics["perturbations"][0]["magnitude_N"] if learned.metrics["perturbations"] else 0
+    ax2.plot(kk, 1000 * f / kk, "k:", lw=1, label="F / k_n (static)")
+    ax2.set_xlabel("local normal stiffness k_n [N/m]")
+    ax2.set_ylabel("deviation caused by the push [mm]")
+    ax2.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def fig14(results: dict, path) -> Path:
+    """Fig. 14: letters written with the weights learned from G (one panel per letter)."""
+    plt = _plt()
+    path = Path(path)
+    fig, axes = plt.subplots(1, len(results), figsize=(5 * len(results), 5))
+    for ax, (name, r) in zip(np.atleast_1d(axes), results.items()):
+        w = r.writing
+        p = r.plan.p_ref * 1000
+        ax.plot(-p[:, 1], p[:, 0], "r--", lw=1, label="reference")
+        ax.plot(-r.p_WP[w, 1] * 1000, r.p_WP[w, 0] * 1000, "k", lw=0.9, label="pen")
+        kmax = np.max(np.linalg.eigvalsh(0.5 * (r.plan.gains.K + np.swapaxes(r.plan.gains.K, 1, 2)))[:-40])
+        for i in range(0, len(p) - 20, 40):
+            e = _ellipse_points(r.plan.gains.K[i], p[i], 5.0 / np.sqrt(kmax))
+            ax.plot(-e[:, 1], e[:, 0], color="tab:blue", lw=0.6)
+        _letter_axes(ax)
+        ax.set_title(f"{name}: RMSE {r.metrics['tracking_rmse_mm']:.2f} mm", fontsize=9)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def learned_vs_constant_figure(learned, constant, path) -> Path:
+    """Tracking error over time with learned and with constant gains (pushes shaded)."""
+    plt = _plt()
+    path = Path(path)
+    fig, (ax, ax2) = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
+    for r, color, label in ((learned, "k", "learned Q_t"), (constant, "tab:green", "constant (same mean)")):
+        e = np.linalg.norm(r.p_WP[:, :2] - r.p_ref, axis=1) * 1000
+        ax.plot(r.t, e, color=color, lw=0.9, label=f"{label}: RMSE {r.metrics['tracking_rmse_mm']:.2f} mm")
+        K = r.plan.gains.K
+        kn = np.einsum("ti,tij,tj->t", r.plan.normal, K, r.plan.normal)
+        ax2.plot(r.plan.t, kn, color=color, lw=0.9, label=f"normal stiffness ({label})")
+    for win in learned.metrics["perturbations"]:
+        for a in (ax, ax2):
+            a.axvspan(*win["window"], color="tab:orange", alpha=0.3)
+    ax.set_ylabel("|p - x_ref| [mm]")
+    ax2.set_ylabel("k_n [N/m]")
+    ax2.set_yscale("log")
+    ax2.set_xlabel("t [s]")
+    ax.legend(fontsize=8)
+    ax2.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def diagram_picture(scenario_path, out_path=None) -> Path:
+    """The Graphviz picture (SVG, via the ``dot`` program) of a scenario's diagram, next to it by default."""
+    import shutil
+    import subprocess
+
+    from pydrake.geometry import Meshcat
+
+    from ..errors import UserError
+    from .diagram import build_kuka_writing_diagram
+    from .scenario import load_scenario, resolve
+    from .simulate import plan_scenario
+
+    scenario_path = Path(scenario_path)
+    out_path = Path(out_path) if out_path else scenario_path.with_suffix(".svg")
+    if shutil.which("dot") is None:
+        raise UserError("the Graphviz 'dot' program is needed to draw diagrams (apt-get install graphviz)")
+    scenario = resolve(load_scenario(scenario_path), scenario_path.resolve().parent)
+    built = build_kuka_writing_diagram(plan=plan_scenario(scenario), perturbations=scenario.perturbations, meshcat=Meshcat())
+    dot = built.diagram.GetGraphvizString(max_depth=1)
+    svg = subprocess.run(["dot", "-Tsvg"], input=dot.encode(), capture_output=True, check=True).stdout
+    out_path.write_bytes(svg)
+    return out_path
+
+
+if __name__ == "__main__":  # python -m cewrite_drake.kuka.report diagrams/kuka_*.yaml
+    import sys
+
+    for arg in sys.argv[1:]:
+        print(diagram_picture(arg))

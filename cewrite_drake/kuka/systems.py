@@ -114,7 +114,7 @@ class ImpedanceController(LeafSystem):
     Lambda = (J M^-1 J^T)^-1, the torque is
 
         F = Lambda (a_ff + [a_rot; 0] - Jdot v) + [0; F_xy; F_z]
-        tau = J^T F + C v - tau_g + (I - J^T Lambda J M^-1) M (k_null (q0 - q) - d_null v)
+        tau = J^T F + C v - tau_g + (I - J^T Lambda J M^-1) M a_null,  a_null = k_null (q0 - q) - d_null v
 
     with F_xy = K_t (x_ref - p_xy) + D_t (xdot_ref - v_xy) (the LQR gains), a_ff = (0, xddot_ref, 0),
     F_z = -pen_force - d_z v_z (presses with ``pen_force`` N; no force sensor: on a rigid
@@ -169,23 +169,24 @@ class ImpedanceController(LeafSystem):
         M = plant.CalcMassMatrix(ctx)
         Cv = plant.CalcBiasTerm(ctx)
         tau_g = plant.CalcGravityGeneralizedForces(ctx)
-        Minv = np.linalg.inv(M)
-        Lambda = np.linalg.inv(J @ Minv @ J.T)
+        Lambda = np.linalg.inv(J @ np.linalg.solve(M, J.T))
         V = J @ v
-        w_WP, v_WP = V[:3], V[3:]
         p_WP = X_WP.translation()
 
-        K = np.reshape(K, (2, 2))
-        D = np.reshape(D, (2, 2))
-        F_xy = K @ (x_ref - p_WP[:2]) + D @ (xdot_ref - v_WP[:2])
-        F_z = -self._pen_force - g["d_z"] * v_WP[2]
+        e_x = x_ref[0] - p_WP[0], x_ref[1] - p_WP[1]
+        e_v = xdot_ref[0] - V[3], xdot_ref[1] - V[4]
+        F_x = K[0] * e_x[0] + K[1] * e_x[1] + D[0] * e_v[0] + D[1] * e_v[1]
+        F_y = K[2] * e_x[0] + K[3] * e_x[1] + D[2] * e_v[0] + D[3] * e_v[1]
+        F_z = -self._pen_force - g["d_z"] * V[5]
         R_err = self._R_des @ X_WP.rotation().matrix().T
-        a_rot = g["k_rot"] * _rotation_error(R_err) - g["d_rot"] * w_WP
-        a_ff = np.concatenate([a_rot, [xddot_ref[0], xddot_ref[1], 0.0]])
-        F = Lambda @ (a_ff - Jdot_v) + np.array([0.0, 0.0, 0.0, F_xy[0], F_xy[1], F_z])
-        tau_null = M @ (g["k_null"] * (self._q0 - q) - g["d_null"] * v)
-        N = np.eye(n) - J.T @ Lambda @ J @ Minv
-        return J.T @ F + Cv - tau_g + N @ tau_null
+        a_rot = g["k_rot"] * _rotation_error(R_err) - g["d_rot"] * V[:3]
+        # Null-space posture as an acceleration a_null, projected dynamically consistently:
+        # (I - J^T Lambda J M^-1) M a_null = M a_null - J^T Lambda J a_null.
+        a_null = g["k_null"] * (self._q0 - q) - g["d_null"] * v
+        a_task = np.array([a_rot[0], a_rot[1], a_rot[2], xddot_ref[0], xddot_ref[1], 0.0]) - Jdot_v - J @ a_null
+        F = Lambda @ a_task
+        F[3:] += (F_x, F_y, F_z)
+        return J.T @ F + M @ a_null + Cv - tau_g
 
     def UpdateTorque(self, context, discrete_state):
         tau = self.torque(

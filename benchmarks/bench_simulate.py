@@ -1,0 +1,201 @@
+"""Targets of the KUKA writing issue, measured; prints JSON.
+
+    python benchmarks/bench_simulate.py [--reports reports] [--quick]
+
+Runs (no Meshcat unless noted): G unperturbed, G with the two pushes (learned and constant
+gains), N and W with G's weights, a 1 s cProfile of the loop, finite_horizon_lqr for T = 1000,
+n = 4. Each shape is encoded once (default settings, seed 0). With ``--reports`` it writes the
+figures reports/kuka_*.png and reports/kuka_results.md from these numbers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import dataclasses
+import io
+import json
+import platform
+import pstats
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from cewrite_drake.kuka.scenario import LetterSource, load_scenario
+from cewrite_drake.kuka.simulate import simulate
+from cewrite_drake.lqr import double_integrator, finite_horizon_lqr, tool_cost
+from cewrite_drake.resources import DIAGRAMS_DIR
+
+
+def bench_lqr(repeats: int = 20) -> dict:
+    A, B = double_integrator(0.01, 3.0)
+    rng = np.random.default_rng(0)
+    Q = tool_cost(np.stack([np.diag(rng.uniform(1e3, 1e5, 2)) for _ in range(1000)]))
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        finite_horizon_lqr(A, B, Q, 1e-2 * np.eye(2), Q[-1])
+        times.append(time.perf_counter() - t0)
+    return {"T": 1000, "n": 4, "best_ms": 1000 * min(times), "median_ms": 1000 * float(np.median(times)), "target_ms": 50}
+
+
+def encode_once(shape: str, folder: Path) -> str:
+    from cewrite_drake.data import load_lasa
+    from cewrite_drake.encode import EncodeSettings, encode
+
+    path = folder / f"{shape}.npz"
+    if not path.exists():
+        encode(load_lasa(shape), EncodeSettings(seed=0)).save(path)
+    return str(path)
+
+
+def scenario(name: str, artifacts: dict, **changes):
+    s = load_scenario(DIAGRAMS_DIR / name)
+    letter = LetterSource(artifact=artifacts[s.letter.shape])
+    weights = s.weights_from
+    if weights.shape:
+        weights = LetterSource(artifact=artifacts[weights.shape])
+    return dataclasses.replace(s, letter=letter, weights_from=weights, **changes)
+
+
+def profile_loop(s, seconds: float = 1.0) -> dict:
+    """Where the wall time of a run goes (cProfile, tottime grouped)."""
+    pr = cProfile.Profile()
+    pr.enable()
+    r = simulate(scenario=s, end_time=seconds)
+    pr.disable()
+    stats = pstats.Stats(pr, stream=io.StringIO())
+    total = sum(v[2] for v in stats.stats.values())
+    groups = {
+        "controller torque (python + numpy + plant queries)": ("systems.py", "torque"),
+        "reference source outputs": ("systems.py", "Calc"),
+    }
+    out = {"profiled_seconds": total, "realtime_factor_under_profiler": r.metrics["realtime_factor"]}
+    by_func = {}
+    for (file, line, func), (cc, nc, tt, ct, callers) in stats.stats.items():
+        by_func[(Path(file).name, func)] = (tt, ct)
+    ctrl = by_func.get(("systems.py", "torque"), (0, 0))[1]
+    upd = by_func.get(("systems.py", "UpdateTorque"), (0, 0))[1]
+    ref = sum(v[1] for k, v in by_func.items() if k[0] == "systems.py" and k[1] in ("CalcXRef", "CalcXdotRef", "CalcXddotRef", "CalcK", "CalcD"))
+    inj = sum(v[1] for k, v in by_func.items() if k[0] == "systems.py" and k[1] in ("CalcSpatialForces", "CalcForce"))
+    trace = by_func.get(("systems.py", "CalcTrace"), (0, 0))[1]
+    advance_self = sum(v[0] for k, v in by_func.items() if "AdvanceTo" in k[1])
+    out.update({
+        "controller_torque_s": ctrl, "controller_update_incl_input_eval_s": upd, "reference_outputs_s": ref,
+        "perturbation_injector_s": inj, "pen_trace_s": trace,
+        "advance_to_self_s (plant step, contact, framework)": advance_self,
+    })
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--reports", help="folder for kuka_*.png and kuka_results.md")
+    ap.add_argument("--quick", action="store_true", help="G only, 3 s of writing (smoke run)")
+    args = ap.parse_args(argv)
+    result = {"machine": {"cpus": __import__("os").cpu_count(), "python": platform.python_version(),
+                          "load_average_1min_at_start": __import__("os").getloadavg()[0]}}
+    result["lqr"] = bench_lqr()
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        shapes = ["GShape"] if args.quick else ["GShape", "NShape", "WShape"]
+        artifacts = {s: encode_once(s, tmp) for s in shapes}
+        short = {"writing_duration_s": 3.0} if args.quick else {}
+        G = scenario("kuka_write_G.yaml", artifacts, **short)
+        runs = {}
+        runs["G_unperturbed"] = simulate(scenario=dataclasses.replace(G, perturbations=[]))
+        if not args.quick:
+            runs["G_pushed"] = simulate(scenario=G)
+            runs["G_constant_pushed"] = simulate(scenario=scenario("kuka_write_G_constant_stiffness.yaml", artifacts))
+            runs["G_constant_unperturbed"] = simulate(
+                scenario=dataclasses.replace(scenario("kuka_write_G_constant_stiffness.yaml", artifacts), perturbations=[])
+            )
+            runs["N_with_G_cost"] = simulate(scenario=scenario("kuka_write_N_with_G_cost.yaml", artifacts))
+            runs["W_with_G_cost"] = simulate(scenario=scenario("kuka_write_W_with_G_cost.yaml", artifacts))
+        result["runs"] = {k: v.metrics for k, v in runs.items()}
+        result["profile_1s"] = profile_loop(dataclasses.replace(G, perturbations=[]))
+
+    g = runs["G_unperturbed"].metrics
+    targets = {
+        "G_rmse_mm<=1.5": g["tracking_rmse_mm"],
+        "G_contact_fraction>=0.95": g["contact_fraction"],
+        "friction_coefficient": g["friction_coefficient"],
+        "pen_force_N": g["pen_force_command_N"],
+        "realtime_factor>=1 (aim 3)": g["realtime_factor"],
+        "lqr_T1000_ms<=50": result["lqr"]["best_ms"],
+    }
+    if not args.quick:
+        p = runs["G_pushed"].metrics["perturbations"]
+        c = runs["G_constant_pushed"].metrics["perturbations"]
+        targets["push_ratio_compliant_over_stiff>=2 (max deviation)"] = p[0]["max_deviation_mm"] / p[1]["max_deviation_mm"]
+        targets["push_ratio_compliant_over_stiff (push deviation)"] = p[0]["push_deviation_mm"] / p[1]["push_deviation_mm"]
+        targets["stiff_section_deviation_mm learned vs constant"] = [p[1]["max_deviation_mm"], c[1]["max_deviation_mm"]]
+        targets["compliant_section_deviation_mm learned vs constant"] = [p[0]["max_deviation_mm"], c[0]["max_deviation_mm"]]
+        targets["unperturbed_rmse_mm learned vs constant"] = [
+            g["tracking_rmse_mm"], runs["G_constant_unperturbed"].metrics["tracking_rmse_mm"]]
+        for L in ("N", "W"):
+            targets[f"{L}_rmse_over_G<=1.5"] = runs[f"{L}_with_G_cost"].metrics["tracking_rmse_mm"] / g["tracking_rmse_mm"]
+    result["targets"] = targets
+    print(json.dumps(result, indent=1))
+    if args.reports and not args.quick:
+        write_reports(Path(args.reports), runs, result)
+    return 0
+
+
+def write_reports(folder: Path, runs: dict, result: dict) -> None:
+    from cewrite_drake.kuka import report
+
+    folder.mkdir(parents=True, exist_ok=True)
+    report.fig13(runs["G_pushed"], runs["G_constant_pushed"], folder / "kuka_fig13_G_pushed.png")
+    report.fig14({"N with G's weights": runs["N_with_G_cost"], "W with G's weights": runs["W_with_G_cost"]},
+                 folder / "kuka_fig14_N_W_with_G_cost.png")
+    report.stiffness_ellipses_figure(runs["G_pushed"].plan, folder / "kuka_stiffness_ellipses_G.png")
+    report.learned_vs_constant_figure(runs["G_pushed"], runs["G_constant_pushed"], folder / "kuka_learned_vs_constant.png")
+    t = result["targets"]
+    m = result["runs"]
+    rows = [
+        ("G unperturbed: tracking RMSE [mm] (target <= 1.5)", f"{m['G_unperturbed']['tracking_rmse_mm']:.3f}"),
+        ("G unperturbed: max error [mm]", f"{m['G_unperturbed']['tracking_max_error_mm']:.3f}"),
+        ("G unperturbed: contact fraction (target >= 0.95)", f"{m['G_unperturbed']['contact_fraction']:.4f}"),
+        ("friction coefficient pen/paper; pen force command / mean [N]",
+         f"{m['G_unperturbed']['friction_coefficient']}; {m['G_unperturbed']['pen_force_command_N']} / {m['G_unperturbed']['pen_force_mean_N']:.2f}"),
+    ]
+    for name in ("G_pushed", "G_constant_pushed"):
+        for i, w in enumerate(m[name]["perturbations"]):
+            rows.append((f"{name} push {i + 1} {w['window']} s, {w['magnitude_N']} N {w['direction']}: "
+                         f"max deviation / push deviation [mm], k_n [N/m]",
+                         f"{w['max_deviation_mm']:.2f} / {w['push_deviation_mm']:.2f}, {w['stiffness_normal']:.0f}"))
+    rows += [
+        ("push ratio compliant / stiff, learned (target >= 2)",
+         f"{t['push_ratio_compliant_over_stiff>=2 (max deviation)']:.2f} (push deviation: {t['push_ratio_compliant_over_stiff (push deviation)']:.2f})"),
+        ("G unperturbed RMSE learned vs constant [mm]", " vs ".join(f"{v:.3f}" for v in t["unperturbed_rmse_mm learned vs constant"])),
+        ("N with G's weights: RMSE [mm], ratio to G (target <= 1.5)",
+         f"{m['N_with_G_cost']['tracking_rmse_mm']:.3f}, {t['N_rmse_over_G<=1.5']:.2f}"),
+        ("W with G's weights: RMSE [mm], ratio to G (target <= 1.5)",
+         f"{m['W_with_G_cost']['tracking_rmse_mm']:.3f}, {t['W_rmse_over_G<=1.5']:.2f}"),
+        ("real-time factor, G unperturbed, no Meshcat (target >= 1, aim 3)", f"{m['G_unperturbed']['realtime_factor']:.2f}"),
+        ("finite_horizon_lqr T=1000, n=4: best of 20 [ms] (target <= 50)", f"{result['lqr']['best_ms']:.1f}"),
+    ]
+    prof = result["profile_1s"]
+    lines = [
+        "# KUKA writing: measured targets",
+        "",
+        "Regenerate with `python benchmarks/bench_simulate.py --reports reports` "
+        f"(2-core machine shared with other jobs; 1-min load average at start {result['machine']['load_average_1min_at_start']:.1f}).",
+        "",
+        "| quantity | value |",
+        "|---|---|",
+    ] + [f"| {a} | {b} |" for a, b in rows] + [
+        "",
+        "Where the time of a 1 s run goes (cProfile, seconds; the profiler itself slows Python down):",
+        "",
+        "| part | s |",
+        "|---|---|",
+    ] + [f"| {k} | {v:.3f} |" for k, v in prof.items()] + [""]
+    (folder / "kuka_results.md").write_text("\n".join(lines))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
