@@ -147,17 +147,17 @@ def fig8_ellipses(model: CostModel, path: Path, title: str = "G") -> Path:
 
 
 def nll_curve(models: dict[str, CostModel], path: Path) -> Path:
-    """The NLL of the CEM mean over the iterations, one line per model."""
+    """The NLL (demo units) of the CEM mean over the iterations, one panel per model."""
     plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(6.5, 4))
-    for name, m in models.items():
+    fig, axes = plt.subplots(1, len(models), figsize=(5 * len(models), 3.8), squeeze=False)
+    for ax, (name, m) in zip(axes[0], models.items()):
         h = m.nll_history
-        ax.plot(np.arange(1, len(h) + 1), h - h.min() + 1.0, label=name)
-    ax.set_yscale("log")
-    ax.set_xlabel("iteration")
-    ax.set_ylabel("NLL - min NLL + 1")
-    ax.set_title("Encoding: NLL (eq. 9) of the CEM mean")
-    ax.legend()
+        ax.plot(np.arange(1, len(h) + 1), h, color="tab:blue")
+        ax.set_xlabel("iteration")
+        ax.set_ylabel("NLL")
+        ax.set_title(f"{name}: NLL (eq. 9) of the CEM mean")
+        # The first iterations drop by orders of magnitude more than the rest; show the tail.
+        ax.set_ylim(h.min() - 0.02 * (h[0] - h.min()), h.min() + 0.3 * (h[0] - h.min()))
     fig.tight_layout()
     out = _save(fig, path)
     plt.close(fig)
