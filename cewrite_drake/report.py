@@ -45,6 +45,26 @@ def std_ellipses(model: CostModel, every: int):
     return idx, model.x_ref[idx], width, height, angle
 
 
+def cost_heat_map(model: CostModel, *, scale=1.0, resolution=(500, 200), margin=0.15):
+    """``exp(-C_t(x))`` on a grid around the letter, with t the nearest point of x_ref.
+
+    The paper's "heating" picture: an unnormalised Gaussian tube, wide where Q_t is small.
+    Returns (x (nx,), y (ny,), heat (ny, nx)); positions multiplied by ``scale`` for plotting.
+    """
+    from scipy.spatial import cKDTree
+
+    pts = np.concatenate([model.demos.reshape(-1, 2), model.x_ref])
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    pad = margin * (hi - lo).max()
+    xs = np.linspace(lo[0] - pad, hi[0] + pad, resolution[0])
+    ys = np.linspace(lo[1] - pad, hi[1] + pad, resolution[1])
+    grid = np.stack(np.meshgrid(xs, ys), axis=-1).reshape(-1, 2)
+    _, nearest = cKDTree(model.x_ref).query(grid)
+    e = grid - model.x_ref[nearest]
+    heat = np.exp(-np.einsum("gi,gij,gj->g", e, model.Q[nearest], e))
+    return xs * scale, ys * scale, heat.reshape(len(ys), len(xs))
+
+
 def _draw_ellipses(ax, model: CostModel, every: int, color="tab:red", max_size=None):
     from matplotlib.patches import Ellipse
 
@@ -69,14 +89,12 @@ def fig6_particle(model: CostModel, path: Path) -> Path:
     for i, d in enumerate(model.demos):
         ax.plot(d[:, 0] * scale, d[:, 1] * scale, color="0.65", lw=0.8, label="demonstrations" if i == 0 else None)
     ax.plot(model.x_ref[:, 0] * scale, model.x_ref[:, 1] * scale, color="k", lw=1.6, label="learned $x_{ref}$")
-    idx, centre, width, height, angle = std_ellipses(model, 20)
-    from matplotlib.patches import Ellipse
-
-    for c, w, h, a in zip(centre * scale, width * scale, np.minimum(height * scale, 40), angle):
-        ax.add_patch(Ellipse(c, min(w, 6.0), h, angle=a, alpha=0.3, color="tab:red", lw=0))
+    # The paper's "heating" picture: exp(-C_t(x)) over the plane, the largest over t at each x.
+    x_mm, y_mm, heat = cost_heat_map(model, scale=scale)
+    ax.pcolormesh(x_mm, y_mm, heat, cmap="Reds", shading="auto", alpha=0.8, zorder=0)
     ax.set_xlabel("x [mm]")
     ax.set_ylabel("y [mm]")
-    ax.set_title("Fig. 6: particle demonstrations, $x_{ref}$ and 1-sigma ellipses of exp(-C$_t$)")
+    ax.set_title("Fig. 6: particle demonstrations, $x_{ref}$ and exp(-C$_t$) (red: wide = small weight)")
     ax.legend(loc="upper left", fontsize=8)
     steps = np.arange(model.n_steps)
     bx.semilogy(steps, model.q_local[:, 1] * scale**-2, color="tab:red", label="$q_{nor}$ (normal)")
