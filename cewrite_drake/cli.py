@@ -118,11 +118,9 @@ def _cmd_report(args) -> int:
 
 
 def _cmd_demo(args) -> int:
-    from .report import write_encoding_report
+    from .kuka.simulate import run_demo
 
-    out = Path(args.out)
-    paths = write_encoding_report(out_dir=out, cost=None, particle=None, seed=0, progress=True, save_costs=True)
-    print(json.dumps({"out": str(out), "files": [str(p) for p in paths]}, indent=1))
+    print(run_demo(Path(args.out), cost=args.cost, progress=True))
     return 0
 
 
@@ -171,9 +169,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_simulate)
 
     # Robot packages register their own subcommands (e.g. 'decode') here.
+    from .decode import register as register_decode
 
-    p = sub.add_parser("demo", help="the main job on built-in defaults")
+    register_decode(sub)
+
+    p = sub.add_parser("demo", help="the main job: encode G, write it with the KUKA arm (pushed), record it for Meshcat")
     p.add_argument("--out", default="runs/demo", help="folder (default %(default)s)")
+    p.add_argument("--cost", help="a GShape cost model to use (default: encode GShape now)")
     p.set_defaults(func=_cmd_demo)
     return parser
 

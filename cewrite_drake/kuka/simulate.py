@@ -16,6 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from threadpoolctl import threadpool_limits
+
 from ..artifacts import atomic_savez, atomic_write_text
 from ..errors import UserError
 from .plan import WritingPlan, load_cost, make_plan
@@ -105,10 +107,32 @@ def simulate(
     t_final = scenario.end_time if end_time is None else min(float(end_time), scenario.end_time)
     lo = plant.GetPositionLowerLimits()[:7] - LIMIT_MARGIN
     hi = plant.GetPositionUpperLimits()[:7] + LIMIT_MARGIN
+    wall0 = time.perf_counter()
+    # One BLAS thread: the controller's small products are slower with a thread pool, more so
+    # on a loaded machine.
+    with threadpool_limits(limits=1, user_api="blas"):
+        _advance(simulator, t_final, scenario, plan, diagram, lo, hi)
+    wall = time.perf_counter() - wall0
+    log = built.trace_log.FindLog(context)
+    push = built.push_log.FindLog(context)
+    tt = log.sample_times()
+    data = log.data().T
+    p_ref = np.stack([np.interp(tt, plan.t, plan.p_ref[:, j]) for j in range(2)], axis=1)
+    writing = (tt >= plan.t_start) & (tt <= plan.t_end)
+    result = SimulationResult(
+        t=tt, p_WP=data[:, :3], p_ref=p_ref, f_contact=data[:, 3:6], in_contact=data[:, 6],
+        push=push.data().T, writing=writing, metrics={}, plan=plan,
+    )
+    result.metrics = metrics_of(result, scenario, sim_seconds=context.get_time(), wall_seconds=wall)
+    return result
+
+
+def _advance(simulator, t_final, scenario, plan, diagram, lo, hi) -> None:
+    """Advance to ``t_final`` in CHECK_PERIOD chunks; raise :class:`UserError` on divergence."""
     trace_port = diagram.GetOutputPort("pen.trace")
     state_port = diagram.GetOutputPort("iiwa.state")
+    context = simulator.get_context()
     last_touch = 0.0
-    wall0 = time.perf_counter()
     t = 0.0
     while t < t_final - 1e-12:
         t = min(t + CHECK_PERIOD, t_final)
@@ -131,19 +155,6 @@ def simulate(
                 f"simulation diverged at t = {t:.3f} s: the pen left the paper for more than "
                 f"{scenario.max_lift_s:g} s (tip {1000 * (tr[2] - plan.surface_z):.1f} mm above it)"
             )
-    wall = time.perf_counter() - wall0
-    log = built.trace_log.FindLog(context)
-    push = built.push_log.FindLog(context)
-    tt = log.sample_times()
-    data = log.data().T
-    p_ref = np.stack([np.interp(tt, plan.t, plan.p_ref[:, j]) for j in range(2)], axis=1)
-    writing = (tt >= plan.t_start) & (tt <= plan.t_end)
-    result = SimulationResult(
-        t=tt, p_WP=data[:, :3], p_ref=p_ref, f_contact=data[:, 3:6], in_contact=data[:, 6],
-        push=push.data().T, writing=writing, metrics={}, plan=plan,
-    )
-    result.metrics = metrics_of(result, scenario, sim_seconds=context.get_time(), wall_seconds=wall)
-    return result
 
 
 def metrics_of(r: SimulationResult, scenario: KukaScenario, *, sim_seconds: float, wall_seconds: float) -> dict:
@@ -249,3 +260,27 @@ def run_scenario_file(path: Path, out_dir: Path) -> dict:
 def shortened(scenario: KukaScenario, **changes) -> KukaScenario:
     """A copy of ``scenario`` with ``changes`` (tests and benchmarks)."""
     return dataclasses.replace(scenario, **changes)
+
+
+def run_demo(out_dir, *, cost=None, progress: bool = False) -> Path:
+    """``cewrite demo``: the main job on built-in defaults, everything under ``out_dir``.
+
+    Writes the encoding figures and ``encoding/G.npz`` (GShape encoded with seed 0 unless
+    ``cost`` names a GShape cost model), a copy of ``diagrams/kuka_write_G.yaml`` that uses that
+    artifact (``kuka_write_G.yaml``), and the KUKA run in ``kuka_G/`` (metrics.json, trace.npz,
+    recording.html, trace.png). Returns the path of ``recording.html``.
+    """
+    from pydrake.common.yaml import yaml_dump_typed
+
+    from ..report import write_encoding_report
+    from ..resources import DIAGRAMS_DIR
+    from ..simulate import run_scenario_file as dispatch
+
+    out_dir = Path(out_dir)
+    write_encoding_report(out_dir=out_dir / "encoding", cost=cost, particle=None, seed=0, progress=progress, save_costs=True)
+    artifact = Path(cost).resolve() if cost else (out_dir / "encoding" / "G.npz").resolve()
+    scenario = load_scenario(DIAGRAMS_DIR / "kuka_write_G.yaml")
+    scenario = dataclasses.replace(scenario, letter=dataclasses.replace(scenario.letter, shape="", artifact=str(artifact)))
+    path = atomic_write_text(out_dir / "kuka_write_G.yaml", yaml_dump_typed(scenario))
+    dispatch(path, out_dir / "kuka_G")
+    return out_dir / "kuka_G" / "recording.html"

@@ -250,10 +250,14 @@ class PerturbationInjector(LeafSystem):
         output.SetFromVector(self.force_at(context.get_time()))
 
     def CalcSpatialForces(self, context, output):
+        t = context.get_time()
+        if not any(w[0] <= t < w[1] for w in self._windows):
+            output.set_value([])  # no push now: nothing to build
+            return
         force = ExternallyAppliedSpatialForce()
         force.body_index = self._body
         force.p_BoBq_B = p_PenTip
-        force.F_Bq_W = SpatialForce(np.zeros(3), self.force_at(context.get_time()))
+        force.F_Bq_W = SpatialForce(np.zeros(3), self.force_at(t))
         output.set_value([force])
 
 
