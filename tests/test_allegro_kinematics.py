@@ -1,0 +1,143 @@
+"""Batched Allegro kinematics against Drake's MultibodyPlant, and the virtual frame (Fig. 10)."""
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.multibody.plant import MultibodyPlant
+
+from cewrite_drake.allegro.diagram import DEFAULT_GRASP, PEN_LENGTH, WRITING_JOINTS, add_hand
+from cewrite_drake.allegro.kinematics import (
+    TRIPOD_TIPS, BatchedTipKinematics, PenKappa, PlantPenKinematics, pen_from_tips, pen_offset, virtual_frame,
+    writing_hand,
+)
+
+ALL_TIPS = ("link_3_tip", "link_7_tip", "link_11_tip", "link_15_tip")
+
+
+@pytest.fixture(scope="module")
+def tilted_plant():
+    """The hand mounted at an arbitrary pose, so no world axis is special."""
+    plant = MultibodyPlant(0.0)
+    add_hand(plant, X_WH=RigidTransform(RollPitchYaw(2.9, 0.3, -0.7), [0.05, -0.02, 0.31]))
+    plant.Finalize()
+    return plant
+
+
+@pytest.fixture(scope="module")
+def hand():
+    return writing_hand()
+
+
+def random_in_limits(fk, rng, n):
+    return rng.uniform(fk.lower, fk.upper, size=(n, fk.n_q))
+
+
+def test_model_has_the_public_names_limits_and_actuators(tilted_plant):
+    plant = tilted_plant
+    assert plant.num_positions() == 16 and plant.num_actuators() == 16
+    for i in range(16):
+        joint = plant.GetJointByName(f"joint_{i}")
+        assert joint.position_start() == i
+        assert joint.default_damping() == pytest.approx(0.015)
+    for name in ("palm_link",) + ALL_TIPS:
+        plant.GetBodyByName(name)
+    # Actuators in joint order, so actuation = generalized force.
+    np.testing.assert_array_equal(plant.MakeActuationMatrix(), np.eye(16))
+    assert plant.GetJointByName("joint_12").position_lower_limits()[0] == pytest.approx(0.263)
+
+
+def test_batched_tips_equal_drake_at_random_configurations(tilted_plant, rng):
+    plant = tilted_plant
+    fk = BatchedTipKinematics.from_plant(plant, ALL_TIPS)
+    Q = random_in_limits(fk, rng, 300)
+    batched = fk.tip_positions(Q.reshape(3, 100, 16))  # any leading shape
+    assert batched.shape == (3, 100, 4, 3)
+    batched = batched.reshape(300, 4, 3)
+    context = plant.CreateDefaultContext()
+    world = plant.world_frame()
+    worst_points, worst_poses = 0.0, 0.0
+    for q, tips in zip(Q, batched):
+        plant.SetPositions(context, q)
+        for k, name in enumerate(ALL_TIPS):
+            frame = plant.GetFrameByName(name)
+            p = plant.CalcPointsPositions(context, frame, np.zeros(3), world)[:, 0]
+            X = plant.EvalBodyPoseInWorld(context, plant.GetBodyByName(name))
+            worst_points = max(worst_points, np.abs(tips[k] - p).max())
+            worst_poses = max(worst_poses, np.abs(tips[k] - X.translation()).max())
+    assert worst_points < 1e-9
+    assert worst_poses < 1e-9
+    # The fingertips really move over the sampled configurations (no trivial agreement).
+    assert np.ptp(batched[:, 0, :], axis=0).max() > 0.05
+
+
+def test_fk_tables_come_from_the_plant(tilted_plant):
+    fk = BatchedTipKinematics.from_plant(tilted_plant, TRIPOD_TIPS)
+    assert fk.joint_names == tuple(f"joint_{i}" for i in range(16))
+    assert fk.chain_joints("link_15_tip") == (12, 13, 14, 15)
+    assert fk.chain_joints("link_3_tip") == (0, 1, 2, 3)
+    np.testing.assert_allclose(fk.lower[[0, 12]], [-0.47, 0.263])
+    with pytest.raises(ValueError):
+        fk.tip_positions(np.zeros((2, 15)))
+
+
+def test_virtual_frame_axes_are_orthonormal_and_right_handed(rng):
+    tips = rng.normal(size=(500, 3, 3))
+    origin, R = virtual_frame(tips[:, 0], tips[:, 1], tips[:, 2])
+    np.testing.assert_allclose(np.einsum("nji,njk->nik", R, R), np.broadcast_to(np.eye(3), (500, 3, 3)), atol=1e-12)
+    np.testing.assert_allclose(np.linalg.det(R), 1.0, atol=1e-12)
+    np.testing.assert_allclose(origin, tips.mean(axis=1), atol=1e-15)
+    # x points from the thumb to the index finger; z is normal to the fingertip triangle.
+    a = tips[:, 1] - tips[:, 0]
+    np.testing.assert_allclose(R[:, :, 0], a / np.linalg.norm(a, axis=1, keepdims=True), atol=1e-12)
+    np.testing.assert_allclose(np.einsum("ni,ni->n", R[:, :, 2], tips[:, 2] - tips[:, 0]), 0.0, atol=1e-12)
+
+
+def test_pen_is_rigid_in_the_virtual_frame(rng):
+    tips = rng.normal(size=(50, 3, 3))
+    p_VP = np.array([0.01, -0.02, -0.06])
+    pen = pen_from_tips(tips, p_VP)
+    origin, R = virtual_frame(tips[:, 0], tips[:, 1], tips[:, 2])
+    np.testing.assert_allclose(pen, origin + np.einsum("nij,j->ni", R, p_VP), atol=1e-14)
+    # Moving the grasp rigidly moves the pen with it.
+    Rz = RollPitchYaw(0.3, -0.2, 1.1).ToRotationMatrix().matrix()
+    moved = pen_from_tips(tips @ Rz.T + [0.1, 0.2, 0.3], p_VP)
+    np.testing.assert_allclose(moved, pen @ Rz.T + [0.1, 0.2, 0.3], atol=1e-13)
+    np.testing.assert_allclose(pen_offset(tips[0], pen[0]), p_VP, atol=1e-13)
+
+
+def test_batched_kappa_equals_the_plant_kappa(hand, rng):
+    plant = MultibodyPlant(0.0)
+    add_hand(plant)
+    plant.Finalize()
+    reference = PlantPenKinematics(plant, hand.p_VP)
+    Q = random_in_limits(hand.fk, rng, 100)
+    pen, tips = hand.kappa(Q)
+    np.testing.assert_allclose(pen, reference.pen_batch(Q), atol=1e-9, rtol=0)
+    np.testing.assert_allclose(tips[7], reference.tip_positions(Q[7]), atol=1e-9, rtol=0)
+    np.testing.assert_allclose(hand.kappa.pen(Q[:3]), pen[:3])
+
+
+def test_writing_hand_holds_the_pen_on_the_paper(hand):
+    q0 = np.asarray(DEFAULT_GRASP)
+    np.testing.assert_array_equal(hand.q0, q0)
+    assert np.all(q0 >= hand.lower) and np.all(q0 <= hand.upper)
+    assert hand.active == WRITING_JOINTS and len(hand.active) == 12
+    tips = hand.fk.tip_positions(q0)
+    origin, R = virtual_frame(*tips)
+    np.testing.assert_allclose(hand.pen_tip0, origin - [0, 0, PEN_LENGTH], atol=1e-12)
+    assert np.linalg.norm(hand.p_VP) == pytest.approx(PEN_LENGTH)
+    # The pen is held below the palm (fingers point down), and the grasp is a real triangle.
+    assert hand.table_height < 0.3 - 0.095
+    d = [np.linalg.norm(tips[a] - tips[b]) for a, b in ((0, 1), (0, 2), (1, 2))]
+    assert min(d) > 0.015
+    with pytest.raises(ValueError):
+        writing_hand(grasp=np.zeros(3))
+    with pytest.raises(ValueError):
+        PenKappa(BatchedTipKinematics.from_plant(plant_with_hand(), ("link_3_tip",)), hand.p_VP)
+
+
+def plant_with_hand():
+    plant = MultibodyPlant(0.0)
+    add_hand(plant)
+    plant.Finalize()
+    return plant
