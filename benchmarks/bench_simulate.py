@@ -68,10 +68,6 @@ def profile_loop(s, seconds: float = 1.0) -> dict:
     pr.disable()
     stats = pstats.Stats(pr, stream=io.StringIO())
     total = sum(v[2] for v in stats.stats.values())
-    groups = {
-        "controller torque (python + numpy + plant queries)": ("systems.py", "torque"),
-        "reference source outputs": ("systems.py", "Calc"),
-    }
     out = {"profiled_seconds": total, "realtime_factor_under_profiler": r.metrics["realtime_factor"]}
     by_func = {}
     for (file, line, func), (cc, nc, tt, ct, callers) in stats.stats.items():
@@ -124,6 +120,7 @@ def main(argv=None) -> int:
         "friction_coefficient": g["friction_coefficient"],
         "pen_force_N": g["pen_force_command_N"],
         "realtime_factor>=1 (aim 3)": g["realtime_factor"],
+        "realtime_factor_cpu (sim s / process CPU s)": g["realtime_factor_cpu"],
         "lqr_T1000_ms<=50": result["lqr"]["best_ms"],
     }
     if not args.quick:
@@ -175,7 +172,10 @@ def write_reports(folder: Path, runs: dict, result: dict) -> None:
          f"{m['N_with_G_cost']['tracking_rmse_mm']:.3f}, {t['N_rmse_over_G<=1.5']:.2f}"),
         ("W with G's weights: RMSE [mm], ratio to G (target <= 1.5)",
          f"{m['W_with_G_cost']['tracking_rmse_mm']:.3f}, {t['W_rmse_over_G<=1.5']:.2f}"),
-        ("real-time factor, G unperturbed, no Meshcat (target >= 1, aim 3)", f"{m['G_unperturbed']['realtime_factor']:.2f}"),
+        ("real-time factor, G unperturbed, no Meshcat (target >= 1, aim 3): wall / process CPU",
+         f"{m['G_unperturbed']['realtime_factor']:.2f} / {m['G_unperturbed']['realtime_factor_cpu']:.2f}"),
+        ("real-time factor of every run (wall / CPU)",
+         ", ".join(f"{k} {v['realtime_factor']:.2f} / {v['realtime_factor_cpu']:.2f}" for k, v in m.items())),
         ("finite_horizon_lqr T=1000, n=4: best of 20 [ms] (target <= 50)", f"{result['lqr']['best_ms']:.1f}"),
     ]
     prof = result["profile_1s"]

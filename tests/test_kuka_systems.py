@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-from pydrake.math import RigidTransform
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
 from pydrake.multibody.tree import MultibodyForces
 from pydrake.systems.analysis import Simulator

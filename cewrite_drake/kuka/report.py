@@ -16,6 +16,16 @@ def _plt():
     return plt
 
 
+def _save(fig, path) -> Path:
+    """Lay out, write (110 dpi) and close ``fig``; returns ``path``."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
 def trace_figure(result, path) -> Path:
     """The pen trace over the reference, pushed sections highlighted, and the error over time."""
     plt = _plt()
@@ -41,10 +51,7 @@ def trace_figure(result, path) -> Path:
     m = result.metrics
     fig.suptitle(f"{m.get('source', '')}: RMSE {m.get('tracking_rmse_mm', float('nan')):.2f} mm, "
                  f"contact {100 * m.get('contact_fraction', float('nan')):.1f} %", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def _letter_axes(ax):
@@ -62,6 +69,18 @@ def _ellipse_points(K, center, scale, n=40):
     return center + scale * (u * np.sqrt(np.maximum(w, 0))) @ V.T
 
 
+def _draw_ellipses(ax, plan, *, every: int, size_mm: float, lw: float) -> float:
+    """Stiffness ellipses of ``plan`` every ``every`` samples (the stiffest, end samples excluded,
+    drawn ``size_mm`` long); returns that largest stiffness [N/m]."""
+    K = plan.gains.K
+    p = plan.p_ref * 1000
+    kmax = float(np.max(np.linalg.eigvalsh(0.5 * (K + np.swapaxes(K, 1, 2)))[:-every]))
+    for i in range(0, len(p) - every // 2, every):
+        e = _ellipse_points(K[i], p[i], size_mm / np.sqrt(kmax))
+        ax.plot(-e[:, 1], e[:, 0], color="tab:blue", lw=lw)
+    return kmax
+
+
 def stiffness_ellipses_figure(plan, path, *, every: int = 40, title: str = "") -> Path:
     """Stiffness ellipses K_t along the letter (axis lengths ~ sqrt of the stiffness)."""
     plt = _plt()
@@ -69,17 +88,10 @@ def stiffness_ellipses_figure(plan, path, *, every: int = 40, title: str = "") -
     fig, ax = plt.subplots(figsize=(5.5, 5.5))
     p = plan.p_ref * 1000
     ax.plot(-p[:, 1], p[:, 0], "r--", lw=1)
-    kmax = np.max(np.linalg.eigvalsh(0.5 * (plan.gains.K + np.swapaxes(plan.gains.K, 1, 2)))[:-every])
-    scale = 6.0 / np.sqrt(kmax)
-    for i in range(0, len(p) - every // 2, every):
-        e = _ellipse_points(plan.gains.K[i], p[i], scale)
-        ax.plot(-e[:, 1], e[:, 0], color="tab:blue", lw=0.8)
+    kmax = _draw_ellipses(ax, plan, every=every, size_mm=6.0, lw=0.8)
     _letter_axes(ax)
     ax.set_title(title or f"stiffness ellipses ({plan.source}); longest = {kmax:.0f} N/m", fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def fig13(learned, constant, path) -> Path:
@@ -113,10 +125,7 @@ def fig13(learned, constant, path) -> Path:
     ax2.set_xlabel("local normal stiffness k_n [N/m]")
     ax2.set_ylabel("deviation caused by the push [mm]")
     ax2.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def fig14(results: dict, path) -> Path:
@@ -129,17 +138,11 @@ def fig14(results: dict, path) -> Path:
         p = r.plan.p_ref * 1000
         ax.plot(-p[:, 1], p[:, 0], "r--", lw=1, label="reference")
         ax.plot(-r.p_WP[w, 1] * 1000, r.p_WP[w, 0] * 1000, "k", lw=0.9, label="pen")
-        kmax = np.max(np.linalg.eigvalsh(0.5 * (r.plan.gains.K + np.swapaxes(r.plan.gains.K, 1, 2)))[:-40])
-        for i in range(0, len(p) - 20, 40):
-            e = _ellipse_points(r.plan.gains.K[i], p[i], 5.0 / np.sqrt(kmax))
-            ax.plot(-e[:, 1], e[:, 0], color="tab:blue", lw=0.6)
+        _draw_ellipses(ax, r.plan, every=40, size_mm=5.0, lw=0.6)
         _letter_axes(ax)
         ax.set_title(f"{name}: RMSE {r.metrics['tracking_rmse_mm']:.2f} mm", fontsize=9)
         ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def learned_vs_constant_figure(learned, constant, path) -> Path:
@@ -162,10 +165,7 @@ def learned_vs_constant_figure(learned, constant, path) -> Path:
     ax2.set_xlabel("t [s]")
     ax.legend(fontsize=8)
     ax2.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def diagram_picture(scenario_path, out_path=None) -> Path:

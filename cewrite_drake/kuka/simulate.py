@@ -107,12 +107,12 @@ def simulate(
     t_final = scenario.end_time if end_time is None else min(float(end_time), scenario.end_time)
     lo = plant.GetPositionLowerLimits()[:7] - LIMIT_MARGIN
     hi = plant.GetPositionUpperLimits()[:7] + LIMIT_MARGIN
-    wall0 = time.perf_counter()
+    wall0, cpu0 = time.perf_counter(), time.process_time()
     # One BLAS thread: the controller's small products are slower with a thread pool, more so
     # on a loaded machine.
     with threadpool_limits(limits=1, user_api="blas"):
         _advance(simulator, t_final, scenario, plan, diagram, lo, hi)
-    wall = time.perf_counter() - wall0
+    wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
     log = built.trace_log.FindLog(context)
     push = built.push_log.FindLog(context)
     tt = log.sample_times()
@@ -123,7 +123,7 @@ def simulate(
         t=tt, p_WP=data[:, :3], p_ref=p_ref, f_contact=data[:, 3:6], in_contact=data[:, 6],
         push=push.data().T, writing=writing, metrics={}, plan=plan,
     )
-    result.metrics = metrics_of(result, scenario, sim_seconds=context.get_time(), wall_seconds=wall)
+    result.metrics = metrics_of(result, scenario, sim_seconds=context.get_time(), wall_seconds=wall, cpu_seconds=cpu)
     return result
 
 
@@ -157,7 +157,9 @@ def _advance(simulator, t_final, scenario, plan, diagram, lo, hi) -> None:
             )
 
 
-def metrics_of(r: SimulationResult, scenario: KukaScenario, *, sim_seconds: float, wall_seconds: float) -> dict:
+def metrics_of(
+    r: SimulationResult, scenario: KukaScenario, *, sim_seconds: float, wall_seconds: float, cpu_seconds: float = float("nan")
+) -> dict:
     """The run's metrics (mm, N, N/m, s).
 
     ``tracking_rmse_mm``: pen tip to reference in the writing plane over the writing time;
@@ -165,7 +167,9 @@ def metrics_of(r: SimulationResult, scenario: KukaScenario, *, sim_seconds: floa
     ``perturbations``: per window, ``max_deviation_mm`` (largest distance to the reference from
     t0 to t1 + recovery), ``push_deviation_mm`` (that distance minus the median distance in the
     0.3 s before the push), ``stiffness_normal`` / ``stiffness_tangent`` (N/m at the window's
-    middle); ``contact_fraction`` (share of writing-time samples with the pen touching).
+    middle); ``contact_fraction`` (share of writing-time samples with the pen touching);
+    ``realtime_factor`` = sim / wall seconds, ``realtime_factor_cpu`` = sim / CPU seconds of this
+    process (what the run costs when it does not share its core).
     """
     e = np.linalg.norm(r.p_WP[:, :2] - r.p_ref, axis=1) * 1000.0
     w = r.writing
@@ -208,6 +212,8 @@ def metrics_of(r: SimulationResult, scenario: KukaScenario, *, sim_seconds: floa
         "sim_seconds": float(sim_seconds),
         "wall_seconds": float(wall_seconds),
         "realtime_factor": float(sim_seconds / wall_seconds) if wall_seconds > 0 else float("nan"),
+        "cpu_seconds": float(cpu_seconds),
+        "realtime_factor_cpu": float(sim_seconds / cpu_seconds) if cpu_seconds > 0 else float("nan"),
     }
 
 
