@@ -116,3 +116,20 @@ def test_bad_scenarios_give_one_line_errors(case, artifact, tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.startswith("error: ") and err.count("\n") == 1 and needle in err, err
     assert not out.exists() and list(tmp_path.iterdir()) == [scenario]
+
+
+def test_shipped_scenarios_load_and_have_their_pictures():
+    from cewrite_drake.kuka.scenario import load_scenario
+    from cewrite_drake.resources import DIAGRAMS_DIR
+
+    names = sorted(p.name for p in DIAGRAMS_DIR.glob("kuka_*.yaml"))
+    assert names == ["kuka_write_G.yaml", "kuka_write_G_constant_stiffness.yaml",
+                     "kuka_write_N_with_G_cost.yaml", "kuka_write_W_with_G_cost.yaml"]
+    for name in names:
+        s = load_scenario(DIAGRAMS_DIR / name)
+        assert s.robot == "kuka" and s.letter_height_m == pytest.approx(0.10)
+        assert (DIAGRAMS_DIR / name).with_suffix(".svg").is_file()
+    g = load_scenario(DIAGRAMS_DIR / "kuka_write_G.yaml")
+    assert len(g.perturbations) == 2 and g.pen_force_N >= 1.0
+    assert load_scenario(DIAGRAMS_DIR / "kuka_write_G_constant_stiffness.yaml").gains == "constant"
+    assert load_scenario(DIAGRAMS_DIR / "kuka_write_N_with_G_cost.yaml").weights_from.shape == "GShape"
