@@ -72,6 +72,14 @@ def test_rotation_error_is_drakes_axis_angle():
         R = RotationMatrix(RollPitchYaw(rng.uniform(-1.5, 1.5, 3)))
         aa = R.ToAngleAxis()
         np.testing.assert_allclose(_rotation_error(R.matrix()), aa.angle() * aa.axis(), atol=1e-9)
+    from pydrake.common.eigen_geometry import AngleAxis
+
+    for axis in ([1, 0, 0], [0, 1, 0], [1, 2, -2]):  # half turns: the axis is read off R + I
+        axis = np.asarray(axis, float) / np.linalg.norm(axis)
+        R = RotationMatrix(AngleAxis(np.pi, axis)).matrix()
+        e = _rotation_error(R)
+        assert np.linalg.norm(e) == pytest.approx(np.pi)
+        np.testing.assert_allclose(RotationMatrix(AngleAxis(np.pi, e / np.pi)).matrix(), R, atol=1e-9)
 
 
 def test_ik_puts_the_pen_where_asked():

@@ -13,6 +13,8 @@ Notation: monogram (p_WP: position of the pen tip P in the world W; X_WE: pose o
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.geometry import Rgba
@@ -47,18 +49,22 @@ def _interp_rows(t_grid, values, t):
 
 
 def _rotation_error(R):
-    """Axis-angle vector (3,) of the rotation matrix ``R`` (3, 3) (the log map), angle in [0, pi]."""
-    c = min(max(0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0), -1.0), 1.0)
-    angle = np.arccos(c)
-    v = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    s = np.sin(angle)
+    """Axis-angle vector (3,) of the rotation matrix ``R`` (3, 3) (the log map), angle in [0, pi].
+
+    Plain floats (``math``): this runs every controller step and numpy scalars are slow.
+    """
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
+    c = min(max(0.5 * (r00 + r11 + r22 - 1.0), -1.0), 1.0)
+    angle = math.acos(c)
+    s = math.sin(angle)
     if s > 1e-6:
-        return angle / s * v
+        k = 0.5 * angle / s
+        return np.array([k * (r21 - r12), k * (r02 - r20), k * (r10 - r01)])
     if c > 0:
-        return v  # angle ~ 0: vee((R - R^T) / 2)
-    B = 0.5 * (R + np.eye(3))  # angle ~ pi: B = a a^T
-    k = int(np.argmax(np.diag(B)))
-    return angle * B[:, k] / np.sqrt(B[k, k])
+        return 0.5 * np.array([r21 - r12, r02 - r20, r10 - r01])  # angle ~ 0: vee((R - R^T) / 2)
+    B = 0.5 * (np.asarray(R) + np.eye(3))  # angle ~ pi: B = a a^T
+    i = int(np.argmax(np.diag(B)))
+    return angle * B[:, i] / math.sqrt(B[i, i])
 
 
 class ReferenceSource(LeafSystem):
