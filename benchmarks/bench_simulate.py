@@ -193,7 +193,25 @@ def write_reports(folder: Path, runs: dict, result: dict) -> None:
         "",
         "| part | s |",
         "|---|---|",
-    ] + [f"| {k} | {v:.3f} |" for k, v in prof.items()] + [""]
+    ] + [f"| {k} | {v:.3f} |" for k, v in prof.items()] + [
+        "",
+        "Notes:",
+        "",
+        f"- Learned vs constant stiffness ({m['G_constant_pushed']['stiffness_mean_N_per_m']:.0f} N/m, the mean of "
+        "trace(K_t)/2 of the learned gains): in the stiff section the learned gains deviate less "
+        f"({t['stiff_section_deviation_mm learned vs constant'][0]:.2f} vs {t['stiff_section_deviation_mm learned vs constant'][1]:.2f} mm); "
+        "the price is the compliant section "
+        f"({t['compliant_section_deviation_mm learned vs constant'][0]:.2f} vs {t['compliant_section_deviation_mm learned vs constant'][1]:.2f} mm) "
+        "and the unperturbed tracking "
+        f"({t['unperturbed_rmse_mm learned vs constant'][0]:.3f} vs {t['unperturbed_rmse_mm learned vs constant'][1]:.3f} mm): "
+        "the mean is pulled up by the very stiff end of the letter (the demos all end at the origin), so most of the "
+        "letter runs below the constant stiffness and friction (0.3 x 2 N) drags it further.",
+        "- The real-time factor is sim seconds over wall seconds of the simulation loop (no Meshcat), on a 2-core "
+        "machine shared with other jobs; the CPU column divides by this process's CPU time instead.",
+        "- The gains are the LQR gains of the tool model; the state (arm joints) is measured, so there is no estimator "
+        "(the 'G' of LQG is not modelled).",
+        "",
+    ]
     (folder / "kuka_results.md").write_text("\n".join(lines))
 
 
