@@ -84,21 +84,21 @@ class DecodeSettings:
 
     samples: int = 15
     iterations: int = 1000
-    n_basis: int = 20
+    n_basis: int = 15
     rbf_width: float = 1.0
     initial_std: float = 0.05
-    sigma_floor: float = 1e-4
+    sigma_floor: float = 1e-3
     temperature: float = 10.0
     smoothing: float = 0.5
-    letter_height: float = 0.03
-    plane_weight: float = 1.0
-    grasp_weight: float = 1.0
+    letter_height: float = 0.02
+    plane_weight: float = 10.0
+    grasp_weight: float = 3.0
     limit_weight: float = 100.0
     limit_margin: float = 0.02
     local_credit: bool = True
-    stage_iterations: int = 50
+    stage_iterations: int = 10
     constraint_std_ratio: float = 0.1
-    redundant_std_ratio: float = 0.3
+    redundant_std_ratio: float = 0.1
     seed: int = 0
 
     def __post_init__(self):
@@ -485,7 +485,7 @@ def decode(
         "elapsed_seconds": elapsed,
         "evaluations": evaluations,
         "final_cost": float(mean_history[-1]),
-        "initial_cost": float(problem(problem.initial_beta()[None])[0][0]) if settings.local_credit else float(problem(problem.initial_beta()[None])[0]),
+        "initial_cost": float(problem.local_cost(problem.initial_beta()[None]).sum()),
         "final_cost_terms": {k: float(terms[k][0].sum()) for k in ("letter", "plane", "grasp", "limit")},
         "letter_height_m": settings.letter_height,
         "scale_m_per_unit": problem.scale,

@@ -9,7 +9,7 @@ trajectory: ""      # e.g. ../runs/e_allegro.npz (from 'cewrite decode')
 seed: 0
 samples: 15         # CEM samples per iteration (paper: N = 15)
 iterations: 1000    # CEM iterations (paper: 1000)
-letter_height: 0.02 # m: the letter is 20 mm high, 16 mm wide
+letter_height: 0.02 # m: the letter is 20 mm high (16 mm wide)
 time_step: 0.001    # s, discrete MultibodyPlant
 kp: 400.0           # 1/s^2, inverse-dynamics PD (mass-matrix scaled)
 kd: 40.0            # 1/s

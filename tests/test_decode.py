@@ -161,7 +161,7 @@ def test_cli_decode_writes_the_documented_artifact(decoded_file):
         assert npz["pen_tip"].shape == (T, 3) and npz["reference"].shape == (T, 3)
         assert npz["cost_history"].shape == (3, 15)
         meta = json.loads(str(npz["meta"]))
-    assert meta["robot"] == "allegro" and meta["letter_height_m"] == pytest.approx(0.03)
+    assert meta["robot"] == "allegro" and meta["letter_height_m"] == pytest.approx(0.02)
     traj = JointTrajectory.load(decoded_file)
     # Fingers that do not write stay at their grasp values; the start is the grasp.
     np.testing.assert_allclose(traj.q[:, 8:12], np.broadcast_to(traj.q[0, 8:12], (T, 4)))

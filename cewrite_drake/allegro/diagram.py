@@ -85,7 +85,7 @@ def build_writing_diagram(
     mass-matrix scaled, with gravity compensation and the spline's acceleration as feed
     forward); ``effort_limit`` (Saturation at +-``effort_limit`` N m, the Allegro's 0.7 N m);
     ``pen`` (:class:`~.systems.VirtualFramePen`); loggers ``state_logger``, ``pen_logger``,
-    ``desired_logger``, ``grasp_logger`` (every ``log_period`` s); with ``meshcat``: the
+    ``desired_logger``, ``grasp_logger``, ``actuation_logger`` (every ``log_period`` s); with ``meshcat``: the
     ``meshcat_visualizer`` and ``ink`` (:class:`~.systems.InkTrace`).
 
     Args:
@@ -138,6 +138,7 @@ def build_writing_diagram(
         ("desired_logger", source.state_port, 2 * n),
         ("pen_logger", pen.pen_tip_port, 3),
         ("grasp_logger", pen.grasp_port, 3),
+        ("actuation_logger", limit.get_output_port(), n),
     ):
         logger = builder.AddNamedSystem(name, VectorLogSink(size, log_period))
         builder.Connect(port, logger.get_input_port())

@@ -7,7 +7,7 @@ atomic). It writes ``metrics.json``, ``trace.npz`` (the logged signals), ``recor
 executed) and ``diagram.dot`` (the diagram's Graphviz source).
 """
 
-from __future__ import annotations
+# (No "from __future__ import annotations": yaml_load_typed reads the dataclass field types.)
 
 import json
 import math
@@ -48,7 +48,7 @@ class AllegroScenario:
     seed: int = 0
     samples: int = 15
     iterations: int = 1000
-    letter_height: float = 0.03
+    letter_height: float = 0.02
     time_step: float = 1e-3
     kp: float = 400.0
     kd: float = 40.0
@@ -135,7 +135,6 @@ def simulate(trajectory: JointTrajectory, *, hand=None, time_step: float = 1e-3,
     plant_context = plant.GetMyMutableContextFromRoot(context)
     plant.SetPositions(plant_context, trajectory.q[0])
     simulator = Simulator(diagram, context)
-    simulator.set_publish_every_time_step(False)
     end = start_time + trajectory.duration + settle_time
     if meshcat is not None:
         meshcat.StartRecording(set_visualizations_while_recording=False)
@@ -149,7 +148,9 @@ def simulate(trajectory: JointTrajectory, *, hand=None, time_step: float = 1e-3,
     def log(name):
         return diagram.GetSubsystemByName(name).FindLog(context)
 
-    state, desired, pen, grasp = (log(n) for n in ("state_logger", "desired_logger", "pen_logger", "grasp_logger"))
+    state, desired, pen, grasp, effort = (
+        log(n) for n in ("state_logger", "desired_logger", "pen_logger", "grasp_logger", "actuation_logger")
+    )
     n = plant.num_positions()
     times = state.sample_times()
     q = state.data()[:n].T
@@ -176,7 +177,7 @@ def simulate(trajectory: JointTrajectory, *, hand=None, time_step: float = 1e-3,
         "joint_limit_violations": executed_metrics["joint_limit_violations"],
         "decoded_joint_limit_violations": decoded_metrics["joint_limit_violations"],
         "joint_tracking_rmse_rad": float(np.sqrt(np.mean((q - desired.data()[:n].T) ** 2))),
-        "max_abs_actuation_nm": None,
+        "max_abs_actuation_nm": float(np.max(np.abs(effort.data()))),
         "simulated_seconds": float(end),
         "wall_seconds": wall,
         "realtime_factor": float(end) / wall if wall > 0 else None,
@@ -185,7 +186,7 @@ def simulate(trajectory: JointTrajectory, *, hand=None, time_step: float = 1e-3,
     trace = {
         "time": times, "q": q, "q_desired": desired.data()[:n].T, "pen_tip": pen_tip,
         "pen_time": pen.sample_times(), "grasp_distances": distances, "reference": trajectory.reference,
-        "reference_time": ref_time, "executed_at_reference": executed,
+        "reference_time": ref_time, "executed_at_reference": executed, "actuation": effort.data().T,
     }
     return {"metrics": metrics, "trace": trace, "diagram_dot": diagram.GetGraphvizString(max_depth=1)}
 

@@ -1,0 +1,133 @@
+"""Benchmark of the Allegro decoding (issue 4's targets); prints one JSON object.
+
+    python benchmarks/bench_decode.py [--cost runs/e.npz] [--seed 0] [--iterations 1000]
+
+* kappa throughput: the batched numpy kappa against the MultibodyPlant kappa (Drake's
+  CalcPointsPositions for the three fingertips, one configuration at a time, then the same
+  virtual-frame arithmetic on floats), on the same configurations in the same run; and the
+  same for the fingertip kinematics alone.
+* decoding LASA heee on the defaults (N = 15, 1000 iterations): wall time, the decoded pen
+  RMSE against the scaled reference, fingertip-distance error, joint-limit violations, and
+  the sampled cost (median over the N samples) at the start, at iteration 400 and at the end.
+* the decoded motion executed in the Drake diagram with PD control: pen RMSE ratio.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+
+import numpy as np
+
+
+def kappa_throughput(hand, rng, n_batched=(15 + 1) * 1000, n_plant=3000, repeats=5):
+    from pydrake.multibody.plant import MultibodyPlant
+
+    from cewrite_drake.allegro.diagram import add_hand
+    from cewrite_drake.allegro.kinematics import PlantPenKinematics
+
+    plant = MultibodyPlant(0.0)
+    add_hand(plant)
+    plant.Finalize()
+    reference = PlantPenKinematics(plant, hand.p_VP)
+    Q = rng.uniform(hand.lower, hand.upper, size=(n_batched, hand.fk.n_q))
+    Qb = Q.reshape(16, -1, hand.fk.n_q)  # one CEM population: (N + 1, T, n_q)
+    best = {}
+    for name, fn in (("kappa", lambda: hand.kappa(Qb)), ("tips", lambda: hand.fk.tip_positions(Qb))):
+        times = []
+        for _ in range(repeats):
+            t = time.perf_counter()
+            fn()
+            times.append(time.perf_counter() - t)
+        best[name] = n_batched / min(times)
+    sub = Q[:n_plant]
+    t = time.perf_counter()
+    pen_plant = np.array([reference.pen(q) for q in sub])
+    plant_kappa = n_plant / (time.perf_counter() - t)
+    t = time.perf_counter()
+    for q in sub:
+        reference.tip_positions(q)
+    plant_tips = n_plant / (time.perf_counter() - t)
+    agree = float(np.abs(hand.kappa.pen(sub) - pen_plant).max())
+    return {
+        "batched_kappa_configs_per_s": best["kappa"],
+        "plant_kappa_configs_per_s": plant_kappa,
+        "kappa_throughput_ratio": best["kappa"] / plant_kappa,
+        "batched_tips_configs_per_s": best["tips"],
+        "plant_tips_configs_per_s": plant_tips,
+        "tips_throughput_ratio": best["tips"] / plant_tips,
+        "batched_ns_per_config": 1e9 / best["kappa"],
+        "plant_us_per_config": 1e6 / plant_kappa,
+        "max_abs_difference_m": agree,
+        "configurations": {"batched": n_batched, "plant": n_plant, "shape_batched": list(Qb.shape)},
+    }
+
+
+def main(argv=None) -> int:
+    from cewrite_drake.allegro.kinematics import writing_hand
+    from cewrite_drake.allegro.simulate import decode_allegro, default_cost_model, simulate
+    from cewrite_drake.artifacts import CostModel
+    from cewrite_drake.decode import DecodeSettings
+
+    parser = argparse.ArgumentParser(description="Allegro decoding benchmark (JSON on stdout)")
+    parser.add_argument("--cost", help="heee cost model (default: encode it now; not timed)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--iterations", type=int, default=DecodeSettings().iterations)
+    parser.add_argument("--save", help="also save the decoded trajectory here (.npz)")
+    args = parser.parse_args(argv)
+
+    hand = writing_hand()
+    out = {"machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
+                       "load_average_at_start": os.getloadavg()}}
+    out["kappa"] = kappa_throughput(hand, np.random.default_rng(args.seed))
+    t = time.perf_counter()
+    cost = CostModel.load(args.cost) if args.cost else default_cost_model()
+    out["encode_seconds"] = None if args.cost else time.perf_counter() - t
+    settings = DecodeSettings(seed=args.seed, iterations=args.iterations)
+    t = time.perf_counter()
+    traj = decode_allegro(cost, settings, hand=hand)
+    wall = time.perf_counter() - t
+    if args.save:
+        traj.save(args.save)
+    h = np.median(traj.cost_history, axis=1)
+    at = min(400, len(h)) - 1
+    m = traj.meta["metrics"]
+    out["decode"] = {
+        "samples": settings.samples, "iterations": settings.iterations, "wall_seconds": wall,
+        "letter_height_mm": settings.letter_height * 1e3,
+        "letter_width_mm": traj.meta["letter_width_m"] * 1e3,
+        "pen_rmse_mm": m["pen_rmse_mm"], "pen_rmse_percent_of_height": 100 * m["pen_rmse_fraction"],
+        "pen_max_error_mm": m["pen_max_error_mm"], "plane_error_max_mm": m["plane_error_max_mm"],
+        "grasp_distance_error_mm": m["grasp_distance_error_mm"],
+        "joint_limit_violations": m["joint_limit_violations"],
+        "median_cost_initial": float(h[0]), "median_cost_at_400": float(h[at]), "median_cost_final": float(h[-1]),
+        "final_over_initial": float(h[-1] / h[0]),
+        "at_400_over_final": float(h[at] / h[-1]),
+        "mean_trajectory_cost_final": traj.meta["final_cost"],
+        "final_cost_terms": traj.meta["final_cost_terms"],
+    }
+    sim = simulate(traj, hand=hand)["metrics"]
+    out["execute"] = {k: sim[k] for k in ("pen_rmse_mm", "decoded_pen_rmse_mm", "pen_rmse_ratio", "grasp_distance_error_mm",
+                                          "joint_limit_violations", "joint_tracking_rmse_rad", "max_abs_actuation_nm",
+                                          "realtime_factor")}
+    d, k, e = out["decode"], out["kappa"], out["execute"]
+    out["targets"] = {
+        "kappa_ratio_ge_100": k["kappa_throughput_ratio"] >= 100,
+        "decode_le_20s": d["wall_seconds"] <= 20,
+        "pen_rmse_le_2_percent": d["pen_rmse_percent_of_height"] <= 2,
+        "grasp_within_1mm": d["grasp_distance_error_mm"] <= 1,
+        "no_joint_limit_violation": d["joint_limit_violations"] == 0,
+        "final_median_le_0.2_initial": d["final_over_initial"] <= 0.2,
+        "median_at_400_within_5_percent": abs(d["at_400_over_final"] - 1) <= 0.05,
+        "executed_rmse_le_2x_decoded": e["pen_rmse_ratio"] <= 2,
+    }
+    out["machine"]["load_average_at_end"] = os.getloadavg()
+    print(json.dumps(out, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
