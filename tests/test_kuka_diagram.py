@@ -23,6 +23,7 @@ def test_diagram_names_ports_and_short_run():
     outputs = {d.get_output_port(i).get_name(): d.get_output_port(i).size() for i in range(d.num_output_ports())}
     assert outputs == {"iiwa.state": 14, "iiwa.torque": 7, "pen.trace": 7, "pen.push": 3}
     assert d.num_input_ports() == 0
+    assert built.friction == 0.3  # pen/paper friction read from the model files
     dot = d.GetGraphvizString(max_depth=1)
     assert "impedance_controller" in dot and "perturbations" in dot
     ctl = d.GetSubsystemByName("impedance_controller")

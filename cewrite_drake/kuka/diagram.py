@@ -82,6 +82,19 @@ def solve_pen_pose(plant, p_WP, q_seed=Q_SEED, *, iterations: int = 200, tol: fl
     return q
 
 
+def pen_paper_friction(plant, scene_graph, pen_body, table_body) -> float:
+    """Dynamic friction coefficient Drake uses between the pen tip and the table (from the model files)."""
+    from pydrake.multibody.plant import CalcContactFrictionFromSurfaceProperties
+
+    inspector = scene_graph.model_inspector()
+
+    def surface(body):
+        (geometry,) = plant.GetCollisionGeometriesForBody(body)
+        return inspector.GetProximityProperties(geometry).GetProperty("material", "coulomb_friction")
+
+    return float(CalcContactFrictionFromSurfaceProperties(surface(pen_body), surface(table_body)).dynamic_friction())
+
+
 @dataclass
 class KukaWritingDiagram:
     """The built diagram and the handles ``simulate`` needs."""
@@ -94,6 +107,7 @@ class KukaWritingDiagram:
     trace_log: object
     push_log: object
     visualizer: object | None
+    friction: float
 
 
 def build_kuka_writing_diagram(
@@ -126,6 +140,7 @@ def build_kuka_writing_diagram(
     )
     plant.Finalize()
     pen = plant.GetBodyByName(PEN_BODY, iiwa).index()
+    friction = pen_paper_friction(plant, scene_graph, plant.GetBodyByName(PEN_BODY, iiwa), plant.GetBodyByName("table_top", table))
 
     controller_plant = make_controller_plant()
     p_start = np.array([plan.p_ref[0, 0], plan.p_ref[0, 1], SURFACE_Z - START_PENETRATION])
@@ -168,5 +183,5 @@ def build_kuka_writing_diagram(
     diagram.set_name("kuka_writing")
     return KukaWritingDiagram(
         diagram=diagram, plant=plant, controller_plant=controller_plant, iiwa=iiwa, q_start=q_start,
-        trace_log=trace_log, push_log=push_log, visualizer=visualizer,
+        trace_log=trace_log, push_log=push_log, visualizer=visualizer, friction=friction,
     )

@@ -123,7 +123,9 @@ def simulate(
         t=tt, p_WP=data[:, :3], p_ref=p_ref, f_contact=data[:, 3:6], in_contact=data[:, 6],
         push=push.data().T, writing=writing, metrics={}, plan=plan,
     )
-    result.metrics = metrics_of(result, scenario, sim_seconds=context.get_time(), wall_seconds=wall, cpu_seconds=cpu)
+    result.metrics = metrics_of(
+        result, scenario, sim_seconds=context.get_time(), wall_seconds=wall, cpu_seconds=cpu, friction=built.friction
+    )
     return result
 
 
@@ -158,7 +160,8 @@ def _advance(simulator, t_final, scenario, plan, diagram, lo, hi) -> None:
 
 
 def metrics_of(
-    r: SimulationResult, scenario: KukaScenario, *, sim_seconds: float, wall_seconds: float, cpu_seconds: float = float("nan")
+    r: SimulationResult, scenario: KukaScenario, *, sim_seconds: float, wall_seconds: float,
+    cpu_seconds: float = float("nan"), friction: float = float("nan"),
 ) -> dict:
     """The run's metrics (mm, N, N/m, s).
 
@@ -199,7 +202,7 @@ def metrics_of(
         "source": r.plan.source,
         "gains": scenario.gains,
         "letter_height_m": scenario.letter_height_m,
-        "friction_coefficient": 0.3,
+        "friction_coefficient": friction,
         "pen_force_command_N": scenario.pen_force_N,
         "pen_force_mean_N": float(fz[w].mean()) if w.any() else float("nan"),
         "tracking_rmse_mm": rms(w),
