@@ -220,12 +220,23 @@ def metrics_of(
     }
 
 
+def _json_safe(value):
+    """``value`` with NaN/inf floats as None (undefined quantities, e.g. no writing time in a short run)."""
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, float) and not np.isfinite(value):
+        return None
+    return value
+
+
 def write_outputs(result: SimulationResult, out_dir, *, html: str | None = None, figures: bool = True) -> list[Path]:
     """Write ``metrics.json``, ``trace.npz``, ``recording.html`` (if given) and figures into ``out_dir``."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = [
-        atomic_write_text(out_dir / "metrics.json", json.dumps(result.metrics, indent=1) + "\n"),
+        atomic_write_text(out_dir / "metrics.json", json.dumps(_json_safe(result.metrics), indent=1) + "\n"),
         atomic_savez(out_dir / "trace.npz", **result.trace_arrays()),
     ]
     if html is not None:
