@@ -267,7 +267,7 @@ def run_scenario(scenario: KukaScenario, out_dir, *, end_time: float | None = No
         meshcat.PublishRecording()
         html = meshcat.StaticHtml()
     write_outputs(result, out_dir, html=html)
-    return result.metrics
+    return _json_safe(result.metrics)
 
 
 def run_scenario_file(path: Path, out_dir: Path) -> dict:
