@@ -86,13 +86,16 @@ def _lbfgs(problem, theta0, max_evaluations):
     return theta0 + res.x @ R.T, evaluations[0], str(res.message)
 
 
+OPTIMIZER_ROWS = ("cem", "cma_sep", "cma_full", "lbfgsb", "lbfgsb_converged")
+
+
 def bench_optimizers(settings, shapes):
     out = {}
     for shape in shapes:
         train, held = split(shape)
         rows = {}
         budget = (settings.samples + 1) * settings.iterations
-        for name in ("cem", "cma_sep", "cma_full", "lbfgsb"):
+        for name in OPTIMIZER_ROWS:
             problem = EncodingProblem(train.positions, settings, np.random.default_rng(0))
             theta0 = problem.initial_theta()
             t0 = time.perf_counter()
@@ -106,8 +109,10 @@ def bench_optimizers(settings, shapes):
                     problem, theta0, problem.initial_sigma(), settings, np.random.default_rng(settings.seed),
                     False, None, diagonal=(name == "cma_sep"),
                 )
-            else:
+            elif name == "lbfgsb":
                 theta, evaluations, note = _lbfgs(problem, theta0, budget)
+            else:  # L-BFGS-B to its own convergence, whatever it costs
+                theta, evaluations, note = _lbfgs(problem, theta0, 100 * budget)
             wall = time.perf_counter() - t0
             if theta is not None:
                 x_ref, q_local, Q = problem.weights(theta)
@@ -183,11 +188,13 @@ def markdown(results) -> str:
         "",
         "## Optimisers at equal budget (closed-form NLL, demo units; lower is better)",
         "",
+        "`lbfgsb_converged` runs L-BFGS-B until its own convergence test stops it (budget x 100).",
+        "",
         "| shape | start NLL | optimiser | final NLL | evaluations | wall s | LOO ratio | Spearman q_nor |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for shape, rows in results["optimizers"].items():
-        for name in ("cem", "cma_sep", "cma_full", "lbfgsb"):
+        for name in OPTIMIZER_ROWS:
             r = rows[name]
             lines.append(
                 f"| {shape} | {rows['start_nll']:.0f} | {name} | {r['final_nll']:.1f} | {r['evaluations']} | "

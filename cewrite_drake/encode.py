@@ -20,7 +20,6 @@ import time
 from dataclasses import asdict, dataclass
 
 import numpy as np
-from scipy.special import logsumexp
 from threadpoolctl import threadpool_limits
 
 from . import __version__
@@ -264,8 +263,11 @@ class EncodingProblem:
         dev = points - self.mean
         maha = np.einsum("kti,tij,ktj->kt", dev, inv, dev)
         logdet = np.linalg.slogdet(cov)[1]
-        self._partition_points = points
-        self._partition_log_density = -math.log(2 * math.pi) - 0.5 * logdet - 0.5 * maha
+        self._partition_x = np.ascontiguousarray(points[..., 0].T)  # (T, K + D)
+        self._partition_y = np.ascontiguousarray(points[..., 1].T)
+        self._partition_log_density = np.ascontiguousarray(
+            (-math.log(2 * math.pi) - 0.5 * logdet - 0.5 * maha).T
+        )
 
     def _log_partition_sampled(self, x_ref, q, frames) -> np.ndarray:
         """(N, T) importance-sampling estimate of log Z_t (eq. 9's denominator).
@@ -276,13 +278,22 @@ class EncodingProblem:
         estimate is bounded below and the NLL cannot run to minus infinity.
         """
         tangent, normal = frames
-        # (p_j - x_ref) . u without forming the (N, K + D, T, 2) difference array.
-        pts = self._partition_points
-        a = np.einsum("ktc,ntc->nkt", pts, tangent) - np.sum(x_ref * tangent, axis=-1)[:, None, :]
-        b = np.einsum("ktc,ntc->nkt", pts, normal) - np.sum(x_ref * normal, axis=-1)[:, None, :]
-        cost = q[:, None, :, 0] * a * a + q[:, None, :, 1] * b * b
-        n_points = self._partition_points.shape[0]
-        return logsumexp(-cost - self._partition_log_density[None], axis=1) - math.log(n_points)
+        # (N, T, K + D) layout: the log-sum-exp runs over the contiguous last axis.
+        px, py = self._partition_x, self._partition_y  # (T, K + D) each
+        a = px * tangent[..., 0, None] + py * tangent[..., 1, None]
+        a -= np.sum(x_ref * tangent, axis=-1)[..., None]
+        b = px * normal[..., 0, None] + py * normal[..., 1, None]
+        b -= np.sum(x_ref * normal, axis=-1)[..., None]
+        a *= a
+        a *= -q[..., 0, None]
+        b *= b
+        b *= q[..., 1, None]
+        a -= b
+        a -= self._partition_log_density  # a = -C_t(x_j) - log gamma_t(x_j)
+        peak = a.max(axis=-1, keepdims=True)
+        a -= peak
+        np.exp(a, out=a)
+        return np.log(a.sum(axis=-1)) + peak[..., 0] - math.log(px.shape[1])
 
     # ------------------------------------------------------------------- outputs
 
@@ -354,7 +365,7 @@ def _encode(demos, settings, progress, snapshot_iterations, snapshot_samples) ->
             n_samples=settings.samples, temperature=settings.temperature,
             smoothing=settings.smoothing, covariance="diagonal",
             projector=problem.constraints.projector(), callback=keep if wanted else None,
-            progress=progress, progress_label="encode (CEM)",
+            progress=progress, progress_label="encode (CEM, normalised NLL)",
         )
         theta, history, evaluations = result.x, result.history, result.evaluations
     else:

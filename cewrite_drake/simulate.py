@@ -47,6 +47,7 @@ def run_scenario_file(path, out_dir) -> dict:
         from .allegro.simulate import run_scenario_file as run
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
+    tmp.chmod(0o755)  # mkdtemp makes it private; the output folder is an ordinary one
     try:
         metrics = run(path, tmp)
         if out_dir.exists():

@@ -60,7 +60,7 @@ def test_sampled_nll_is_bounded_below_even_for_huge_weights(g_train):
     problem = EncodingProblem(g_train.positions, s, np.random.default_rng(1))
     theta = ml_theta(problem)
     D, K = problem.n_demos, 50
-    bound = -D * np.sum(np.log((K + D) * np.exp(problem._partition_log_density).max(axis=0)))
+    bound = -D * np.sum(np.log((K + D) * np.exp(problem._partition_log_density).max(axis=1)))
     for boost in (0.0, 5.0, 10.0, 20.0):
         th = theta.copy()
         th[2 * s.n_basis_ref:] += boost  # scale Q up by e^boost
