@@ -25,6 +25,14 @@ credit: the part of the cost near its own centre):
 
 The paper's initial trajectory is a straight line in joint space; with q(0) pinned and no
 goal configuration known, that line is the constant grasp (all weights beta_j = q0_j).
+
+Sampling directions (our addition, see :meth:`DecodingProblem.sampling_basis` and
+:func:`_search`): with every joint sampled independently, nearly every perturbation of a
+12-joint grasp breaks the fingertip distances or lifts the pen, and the CEM with N = 15
+stalls at several mm of error. The proposal is therefore shaped per RBF centre from
+central-difference probes of kappa (black-box evaluations only) at the current mean
+trajectory, and re-shaped every ``stage_iterations`` iterations. ``constraint_std_ratio =
+redundant_std_ratio = 1`` gives back the plain, independent sampling.
 """
 
 from __future__ import annotations
@@ -227,6 +235,10 @@ class DecodingProblem:
             C[k, k * M:(k + 1) * M] = phi0
         self.constraints = LinearConstraints(C, self.q0[self.active])
         self.credit = np.tile(self.phi, (1, J))  # (T, P): weight (j, m) sees basis m's window
+        self._scatter = np.zeros((J, n_q))
+        self._scatter[np.arange(J), self.active] = 1.0
+        self._q_rest = self.q0.copy()
+        self._q_rest[self.active] = 0.0
 
     # -------------------------------------------------------------- parameterisation
 
@@ -239,14 +251,16 @@ class DecodingProblem:
         beta = np.atleast_2d(np.asarray(beta, dtype=float))
         N = beta.shape[0]
         J, M = self.active.size, self.settings.n_basis
-        raw = np.einsum("tm,njm->ntj", self.phi, beta.reshape(N, J, M))
-        lo, hi = self.q_lo[self.active], self.q_hi[self.active]
-        clipped = np.clip(raw, lo, hi)
-        excess = np.sum((raw - clipped) ** 2, axis=-1)
-        q = np.empty((N, self.t.size, self.q0.size))
-        q[...] = self.q0
-        q[..., self.active] = clipped
-        return q, excess
+        # (N J, M) @ (M, T): one BLAS product for the population, viewed as (N, T, J).
+        raw = (beta.reshape(N * J, M) @ self.phi.T).reshape(N, J, -1).transpose(0, 2, 1)
+        clipped = np.maximum(raw, self.q_lo[self.active])
+        np.minimum(clipped, self.q_hi[self.active], out=clipped)
+        d = raw - clipped
+        excess = np.einsum("ntj,ntj->nt", d, d)
+        # Scatter into the full configuration by a 0/1 matrix: exact (x * 1 + 0 + q0_rest).
+        q = clipped.reshape(-1, J) @ self._scatter
+        q += self._q_rest
+        return q.reshape(N, self.t.size, self.q0.size), excess
 
     def _kappa(self, q):
         out = self.kappa(q)
@@ -315,7 +329,7 @@ class DecodingProblem:
         if contacts is not None and self.pairs:
             for (a, b), d0 in zip(self.pairs, self.distances0):
                 e = contacts[..., a, :] - contacts[..., b, :]
-                dist = np.sqrt(np.einsum("...i,...i->...", e, e))
+                dist = np.sqrt(e[..., 0] ** 2 + e[..., 1] ** 2 + e[..., 2] ** 2)
                 grasp += ((dist - d0) * 1e3) ** 2
             grasp *= s.grasp_weight
         limit = s.limit_weight * excess

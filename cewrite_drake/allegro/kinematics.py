@@ -117,7 +117,7 @@ class BatchedTipKinematics:
 
     @classmethod
     def from_plant(cls, plant, tips=TRIPOD_TIPS, base_frame=None) -> "BatchedTipKinematics":
-        from pydrake.multibody.tree import JointIndex  # noqa: F401  (start-up only)
+        from pydrake.multibody.tree import JointIndex  # start-up only
 
         if plant.num_positions() != plant.num_velocities():
             raise ValueError("the plant must have no quaternion floating joints")

@@ -102,15 +102,17 @@ def plot_snapshots(trajectory, path, *, n: int = 5) -> Path:
     picks = np.linspace(0, T - 1, n).astype(int)
     fig = plt.figure(figsize=(3.0 * n, 3.4))
     ink = np.asarray(trajectory.pen_tip)
-    lo = ink.min(axis=0) - 0.03
-    hi = ink.max(axis=0) + 0.03
-    for k, i in enumerate(picks):
-        ax = fig.add_subplot(1, n, k + 1, projection="3d")
+    chains = []
+    for i in picks:
         plant.SetPositions(context, trajectory.q[i])
         palm = plant.EvalBodyPoseInWorld(context, plant.GetBodyByName("palm_link")).translation()
-        for name, chain in FINGERS.items():
-            pts = [palm] + [plant.EvalBodyPoseInWorld(context, plant.GetBodyByName(b)).translation() for b in chain]
-            pts = np.array(pts)
+        chains.append({name: np.array([palm] + [plant.EvalBodyPoseInWorld(context, plant.GetBodyByName(b)).translation()
+                                                for b in chain]) for name, chain in FINGERS.items()})
+    everything = np.vstack([ink] + [p for c in chains for p in c.values()])
+    lo, hi = everything.min(axis=0) - 0.005, everything.max(axis=0) + 0.005
+    for k, i in enumerate(picks):
+        ax = fig.add_subplot(1, n, k + 1, projection="3d")
+        for name, pts in chains[k].items():
             ax.plot(pts[:, 0], pts[:, 1], pts[:, 2], "-o", ms=2, lw=2, color="0.5" if name == "ring" else "k")
         tips = np.array([trajectory.contacts[i, j] for j in range(3)]) if trajectory.contacts.shape[1] == 3 else None
         if tips is not None:
@@ -120,7 +122,8 @@ def plot_snapshots(trajectory, path, *, n: int = 5) -> Path:
         ax.plot(ink[: i + 1, 0], ink[: i + 1, 1], ink[: i + 1, 2], color="tab:blue", lw=1.5)
         ax.set_xlim(lo[0], hi[0])
         ax.set_ylim(lo[1], hi[1])
-        ax.set_zlim(ink[:, 2].min() - 0.005, palm[2] + 0.01)
+        ax.set_zlim(lo[2], hi[2])
+        ax.set_box_aspect(hi - lo)
         ax.view_init(elev=20, azim=-60)
         ax.set_title(f"t = {trajectory.t[i]:.1f} s", fontsize=9)
         ax.set_xticks([])
