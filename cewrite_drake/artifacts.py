@@ -95,6 +95,7 @@ class CostModel:
         meta: JSON-able dict (source, demo indices, seed, settings, package version, elapsed seconds, ...).
         snapshot_iterations: (S,) iterations whose samples are kept (may be empty).
         snapshots: (S, n, T, 2) x_ref of n CEM samples at those iterations (Fig. 7).
+        snapshot_means: (S, T, 2) x_ref of the CEM mean after those iterations.
     """
 
     t: np.ndarray
@@ -106,10 +107,13 @@ class CostModel:
     meta: dict
     snapshot_iterations: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
     snapshots: np.ndarray | None = None
+    snapshot_means: np.ndarray | None = None
 
     def __post_init__(self):
         if self.snapshots is None:
             self.snapshots = np.zeros((0, 0, len(self.t), 2))
+        if self.snapshot_means is None:
+            self.snapshot_means = np.zeros((0, len(self.t), 2))
         self.validate()
 
     @property
@@ -151,6 +155,12 @@ class CostModel:
         rebuilt = local_to_global(self.q_local, tangent, normal)
         if np.max(np.abs(rebuilt - Q)) > 1e-6 * scale:
             raise UserError(f"{where}: 'Q' does not match 'q_local' in the frame of 'x_ref'")
+        S = np.asarray(self.snapshot_iterations).shape[0]
+        snaps, means = np.asarray(self.snapshots), np.asarray(self.snapshot_means)
+        if S and (snaps.ndim != 4 or snaps.shape[0] != S or snaps.shape[2:] != (T, 2)):
+            raise UserError(f"{where}: 'snapshots' has shape {snaps.shape}, expected ({S}, n, {T}, 2)")
+        if len(means) and means.shape != (S, T, 2):
+            raise UserError(f"{where}: 'snapshot_means' has shape {means.shape}, expected ({S}, {T}, 2)")
         if not isinstance(self.meta, dict):
             raise UserError(f"{where}: 'meta' must be a JSON object")
 
@@ -165,6 +175,7 @@ class CostModel:
             meta=np.array(json.dumps(self.meta)),
             snapshot_iterations=np.asarray(self.snapshot_iterations, dtype=int),
             snapshots=np.asarray(self.snapshots, dtype=float),
+            snapshot_means=np.asarray(self.snapshot_means, dtype=float),
         )
 
     @classmethod
@@ -184,11 +195,13 @@ class CostModel:
             raise UserError(f"{path}: cost model arrays must be numeric") from None
         snapshot_iterations = a.get("snapshot_iterations", np.zeros(0, dtype=int))
         snapshots = a.get("snapshots", np.zeros((0, 0, len(arrays["t"]), 2)))
+        snapshot_means = a.get("snapshot_means", np.zeros((0, len(arrays["t"]), 2)))
         model = cls.__new__(cls)  # fields first, then one validation naming the file
         model.__dict__.update(
             arrays, meta=meta,
             snapshot_iterations=np.asarray(snapshot_iterations, dtype=int),
             snapshots=np.asarray(snapshots, dtype=float),
+            snapshot_means=np.asarray(snapshot_means, dtype=float),
         )
         model.validate(where=str(path))
         return model

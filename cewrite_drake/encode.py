@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 import time
+from types import SimpleNamespace
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -351,12 +352,14 @@ def _encode(demos, settings, progress, snapshot_iterations, snapshot_samples) ->
     theta0 = problem.initial_theta()
     sigma0 = problem.initial_sigma()
     wanted = sorted(set(int(i) for i in snapshot_iterations))
-    snaps, snap_its = [], []
+    snaps, snap_means, snap_its = [], [], []
 
     def keep(i, samples, costs, opt):
         if i + 1 in wanted:
-            x_ref, _ = problem.unpack(samples[:snapshot_samples])
-            snaps.append(x_ref * problem.scale + problem.center)
+            x_ref, _ = problem.unpack(np.vstack([opt.mean[None], samples[:snapshot_samples]]))
+            x_ref = x_ref * problem.scale + problem.center
+            snap_means.append(x_ref[0])
+            snaps.append(x_ref[1:])
             snap_its.append(i + 1)
 
     if settings.optimizer == "cem":
@@ -393,6 +396,7 @@ def _encode(demos, settings, progress, snapshot_iterations, snapshot_samples) ->
         nll_history=np.asarray(nll_history, dtype=float), meta=meta,
         snapshot_iterations=np.asarray(snap_its, dtype=int),
         snapshots=np.asarray(snaps) if snaps else None,
+        snapshot_means=np.asarray(snap_means) if snap_means else None,
     )
 
 
@@ -427,7 +431,7 @@ def _minimize_cma(problem, theta0, sigma0, settings, rng, progress, callback, di
         mean = theta0 + es.mean @ R.T
         history.append(float(problem.nll(mean[None])[0]))
         if callback is not None:
-            callback(i, theta0 + Y @ R.T, f, es)
+            callback(i, theta0 + Y @ R.T, f, SimpleNamespace(mean=mean))
         if bar is not None:
             bar.update(1)
     if bar is not None:

@@ -125,8 +125,13 @@ def fig7_iterations(model: CostModel, path: Path) -> Path:
             ax.axis("off")
             continue
         _plot_demos(ax, model)
-        for x in model.snapshots[k]:
-            ax.plot(x[:, 0], x[:, 1], color="tab:blue", lw=0.6, alpha=0.7)
+        for j, x in enumerate(model.snapshots[k]):
+            ax.plot(x[:, 0], x[:, 1], color="tab:blue", lw=0.6, alpha=0.6, label="samples" if j == 0 else None)
+        if len(model.snapshot_means) == len(its):
+            m = model.snapshot_means[k]
+            ax.plot(m[:, 0], m[:, 1], color="k", lw=1.6, label="mean ($x_{ref}$)")
+        if k == 0:
+            ax.legend(fontsize=7, loc="lower left")
         ax.set_title(f"iteration {its[k]}", fontsize=9)
         ax.set_aspect("equal", adjustable="box")
     fig.suptitle("Fig. 7: sampled reference trajectories over the first CEM iterations (start: a straight line)")
