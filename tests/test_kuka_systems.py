@@ -216,3 +216,50 @@ def test_pen_trace_reports_contact_and_drake_kinematics():
     results = built.plant.get_contact_results_output_port().Eval(pc)
     total = sum(results.point_pair_contact_info(i).contact_force() for i in range(results.num_point_pair_contacts()))
     assert abs(abs(total[2]) - tr[5]) < 1e-9
+
+
+def test_controller_plant_context_follows_the_state_input_of_each_context():
+    # The controller plant's context lives in the system's Context (a cache entry): a changed
+    # state input in one context, or another context, must never see a stale plant state.
+    plant = make_controller_plant()
+    q = solve_pen_pose(plant, [0.6, 0.0, SURFACE_Z])
+    ctl = ImpedanceController(plant, period=1e-3, pen_force=2.0, q_nominal=q)
+    ref = dict(x_ref=[0.61, 0.01], xdot_ref=[0.02, 0.0], xddot_ref=[0.0, 0.1], K=[900.0, 0, 0, 700], D=[40.0, 0, 0, 30])
+    contexts = [ctl.CreateDefaultContext(), ctl.CreateDefaultContext()]
+    for c in contexts:
+        for name, value in ref.items():
+            ctl.GetInputPort(name).FixValue(c, np.asarray(value, dtype=float))
+    rng = np.random.default_rng(0)
+    states = [np.concatenate([q + rng.uniform(-0.1, 0.1, 7), rng.uniform(-0.3, 0.3, 7)]) for _ in range(4)]
+    for k, x in enumerate(states):  # alternate contexts, change the input every time
+        c = contexts[k % 2]
+        ctl.GetInputPort("iiwa.state").FixValue(c, x)
+        tau = ctl.EvalUniquePeriodicDiscreteUpdate(c).get_vector().CopyToVector()
+        expected = ctl.torque(x, *(np.asarray(ref[n], dtype=float) for n in ("x_ref", "xdot_ref", "xddot_ref", "K", "D")))
+        np.testing.assert_allclose(tau, expected, rtol=1e-12, atol=1e-9)
+    assert not hasattr(ctl, "_plant_context")
+
+
+def test_ink_drawer_draws_only_while_the_pen_touches():
+    from pydrake.geometry import Meshcat
+    from pydrake.systems.primitives import TrajectorySource
+    from pydrake.trajectories import PiecewisePolynomial
+
+    from cewrite_drake.kuka.systems import InkDrawer
+
+    # A pen tip moving along x, touching the paper for t < 0.2 s, lifted afterwards.
+    times = np.arange(0.0, 0.401, 0.01)
+    trace = np.zeros((7, len(times)))
+    trace[0] = 0.5 + 0.1 * times
+    trace[2] = SURFACE_Z
+    trace[6] = times < 0.2 - 1e-9
+    meshcat = Meshcat()
+    builder = DiagramBuilder()
+    src = builder.AddSystem(TrajectorySource(PiecewisePolynomial.ZeroOrderHold(times, trace)))
+    ink = builder.AddSystem(InkDrawer(meshcat, period=0.05))
+    builder.Connect(src.get_output_port(), ink.GetInputPort("trace"))
+    sim = Simulator(builder.Build())
+    sim.AdvanceTo(0.4)
+    drawn = [ms for ms in range(0, 401, 50) if meshcat.HasPath(f"/ink/{ms:07d}")]
+    # A segment at t joins the samples at t - 0.05 and t: both must touch (t - 0.05 >= 0, t < 0.2).
+    assert drawn == [50, 100, 150]

@@ -22,7 +22,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ContactResults, ExternallyAppliedSpatialForce
 from pydrake.multibody.tree import JacobianWrtVariable
-from pydrake.systems.framework import EventStatus, LeafSystem
+from pydrake.systems.framework import EventStatus, LeafSystem, ValueProducer
 
 from .plan import WritingPlan
 
@@ -133,6 +133,8 @@ class ImpedanceController(LeafSystem):
     Input ports: ``iiwa.state`` (14) [rad, rad/s], ``x_ref`` (2), ``xdot_ref`` (2),
     ``xddot_ref`` (2), ``K`` (4), ``D`` (4).
     Output port: ``iiwa.torque`` (7) [N m], held between updates (the discrete state).
+    Cache entry: the controller plant's Context at the measured state (allocated in this
+    system's Context, so the system itself holds no mutable state).
     """
 
     def __init__(
@@ -141,7 +143,6 @@ class ImpedanceController(LeafSystem):
     ):
         super().__init__()
         self._plant = controller_plant
-        self._plant_context = controller_plant.CreateDefaultContext()
         self._frame_P = controller_plant.GetFrameByName(PEN_TIP_FRAME)
         self._W = controller_plant.world_frame()
         n = controller_plant.num_positions()
@@ -156,17 +157,42 @@ class ImpedanceController(LeafSystem):
         self._xddot_port = self.DeclareVectorInputPort("xddot_ref", 2)
         self._K_port = self.DeclareVectorInputPort("K", 4)
         self._D_port = self.DeclareVectorInputPort("D", 4)
+        # The controller plant's Context lives in this system's Context (a cache entry that
+        # depends on the measured state only), not on the system: clones and parallel
+        # simulations of the diagram each get their own.
+        self._plant_context_entry = self.DeclareCacheEntry(
+            description="controller plant context at the measured state",
+            value_producer=ValueProducer(
+                allocate=lambda: AbstractValue.Make(controller_plant.CreateDefaultContext()),
+                calc=self._CalcPlantContext,
+            ),
+            prerequisites_of_calc={self.input_port_ticket(self._state_port.get_index())},
+        )
         self._torque_state = self.DeclareDiscreteState(n)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self.UpdateTorque)
         self.DeclareInitializationDiscreteUpdateEvent(self.UpdateTorque)  # no zero-torque first step
         self._torque_port = self.DeclareStateOutputPort("iiwa.torque", self._torque_state)
 
-    def torque(self, x, x_ref, xdot_ref, xddot_ref, K, D) -> np.ndarray:
-        """The commanded torque (7,) for state ``x`` (14,) and reference/gains (see class doc)."""
-        plant, ctx, g = self._plant, self._plant_context, self._gains
+    def _CalcPlantContext(self, context, value):
+        self._plant.SetPositionsAndVelocities(value.get_mutable_value(), self._state_port.Eval(context))
+
+    def torque(self, x, x_ref, xdot_ref, xddot_ref, K, D, *, plant_context=None) -> np.ndarray:
+        """The commanded torque (7,) [N m] (see the class doc).
+
+        Args:
+            x: (14,) arm state q [rad], v [rad/s].
+            x_ref, xdot_ref, xddot_ref: (2,) reference pen tip in the world xy plane [m, m/s, m/s^2].
+            K, D: (4,) row-major 2x2 stiffness [N/m] and damping [N s/m].
+            plant_context: a context of the controller plant whose positions and velocities are
+                already ``x`` (the system's cache entry), or None to make one here.
+        """
+        plant, g = self._plant, self._gains
         n = self._n
         q, v = x[:n], x[n:]
-        plant.SetPositionsAndVelocities(ctx, x)
+        ctx = plant_context
+        if ctx is None:
+            ctx = plant.CreateDefaultContext()
+            plant.SetPositionsAndVelocities(ctx, x)
         X_WP = self._frame_P.CalcPoseInWorld(ctx)
         J = plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, self._frame_P, np.zeros(3), self._W, self._W)
         Jdot_v = plant.CalcBiasSpatialAcceleration(
@@ -198,6 +224,7 @@ class ImpedanceController(LeafSystem):
         tau = self.torque(
             self._state_port.Eval(context), self._x_port.Eval(context), self._xdot_port.Eval(context),
             self._xddot_port.Eval(context), self._K_port.Eval(context), self._D_port.Eval(context),
+            plant_context=self._plant_context_entry.Eval(context),
         )
         discrete_state.set_value(self._torque_state, tau)
         return EventStatus.Succeeded()
@@ -301,11 +328,14 @@ class PenTrace(LeafSystem):
 class InkDrawer(LeafSystem):
     """Draws the ink: a short Meshcat line from the previous to the current pen tip while in contact.
 
-    Every ``period`` seconds a discrete update shifts (previous <- current <- input) and a publish
-    draws the segment previous -> current if the pen touched at both. Each segment is also made
-    visible at its time in a Meshcat recording (hidden before), so the HTML replay draws the ink.
+    Every ``period`` seconds a discrete update shifts (previous <- current <- input, with the
+    sample time) and a publish draws the segment previous -> current if the pen touched at both.
+    Each segment is named by, and made visible in a Meshcat recording at, the time of its later
+    sample (hidden before), so the HTML replay draws the ink as the pen goes. (A publish at t
+    sees the state of the update before t; the stored sample time keeps the ink on time.)
 
-    Input port: ``trace`` (7) from :class:`PenTrace`. State: (prev p (3), prev touch, cur p (3), cur touch).
+    Input port: ``trace`` (7) from :class:`PenTrace`.
+    State (9): prev p (3) [m], prev touch, cur p (3) [m], cur touch, cur sample time [s].
     """
 
     def __init__(self, meshcat, *, period: float = 0.05, path: str = "/ink", lift: float = 5e-4):
@@ -314,20 +344,20 @@ class InkDrawer(LeafSystem):
         self._path = path
         self._lift = lift
         self._trace_port = self.DeclareVectorInputPort("trace", 7)
-        self._state = self.DeclareDiscreteState(8)
+        self._state = self.DeclareDiscreteState(9)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self.Shift)
         self.DeclarePeriodicPublishEvent(period, 0.0, self.Draw)
 
     def Shift(self, context, discrete_state):
         s = context.get_discrete_state(self._state).get_value()
         u = self._trace_port.Eval(context)
-        discrete_state.set_value(self._state, np.concatenate([s[4:], u[:3], [u[6]]]))
+        discrete_state.set_value(self._state, np.concatenate([s[4:8], u[:3], [u[6], context.get_time()]]))
         return EventStatus.Succeeded()
 
     def Draw(self, context):
         s = context.get_discrete_state(self._state).get_value()
         if s[3] > 0.5 and s[7] > 0.5:
-            t = context.get_time()
+            t = float(s[8])
             path = f"{self._path}/{int(round(t * 1000)):07d}"
             pts = np.stack([s[0:3], s[4:7]], axis=1) + np.array([[0.0], [0.0], [self._lift]])
             self._meshcat.SetLine(path, pts, 3.0, Rgba(0.05, 0.05, 0.3, 1.0))
