@@ -1,16 +1,19 @@
 """simulate / cewrite simulate on shortened scenarios: outputs, metrics, divergence, bad input."""
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
 import pytest
+from pydrake.systems.analysis import Simulator
 
 from cewrite_drake.cli import main
 from cewrite_drake.errors import UserError
+from cewrite_drake.kuka.diagram import build_kuka_writing_diagram, make_controller_plant
 from cewrite_drake.kuka.scenario import KukaScenario, LetterSource, Perturbation
-from cewrite_drake.kuka.simulate import simulate
-from test_kuka_systems import make_cost
+from cewrite_drake.kuka.simulate import CHECK_PERIOD, LIMIT_MARGIN, check_arm_state, simulate
+from test_kuka_systems import make_cost, make_test_plan
 
 SHORT = """robot: kuka
 letter:
@@ -97,6 +100,83 @@ def test_divergence_is_reported_with_the_time(artifact):
         simulate(scenario=s)
 
 
+PUSHED = """robot: kuka
+letter:
+  artifact: {artifact}
+settle_s: 0.5
+writing_duration_s: 0.1
+hold_s: 0.0
+max_lift_s: 5.0
+perturbations:
+  - window: [0.05, 0.5]
+    direction: fixed
+    vector: [0, 1, 0]
+    magnitude_N: {magnitude}
+"""
+
+
+def _cli_fails(capsys, tmp_path, scenario):
+    """Run ``cewrite simulate`` on ``scenario``: exit 2, one stderr line, no output folder; return the line."""
+    out = tmp_path / "runs" / "out"
+    assert main(["simulate", str(scenario), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and err.count("\n") == 1, err
+    assert not out.exists() and list((tmp_path / "runs").iterdir()) == []  # no partial or temporary folder
+    return err
+
+
+def test_joint_limit_blown_stops_with_the_time(artifact, tmp_path, capsys):
+    # A 1 MN push on the pen tip throws the arm through its joint limits within the window.
+    scenario = _write(tmp_path / "pushed.yaml", PUSHED.format(artifact=artifact, magnitude="1.0e6"))
+    err = _cli_fails(capsys, tmp_path, scenario)
+    m = re.search(r"diverged at t = (\d+\.\d{3}) s: joint (\d) at (-?\d+\.\d+) rad is past its limit", err)
+    assert m, err
+    t, j, q = float(m[1]), int(m[2]), float(m[3])
+    assert 0.05 < t <= 0.5  # during the push, at a check time
+    assert t == pytest.approx(round(t / CHECK_PERIOD) * CHECK_PERIOD)
+    limit = make_controller_plant().GetPositionUpperLimits()[j - 1]
+    assert abs(q) > limit + LIMIT_MARGIN
+
+
+def test_nan_stops_with_the_time(artifact, tmp_path, capsys):
+    # A 1e20 N push makes the controller's torque NaN on the first step of the window;
+    # Drake's contact solver refuses it: one line with the time, Drake's first sentence.
+    scenario = _write(tmp_path / "pushed.yaml", PUSHED.format(artifact=artifact, magnitude="1.0e20"))
+    err = _cli_fails(capsys, tmp_path, scenario)
+    m = re.search(r"diverged at t = (\d+\.\d{3}) s: Drake stopped: .*NaN", err)
+    assert m, err
+    assert 0.05 <= float(m[1]) < 0.1
+    assert len(err) < 200  # not Drake's whole paragraph
+
+
+def test_check_arm_state_on_a_simulated_state():
+    plan = make_test_plan(settle_s=1.0)
+    built = build_kuka_writing_diagram(plan=plan)
+    sim = Simulator(built.diagram)
+    ctx = sim.get_mutable_context()
+    built.plant.SetPositions(built.plant.GetMyMutableContextFromRoot(ctx), built.iiwa, built.q_start)
+    sim.AdvanceTo(0.02)
+    x = built.diagram.GetOutputPort("iiwa.state").Eval(ctx).copy()
+    lo = built.plant.GetPositionLowerLimits() - LIMIT_MARGIN
+    hi = built.plant.GetPositionUpperLimits() + LIMIT_MARGIN
+    check_arm_state(0.02, x, lo, hi)  # the real state is fine
+    for i in (3, 10):  # a position, a velocity
+        bad = x.copy()
+        bad[i] = np.nan
+        with pytest.raises(UserError, match=r"^simulation diverged at t = 0\.020 s: the arm state is NaN"):
+            check_arm_state(0.02, bad, lo, hi)
+    bad = x.copy()
+    bad[1] = hi[1] - 0.01  # inside the allowed overshoot
+    check_arm_state(0.02, bad, lo, hi)
+    bad[1] = hi[1] + 0.01
+    with pytest.raises(UserError, match=rf"^simulation diverged at t = 0\.020 s: joint 2 at {bad[1]:.3f} rad is past"):
+        check_arm_state(0.02, bad, lo, hi)
+    bad = x.copy()
+    bad[5] = lo[5] - 0.2
+    with pytest.raises(UserError, match=r"joint 6 at .* past its limit"):
+        check_arm_state(0.02, bad, lo, hi)
+
+
 BAD = {
     "unknown key": ("robot: kuka\nletter: {{artifact: {a}}}\ncolour: red\n", "unknown"),
     "wrong type": ("robot: kuka\nletter: {{artifact: {a}}}\npen_force_N: strong\n", "float"),
@@ -104,6 +184,14 @@ BAD = {
     "negative duration": ("robot: kuka\nletter: {{artifact: {a}}}\nwriting_duration_s: -2\n", "writing_duration_s"),
     "window outside": ("robot: kuka\nletter: {{artifact: {a}}}\nperturbations: [{{window: [10.5, 12]}}]\n", "outside the horizon"),
     "letter too big": ("robot: kuka\nletter: {{artifact: {a}}}\nletter_height_m: 0.6\n", "does not fit the table"),
+    "letter out of reach": (
+        "robot: kuka\nletter: {{artifact: {a}}}\nletter_height_m: 0.05\ncenter_xy: [0.8, 0.28]\n", "out of the arm's reach"),
+    "missing weights artifact": (
+        "robot: kuka\nletter: {{artifact: {a}}}\nweights_from: {{artifact: gone.npz}}\n", "artifact not found"),
+    "infinite push": (
+        "robot: kuka\nletter: {{artifact: {a}}}\nperturbations: [{{window: [1, 2], magnitude_N: .inf}}]\n", "must be finite"),
+    "nan height": ("robot: kuka\nletter: {{artifact: {a}}}\nletter_height_m: .nan\n", "letter_height_m must be finite"),
+    "negative window": ("robot: kuka\nletter: {{artifact: {a}}}\nperturbations: [{{window: [-0.5, 1]}}]\n", "outside the horizon"),
 }
 
 
@@ -133,3 +221,26 @@ def test_shipped_scenarios_load_and_have_their_pictures():
     assert len(g.perturbations) == 2 and g.pen_force_N >= 1.0
     assert load_scenario(DIAGRAMS_DIR / "kuka_write_G_constant_stiffness.yaml").gains == "constant"
     assert load_scenario(DIAGRAMS_DIR / "kuka_write_N_with_G_cost.yaml").weights_from.shape == "GShape"
+
+
+@pytest.mark.filterwarnings("ignore:Attempting to set identical")  # the test cost model's flat NLL curve
+def test_cli_demo_writes_everything_and_prints_the_recording(artifact, tmp_path, capsys):
+    # The whole demo on a given cost model (--cost skips the G encoding; the particle is still
+    # encoded for Fig. 6): the full 11 s kuka_write_G run with its two pushes, recorded.
+    from cewrite_drake.kuka.scenario import load_scenario
+
+    out = tmp_path / "demo"
+    assert main(["demo", "--out", str(out), "--cost", str(artifact)]) == 0
+    printed = capsys.readouterr().out.strip().splitlines()
+    assert printed[-1] == str(out / "kuka_G" / "recording.html")
+    html = Path(printed[-1])
+    assert html.is_file() and "meshcat" in html.read_text()[:20000].lower()
+    for name in ("fig6_particle.png", "fig8_G_ellipses.png", "nll_curve.png", "particle.npz"):
+        assert (out / "encoding" / name).is_file(), name
+    for name in ("metrics.json", "trace.npz", "trace.png"):
+        assert (out / "kuka_G" / name).is_file(), name
+    copy = load_scenario(out / "kuka_write_G.yaml")
+    assert copy.letter.artifact == str(Path(artifact).resolve()) and not copy.letter.shape
+    m = json.loads((out / "kuka_G" / "metrics.json").read_text())
+    assert m["sim_seconds"] == pytest.approx(copy.end_time) and len(m["perturbations"]) == 2
+    assert m["contact_fraction"] > 0.95

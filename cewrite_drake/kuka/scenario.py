@@ -7,6 +7,7 @@ at the origin, z up). Paths inside a scenario resolve relative to the scenario f
 
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -117,6 +118,14 @@ class KukaScenario:
                 raise UserError(f"{where}: {name}.encode_iterations must be non-negative")
         if not (self.letter.artifact or self.letter.shape):
             raise UserError(f"{where}: letter needs an 'artifact' path or a 'shape' name")
+        numbers = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
+                   if isinstance(getattr(self, f.name), (float, list)) and f.name != "perturbations"}
+        for i, p in enumerate(self.perturbations):
+            for name in ("window", "vector", "magnitude_N", "hold_s"):
+                numbers[f"perturbations[{i}].{name}"] = getattr(p, name)
+        for name, value in numbers.items():  # YAML's .nan / .inf are floats: refuse them here
+            if not all(math.isfinite(v) for v in (value if isinstance(value, list) else [value])):
+                raise UserError(f"{where}: {name} must be finite, got {value}")
         positive = {
             "letter_height_m": self.letter_height_m, "writing_duration_s": self.writing_duration_s,
             "control_cost_R": self.control_cost_R, "tool_mass_kg": self.tool_mass_kg,

@@ -140,15 +140,11 @@ def _advance(simulator, t_final, scenario, plan, diagram, lo, hi) -> None:
         t = min(t + CHECK_PERIOD, t_final)
         try:
             simulator.AdvanceTo(t)
-        except RuntimeError as e:
-            raise UserError(f"simulation failed at t = {context.get_time():.3f} s: {str(e).splitlines()[0]}") from None
-        x = state_port.Eval(context)
-        if not np.all(np.isfinite(x)):
-            raise UserError(f"simulation diverged at t = {t:.3f} s: the arm state is NaN")
-        q = x[:7]
-        if np.any(q < lo) or np.any(q > hi):
-            j = int(np.argmax(np.maximum(lo - q, q - hi)))
-            raise UserError(f"simulation diverged at t = {t:.3f} s: joint {j + 1} at {q[j]:.3f} rad is past its limit")
+        except RuntimeError as e:  # e.g. Drake's contact solver meeting NaN: the run diverged
+            raise UserError(
+                f"simulation diverged at t = {context.get_time():.3f} s: Drake stopped: {_first_sentence(e)}"
+            ) from None
+        check_arm_state(context.get_time(), state_port.Eval(context), lo, hi)
         tr = trace_port.Eval(context)
         if tr[6] > 0.5 or tr[2] < plan.surface_z + LIFT_HEIGHT:
             last_touch = t
@@ -157,6 +153,30 @@ def _advance(simulator, t_final, scenario, plan, diagram, lo, hi) -> None:
                 f"simulation diverged at t = {t:.3f} s: the pen left the paper for more than "
                 f"{scenario.max_lift_s:g} s (tip {1000 * (tr[2] - plan.surface_z):.1f} mm above it)"
             )
+
+
+def check_arm_state(t: float, x, lo, hi) -> None:
+    """Raise :class:`UserError` naming the simulated time if the arm state has diverged.
+
+    Args:
+        t: simulated time [s] of the state.
+        x: (14,) arm state q [rad], v [rad/s].
+        lo, hi: (7,) joint limits [rad], already widened by the allowed overshoot (LIMIT_MARGIN).
+    """
+    x = np.asarray(x, dtype=float)
+    if not np.all(np.isfinite(x)):
+        raise UserError(f"simulation diverged at t = {t:.3f} s: the arm state is NaN or infinite")
+    q = x[: len(lo)]
+    if np.any(q < lo) or np.any(q > hi):
+        j = int(np.argmax(np.maximum(lo - q, q - hi)))
+        raise UserError(f"simulation diverged at t = {t:.3f} s: joint {j + 1} at {q[j]:.3f} rad is past its limit")
+
+
+def _first_sentence(e: Exception) -> str:
+    """The first sentence of an exception's first line (Drake's solver messages run on for a paragraph)."""
+    line = (str(e).strip().splitlines() or [type(e).__name__])[0]
+    head, dot, _ = line.partition(". ")
+    return head + "." if dot else line
 
 
 def metrics_of(
