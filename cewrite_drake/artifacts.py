@@ -19,6 +19,12 @@ import numpy as np
 from .core.frames import local_to_global, tangent_normal
 from .errors import UserError
 
+# mkstemp creates files readable by their owner only; results get the usual umask-based mode.
+_UMASK = os.umask(0)
+os.umask(_UMASK)
+FILE_MODE = 0o666 & ~_UMASK
+DIR_MODE = 0o777 & ~_UMASK
+
 COST_MODEL_KIND = "cost_model"
 COST_MODEL_VERSION = 1
 
@@ -33,6 +39,7 @@ def atomic_savez(path, **arrays) -> Path:
     try:
         with os.fdopen(fd, "wb") as f:
             np.savez_compressed(f, **arrays)
+        os.chmod(tmp, FILE_MODE)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -48,6 +55,7 @@ def atomic_write_text(path, text: str) -> Path:
     try:
         with os.fdopen(fd, "w") as f:
             f.write(text)
+        os.chmod(tmp, FILE_MODE)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

@@ -12,6 +12,7 @@ import shutil
 import tempfile
 from pathlib import Path
 
+from .artifacts import DIR_MODE
 from .errors import UserError
 
 ROBOTS = ("kuka", "allegro")
@@ -47,7 +48,7 @@ def run_scenario_file(path, out_dir) -> dict:
         from .allegro.simulate import run_scenario_file as run
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
-    tmp.chmod(0o755)  # mkdtemp makes it private; the output folder is an ordinary one
+    tmp.chmod(DIR_MODE)  # mkdtemp makes it private; the output folder is an ordinary one
     try:
         metrics = run(path, tmp)
         if out_dir.exists():

@@ -86,3 +86,12 @@ def test_atomic_save_leaves_the_old_file_when_writing_fails(tmp_path):
     with np.load(path) as f:
         np.testing.assert_array_equal(f["a"], np.zeros(2))
     assert [p.name for p in tmp_path.iterdir()] == ["c.npz"]
+
+
+def test_saved_files_get_the_umask_mode_not_a_private_one(tmp_path):
+    from cewrite_drake.artifacts import FILE_MODE, atomic_write_text
+
+    path = make_model().save(tmp_path / "c.npz")
+    text = atomic_write_text(tmp_path / "m.json", "{}")
+    for p in (path, text):
+        assert (p.stat().st_mode & 0o777) == FILE_MODE
