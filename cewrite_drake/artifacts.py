@@ -7,6 +7,7 @@ temporary name in the target folder and renamed, so a crash never leaves half a 
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import tempfile
@@ -29,38 +30,40 @@ COST_MODEL_KIND = "cost_model"
 COST_MODEL_VERSION = 1
 
 
-def atomic_savez(path, **arrays) -> Path:
-    """``np.savez_compressed`` to ``path`` through a temporary file and a rename."""
+@contextlib.contextmanager
+def atomic_open(path, mode: str = "wb"):
+    """Open a temporary file beside ``path`` for writing; rename it to ``path`` on success.
+
+    On any exception the temporary file is removed and ``path`` keeps its old content.
+    """
     path = Path(path)
-    if path.suffix != ".npz":
-        raise UserError(f"output file must end in .npz: {path}")
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".npz", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
     try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez_compressed(f, **arrays)
+        with os.fdopen(fd, mode) as f:
+            yield f
         os.chmod(tmp, FILE_MODE)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def atomic_savez(path, **arrays) -> Path:
+    """``np.savez_compressed`` to ``path`` (.npz) through a temporary file and a rename."""
+    path = Path(path)
+    if path.suffix != ".npz":
+        raise UserError(f"output file must end in .npz: {path}")
+    with atomic_open(path, "wb") as f:
+        np.savez_compressed(f, **arrays)
     return path
 
 
 def atomic_write_text(path, text: str) -> Path:
     """Write ``text`` to ``path`` through a temporary file and a rename."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.chmod(tmp, FILE_MODE)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    with atomic_open(path, "w") as f:
+        f.write(text)
+    return Path(path)
 
 
 def read_npz(path, *, kind: str, version: int) -> dict[str, np.ndarray]:
