@@ -244,3 +244,22 @@ def test_cli_demo_writes_everything_and_prints_the_recording(artifact, tmp_path,
     m = json.loads((out / "kuka_G" / "metrics.json").read_text())
     assert m["sim_seconds"] == pytest.approx(copy.end_time) and len(m["perturbations"]) == 2
     assert m["contact_fraction"] > 0.95
+
+
+@pytest.mark.parametrize("case", ["missing artifact", "nan"])
+def test_cli_user_errors_are_the_only_stderr_line_in_a_real_process(case, artifact, tmp_path):
+    # In a real process Drake's log lines (e.g. Meshcat's "listening at") reach stderr too;
+    # pytest captures them in-process, so this runs the installed command.
+    import subprocess
+    import sys
+
+    text = (BAD["missing artifact"][0].format(a=artifact) if case == "missing artifact"
+            else PUSHED.format(artifact=artifact, magnitude="1.0e20"))
+    scenario = _write(tmp_path / "s.yaml", text)
+    out = tmp_path / "out"
+    p = subprocess.run([sys.executable, "-m", "cewrite_drake.cli", "simulate", str(scenario), "--out", str(out)],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2, p.stderr
+    assert p.stderr.startswith("error: ") and p.stderr.count("\n") == 1, p.stderr
+    assert ("artifact not found" if case == "missing artifact" else "diverged at t = 0.0") in p.stderr
+    assert not out.exists() and sorted(x.name for x in tmp_path.iterdir()) == ["s.yaml"]

@@ -268,19 +268,36 @@ def write_outputs(result: SimulationResult, out_dir, *, html: str | None = None,
     return paths
 
 
-def run_scenario(scenario: KukaScenario, out_dir, *, end_time: float | None = None, record: bool = True) -> dict:
-    """Simulate a resolved ``scenario`` with a Meshcat recording and write every output into ``out_dir``."""
-    meshcat = None
-    if record:
-        from pydrake.geometry import Meshcat
+def _quiet_meshcat():
+    """A ``Meshcat`` (used here for its recording only) made without Drake's INFO line about its URL."""
+    import logging
 
-        meshcat = Meshcat()
+    from pydrake.geometry import Meshcat
+
+    logger = logging.getLogger("drake")
+    level = logger.level
+    logger.setLevel(logging.WARNING)
+    try:
+        return Meshcat()
+    finally:
+        logger.setLevel(level)
+
+
+def run_scenario(scenario: KukaScenario, out_dir, *, end_time: float | None = None, record: bool = True) -> dict:
+    """Simulate a resolved ``scenario`` with a Meshcat recording and write every output into ``out_dir``.
+
+    The plan (artifacts, encodings, the letter's fit on the table) is made before the Meshcat
+    opens, and the Meshcat opens without its "listening at" log line: a user error is then the
+    only line on stderr.
+    """
+    plan = plan_scenario(scenario)
+    meshcat = _quiet_meshcat() if record else None
 
     def start(built):
         if built.visualizer is not None:
             built.visualizer.StartRecording(set_transforms_while_recording=False)
 
-    result = simulate(scenario=scenario, end_time=end_time, meshcat=meshcat, on_built=start)
+    result = simulate(scenario=scenario, plan=plan, end_time=end_time, meshcat=meshcat, on_built=start)
     html = None
     if meshcat is not None:
         meshcat.StopRecording()
