@@ -6,26 +6,26 @@ from pathlib import Path
 
 import numpy as np
 
-from .artifacts import CostModel
+from .artifacts import CostModel, atomic_open
 
 FIG7_ITERATIONS = tuple(range(1, 11))
 
 
-def _pyplot():
+def pyplot():
+    """matplotlib.pyplot with the headless Agg backend (figures go to files only)."""
     import matplotlib
 
-    matplotlib.use("Agg")  # headless: figures go to files only
+    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     return plt
 
 
-def _save(fig, path: Path) -> Path:
-    """Save through a temporary name and a rename (no half-written PNG)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.tmp.png")
-    fig.savefig(tmp, dpi=120, bbox_inches="tight")
-    tmp.replace(path)
+def save_figure(fig, path, *, dpi: int = 120) -> Path:
+    """Save a matplotlib figure as PNG through a temporary file and a rename (no half-written PNG)."""
+    path = Path(path)
+    with atomic_open(path, "wb") as f:
+        fig.savefig(f, format="png", dpi=dpi, bbox_inches="tight")
     return path
 
 
@@ -83,7 +83,7 @@ def _plot_demos(ax, model: CostModel, **kw):
 
 def fig6_particle(model: CostModel, path: Path) -> Path:
     """Fig. 6: particle demos, x_ref, Q_t ellipses, and q_nor over the steps with the windows."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, (ax, bx) = plt.subplots(2, 1, figsize=(8, 6.5), gridspec_kw={"height_ratios": [1.2, 1]})
     scale = 1000.0  # metres -> mm on the plot
     for i, d in enumerate(model.demos):
@@ -106,14 +106,14 @@ def fig6_particle(model: CostModel, path: Path) -> Path:
     bx.legend(fontsize=8)
     bx.set_title("perturbation windows shaded: [300, 350] N(0, 50), [700, 750] N(0, 10)")
     fig.tight_layout()
-    out = _save(fig, path)
+    out = save_figure(fig, path)
     plt.close(fig)
     return out
 
 
 def fig7_iterations(model: CostModel, path: Path) -> Path:
     """Fig. 7: x_ref samples at the first iterations, starting from the straight line."""
-    plt = _pyplot()
+    plt = pyplot()
     its = list(model.snapshot_iterations)
     if not its:
         raise ValueError("this cost model holds no snapshots (encode with snapshot_iterations)")
@@ -136,14 +136,14 @@ def fig7_iterations(model: CostModel, path: Path) -> Path:
         ax.set_aspect("equal", adjustable="box")
     fig.suptitle("Fig. 7: sampled reference trajectories over the first CEM iterations (start: a straight line)")
     fig.tight_layout()
-    out = _save(fig, path)
+    out = save_figure(fig, path)
     plt.close(fig)
     return out
 
 
 def fig8_ellipses(model: CostModel, path: Path, title: str = "G") -> Path:
     """Fig. 8: demos, x_ref and local-frame ellipses; q_tan, q_nor over the phase."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(12, 5.2))
     _plot_demos(ax, model)
     ax.plot(model.x_ref[:, 0], model.x_ref[:, 1], color="k", lw=1.4, label="learned $x_{ref}$")
@@ -164,14 +164,14 @@ def fig8_ellipses(model: CostModel, path: Path, title: str = "G") -> Path:
     bx.legend(fontsize=8)
     bx.set_title("weights along the local frame")
     fig.tight_layout()
-    out = _save(fig, path)
+    out = save_figure(fig, path)
     plt.close(fig)
     return out
 
 
 def nll_curve(models: dict[str, CostModel], path: Path) -> Path:
     """The NLL (demo units) of the CEM mean over the iterations, one panel per model."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, axes = plt.subplots(1, len(models), figsize=(5 * len(models), 3.8), squeeze=False)
     for ax, (name, m) in zip(axes[0], models.items()):
         h = m.nll_history
@@ -182,7 +182,7 @@ def nll_curve(models: dict[str, CostModel], path: Path) -> Path:
         # The first iterations drop by orders of magnitude more than the rest; show the tail.
         ax.set_ylim(h.min() - 0.02 * (h[0] - h.min()), h.min() + 0.3 * (h[0] - h.min()))
     fig.tight_layout()
-    out = _save(fig, path)
+    out = save_figure(fig, path)
     plt.close(fig)
     return out
 

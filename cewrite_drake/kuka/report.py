@@ -6,14 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+from ..report import pyplot, save_figure
 
 
 def _save(fig, path) -> Path:
@@ -21,14 +14,14 @@ def _save(fig, path) -> Path:
     import matplotlib.pyplot as plt
 
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
     return Path(path)
 
 
 def trace_figure(result, path) -> Path:
     """The pen trace over the reference, pushed sections highlighted, and the error over time."""
-    plt = _plt()
+    plt = pyplot()
     path = Path(path)
     fig, (ax, ax2) = plt.subplots(1, 2, figsize=(11, 4.5))
     w = result.writing
@@ -83,7 +76,7 @@ def _draw_ellipses(ax, plan, *, every: int, size_mm: float, lw: float) -> float:
 
 def stiffness_ellipses_figure(plan, path, *, every: int = 40, title: str = "") -> Path:
     """Stiffness ellipses K_t along the letter (axis lengths ~ sqrt of the stiffness)."""
-    plt = _plt()
+    plt = pyplot()
     path = Path(path)
     fig, ax = plt.subplots(figsize=(5.5, 5.5))
     p = plan.p_ref * 1000
@@ -96,7 +89,7 @@ def stiffness_ellipses_figure(plan, path, *, every: int = 40, title: str = "") -
 
 def fig13(learned, constant, path) -> Path:
     """Fig. 13: the pushed trace of G (learned gains) and deviation against local normal stiffness."""
-    plt = _plt()
+    plt = pyplot()
     path = Path(path)
     fig, (ax, ax2) = plt.subplots(1, 2, figsize=(11, 5))
     for r, style, label in ((learned, "k", "learned Q_t"), (constant, "tab:green", "constant, same mean")):
@@ -130,7 +123,7 @@ def fig13(learned, constant, path) -> Path:
 
 def fig14(results: dict, path) -> Path:
     """Fig. 14: letters written with the weights learned from G (one panel per letter)."""
-    plt = _plt()
+    plt = pyplot()
     path = Path(path)
     fig, axes = plt.subplots(1, len(results), figsize=(5 * len(results), 5))
     for ax, (name, r) in zip(np.atleast_1d(axes), results.items()):
@@ -147,7 +140,7 @@ def fig14(results: dict, path) -> Path:
 
 def learned_vs_constant_figure(learned, constant, path) -> Path:
     """Tracking error over time with learned and with constant gains (pushes shaded)."""
-    plt = _plt()
+    plt = pyplot()
     path = Path(path)
     fig, (ax, ax2) = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
     for r, color, label in ((learned, "k", "learned Q_t"), (constant, "tab:green", "constant (same mean)")):
