@@ -99,7 +99,7 @@ def _cmd_encode(args) -> int:
     m = model.meta
     print(
         f"encoded {m['source']} demos {','.join(map(str, m['demo_indices']))}: "
-        f"NLL {model.nll_history[0]:.1f} -> {m['final_nll']:.1f} in {settings.iterations} iterations, "
+        f"NLL {m['initial_nll']:.1f} (straight line) -> {m['final_nll']:.1f} in {settings.iterations} iterations, "
         f"{m['elapsed_seconds']:.1f} s; wrote {out}"
     )
     return 0

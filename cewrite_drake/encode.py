@@ -387,6 +387,7 @@ def _encode(demos, settings, progress, snapshot_iterations, snapshot_samples) ->
         "package_version": __version__,
         "elapsed_seconds": elapsed,
         "evaluations": evaluations,
+        "initial_nll": float(problem.to_units(problem.nll(theta0[None])[0])),
         "final_nll": final_nll,
         "normalisation": {"center": problem.center.tolist(), "scale": problem.scale},
         "log_q_bounds_normalised": [problem.log_q_min, problem.log_q_max],

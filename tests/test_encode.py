@@ -72,7 +72,8 @@ def test_g_encoding_beats_the_straight_line_and_meets_the_targets(g_model, g_tra
     held_out = load_lasa("GShape").positions[6]
     mean = g_train.positions.mean(axis=0)
     # Far below the straight-line start.
-    assert g_model.meta["final_nll"] < 0.6 * g_model.nll_history[0]
+    assert g_model.meta["final_nll"] < 0.6 * g_model.meta["initial_nll"]
+    assert g_model.nll_history[-1] == pytest.approx(g_model.meta["final_nll"])
     rmse = lambda x: np.sqrt(np.mean(np.sum((x - held_out) ** 2, axis=1)))  # noqa: E731
     line = mean[0] + g_model.t[:, None] * (mean[-1] - mean[0])
     assert rmse(g_model.x_ref) <= 1.05 * rmse(mean) < 0.5 * rmse(line)
