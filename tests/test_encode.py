@@ -128,11 +128,15 @@ def test_sampled_partition_runs_end_to_end(g_train):
     m.validate()
 
 
-def test_cma_optimizer_uses_the_same_budget(g_train):
+def test_cem_ends_no_worse_than_separable_cma_es_at_equal_evaluations():
+    """The peer the issue names: pycma's separable CMA-ES on the same NLL and budget."""
     pytest.importorskip("cma")
-    m = encode(g_train, EncodeSettings(optimizer="cma", iterations=10, samples=8))
-    assert m.meta["evaluations"] == 10 * 9
-    assert m.nll_history[-1] < m.nll_history[0]
+    demos = load_lasa("NShape").select(range(6))
+    s = EncodeSettings(iterations=60, samples=16)
+    cem, cma = encode(demos, s), encode(demos, replace(s, optimizer="cma"))
+    assert cem.meta["evaluations"] == cma.meta["evaluations"] + 1 == 60 * 17 + 1
+    assert cma.meta["final_nll"] < cma.meta["initial_nll"]
+    assert cem.meta["final_nll"] <= cma.meta["final_nll"]
 
 
 @pytest.mark.parametrize(
