@@ -22,10 +22,14 @@ def pyplot():
 
 
 def save_figure(fig, path, *, dpi: int = 120) -> Path:
-    """Save a matplotlib figure as PNG through a temporary file and a rename (no half-written PNG)."""
+    """Lay out ``fig``, write it as PNG through a temporary file and a rename, and close it."""
+    import matplotlib.pyplot as plt
+
     path = Path(path)
+    fig.tight_layout()
     with atomic_open(path, "wb") as f:
         fig.savefig(f, format="png", dpi=dpi, bbox_inches="tight")
+    plt.close(fig)
     return path
 
 
@@ -105,10 +109,7 @@ def fig6_particle(model: CostModel, path: Path) -> Path:
     bx.set_ylabel("weight [1/mm$^2$]")
     bx.legend(fontsize=8)
     bx.set_title("perturbation windows shaded: [300, 350] N(0, 50), [700, 750] N(0, 10)")
-    fig.tight_layout()
-    out = save_figure(fig, path)
-    plt.close(fig)
-    return out
+    return save_figure(fig, path)
 
 
 def fig7_iterations(model: CostModel, path: Path) -> Path:
@@ -135,10 +136,7 @@ def fig7_iterations(model: CostModel, path: Path) -> Path:
         ax.set_title(f"iteration {its[k]}", fontsize=9)
         ax.set_aspect("equal", adjustable="box")
     fig.suptitle("Fig. 7: sampled reference trajectories over the first CEM iterations (start: a straight line)")
-    fig.tight_layout()
-    out = save_figure(fig, path)
-    plt.close(fig)
-    return out
+    return save_figure(fig, path)
 
 
 def fig8_ellipses(model: CostModel, path: Path, title: str = "G") -> Path:
@@ -163,10 +161,7 @@ def fig8_ellipses(model: CostModel, path: Path, title: str = "G") -> Path:
     bx.set_ylim(np.min(model.q_local) / 3, np.max(model.q_local) * 3)
     bx.legend(fontsize=8)
     bx.set_title("weights along the local frame")
-    fig.tight_layout()
-    out = save_figure(fig, path)
-    plt.close(fig)
-    return out
+    return save_figure(fig, path)
 
 
 def nll_curve(models: dict[str, CostModel], path: Path) -> Path:
@@ -181,10 +176,7 @@ def nll_curve(models: dict[str, CostModel], path: Path) -> Path:
         ax.set_title(f"{name}: NLL (eq. 9) of the CEM mean")
         # The first iterations drop by orders of magnitude more than the rest; show the tail.
         ax.set_ylim(h.min() - 0.02 * (h[0] - h.min()), h.min() + 0.3 * (h[0] - h.min()))
-    fig.tight_layout()
-    out = save_figure(fig, path)
-    plt.close(fig)
-    return out
+    return save_figure(fig, path)
 
 
 def write_encoding_report(*, out_dir, cost=None, particle=None, seed=0, progress=False, save_costs=False):

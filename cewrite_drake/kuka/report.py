@@ -11,12 +11,7 @@ from ..report import pyplot, save_figure
 
 def _save(fig, path) -> Path:
     """Lay out, write (110 dpi) and close ``fig``; returns ``path``."""
-    import matplotlib.pyplot as plt
-
-    fig.tight_layout()
-    save_figure(fig, path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return save_figure(fig, path, dpi=110)
 
 
 def trace_figure(result, path) -> Path:
