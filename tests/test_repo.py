@@ -26,3 +26,18 @@ def test_every_readme_figure_exists():
     for token in text.split("`"):
         if token.startswith("reports/") and token.endswith(".png"):
             assert (ROOT / token).is_file(), token
+
+
+def test_the_math_modules_import_no_drake():
+    """Pure-numpy layer: the core, the encoding, the decoding and the Riccati recursion."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, cewrite_drake.core.cem, cewrite_drake.core.cost, cewrite_drake.core.frames, "
+        "cewrite_drake.core.nullspace, cewrite_drake.core.rbf, cewrite_drake.encode, cewrite_drake.decode, "
+        "cewrite_drake.lqr, cewrite_drake.data, cewrite_drake.artifacts\n"
+        "print([m for m in sys.modules if m.split('.')[0] == 'pydrake'])"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
