@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import shutil
 import tempfile
+from contextlib import contextmanager
 from pathlib import Path
 
 from .artifacts import DIR_MODE
@@ -46,15 +47,28 @@ def run_scenario_file(path, out_dir) -> dict:
         from .kuka.simulate import run_scenario_file as run
     else:
         from .allegro.simulate import run_scenario_file as run
+    with staged_output_dir(out_dir) as tmp:
+        metrics = run(path, tmp)
+    return metrics
+
+
+@contextmanager
+def staged_output_dir(out_dir):
+    """Write an output folder all at once: yields a temporary folder beside ``out_dir``.
+
+    On success the temporary folder replaces ``out_dir`` (an older one is removed); on any
+    error it is removed and ``out_dir`` is left as it was, so a failed run leaves no partial
+    output folder.
+    """
+    out_dir = Path(out_dir)
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
     tmp.chmod(DIR_MODE)  # mkdtemp makes it private; the output folder is an ordinary one
     try:
-        metrics = run(path, tmp)
+        yield tmp
         if out_dir.exists():
             shutil.rmtree(out_dir)
         tmp.rename(out_dir)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    return metrics

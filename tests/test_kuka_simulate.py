@@ -13,7 +13,7 @@ from cewrite_drake.errors import UserError
 from cewrite_drake.kuka.diagram import build_kuka_writing_diagram, make_controller_plant
 from cewrite_drake.kuka.scenario import KukaScenario, LetterSource, Perturbation
 from cewrite_drake.kuka.simulate import CHECK_PERIOD, LIMIT_MARGIN, check_arm_state, simulate
-from test_kuka_systems import make_cost, make_test_plan
+from test_kuka_systems import make_cost, make_test_scenario
 
 SHORT = """robot: kuka
 letter:
@@ -100,6 +100,24 @@ def test_divergence_is_reported_with_the_time(artifact):
         simulate(scenario=s)
 
 
+@pytest.mark.parametrize("phase, window", [("settle", [0.1, 0.4]), ("hold", [1.6, 1.9])])
+def test_pen_lift_is_caught_outside_the_writing_time(artifact, phase, window):
+    # The pen is meant to be on the paper the whole run: a 30 N pull up while it waits at the
+    # start (settle) or at the end (hold) lifts it off, and the run stops inside that window.
+    s = KukaScenario(
+        letter=LetterSource(artifact=str(artifact)), letter_height_m=0.03, settle_s=0.5, writing_duration_s=1.0,
+        hold_s=0.5, max_lift_s=0.05,
+        perturbations=[Perturbation(window=window, direction="fixed", vector=[0, 0, 1], magnitude_N=30.0)],
+    )
+    with pytest.raises(UserError, match=r"diverged at t = (\d\.\d+) s: the pen left the paper") as e:
+        simulate(scenario=s)
+    m = re.search(r"t = (\d\.\d+) s: .*tip (-?\d+\.\d) mm above it", str(e.value))
+    t, height = float(m[1]), float(m[2])
+    assert window[0] + s.max_lift_s < t <= window[1], str(e.value)
+    assert not (0.5 <= t <= 1.5)  # not during the writing time
+    assert height > 2.0, str(e.value)
+
+
 PUSHED = """robot: kuka
 letter:
   artifact: {artifact}
@@ -150,8 +168,8 @@ def test_nan_stops_with_the_time(artifact, tmp_path, capsys):
 
 
 def test_check_arm_state_on_a_simulated_state():
-    plan = make_test_plan(settle_s=1.0)
-    built = build_kuka_writing_diagram(plan=plan)
+    scenario, plan = make_test_scenario(settle_s=1.0)
+    built = build_kuka_writing_diagram(scenario=scenario, plan=plan)
     sim = Simulator(built.diagram)
     ctx = sim.get_mutable_context()
     built.plant.SetPositions(built.plant.GetMyMutableContextFromRoot(ctx), built.iiwa, built.q_start)
@@ -244,6 +262,37 @@ def test_cli_demo_writes_everything_and_prints_the_recording(artifact, tmp_path,
     m = json.loads((out / "kuka_G" / "metrics.json").read_text())
     assert m["sim_seconds"] == pytest.approx(copy.end_time) and len(m["perturbations"]) == 2
     assert m["contact_fraction"] > 0.95
+
+
+def test_failed_demo_leaves_no_output_folder(artifact, tmp_path, capsys, monkeypatch):
+    # The demo fails halfway: the encoding figures are written, then the KUKA run stops after
+    # writing part of its folder. Nothing is left (no partial or temporary folder), and an
+    # older demo folder stays as it was.
+    import cewrite_drake.kuka.simulate as kuka_simulate
+    import cewrite_drake.report as report
+
+    def fake_encoding(*, out_dir, **kwargs):
+        out_dir.mkdir(parents=True)
+        (out_dir / "G.npz").write_bytes(Path(artifact).read_bytes())
+        return [out_dir / "G.npz"]
+
+    def failing_run(path, out_dir):
+        out_dir.mkdir(parents=True)
+        (out_dir / "metrics.json").write_text("{}")
+        raise UserError("simulation diverged at t = 1.234 s: the pen left the paper")
+
+    monkeypatch.setattr(report, "write_encoding_report", fake_encoding)
+    monkeypatch.setattr(kuka_simulate, "run_scenario_file", failing_run)
+    runs = tmp_path / "runs"
+    out = runs / "demo"
+    assert main(["demo", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err == "error: simulation diverged at t = 1.234 s: the pen left the paper\n", err
+    assert not out.exists() and list(runs.iterdir()) == []
+    out.mkdir()
+    (out / "old.txt").write_text("an earlier demo")
+    assert main(["demo", "--out", str(out)]) == 2
+    assert [p.name for p in runs.iterdir()] == ["demo"] and [p.name for p in out.iterdir()] == ["old.txt"]
 
 
 @pytest.mark.parametrize("case", ["missing artifact", "nan"])

@@ -1,5 +1,7 @@
 """LeafSystems of the KUKA writing diagram, each against an independent oracle (short horizons)."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
@@ -15,7 +17,8 @@ from cewrite_drake.kuka.diagram import add_arm, make_controller_plant, solve_pen
 from cewrite_drake.kuka.plan import SURFACE_Z, make_plan
 from cewrite_drake.kuka.scenario import KukaScenario, LetterSource, Perturbation
 from cewrite_drake.kuka.systems import (
-    ImpedanceController, PEN_TIP_FRAME, PenTrace, PerturbationInjector, ReferenceSource, _rotation_error, p_PenTip,
+    ImpedanceController, PEN_TIP_FRAME, PenForceSensor, PenTrace, PerturbationInjector, ReferenceSource,
+    _rotation_error, p_PenTip,
 )
 
 
@@ -33,9 +36,14 @@ def make_cost(shape: str = "GShape") -> CostModel:
     )
 
 
-def make_test_plan(**changes):
+def make_test_scenario(**changes):
+    """A scenario and its plan on the test cost model (no artifact file: the plan is made here)."""
     scenario = KukaScenario(letter=LetterSource(artifact="unused.npz"), **changes)
-    return make_plan(scenario, make_cost())
+    return scenario, make_plan(scenario, make_cost())
+
+
+def make_test_plan(**changes):
+    return make_test_scenario(**changes)[1]
 
 
 def test_reference_source_interpolates_and_holds():
@@ -101,7 +109,7 @@ def test_controller_torque_at_rest_is_inverse_dynamics_of_the_pen_force():
     plant.SetPositions(ctx, q)
     X = plant.GetFrameByName(PEN_TIP_FRAME).CalcPoseInWorld(ctx)
     tau = ctl.torque(np.concatenate([q, np.zeros(7)]), X.translation()[:2], np.zeros(2), np.zeros(2),
-                     np.array([800.0, 0, 0, 800]), np.array([50.0, 0, 0, 50]))
+                     np.array([800.0, 0, 0, 800]), np.array([50.0, 0, 0, 50]), 2.0)
     # Oracle: inverse dynamics with zero acceleration and the table's reaction (+2 N up at the tip):
     # the motors must hold gravity and press the tip down with 2 N.
     forces = MultibodyForces(plant)
@@ -137,6 +145,9 @@ def _free_arm_loop(K: float, push: Perturbation | None, end: float):
         builder.Connect(src.get_output_port(), ctl.GetInputPort(name))
     builder.Connect(plant.get_state_output_port(iiwa), ctl.GetInputPort("iiwa.state"))
     builder.Connect(ctl.GetOutputPort("iiwa.torque"), plant.get_actuation_input_port(iiwa))
+    sensor = builder.AddNamedSystem("pen_force_sensor", PenForceSensor(plant.GetBodyByName("pen").index()))
+    builder.Connect(plant.get_contact_results_output_port(), sensor.GetInputPort("contact_results"))
+    builder.Connect(sensor.GetOutputPort("f_normal"), ctl.GetInputPort("f_normal"))
     pushes = builder.AddNamedSystem(
         "perturbations", PerturbationInjector(plan, [push] if push else [], pen_body_index=plant.GetBodyByName("pen").index(), seed=0)
     )
@@ -196,11 +207,11 @@ def test_perturbation_directions_windows_and_seeds():
     assert len(set(np.round(g, 9))) == 10 and np.all(np.abs(g) < 5.0 * 5)
 
 
-def test_pen_trace_reports_contact_and_drake_kinematics():
-    plan = make_test_plan(settle_s=1.0)
+def test_pen_trace_and_force_sensor_report_contact_and_drake_kinematics():
+    scenario, plan = make_test_scenario(settle_s=1.0)
     from cewrite_drake.kuka.diagram import build_kuka_writing_diagram
 
-    built = build_kuka_writing_diagram(plan=plan, pen_force=2.0)
+    built = build_kuka_writing_diagram(scenario=scenario, plan=plan)
     sim = Simulator(built.diagram)
     ctx = sim.get_mutable_context()
     pc = built.plant.GetMyMutableContextFromRoot(ctx)
@@ -216,6 +227,52 @@ def test_pen_trace_reports_contact_and_drake_kinematics():
     results = built.plant.get_contact_results_output_port().Eval(pc)
     total = sum(results.point_pair_contact_info(i).contact_force() for i in range(results.num_point_pair_contacts()))
     assert abs(abs(total[2]) - tr[5]) < 1e-9
+    # The force sensor: the normal force on the flat table is the vertical force on the pen.
+    f_n = built.diagram.GetOutputPort("pen.f_normal").Eval(ctx)[0]
+    assert f_n == pytest.approx(tr[5], rel=1e-9) and f_n > 0
+    # Lifted pen (tip 5 mm above the paper, at rest): the next step has no contact, no force.
+    # (Drake's discrete plant reports the contact of its last step, as a sensor would.)
+    q_up = solve_pen_pose(built.controller_plant, [plan.p_ref[0, 0], plan.p_ref[0, 1], SURFACE_Z + 0.005])
+    built.plant.SetPositions(pc, built.iiwa, q_up)
+    built.plant.SetVelocities(pc, built.iiwa, np.zeros(7))
+    sim.AdvanceTo(0.3 + 1e-3)
+    assert built.diagram.GetOutputPort("pen.trace").Eval(ctx)[6] == 0.0
+    assert built.diagram.GetOutputPort("pen.f_normal").Eval(ctx)[0] == 0.0
+
+
+def test_force_regulator_pi_step_clamp_and_freeze():
+    plant = make_controller_plant()
+    q = solve_pen_pose(plant, [0.6, 0.0, SURFACE_Z])
+    ctl = ImpedanceController(plant, period=1e-3, pen_force=2.0, q_nominal=q, force_kp=1.5, force_ki=40.0, force_i_max=0.1)
+    f, i = ctl.normal_force_command(1.5, 0.02)  # pressing 0.5 N too lightly
+    assert i == pytest.approx(0.02 + 40.0 * 1e-3 * 0.5)
+    assert f == pytest.approx(2.0 + 1.5 * 0.5 + i)
+    assert ctl.normal_force_command(2.0, 0.03) == pytest.approx((2.03, 0.03))  # no error: feedforward + integral
+    assert ctl.normal_force_command(0.0, 0.05)[1] == 0.05  # lifted: the integral is frozen
+    assert ctl.normal_force_command(-1e3, 0.0)[1] == 0.0
+    assert ctl.normal_force_command(100.0, 0.0)[1] == -0.1  # clamped (anti-windup)
+    assert ctl.normal_force_command(-100.0, 0.09)[1] == 0.09  # negative reading: not touching
+    off = ImpedanceController(plant, period=1e-3, pen_force=2.0, q_nominal=q, force_kp=0.0, force_ki=0.0)
+    assert off.normal_force_command(1.0, 0.0) == (2.0, 0.0)  # kp = ki = 0: the old feedforward
+
+
+def test_force_regulator_holds_the_set_force_while_writing(tmp_path):
+    # Closed loop on the test letter, 10 cm, written fast (3 s): the mean normal force over the
+    # writing time matches the 2 N set force within 1 %; the feedforward alone (kp = ki = 0, the
+    # controller before the regulator) misses it by several times more.
+    from cewrite_drake.kuka.simulate import simulate
+
+    path = tmp_path / "g.npz"
+    make_cost().save(path)
+    base = KukaScenario(letter=LetterSource(artifact=str(path)), settle_s=0.3, writing_duration_s=3.0, hold_s=0.0)
+    errors = {}
+    for name, gains in {"pi": {}, "feedforward": {"pen_force_kp": 0.0, "pen_force_ki": 0.0}}.items():
+        r = simulate(scenario=dataclasses.replace(base, **gains))
+        errors[name] = abs(r.f_contact[r.writing, 2].mean() - 2.0)
+        assert r.metrics["pen_force_mean_N"] == pytest.approx(r.f_contact[r.writing, 2].mean())
+        assert r.metrics["contact_fraction"] == 1.0
+    assert errors["pi"] < 0.01 * 2.0, errors  # within 1 % of the set force
+    assert errors["feedforward"] > 3 * errors["pi"], errors
 
 
 def test_controller_plant_context_follows_the_state_input_of_each_context():
@@ -229,14 +286,18 @@ def test_controller_plant_context_follows_the_state_input_of_each_context():
     for c in contexts:
         for name, value in ref.items():
             ctl.GetInputPort(name).FixValue(c, np.asarray(value, dtype=float))
+        ctl.GetInputPort("f_normal").FixValue(c, [1.5])  # 0.5 N short of the set force
     rng = np.random.default_rng(0)
     states = [np.concatenate([q + rng.uniform(-0.1, 0.1, 7), rng.uniform(-0.3, 0.3, 7)]) for _ in range(4)]
     for k, x in enumerate(states):  # alternate contexts, change the input every time
         c = contexts[k % 2]
         ctl.GetInputPort("iiwa.state").FixValue(c, x)
-        tau = ctl.EvalUniquePeriodicDiscreteUpdate(c).get_vector().CopyToVector()
-        expected = ctl.torque(x, *(np.asarray(ref[n], dtype=float) for n in ("x_ref", "xdot_ref", "xddot_ref", "K", "D")))
+        update = ctl.EvalUniquePeriodicDiscreteUpdate(c)
+        tau = update.get_vector(0).CopyToVector()
+        f_cmd, integral = ctl.normal_force_command(1.5, 0.0)  # one PI step from the context's zero integral
+        expected = ctl.torque(x, *(np.asarray(ref[n], dtype=float) for n in ("x_ref", "xdot_ref", "xddot_ref", "K", "D")), f_cmd)
         np.testing.assert_allclose(tau, expected, rtol=1e-12, atol=1e-9)
+        assert update.get_vector(1).GetAtIndex(0) == pytest.approx(integral) and integral > 0
     assert not hasattr(ctl, "_plant_context")
 
 

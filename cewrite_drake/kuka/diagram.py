@@ -3,8 +3,11 @@
 Plant: our iiwa14 with a pen (``models/kuka/iiwa14_pen.urdf``) and a table
 (``models/kuka/table.sdf``), a discrete MultibodyPlant with point contact between the pen tip and
 the writing surface (friction from the model files), and a SceneGraph. Systems (each named):
-``reference``, ``impedance_controller``, ``perturbations``, ``pen_trace``, ``pen_trace_log``,
+``reference``, ``impedance_controller``, ``pen_force_sensor`` (the measured normal force fed
+back to the controller's force regulator), ``perturbations``, ``pen_trace``, ``pen_trace_log``,
 ``push_log``, and, with a Meshcat, its visualizer and ``ink``.
+
+:func:`build_kuka_writing_diagram` is the one builder: it takes a :class:`KukaScenario`.
 """
 
 from __future__ import annotations
@@ -21,10 +24,11 @@ from pydrake.systems.primitives import LogVectorOutput
 
 from ..errors import UserError
 from ..resources import add_package
-from .plan import SURFACE_Z, TABLE_XY, WritingPlan
+from .plan import SURFACE_Z, TABLE_XY, WritingPlan, plan_scenario
+from .scenario import KukaScenario
 from .systems import (
-    PEN_BODY, PEN_TIP_FRAME, ImpedanceController, InkDrawer, PenTrace, PerturbationInjector, R_WPen_desired,
-    ReferenceSource,
+    PEN_BODY, PEN_TIP_FRAME, ImpedanceController, InkDrawer, PenForceSensor, PenTrace, PerturbationInjector,
+    R_WPen_desired, ReferenceSource,
 )
 
 ARM_URL = "package://cewrite_drake/kuka/iiwa14_pen.urdf"
@@ -100,6 +104,7 @@ class KukaWritingDiagram:
     """The built diagram and the handles ``simulate`` needs."""
 
     diagram: object
+    plan: WritingPlan
     plant: MultibodyPlant
     controller_plant: MultibodyPlant
     iiwa: object
@@ -111,22 +116,30 @@ class KukaWritingDiagram:
 
 
 def build_kuka_writing_diagram(
-    *, plan: WritingPlan, perturbations=(), time_step: float = 1e-3, controller_period: float = 1e-3,
-    pen_force: float = 2.0, log_period: float = 5e-3, seed: int = 0, meshcat=None,
+    *, scenario: KukaScenario, plan: WritingPlan | None = None, meshcat=None,
 ) -> KukaWritingDiagram:
-    """Build the writing diagram for ``plan``.
+    """Build the writing diagram of ``scenario`` (artifact paths already resolved).
 
     Args:
-        plan: the letter on the table and its gains (:func:`cewrite_drake.kuka.plan.make_plan`).
-        perturbations: :class:`~cewrite_drake.kuka.scenario.Perturbation` list.
-        time_step: plant step [s]; controller_period: impedance controller period [s].
-        pen_force: normal pen force [N]; log_period: pen-trace log period [s].
-        seed: seed of the gaussian pushes.
+        scenario: the run: letter, gains, pen force and its regulator gains, perturbations, time
+            step, controller and log periods, seed.
+        plan: the scenario's writing plan if it is already made (``plan_scenario(scenario)``,
+            e.g. to report a bad letter before a Meshcat opens); by default it is made here.
+            It must belong to ``scenario`` (same writing times).
         meshcat: a ``Meshcat`` to visualise in (and draw the ink), or None.
 
     Exported ports: ``iiwa.state`` (14), ``iiwa.torque`` (7), ``pen.trace`` (7: p_WP, f_contact, touching),
-    ``pen.push`` (3: the applied push [N]).
+    ``pen.push`` (3: the applied push [N]), ``pen.f_normal`` (1: the measured normal force [N]).
     """
+    if plan is None:
+        plan = plan_scenario(scenario)
+    elif not (np.isclose(plan.t_start, scenario.settle_s)
+              and np.isclose(plan.t_end - plan.t_start, scenario.writing_duration_s)):
+        raise ValueError(
+            f"the plan (writing {plan.t_start:g}-{plan.t_end:g} s) is not the scenario's "
+            f"(settle {scenario.settle_s:g} s, writing {scenario.writing_duration_s:g} s)"
+        )
+    time_step, log_period = scenario.time_step, scenario.log_period
     builder = DiagramBuilder()
     config = MultibodyPlantConfig(time_step=time_step, contact_model="point", discrete_contact_approximation="lagged")
     plant, scene_graph = AddMultibodyPlant(config, builder)
@@ -149,15 +162,21 @@ def build_kuka_writing_diagram(
     reference = builder.AddNamedSystem("reference", ReferenceSource(plan))
     controller = builder.AddNamedSystem(
         "impedance_controller",
-        ImpedanceController(controller_plant, period=controller_period, pen_force=pen_force, q_nominal=q_start),
+        ImpedanceController(
+            controller_plant, period=scenario.controller_period, pen_force=scenario.pen_force_N, q_nominal=q_start,
+            force_kp=scenario.pen_force_kp, force_ki=scenario.pen_force_ki, force_i_max=scenario.pen_force_i_max_N,
+        ),
     )
     pushes = builder.AddNamedSystem(
-        "perturbations", PerturbationInjector(plan, list(perturbations), pen_body_index=pen, seed=seed)
+        "perturbations", PerturbationInjector(plan, list(scenario.perturbations), pen_body_index=pen, seed=scenario.seed)
     )
+    sensor = builder.AddNamedSystem("pen_force_sensor", PenForceSensor(pen))
     trace = builder.AddNamedSystem("pen_trace", PenTrace(pen))
     for name in ("x_ref", "xdot_ref", "xddot_ref", "K", "D"):
         builder.Connect(reference.GetOutputPort(name), controller.GetInputPort(name))
     builder.Connect(plant.get_state_output_port(iiwa), controller.GetInputPort("iiwa.state"))
+    builder.Connect(plant.get_contact_results_output_port(), sensor.GetInputPort("contact_results"))
+    builder.Connect(sensor.GetOutputPort("f_normal"), controller.GetInputPort("f_normal"))
     builder.Connect(controller.GetOutputPort("iiwa.torque"), plant.get_actuation_input_port(iiwa))
     builder.Connect(pushes.GetOutputPort("spatial_forces"), plant.get_applied_spatial_force_input_port())
     builder.Connect(plant.get_body_poses_output_port(), trace.GetInputPort("body_poses"))
@@ -171,6 +190,7 @@ def build_kuka_writing_diagram(
     builder.ExportOutput(controller.GetOutputPort("iiwa.torque"), "iiwa.torque")
     builder.ExportOutput(trace.GetOutputPort("trace"), "pen.trace")
     builder.ExportOutput(pushes.GetOutputPort("force"), "pen.push")
+    builder.ExportOutput(sensor.GetOutputPort("f_normal"), "pen.f_normal")
 
     visualizer = None
     if meshcat is not None:
@@ -182,6 +202,6 @@ def build_kuka_writing_diagram(
     diagram = builder.Build()
     diagram.set_name("kuka_writing")
     return KukaWritingDiagram(
-        diagram=diagram, plant=plant, controller_plant=controller_plant, iiwa=iiwa, q_start=q_start,
+        diagram=diagram, plan=plan, plant=plant, controller_plant=controller_plant, iiwa=iiwa, q_start=q_start,
         trace_log=trace_log, push_log=push_log, visualizer=visualizer, friction=friction,
     )

@@ -98,6 +98,15 @@ def load_cost(src: LetterSource, seed: int) -> CostModel:
     return encode(load_lasa(src.shape), EncodeSettings(**kwargs))
 
 
+def plan_scenario(scenario: KukaScenario) -> WritingPlan:
+    """The writing plan of a (resolved) scenario: load or encode its cost models, place the letter."""
+    letter = load_cost(scenario.letter, scenario.seed)
+    weights = None
+    if scenario.weights_from.artifact or scenario.weights_from.shape:
+        weights = load_cost(scenario.weights_from, scenario.seed)
+    return make_plan(scenario, letter, weights)
+
+
 def _height(x) -> float:
     h = float(np.ptp(x[:, 1]))
     if h <= 0:

@@ -166,14 +166,13 @@ def diagram_picture(scenario_path, out_path=None) -> Path:
     from ..errors import UserError
     from .diagram import build_kuka_writing_diagram
     from .scenario import load_scenario, resolve
-    from .simulate import plan_scenario
 
     scenario_path = Path(scenario_path)
     out_path = Path(out_path) if out_path else scenario_path.with_suffix(".svg")
     if shutil.which("dot") is None:
         raise UserError("the Graphviz 'dot' program is needed to draw diagrams (apt-get install graphviz)")
     scenario = resolve(load_scenario(scenario_path), scenario_path.resolve().parent)
-    built = build_kuka_writing_diagram(plan=plan_scenario(scenario), perturbations=scenario.perturbations, meshcat=Meshcat())
+    built = build_kuka_writing_diagram(scenario=scenario, meshcat=Meshcat())
     dot = built.diagram.GetGraphvizString(max_depth=1)
     svg = subprocess.run(["dot", "-Tsvg"], input=dot.encode(), capture_output=True, check=True).stdout
     out_path.write_bytes(svg)

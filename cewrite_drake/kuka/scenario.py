@@ -73,12 +73,17 @@ class KukaScenario:
         control_cost_R: R = control_cost_R * I of the LQR [1/N^2].
         tool_mass_kg: mass of the tool model (eq. 10) [kg].
         velocity_weight: velocity weight of Qbar_t [s^2/m^2].
-        pen_force_N: normal force the pen presses with [N].
+        pen_force_N: normal force the pen presses with [N] (the force regulator's set point).
+        pen_force_kp: proportional gain of the force regulator on the measured normal force [N/N].
+        pen_force_ki: its integral gain [1/s] (0 and 0: feedforward only, no force feedback).
+        pen_force_i_max_N: anti-windup clamp of the integral [N].
         perturbations: pushes on the pen tip.
         time_step: MultibodyPlant time step [s].
         controller_period: period of the impedance controller [s].
         log_period: period of the pen trace [s].
-        max_lift_s: the run stops if the pen is off the paper this long during writing [s].
+        max_lift_s: the run stops if the pen is off the paper this long [s]. The pen is meant to
+            be on the paper the whole run (it starts pressed at the start point, writes in one
+            stroke and stays at the end point), so this holds from t = 0 to the end.
         seed: seed of every random draw (gaussian pushes; the on-the-fly encodings).
     """
 
@@ -95,6 +100,9 @@ class KukaScenario:
     tool_mass_kg: float = 3.0
     velocity_weight: float = 1e-4
     pen_force_N: float = 2.0
+    pen_force_kp: float = 1.0
+    pen_force_ki: float = 20.0
+    pen_force_i_max_N: float = 1.0
     perturbations: list[Perturbation] = field(default_factory=list)
     time_step: float = 0.001
     controller_period: float = 0.001
@@ -135,7 +143,8 @@ class KukaScenario:
         for name, value in positive.items():
             if not value > 0:
                 raise UserError(f"{where}: {name} must be positive, got {value}")
-        for name in ("settle_s", "hold_s", "velocity_weight", "pen_force_N"):
+        for name in ("settle_s", "hold_s", "velocity_weight", "pen_force_N", "pen_force_kp", "pen_force_ki",
+                     "pen_force_i_max_N"):
             if not getattr(self, name) >= 0:
                 raise UserError(f"{where}: {name} must be non-negative, got {getattr(self, name)}")
         if len(self.center_xy) != 2:

@@ -20,7 +20,7 @@ from threadpoolctl import threadpool_limits
 
 from ..artifacts import atomic_savez, atomic_write_text
 from ..errors import UserError
-from .plan import WritingPlan, load_cost, make_plan
+from .plan import WritingPlan, plan_scenario
 from .scenario import KukaScenario, load_scenario, resolve
 
 #: Seconds after a push window in which its deviation still counts (the recovery).
@@ -60,15 +60,6 @@ class SimulationResult:
         )
 
 
-def plan_scenario(scenario: KukaScenario) -> WritingPlan:
-    """The writing plan of a (resolved) scenario: load or encode its cost models."""
-    letter = load_cost(scenario.letter, scenario.seed)
-    weights = None
-    if scenario.weights_from.artifact or scenario.weights_from.shape:
-        weights = load_cost(scenario.weights_from, scenario.seed)
-    return make_plan(scenario, letter, weights)
-
-
 def simulate(
     *, scenario: KukaScenario, plan: WritingPlan | None = None, end_time: float | None = None,
     meshcat=None, on_built=None,
@@ -77,7 +68,7 @@ def simulate(
 
     Args:
         scenario: the scenario.
-        plan: its writing plan (default: :func:`plan_scenario`).
+        plan: its writing plan if already made (default: made by the builder).
         end_time: stop early at this simulated time [s] (default: the scenario's end).
         meshcat: a ``Meshcat`` to draw in, or None.
         on_built: optional callback ``f(built)`` called with the built diagram before simulating
@@ -90,12 +81,8 @@ def simulate(
 
     from .diagram import build_kuka_writing_diagram
 
-    plan = plan_scenario(scenario) if plan is None else plan
-    built = build_kuka_writing_diagram(
-        plan=plan, perturbations=scenario.perturbations, time_step=scenario.time_step,
-        controller_period=scenario.controller_period, pen_force=scenario.pen_force_N,
-        log_period=scenario.log_period, seed=scenario.seed, meshcat=meshcat,
-    )
+    built = build_kuka_writing_diagram(scenario=scenario, plan=plan, meshcat=meshcat)
+    plan = built.plan
     if on_built is not None:
         on_built(built)
     diagram, plant = built.diagram, built.plant
@@ -130,7 +117,14 @@ def simulate(
 
 
 def _advance(simulator, t_final, scenario, plan, diagram, lo, hi) -> None:
-    """Advance to ``t_final`` in CHECK_PERIOD chunks; raise :class:`UserError` on divergence."""
+    """Advance to ``t_final`` in CHECK_PERIOD chunks; raise :class:`UserError` on divergence.
+
+    Checked every CHECK_PERIOD: a finite arm state within its joint limits (+ LIMIT_MARGIN),
+    and the pen on the paper: the pen is meant to touch it the whole run (it starts pressed at
+    the start point, writes the letter in one stroke and stays at the end point: settle, writing
+    and hold alike), so off the paper (no contact and the tip LIFT_HEIGHT above the surface) for
+    more than ``max_lift_s`` at any time is a divergence.
+    """
     trace_port = diagram.GetOutputPort("pen.trace")
     state_port = diagram.GetOutputPort("iiwa.state")
     context = simulator.get_context()
@@ -148,7 +142,7 @@ def _advance(simulator, t_final, scenario, plan, diagram, lo, hi) -> None:
         tr = trace_port.Eval(context)
         if tr[6] > 0.5 or tr[2] < plan.surface_z + LIFT_HEIGHT:
             last_touch = t
-        elif plan.t_start <= t <= plan.t_end and t - last_touch > scenario.max_lift_s:
+        elif t - last_touch > scenario.max_lift_s:
             raise UserError(
                 f"simulation diverged at t = {t:.3f} s: the pen left the paper for more than "
                 f"{scenario.max_lift_s:g} s (tip {1000 * (tr[2] - plan.surface_z):.1f} mm above it)"
@@ -324,20 +318,23 @@ def run_demo(out_dir, *, cost=None, progress: bool = False) -> Path:
 
     Writes the encoding figures and ``encoding/G.npz`` (GShape encoded with seed 0 unless
     ``cost`` names a GShape cost model), a copy of ``diagrams/kuka_write_G.yaml`` that uses that
-    artifact (``kuka_write_G.yaml``), and the KUKA run in ``kuka_G/`` (metrics.json, trace.npz,
-    recording.html, trace.png). Returns the path of ``recording.html``.
+    artifact (``kuka_write_G.yaml``, the path relative to it), and the KUKA run in ``kuka_G/``
+    (metrics.json, trace.npz, recording.html, trace.png). Everything is written into a
+    temporary folder beside ``out_dir`` that replaces it at the end, so a failed demo leaves no
+    partial folder (and an older ``out_dir`` as it was). Returns the path of ``recording.html``.
     """
     from pydrake.common.yaml import yaml_dump_typed
 
     from ..report import write_encoding_report
     from ..resources import DIAGRAMS_DIR
-    from ..simulate import run_scenario_file as dispatch
+    from ..simulate import staged_output_dir
 
     out_dir = Path(out_dir)
-    write_encoding_report(out_dir=out_dir / "encoding", cost=cost, particle=None, seed=0, progress=progress, save_costs=True)
-    artifact = Path(cost).resolve() if cost else (out_dir / "encoding" / "G.npz").resolve()
     scenario = load_scenario(DIAGRAMS_DIR / "kuka_write_G.yaml")
-    scenario = dataclasses.replace(scenario, letter=dataclasses.replace(scenario.letter, shape="", artifact=str(artifact)))
-    path = atomic_write_text(out_dir / "kuka_write_G.yaml", yaml_dump_typed(scenario))
-    dispatch(path, out_dir / "kuka_G")
+    with staged_output_dir(out_dir) as tmp:
+        write_encoding_report(out_dir=tmp / "encoding", cost=cost, particle=None, seed=0, progress=progress, save_costs=True)
+        artifact = str(Path(cost).resolve()) if cost else "encoding/G.npz"  # relative: resolves next to the copy
+        scenario = dataclasses.replace(scenario, letter=dataclasses.replace(scenario.letter, shape="", artifact=artifact))
+        path = atomic_write_text(tmp / "kuka_write_G.yaml", yaml_dump_typed(scenario))
+        run_scenario_file(path, tmp / "kuka_G")
     return out_dir / "kuka_G" / "recording.html"

@@ -1,9 +1,12 @@
 """LeafSystems of the KUKA writing diagram.
 
 - :class:`ReferenceSource`: x_ref(t), xdot_ref(t), xddot_ref(t) and the LQR gains at time t.
-- :class:`ImpedanceController`: pen-tip Cartesian impedance (LQR gains) in the writing plane, a
-  force regulator along the surface normal, orientation hold, gravity and Coriolis compensation,
-  null-space posture; a 1 kHz discrete controller with its own contact-free plant.
+- :class:`PenForceSensor`: the normal force of the table on the pen, read off the plant's
+  ``ContactResults`` (a force sensor at the pen tip).
+- :class:`ImpedanceController`: pen-tip Cartesian impedance (LQR gains) in the writing plane, a PI
+  force regulator (feedforward + PI on the measured normal force, anti-windup) along the surface
+  normal, orientation hold, gravity and Coriolis compensation, null-space posture; a 1 kHz
+  discrete controller with its own contact-free plant.
 - :class:`PerturbationInjector`: ``ExternallyAppliedSpatialForce`` on the pen during windows.
 - :class:`PenTrace`: pen tip position, contact force and contact flag (for a log sink).
 - :class:`InkDrawer`: the ink on the table in Meshcat (and in its recording).
@@ -112,6 +115,54 @@ class ReferenceSource(LeafSystem):
         output.SetFromVector(_interp_rows(self._t, self._D, context.get_time()))
 
 
+def pen_contact(results, pen_index) -> tuple[np.ndarray, float, bool]:
+    """The table's push on the pen from Drake's ``ContactResults`` (point contact).
+
+    Returns ``(f_W, f_normal, touching)``: the total contact force on the pen (3,) [N] in the
+    world, its component along the contact normals pointing out of the other body into the pen
+    [N] (>= 0 when pressing), and whether the pen touches anything.
+    """
+    f = np.zeros(3)
+    f_n = 0.0
+    touching = False
+    for i in range(results.num_point_pair_contacts()):
+        info = results.point_pair_contact_info(i)
+        if info.bodyB_index() == pen_index:
+            f_on_pen = info.contact_force()
+        elif info.bodyA_index() == pen_index:
+            f_on_pen = -info.contact_force()
+        else:
+            continue
+        # nhat_BA_W points from B into A; the force on B pushes it along -nhat, the force on A along +nhat.
+        nhat = info.point_pair().nhat_BA_W
+        f_n += float(f_on_pen @ (-nhat if info.bodyB_index() == pen_index else nhat))
+        f = f + f_on_pen
+        touching = True
+    return f, f_n, touching
+
+
+class PenForceSensor(LeafSystem):
+    """A force sensor at the pen tip: the normal force the table applies on the pen.
+
+    Reads the plant's ``ContactResults`` (point contact). Drake's discrete plant samples them at
+    each step: the reading is the contact force of the last plant step, one step old, as a real
+    sensor's would be (and the controller reading it is no algebraic loop). Keeps no state.
+
+    Input port: ``contact_results`` (the plant's).
+    Output port: ``f_normal`` (1) [N], the normal contact force on the pen (>= 0, 0 when lifted).
+    """
+
+    def __init__(self, pen_body_index):
+        super().__init__()
+        self._pen = pen_body_index
+        self._contact_port = self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults()))
+        self._f_port = self.DeclareVectorOutputPort("f_normal", 1, self.CalcNormalForce)
+
+    def CalcNormalForce(self, context, output):
+        _, f_n, _ = pen_contact(self._contact_port.Eval(context), self._pen)
+        output.SetAtIndex(0, f_n)
+
+
 class ImpedanceController(LeafSystem):
     """LQG Cartesian impedance of the pen tip, a discrete controller at ``period`` seconds.
 
@@ -123,16 +174,24 @@ class ImpedanceController(LeafSystem):
         tau = J^T F + C v - tau_g + (I - J^T Lambda J M^-1) M a_null,  a_null = k_null (q0 - q) - d_null v
 
     with F_xy = K_t (x_ref - p_xy) + D_t (xdot_ref - v_xy) (the LQR gains), a_ff = (0, xddot_ref, 0),
-    F_z = -pen_force - d_z v_z (presses with ``pen_force`` N; no force sensor: on a rigid
-    table the static normal force equals the command because gravity is compensated),
     a_rot = k_rot * axis_angle(R_des R_WP^T) - d_rot w (orientation hold and posture are set in
-    acceleration units [1/s^2, 1/s], so the light wrist stays stable at 1 kHz).
+    acceleration units [1/s^2, 1/s], so the light wrist stays stable at 1 kHz), and the normal
+    force regulator
+
+        F_z = -f_cmd - d_z v_z,  f_cmd = pen_force + k_pf e_k + I_k,  e_k = pen_force - f_meas_k
+        I_k = clip(I_{k-1} + k_if * period * e_k, -i_max, i_max)   (only while f_meas_k > 0)
+
+    (feedforward + PI on the measured normal force ``f_normal``; anti-windup: the integral is
+    clamped and frozen while the pen is off the paper, so a lift does not wind it up). The
+    integral I [N] is discrete state in the Context. With ``k_pf = k_if = 0`` it is the plain
+    feedforward.
 
     The controller plant is the arm with its pen and no table (no contact), as Drake practice does.
 
     Input ports: ``iiwa.state`` (14) [rad, rad/s], ``x_ref`` (2), ``xdot_ref`` (2),
-    ``xddot_ref`` (2), ``K`` (4), ``D`` (4).
-    Output port: ``iiwa.torque`` (7) [N m], held between updates (the discrete state).
+    ``xddot_ref`` (2), ``K`` (4), ``D`` (4), ``f_normal`` (1) the measured normal force [N].
+    Output port: ``iiwa.torque`` (7) [N m], held between updates (discrete state).
+    Discrete state: the torque (7) [N m] and the force integral I (1) [N].
     Cache entry: the controller plant's Context at the measured state (allocated in this
     system's Context, so the system itself holds no mutable state).
     """
@@ -140,6 +199,7 @@ class ImpedanceController(LeafSystem):
     def __init__(
         self, controller_plant, *, period: float, pen_force: float, q_nominal,
         k_rot: float = 400.0, d_rot: float = 40.0, d_z: float = 40.0, k_null: float = 10.0, d_null: float = 6.0,
+        force_kp: float = 1.0, force_ki: float = 20.0, force_i_max: float = 1.0,
     ):
         super().__init__()
         self._plant = controller_plant
@@ -147,16 +207,19 @@ class ImpedanceController(LeafSystem):
         self._W = controller_plant.world_frame()
         n = controller_plant.num_positions()
         self._n = n
+        self._period = float(period)
         self._pen_force = float(pen_force)
         self._q0 = np.asarray(q_nominal, dtype=float)
         self._R_des = R_WPen_desired.matrix()
         self._gains = dict(k_rot=k_rot, d_rot=d_rot, d_z=d_z, k_null=k_null, d_null=d_null)
+        self._force_gains = (float(force_kp), float(force_ki), float(force_i_max))
         self._state_port = self.DeclareVectorInputPort("iiwa.state", 2 * n)
         self._x_port = self.DeclareVectorInputPort("x_ref", 2)
         self._xdot_port = self.DeclareVectorInputPort("xdot_ref", 2)
         self._xddot_port = self.DeclareVectorInputPort("xddot_ref", 2)
         self._K_port = self.DeclareVectorInputPort("K", 4)
         self._D_port = self.DeclareVectorInputPort("D", 4)
+        self._f_port = self.DeclareVectorInputPort("f_normal", 1)
         # The controller plant's Context lives in this system's Context (a cache entry that
         # depends on the measured state only), not on the system: clones and parallel
         # simulations of the diagram each get their own.
@@ -169,20 +232,36 @@ class ImpedanceController(LeafSystem):
             prerequisites_of_calc={self.input_port_ticket(self._state_port.get_index())},
         )
         self._torque_state = self.DeclareDiscreteState(n)
+        self._integral_state = self.DeclareDiscreteState(1)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self.UpdateTorque)
-        self.DeclareInitializationDiscreteUpdateEvent(self.UpdateTorque)  # no zero-torque first step
+        # No zero-torque first step: the initial torque is the feedforward (no measurement yet).
+        self.DeclareInitializationDiscreteUpdateEvent(self.InitializeTorque)
         self._torque_port = self.DeclareStateOutputPort("iiwa.torque", self._torque_state)
 
     def _CalcPlantContext(self, context, value):
         self._plant.SetPositionsAndVelocities(value.get_mutable_value(), self._state_port.Eval(context))
 
-    def torque(self, x, x_ref, xdot_ref, xddot_ref, K, D, *, plant_context=None) -> np.ndarray:
+    def normal_force_command(self, f_meas: float, integral: float) -> tuple[float, float]:
+        """One step of the PI force regulator: ``(f_cmd, integral')`` [N] (see the class doc).
+
+        Args:
+            f_meas: measured normal force of the table on the pen [N] (0: not touching).
+            integral: the regulator's integral I_{k-1} [N].
+        """
+        kp, ki, i_max = self._force_gains
+        e = self._pen_force - f_meas
+        if f_meas > 0.0:
+            integral = min(max(integral + ki * self._period * e, -i_max), i_max)
+        return self._pen_force + kp * e + integral, integral
+
+    def torque(self, x, x_ref, xdot_ref, xddot_ref, K, D, f_cmd: float, *, plant_context=None) -> np.ndarray:
         """The commanded torque (7,) [N m] (see the class doc).
 
         Args:
             x: (14,) arm state q [rad], v [rad/s].
             x_ref, xdot_ref, xddot_ref: (2,) reference pen tip in the world xy plane [m, m/s, m/s^2].
             K, D: (4,) row-major 2x2 stiffness [N/m] and damping [N s/m].
+            f_cmd: the normal force to press the pen down with [N] (:meth:`normal_force_command`).
             plant_context: a context of the controller plant whose positions and velocities are
                 already ``x`` (the system's cache entry), or None to make one here.
         """
@@ -209,7 +288,7 @@ class ImpedanceController(LeafSystem):
         e_v = xdot_ref[0] - V[3], xdot_ref[1] - V[4]
         F_x = K[0] * e_x[0] + K[1] * e_x[1] + D[0] * e_v[0] + D[1] * e_v[1]
         F_y = K[2] * e_x[0] + K[3] * e_x[1] + D[2] * e_v[0] + D[3] * e_v[1]
-        F_z = -self._pen_force - g["d_z"] * V[5]
+        F_z = -f_cmd - g["d_z"] * V[5]
         R_err = self._R_des @ X_WP.rotation().matrix().T
         a_rot = g["k_rot"] * _rotation_error(R_err) - g["d_rot"] * V[:3]
         # Null-space posture as an acceleration a_null, projected dynamically consistently:
@@ -220,13 +299,25 @@ class ImpedanceController(LeafSystem):
         F[3:] += (F_x, F_y, F_z)
         return J.T @ F + M @ a_null + Cv - tau_g
 
-    def UpdateTorque(self, context, discrete_state):
-        tau = self.torque(
+    def _torque_now(self, context, f_cmd: float) -> np.ndarray:
+        return self.torque(
             self._state_port.Eval(context), self._x_port.Eval(context), self._xdot_port.Eval(context),
-            self._xddot_port.Eval(context), self._K_port.Eval(context), self._D_port.Eval(context),
+            self._xddot_port.Eval(context), self._K_port.Eval(context), self._D_port.Eval(context), f_cmd,
             plant_context=self._plant_context_entry.Eval(context),
         )
-        discrete_state.set_value(self._torque_state, tau)
+
+    def UpdateTorque(self, context, discrete_state):
+        """Periodic update: one PI step on the measured normal force, then the torque."""
+        integral = context.get_discrete_state(self._integral_state).GetAtIndex(0)
+        f_cmd, integral = self.normal_force_command(float(self._f_port.Eval(context)[0]), integral)
+        discrete_state.set_value(self._torque_state, self._torque_now(context, f_cmd))
+        discrete_state.get_mutable_vector(self._integral_state).SetAtIndex(0, integral)
+        return EventStatus.Succeeded()
+
+    def InitializeTorque(self, context, discrete_state):
+        """Initialization: the feedforward torque with the integral as it is (no force reading yet)."""
+        integral = context.get_discrete_state(self._integral_state).GetAtIndex(0)
+        discrete_state.set_value(self._torque_state, self._torque_now(context, self._pen_force + integral))
         return EventStatus.Succeeded()
 
 
@@ -311,18 +402,8 @@ class PenTrace(LeafSystem):
     def CalcTrace(self, context, output):
         X_WPen = self._poses_port.Eval(context)[int(self._pen)]
         p_WP = X_WPen.multiply(p_PenTip)
-        results = self._contact_port.Eval(context)
-        f = np.zeros(3)
-        touching = 0.0
-        for i in range(results.num_point_pair_contacts()):
-            info = results.point_pair_contact_info(i)
-            if info.bodyB_index() == self._pen:
-                f = f + info.contact_force()
-                touching = 1.0
-            elif info.bodyA_index() == self._pen:
-                f = f - info.contact_force()
-                touching = 1.0
-        output.SetFromVector(np.concatenate([p_WP, f, [touching]]))
+        f, _, touching = pen_contact(self._contact_port.Eval(context), self._pen)
+        output.SetFromVector(np.concatenate([p_WP, f, [1.0 if touching else 0.0]]))
 
 
 class InkDrawer(LeafSystem):
