@@ -2,7 +2,8 @@
 
     python benchmarks/bench_simulate.py [--reports reports] [--quick]
 
-Runs (no Meshcat unless noted): G unperturbed, G with the two pushes (learned and constant
+Runs (no Meshcat unless noted): G unperturbed (with the PI pen-force regulator, and with the
+feedforward pen force alone for comparison), G with the two pushes (learned and constant
 gains), N and W with G's weights, a 1 s cProfile of the loop, finite_horizon_lqr for T = 1000,
 n = 4. Each shape is encoded once (default settings, seed 0). With ``--reports`` it writes the
 figures reports/kuka_*.png and reports/kuka_results.md from these numbers.
@@ -77,10 +78,11 @@ def profile_loop(s, seconds: float = 1.0) -> dict:
     ref = sum(v[1] for k, v in by_func.items() if k[0] == "systems.py" and k[1] in ("CalcXRef", "CalcXdotRef", "CalcXddotRef", "CalcK", "CalcD"))
     inj = sum(v[1] for k, v in by_func.items() if k[0] == "systems.py" and k[1] in ("CalcSpatialForces", "CalcForce"))
     trace = by_func.get(("systems.py", "CalcTrace"), (0, 0))[1]
+    sensor = by_func.get(("systems.py", "CalcNormalForce"), (0, 0))[1]
     advance_self = sum(v[0] for k, v in by_func.items() if "AdvanceTo" in k[1])
     out.update({
         "controller_torque_s": ctrl, "controller_update_incl_input_eval_s": upd, "reference_outputs_s": ref,
-        "perturbation_injector_s": inj, "pen_trace_s": trace,
+        "perturbation_injector_s": inj, "pen_trace_s": trace, "pen_force_sensor_s": sensor,
         "advance_to_self_s (plant step, contact, framework)": advance_self,
     })
     return out
@@ -103,6 +105,8 @@ def main(argv=None) -> int:
         runs = {}
         runs["G_unperturbed"] = simulate(scenario=dataclasses.replace(G, perturbations=[]))
         if not args.quick:
+            runs["G_unperturbed_feedforward_force"] = simulate(
+                scenario=dataclasses.replace(G, perturbations=[], pen_force_kp=0.0, pen_force_ki=0.0))
             runs["G_pushed"] = simulate(scenario=G)
             runs["G_constant_pushed"] = simulate(scenario=scenario("kuka_write_G_constant_stiffness.yaml", artifacts))
             runs["G_constant_unperturbed"] = simulate(
@@ -119,6 +123,7 @@ def main(argv=None) -> int:
         "G_contact_fraction>=0.95": g["contact_fraction"],
         "friction_coefficient": g["friction_coefficient"],
         "pen_force_N": g["pen_force_command_N"],
+        "pen_force_mean_N (PI regulator)": g["pen_force_mean_N"],
         "realtime_factor>=1 (aim 3)": g["realtime_factor"],
         "realtime_factor_cpu (sim s / process CPU s)": g["realtime_factor_cpu"],
         "lqr_T1000_ms<=50": result["lqr"]["best_ms"],
@@ -132,6 +137,8 @@ def main(argv=None) -> int:
         targets["compliant_section_deviation_mm learned vs constant"] = [p[0]["max_deviation_mm"], c[0]["max_deviation_mm"]]
         targets["unperturbed_rmse_mm learned vs constant"] = [
             g["tracking_rmse_mm"], runs["G_constant_unperturbed"].metrics["tracking_rmse_mm"]]
+        ff = runs["G_unperturbed_feedforward_force"].metrics
+        targets["pen_force_mean_N (feedforward only)"] = ff["pen_force_mean_N"]
         for L in ("N", "W"):
             targets[f"{L}_rmse_over_G<=1.5"] = runs[f"{L}_with_G_cost"].metrics["tracking_rmse_mm"] / g["tracking_rmse_mm"]
     result["targets"] = targets
@@ -156,8 +163,12 @@ def write_reports(folder: Path, runs: dict, result: dict) -> None:
         ("G unperturbed: tracking RMSE [mm] (target <= 1.5)", f"{m['G_unperturbed']['tracking_rmse_mm']:.3f}"),
         ("G unperturbed: max error [mm]", f"{m['G_unperturbed']['tracking_max_error_mm']:.3f}"),
         ("G unperturbed: contact fraction (target >= 0.95)", f"{m['G_unperturbed']['contact_fraction']:.4f}"),
-        ("friction coefficient pen/paper; pen force command / mean [N]",
-         f"{m['G_unperturbed']['friction_coefficient']}; {m['G_unperturbed']['pen_force_command_N']} / {m['G_unperturbed']['pen_force_mean_N']:.2f}"),
+        ("friction coefficient pen/paper; pen force set point / mean with the PI regulator [N]",
+         f"{m['G_unperturbed']['friction_coefficient']}; {m['G_unperturbed']['pen_force_command_N']} / {m['G_unperturbed']['pen_force_mean_N']:.3f}"),
+        ("G unperturbed: pen force mean / std over the writing time [N], PI regulator vs feedforward only",
+         f"{m['G_unperturbed']['pen_force_mean_N']:.3f} / {m['G_unperturbed']['pen_force_std_N']:.3f} vs "
+         f"{m['G_unperturbed_feedforward_force']['pen_force_mean_N']:.3f} / {m['G_unperturbed_feedforward_force']['pen_force_std_N']:.3f}"),
+        ("G unperturbed, feedforward only: tracking RMSE [mm]", f"{m['G_unperturbed_feedforward_force']['tracking_rmse_mm']:.3f}"),
     ]
     for name in ("G_pushed", "G_constant_pushed"):
         for i, w in enumerate(m[name]["perturbations"]):
@@ -206,6 +217,11 @@ def write_reports(folder: Path, runs: dict, result: dict) -> None:
         f"({t['unperturbed_rmse_mm learned vs constant'][0]:.3f} vs {t['unperturbed_rmse_mm learned vs constant'][1]:.3f} mm): "
         "the mean is pulled up by the very stiff end of the letter (the demos all end at the origin), so most of the "
         "letter runs below the constant stiffness and friction (0.3 x 2 N) drags it further.",
+        "- Pen force: the controller presses with the set force plus a PI loop on the measured normal force of the "
+        "table on the pen (`pen_force_sensor` reads the plant's contact results, one step old; gains kp 1, ki 20 1/s, "
+        "the integral clamped at +-1 N and frozen while the pen is off the paper), at the controller's 1 kHz: mean "
+        f"{m['G_unperturbed']['pen_force_mean_N']:.3f} N for {m['G_unperturbed']['pen_force_command_N']} N over G's "
+        f"writing time, against {m['G_unperturbed_feedforward_force']['pen_force_mean_N']:.3f} N with the feedforward alone.",
         "- The real-time factor is sim seconds over wall seconds of the simulation loop (no Meshcat), on a 2-core "
         "machine shared with other jobs; the CPU column divides by this process's CPU time instead.",
         "- The gains are the LQR gains of the tool model; the state (arm joints) is measured, so there is no estimator "

@@ -219,6 +219,7 @@ def metrics_of(
         "friction_coefficient": friction,
         "pen_force_command_N": scenario.pen_force_N,
         "pen_force_mean_N": float(fz[w].mean()) if w.any() else float("nan"),
+        "pen_force_std_N": float(fz[w].std()) if w.any() else float("nan"),
         "tracking_rmse_mm": rms(w),
         "tracking_rmse_unperturbed_mm": rms(quiet),
         "tracking_max_error_mm": float(e[w].max()) if w.any() else float("nan"),
