@@ -262,6 +262,8 @@ def test_cli_demo_writes_everything_and_prints_the_recording(artifact, tmp_path,
     m = json.loads((out / "kuka_G" / "metrics.json").read_text())
     assert m["sim_seconds"] == pytest.approx(copy.end_time) and len(m["perturbations"]) == 2
     assert m["contact_fraction"] > 0.95
+    assert abs(m["pen_force_mean_N"] - copy.pen_force_N) < 0.02 * copy.pen_force_N  # the force regulator
+    assert [p.name for p in tmp_path.iterdir()] == ["demo"]  # staged and renamed: no temporary folder left
 
 
 def test_failed_demo_leaves_no_output_folder(artifact, tmp_path, capsys, monkeypatch):
