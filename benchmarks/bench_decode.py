@@ -4,8 +4,8 @@
 
 * kappa throughput: the batched numpy kappa against the MultibodyPlant kappa (Drake's
   CalcPointsPositions for the three fingertips, one configuration at a time, then the same
-  virtual-frame arithmetic on floats), on the same configurations in the same run; and the
-  same for the fingertip kinematics alone.
+  virtual-frame arithmetic on floats), on the same configurations in the same run, the two
+  interleaved over 7 repeats with BLAS on one thread; and the same for the fingertips alone.
 * decoding LASA heee on the defaults (N = 15, 1000 iterations): wall time, the decoded pen
   RMSE against the scaled reference, fingertip-distance error, joint-limit violations, and
   the sampled cost (median over the N samples) at the start, at iteration 400 and at the end.
@@ -23,11 +23,16 @@ import time
 import numpy as np
 
 
-def kappa_throughput(hand, rng, n_batched=(15 + 1) * 1000, n_plant=3000, repeats=5):
+def kappa_throughput(hand, rng, n_batched=(15 + 1) * 1000, n_plant=1000, repeats=7):
+    """Batched kappa on one CEM population (16 x 1000 configurations) against the plant kappa on
+    the first ``n_plant`` of the same configurations, interleaved (batched, plant, batched, ...)
+    ``repeats`` times so that both see the same load; each side's best time per configuration.
+    Also the fingertips alone, and the per-repeat ratios (their median is reported too)."""
     from pydrake.multibody.plant import MultibodyPlant
 
     from cewrite_drake.allegro.diagram import add_hand
     from cewrite_drake.allegro.kinematics import PlantPenKinematics
+    from threadpoolctl import threadpool_limits
 
     plant = MultibodyPlant(0.0)
     add_hand(plant)
@@ -35,34 +40,38 @@ def kappa_throughput(hand, rng, n_batched=(15 + 1) * 1000, n_plant=3000, repeats
     reference = PlantPenKinematics(plant, hand.p_VP)
     Q = rng.uniform(hand.lower, hand.upper, size=(n_batched, hand.fk.n_q))
     Qb = Q.reshape(16, -1, hand.fk.n_q)  # one CEM population: (N + 1, T, n_q)
-    best = {}
-    for name, fn in (("kappa", lambda: hand.kappa(Qb)), ("tips", lambda: hand.fk.tip_positions(Qb))):
-        times = []
-        for _ in range(repeats):
-            t = time.perf_counter()
-            fn()
-            times.append(time.perf_counter() - t)
-        best[name] = n_batched / min(times)
     sub = Q[:n_plant]
-    t = time.perf_counter()
+    hand.kappa(Qb), hand.fk.tip_positions(Qb)  # first call records and binds the program
+    per = {"kappa": [], "tips": [], "plant_kappa": [], "plant_tips": []}
+
+    def clock(fn):
+        t = time.perf_counter()
+        fn()
+        return time.perf_counter() - t
+
+    with threadpool_limits(limits=1, user_api="blas"):  # both sides single-threaded, as in decode
+        for _ in range(repeats):
+            per["kappa"].append(clock(lambda: hand.kappa(Qb)) / n_batched)
+            per["plant_kappa"].append(clock(lambda: [reference.pen(q) for q in sub]) / n_plant)
+            per["tips"].append(clock(lambda: hand.fk.tip_positions(Qb)) / n_batched)
+            per["plant_tips"].append(clock(lambda: [reference.tip_positions(q) for q in sub]) / n_plant)
+    best = {k: min(v) for k, v in per.items()}
+    ratios = sorted(p / b for p, b in zip(per["plant_kappa"], per["kappa"]))
     pen_plant = np.array([reference.pen(q) for q in sub])
-    plant_kappa = n_plant / (time.perf_counter() - t)
-    t = time.perf_counter()
-    for q in sub:
-        reference.tip_positions(q)
-    plant_tips = n_plant / (time.perf_counter() - t)
     agree = float(np.abs(hand.kappa.pen(sub) - pen_plant).max())
     return {
-        "batched_kappa_configs_per_s": best["kappa"],
-        "plant_kappa_configs_per_s": plant_kappa,
-        "kappa_throughput_ratio": best["kappa"] / plant_kappa,
-        "batched_tips_configs_per_s": best["tips"],
-        "plant_tips_configs_per_s": plant_tips,
-        "tips_throughput_ratio": best["tips"] / plant_tips,
-        "batched_ns_per_config": 1e9 / best["kappa"],
-        "plant_us_per_config": 1e6 / plant_kappa,
+        "batched_kappa_configs_per_s": 1 / best["kappa"],
+        "plant_kappa_configs_per_s": 1 / best["plant_kappa"],
+        "kappa_throughput_ratio": best["plant_kappa"] / best["kappa"],
+        "kappa_ratio_per_repeat_min_median_max": [ratios[0], ratios[len(ratios) // 2], ratios[-1]],
+        "batched_tips_configs_per_s": 1 / best["tips"],
+        "plant_tips_configs_per_s": 1 / best["plant_tips"],
+        "tips_throughput_ratio": best["plant_tips"] / best["tips"],
+        "batched_ns_per_config": 1e9 * best["kappa"],
+        "plant_us_per_config": 1e6 * best["plant_kappa"],
         "max_abs_difference_m": agree,
-        "configurations": {"batched": n_batched, "plant": n_plant, "shape_batched": list(Qb.shape)},
+        "configurations": {"batched": n_batched, "plant": n_plant, "shape_batched": list(Qb.shape),
+                           "repeats": repeats},
     }
 
 

@@ -7,7 +7,7 @@ from pydrake.multibody.plant import MultibodyPlant
 
 from cewrite_drake.allegro.diagram import DEFAULT_GRASP, PEN_LENGTH, WRITING_JOINTS, add_hand
 from cewrite_drake.allegro.kinematics import (
-    TRIPOD_TIPS, BatchedTipKinematics, PenKappa, PlantPenKinematics, pen_from_tips, pen_offset, virtual_frame,
+    TRIPOD_TIPS, BatchedTipKinematics, PenKappa, PlantPenKinematics, cos_sin, pen_from_tips, pen_offset, virtual_frame,
     writing_hand,
 )
 
@@ -141,3 +141,37 @@ def plant_with_hand():
     add_hand(plant)
     plant.Finalize()
     return plant
+
+
+def test_cos_sin_from_half_angle_tangent_matches_numpy():
+    q = np.concatenate([np.linspace(-7.0, 7.0, 200_001), [np.pi, -np.pi, np.pi / 2, 0.0, 1e-300]])
+    c, s = cos_sin(q)
+    assert np.abs(c - np.cos(q)).max() < 2e-15
+    assert np.abs(s - np.sin(q)).max() < 2e-15
+
+
+def test_planar_runs_are_detected_from_the_joint_frames(tilted_plant):
+    fk = BatchedTipKinematics.from_plant(tilted_plant, ALL_TIPS)
+    assert fk.planar_groups("link_3_tip") == ((0,), (1, 2, 3))
+    assert fk.planar_groups("link_11_tip") == ((8,), (9, 10, 11))
+    assert fk.planar_groups("link_15_tip") == ((12,), (13,), (14, 15))
+
+
+def test_kappa_equals_the_plant_far_outside_the_limits_and_for_any_batch_size(hand, rng):
+    """Cumulative angles up to ~9 rad (the tangent of the half angle passes its poles), and
+    batch sizes that cycle the cache of bound buffers: results stay exact and stay fresh."""
+    plant = plant_with_hand()
+    reference = PlantPenKinematics(plant, hand.p_VP)
+    Q = rng.uniform(-3.0, 3.0, size=(40, hand.fk.n_q))
+    expected = reference.pen_batch(Q)
+    first_pen, first_tips = hand.kappa(Q)
+    kept = first_pen.copy(), first_tips.copy()
+    for n in (1, 7, 3, 40, 13, 2):
+        pen, tips = hand.kappa(Q[:n])
+        np.testing.assert_allclose(pen, expected[:n], atol=1e-9, rtol=0)
+        np.testing.assert_allclose(tips[-1], reference.tip_positions(Q[n - 1]), atol=1e-9, rtol=0)
+    # Earlier results are not overwritten by later calls (buffers are reused, results not).
+    np.testing.assert_array_equal(first_pen, kept[0])
+    np.testing.assert_array_equal(first_tips, kept[1])
+    np.testing.assert_allclose(first_pen, expected, atol=1e-9, rtol=0)
+    np.testing.assert_allclose(hand.fk.tip_components(Q[:5])[:, :, 4], reference.tip_positions(Q[4]), atol=1e-9, rtol=0)
