@@ -92,6 +92,34 @@ def read_npz(path, *, kind: str, version: int) -> dict[str, np.ndarray]:
     return arrays
 
 
+def read_artifact(path, *, kind: str, version: int, numeric, strings=(), label: str = "artifact"):
+    """Validated raw content of an artifact: ``(arrays, meta)``.
+
+    On top of :func:`read_npz`: every key in ``numeric`` and ``strings`` and ``meta`` must be
+    present, ``meta`` must be a JSON object, ``numeric`` arrays are converted to float and
+    ``strings`` arrays must hold text. Optional keys stay in ``arrays`` as stored.
+    Raises :class:`UserError` naming the file and the first problem.
+    """
+    a = read_npz(path, kind=kind, version=version)
+    missing = [k for k in (*numeric, *strings, "meta") if k not in a]
+    if missing:
+        raise UserError(f"{path}: {label} lacks '{missing[0]}'")
+    try:
+        meta = json.loads(str(a["meta"]))
+    except json.JSONDecodeError as e:
+        raise UserError(f"{path}: 'meta' is not JSON ({e})") from None
+    if not isinstance(meta, dict):
+        raise UserError(f"{path}: 'meta' must be a JSON object")
+    for k in strings:
+        if a[k].dtype.kind != "U":
+            raise UserError(f"{path}: '{k}' must be strings")
+    try:
+        a.update({k: np.asarray(a[k], dtype=float) for k in numeric})
+    except (TypeError, ValueError):
+        raise UserError(f"{path}: {label} arrays must be numeric") from None
+    return a, meta
+
+
 @dataclass
 class CostModel:
     """The encoding artifact: the learned cost (3) of one letter.
@@ -192,18 +220,9 @@ class CostModel:
     @classmethod
     def load(cls, path) -> "CostModel":
         """Read and validate a cost model written by :meth:`save` (or ``cewrite encode``)."""
-        a = read_npz(path, kind=COST_MODEL_KIND, version=COST_MODEL_VERSION)
-        missing = [k for k in ("t", "x_ref", "Q", "q_local", "demos", "nll_history", "meta") if k not in a]
-        if missing:
-            raise UserError(f"{path}: cost model lacks '{missing[0]}'")
-        try:
-            meta = json.loads(str(a["meta"]))
-        except json.JSONDecodeError as e:
-            raise UserError(f"{path}: 'meta' is not JSON ({e})") from None
-        try:
-            arrays = {k: np.asarray(a[k], dtype=float) for k in ("t", "x_ref", "Q", "q_local", "demos", "nll_history")}
-        except (TypeError, ValueError):
-            raise UserError(f"{path}: cost model arrays must be numeric") from None
+        numeric = ("t", "x_ref", "Q", "q_local", "demos", "nll_history")
+        a, meta = read_artifact(path, kind=COST_MODEL_KIND, version=COST_MODEL_VERSION, numeric=numeric, label="cost model")
+        arrays = {k: a[k] for k in numeric}
         snapshot_iterations = a.get("snapshot_iterations", np.zeros(0, dtype=int))
         snapshots = a.get("snapshots", np.zeros((0, 0, len(arrays["t"]), 2)))
         snapshot_means = a.get("snapshot_means", np.zeros((0, len(arrays["t"]), 2)))

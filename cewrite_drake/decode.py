@@ -48,7 +48,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from . import __version__
-from .artifacts import CostModel, atomic_savez, read_npz
+from .artifacts import CostModel, atomic_savez, read_artifact
 from .core.cem import minimize
 from .core.cost import local_costs
 from .core.frames import tangent_normal
@@ -433,21 +433,10 @@ class JointTrajectory:
     @classmethod
     def load(cls, path) -> "JointTrajectory":
         """Read and validate a file written by :meth:`save` (or ``cewrite decode``)."""
-        a = read_npz(path, kind=JOINT_TRAJECTORY_KIND, version=JOINT_TRAJECTORY_VERSION)
-        keys = ("t", "q", "joint_names", "pen_tip", "reference", "contacts", "cost_history", "mean_cost_history", "meta")
-        missing = [k for k in keys if k not in a]
-        if missing:
-            raise UserError(f"{path}: joint trajectory lacks '{missing[0]}'")
-        try:
-            meta = json.loads(str(a["meta"]))
-        except json.JSONDecodeError as e:
-            raise UserError(f"{path}: 'meta' is not JSON ({e})") from None
-        if a["joint_names"].dtype.kind != "U":
-            raise UserError(f"{path}: 'joint_names' must be strings")
-        try:
-            arrays = {k: np.asarray(a[k], dtype=float) for k in keys if k not in ("joint_names", "meta")}
-        except (TypeError, ValueError):
-            raise UserError(f"{path}: joint trajectory arrays must be numeric") from None
+        numeric = ("t", "q", "pen_tip", "reference", "contacts", "cost_history", "mean_cost_history")
+        a, meta = read_artifact(path, kind=JOINT_TRAJECTORY_KIND, version=JOINT_TRAJECTORY_VERSION,
+                                numeric=numeric, strings=("joint_names",), label="joint trajectory")
+        arrays = {k: a[k] for k in numeric}
         obj = cls.__new__(cls)
         obj.__dict__.update(arrays, joint_names=a["joint_names"], meta=meta)
         obj.validate(where=str(path))
