@@ -38,6 +38,23 @@ def scenario_robot(path) -> str:
     return robot
 
 
+def load_typed_scenario(path, schema):
+    """``yaml_load_typed`` of ``path`` into the dataclass ``schema``, with one-line user errors.
+
+    Unknown keys and wrong types are Drake's errors; their first line becomes the message.
+    """
+    from pydrake.common.yaml import yaml_load_typed
+
+    path = Path(path)
+    if not path.is_file():
+        raise UserError(f"scenario file not found: {path}")
+    try:
+        return yaml_load_typed(schema=schema, filename=str(path))
+    except Exception as e:  # noqa: BLE001 - unknown keys, wrong types: the user's YAML
+        lines = str(e).strip().splitlines()
+        raise UserError(f"{path}: {lines[0] if lines else type(e).__name__}") from None
+
+
 def run_scenario_file(path, out_dir) -> dict:
     """Simulate the scenario at ``path``, write its outputs into ``out_dir``, return its metrics."""
     path = Path(path).resolve()

@@ -74,15 +74,9 @@ class AllegroScenario:
 
 def load_scenario(path) -> AllegroScenario:
     """Read and validate a scenario YAML file (unknown keys are errors)."""
-    from pydrake.common.yaml import yaml_load_typed
+    from ..simulate import load_typed_scenario
 
-    path = Path(path)
-    if not path.is_file():
-        raise UserError(f"scenario file not found: {path}")
-    try:
-        scenario = yaml_load_typed(schema=AllegroScenario, filename=str(path))
-    except Exception as e:  # noqa: BLE001 - the YAML is the user's
-        raise UserError(f"{path}: {str(e).splitlines()[0]}") from None
+    scenario = load_typed_scenario(path, AllegroScenario)
     scenario.validate()
     return scenario
 

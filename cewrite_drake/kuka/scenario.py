@@ -168,22 +168,11 @@ class KukaScenario:
                 raise UserError(f"{tag}: need magnitude_N >= 0 and hold_s > 0")
 
 
-def _first_line(e: Exception) -> str:
-    text = str(e).strip().splitlines()
-    return text[0] if text else type(e).__name__
-
-
 def load_scenario(path) -> KukaScenario:
     """Load and validate a KUKA scenario YAML (raises :class:`UserError` with one line)."""
-    from pydrake.common.yaml import yaml_load_typed
+    from ..simulate import load_typed_scenario
 
-    path = Path(path)
-    if not path.is_file():
-        raise UserError(f"scenario file not found: {path}")
-    try:
-        scenario = yaml_load_typed(schema=KukaScenario, filename=str(path))
-    except Exception as e:  # noqa: BLE001 - unknown keys, wrong types: the user's YAML
-        raise UserError(f"{path}: {_first_line(e)}") from None
+    scenario = load_typed_scenario(path, KukaScenario)
     scenario.validate(where=str(path))
     return scenario
 
