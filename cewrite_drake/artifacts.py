@@ -34,16 +34,24 @@ COST_MODEL_VERSION = 1
 def atomic_open(path, mode: str = "wb"):
     """Open a temporary file beside ``path`` for writing; rename it to ``path`` on success.
 
-    On any exception the temporary file is removed and ``path`` keeps its old content.
+    On any exception the temporary file is removed and ``path`` keeps its old content. A
+    folder that cannot be created or written, or a ``path`` that is a folder, is a
+    :class:`UserError`.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    except OSError as e:  # e.g. a parent is a file, or no permission
+        raise UserError(f"cannot write {path}: {e.strerror or e} ({e.filename})") from None
     try:
         with os.fdopen(fd, mode) as f:
             yield f
         os.chmod(tmp, FILE_MODE)
-        os.replace(tmp, path)
+        try:
+            os.replace(tmp, path)
+        except OSError as e:  # e.g. path is a folder
+            raise UserError(f"cannot write {path}: {e.strerror or e}") from None
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
@@ -86,7 +94,10 @@ def read_npz(path, *, kind: str, version: int) -> dict[str, np.ndarray]:
     found = str(arrays["kind"])
     if found != kind:
         raise UserError(f"{path}: expected a {kind} artifact, got a {found} artifact")
-    v = int(arrays["format_version"])
+    version_array = arrays["format_version"]
+    if version_array.ndim != 0 or version_array.dtype.kind not in "iu":
+        raise UserError(f"{path}: 'format_version' must be one integer")
+    v = int(version_array)
     if v > version:
         raise UserError(f"{path}: format version {v} is newer than this cewrite reads ({version}); upgrade cewrite")
     return arrays
@@ -165,17 +176,19 @@ class CostModel:
 
     def validate(self, where: str = "cost model") -> None:
         """Raise :class:`UserError` naming the first inconsistency."""
-        T = np.asarray(self.t).shape[0] if np.ndim(self.t) == 1 else -1
-        expect = {
-            "t": (T,), "x_ref": (T, 2), "Q": (T, 2, 2), "q_local": (T, 2),
-        }
+        if np.ndim(self.t) != 1 or len(self.t) < 2:
+            raise UserError(f"{where}: 't' has shape {np.shape(self.t)}, expected (T,) with T >= 2")
+        T = len(self.t)
+        expect = {"x_ref": (T, 2), "Q": (T, 2, 2), "q_local": (T, 2)}
         for name, shape in expect.items():
             a = np.asarray(getattr(self, name))
-            if a.shape != shape or T < 2:
+            if a.shape != shape:
                 raise UserError(f"{where}: '{name}' has shape {a.shape}, expected {shape}")
         demos = np.asarray(self.demos)
         if demos.ndim != 3 or demos.shape[1:] != (T, 2) or demos.shape[0] < 1:
             raise UserError(f"{where}: 'demos' has shape {demos.shape}, expected (D, {T}, 2)")
+        if np.ndim(self.nll_history) != 1:
+            raise UserError(f"{where}: 'nll_history' has shape {np.shape(self.nll_history)}, expected (iterations,)")
         for name in ("t", "x_ref", "Q", "q_local", "demos", "nll_history"):
             if not np.all(np.isfinite(np.asarray(getattr(self, name), dtype=float))):
                 raise UserError(f"{where}: '{name}' holds NaN or inf")
@@ -194,11 +207,15 @@ class CostModel:
         rebuilt = local_to_global(self.q_local, tangent, normal)
         if np.max(np.abs(rebuilt - Q)) > 1e-6 * scale:
             raise UserError(f"{where}: 'Q' does not match 'q_local' in the frame of 'x_ref'")
-        S = np.asarray(self.snapshot_iterations).shape[0]
+        if np.ndim(self.snapshot_iterations) != 1:
+            raise UserError(
+                f"{where}: 'snapshot_iterations' has shape {np.shape(self.snapshot_iterations)}, expected (S,)"
+            )
+        S = len(self.snapshot_iterations)
         snaps, means = np.asarray(self.snapshots), np.asarray(self.snapshot_means)
         if S and (snaps.ndim != 4 or snaps.shape[0] != S or snaps.shape[2:] != (T, 2)):
             raise UserError(f"{where}: 'snapshots' has shape {snaps.shape}, expected ({S}, n, {T}, 2)")
-        if len(means) and means.shape != (S, T, 2):
+        if means.size and means.shape != (S, T, 2):
             raise UserError(f"{where}: 'snapshot_means' has shape {means.shape}, expected ({S}, {T}, 2)")
         if not isinstance(self.meta, dict):
             raise UserError(f"{where}: 'meta' must be a JSON object")
@@ -222,16 +239,17 @@ class CostModel:
         """Read and validate a cost model written by :meth:`save` (or ``cewrite encode``)."""
         numeric = ("t", "x_ref", "Q", "q_local", "demos", "nll_history")
         a, meta = read_artifact(path, kind=COST_MODEL_KIND, version=COST_MODEL_VERSION, numeric=numeric, label="cost model")
-        arrays = {k: a[k] for k in numeric}
-        snapshot_iterations = a.get("snapshot_iterations", np.zeros(0, dtype=int))
-        snapshots = a.get("snapshots", np.zeros((0, 0, len(arrays["t"]), 2)))
-        snapshot_means = a.get("snapshot_means", np.zeros((0, len(arrays["t"]), 2)))
+        T = a["t"].shape[0] if a["t"].ndim == 1 else 0  # a bad 't' is named by validate()
+        optional = {
+            "snapshot_iterations": (int, np.zeros(0, dtype=int)),
+            "snapshots": (float, np.zeros((0, 0, T, 2))),
+            "snapshot_means": (float, np.zeros((0, T, 2))),
+        }
+        try:
+            snaps = {k: np.asarray(a.get(k, empty), dtype=dtype) for k, (dtype, empty) in optional.items()}
+        except (TypeError, ValueError):
+            raise UserError(f"{path}: cost model arrays must be numeric") from None
         model = cls.__new__(cls)  # fields first, then one validation naming the file
-        model.__dict__.update(
-            arrays, meta=meta,
-            snapshot_iterations=np.asarray(snapshot_iterations, dtype=int),
-            snapshots=np.asarray(snapshots, dtype=float),
-            snapshot_means=np.asarray(snapshot_means, dtype=float),
-        )
+        model.__dict__.update({k: a[k] for k in numeric}, meta=meta, **snaps)
         model.validate(where=str(path))
         return model

@@ -44,6 +44,13 @@ def _rewrite(path, **changes):
         ({"q_local": -np.ones((50, 2))}, "positive"),
         ({"x_ref": np.zeros((49, 2))}, "shape"),
         ({"meta": np.array("{not json")}, "JSON"),
+        ({"t": np.array(1.0)}, "'t' has shape"),
+        ({"nll_history": np.zeros((2, 2))}, "'nll_history' has shape"),
+        ({"snapshot_iterations": np.array(3)}, "'snapshot_iterations' has shape"),
+        ({"snapshot_iterations": np.array(["a", "b"])}, "numeric"),
+        ({"snapshots": np.array("x")}, "numeric"),
+        ({"format_version": np.array("1")}, "one integer"),
+        ({"format_version": np.array([1, 2])}, "one integer"),
     ],
 )
 def test_malformed_artifacts_are_refused(tmp_path, changes, message):
@@ -95,3 +102,12 @@ def test_saved_files_get_the_umask_mode_not_a_private_one(tmp_path):
     text = atomic_write_text(tmp_path / "m.json", "{}")
     for p in (path, text):
         assert (p.stat().st_mode & 0o777) == FILE_MODE
+
+
+def test_unwritable_targets_are_user_errors(tmp_path):
+    (tmp_path / "folder.npz").mkdir()
+    (tmp_path / "file").write_text("")
+    for target in (tmp_path / "folder.npz", tmp_path / "file" / "c.npz"):
+        with pytest.raises(UserError, match="cannot write"):
+            make_model().save(target)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file", "folder.npz"]
