@@ -78,8 +78,14 @@ def staged_output_dir(out_dir):
     output folder.
     """
     out_dir = Path(out_dir)
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
+    # Checked before the run, not after it: the rename at the end needs a folder to replace.
+    if out_dir.exists() and not out_dir.is_dir():
+        raise UserError(f"output folder {out_dir} is an existing file")
+    try:
+        out_dir.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
+    except OSError as e:  # e.g. a parent is a file, or no permission
+        raise UserError(f"cannot create the output folder {out_dir}: {e.strerror or e} ({e.filename})") from None
     tmp.chmod(DIR_MODE)  # mkdtemp makes it private; the output folder is an ordinary one
     try:
         yield tmp
