@@ -69,9 +69,10 @@ class Demos:
 
 
 def check_positions(x, what: str) -> None:
-    """Raise :class:`UserError` unless ``x`` is a finite float (D >= 2, T >= 10, 2) array."""
-    if x.dtype == object or not np.issubdtype(x.dtype, np.number):
-        raise UserError(f"{what}: demonstrations must be numbers, got dtype {x.dtype}")
+    """Raise :class:`UserError` unless ``x`` is a finite real (D >= 2, T >= 10, 2) array."""
+    # Complex numbers would lose their imaginary part, silently, in the float conversion.
+    if not (np.issubdtype(x.dtype, np.integer) or np.issubdtype(x.dtype, np.floating)):
+        raise UserError(f"{what}: demonstrations must be real numbers, got dtype {x.dtype}")
     if x.ndim != 3 or x.shape[2] != 2:
         raise UserError(f"{what}: demonstrations must have shape (D, T, 2), got {x.shape}")
     if x.shape[0] < 2:

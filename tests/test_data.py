@@ -61,6 +61,8 @@ def test_resample_keeps_endpoints_and_is_linear():
         (lambda p: np.save(p / "f.npy", np.zeros((3, 50))), r"shape \(D, T, 2\)"),
         (lambda p: np.save(p / "f.npy", np.full((3, 50, 2), np.nan)), "NaN or inf"),
         (lambda p: np.save(p / "f.npy", np.array([{"a": 1}], dtype=object)), "numeric"),
+        (lambda p: np.save(p / "f.npy", np.ones((3, 50, 2), dtype=complex)), "real numbers"),
+        (lambda p: np.save(p / "f.npy", np.ones((3, 50, 2), dtype=bool)), "real numbers"),
         (lambda p: (p / "f.npy").write_bytes(b"not an array"), "npy"),
         (lambda p: (p / "f.csv").write_text("a,b\n1,2\n"), "header"),
         (lambda p: (p / "f.csv").write_text("demo,x,y\n0,1,zz\n"), "not numbers"),
