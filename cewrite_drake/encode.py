@@ -176,8 +176,9 @@ class EncodingProblem:
         theta[self.slices["x"]] = w_line[:, 0]
         theta[self.slices["y"]] = w_line[:, 1]
         # ML constant weight for a fixed reference: q = 1 / (2 mean squared deviation).
+        # Demos that all lie on the line (msd = 0) have an infinite ML weight: the upper bound.
         msd = np.mean(np.sum((self.demos - line) ** 2, axis=-1)) / 2.0
-        log_q = float(np.clip(-math.log(2.0 * msd), self.log_q_min, self.log_q_max))
+        log_q = float(np.clip(-math.log(2.0 * msd), self.log_q_min, self.log_q_max)) if msd > 0 else self.log_q_max
         theta[self.slices["tan"]] = log_q
         theta[self.slices["nor"]] = log_q
         return self.constraints.project(theta)

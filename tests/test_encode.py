@@ -5,7 +5,7 @@ import pytest
 from scipy.stats import spearmanr
 
 from cewrite_drake.core.frames import tangent_normal
-from cewrite_drake.data import load_lasa, particle_demos
+from cewrite_drake.data import Demos, load_lasa, particle_demos
 from cewrite_drake.encode import EncodeSettings, EncodingProblem, encode, heldout_nll
 from cewrite_drake.errors import UserError
 
@@ -137,6 +137,17 @@ def test_cem_ends_no_worse_than_separable_cma_es_at_equal_evaluations():
     assert cem.meta["evaluations"] == cma.meta["evaluations"] + 1 == 60 * 17 + 1
     assert cma.meta["final_nll"] < cma.meta["initial_nll"]
     assert cem.meta["final_nll"] <= cma.meta["final_nll"]
+
+
+def test_demos_without_spread_encode_at_the_weight_bound():
+    """Identical demos: the straight-line start's ML weight is infinite; it takes the upper bound of log q
+    instead of failing (math domain error)."""
+    t = np.linspace(0, 1, 50)
+    for x in (np.zeros((50, 2)), np.stack([10 * t, np.sin(3 * t)], axis=1)):
+        demos = Demos(np.stack([x, x, x]), float("nan"), "test")
+        m = encode(demos, EncodeSettings(iterations=5))
+        assert np.isfinite(m.meta["initial_nll"]) and np.isfinite(m.meta["final_nll"])
+        m.validate()
 
 
 @pytest.mark.parametrize(
