@@ -174,8 +174,10 @@ def nll_curve(models: dict[str, CostModel], path: Path) -> Path:
         ax.set_xlabel("iteration")
         ax.set_ylabel("NLL")
         ax.set_title(f"{name}: NLL (eq. 9) of the CEM mean")
-        # The first iterations drop by orders of magnitude more than the rest; show the tail.
-        ax.set_ylim(h.min() - 0.02 * (h[0] - h.min()), h.min() + 0.3 * (h[0] - h.min()))
+        # The first iterations drop by orders of magnitude more than the rest; show the tail
+        # (a model encoded with 0 or 1 iterations has no drop to zoom into).
+        if len(h) and h[0] > h.min():
+            ax.set_ylim(h.min() - 0.02 * (h[0] - h.min()), h.min() + 0.3 * (h[0] - h.min()))
     return save_figure(fig, path)
 
 

@@ -46,6 +46,14 @@ def test_encode_synthetic_and_report_figures(tmp_path, capsys):
     assert names == ["fig6_particle.png", "fig7_G_iterations.png", "fig8_G_ellipses.png", "nll_curve.png"]
 
 
+def test_report_of_a_model_encoded_with_zero_iterations(tmp_path, capsys):
+    g = tmp_path / "G0.npz"
+    assert run(capsys, "encode", "--shape", "GShape", "--iterations", "0", "--quiet", "--out", str(g))[0] == 0
+    code, _, err = run(capsys, "report", "--cost", str(g), "--particle", str(g), "--quiet", "--out", str(tmp_path / "rep"))
+    assert code == 0, err
+    assert (tmp_path / "rep" / "nll_curve.png").is_file()
+
+
 def _bad_files(tmp_path):
     np.save(tmp_path / "nan.npy", np.full((3, 20, 2), np.nan))
     np.save(tmp_path / "one.npy", np.zeros((1, 20, 2)))
