@@ -92,7 +92,7 @@ class DecodeSettings:
             iterations (set at the start of each stage), then constant. Off by default (0):
             measured on heee it lowers the cost at every iteration but does not make it settle
             by iteration 400 (reports/allegro_results.md).
-        seed: seed of the CEM draws.
+        seed: seed of the CEM draws (a non-negative integer, as numpy's generators need).
     """
 
     samples: int = 15
@@ -135,6 +135,7 @@ class DecodeSettings:
             (_finite_pos(self.redundant_std_ratio), "redundant_std_ratio must be positive"),
             (math.isfinite(self.floor_start) and self.floor_start >= 0, "floor_start must be non-negative"),
             (_is_int(self.floor_iterations) and self.floor_iterations >= 0, "floor_iterations must be a non-negative integer"),
+            (_is_int(self.seed) and self.seed >= 0, f"seed must be a non-negative integer, got {self.seed}"),
         ]
         for ok, message in checks:
             if not ok:

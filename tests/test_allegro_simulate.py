@@ -94,6 +94,7 @@ def test_scenario_run_writes_metrics_trace_and_recording(short_trajectory, tmp_p
     ("robot: allegro\nkp: -1\n", "kp"),
     ("robot: allegro\nsamples: 0\n", "samples"),
     ("robot: allegro\niterations: -5\n", "iterations"),
+    ("robot: allegro\nseed: -1\n", "seed"),
     ("robot: allegro\nno_such_key: 1\n", "no_such_key"),
 ])
 def test_bad_scenarios_are_user_errors(tmp_path, text, message):

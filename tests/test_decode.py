@@ -130,7 +130,8 @@ def test_metrics_measure_in_plane_error_and_height():
 
 @pytest.mark.parametrize("kwargs", [dict(samples=0), dict(samples=1), dict(iterations=0), dict(iterations=-3),
                                     dict(letter_height=0.0), dict(letter_height=float("nan")), dict(n_basis=1),
-                                    dict(floor_start=-1e-3), dict(floor_iterations=-1), dict(floor_iterations=2.5)])
+                                    dict(floor_start=-1e-3), dict(floor_iterations=-1), dict(floor_iterations=2.5),
+                                    dict(seed=-1), dict(seed=1.5)])
 def test_bad_settings_are_user_errors(kwargs):
     with pytest.raises(UserError):
         DecodeSettings(**kwargs)
@@ -203,13 +204,15 @@ def bad_cost_files(tmp_path, cost_file, decoded_file):
 
 
 @pytest.mark.parametrize("case", ["missing", "malformed", "another kind", "newer format", "NaN",
-                                  "unknown robot", "zero samples", "zero iterations", "negative iterations"])
+                                  "unknown robot", "zero samples", "zero iterations", "negative iterations",
+                                  "negative seed"])
 def test_cli_bad_input_is_one_line_no_traceback_no_file(case, tmp_path, cost_file, decoded_file, capsys):
     files = bad_cost_files(tmp_path, cost_file, decoded_file)
     out = tmp_path / "out.npz"
     argv = ["decode", "--cost", str(files.get(case, cost_file)), "--quiet", "--out", str(out)]
     argv += {"unknown robot": ["--robot", "kuka3000"], "zero samples": ["--samples", "0"],
-             "zero iterations": ["--iterations", "0"], "negative iterations": ["--iterations", "-2"]}.get(case, [])
+             "zero iterations": ["--iterations", "0"], "negative iterations": ["--iterations", "-2"],
+             "negative seed": ["--seed", "-1"]}.get(case, [])
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: ") and err.count("\n") == 1 and "Traceback" not in err
