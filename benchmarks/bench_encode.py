@@ -188,7 +188,8 @@ def markdown(results) -> str:
         "",
         "## Optimisers at equal budget (closed-form NLL, demo units; lower is better)",
         "",
-        "`lbfgsb_converged` runs L-BFGS-B until its own convergence test stops it (budget x 100).",
+        "`lbfgsb_converged` runs L-BFGS-B until its own convergence test stops it or it has used 100 x the "
+        "budget (the stop message of each shape is listed below the table).",
         "",
         "| shape | start NLL | optimiser | final NLL | evaluations | wall s | LOO ratio | Spearman q_nor |",
         "|---|---|---|---|---|---|---|---|",
@@ -200,6 +201,8 @@ def markdown(results) -> str:
                 f"| {shape} | {rows['start_nll']:.0f} | {name} | {r['final_nll']:.1f} | {r['evaluations']} | "
                 f"{r['wall_seconds']:.1f} | {r['ratio']:.3f} | {r['spearman_q_nor']:.2f} |"
             )
+    lines += [""] + [f"- {shape}, lbfgsb_converged: {rows['lbfgsb_converged'].get('message', '')}"
+                     for shape, rows in results["optimizers"].items()]
     lines += ["", "## Partition function (held-out NLL of demo 6, exact log Z; lower is better)", "",
               "| shape | closed-form: held-out NLL | wall s | sampled (K=%d): held-out NLL | wall s |"
               % results["settings"]["partition_samples"], "|---|---|---|---|---|"]
