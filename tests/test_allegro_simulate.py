@@ -115,6 +115,27 @@ def test_scenario_with_a_bad_trajectory_file_fails_cleanly(tmp_path, capsys):
     assert not out.exists()
 
 
+@pytest.mark.parametrize("case", ["bad seed", "short run"])
+def test_stderr_of_a_real_process_is_the_error_line_alone(case, short_trajectory, tmp_path):
+    # Drake's log lines (Meshcat's "listening at") reach stderr only in a real process.
+    import subprocess
+    import sys
+
+    short_trajectory.save(tmp_path / "e.npz")
+    scenario = tmp_path / "s.yaml"
+    scenario.write_text("robot: allegro\ntrajectory: e.npz\nstart_time: 0.05\nsettle_time: 0.05\n"
+                        + ("seed: -1\n" if case == "bad seed" else ""))
+    out = tmp_path / "run"
+    p = subprocess.run([sys.executable, "-m", "cewrite_drake.cli", "simulate", str(scenario), "--out", str(out)],
+                       capture_output=True, text=True, timeout=300)
+    if case == "bad seed":
+        assert p.returncode == 2 and p.stderr == "error: seed must be a non-negative integer, got -1\n", p.stderr
+        assert sorted(x.name for x in tmp_path.iterdir()) == ["e.npz", "s.yaml"]
+    else:
+        assert p.returncode == 0 and p.stderr == "", p.stderr
+        assert (out / "recording.html").is_file()
+
+
 def test_shipped_scenario_loads():
     from cewrite_drake.resources import DIAGRAMS_DIR
 

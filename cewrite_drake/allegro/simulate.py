@@ -203,11 +203,10 @@ def run_scenario_file(path: Path, out_dir: Path) -> dict:
         trajectory = decode_allegro(cost, settings, hand=hand, progress=True)
     if list(trajectory.joint_names) != list(hand.joint_names):
         raise UserError("the decoded trajectory's joints do not match the Allegro model")
-    meshcat = None
-    if scenario.record:
-        from pydrake.geometry import Meshcat
+    # Opened last, without Drake's "listening at" log line (as the KUKA runner does).
+    from ..kuka.simulate import quiet_meshcat
 
-        meshcat = Meshcat()
+    meshcat = quiet_meshcat() if scenario.record else None
     result = simulate(
         trajectory, hand=hand, time_step=scenario.time_step, kp=scenario.kp, kd=scenario.kd,
         effort_limit=scenario.effort_limit, start_time=scenario.start_time, settle_time=scenario.settle_time,

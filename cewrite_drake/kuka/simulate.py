@@ -263,8 +263,12 @@ def write_outputs(result: SimulationResult, out_dir, *, html: str | None = None,
     return paths
 
 
-def _quiet_meshcat():
-    """A ``Meshcat`` (used here for its recording only) made without Drake's INFO line about its URL."""
+def quiet_meshcat():
+    """A ``Meshcat`` (used for its recording only) made without Drake's INFO line about its URL.
+
+    The KUKA and Allegro runners open theirs this way, after every user error could have been
+    raised, so that an error is the only line on stderr.
+    """
     import logging
 
     from pydrake.geometry import Meshcat
@@ -286,7 +290,7 @@ def run_scenario(scenario: KukaScenario, out_dir, *, end_time: float | None = No
     only line on stderr.
     """
     plan = plan_scenario(scenario)
-    meshcat = _quiet_meshcat() if record else None
+    meshcat = quiet_meshcat() if record else None
 
     def start(built):
         if built.visualizer is not None:
