@@ -73,7 +73,7 @@ def test_short_diagram_run_tracks_the_decoded_pen(short_trajectory, hand):
     assert "pd_control" in result["diagram_dot"]
 
 
-def test_scenario_run_writes_metrics_trace_and_recording(short_trajectory, tmp_path, capsys):
+def test_scenario_run_writes_metrics_trace_and_recording(short_trajectory, tmp_path):
     short_trajectory.save(tmp_path / "e.npz")
     scenario = tmp_path / "scenario.yaml"
     scenario.write_text("robot: allegro\ntrajectory: e.npz\nstart_time: 0.05\nsettle_time: 0.05\n")
@@ -88,6 +88,13 @@ def test_scenario_run_writes_metrics_trace_and_recording(short_trajectory, tmp_p
     with np.load(out / "trace.npz", allow_pickle=False) as trace:
         assert trace["pen_tip"].shape[1] == 3
     np.testing.assert_array_equal(JointTrajectory.load(out / "decoded.npz").q, short_trajectory.q)
+    # The report (Figs. 11 and 12) draws from exactly these outputs.
+    from cewrite_drake.allegro.report import write_report
+
+    paths = write_report(out, tmp_path / "figures")
+    assert [p.name for p in paths] == ["allegro_fig11_cost.png", "allegro_fig12_pen_path.png", "allegro_fig12_snapshots.png"]
+    assert all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in paths)
+    assert sorted(p.name for p in (tmp_path / "figures").iterdir()) == sorted(p.name for p in paths)  # no temporaries
 
 
 @pytest.mark.parametrize("text, message", [

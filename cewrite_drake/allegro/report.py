@@ -14,6 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ..artifacts import atomic_open
+from ..report import pyplot, save_figure
+
 FINGERS = {  # body chains drawn in the snapshots, palm first
     "index": ["link_0", "link_1", "link_2", "link_3", "link_3_tip"],
     "middle": ["link_4", "link_5", "link_6", "link_7", "link_7_tip"],
@@ -22,18 +25,9 @@ FINGERS = {  # body chains drawn in the snapshots, palm first
 }
 
 
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def plot_cost_history(trajectory, path) -> Path:
     """Fig. 11: median, mean and the 10-90 % band and range of the sampled costs per iteration."""
-    plt = _plt()
+    plt = pyplot()
     h = np.asarray(trajectory.cost_history)
     it = np.arange(1, len(h) + 1)
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
@@ -48,15 +42,12 @@ def plot_cost_history(trajectory, path) -> Path:
     s = trajectory.meta.get("settings", {})
     ax.set_title(f"Fig. 11: decoding 'e' on the Allegro hand (N = {h.shape[1]}, seed {s.get('seed')})")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return Path(path)
+    return save_figure(fig, path, dpi=130)
 
 
 def plot_pen_path(trajectory, path, *, executed=None) -> Path:
     """Fig. 12 (left): the decoded and executed pen paths over the scaled reference, in mm."""
-    plt = _plt()
+    plt = pyplot()
     origin = np.asarray(trajectory.meta["plane_origin"])
     axes = np.asarray(trajectory.meta["plane_axes"])
 
@@ -79,10 +70,7 @@ def plot_pen_path(trajectory, path, *, executed=None) -> Path:
     ax.set_title(f"pen path: decoded RMSE {m.get('pen_rmse_mm', float('nan')):.2f} mm "
                  f"({trajectory.meta.get('letter_height_m', 0) * 1e3:.0f} mm letter)", fontsize=9)
     ax.legend(fontsize=8, loc="best")
-    fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return Path(path)
+    return save_figure(fig, path, dpi=130)
 
 
 def plot_snapshots(trajectory, path, *, n: int = 5) -> Path:
@@ -93,7 +81,7 @@ def plot_snapshots(trajectory, path, *, n: int = 5) -> Path:
     from .diagram import add_hand
     from .kinematics import virtual_frame
 
-    plt = _plt()
+    plt = pyplot()
     plant = MultibodyPlant(0.0)
     add_hand(plant)
     plant.Finalize()
@@ -130,14 +118,11 @@ def plot_snapshots(trajectory, path, *, n: int = 5) -> Path:
         ax.set_yticks([])
         ax.set_zticks([])
     fig.suptitle("Fig. 12: snapshots of the decoded writing motion (thumb, index, middle hold the pen)", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return save_figure(fig, path, dpi=110)
 
 
 def diagram_picture(dot_source: str, path) -> Path:
-    """Render a Graphviz source to SVG with the ``dot`` program."""
+    """Render a Graphviz source to SVG with the ``dot`` program (written atomically)."""
     import shutil
     import subprocess
 
@@ -146,7 +131,8 @@ def diagram_picture(dot_source: str, path) -> Path:
     if shutil.which("dot") is None:
         raise UserError("the Graphviz 'dot' program is needed to draw diagrams (apt-get install graphviz)")
     svg = subprocess.run(["dot", "-Tsvg"], input=dot_source.encode(), capture_output=True, check=True).stdout
-    Path(path).write_bytes(svg)
+    with atomic_open(path, "wb") as f:
+        f.write(svg)
     return Path(path)
 
 
