@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from .artifacts import CostModel, atomic_open
+from .data import ParticleSettings
 
 FIG7_ITERATIONS = tuple(range(1, 11))
 
@@ -80,9 +81,10 @@ def _draw_ellipses(ax, model: CostModel, every: int, color="tab:red", max_size=N
         ax.add_patch(Ellipse(c, w, h, angle=a, fill=False, alpha=0.8, color=color, lw=0.6))
 
 
-def _plot_demos(ax, model: CostModel, **kw):
-    for i, d in enumerate(model.demos):
-        ax.plot(d[:, 0], d[:, 1], color="0.65", lw=0.8, label="demonstrations" if i == 0 else None, **kw)
+def _plot_demos(ax, model: CostModel, scale: float = 1.0):
+    """The training demos in grey, positions multiplied by ``scale``."""
+    for i, d in enumerate(model.demos * scale):
+        ax.plot(d[:, 0], d[:, 1], color="0.65", lw=0.8, label="demonstrations" if i == 0 else None)
 
 
 def fig6_particle(model: CostModel, path: Path) -> Path:
@@ -90,8 +92,7 @@ def fig6_particle(model: CostModel, path: Path) -> Path:
     plt = pyplot()
     fig, (ax, bx) = plt.subplots(2, 1, figsize=(8, 6.5), gridspec_kw={"height_ratios": [1.2, 1]})
     scale = 1000.0  # metres -> mm on the plot
-    for i, d in enumerate(model.demos):
-        ax.plot(d[:, 0] * scale, d[:, 1] * scale, color="0.65", lw=0.8, label="demonstrations" if i == 0 else None)
+    _plot_demos(ax, model, scale)
     ax.plot(model.x_ref[:, 0] * scale, model.x_ref[:, 1] * scale, color="k", lw=1.6, label="learned $x_{ref}$")
     # The paper's "heating" picture: exp(-C_t(x)) over the plane, the largest over t at each x.
     x_mm, y_mm, heat = cost_heat_map(model, scale=scale)
@@ -103,12 +104,13 @@ def fig6_particle(model: CostModel, path: Path) -> Path:
     steps = np.arange(model.n_steps)
     bx.semilogy(steps, model.q_local[:, 1] * scale**-2, color="tab:red", label="$q_{nor}$ (normal)")
     bx.semilogy(steps, model.q_local[:, 0] * scale**-2, color="tab:blue", label="$q_{tan}$ (tangent)")
-    for first, last in ((300, 350), (700, 750)):
+    windows = ParticleSettings().windows
+    for first, last, _ in windows:
         bx.axvspan(first, last, color="0.85")
     bx.set_xlabel("step")
     bx.set_ylabel("weight [1/mm$^2$]")
     bx.legend(fontsize=8)
-    bx.set_title("perturbation windows shaded: [300, 350] N(0, 50), [700, 750] N(0, 10)")
+    bx.set_title("perturbation windows shaded: " + ", ".join(f"[{a}, {b}] N(0, {v:g})" for a, b, v in windows))
     return save_figure(fig, path)
 
 
