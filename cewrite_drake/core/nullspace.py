@@ -59,7 +59,7 @@ class LinearConstraints:
     def project(self, theta) -> np.ndarray:
         """The point nearest to ``theta`` (..., P) with ``C theta = b`` (least-norm correction)."""
         theta = np.asarray(theta, dtype=float)
-        residual = theta @ self.C.T - self.b
+        residual = self.residual(theta)
         correction = np.linalg.lstsq(self.C, residual.reshape(-1, self.C.shape[0]).T, rcond=None)[0]
         return theta - correction.T.reshape(theta.shape)
 
