@@ -28,16 +28,11 @@ def kappa_throughput(hand, rng, n_batched=(15 + 1) * 1000, n_plant=1000, repeats
     the first ``n_plant`` of the same configurations, interleaved (batched, plant, batched, ...)
     ``repeats`` times so that both see the same load; each side's best time per configuration.
     Also the fingertips alone, and the per-repeat ratios (their median is reported too)."""
-    from pydrake.multibody.plant import MultibodyPlant
-
-    from cewrite_drake.allegro.diagram import add_hand
+    from cewrite_drake.allegro.diagram import hand_plant
     from cewrite_drake.allegro.kinematics import PlantPenKinematics
     from threadpoolctl import threadpool_limits
 
-    plant = MultibodyPlant(0.0)
-    add_hand(plant)
-    plant.Finalize()
-    reference = PlantPenKinematics(plant, hand.p_VP)
+    reference = PlantPenKinematics(hand_plant(), hand.p_VP)
     Q = rng.uniform(hand.lower, hand.upper, size=(n_batched, hand.fk.n_q))
     Qb = Q.reshape(16, -1, hand.fk.n_q)  # one CEM population: (N + 1, T, n_q)
     sub = Q[:n_plant]

@@ -3,9 +3,8 @@
 import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
-from pydrake.multibody.plant import MultibodyPlant
 
-from cewrite_drake.allegro.diagram import DEFAULT_GRASP, PEN_LENGTH, WRITING_JOINTS, add_hand
+from cewrite_drake.allegro.diagram import DEFAULT_GRASP, PEN_LENGTH, WRITING_JOINTS, hand_plant
 from cewrite_drake.allegro.kinematics import (
     TRIPOD_TIPS, BatchedTipKinematics, PenKappa, PlantPenKinematics, cos_sin, pen_from_tips, pen_offset, virtual_frame,
     writing_hand,
@@ -17,10 +16,7 @@ ALL_TIPS = ("link_3_tip", "link_7_tip", "link_11_tip", "link_15_tip")
 @pytest.fixture(scope="module")
 def tilted_plant():
     """The hand mounted at an arbitrary pose, so no world axis is special."""
-    plant = MultibodyPlant(0.0)
-    add_hand(plant, X_WH=RigidTransform(RollPitchYaw(2.9, 0.3, -0.7), [0.05, -0.02, 0.31]))
-    plant.Finalize()
-    return plant
+    return hand_plant(X_WH=RigidTransform(RollPitchYaw(2.9, 0.3, -0.7), [0.05, -0.02, 0.31]))
 
 
 @pytest.fixture(scope="module")
@@ -106,10 +102,7 @@ def test_pen_is_rigid_in_the_virtual_frame(rng):
 
 
 def test_batched_kappa_equals_the_plant_kappa(hand, rng):
-    plant = MultibodyPlant(0.0)
-    add_hand(plant)
-    plant.Finalize()
-    reference = PlantPenKinematics(plant, hand.p_VP)
+    reference = PlantPenKinematics(hand_plant(), hand.p_VP)
     Q = random_in_limits(hand.fk, rng, 100)
     pen, tips = hand.kappa(Q)
     np.testing.assert_allclose(pen, reference.pen_batch(Q), atol=1e-9, rtol=0)
@@ -133,14 +126,7 @@ def test_writing_hand_holds_the_pen_on_the_paper(hand):
     with pytest.raises(ValueError):
         writing_hand(grasp=np.zeros(3))
     with pytest.raises(ValueError):
-        PenKappa(BatchedTipKinematics.from_plant(plant_with_hand(), ("link_3_tip",)), hand.p_VP)
-
-
-def plant_with_hand():
-    plant = MultibodyPlant(0.0)
-    add_hand(plant)
-    plant.Finalize()
-    return plant
+        PenKappa(BatchedTipKinematics.from_plant(hand_plant(), ("link_3_tip",)), hand.p_VP)
 
 
 def test_cos_sin_from_half_angle_tangent_matches_numpy():
@@ -160,7 +146,7 @@ def test_planar_runs_are_detected_from_the_joint_frames(tilted_plant):
 def test_kappa_equals_the_plant_far_outside_the_limits_and_for_any_batch_size(hand, rng):
     """Cumulative angles up to ~9 rad (the tangent of the half angle passes its poles), and
     batch sizes that cycle the cache of bound buffers: results stay exact and stay fresh."""
-    plant = plant_with_hand()
+    plant = hand_plant()
     reference = PlantPenKinematics(plant, hand.p_VP)
     Q = rng.uniform(-3.0, 3.0, size=(40, hand.fk.n_q))
     expected = reference.pen_batch(Q)

@@ -36,31 +36,39 @@ def hand_mount():
     return RigidTransform(RollPitchYaw(*HAND_MOUNT_RPY), np.asarray(HAND_MOUNT_XYZ, dtype=float))
 
 
-def add_hand(plant, *, X_WH=None):
-    """Parse the hand into ``plant`` and weld ``hand_root`` at X_WH; returns its model instance."""
+def _add_welded(plant, url: str, frame: str, X_WF):
+    """Parse the one model at ``url`` into ``plant`` and weld its ``frame`` at X_WF; returns the model instance."""
     from pydrake.multibody.parsing import Parser
 
     from ..resources import add_package
 
     parser = Parser(plant)
     add_package(parser)
-    (model,) = parser.AddModelsFromUrl(HAND_URL)
-    plant.RenameModelInstance(model, MODEL_NAME)
-    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("hand_root", model), hand_mount() if X_WH is None else X_WH)
+    (model,) = parser.AddModelsFromUrl(url)
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(frame, model), X_WF)
     return model
+
+
+def add_hand(plant, *, X_WH=None):
+    """Parse the hand into ``plant`` and weld ``hand_root`` at X_WH; returns its model instance."""
+    model = _add_welded(plant, HAND_URL, "hand_root", hand_mount() if X_WH is None else X_WH)
+    plant.RenameModelInstance(model, MODEL_NAME)
+    return model
+
+
+def hand_plant(*, X_WH=None):
+    """A finalised continuous MultibodyPlant of the hand alone (kinematics, figures, tests)."""
+    from pydrake.multibody.plant import MultibodyPlant
+
+    plant = MultibodyPlant(0.0)
+    add_hand(plant, X_WH=X_WH)
+    plant.Finalize()
+    return plant
 
 
 def add_table(plant, *, X_WT):
     """Parse the writing table into ``plant``, its paper's top face at X_WT; returns its model instance."""
-    from pydrake.multibody.parsing import Parser
-
-    from ..resources import add_package
-
-    parser = Parser(plant)
-    add_package(parser)
-    (model,) = parser.AddModelsFromUrl(TABLE_URL)
-    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("table_top", model), X_WT)
-    return model
+    return _add_welded(plant, TABLE_URL, "table_top", X_WT)
 
 
 def build_writing_diagram(

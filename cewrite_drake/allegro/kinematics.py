@@ -725,14 +725,9 @@ def writing_hand(*, grasp=None, pen_length=None) -> WritingHand:
     :data:`~.diagram.PEN_LENGTH`: the pen tip sits that far straight below the virtual frame's
     origin at the grasp, which fixes p_VP and the height of the writing plane.
     """
-    from pydrake.multibody.plant import MultibodyPlant
-
     from . import diagram
 
-    plant = MultibodyPlant(0.0)
-    diagram.add_hand(plant)
-    plant.Finalize()
-    fk = BatchedTipKinematics.from_plant(plant, TRIPOD_TIPS)
+    fk = BatchedTipKinematics.from_plant(diagram.hand_plant(), TRIPOD_TIPS)
     q0 = np.asarray(diagram.DEFAULT_GRASP if grasp is None else grasp, dtype=float).reshape(-1)
     if q0.shape != (fk.n_q,) or not np.all(np.isfinite(q0)):
         raise ValueError(f"the grasp must hold {fk.n_q} finite joint angles")

@@ -76,15 +76,11 @@ def plot_pen_path(trajectory, path, *, executed=None) -> Path:
 def plot_snapshots(trajectory, path, *, n: int = 5) -> Path:
     """Fig. 12 (right): the hand at ``n`` instants (finger chains from Drake's kinematics), the
     pen, and the ink written so far."""
-    from pydrake.multibody.plant import MultibodyPlant
-
-    from .diagram import add_hand
+    from .diagram import hand_plant
     from .kinematics import virtual_frame
 
     plt = pyplot()
-    plant = MultibodyPlant(0.0)
-    add_hand(plant)
-    plant.Finalize()
+    plant = hand_plant()
     context = plant.CreateDefaultContext()
     T = len(trajectory.t)
     picks = np.linspace(0, T - 1, n).astype(int)
