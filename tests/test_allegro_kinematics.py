@@ -118,7 +118,8 @@ def test_writing_hand_holds_the_pen_on_the_paper(hand):
     tips = hand.fk.tip_positions(q0)
     origin, R = virtual_frame(*tips)
     np.testing.assert_allclose(hand.pen_tip0, origin - [0, 0, PEN_LENGTH], atol=1e-12)
-    assert np.linalg.norm(hand.p_VP) == pytest.approx(PEN_LENGTH)
+    assert np.linalg.norm(hand.p_VP) == pytest.approx(PEN_LENGTH) == hand.pen_length
+    np.testing.assert_array_equal(hand.plane.origin, hand.pen_tip0)
     # The pen is held below the palm (fingers point down), and the grasp is a real triangle.
     assert hand.table_height < 0.3 - 0.095
     d = [np.linalg.norm(tips[a] - tips[b]) for a, b in ((0, 1), (0, 2), (1, 2))]

@@ -157,7 +157,7 @@ def build_writing_diagram(
         viz = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat, MeshcatVisualizerParams(publish_period=ink_period))
         viz.set_name("meshcat_visualizer")
         ink = builder.AddNamedSystem(
-            "ink", InkTrace(meshcat, pen_length=float(np.linalg.norm(hand.p_VP)), plane_height=hand.table_height, period=ink_period)
+            "ink", InkTrace(meshcat, pen_length=hand.pen_length, plane_height=hand.table_height, period=ink_period)
         )
         builder.Connect(pen.pen_tip_port, ink.pen_tip_port)
         builder.Connect(pen.pen_base_port, ink.pen_base_port)

@@ -715,7 +715,20 @@ class WritingHand:
 
     @property
     def table_height(self) -> float:
+        """z of the writing plane in the world (m)."""
         return float(self.pen_tip0[2])
+
+    @property
+    def pen_length(self) -> float:
+        """Distance from the virtual frame's origin to the pen tip, ``|p_VP|`` (m)."""
+        return float(np.linalg.norm(self.p_VP))
+
+    @property
+    def plane(self):
+        """The :class:`~cewrite_drake.decode.WritingPlane` through ``pen_tip0`` along ``plane_axes``."""
+        from ..decode import WritingPlane
+
+        return WritingPlane(self.pen_tip0, self.plane_axes)
 
 
 def writing_hand(*, grasp=None, pen_length=None) -> WritingHand:

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from ..artifacts import CostModel, atomic_savez, atomic_write_text
-from ..decode import DecodeSettings, JointTrajectory, WritingPlane, decode, trajectory_metrics
+from ..decode import DecodeSettings, JointTrajectory, decode, trajectory_metrics
 from ..errors import UserError
 
 
@@ -97,9 +97,9 @@ def decode_allegro(cost: CostModel, settings: DecodeSettings = DecodeSettings(),
     hand = writing_hand() if hand is None else hand
     return decode(
         cost, hand.kappa, q0=hand.q0, active=hand.active, lower=hand.lower, upper=hand.upper,
-        plane=WritingPlane(hand.pen_tip0, hand.plane_axes), joint_names=hand.joint_names,
+        plane=hand.plane, joint_names=hand.joint_names,
         settings=settings, progress=progress,
-        meta={"robot": "allegro", "p_VP": hand.p_VP.tolist(), "pen_length_m": float(np.linalg.norm(hand.p_VP)),
+        meta={"robot": "allegro", "p_VP": hand.p_VP.tolist(), "pen_length_m": hand.pen_length,
               "table_height_m": hand.table_height},
     )
 
@@ -152,8 +152,8 @@ def simulate(trajectory: JointTrajectory, *, hand=None, time_step: float = 1e-3,
     distances = grasp.data().T
     ref_time = start_time + (trajectory.t - trajectory.t[0])
     executed = np.column_stack([np.interp(ref_time, pen.sample_times(), pen_tip[:, i]) for i in range(3)])
-    plane = WritingPlane(hand.pen_tip0, hand.plane_axes)
-    letter_height = float(trajectory.meta.get("letter_height_m", 0.03))
+    plane = hand.plane
+    letter_height = float(trajectory.meta.get("letter_height_m", DecodeSettings().letter_height))
     executed_metrics = trajectory_metrics(executed, trajectory.reference, np.zeros((len(ref_time), 0, 3)),
                                           q, hand.lower, hand.upper, plane, letter_height=letter_height)
     decoded_metrics = trajectory_metrics(trajectory.pen_tip, trajectory.reference, np.zeros((len(ref_time), 0, 3)),
