@@ -87,11 +87,6 @@ class DecodeSettings:
             pen's height, relative to those that move the pen in the plane.
         redundant_std_ratio: the same for directions that change neither (the hand's
             redundancy). Both 1: every joint sampled independently (the plain Algorithm 2).
-        floor_start, floor_iterations: optional schedule of the sigma floor: geometric from
-            ``floor_start`` down to ``sigma_floor`` over the first ``floor_iterations``
-            iterations (set at the start of each stage), then constant. Off by default (0):
-            measured on heee it lowers the cost at every iteration but does not make it settle
-            by iteration 400 (reports/allegro_results.md).
         seed: seed of the CEM draws (a non-negative integer, as numpy's generators need).
     """
 
@@ -112,8 +107,6 @@ class DecodeSettings:
     stage_iterations: int = 10
     constraint_std_ratio: float = 0.1
     redundant_std_ratio: float = 0.1
-    floor_start: float = 0.0
-    floor_iterations: int = 0
     seed: int = 0
 
     def __post_init__(self):
@@ -133,8 +126,6 @@ class DecodeSettings:
             (_is_int(self.stage_iterations) and self.stage_iterations >= 0, "stage_iterations must be a non-negative integer"),
             (_finite_pos(self.constraint_std_ratio), "constraint_std_ratio must be positive"),
             (_finite_pos(self.redundant_std_ratio), "redundant_std_ratio must be positive"),
-            (math.isfinite(self.floor_start) and self.floor_start >= 0, "floor_start must be non-negative"),
-            (_is_int(self.floor_iterations) and self.floor_iterations >= 0, "floor_iterations must be a non-negative integer"),
             (_is_int(self.seed) and self.seed >= 0, f"seed must be a non-negative integer, got {self.seed}"),
         ]
         for ok, message in checks:
@@ -577,11 +568,10 @@ def _search(problem: DecodingProblem, rng: np.random.Generator, progress: bool):
                 if bar is not None:
                     bar.update(1)
 
-            floor = _floor_at(s, done)
             result = minimize(
-                objective, np.zeros(problem.n_params), np.maximum(sigma.reshape(-1), floor),
+                objective, np.zeros(problem.n_params), np.maximum(sigma.reshape(-1), s.sigma_floor),
                 iterations=n_it, rng=rng, n_samples=s.samples, temperature=s.temperature,
-                smoothing=s.smoothing, covariance="diagonal", sigma_floor=floor,
+                smoothing=s.smoothing, covariance="diagonal", sigma_floor=s.sigma_floor,
                 projector=zero_start.projector(), callback=record,
             )
             mean_history[done:done + n_it] = result.history
@@ -596,15 +586,6 @@ def _search(problem: DecodingProblem, rng: np.random.Generator, progress: bool):
         if bar is not None:
             bar.close()
     return beta, history, mean_history, evaluations
-
-
-def _floor_at(s: DecodeSettings, iteration: int) -> float:
-    """The sigma floor at ``iteration``: geometric from ``floor_start`` to ``sigma_floor`` over
-    the first ``floor_iterations`` iterations, then ``sigma_floor``."""
-    if s.floor_iterations <= 0 or s.floor_start <= s.sigma_floor or iteration >= s.floor_iterations:
-        return s.sigma_floor
-    frac = iteration / s.floor_iterations
-    return float(s.floor_start * (s.sigma_floor / s.floor_start) ** frac) if s.sigma_floor > 0 else s.floor_start * (1 - frac)
 
 
 def _cov_in(A_inv, cov_beta):

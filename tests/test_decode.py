@@ -9,7 +9,7 @@ from cewrite_drake.artifacts import CostModel
 from cewrite_drake.cli import main
 from cewrite_drake.core.frames import local_to_global, tangent_normal
 from cewrite_drake.decode import (
-    DecodeSettings, DecodingProblem, JointTrajectory, WritingPlane, _floor_at, decode, trajectory_metrics,
+    DecodeSettings, DecodingProblem, JointTrajectory, WritingPlane, decode, trajectory_metrics,
 )
 from cewrite_drake.errors import UserError
 
@@ -130,20 +130,11 @@ def test_metrics_measure_in_plane_error_and_height():
 
 @pytest.mark.parametrize("kwargs", [dict(samples=0), dict(samples=1), dict(iterations=0), dict(iterations=-3),
                                     dict(letter_height=0.0), dict(letter_height=float("nan")), dict(n_basis=1),
-                                    dict(floor_start=-1e-3), dict(floor_iterations=-1), dict(floor_iterations=2.5),
+                                    dict(sigma_floor=-1e-3), dict(stage_iterations=-1), dict(stage_iterations=2.5),
                                     dict(seed=-1), dict(seed=1.5)])
 def test_bad_settings_are_user_errors(kwargs):
     with pytest.raises(UserError):
         DecodeSettings(**kwargs)
-
-
-def test_sigma_floor_schedule_decays_geometrically_then_holds():
-    s = DecodeSettings(floor_start=1e-2, sigma_floor=1e-4, floor_iterations=200)
-    assert _floor_at(s, 0) == pytest.approx(1e-2)
-    assert _floor_at(s, 100) == pytest.approx(1e-3)
-    assert _floor_at(s, 200) == _floor_at(s, 999) == 1e-4
-    # Off by default: the constant floor.
-    assert {_floor_at(DecodeSettings(), i) for i in (0, 10, 500)} == {DecodeSettings().sigma_floor}
 
 
 # ------------------------------------------------------------------ artifact and CLI
