@@ -453,7 +453,7 @@ def decode(
     """Run Algorithm 2 (``settings.iterations`` CEM iterations) and return the decoded motion.
 
     Args:
-        cost: the learned cost of the letter.
+        cost: the learned cost of the letter (finite: a CostModel validates itself when made or loaded).
         kappa: the black box, see :class:`DecodingProblem`.
         q0, active, lower, upper, plane: see :class:`DecodingProblem`.
         joint_names: (n_q,) names stored with q.
@@ -463,8 +463,6 @@ def decode(
         progress: show a tqdm progress bar.
         meta: extra JSON-able entries for the artifact's meta (robot, scene, ...).
     """
-    if not np.all(np.isfinite(cost.x_ref)) or not np.all(np.isfinite(cost.q_local)):
-        raise UserError("the cost model holds NaN or inf")
     start = time.perf_counter()
     problem = DecodingProblem(cost, kappa, q0=q0, active=active, lower=lower, upper=upper, plane=plane, settings=settings)
     rng = np.random.default_rng(settings.seed)
@@ -480,7 +478,7 @@ def decode(
         dt = cost.meta.get("dt") if isinstance(cost.meta, dict) else None
         duration = (len(problem.t) - 1) * float(dt) if isinstance(dt, (int, float)) and dt > 0 else 5.0
     t = problem.t * float(duration)
-    metrics = trajectory_metrics(pen, problem.reference, contacts, q, lower, upper, problem.plane,
+    metrics = trajectory_metrics(pen, problem.reference, contacts, q, problem.lower, problem.upper, problem.plane,
                                  letter_height=settings.letter_height, pairs=problem.pairs, distances0=problem.distances0)
     info = {
         "kind": JOINT_TRAJECTORY_KIND,
@@ -496,8 +494,8 @@ def decode(
         "letter_width_m": float(np.ptp(cost.x_ref[:, 0]) * problem.scale),
         "active_joints": problem.active.tolist(),
         "q0": problem.q0.tolist(),
-        "lower": np.asarray(lower, dtype=float).tolist(),
-        "upper": np.asarray(upper, dtype=float).tolist(),
+        "lower": problem.lower.tolist(),
+        "upper": problem.upper.tolist(),
         "plane_origin": problem.plane.origin.tolist(),
         "plane_axes": problem.plane.axes.tolist(),
         "contact_distances0_m": problem.distances0.tolist(),
