@@ -22,6 +22,7 @@ import sys
 import time
 from dataclasses import replace
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 from scipy.optimize import minimize as scipy_minimize
@@ -95,9 +96,10 @@ def bench_optimizers(settings, shapes):
         train, held = split(shape)
         rows = {}
         budget = (settings.samples + 1) * settings.iterations
+        # One problem serves every row: it is a deterministic, stateless function of theta.
+        problem = EncodingProblem(train.positions, settings, np.random.default_rng(0))
+        theta0 = problem.initial_theta()
         for name in OPTIMIZER_ROWS:
-            problem = EncodingProblem(train.positions, settings, np.random.default_rng(0))
-            theta0 = problem.initial_theta()
             t0 = time.perf_counter()
             note = ""
             if name == "cem":
@@ -111,12 +113,12 @@ def bench_optimizers(settings, shapes):
                 )
             elif name == "lbfgsb":
                 theta, evaluations, note = _lbfgs(problem, theta0, budget)
-            else:  # L-BFGS-B to its own convergence, whatever it costs
+            else:  # L-BFGS-B to its own convergence, capped at 100 x the budget
                 theta, evaluations, note = _lbfgs(problem, theta0, 100 * budget)
             wall = time.perf_counter() - t0
             if theta is not None:
                 x_ref, q_local, Q = problem.weights(theta)
-                m = type("M", (), {"x_ref": x_ref, "q_local": q_local, "Q": Q})()
+                m = SimpleNamespace(x_ref=x_ref, q_local=q_local, Q=Q)
                 final = float(problem.to_units(problem.nll(theta[None])[0]))
             else:
                 final = m.meta["final_nll"]

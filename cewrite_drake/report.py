@@ -94,7 +94,7 @@ def fig6_particle(model: CostModel, path: Path) -> Path:
     scale = 1000.0  # metres -> mm on the plot
     _plot_demos(ax, model, scale)
     ax.plot(model.x_ref[:, 0] * scale, model.x_ref[:, 1] * scale, color="k", lw=1.6, label="learned $x_{ref}$")
-    # The paper's "heating" picture: exp(-C_t(x)) over the plane, the largest over t at each x.
+    # The paper's "heating" picture: exp(-C_t(x)) over the plane, t of the nearest point of x_ref.
     x_mm, y_mm, heat = cost_heat_map(model, scale=scale)
     ax.pcolormesh(x_mm, y_mm, heat, cmap="Reds", shading="auto", alpha=0.8, zorder=0)
     ax.set_xlabel("x [mm]")
@@ -196,13 +196,11 @@ def write_encoding_report(*, out_dir, cost=None, particle=None, seed=0, progress
     Returns:
         the list of written paths.
     """
-    from dataclasses import replace
-
     from .data import load_lasa, particle_demos
     from .encode import EncodeSettings, encode
 
     out_dir = Path(out_dir)
-    settings = replace(EncodeSettings(), seed=seed)
+    settings = EncodeSettings(seed=seed)
     written = []
     if cost is None:
         g = encode(load_lasa("GShape"), settings, progress=progress, snapshot_iterations=FIG7_ITERATIONS)
