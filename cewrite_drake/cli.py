@@ -92,8 +92,8 @@ def _cmd_encode(args) -> int:
     out = Path(args.out)
     if out.suffix != ".npz":
         raise UserError(f"--out must end in .npz, got {out}")
+    settings = encode_settings(args)  # first: a bad option is refused before any file is read
     demos = load_training_demos(args)
-    settings = encode_settings(args)
     model = encode(demos, settings, progress=not args.quiet, snapshot_iterations=FIG7_ITERATIONS)
     model.save(out)
     m = model.meta

@@ -60,7 +60,7 @@ class EncodeSettings:
         proposal_scale: the sampled proposal's standard deviation over the demos' one.
         local_credit: score each parameter by the local NLL (else one scalar for all).
         optimizer: ``"cem"`` (ours) or ``"cma"`` (pycma's separable CMA-ES, same budget).
-        seed: seed of every random draw (CEM samples, partition samples).
+        seed: seed of every random draw (CEM samples, partition samples), a non-negative integer.
     """
 
     n_basis_ref: int = 30
@@ -97,6 +97,8 @@ class EncodeSettings:
             (self.partition_samples >= 1, f"partition_samples must be positive, got {self.partition_samples}"),
             (self.proposal_scale > 0, "proposal_scale must be positive"),
             (self.optimizer in OPTIMIZERS, f"optimizer must be one of {', '.join(OPTIMIZERS)}, got {self.optimizer!r}"),
+            # numpy's generators take non-negative integers only.
+            (isinstance(self.seed, (int, np.integer)) and self.seed >= 0, f"seed must be a non-negative integer, got {self.seed}"),
         ]
         for ok, message in checks:
             if not ok:

@@ -79,6 +79,8 @@ def _bad_files(tmp_path):
         (["--shape", "GShape", "--samples", "0"], "samples"),
         (["--shape", "GShape", "--partition", "exact"], "invalid choice"),
         (["--synthetic", "pendulum"], "unknown synthetic"),
+        (["--shape", "GShape", "--seed", "-1"], "seed"),
+        (["--synthetic", "particle", "--seed", "-1"], "seed"),
         ([], "give one of"),
     ],
 )

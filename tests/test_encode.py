@@ -153,7 +153,7 @@ def test_demos_without_spread_encode_at_the_weight_bound():
 @pytest.mark.parametrize(
     "kw, message",
     [({"iterations": -1}, "iterations"), ({"samples": 1}, "samples"), ({"partition": "mc"}, "partition"),
-     ({"optimizer": "adam"}, "optimizer"), ({"smoothing": 0.0}, "smoothing")],
+     ({"optimizer": "adam"}, "optimizer"), ({"smoothing": 0.0}, "smoothing"), ({"seed": -1}, "seed")],
 )
 def test_bad_settings(kw, message):
     with pytest.raises(UserError, match=message):
