@@ -125,6 +125,7 @@ class BatchedTipKinematics:
         self.lower = np.asarray(lower, dtype=float)
         self.upper = np.asarray(upper, dtype=float)
         self.tips = tuple(c.tip for c in self._chains)
+        self._programs = {}  # pen offset (or None: the tips alone) -> recorded _Program
         # Planar sub-chains: consecutive joints whose fixed transform in between is a pure
         # translation (parallel axes, no twist) rotate by the sum of their angles, so
         # Rz(a) [p + Rz(b) v] = Rz(a) p + Rz(a + b) v: each group needs the cos/sin of the
@@ -246,10 +247,9 @@ class BatchedTipKinematics:
     def _run(self, flat, pen_offset) -> np.ndarray:
         """(3 K [+ 3], n): the tips' coordinates [and the pen's, for ``pen_offset`` = p_VP]."""
         key = None if pen_offset is None else tuple(float(c) for c in pen_offset)
-        programs = self.__dict__.setdefault("_programs", {})
-        program = programs.get(key)
+        program = self._programs.get(key)
         if program is None:
-            program = programs[key] = _Program.record(self, key)
+            program = self._programs[key] = _Program.record(self, key)
         return program.run(self._half, flat)
 
     def _record(self, rec: "_Recorder"):
@@ -635,7 +635,8 @@ class PenKappa:
         return pen, tips
 
     def pen(self, q) -> np.ndarray:
-        return self.__call__(q)[0]
+        """(..., 3) the pen tips alone (m)."""
+        return self(q)[0]
 
 
 class PlantPenKinematics:
