@@ -205,7 +205,9 @@ class CEMResult:
     """The outcome of :func:`minimize`.
 
     ``x`` (P,) is the final mean, ``fun`` its cost, ``history`` (iterations,) the cost of the
-    mean after each iteration, ``evaluations`` the number of cost evaluations used.
+    mean after each iteration, ``std`` (P,) the final proposal's standard deviations,
+    ``evaluations`` the number of cost evaluations used (the means' included), ``iterations``
+    the number of iterations run.
     """
 
     x: np.ndarray
