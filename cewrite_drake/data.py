@@ -81,6 +81,11 @@ def check_positions(x, what: str) -> None:
         raise UserError(f"{what}: each demonstration needs at least {MIN_SAMPLES} samples, got {x.shape[1]}")
     if not np.all(np.isfinite(x)):
         raise UserError(f"{what}: demonstrations contain NaN or inf values")
+    # The encoding centres and scales the demos; a span that overflows float64 cannot be.
+    with np.errstate(over="ignore"):
+        span = np.ptp(np.asarray(x, dtype=float).reshape(-1, 2), axis=0)
+    if not np.all(np.isfinite(span)) or np.max(np.abs(x)) > 1e150:
+        raise UserError(f"{what}: demonstration values are too large (|x| up to {np.max(np.abs(x)):.3g})")
 
 
 # ----------------------------------------------------------------------------------- LASA

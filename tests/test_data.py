@@ -67,6 +67,7 @@ def test_resample_keeps_endpoints_and_is_linear():
         (lambda p: (p / "f.csv").write_text("a,b\n1,2\n"), "header"),
         (lambda p: (p / "f.csv").write_text("demo,x,y\n0,1,zz\n"), "not numbers"),
         (lambda p: (p / "f.txt").write_text("1 2 3"), "unsupported"),
+        (lambda p: np.save(p / "f.npy", np.array([[[1e308, -1e308]] * 20, [[-1e308, 1e308]] * 20])), "too large"),
     ],
 )
 def test_bad_demo_files(tmp_path, make, message):
