@@ -102,6 +102,10 @@ def test_scenario_run_writes_metrics_trace_and_recording(short_trajectory, tmp_p
     ("robot: allegro\nsamples: 0\n", "samples"),
     ("robot: allegro\niterations: -5\n", "iterations"),
     ("robot: allegro\nseed: -1\n", "seed"),
+    ("robot: allegro\nletter_height: 0\n", "letter_height"),
+    ("robot: allegro\nletter_height: .nan\n", "letter_height"),
+    ("robot: allegro\nsettle_time: -0.1\n", "settle_time"),
+    ("robot: allegro\nink_period: 0\n", "ink_period"),
     ("robot: allegro\nno_such_key: 1\n", "no_such_key"),
 ])
 def test_bad_scenarios_are_user_errors(tmp_path, text, message):

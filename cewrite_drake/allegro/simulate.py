@@ -61,15 +61,18 @@ class AllegroScenario:
     def validate(self) -> None:
         if self.robot != "allegro":
             raise UserError(f"unknown robot {self.robot!r} for the Allegro runner")
-        for name in ("time_step", "kp", "kd", "effort_limit", "ink_period", "letter_height"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise UserError(f"scenario: '{name}' must be positive, got {v!r}")
-        for name in ("start_time", "settle_time"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise UserError(f"scenario: '{name}' must be non-negative, got {v!r}")
-        DecodeSettings(samples=self.samples, iterations=self.iterations, seed=self.seed, letter_height=self.letter_height)
+        for names, strict in ((("time_step", "kp", "kd", "effort_limit", "ink_period"), True),
+                              (("start_time", "settle_time"), False)):
+            for name in names:
+                v = getattr(self, name)
+                if not (isinstance(v, (int, float)) and math.isfinite(v) and (v > 0 if strict else v >= 0)):
+                    raise UserError(f"scenario: '{name}' must be {'positive' if strict else 'non-negative'}, got {v!r}")
+        self.decode_settings()  # seed, samples, iterations, letter_height
+
+    def decode_settings(self) -> DecodeSettings:
+        """The decode settings of this scenario (raises :class:`UserError` for bad ones)."""
+        return DecodeSettings(samples=self.samples, iterations=self.iterations, seed=self.seed,
+                              letter_height=self.letter_height)
 
 
 def load_scenario(path) -> AllegroScenario:
@@ -198,9 +201,7 @@ def run_scenario_file(path: Path, out_dir: Path) -> dict:
         trajectory = JointTrajectory.load(base / scenario.trajectory)
     else:
         cost = CostModel.load(base / scenario.cost) if scenario.cost else default_cost_model(progress=True)
-        settings = DecodeSettings(samples=scenario.samples, iterations=scenario.iterations, seed=scenario.seed,
-                                  letter_height=scenario.letter_height)
-        trajectory = decode_allegro(cost, settings, hand=hand, progress=True)
+        trajectory = decode_allegro(cost, scenario.decode_settings(), hand=hand, progress=True)
     if list(trajectory.joint_names) != list(hand.joint_names):
         raise UserError("the decoded trajectory's joints do not match the Allegro model")
     # Opened last, without Drake's "listening at" log line (as the KUKA runner does).
