@@ -13,6 +13,8 @@ import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 
+import numpy as np
+
 from .artifacts import DIR_MODE
 from .errors import UserError
 
@@ -53,6 +55,48 @@ def load_typed_scenario(path, schema):
     except Exception as e:  # noqa: BLE001 - unknown keys, wrong types: the user's YAML
         lines = str(e).strip().splitlines()
         raise UserError(f"{path}: {lines[0] if lines else type(e).__name__}") from None
+
+
+def check_robot_state(t: float, x, lo, hi, *, robot: str = "robot") -> None:
+    """Raise :class:`UserError` naming the simulated time if a robot state has diverged.
+
+    Args:
+        t: simulated time [s] of the state.
+        x: (n_q + n_v,) robot state q [rad], v [rad/s].
+        lo, hi: (n_q,) joint limits [rad], already widened by the allowed overshoot.
+        robot: what the message calls the robot ("arm", "hand").
+    """
+    x = np.asarray(x, dtype=float)
+    if not np.all(np.isfinite(x)):
+        raise UserError(f"simulation diverged at t = {t:.3f} s: the {robot} state is NaN or infinite")
+    q = x[: len(lo)]
+    if np.any(q < lo) or np.any(q > hi):
+        j = int(np.argmax(np.maximum(lo - q, q - hi)))
+        raise UserError(f"simulation diverged at t = {t:.3f} s: joint {j + 1} at {q[j]:.3f} rad is past its limit")
+
+
+def _first_sentence(e: Exception) -> str:
+    """The first sentence of an exception's first line (Drake's solver messages run on for a paragraph)."""
+    line = (str(e).strip().splitlines() or [type(e).__name__])[0]
+    head, dot, _ = line.partition(". ")
+    return head + "." if dot else line
+
+
+def advance_checked(simulator, t_final: float, *, period: float, check) -> None:
+    """Advance ``simulator`` to ``t_final`` [s] in ``period`` chunks, calling ``check(t, context)``
+    after each; raise :class:`UserError` with the simulated time if Drake stops (e.g. its contact
+    solver meets NaN: the run diverged). ``check`` raises its own :class:`UserError`."""
+    context = simulator.get_context()
+    t = context.get_time()
+    while t < t_final - 1e-12:
+        t = min(t + period, t_final)
+        try:
+            simulator.AdvanceTo(t)
+        except RuntimeError as e:
+            raise UserError(
+                f"simulation diverged at t = {context.get_time():.3f} s: Drake stopped: {_first_sentence(e)}"
+            ) from None
+        check(context.get_time(), context)
 
 
 def run_scenario_file(path, out_dir) -> dict:

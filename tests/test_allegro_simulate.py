@@ -152,3 +152,33 @@ def test_shipped_scenario_loads():
 
     scenario = load_scenario(DIAGRAMS_DIR / "allegro_write_e.yaml")
     assert scenario.robot == "allegro" and scenario.samples == 15 and scenario.iterations == 1000
+
+
+def test_hand_divergence_check_names_the_time_and_the_joint():
+    """The check the Allegro runner applies every 10 ms to the simulated hand state."""
+    import numpy as np
+    import pytest
+
+    from cewrite_drake.errors import UserError
+    from cewrite_drake.simulate import check_robot_state
+
+    lo, hi = -np.ones(16), np.ones(16)
+    check_robot_state(0.5, np.zeros(32), lo, hi, robot="hand")
+    x = np.zeros(32)
+    x[20] = np.nan
+    with pytest.raises(UserError, match=r"^simulation diverged at t = 0\.500 s: the hand state is NaN"):
+        check_robot_state(0.5, x, lo, hi, robot="hand")
+    x = np.zeros(32)
+    x[3] = 1.2
+    with pytest.raises(UserError, match=r"joint 4 at 1\.200 rad is past its limit"):
+        check_robot_state(0.5, x, lo, hi, robot="hand")
+
+
+def test_ink_period_shorter_than_the_time_step_is_refused(tmp_path):
+    import pytest
+
+    from cewrite_drake.allegro.simulate import AllegroScenario
+    from cewrite_drake.errors import UserError
+
+    with pytest.raises(UserError, match="ink_period"):
+        AllegroScenario(ink_period=1e-9).validate()

@@ -20,6 +20,11 @@ import numpy as np
 from ..artifacts import CostModel, atomic_savez, atomic_write_text
 from ..decode import DecodeSettings, JointTrajectory, decode, trajectory_metrics
 from ..errors import UserError
+from ..simulate import advance_checked, check_robot_state
+
+#: Divergence checks: every CHECK_PERIOD [s], joints at most LIMIT_MARGIN [rad] past their limits.
+CHECK_PERIOD = 0.01
+LIMIT_MARGIN = 0.05
 
 
 @dataclass
@@ -67,6 +72,8 @@ class AllegroScenario:
                 v = getattr(self, name)
                 if not (isinstance(v, (int, float)) and math.isfinite(v) and (v > 0 if strict else v >= 0)):
                     raise UserError(f"scenario: '{name}' must be {'positive' if strict else 'non-negative'}, got {v!r}")
+        if self.ink_period < self.time_step:
+            raise UserError(f"scenario: 'ink_period' ({self.ink_period:g} s) must be at least 'time_step' ({self.time_step:g} s)")
         self.decode_settings()  # seed, samples, iterations, letter_height
 
     def decode_settings(self) -> DecodeSettings:
@@ -119,7 +126,7 @@ def simulate(trajectory: JointTrajectory, *, hand=None, time_step: float = 1e-3,
     """
     from pydrake.systems.analysis import Simulator
 
-    from .diagram import build_writing_diagram
+    from .diagram import MODEL_NAME, build_writing_diagram
     from .kinematics import writing_hand
 
     hand = writing_hand() if hand is None else hand
@@ -135,8 +142,14 @@ def simulate(trajectory: JointTrajectory, *, hand=None, time_step: float = 1e-3,
     end = start_time + trajectory.duration + settle_time
     if meshcat is not None:
         meshcat.StartRecording(set_visualizations_while_recording=False)
+    state_port = diagram.GetOutputPort(f"{MODEL_NAME}.state")
+    lo, hi = plant.GetPositionLowerLimits() - LIMIT_MARGIN, plant.GetPositionUpperLimits() + LIMIT_MARGIN
+
+    def check(t, context):
+        check_robot_state(t, state_port.Eval(context), lo, hi, robot="hand")
+
     wall = time.perf_counter()
-    simulator.AdvanceTo(end)
+    advance_checked(simulator, end, period=CHECK_PERIOD, check=check)
     wall = time.perf_counter() - wall
     if meshcat is not None:
         meshcat.StopRecording()

@@ -20,6 +20,7 @@ from threadpoolctl import threadpool_limits
 
 from ..artifacts import atomic_savez, atomic_write_text
 from ..errors import UserError
+from ..simulate import advance_checked, check_robot_state
 from .plan import WritingPlan, plan_scenario
 from .scenario import KukaScenario, load_scenario, resolve
 
@@ -127,50 +128,25 @@ def _advance(simulator, t_final, scenario, plan, diagram, lo, hi) -> None:
     """
     trace_port = diagram.GetOutputPort("pen.trace")
     state_port = diagram.GetOutputPort("iiwa.state")
-    context = simulator.get_context()
-    last_touch = 0.0
-    t = 0.0
-    while t < t_final - 1e-12:
-        t = min(t + CHECK_PERIOD, t_final)
-        try:
-            simulator.AdvanceTo(t)
-        except RuntimeError as e:  # e.g. Drake's contact solver meeting NaN: the run diverged
-            raise UserError(
-                f"simulation diverged at t = {context.get_time():.3f} s: Drake stopped: {_first_sentence(e)}"
-            ) from None
-        check_arm_state(context.get_time(), state_port.Eval(context), lo, hi)
+    last_touch = [0.0]
+
+    def check(t, context):
+        check_arm_state(t, state_port.Eval(context), lo, hi)
         tr = trace_port.Eval(context)
         if tr[6] > 0.5 or tr[2] < plan.surface_z + LIFT_HEIGHT:
-            last_touch = t
-        elif t - last_touch > scenario.max_lift_s:
+            last_touch[0] = t
+        elif t - last_touch[0] > scenario.max_lift_s:
             raise UserError(
                 f"simulation diverged at t = {t:.3f} s: the pen left the paper for more than "
                 f"{scenario.max_lift_s:g} s (tip {1000 * (tr[2] - plan.surface_z):.1f} mm above it)"
             )
 
+    advance_checked(simulator, t_final, period=CHECK_PERIOD, check=check)
+
 
 def check_arm_state(t: float, x, lo, hi) -> None:
-    """Raise :class:`UserError` naming the simulated time if the arm state has diverged.
-
-    Args:
-        t: simulated time [s] of the state.
-        x: (14,) arm state q [rad], v [rad/s].
-        lo, hi: (7,) joint limits [rad], already widened by the allowed overshoot (LIMIT_MARGIN).
-    """
-    x = np.asarray(x, dtype=float)
-    if not np.all(np.isfinite(x)):
-        raise UserError(f"simulation diverged at t = {t:.3f} s: the arm state is NaN or infinite")
-    q = x[: len(lo)]
-    if np.any(q < lo) or np.any(q > hi):
-        j = int(np.argmax(np.maximum(lo - q, q - hi)))
-        raise UserError(f"simulation diverged at t = {t:.3f} s: joint {j + 1} at {q[j]:.3f} rad is past its limit")
-
-
-def _first_sentence(e: Exception) -> str:
-    """The first sentence of an exception's first line (Drake's solver messages run on for a paragraph)."""
-    line = (str(e).strip().splitlines() or [type(e).__name__])[0]
-    head, dot, _ = line.partition(". ")
-    return head + "." if dot else line
+    """The arm's divergence check: :func:`cewrite_drake.simulate.check_robot_state` on (14,) q, v."""
+    check_robot_state(t, x, lo, hi, robot="arm")
 
 
 def metrics_of(
