@@ -34,6 +34,21 @@ def save_figure(fig, path, *, dpi: int = 120) -> Path:
     return path
 
 
+def graphviz_svg(dot_source: str, path) -> Path:
+    """Render a Graphviz source to SVG with the ``dot`` program (written atomically)."""
+    import shutil
+    import subprocess
+
+    from .errors import UserError
+
+    if shutil.which("dot") is None:
+        raise UserError("the Graphviz 'dot' program is needed to draw diagrams (apt-get install graphviz)")
+    svg = subprocess.run(["dot", "-Tsvg"], input=dot_source.encode(), capture_output=True, check=True).stdout
+    with atomic_open(path, "wb") as f:
+        f.write(svg)
+    return Path(path)
+
+
 def std_ellipses(model: CostModel, every: int):
     """Ellipses of one standard deviation of the Boltzmann density exp(-C_t) at every ``every``-th step.
 

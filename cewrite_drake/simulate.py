@@ -99,6 +99,25 @@ def advance_checked(simulator, t_final: float, *, period: float, check) -> None:
         check(context.get_time(), context)
 
 
+def quiet_meshcat():
+    """A ``Meshcat`` (used for its recording only) made without Drake's INFO line about its URL.
+
+    The KUKA and Allegro runners open theirs this way, after every user error could have been
+    raised, so that an error is the only line on stderr.
+    """
+    import logging
+
+    from pydrake.geometry import Meshcat
+
+    logger = logging.getLogger("drake")
+    level = logger.level
+    logger.setLevel(logging.WARNING)
+    try:
+        return Meshcat()
+    finally:
+        logger.setLevel(level)
+
+
 def run_scenario_file(path, out_dir) -> dict:
     """Simulate the scenario at ``path``, write its outputs into ``out_dir``, return its metrics."""
     path = Path(path).resolve()

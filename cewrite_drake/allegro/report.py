@@ -14,8 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..artifacts import atomic_open
-from ..report import pyplot, save_figure
+from ..report import graphviz_svg, pyplot, save_figure
 
 FINGERS = {  # body chains drawn in the snapshots, palm first
     "index": ["link_0", "link_1", "link_2", "link_3", "link_3_tip"],
@@ -117,21 +116,6 @@ def plot_snapshots(trajectory, path, *, n: int = 5) -> Path:
     return save_figure(fig, path, dpi=110)
 
 
-def diagram_picture(dot_source: str, path) -> Path:
-    """Render a Graphviz source to SVG with the ``dot`` program (written atomically)."""
-    import shutil
-    import subprocess
-
-    from ..errors import UserError
-
-    if shutil.which("dot") is None:
-        raise UserError("the Graphviz 'dot' program is needed to draw diagrams (apt-get install graphviz)")
-    svg = subprocess.run(["dot", "-Tsvg"], input=dot_source.encode(), capture_output=True, check=True).stdout
-    with atomic_open(path, "wb") as f:
-        f.write(svg)
-    return Path(path)
-
-
 def write_report(run_dir, out_dir="reports", *, diagram_svg=None) -> list[Path]:
     """All Allegro figures from a run folder of ``cewrite simulate diagrams/allegro_write_e.yaml``."""
     from ..decode import JointTrajectory
@@ -147,7 +131,7 @@ def write_report(run_dir, out_dir="reports", *, diagram_svg=None) -> list[Path]:
         plot_snapshots(trajectory, out_dir / "allegro_fig12_snapshots.png"),
     ]
     if diagram_svg is not None:
-        paths.append(diagram_picture((run_dir / "diagram.dot").read_text(), diagram_svg))
+        paths.append(graphviz_svg((run_dir / "diagram.dot").read_text(), diagram_svg))
     return paths
 
 

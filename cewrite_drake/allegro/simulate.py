@@ -20,7 +20,7 @@ import numpy as np
 from ..artifacts import CostModel, atomic_savez, atomic_write_text
 from ..decode import DecodeSettings, JointTrajectory, decode, trajectory_metrics
 from ..errors import UserError
-from ..simulate import advance_checked, check_robot_state
+from ..simulate import advance_checked, check_robot_state, quiet_meshcat
 
 #: Divergence checks: every CHECK_PERIOD [s], joints at most LIMIT_MARGIN [rad] past their limits.
 CHECK_PERIOD = 0.01
@@ -218,7 +218,6 @@ def run_scenario_file(path: Path, out_dir: Path) -> dict:
     if list(trajectory.joint_names) != list(hand.joint_names):
         raise UserError("the decoded trajectory's joints do not match the Allegro model")
     # Opened last, without Drake's "listening at" log line (as the KUKA runner does).
-    from ..kuka.simulate import quiet_meshcat
 
     meshcat = quiet_meshcat() if scenario.record else None
     result = simulate(

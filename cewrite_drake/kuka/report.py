@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..report import pyplot, save_figure
+from ..report import graphviz_svg, pyplot, save_figure
 
 
 def _save(fig, path) -> Path:
@@ -158,25 +158,16 @@ def learned_vs_constant_figure(learned, constant, path) -> Path:
 
 def diagram_picture(scenario_path, out_path=None) -> Path:
     """The Graphviz picture (SVG, via the ``dot`` program) of a scenario's diagram, next to it by default."""
-    import shutil
-    import subprocess
-
     from pydrake.geometry import Meshcat
 
-    from ..errors import UserError
     from .diagram import build_kuka_writing_diagram
     from .scenario import load_scenario, resolve
 
     scenario_path = Path(scenario_path)
     out_path = Path(out_path) if out_path else scenario_path.with_suffix(".svg")
-    if shutil.which("dot") is None:
-        raise UserError("the Graphviz 'dot' program is needed to draw diagrams (apt-get install graphviz)")
     scenario = resolve(load_scenario(scenario_path), scenario_path.resolve().parent)
     built = build_kuka_writing_diagram(scenario=scenario, meshcat=Meshcat())
-    dot = built.diagram.GetGraphvizString(max_depth=1)
-    svg = subprocess.run(["dot", "-Tsvg"], input=dot.encode(), capture_output=True, check=True).stdout
-    out_path.write_bytes(svg)
-    return out_path
+    return graphviz_svg(built.diagram.GetGraphvizString(max_depth=1), out_path)
 
 
 if __name__ == "__main__":  # python -m cewrite_drake.kuka.report diagrams/kuka_*.yaml

@@ -20,7 +20,7 @@ from threadpoolctl import threadpool_limits
 
 from ..artifacts import atomic_savez, atomic_write_text
 from ..errors import UserError
-from ..simulate import advance_checked, check_robot_state
+from ..simulate import advance_checked, check_robot_state, quiet_meshcat
 from .plan import WritingPlan, plan_scenario
 from .scenario import KukaScenario, load_scenario, resolve
 
@@ -237,25 +237,6 @@ def write_outputs(result: SimulationResult, out_dir, *, html: str | None = None,
 
         paths.append(trace_figure(result, out_dir / "trace.png"))
     return paths
-
-
-def quiet_meshcat():
-    """A ``Meshcat`` (used for its recording only) made without Drake's INFO line about its URL.
-
-    The KUKA and Allegro runners open theirs this way, after every user error could have been
-    raised, so that an error is the only line on stderr.
-    """
-    import logging
-
-    from pydrake.geometry import Meshcat
-
-    logger = logging.getLogger("drake")
-    level = logger.level
-    logger.setLevel(logging.WARNING)
-    try:
-        return Meshcat()
-    finally:
-        logger.setLevel(level)
 
 
 def run_scenario(scenario: KukaScenario, out_dir, *, end_time: float | None = None, record: bool = True) -> dict:
