@@ -87,7 +87,7 @@ def _lbfgs(problem, theta0, max_evaluations):
     return theta0 + res.x @ R.T, evaluations[0], str(res.message)
 
 
-OPTIMIZER_ROWS = ("cem", "cma_sep", "cma_full", "lbfgsb", "lbfgsb_converged")
+OPTIMIZER_ROWS = ("cem", "cem_scalar", "cma_sep", "cma_full", "lbfgsb", "lbfgsb_converged")
 
 
 def bench_optimizers(settings, shapes):
@@ -102,8 +102,9 @@ def bench_optimizers(settings, shapes):
         for name in OPTIMIZER_ROWS:
             t0 = time.perf_counter()
             note = ""
-            if name == "cem":
-                m = encode(train, settings)
+            if name in ("cem", "cem_scalar"):
+                # cem_scalar: one soft weight per sample (no local credit), with CSA step-size control.
+                m = encode(train, replace(settings, local_credit=(name == "cem")))
                 theta = None
                 evaluations = m.meta["evaluations"]
             elif name.startswith("cma"):
@@ -190,7 +191,8 @@ def markdown(results) -> str:
         "",
         "## Optimisers at equal budget (closed-form NLL, demo units; lower is better)",
         "",
-        "`lbfgsb_converged` runs L-BFGS-B until its own convergence test stops it or it has used 100 x the "
+        "`cem_scalar` is the same CEM with one soft weight per sample (no local credit) and CSA step-size "
+        "control. `lbfgsb_converged` runs L-BFGS-B until its own convergence test stops it or it has used 100 x the "
         "budget (the stop message of each shape is listed below the table).",
         "",
         "| shape | start NLL | optimiser | final NLL | evaluations | wall s | LOO ratio | Spearman q_nor |",
