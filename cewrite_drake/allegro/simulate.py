@@ -220,6 +220,10 @@ def run_scenario_file(path: Path, out_dir: Path) -> dict:
     # Opened last, without Drake's "listening at" log line (as the KUKA runner does).
 
     meshcat = quiet_meshcat() if scenario.record else None
+    if meshcat is not None:
+        # The hand is ~0.2 m across: Meshcat's default camera, metres away, shows a speck.
+        p_WStart = np.asarray(trajectory.reference[0], dtype=float)
+        meshcat.SetCameraPose(camera_in_world=p_WStart + [0.22, -0.28, 0.18], target_in_world=p_WStart)
     result = simulate(
         trajectory, hand=hand, time_step=scenario.time_step, kp=scenario.kp, kd=scenario.kd,
         effort_limit=scenario.effort_limit, start_time=scenario.start_time, settle_time=scenario.settle_time,
