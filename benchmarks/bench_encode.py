@@ -29,7 +29,7 @@ from scipy.optimize import minimize as scipy_minimize
 from scipy.stats import spearmanr
 
 from cewrite_drake.artifacts import atomic_write_text
-from cewrite_drake.core.frames import tangent_normal
+from cewrite_drake.core.frames import normal_variance
 from cewrite_drake.data import lasa_shapes, load_lasa, particle_demos
 from cewrite_drake.encode import EncodeSettings, EncodingProblem, _minimize_cma, encode, heldout_nll
 
@@ -37,8 +37,7 @@ from cewrite_drake.encode import EncodeSettings, EncodingProblem, _minimize_cma,
 def loo_numbers(model, train, held_out):
     mean = train.mean(axis=0)
     rmse = lambda x: float(np.sqrt(np.mean(np.sum((x - held_out) ** 2, axis=1))))  # noqa: E731
-    _, normal = tangent_normal(model.x_ref)
-    var_nor = np.mean(np.sum((train - mean) * normal, axis=-1) ** 2, axis=0)
+    var_nor = normal_variance(train, model.x_ref)
     inner = slice(50, len(mean) - 50)
     return {
         "rmse_x_ref": rmse(model.x_ref),

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from .artifacts import CostModel, atomic_open
+from .core.frames import normal_variance
 from .data import ParticleSettings
 
 FIG7_ITERATIONS = tuple(range(1, 11))
@@ -168,9 +169,7 @@ def fig8_ellipses(model: CostModel, path: Path, title: str = "G") -> Path:
     ax.legend(fontsize=8)
     bx.semilogy(model.t, model.q_local[:, 1], color="tab:red", label="$q_{nor}$")
     bx.semilogy(model.t, model.q_local[:, 0], color="tab:blue", label="$q_{tan}$")
-    tangent, normal = model.frames()
-    dev = model.demos - model.demos.mean(axis=0)
-    var_nor = np.mean(np.sum(dev * normal, axis=-1) ** 2, axis=0)
+    var_nor = normal_variance(model.demos, model.x_ref)
     bx.semilogy(model.t, 1.0 / (2.0 * np.maximum(var_nor, 1e-12)), color="tab:red", ls=":", lw=0.8,
                 label="1 / (2 var$_{nor}$) of the demos")
     bx.set_xlabel("phase t")

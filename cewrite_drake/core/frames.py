@@ -51,3 +51,14 @@ def local_to_global(q_local, tangent, normal) -> np.ndarray:
         q_local[..., 0, None, None] * tangent[..., :, None] * tangent[..., None, :]
         + q_local[..., 1, None, None] * normal[..., :, None] * normal[..., None, :]
     )
+
+
+def normal_variance(demos, x_ref) -> np.ndarray:
+    """(T,) variance of the demos (D, T, 2) about their mean, along the normal of ``x_ref`` (T, 2).
+
+    Units of ``demos`` squared; ``1 / (2 var)`` is the maximum-likelihood normal weight when the
+    reference is the demos' mean.
+    """
+    demos = np.asarray(demos, dtype=float)
+    _, normal = tangent_normal(x_ref)
+    return np.mean(np.sum((demos - demos.mean(axis=0)) * normal, axis=-1) ** 2, axis=0)
