@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import shutil
 import tempfile
 import zipfile
 from dataclasses import dataclass, field
@@ -17,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .core.frames import local_to_global, tangent_normal
+from .numerics.frames import local_to_global, tangent_normal
 from .errors import UserError
 
 # mkstemp creates files readable by their owner only; results get the usual umask-based mode.
@@ -28,6 +29,36 @@ DIR_MODE = 0o777 & ~_UMASK
 
 COST_MODEL_KIND = "cost_model"
 COST_MODEL_VERSION = 1
+JOINT_TRAJECTORY_KIND = "joint_trajectory"
+JOINT_TRAJECTORY_VERSION = 1
+
+
+@contextlib.contextmanager
+def staged_output_dir(out_dir):
+    """Write an output folder all at once: yields a temporary folder beside ``out_dir``.
+
+    On success the temporary folder replaces ``out_dir`` (an older one is removed); on any
+    error it is removed and ``out_dir`` is left as it was, so a failed run leaves no partial
+    output folder.
+    """
+    out_dir = Path(out_dir)
+    # Checked before the run, not after it: the rename at the end needs a folder to replace.
+    if out_dir.exists() and not out_dir.is_dir():
+        raise UserError(f"output folder {out_dir} is an existing file")
+    try:
+        out_dir.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
+    except OSError as e:  # e.g. a parent is a file, or no permission
+        raise UserError(f"cannot create the output folder {out_dir}: {e.strerror or e} ({e.filename})") from None
+    tmp.chmod(DIR_MODE)  # mkdtemp makes it private; the output folder is an ordinary one
+    try:
+        yield tmp
+        if out_dir.exists():
+            shutil.rmtree(out_dir)
+        tmp.rename(out_dir)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
 
 
 @contextlib.contextmanager
@@ -253,3 +284,87 @@ class CostModel:
         model.__dict__.update({k: a[k] for k in numeric}, meta=meta, **snaps)
         model.validate(where=str(path))
         return model
+
+
+@dataclass
+class JointTrajectory:
+    """The decoding artifact: joint motion that writes the letter.
+
+    Attributes:
+        t: (T,) time (s).
+        q: (T, n_q) joint positions (rad), in the model's joint order.
+        joint_names: (n_q,) joint names.
+        pen_tip: (T, 3) pen tip kappa(q_t) (m), frame W of kappa (the world for the Allegro).
+        reference: (T, 3) the scaled x_ref placed in the writing plane (m), same frame.
+        contacts: (T, K, 3) contact points (fingertips) (m), or (T, 0, 3).
+        cost_history: (iterations, N) cost of every sample of every iteration.
+        mean_cost_history: (iterations,) cost of the CEM mean after each iteration.
+        meta: JSON-able dict (settings, robot, letter size, timing, metrics).
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    joint_names: np.ndarray
+    pen_tip: np.ndarray
+    reference: np.ndarray
+    contacts: np.ndarray
+    cost_history: np.ndarray
+    mean_cost_history: np.ndarray
+    meta: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        self.validate()
+
+    def validate(self, where: str = "joint trajectory") -> None:
+        """Raise :class:`UserError` naming the first inconsistency."""
+        t = np.asarray(self.t)
+        if t.ndim != 1 or t.size < 2 or not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
+            raise UserError(f"{where}: 't' must be an increasing (T,) array of finite times")
+        T = t.size
+        q = np.asarray(self.q)
+        if q.ndim != 2 or q.shape[0] != T:
+            raise UserError(f"{where}: 'q' has shape {q.shape}, expected ({T}, n_q)")
+        names = np.asarray(self.joint_names)
+        if names.shape != (q.shape[1],):
+            raise UserError(f"{where}: 'joint_names' has shape {names.shape}, expected ({q.shape[1]},)")
+        for name, shape in (("pen_tip", (T, 3)), ("reference", (T, 3))):
+            if np.asarray(getattr(self, name)).shape != shape:
+                raise UserError(f"{where}: '{name}' has shape {np.asarray(getattr(self, name)).shape}, expected {shape}")
+        c = np.asarray(self.contacts)
+        if c.ndim != 3 or c.shape[0] != T or c.shape[2] != 3:
+            raise UserError(f"{where}: 'contacts' has shape {c.shape}, expected ({T}, K, 3)")
+        h = np.asarray(self.cost_history)
+        if h.ndim != 2:
+            raise UserError(f"{where}: 'cost_history' must be (iterations, N), got {h.shape}")
+        if np.asarray(self.mean_cost_history).shape != (h.shape[0],):
+            raise UserError(f"{where}: 'mean_cost_history' must be ({h.shape[0]},)")
+        for name in ("q", "pen_tip", "reference", "contacts", "cost_history", "mean_cost_history"):
+            if not np.all(np.isfinite(np.asarray(getattr(self, name), dtype=float))):
+                raise UserError(f"{where}: '{name}' holds NaN or inf")
+        if not isinstance(self.meta, dict):
+            raise UserError(f"{where}: 'meta' must be a JSON object")
+
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1] - self.t[0])
+
+    def save(self, path) -> Path:
+        """Write atomically to ``path`` (.npz)."""
+        return atomic_savez(
+            path, kind=np.array(JOINT_TRAJECTORY_KIND), format_version=np.array(JOINT_TRAJECTORY_VERSION),
+            t=self.t, q=self.q, joint_names=np.asarray(self.joint_names, dtype=str), pen_tip=self.pen_tip,
+            reference=self.reference, contacts=self.contacts, cost_history=self.cost_history,
+            mean_cost_history=self.mean_cost_history, meta=np.array(json.dumps(self.meta)),
+        )
+
+    @classmethod
+    def load(cls, path) -> "JointTrajectory":
+        """Read and validate a file written by :meth:`save` (or ``cewrite decode``)."""
+        numeric = ("t", "q", "pen_tip", "reference", "contacts", "cost_history", "mean_cost_history")
+        a, meta = read_artifact(path, kind=JOINT_TRAJECTORY_KIND, version=JOINT_TRAJECTORY_VERSION,
+                                numeric=numeric, strings=("joint_names",), label="joint trajectory")
+        arrays = {k: a[k] for k in numeric}
+        obj = cls.__new__(cls)
+        obj.__dict__.update(arrays, joint_names=a["joint_names"], meta=meta)
+        obj.validate(where=str(path))
+        return obj

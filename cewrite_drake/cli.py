@@ -1,7 +1,8 @@
 """``cewrite``: the command line. Thin: parse, call the library, print, map errors to exit codes.
 
 A :class:`~cewrite_drake.errors.UserError` becomes ``error: <message>`` on stderr and exit
-status 2, never a traceback.
+status 2, never a traceback. The robots come from the registry
+:data:`cewrite_drake.simulation.robots.DRIVERS`.
 """
 
 from __future__ import annotations
@@ -11,7 +12,18 @@ import json
 import sys
 from pathlib import Path
 
+import numpy as np
+
+from .artifacts import CostModel
 from .errors import UserError
+from .learning.data import lasa_shapes, load_demo_file, load_lasa, particle_demos
+from .learning.decode import DecodeSettings
+from .learning.encode import OPTIMIZERS, PARTITIONS, EncodeSettings, encode
+from .plots.encoding import FIG7_ITERATIONS, write_encoding_report
+from .simulation.demo import run_demo
+from .simulation.outputs import simulate_to_folder
+from .simulation.robots import DRIVERS, driver_named
+from .simulation.scenario import load_scenario, shipped_scenarios
 
 
 def _parse_indices(text: str) -> list[int]:
@@ -23,10 +35,6 @@ def _parse_indices(text: str) -> list[int]:
 
 def load_training_demos(args):
     """The demonstrations that ``--shape``, ``--demo-file`` or ``--synthetic`` name, selected by ``--demos``."""
-    import numpy as np
-
-    from .data import load_demo_file, load_lasa, particle_demos
-
     given = [name for name in ("shape", "demo_file", "synthetic") if getattr(args, name) is not None]
     if len(given) > 1:
         flags = " and ".join("--" + g.replace("_", "-") for g in given)
@@ -54,8 +62,6 @@ def _add_demo_source(p) -> None:
 
 
 def _add_encode_options(p) -> None:
-    from .encode import OPTIMIZERS, PARTITIONS, EncodeSettings
-
     d = EncodeSettings()
     p.add_argument("--seed", type=int, default=d.seed, help="random seed (default %(default)s)")
     p.add_argument("--iterations", type=int, default=d.iterations, help="CEM iterations (default %(default)s)")
@@ -67,8 +73,6 @@ def _add_encode_options(p) -> None:
 
 
 def encode_settings(args):
-    from .encode import EncodeSettings
-
     return EncodeSettings(
         seed=args.seed, iterations=args.iterations, samples=args.samples, partition=args.partition,
         partition_samples=args.partition_samples, optimizer=args.optimizer,
@@ -76,8 +80,6 @@ def encode_settings(args):
 
 
 def _cmd_shapes(args) -> int:
-    from .data import load_lasa, lasa_shapes
-
     print(f"{'shape':<18} {'demos':>5} {'samples':>7} {'dt [s]':>9}")
     for name in lasa_shapes():
         d = load_lasa(name)
@@ -86,9 +88,6 @@ def _cmd_shapes(args) -> int:
 
 
 def _cmd_encode(args) -> int:
-    from .encode import encode
-    from .report import FIG7_ITERATIONS
-
     out = Path(args.out)
     if out.suffix != ".npz":
         raise UserError(f"--out must end in .npz, got {out}")
@@ -106,8 +105,6 @@ def _cmd_encode(args) -> int:
 
 
 def _cmd_report(args) -> int:
-    from .report import write_encoding_report
-
     paths = write_encoding_report(
         out_dir=Path(args.out), cost=args.cost, particle=args.particle, seed=args.seed,
         progress=not args.quiet,
@@ -118,17 +115,47 @@ def _cmd_report(args) -> int:
 
 
 def _cmd_demo(args) -> int:
-    from .kuka.simulate import run_demo
-
     print(run_demo(Path(args.out), cost=args.cost, progress=True))
     return 0
 
 
-def _cmd_simulate(args) -> int:
-    from .simulate import run_scenario_file
+def _cmd_scenarios(args) -> int:
+    for name, path in shipped_scenarios().items():
+        scenario = load_scenario(path)
+        print(f"{name:<34} {scenario.robot_name:<8} {scenario.end_time:>6.2f} s  {path}")
+    return 0
 
-    metrics = run_scenario_file(args.scenario, args.out)
+
+def _cmd_simulate(args) -> int:
+    scenario = load_scenario(args.scenario, args.set or ())
+    metrics = simulate_to_folder(scenario, Path(args.out), live=args.live, progress=not args.quiet)
     print(json.dumps(metrics, indent=1))
+    return 0
+
+
+def _cmd_decode(args) -> int:
+    driver = driver_named(args.robot)
+    if driver is None or driver.decode is None:
+        valid = ", ".join(d.name for d in DRIVERS if d.decode is not None)
+        raise UserError(f"unknown robot {args.robot!r} for decoding; valid: {valid}")
+    out = Path(args.out)
+    if out.suffix != ".npz":
+        raise UserError(f"--out must end in .npz, got {out}")
+    settings = DecodeSettings(seed=args.seed, iterations=args.iterations, samples=args.samples,
+                              letter_height=args.letter_height)
+    if out.resolve() == Path(args.cost).resolve():
+        raise UserError(f"--out {out} is the --cost input; give another file")
+    cost = CostModel.load(args.cost)
+    result = driver.decode(cost, settings, progress=not args.quiet)
+    result.save(out)
+    m = result.meta["metrics"]
+    print(
+        f"decoded {result.meta.get('cost_source') or args.cost} on {args.robot}: cost "
+        f"{result.meta['initial_cost']:.4g} -> {result.meta['final_cost']:.4g} in {settings.iterations} iterations, "
+        f"{result.meta['elapsed_seconds']:.1f} s; pen RMSE {m['pen_rmse_mm']:.3f} mm "
+        f"({100 * m['pen_rmse_fraction']:.2f} % of {settings.letter_height * 1e3:.0f} mm), grasp distances within "
+        f"{m['grasp_distance_error_mm']:.3f} mm, {m['joint_limit_violations']} joint-limit violations; wrote {out}"
+    )
     return 0
 
 
@@ -163,15 +190,30 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_cmd_report)
 
-    p = sub.add_parser("simulate", help="run a scenario (diagrams/*.yaml) and record it")
-    p.add_argument("scenario", help="scenario YAML file")
-    p.add_argument("--out", required=True, help="output folder (metrics.json, trace.npz, recording.html, figures)")
+    p = sub.add_parser("scenarios", help="list the scenarios that ship with the package")
+    p.set_defaults(func=_cmd_scenarios)
+
+    p = sub.add_parser("simulate", help="run a writing scenario (shipped name or YAML file) and record it")
+    p.add_argument("scenario", help="a shipped scenario's name (see 'cewrite scenarios') or a YAML file")
+    p.add_argument("--out", required=True, help="output folder (metrics.json, trace.npz, recording.html, ...)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a field, e.g. --set timing.writing_s=5 --set robot.pen_force_N=3 (YAML values)")
+    p.add_argument("--live", action="store_true", help="serve Meshcat (URL printed) and simulate at real-time pace")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_simulate)
 
-    # Robot packages register their own subcommands (e.g. 'decode') here.
-    from .decode import register as register_decode
-
-    register_decode(sub)
+    d = DecodeSettings()
+    decoders = [drv.name for drv in DRIVERS if drv.decode is not None]
+    p = sub.add_parser("decode", help="derive joint motion that writes a learned letter (Algorithm 2)")
+    p.add_argument("--cost", required=True, help="cost model .npz (from 'cewrite encode')")
+    p.add_argument("--robot", default=decoders[0], help=f"robot ({', '.join(decoders)}; default %(default)s)")
+    p.add_argument("--seed", type=int, default=d.seed, help="random seed (default %(default)s)")
+    p.add_argument("--iterations", type=int, default=d.iterations, help="CEM iterations (default %(default)s)")
+    p.add_argument("--samples", type=int, default=d.samples, help="CEM samples per iteration (default %(default)s)")
+    p.add_argument("--letter-height", type=float, default=d.letter_height, help="letter height in m (default %(default)s)")
+    p.add_argument("--out", required=True, help="output .npz joint trajectory")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_decode)
 
     p = sub.add_parser("demo", help="the main job: encode G, write it with the KUKA arm (pushed), record it for Meshcat")
     p.add_argument("--out", default="runs/demo", help="folder (default %(default)s)")

@@ -1,4 +1,0 @@
-"""Math that needs no Drake: RBF features, nullspace sampling, CEM, local frames, the cost (3).
-
-Nothing in this package imports pydrake, so it is tested and benchmarked on its own.
-"""

@@ -1,0 +1,442 @@
+"""Algorithm 1: learn the reference trajectory and the local-frame weights Q_t from demos.
+
+theta = (RBF weights of x_ref, RBF weights of log q_tan and log q_nor). The start and end of
+x_ref are pinned to the demos' mean start and end by nullspace sampling; the log-weights are
+clipped per time step into a band (the demos' spread goes to zero where they all meet, see
+``method_notes``). The negative log-likelihood (eq. 9) of the demos under the Boltzmann
+distribution ``exp(-J) / Z`` is minimised by the cross-entropy method of
+:mod:`cewrite_drake.core.cem`, with local credit: the NLL is a sum over time, and each RBF
+weight is scored by the part of it near its own centre.
+
+Everything is computed in normalised coordinates (demos centred and divided by one scale s,
+so that the paper's initial variance 0.05 has a meaning); results are returned in the demos'
+units (Q scales by 1 / s^2).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from types import SimpleNamespace
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+from tqdm import tqdm
+
+from .. import __version__
+from ..artifacts import CostModel
+from ..numerics.cem import minimize
+from ..numerics.cost import log_partition_closed_form
+from ..numerics.frames import local_to_global, tangent_normal
+from ..numerics.nullspace import LinearConstraints
+from ..numerics.rbf import RBFBasis
+from .data import Demos
+from ..errors import UserError
+
+PARTITIONS = ("closed-form", "sampled")
+OPTIMIZERS = ("cem", "cma")
+
+
+@dataclass(frozen=True)
+class EncodeSettings:
+    """Settings of :func:`encode` (defaults are the project's defaults).
+
+    Attributes:
+        n_basis_ref: RBF features per coordinate of x_ref.
+        n_basis_weight: RBF features for each of log q_tan, log q_nor.
+        rbf_width: Gaussian width in units of the centre spacing (both bases).
+        iterations: CEM iterations.
+        samples: CEM samples per iteration (N).
+        temperature: h of the soft weights (best/worst weight ratio e^h).
+        smoothing: update smoothing factor in (0, 1].
+        initial_variance: initial CEM variance of the x_ref weights, normalised units (paper: 0.05).
+        initial_log_weight_std: initial CEM standard deviation of the log-weight RBF weights.
+        min_std_fraction: smallest standard deviation a weight may express, as a fraction of
+            the letter's scale (bounds log q from above: q <= 1 / (2 (fraction s)^2)).
+        max_std_fraction: largest one (bounds log q from below).
+        partition: ``"closed-form"`` (exact log Z, footnote 1) or ``"sampled"`` (eq. 9, K
+            trajectories from a proposal around the demos, demos included in the sample set).
+        partition_samples: K of the sampled partition.
+        proposal_scale: the sampled proposal's standard deviation over the demos' one.
+        local_credit: score each parameter by the local NLL (else one scalar for all).
+        optimizer: ``"cem"`` (ours) or ``"cma"`` (pycma's separable CMA-ES, same budget).
+        seed: seed of every random draw (CEM samples, partition samples), a non-negative integer.
+    """
+
+    n_basis_ref: int = 30
+    n_basis_weight: int = 20
+    rbf_width: float = 1.0
+    iterations: int = 200
+    samples: int = 32
+    temperature: float = 10.0
+    smoothing: float = 0.5
+    initial_variance: float = 0.05
+    initial_log_weight_std: float = 1.0
+    min_std_fraction: float = 1e-3
+    max_std_fraction: float = 1.0
+    partition: str = "closed-form"
+    partition_samples: int = 64
+    proposal_scale: float = 2.0
+    local_credit: bool = True
+    optimizer: str = "cem"
+    seed: int = 0
+
+    def __post_init__(self):
+        checks = [
+            (self.n_basis_ref >= 3, "n_basis_ref must be at least 3"),
+            (self.n_basis_weight >= 2, "n_basis_weight must be at least 2"),
+            (self.rbf_width > 0, "rbf_width must be positive"),
+            (self.iterations >= 0, f"iterations must be non-negative, got {self.iterations}"),
+            (self.samples >= 2, f"samples must be at least 2, got {self.samples}"),
+            (self.temperature >= 0, "temperature must be non-negative"),
+            (0 < self.smoothing <= 1, "smoothing must lie in (0, 1]"),
+            (self.initial_variance > 0, "initial_variance must be positive"),
+            (self.initial_log_weight_std > 0, "initial_log_weight_std must be positive"),
+            (0 < self.min_std_fraction < self.max_std_fraction, "need 0 < min_std_fraction < max_std_fraction"),
+            (self.partition in PARTITIONS, f"partition must be one of {', '.join(PARTITIONS)}, got {self.partition!r}"),
+            (self.partition_samples >= 1, f"partition_samples must be positive, got {self.partition_samples}"),
+            (self.proposal_scale > 0, "proposal_scale must be positive"),
+            (self.optimizer in OPTIMIZERS, f"optimizer must be one of {', '.join(OPTIMIZERS)}, got {self.optimizer!r}"),
+            # numpy's generators take non-negative integers only.
+            (isinstance(self.seed, (int, np.integer)) and self.seed >= 0, f"seed must be a non-negative integer, got {self.seed}"),
+        ]
+        for ok, message in checks:
+            if not ok:
+                raise UserError(message)
+
+
+class EncodingProblem:
+    """The NLL of eq. (9) as a vectorised function of theta, in normalised coordinates.
+
+    Parameter layout (P = 2 M_ref + 2 M_w): ``[w_x (M_ref), w_y (M_ref), w_tan (M_w), w_nor (M_w)]``
+    with ``x_ref(t) = Phi_ref(t) [w_x, w_y]`` and ``log q(t) = clip(Phi_w(t) [w_tan, w_nor])``.
+
+    Args:
+        demos: (D, T, 2) demonstrations in their own units.
+        settings: the encoding settings.
+        rng: draws the partition samples (``partition="sampled"``) once, so that the objective
+            is a deterministic function (common random numbers across all CEM iterations).
+    """
+
+    def __init__(self, demos: np.ndarray, settings: EncodeSettings, rng: np.random.Generator):
+        demos = np.asarray(demos, dtype=float)
+        self.settings = settings
+        D, T, _ = demos.shape
+        self.n_demos, self.n_steps = D, T
+        self.t = np.linspace(0.0, 1.0, T)
+        # One centre and one isotropic scale: Q keeps its shape under the change of units.
+        lo, hi = demos.reshape(-1, 2).min(axis=0), demos.reshape(-1, 2).max(axis=0)
+        self.center = 0.5 * (lo + hi)
+        self.scale = float(0.5 * np.max(hi - lo)) or 1.0
+        self.demos = (demos - self.center) / self.scale
+        self.mean = self.demos.mean(axis=0)
+        dev = self.demos - self.mean
+        self.cov = np.einsum("dti,dtj->tij", dev, dev) / D  # (T, 2, 2) demos' covariance
+        self._cxx, self._cxy, self._cyy = self.cov[:, 0, 0], self.cov[:, 0, 1], self.cov[:, 1, 1]
+        self._trace = self._cxx + self._cyy
+        self.basis_ref = RBFBasis(settings.n_basis_ref, settings.rbf_width)
+        self.basis_w = RBFBasis(settings.n_basis_weight, settings.rbf_width)
+        self.phi_ref = self.basis_ref.features(self.t)
+        self.phi_w = self.basis_w.features(self.t)
+        M, Mw = settings.n_basis_ref, settings.n_basis_weight
+        self.n_params = 2 * M + 2 * Mw
+        self.slices = {
+            "x": slice(0, M), "y": slice(M, 2 * M),
+            "tan": slice(2 * M, 2 * M + Mw), "nor": slice(2 * M + Mw, 2 * M + 2 * Mw),
+        }
+        # log q bounds in normalised units: std between min_std_fraction and max_std_fraction.
+        self.log_q_max = -math.log(2.0 * settings.min_std_fraction**2)
+        self.log_q_min = -math.log(2.0 * settings.max_std_fraction**2)
+        self.constraints = self._endpoint_constraints()
+        # Local credit: each parameter sees the NLL weighted by its own basis function.
+        credit = np.zeros((T, self.n_params))
+        for key in ("x", "y"):
+            credit[:, self.slices[key]] = self.phi_ref
+        for key in ("tan", "nor"):
+            credit[:, self.slices[key]] = self.phi_w
+        self.credit = credit
+        if settings.partition == "sampled":
+            self._draw_partition_samples(rng)
+
+    # ----------------------------------------------------------------- parameterisation
+
+    def _endpoint_constraints(self) -> LinearConstraints:
+        M = self.settings.n_basis_ref
+        ends = self.basis_ref.features([0.0, 1.0])  # (2, M)
+        C = np.zeros((4, self.n_params))
+        C[0:2, 0:M] = ends
+        C[2:4, M : 2 * M] = ends
+        b = np.array([self.mean[0, 0], self.mean[-1, 0], self.mean[0, 1], self.mean[-1, 1]])
+        return LinearConstraints(C, b)
+
+    def initial_theta(self) -> np.ndarray:
+        """(P,) the paper's start: a straight line from the mean start to the mean end, and
+        constant weights that are the best constant fit to the demos around that line."""
+        line = self.mean[0] + self.t[:, None] * (self.mean[-1] - self.mean[0])
+        theta = np.zeros(self.n_params)
+        w_line = self.basis_ref.fit(self.t, line)
+        theta[self.slices["x"]] = w_line[:, 0]
+        theta[self.slices["y"]] = w_line[:, 1]
+        # ML constant weight for a fixed reference: q = 1 / (2 mean squared deviation).
+        # Demos that all lie on the line (msd = 0) have an infinite ML weight: the upper bound.
+        msd = np.mean(np.sum((self.demos - line) ** 2, axis=-1)) / 2.0
+        log_q = float(np.clip(-math.log(2.0 * msd), self.log_q_min, self.log_q_max)) if msd > 0 else self.log_q_max
+        theta[self.slices["tan"]] = log_q
+        theta[self.slices["nor"]] = log_q
+        return self.constraints.project(theta)
+
+    def initial_sigma(self) -> np.ndarray:
+        """(P,) initial CEM standard deviations."""
+        s = self.settings
+        sigma = np.full(self.n_params, s.initial_log_weight_std)
+        sigma[: 2 * s.n_basis_ref] = math.sqrt(s.initial_variance)
+        return sigma
+
+    def unpack(self, theta):
+        """x_ref (N, T, 2) and log q (N, T, 2) (normalised units) of parameters (N, P)."""
+        theta = np.atleast_2d(theta)
+        sl = self.slices
+        x_ref = np.stack([theta[:, sl["x"]] @ self.phi_ref.T, theta[:, sl["y"]] @ self.phi_ref.T], axis=-1)
+        log_q = np.stack([theta[:, sl["tan"]] @ self.phi_w.T, theta[:, sl["nor"]] @ self.phi_w.T], axis=-1)
+        return x_ref, np.clip(log_q, self.log_q_min, self.log_q_max)
+
+    # ---------------------------------------------------------------------- likelihood
+
+    def _demo_costs(self, x_ref, q, frames):
+        """(N, T) sum over demos of C_t(x*_d), via the demos' mean and covariance."""
+        tangent, normal = frames
+        delta = self.mean - x_ref
+        a = delta[..., 0] * tangent[..., 0] + delta[..., 1] * tangent[..., 1]
+        b = delta[..., 0] * normal[..., 0] + delta[..., 1] * normal[..., 1]
+        # t^T Sigma t, and n^T Sigma n = trace(Sigma) - t^T Sigma t since (t, n) is orthonormal.
+        tx, ty = tangent[..., 0], tangent[..., 1]
+        tct = self._cxx * tx * tx + 2.0 * self._cxy * tx * ty + self._cyy * ty * ty
+        ncn = self._trace - tct
+        return self.n_demos * (q[..., 0] * (tct + a * a) + q[..., 1] * (ncn + b * b))
+
+    def local_nll(self, theta) -> np.ndarray:
+        """(N, T) per-time NLL terms (normalised units); their sum over t is eq. (9)."""
+        x_ref, log_q = self.unpack(theta)
+        q = np.exp(log_q)
+        frames = tangent_normal(x_ref)
+        data = self._demo_costs(x_ref, q, frames)
+        if self.settings.partition == "closed-form":
+            log_z = log_partition_closed_form(log_q)
+        else:
+            log_z = self._log_partition_sampled(x_ref, q, frames)
+        return data + self.n_demos * log_z
+
+    def __call__(self, theta):
+        """``(nll (N,), per-parameter local NLL (N, P))`` for a population theta (N, P)."""
+        local = self.local_nll(theta)
+        total = local.sum(axis=1)
+        if not self.settings.local_credit:
+            return total
+        return total, local @ self.credit
+
+    def nll(self, theta) -> np.ndarray:
+        """(N,) the NLL in normalised units."""
+        return self.local_nll(theta).sum(axis=1)
+
+    def to_units(self, nll_normalised):
+        """NLL in the demos' units: log Z gains 2 log s per demo and time step (Q -> Q / s^2)."""
+        return np.asarray(nll_normalised) + 2.0 * self.n_demos * self.n_steps * math.log(self.scale)
+
+    # ------------------------------------------------------------- sampled partition
+
+    def _draw_partition_samples(self, rng: np.random.Generator) -> None:
+        """K smooth trajectories from the proposal gamma around the demos, plus the demos.
+
+        gamma: x_t = m_t + L_t z_t, with m the demos' mean, L_t L_t^T = c^2 (Sigma_t + floor I)
+        the demos' covariance inflated by ``proposal_scale`` c, and z_t = Phi(t) eta / |Phi(t)|
+        for eta ~ N(0, I) per coordinate in the x_ref RBF space: smooth in t, and N(0, I) at
+        every t, so the marginal density gamma_t is a known 2-D Gaussian.
+        """
+        s = self.settings
+        K, T = s.partition_samples, self.n_steps
+        floor = (s.min_std_fraction * 10.0) ** 2
+        cov = s.proposal_scale**2 * (self.cov + floor * np.eye(2))
+        L = np.linalg.cholesky(cov)  # (T, 2, 2)
+        phi = self.phi_ref / np.linalg.norm(self.phi_ref, axis=1, keepdims=True)
+        eta = rng.standard_normal((K, s.n_basis_ref, 2))
+        z = np.einsum("tm,kmc->ktc", phi, eta)
+        samples = self.mean + np.einsum("tij,ktj->kti", L, z)
+        points = np.concatenate([samples, self.demos], axis=0)  # (K + D, T, 2)
+        # log gamma_t at every point, from the marginal Gaussian.
+        inv = np.linalg.inv(cov)
+        dev = points - self.mean
+        maha = np.einsum("kti,tij,ktj->kt", dev, inv, dev)
+        logdet = np.linalg.slogdet(cov)[1]
+        self._partition_x = np.ascontiguousarray(points[..., 0].T)  # (T, K + D)
+        self._partition_y = np.ascontiguousarray(points[..., 1].T)
+        self._partition_log_density = np.ascontiguousarray(
+            (-math.log(2 * math.pi) - 0.5 * logdet - 0.5 * maha).T
+        )
+
+    def _log_partition_sampled(self, x_ref, q, frames) -> np.ndarray:
+        """(N, T) importance-sampling estimate of log Z_t (eq. 9's denominator).
+
+        ``log Z_t ~ logsumexp_j(-C_t(x_j) - log gamma_t(x_j)) - log(K + D)`` over the K proposal
+        samples and the D demos. The cost has no coupling across time, so Z is the product of
+        the Z_t and each factor is estimated from the marginals; with the demos in the set the
+        estimate is bounded below and the NLL cannot run to minus infinity.
+        """
+        tangent, normal = frames
+        # (N, T, K + D) layout: the log-sum-exp runs over the contiguous last axis.
+        px, py = self._partition_x, self._partition_y  # (T, K + D) each
+        a = px * tangent[..., 0, None] + py * tangent[..., 1, None]
+        a -= np.sum(x_ref * tangent, axis=-1)[..., None]
+        b = px * normal[..., 0, None] + py * normal[..., 1, None]
+        b -= np.sum(x_ref * normal, axis=-1)[..., None]
+        a *= a
+        a *= -q[..., 0, None]
+        b *= b
+        b *= q[..., 1, None]
+        a -= b
+        a -= self._partition_log_density  # a = -C_t(x_j) - log gamma_t(x_j)
+        peak = a.max(axis=-1, keepdims=True)
+        a -= peak
+        np.exp(a, out=a)
+        return np.log(a.sum(axis=-1)) + peak[..., 0] - math.log(px.shape[1])
+
+    # ------------------------------------------------------------------- outputs
+
+    def weights(self, theta):
+        """x_ref (T, 2), q_local (T, 2), Q (T, 2, 2) in the demos' units, for one theta (P,)."""
+        x_ref, log_q = self.unpack(theta)
+        x_ref, log_q = x_ref[0], log_q[0]
+        tangent, normal = tangent_normal(x_ref)
+        q_local = np.exp(log_q) / self.scale**2
+        Q = local_to_global(q_local, tangent, normal)
+        return x_ref * self.scale + self.center, q_local, Q
+
+
+def heldout_nll(x_ref, Q, demo) -> float:
+    """Exact NLL of one demonstration (T, 2) under ``exp(-J) / Z`` with the closed-form Z.
+
+    In the demos' units: ``sum_t [(x_t - x_ref_t)^T Q_t (x_t - x_ref_t) + log pi - log det Q_t / 2]``.
+    """
+    e = np.asarray(demo) - x_ref
+    data = np.einsum("ti,tij,tj->", e, Q, e)
+    return float(data + np.sum(np.log(np.pi) - 0.5 * np.linalg.slogdet(Q)[1]))
+
+
+def encode(
+    demos: Demos,
+    settings: EncodeSettings = EncodeSettings(),
+    *,
+    progress: bool = False,
+    snapshot_iterations=(),
+    snapshot_samples: int = 8,
+) -> CostModel:
+    """Run Algorithm 1 on ``demos``.
+
+    Args:
+        demos: the training demonstrations.
+        settings: encoding settings (seeded by ``settings.seed``).
+        progress: show a tqdm progress bar.
+        snapshot_iterations: iterations (1-based) whose x_ref samples are kept (Fig. 7).
+        snapshot_samples: how many samples per kept iteration.
+
+    Returns:
+        the learned :class:`~cewrite_drake.artifacts.CostModel`, in the demos' units.
+    """
+    # The population's matrix products are small; OpenBLAS threads only add synchronisation
+    # (40x slower per product measured here when another process holds the second core).
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _encode(demos, settings, progress, snapshot_iterations, snapshot_samples)
+
+
+def _encode(demos, settings, progress, snapshot_iterations, snapshot_samples) -> CostModel:
+    start = time.perf_counter()
+    rng = np.random.default_rng(settings.seed)
+    partition_rng, cem_rng = rng.spawn(2)
+    problem = EncodingProblem(demos.positions, settings, partition_rng)
+    theta0 = problem.initial_theta()
+    sigma0 = problem.initial_sigma()
+    wanted = sorted(set(int(i) for i in snapshot_iterations))
+    snaps, snap_means, snap_its = [], [], []
+
+    def keep(i, samples, costs, opt):
+        if i + 1 in wanted:
+            x_ref, _ = problem.unpack(np.vstack([opt.mean[None], samples[:snapshot_samples]]))
+            x_ref = x_ref * problem.scale + problem.center
+            snap_means.append(x_ref[0])
+            snaps.append(x_ref[1:])
+            snap_its.append(i + 1)
+
+    if settings.optimizer == "cem":
+        result = minimize(
+            problem, theta0, sigma0, iterations=settings.iterations, rng=cem_rng,
+            n_samples=settings.samples, temperature=settings.temperature,
+            smoothing=settings.smoothing, covariance="diagonal",
+            projector=problem.constraints.projector(), callback=keep if wanted else None,
+            progress=progress, progress_label="encode (CEM, normalised NLL)",
+        )
+        theta, history, evaluations = result.x, result.history, result.evaluations
+    else:
+        theta, history, evaluations = _minimize_cma(problem, theta0, sigma0, settings, cem_rng, progress, keep if wanted else None)
+    x_ref, q_local, Q = problem.weights(theta)
+    nll_history = problem.to_units(history)
+    final_nll = float(problem.to_units(problem.nll(theta[None])[0]))
+    elapsed = time.perf_counter() - start
+    meta = {
+        "kind": "cost_model",
+        "source": demos.source,
+        "demo_indices": list(demos.indices),
+        "dt": None if math.isnan(demos.dt) else demos.dt,
+        "seed": settings.seed,
+        "settings": asdict(settings),
+        "package_version": __version__,
+        "elapsed_seconds": elapsed,
+        "evaluations": evaluations,
+        "initial_nll": float(problem.to_units(problem.nll(theta0[None])[0])),
+        "final_nll": final_nll,
+        "normalisation": {"center": problem.center.tolist(), "scale": problem.scale},
+        "log_q_bounds_normalised": [problem.log_q_min, problem.log_q_max],
+    }
+    return CostModel(
+        t=problem.t, x_ref=x_ref, Q=Q, q_local=q_local, demos=demos.positions.copy(),
+        nll_history=np.asarray(nll_history, dtype=float), meta=meta,
+        snapshot_iterations=np.asarray(snap_its, dtype=int),
+        snapshots=np.asarray(snaps) if snaps else None,
+        snapshot_means=np.asarray(snap_means) if snap_means else None,
+    )
+
+
+def _minimize_cma(problem, theta0, sigma0, settings, rng, progress, callback, diagonal=True):
+    """pycma's CMA-ES (separable by default) on the same NLL, in the nullspace coordinates of
+    the endpoint constraints, with the CEM's budget: N + 1 evaluations per iteration."""
+    try:
+        import cma
+    except ImportError:
+        raise UserError("--optimizer cma needs pycma: pip install 'cewrite-drake[bench]'") from None
+    R = problem.constraints.basis()
+    nll = lambda Y: problem.nll(theta0 + np.asarray(Y) @ R.T)  # noqa: E731
+    # The CEM's initial standard deviations, seen in the nullspace coordinates.
+    std = np.sqrt(np.einsum("pk,p->k", R**2, sigma0**2))
+    opts = {
+        "seed": int(rng.integers(1, 2**31 - 1)), "popsize": settings.samples + 1,
+        "CMA_diagonal": diagonal, "CMA_stds": std, "verbose": -9,
+        "maxfevals": (settings.samples + 1) * settings.iterations,
+    }
+    es = cma.CMAEvolutionStrategy(np.zeros(R.shape[1]), 1.0, opts)
+    history, evaluations = [], 0
+    bar = None
+    if progress:
+        bar = tqdm(total=settings.iterations, desc="encode (CMA-ES)", leave=False)
+    for i in range(settings.iterations):
+        Y = np.asarray(es.ask())
+        f = nll(Y)
+        es.tell(list(Y), f.tolist())
+        evaluations += len(Y)
+        mean = theta0 + es.mean @ R.T
+        history.append(float(problem.nll(mean[None])[0]))
+        if callback is not None:
+            callback(i, theta0 + Y @ R.T, f, SimpleNamespace(mean=mean))
+        if bar is not None:
+            bar.update(1)
+    if bar is not None:
+        bar.close()
+    return theta0 + es.mean @ R.T, np.asarray(history), evaluations

@@ -1,0 +1,197 @@
+"""Figures of the encoding: Figs. 6-8 of the paper and the NLL curve (PNG files)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from scipy.spatial import cKDTree
+from matplotlib.patches import Ellipse
+
+from ..artifacts import CostModel
+from ..learning.data import ParticleSettings, load_lasa, particle_demos
+from ..learning.encode import EncodeSettings, encode
+from ..numerics.frames import normal_variance
+from .common import pyplot, save_figure
+
+FIG7_ITERATIONS = tuple(range(1, 11))
+
+
+def std_ellipses(model: CostModel, every: int):
+    """Ellipses of one standard deviation of the Boltzmann density exp(-C_t) at every ``every``-th step.
+
+    Returns (index (k,), centre (k, 2), width (k,), height (k,), angle_deg (k,)): full axis
+    lengths ``2 / sqrt(2 q)`` along tangent (width) and normal (height), in the demos' units.
+    A small ellipse is a large weight (stiff), a large one a small weight (compliant).
+    """
+    tangent, _ = model.frames()
+    idx = np.arange(0, model.n_steps, every)
+    q = model.q_local[idx]
+    width = 2.0 / np.sqrt(2.0 * q[:, 0])
+    height = 2.0 / np.sqrt(2.0 * q[:, 1])
+    angle = np.degrees(np.arctan2(tangent[idx, 1], tangent[idx, 0]))
+    return idx, model.x_ref[idx], width, height, angle
+
+
+def cost_heat_map(model: CostModel, *, scale=1.0, resolution=(500, 200), margin=0.15):
+    """``exp(-C_t(x))`` on a grid around the letter, with t the nearest point of x_ref.
+
+    The paper's "heating" picture: an unnormalised Gaussian tube, wide where Q_t is small.
+    Returns (x (nx,), y (ny,), heat (ny, nx)); positions multiplied by ``scale`` for plotting.
+    """
+    pts = np.concatenate([model.demos.reshape(-1, 2), model.x_ref])
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    pad = margin * (hi - lo).max()
+    xs = np.linspace(lo[0] - pad, hi[0] + pad, resolution[0])
+    ys = np.linspace(lo[1] - pad, hi[1] + pad, resolution[1])
+    grid = np.stack(np.meshgrid(xs, ys), axis=-1).reshape(-1, 2)
+    _, nearest = cKDTree(model.x_ref).query(grid)
+    e = grid - model.x_ref[nearest]
+    heat = np.exp(-np.einsum("gi,gij,gj->g", e, model.Q[nearest], e))
+    return xs * scale, ys * scale, heat.reshape(len(ys), len(xs))
+
+
+def _draw_ellipses(ax, model: CostModel, every: int, color="tab:red", max_size=None):
+    idx, centre, width, height, angle = std_ellipses(model, every)
+    if max_size is not None:
+        width, height = np.minimum(width, max_size), np.minimum(height, max_size)
+    for c, w, h, a in zip(centre, width, height, angle):
+        ax.add_patch(Ellipse(c, w, h, angle=a, fill=True, alpha=0.25, color=color, lw=0))
+        ax.add_patch(Ellipse(c, w, h, angle=a, fill=False, alpha=0.8, color=color, lw=0.6))
+
+
+def _plot_demos(ax, model: CostModel, scale: float = 1.0):
+    """The training demos in grey, positions multiplied by ``scale``."""
+    for i, d in enumerate(model.demos * scale):
+        ax.plot(d[:, 0], d[:, 1], color="0.65", lw=0.8, label="demonstrations" if i == 0 else None)
+
+
+def fig6_particle(model: CostModel, path: Path) -> Path:
+    """Fig. 6: particle demos, x_ref, Q_t ellipses, and q_nor over the steps with the windows."""
+    plt = pyplot()
+    fig, (ax, bx) = plt.subplots(2, 1, figsize=(8, 6.5), gridspec_kw={"height_ratios": [1.2, 1]})
+    scale = 1000.0  # metres -> mm on the plot
+    _plot_demos(ax, model, scale)
+    ax.plot(model.x_ref[:, 0] * scale, model.x_ref[:, 1] * scale, color="k", lw=1.6, label="learned $x_{ref}$")
+    # The paper's "heating" picture: exp(-C_t(x)) over the plane, t of the nearest point of x_ref.
+    x_mm, y_mm, heat = cost_heat_map(model, scale=scale)
+    ax.pcolormesh(x_mm, y_mm, heat, cmap="Reds", shading="auto", alpha=0.8, zorder=0)
+    ax.set_xlabel("x [mm]")
+    ax.set_ylabel("y [mm]")
+    ax.set_title("Fig. 6: particle demonstrations, $x_{ref}$ and exp(-C$_t$) (red: wide = small weight)")
+    ax.legend(loc="upper left", fontsize=8)
+    steps = np.arange(model.n_steps)
+    bx.semilogy(steps, model.q_local[:, 1] * scale**-2, color="tab:red", label="$q_{nor}$ (normal)")
+    bx.semilogy(steps, model.q_local[:, 0] * scale**-2, color="tab:blue", label="$q_{tan}$ (tangent)")
+    windows = ParticleSettings().windows
+    for first, last, _ in windows:
+        bx.axvspan(first, last, color="0.85")
+    bx.set_xlabel("step")
+    bx.set_ylabel("weight [1/mm$^2$]")
+    bx.legend(fontsize=8)
+    bx.set_title("perturbation windows shaded: " + ", ".join(f"[{a}, {b}] N(0, {v:g})" for a, b, v in windows))
+    return save_figure(fig, path)
+
+
+def fig7_iterations(model: CostModel, path: Path) -> Path:
+    """Fig. 7: x_ref samples at the first iterations, starting from the straight line."""
+    plt = pyplot()
+    its = list(model.snapshot_iterations)
+    if not its:
+        raise ValueError("this cost model holds no snapshots (encode with snapshot_iterations)")
+    cols = 5
+    rows = int(np.ceil(len(its) / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(3 * cols, 3 * rows), sharex=True, sharey=True)
+    for k, ax in enumerate(np.atleast_1d(axes).ravel()):
+        if k >= len(its):
+            ax.axis("off")
+            continue
+        _plot_demos(ax, model)
+        for j, x in enumerate(model.snapshots[k]):
+            ax.plot(x[:, 0], x[:, 1], color="tab:blue", lw=0.6, alpha=0.6, label="samples" if j == 0 else None)
+        if len(model.snapshot_means) == len(its):
+            m = model.snapshot_means[k]
+            ax.plot(m[:, 0], m[:, 1], color="k", lw=1.6, label="mean ($x_{ref}$)")
+        if k == 0:
+            ax.legend(fontsize=7, loc="lower left")
+        ax.set_title(f"iteration {its[k]}", fontsize=9)
+        ax.set_aspect("equal", adjustable="box")
+    fig.suptitle("Fig. 7: sampled reference trajectories over the first CEM iterations (start: a straight line)")
+    return save_figure(fig, path)
+
+
+def fig8_ellipses(model: CostModel, path: Path, title: str = "G") -> Path:
+    """Fig. 8: demos, x_ref and local-frame ellipses; q_tan, q_nor over the phase."""
+    plt = pyplot()
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(12, 5.2))
+    _plot_demos(ax, model)
+    ax.plot(model.x_ref[:, 0], model.x_ref[:, 1], color="k", lw=1.4, label="learned $x_{ref}$")
+    _draw_ellipses(ax, model, every=25, max_size=20.0)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_title(f"Fig. 8: {title}, 1-sigma ellipses of exp(-C$_t$) (small = stiff)")
+    ax.legend(fontsize=8)
+    bx.semilogy(model.t, model.q_local[:, 1], color="tab:red", label="$q_{nor}$")
+    bx.semilogy(model.t, model.q_local[:, 0], color="tab:blue", label="$q_{tan}$")
+    var_nor = normal_variance(model.demos, model.x_ref)
+    bx.semilogy(model.t, 1.0 / (2.0 * np.maximum(var_nor, 1e-12)), color="tab:red", ls=":", lw=0.8,
+                label="1 / (2 var$_{nor}$) of the demos")
+    bx.set_xlabel("phase t")
+    bx.set_ylabel("weight [1/unit$^2$]")
+    bx.set_ylim(np.min(model.q_local) / 3, np.max(model.q_local) * 3)
+    bx.legend(fontsize=8)
+    bx.set_title("weights along the local frame")
+    return save_figure(fig, path)
+
+
+def nll_curve(models: dict[str, CostModel], path: Path) -> Path:
+    """The NLL (demo units) of the CEM mean over the iterations, one panel per model."""
+    plt = pyplot()
+    fig, axes = plt.subplots(1, len(models), figsize=(5 * len(models), 3.8), squeeze=False)
+    for ax, (name, m) in zip(axes[0], models.items()):
+        h = m.nll_history
+        ax.plot(np.arange(1, len(h) + 1), h, color="tab:blue")
+        ax.set_xlabel("iteration")
+        ax.set_ylabel("NLL")
+        ax.set_title(f"{name}: NLL (eq. 9) of the CEM mean")
+        # The first iterations drop by orders of magnitude more than the rest; show the tail
+        # (a model encoded with 0 or 1 iterations has no drop to zoom into).
+        if len(h) and h[0] > h.min():
+            ax.set_ylim(h.min() - 0.02 * (h[0] - h.min()), h.min() + 0.3 * (h[0] - h.min()))
+    return save_figure(fig, path)
+
+
+def write_encoding_report(*, out_dir, cost=None, particle=None, seed=0, progress=False, save_costs=False):
+    """Write Figs. 6-8 and the NLL curve into ``out_dir``; encode G and the particle if not given.
+
+    Args:
+        out_dir: folder for the PNG files (created).
+        cost: optional path of a GShape cost model (with snapshots for Fig. 7).
+        particle: optional path of a particle cost model.
+        seed: seed of the encodings made here.
+        save_costs: also write the encodings made here as ``G.npz`` and ``particle.npz``.
+
+    Returns:
+        the list of written paths.
+    """
+    out_dir = Path(out_dir)
+    settings = EncodeSettings(seed=seed)
+    written = []
+    if cost is None:
+        g = encode(load_lasa("GShape"), settings, progress=progress, snapshot_iterations=FIG7_ITERATIONS)
+        if save_costs:
+            written.append(g.save(out_dir / "G.npz"))
+    else:
+        g = CostModel.load(cost)
+    if particle is None:
+        p = encode(particle_demos(np.random.default_rng(seed)), settings, progress=progress)
+        if save_costs:
+            written.append(p.save(out_dir / "particle.npz"))
+    else:
+        p = CostModel.load(particle)
+    written.append(fig6_particle(p, out_dir / "fig6_particle.png"))
+    if len(g.snapshot_iterations):
+        written.append(fig7_iterations(g, out_dir / "fig7_G_iterations.png"))
+    written.append(fig8_ellipses(g, out_dir / "fig8_G_ellipses.png"))
+    written.append(nll_curve({"GShape": g, "particle": p}, out_dir / "nll_curve.png"))
+    return written

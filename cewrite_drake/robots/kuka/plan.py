@@ -1,0 +1,197 @@
+"""The writing plan of a scenario: the letter placed on the table, in metres, and its LQR gains.
+
+Numpy on top of the cost-model artifact (no Drake): the diagram only reads a :class:`WritingPlan`.
+
+The letter's demo coordinates (LASA: x right, y up, about mm) are scaled to ``letter_height_m``
+and turned so that the letter's "up" points away from the robot (world +x) and its "right" to
+the robot's right (world -y): ``p_W = center + s * R_WL (x - c)`` with ``R_WL = [[0, 1], [-1, 0]]``.
+Weights transform as ``Q_W = R_WL Q R_WL^T / s^2`` (1/m^2).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ...artifacts import CostModel
+from ...errors import UserError
+from ...learning.letters import LetterSource, load_cost
+from ...numerics.frames import WritingPlane, local_to_global, tangent_normal
+from ...numerics.lqr import ImpedanceGains, constant_gains_like, impedance_gains
+from ..base import LetterPlan
+from .config import KukaRobot
+
+#: World pose of the table model frame (its writing surface is 0.10 m above it).
+TABLE_XY = (0.6, 0.0)
+#: Height of the writing surface in the world [m].
+SURFACE_Z = 0.10
+#: Half extents of the table top [m] and the margin a letter keeps from its edges.
+TABLE_HALF = (0.25, 0.35)
+TABLE_MARGIN = 0.02
+#: Reach of the pen tip from the shoulder (joint 2 axis, 0.36 m above the base) we allow [m].
+SHOULDER_Z = 0.36
+MAX_REACH = 0.78
+MIN_RADIUS = 0.35
+
+R_WL = np.array([[0.0, 1.0], [-1.0, 0.0]])
+
+
+@dataclass(frozen=True)
+class WritingPlan:
+    """A letter on the table with its gains.
+
+    Attributes:
+        t: (T,) simulated time [s] of each reference sample (writing from t[0] to t[-1]).
+        p_ref: (T, 2) reference pen tip in the world's xy plane [m].
+        v_ref: (T, 2) its velocity [m/s]; a_ref: (T, 2) its acceleration [m/s^2].
+        tangent, normal: (T, 2) the local frame of p_ref in the world.
+        Q: (T, 2, 2) weights in the world frame [1/m^2]; q_local: (T, 2) along (tangent, normal), 1/m^2.
+        gains: the LQR impedance gains (K [N/m], D [N s/m]) on the same time grid.
+        surface_z: writing-surface height [m].
+        scale: metres per demo unit of the letter.
+        source: a short description of letter and weights.
+        letter_height_m: the letter's height on the table [m].
+    """
+
+    t: np.ndarray
+    p_ref: np.ndarray
+    v_ref: np.ndarray
+    a_ref: np.ndarray
+    tangent: np.ndarray
+    normal: np.ndarray
+    Q: np.ndarray
+    q_local: np.ndarray
+    gains: ImpedanceGains
+    surface_z: float
+    scale: float
+    source: str
+    letter_height_m: float
+
+    @property
+    def t_start(self) -> float:
+        return float(self.t[0])
+
+    @property
+    def t_end(self) -> float:
+        return float(self.t[-1])
+
+    def stiffness_normal(self, t: float) -> float:
+        """n^T K n [N/m] at time ``t`` (nearest sample), n the local normal of the reference."""
+        i = int(np.clip(np.searchsorted(self.t, t), 0, len(self.t) - 1))
+        n = self.normal[i]
+        return float(n @ self.gains.K[i] @ n)
+
+    def stiffness_tangent(self, t: float) -> float:
+        """d^T K d [N/m] at time ``t`` (nearest sample), d the local tangent of the reference."""
+        i = int(np.clip(np.searchsorted(self.t, t), 0, len(self.t) - 1))
+        d = self.tangent[i]
+        return float(d @ self.gains.K[i] @ d)
+
+    @property
+    def letter(self) -> LetterPlan:
+        """The robot-independent view of this plan (3-D, on the table's surface)."""
+        T = len(self.t)
+        z = np.full((T, 1), self.surface_z)
+        zero = np.zeros((T, 1))
+        return LetterPlan(
+            t=self.t, reference=np.hstack([self.p_ref, z]), tangent=np.hstack([self.tangent, zero]),
+            normal=np.hstack([self.normal, zero]),
+            plane=WritingPlane(np.array([TABLE_XY[0], TABLE_XY[1], self.surface_z]), np.eye(3)[:, :2]),
+            letter_height_m=self.letter_height_m, source=self.source,
+        )
+
+
+def plan_kuka(section: KukaRobot, letter: LetterSource, *, seed: int, settle_s: float, writing_s: float,
+              progress: bool = False) -> WritingPlan:
+    """The writing plan of a KUKA run: load or encode its cost models (seeded), place the letter."""
+    cost = load_cost(letter, seed, progress=progress)
+    weights = load_cost(section.weights_from, seed, progress=progress) if section.weights_from.given else None
+    return make_plan(section, cost, weights, settle_s=settle_s, writing_s=writing_s)
+
+
+def _height(x) -> float:
+    h = float(np.ptp(x[:, 1]))
+    if h <= 0:
+        raise UserError("the letter has zero height")
+    return h
+
+
+def _resample(a, n: int) -> np.ndarray:
+    a = np.asarray(a, dtype=float)
+    s = np.linspace(0.0, 1.0, len(a))
+    s_new = np.linspace(0.0, 1.0, n)
+    return np.stack([np.interp(s_new, s, a[:, j]) for j in range(a.shape[1])], axis=1)
+
+
+def make_plan(scenario: KukaRobot, letter: CostModel, weights: CostModel | None = None, *,
+              settle_s: float, writing_s: float) -> WritingPlan:
+    """Place ``letter`` on the table as ``scenario`` (the KUKA section) says and compute its gains.
+
+    Writing starts at ``settle_s`` and lasts ``writing_s`` [s] of simulated time. The reference
+    starts and ends at rest (zero velocity and acceleration at its first and last sample), as
+    the pen does before and after writing.
+
+    ``weights`` (optional): a cost model whose local weights q_local are applied along the
+    letter's own frame (Fig. 14), scaled with that model's own letter height.
+    """
+    x = np.asarray(letter.x_ref, dtype=float)
+    T = len(x)
+    s = scenario.letter_height_m / _height(x)
+    c = 0.5 * (x.min(axis=0) + x.max(axis=0))
+    center = np.asarray(scenario.center_xy, dtype=float)
+    p_ref = center + s * (x - c) @ R_WL.T
+    check_fits(p_ref, where=f"letter of height {scenario.letter_height_m:g} m at {list(center)}")
+
+    tan_d, nor_d = tangent_normal(x)
+    if weights is None:
+        q_local = np.asarray(letter.q_local, dtype=float) / s**2
+        source = letter.meta.get("source", "letter")
+    else:
+        s_w = scenario.letter_height_m / _height(np.asarray(weights.x_ref))
+        q_local = _resample(weights.q_local, T) / s_w**2
+        source = f"{letter.meta.get('source', 'letter')} with the weights of {weights.meta.get('source', 'another letter')}"
+    tangent = tan_d @ R_WL.T
+    normal = nor_d @ R_WL.T
+    Q = local_to_global(q_local, tangent, normal)
+
+    t = settle_s + np.linspace(0.0, writing_s, T)
+    v_ref = np.gradient(p_ref, t, axis=0)
+    a_ref = np.gradient(v_ref, t, axis=0)
+    v_ref[[0, -1]] = 0.0
+    a_ref[[0, -1]] = 0.0
+    gains = impedance_gains(
+        Q, duration=writing_s, mass=scenario.tool_mass_kg,
+        R=scenario.control_cost_R, velocity_weight=scenario.velocity_weight,
+    )
+    if scenario.gains == "constant":
+        gains = constant_gains_like(
+            gains, mass=scenario.tool_mass_kg, R=scenario.control_cost_R, velocity_weight=scenario.velocity_weight
+        )
+        source += " (constant gains of the same mean stiffness)"
+    gains = ImpedanceGains(t=t, K=gains.K, D=gains.D, L=gains.L, S=gains.S)
+    return WritingPlan(
+        t=t, p_ref=p_ref, v_ref=v_ref, a_ref=a_ref, tangent=tangent, normal=normal, Q=Q,
+        q_local=q_local, gains=gains, surface_z=SURFACE_Z, scale=s, source=str(source),
+        letter_height_m=scenario.letter_height_m,
+    )
+
+
+def check_fits(p_W, where: str = "letter") -> None:
+    """Raise :class:`UserError` if points ``p_W`` (N, 2) leave the table or the arm's reach."""
+    p_W = np.asarray(p_W, dtype=float)
+    lo = np.array(TABLE_XY) - np.array(TABLE_HALF) + TABLE_MARGIN
+    hi = np.array(TABLE_XY) + np.array(TABLE_HALF) - TABLE_MARGIN
+    if np.any(p_W < lo) or np.any(p_W > hi):
+        raise UserError(
+            f"{where} does not fit the table: it spans x [{p_W[:, 0].min():.3f}, {p_W[:, 0].max():.3f}] "
+            f"y [{p_W[:, 1].min():.3f}, {p_W[:, 1].max():.3f}] m, the writing area is "
+            f"x [{lo[0]:.2f}, {hi[0]:.2f}] y [{lo[1]:.2f}, {hi[1]:.2f}] m"
+        )
+    r = np.hypot(np.linalg.norm(p_W, axis=1), SHOULDER_Z - SURFACE_Z)
+    radius = np.linalg.norm(p_W, axis=1)
+    if np.any(r > MAX_REACH) or np.any(radius < MIN_RADIUS):
+        raise UserError(
+            f"{where} is out of the arm's reach: distance from the base {radius.min():.3f}-{radius.max():.3f} m "
+            f"(allowed {MIN_RADIUS}-{np.sqrt(MAX_REACH**2 - (SHOULDER_Z - SURFACE_Z) ** 2):.2f} m)"
+        )

@@ -1,0 +1,288 @@
+"""LeafSystems of the KUKA writing diagram.
+
+- :class:`PenForceSensor`: the normal force of the table on the pen, read off the plant's
+  ``ContactResults`` (a force sensor at the pen tip).
+- :class:`ImpedanceController`: pen-tip Cartesian impedance (LQR gains) in the writing plane, a PI
+  force regulator (feedforward + PI on the measured normal force, anti-windup) along the surface
+  normal, orientation hold, gravity and Coriolis compensation, null-space posture; a 1 kHz
+  discrete controller with its own contact-free plant.
+- :class:`PenTrace`: pen tip position, contact force and contact flag (for the logs and metrics).
+
+The reference and its gains come from Drake's ``TrajectorySource`` (see :mod:`.station`);
+pushes and ink are the simulation layer's, shared with the other robot.
+
+Notation: monogram (p_WP: position of the pen tip P in the world W; X_WE: pose of E in W).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.plant import ContactResults
+from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.systems.framework import EventStatus, LeafSystem, ValueProducer
+
+#: The pen tip frame and the pen body of the model (models/kuka/iiwa14_pen.urdf).
+PEN_TIP_FRAME = "pen_tip"
+PEN_BODY = "pen"
+#: Pen tip offset in the pen body frame [m].
+p_PenTip = np.array([0.0, 0.0, 0.123])
+#: Desired pen orientation: pen z axis pointing down (world -z), pen x along world x.
+R_WPen_desired = RotationMatrix.MakeXRotation(np.pi)
+
+
+def _rotation_error(R):
+    """Axis-angle vector (3,) of the rotation matrix ``R`` (3, 3) (the log map), angle in [0, pi].
+
+    Plain floats (``math``): this runs every controller step and numpy scalars are slow.
+    """
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
+    c = min(max(0.5 * (r00 + r11 + r22 - 1.0), -1.0), 1.0)
+    angle = math.acos(c)
+    s = math.sin(angle)
+    if s > 1e-6:
+        k = 0.5 * angle / s
+        return np.array([k * (r21 - r12), k * (r02 - r20), k * (r10 - r01)])
+    if c > 0:
+        return 0.5 * np.array([r21 - r12, r02 - r20, r10 - r01])  # angle ~ 0: vee((R - R^T) / 2)
+    B = 0.5 * (np.asarray(R) + np.eye(3))  # angle ~ pi: B = a a^T
+    i = int(np.argmax(np.diag(B)))
+    return angle * B[:, i] / math.sqrt(B[i, i])
+
+
+def pen_contact(results, pen_index) -> tuple[np.ndarray, float, bool]:
+    """The table's push on the pen from Drake's ``ContactResults`` (point contact).
+
+    Returns ``(f_W, f_normal, touching)``: the total contact force on the pen (3,) [N] in the
+    world, its component along the contact normals pointing out of the other body into the pen
+    [N] (>= 0 when pressing), and whether the pen touches anything.
+    """
+    f = np.zeros(3)
+    f_n = 0.0
+    touching = False
+    for i in range(results.num_point_pair_contacts()):
+        info = results.point_pair_contact_info(i)
+        if info.bodyB_index() == pen_index:
+            f_on_pen = info.contact_force()
+        elif info.bodyA_index() == pen_index:
+            f_on_pen = -info.contact_force()
+        else:
+            continue
+        # nhat_BA_W points from B into A; the force on B pushes it along -nhat, the force on A along +nhat.
+        nhat = info.point_pair().nhat_BA_W
+        f_n += float(f_on_pen @ (-nhat if info.bodyB_index() == pen_index else nhat))
+        f = f + f_on_pen
+        touching = True
+    return f, f_n, touching
+
+
+class PenForceSensor(LeafSystem):
+    """A force sensor at the pen tip: the normal force the table applies on the pen.
+
+    Reads the plant's ``ContactResults`` (point contact). Drake's discrete plant samples them at
+    each step: the reading is the contact force of the last plant step, one step old, as a real
+    sensor's would be (and the controller reading it is no algebraic loop). Keeps no state.
+
+    Input port: ``contact_results`` (the plant's).
+    Output port: ``f_normal`` (1) [N], the normal contact force on the pen (>= 0, 0 when lifted).
+    """
+
+    def __init__(self, pen_body_index):
+        super().__init__()
+        self._pen = pen_body_index
+        self._contact_port = self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults()))
+        self._f_port = self.DeclareVectorOutputPort("f_normal", 1, self.CalcNormalForce)
+
+    def CalcNormalForce(self, context, output):
+        _, f_n, _ = pen_contact(self._contact_port.Eval(context), self._pen)
+        output.SetAtIndex(0, f_n)
+
+
+class ImpedanceController(LeafSystem):
+    """LQG Cartesian impedance of the pen tip, a discrete controller at ``period`` seconds.
+
+    With the pen tip P, its Jacobian J (6 x 7, [angular; translational] in W), the controller
+    plant's mass matrix M, bias C v and gravity tau_g, and the task inertia
+    Lambda = (J M^-1 J^T)^-1, the torque is
+
+        F = Lambda (a_ff + [a_rot; 0] - Jdot v) + [0; F_xy; F_z]
+        tau = J^T F + C v - tau_g + (I - J^T Lambda J M^-1) M a_null,  a_null = k_null (q0 - q) - d_null v
+
+    with F_xy = K_t (x_ref - p_xy) + D_t (xdot_ref - v_xy) (the LQR gains), a_ff = (0, xddot_ref, 0),
+    a_rot = k_rot * axis_angle(R_des R_WP^T) - d_rot w (orientation hold and posture are set in
+    acceleration units [1/s^2, 1/s], so the light wrist stays stable at 1 kHz), and the normal
+    force regulator
+
+        F_z = -f_cmd - d_z v_z,  f_cmd = pen_force + k_pf e_k + I_k,  e_k = pen_force - f_meas_k
+        I_k = clip(I_{k-1} + k_if * period * e_k, -i_max, i_max)   (only while f_meas_k > 0)
+
+    (feedforward + PI on the measured normal force ``f_normal``; anti-windup: the integral is
+    clamped and frozen while the pen is off the paper, so a lift does not wind it up). The
+    integral I [N] is discrete state in the Context. With ``k_pf = k_if = 0`` it is the plain
+    feedforward.
+
+    The controller plant is the arm with its pen and no table (no contact), as Drake practice does.
+
+    Input ports: ``iiwa.state`` (14) [rad, rad/s], ``x_ref`` (2), ``xdot_ref`` (2),
+    ``xddot_ref`` (2), ``K`` (4), ``D`` (4), ``f_normal`` (1) the measured normal force [N].
+    Output port: ``iiwa.torque`` (7) [N m], held between updates (discrete state).
+    Discrete state: the torque (7) [N m] and the force integral I (1) [N].
+    Cache entry: the controller plant's Context at the measured state (allocated in this
+    system's Context, so the system itself holds no mutable state).
+    """
+
+    def __init__(
+        self, controller_plant, *, period: float, pen_force: float, q_nominal,
+        k_rot: float = 400.0, d_rot: float = 40.0, d_z: float = 40.0, k_null: float = 10.0, d_null: float = 6.0,
+        force_kp: float = 1.0, force_ki: float = 20.0, force_i_max: float = 1.0,
+    ):
+        super().__init__()
+        self._plant = controller_plant
+        self._frame_P = controller_plant.GetFrameByName(PEN_TIP_FRAME)
+        self._W = controller_plant.world_frame()
+        n = controller_plant.num_positions()
+        self._n = n
+        self._period = float(period)
+        self._pen_force = float(pen_force)
+        self._q0 = np.asarray(q_nominal, dtype=float)
+        self._R_des = R_WPen_desired.matrix()
+        self._gains = dict(k_rot=k_rot, d_rot=d_rot, d_z=d_z, k_null=k_null, d_null=d_null)
+        self._force_gains = (float(force_kp), float(force_ki), float(force_i_max))
+        self._state_port = self.DeclareVectorInputPort("iiwa.state", 2 * n)
+        self._x_port = self.DeclareVectorInputPort("x_ref", 2)
+        self._xdot_port = self.DeclareVectorInputPort("xdot_ref", 2)
+        self._xddot_port = self.DeclareVectorInputPort("xddot_ref", 2)
+        self._K_port = self.DeclareVectorInputPort("K", 4)
+        self._D_port = self.DeclareVectorInputPort("D", 4)
+        self._f_port = self.DeclareVectorInputPort("f_normal", 1)
+        # The controller plant's Context lives in this system's Context (a cache entry that
+        # depends on the measured state only), not on the system: clones and parallel
+        # simulations of the diagram each get their own.
+        self._plant_context_entry = self.DeclareCacheEntry(
+            description="controller plant context at the measured state",
+            value_producer=ValueProducer(
+                allocate=lambda: AbstractValue.Make(controller_plant.CreateDefaultContext()),
+                calc=self._CalcPlantContext,
+            ),
+            prerequisites_of_calc={self.input_port_ticket(self._state_port.get_index())},
+        )
+        self._torque_state = self.DeclareDiscreteState(n)
+        self._integral_state = self.DeclareDiscreteState(1)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self.UpdateTorque)
+        # No zero-torque first step: the initial torque is the feedforward (no measurement yet).
+        self.DeclareInitializationDiscreteUpdateEvent(self.InitializeTorque)
+        self._torque_port = self.DeclareStateOutputPort("iiwa.torque", self._torque_state)
+
+    def _CalcPlantContext(self, context, value):
+        self._plant.SetPositionsAndVelocities(value.get_mutable_value(), self._state_port.Eval(context))
+
+    def normal_force_command(self, f_meas: float, integral: float) -> tuple[float, float]:
+        """One step of the PI force regulator: ``(f_cmd, integral')`` [N] (see the class doc).
+
+        Args:
+            f_meas: measured normal force of the table on the pen [N] (0: not touching).
+            integral: the regulator's integral I_{k-1} [N].
+        """
+        kp, ki, i_max = self._force_gains
+        e = self._pen_force - f_meas
+        if f_meas > 0.0:
+            integral = min(max(integral + ki * self._period * e, -i_max), i_max)
+        return self._pen_force + kp * e + integral, integral
+
+    def torque(self, x, x_ref, xdot_ref, xddot_ref, K, D, f_cmd: float, *, plant_context=None) -> np.ndarray:
+        """The commanded torque (7,) [N m] (see the class doc).
+
+        Args:
+            x: (14,) arm state q [rad], v [rad/s].
+            x_ref, xdot_ref, xddot_ref: (2,) reference pen tip in the world xy plane [m, m/s, m/s^2].
+            K, D: (4,) row-major 2x2 stiffness [N/m] and damping [N s/m].
+            f_cmd: the normal force to press the pen down with [N] (:meth:`normal_force_command`).
+            plant_context: a context of the controller plant whose positions and velocities are
+                already ``x`` (the system's cache entry), or None to make one here.
+        """
+        plant, g = self._plant, self._gains
+        n = self._n
+        q, v = x[:n], x[n:]
+        ctx = plant_context
+        if ctx is None:
+            ctx = plant.CreateDefaultContext()
+            plant.SetPositionsAndVelocities(ctx, x)
+        X_WP = self._frame_P.CalcPoseInWorld(ctx)
+        J = plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, self._frame_P, np.zeros(3), self._W, self._W)
+        Jdot_v = plant.CalcBiasSpatialAcceleration(
+            ctx, JacobianWrtVariable.kV, self._frame_P, np.zeros(3), self._W, self._W
+        ).get_coeffs()
+        M = plant.CalcMassMatrix(ctx)
+        Cv = plant.CalcBiasTerm(ctx)
+        tau_g = plant.CalcGravityGeneralizedForces(ctx)
+        Lambda = np.linalg.inv(J @ np.linalg.solve(M, J.T))
+        V = J @ v
+        p_WP = X_WP.translation()
+
+        e_x = x_ref[0] - p_WP[0], x_ref[1] - p_WP[1]
+        e_v = xdot_ref[0] - V[3], xdot_ref[1] - V[4]
+        F_x = K[0] * e_x[0] + K[1] * e_x[1] + D[0] * e_v[0] + D[1] * e_v[1]
+        F_y = K[2] * e_x[0] + K[3] * e_x[1] + D[2] * e_v[0] + D[3] * e_v[1]
+        F_z = -f_cmd - g["d_z"] * V[5]
+        R_err = self._R_des @ X_WP.rotation().matrix().T
+        a_rot = g["k_rot"] * _rotation_error(R_err) - g["d_rot"] * V[:3]
+        # Null-space posture as an acceleration a_null, projected dynamically consistently:
+        # (I - J^T Lambda J M^-1) M a_null = M a_null - J^T Lambda J a_null.
+        a_null = g["k_null"] * (self._q0 - q) - g["d_null"] * v
+        a_task = np.array([a_rot[0], a_rot[1], a_rot[2], xddot_ref[0], xddot_ref[1], 0.0]) - Jdot_v - J @ a_null
+        F = Lambda @ a_task
+        F[3:] += (F_x, F_y, F_z)
+        return J.T @ F + M @ a_null + Cv - tau_g
+
+    def _torque_now(self, context, f_cmd: float) -> np.ndarray:
+        return self.torque(
+            self._state_port.Eval(context), self._x_port.Eval(context), self._xdot_port.Eval(context),
+            self._xddot_port.Eval(context), self._K_port.Eval(context), self._D_port.Eval(context), f_cmd,
+            plant_context=self._plant_context_entry.Eval(context),
+        )
+
+    def UpdateTorque(self, context, discrete_state):
+        """Periodic update: one PI step on the measured normal force, then the torque."""
+        integral = context.get_discrete_state(self._integral_state).GetAtIndex(0)
+        f_cmd, integral = self.normal_force_command(float(self._f_port.Eval(context)[0]), integral)
+        discrete_state.set_value(self._torque_state, self._torque_now(context, f_cmd))
+        discrete_state.get_mutable_vector(self._integral_state).SetAtIndex(0, integral)
+        return EventStatus.Succeeded()
+
+    def InitializeTorque(self, context, discrete_state):
+        """Initialization: the feedforward torque with the integral as it is (no force reading yet)."""
+        integral = context.get_discrete_state(self._integral_state).GetAtIndex(0)
+        discrete_state.set_value(self._torque_state, self._torque_now(context, self._pen_force + integral))
+        return EventStatus.Succeeded()
+
+
+class PenTrace(LeafSystem):
+    """Pen tip position and the contact force the table applies on the pen (the simulated truth,
+    for logs and metrics; no controller reads it).
+
+    Input ports: ``body_poses`` (the plant's body poses), ``contact_results``.
+    Output ports: ``pen_tip`` (3) p_WP [m], ``contact_force`` (3) f_W on the pen [N],
+    ``in_contact`` (1) 1 while the pen touches anything, else 0.
+    """
+
+    def __init__(self, pen_body_index):
+        super().__init__()
+        self._pen = pen_body_index
+        self._poses_port = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+        self._contact_port = self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults()))
+        self.pen_tip_port = self.DeclareVectorOutputPort("pen_tip", 3, self.CalcPenTip)
+        self.contact_force_port = self.DeclareVectorOutputPort("contact_force", 3, self.CalcContactForce)
+        self.in_contact_port = self.DeclareVectorOutputPort("in_contact", 1, self.CalcInContact)
+
+    def CalcPenTip(self, context, output):
+        X_WPen = self._poses_port.Eval(context)[int(self._pen)]
+        output.SetFromVector(X_WPen.multiply(p_PenTip))
+
+    def CalcContactForce(self, context, output):
+        output.SetFromVector(pen_contact(self._contact_port.Eval(context), self._pen)[0])
+
+    def CalcInContact(self, context, output):
+        output.SetFromVector([1.0 if pen_contact(self._contact_port.Eval(context), self._pen)[2] else 0.0])

@@ -1,0 +1,41 @@
+"""``cewrite demo``: the main job on built-in defaults.
+
+Encodes GShape (and the Sec. IV-A particle) with seed 0 and draws the encoding figures, then
+writes G with the KUKA arm, pushed, as the shipped scenario ``kuka_write_G`` says, with a
+Meshcat recording.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+from pydrake.common.yaml import yaml_dump_typed
+
+from ..artifacts import atomic_write_text, staged_output_dir
+from ..learning.letters import LetterSource
+from ..plots.encoding import write_encoding_report
+from .outputs import simulate_to_folder
+from .scenario import load_scenario
+
+DEMO_SCENARIO = "kuka_write_G"
+
+
+def run_demo(out_dir, *, cost=None, progress: bool = False) -> Path:
+    """Write everything under ``out_dir`` (staged: a failed demo leaves no partial folder, and an
+    older ``out_dir`` as it was); returns the path of ``kuka_G/recording.html``.
+
+    ``encoding/``: the figures and ``G.npz`` (GShape encoded with seed 0 unless ``cost`` names a
+    GShape cost model); ``kuka_write_G.yaml``: the shipped scenario with that artifact as its
+    letter (the path relative to the copy); ``kuka_G/``: the run's outputs.
+    """
+    out_dir = Path(out_dir)
+    scenario = load_scenario(DEMO_SCENARIO)
+    with staged_output_dir(out_dir) as tmp:
+        write_encoding_report(out_dir=tmp / "encoding", cost=cost, particle=None, seed=0, progress=progress,
+                              save_costs=True)
+        artifact = str(Path(cost).resolve()) if cost else "encoding/G.npz"  # relative: resolves next to the copy
+        scenario = dataclasses.replace(scenario, letter=LetterSource(artifact=artifact))
+        path = atomic_write_text(tmp / f"{DEMO_SCENARIO}.yaml", yaml_dump_typed(scenario))
+        simulate_to_folder(load_scenario(path), tmp / "kuka_G", progress=progress)
+    return out_dir / "kuka_G" / "recording.html"

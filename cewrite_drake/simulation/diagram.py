@@ -1,0 +1,112 @@
+"""The one builder of the writing diagram, for either robot.
+
+:func:`build_writing_diagram` makes the MultibodyPlant from the scenario's
+``MultibodyPlantConfig``, lets the robot package add its models and systems (dispatched on the
+type of ``scenario.robot``), then adds what both robots share: the ``perturbations`` injector
+(with a ``RandomSource`` per gaussian push), the loggers (``<name>_log``, Drake's
+``VectorLogSink``), and with a Meshcat its visualizer and the ``ink``. Builders build: the plan
+(encoding, decoding, gains) is made before, by :func:`cewrite_drake.simulation.runner.plan_scenario`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from pydrake.common import RandomDistribution
+from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
+from pydrake.multibody.plant import AddMultibodyPlant
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import RandomSource, VectorLogSink
+
+from ..robots.base import RobotPorts
+from .robots import RobotDriver, driver_for
+from .scenario import WritingScenario
+from .systems import InkTrace, PerturbationInjector
+
+#: The ink dots' radius relative to the letter's height (0.6 mm on the hand's 20 mm letter).
+INK_DOT_FRACTION = 0.03
+
+
+@dataclass
+class WritingDiagram:
+    """The built diagram and the handles the runner needs.
+
+    Attributes:
+        diagram: the Diagram; exported outputs ``robot.state``, ``pen.tip`` (3) [m], ``pen.push`` (3) [N].
+        plant, scene_graph: the MultibodyPlant (named ``plant``) and its SceneGraph.
+        ports: the robot's :class:`~cewrite_drake.robots.base.RobotPorts`.
+        loggers: name -> VectorLogSink (``state``, ``pen_tip``, ``push`` and the robot's logs).
+        visualizer: the MeshcatVisualizer, or None.
+        info: the robot's facts for its metrics.
+        driver: the robot's driver.
+    """
+
+    diagram: object
+    plant: object
+    scene_graph: object
+    ports: RobotPorts
+    loggers: dict
+    visualizer: object | None
+    info: dict
+    driver: RobotDriver
+
+
+def build_writing_diagram(scenario: WritingScenario, plan, *, meshcat=None) -> WritingDiagram:
+    """Build the writing diagram of a (validated, resolved) ``scenario`` for its ``plan``.
+
+    Args:
+        scenario: the run.
+        plan: the robot's plan for it (``plan_scenario(scenario)``).
+        meshcat: a ``Meshcat`` to visualise in (and draw the ink), or None.
+    """
+    driver = driver_for(scenario.robot)
+    letter = plan.letter
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlant(scenario.plant_config, builder)
+    plant.set_name("plant")
+    scene_graph.set_name("scene_graph")
+    models = driver.add_models(plant, plan)
+    plant.Finalize()
+    ports, info = driver.add_systems(builder, plant, scene_graph, models, plan, scenario.robot)
+
+    pushes = builder.AddNamedSystem(
+        "perturbations",
+        PerturbationInjector(scenario.perturbations, t=letter.t, tangent=letter.tangent, normal=letter.normal,
+                             points=ports.push_points),
+    )
+    builder.Connect(pushes.GetOutputPort("spatial_forces"), plant.get_applied_spatial_force_input_port())
+    gaussian = [p for p in scenario.perturbations if p.profile == "gaussian"]
+    for i, (p, port) in enumerate(zip(gaussian, pushes.noise_ports())):
+        noise = builder.AddNamedSystem(f"push_noise_{i}", RandomSource(RandomDistribution.kGaussian, 1, p.hold_s))
+        builder.Connect(noise.get_output_port(), port)
+
+    signals = {"state": ports.state, "pen_tip": ports.pen_tip, "push": pushes.GetOutputPort("force"), **ports.logs}
+    loggers = {}
+    for name, port in signals.items():
+        logger = builder.AddNamedSystem(f"{name}_log", VectorLogSink(port.size(), scenario.log_period_s))
+        builder.Connect(port, logger.get_input_port())
+        loggers[name] = logger
+
+    visualizer = None
+    if meshcat is not None:
+        period = scenario.recording.publish_period_s
+        visualizer = MeshcatVisualizer.AddToBuilder(
+            builder, scene_graph, meshcat, MeshcatVisualizerParams(publish_period=period)
+        )
+        visualizer.set_name("meshcat_visualizer")
+        ink = builder.AddNamedSystem(
+            "ink",
+            InkTrace(meshcat, plane=letter.plane, period=period, dot_radius=INK_DOT_FRACTION * letter.letter_height_m,
+                     pen_length=info.get("pen_length_m") if ports.pen_base is not None else None),
+        )
+        builder.Connect(ports.pen_tip, ink.pen_tip_port)
+        if ink.pen_base_port is not None:
+            builder.Connect(ports.pen_base, ink.pen_base_port)
+
+    builder.ExportOutput(ports.state, "robot.state")
+    builder.ExportOutput(ports.pen_tip, "pen.tip")
+    builder.ExportOutput(pushes.GetOutputPort("force"), "pen.push")
+    diagram = builder.Build()
+    diagram.set_name(f"{driver.name}_writing")
+    return WritingDiagram(diagram=diagram, plant=plant, scene_graph=scene_graph, ports=ports, loggers=loggers,
+                          visualizer=visualizer, info=info, driver=driver)

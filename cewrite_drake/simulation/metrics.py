@@ -1,0 +1,140 @@
+"""The metrics of a writing run: one schema for both robots (``metrics.json``).
+
+Every key is listed in :data:`SCHEMA` with its unit and definition; a quantity both robots have
+has one key. Robot-only quantities are added by the robot package (its ``metrics`` function)
+and listed here too. Undefined values (e.g. no writing time in a short run) are ``null``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..robots.base import LetterPlan
+
+#: Seconds after a push window in which its deviation still counts (the recovery).
+RECOVERY_S = 0.3
+#: Seconds before a push whose median deviation is the push's baseline.
+BASELINE_S = 0.3
+
+#: key -> "unit: definition". "Writing time": log samples with t in [t_start, t_end] of the letter.
+SCHEMA = {
+    "robot": "-: the robot section's type (kuka, allegro)",
+    "source": "-: the letter (and the weights) written",
+    "letter_height_m": "m: the letter's height on the paper",
+    "tracking_rmse_mm": "mm: RMS over the writing time of the in-plane distance from the pen tip to the reference at the same time",
+    "tracking_rmse_unperturbed_mm": "mm: the same without the push windows and their recovery (0.3 s)",
+    "tracking_max_error_mm": "mm: the largest of those distances",
+    "contour_rmse_mm": "mm: RMS over the writing time of the in-plane distance from the pen tip to the nearest point of the reference curve (the shape, whatever the timing)",
+    "plane_error_max_mm": "mm: largest distance of the pen tip from the paper's plane over the writing time (either side)",
+    "joint_limit_violations": "count: logged samples x joints outside the model's position limits",
+    "perturbations": "list: per push, window [s], direction, magnitude_N, profile, max_deviation_mm (largest tracking error from t0 to t1 + 0.3 s), push_deviation_mm (that minus the median error in the 0.3 s before t0), and the robot's local stiffness where it has one",
+    "sim_seconds": "s: simulated time reached",
+    "wall_seconds": "s: wall-clock time of the simulation loop (no planning, no files)",
+    "cpu_seconds": "s: CPU time of this process in that loop",
+    "realtime_factor": "-: sim_seconds / wall_seconds",
+    "realtime_factor_cpu": "-: sim_seconds / cpu_seconds",
+    # KUKA only
+    "gains": "-: KUKA: learned (LQR of Q_t) or constant gains",
+    "friction_coefficient": "-: KUKA: dynamic friction pen/paper from the model files",
+    "pen_force_command_N": "N: KUKA: the force regulator's set point",
+    "pen_force_mean_N": "N: KUKA: mean normal (z) contact force of the table on the pen over the writing time",
+    "pen_force_std_N": "N: KUKA: its standard deviation",
+    "contact_fraction": "-: KUKA: share of writing-time samples in which the pen touches the paper (Drake's contact results)",
+    "stiffness_range_N_per_m": "N/m: KUKA: smallest and largest eigenvalue of the stiffness K_t over the plan",
+    "stiffness_mean_N_per_m": "N/m: KUKA: mean over the plan of trace(K_t) / 2",
+    # Allegro only
+    "decoded_tracking_rmse_mm": "mm: Allegro: tracking_rmse_mm of the decoded kappa(q) (before simulation), at the trajectory's samples",
+    "tracking_rmse_ratio": "-: Allegro: tracking_rmse_mm / decoded_tracking_rmse_mm (what the PD loses)",
+    "grasp_distance_error_mm": "mm: Allegro: largest change of a thumb/index/middle fingertip distance from its first logged value",
+    "decoded_grasp_distance_error_mm": "mm: Allegro: the same in the decoded trajectory",
+    "decoded_joint_limit_violations": "count: Allegro: samples x joints of the decoded trajectory outside the limits",
+    "joint_tracking_rmse_rad": "rad: Allegro: RMS of q - q_desired over all logged samples and joints",
+    "max_abs_actuation_Nm": "N m: Allegro: largest commanded joint torque after the limit",
+    "decode_seconds": "s: Allegro: wall time of the decoding (null if the trajectory was loaded)",
+}
+
+
+def in_plane(letter: LetterPlan, p) -> np.ndarray:
+    """(..., 2) coordinates of points ``p`` (..., 3) on the paper, relative to its origin [m]."""
+    return (np.asarray(p, dtype=float) - letter.plane.origin) @ letter.plane.axes
+
+
+def reference_at(letter: LetterPlan, t) -> np.ndarray:
+    """(N, 3) the reference pen tip at times ``t`` (N,) [s], linear between samples, held outside."""
+    t = np.asarray(t, dtype=float)
+    return np.stack([np.interp(t, letter.t, letter.reference[:, j]) for j in range(3)], axis=1)
+
+
+def distance_to_curve(points, curve, *, chunk: int = 512) -> np.ndarray:
+    """(N,) distance of each of ``points`` (N, d) to the polyline ``curve`` (M, d), M >= 2."""
+    points = np.asarray(points, dtype=float)
+    a, b = np.asarray(curve[:-1], dtype=float), np.asarray(curve[1:], dtype=float)
+    ab = b - a
+    ab2 = np.maximum(np.einsum("md,md->m", ab, ab), 1e-300)
+    out = np.empty(len(points))
+    for s in range(0, len(points), chunk):
+        p = points[s:s + chunk, None, :]  # (n, 1, d)
+        u = np.clip(np.einsum("nmd,md->nm", p - a, ab) / ab2, 0.0, 1.0)
+        d = p - (a + u[..., None] * ab)
+        out[s:s + chunk] = np.sqrt(np.min(np.einsum("nmd,nmd->nm", d, d), axis=1))
+    return out
+
+
+def _rms(e, mask) -> float:
+    return float(np.sqrt(np.mean(e[mask] ** 2))) if mask.any() else float("nan")
+
+
+def shared_metrics(trace: dict, letter: LetterPlan, pushes, *, lower, upper, sim_seconds: float,
+                   wall_seconds: float, cpu_seconds: float) -> dict:
+    """The metrics both robots have (see :data:`SCHEMA`) from the logged ``trace`` arrays
+    (``time``, ``pen_tip``, ``state``; ``writing`` mask)."""
+    t = trace["time"]
+    w = trace["writing"]
+    e = np.linalg.norm(in_plane(letter, trace["pen_tip"]) - in_plane(letter, trace["reference"]), axis=1) * 1e3
+    quiet = w.copy()
+    windows = []
+    for p in pushes:
+        t0, t1 = float(p.window[0]), float(p.window[1])
+        sel = (t >= t0) & (t <= t1 + RECOVERY_S)
+        quiet &= ~sel
+        before = (t >= t0 - BASELINE_S) & (t < t0)
+        max_dev = float(e[sel].max()) if sel.any() else float("nan")
+        base = float(np.median(e[before])) if before.any() else 0.0
+        windows.append({
+            "window": [t0, t1], "direction": p.direction, "magnitude_N": float(p.magnitude_N), "profile": p.profile,
+            "max_deviation_mm": max_dev, "push_deviation_mm": max_dev - base,
+        })
+    contour = distance_to_curve(in_plane(letter, trace["pen_tip"][w]), in_plane(letter, letter.reference)) * 1e3 \
+        if w.any() else np.zeros(0)
+    height = (trace["pen_tip"] - letter.plane.origin) @ letter.plane.normal
+    n_q = len(lower)
+    q = trace["state"][:, :n_q]
+    return {
+        "source": letter.source,
+        "letter_height_m": float(letter.letter_height_m),
+        "tracking_rmse_mm": _rms(e, w),
+        "tracking_rmse_unperturbed_mm": _rms(e, quiet),
+        "tracking_max_error_mm": float(e[w].max()) if w.any() else float("nan"),
+        "contour_rmse_mm": float(np.sqrt(np.mean(contour**2))) if contour.size else float("nan"),
+        "plane_error_max_mm": float(np.max(np.abs(height[w]))) * 1e3 if w.any() else float("nan"),
+        "joint_limit_violations": int(np.sum((q < np.asarray(lower) - 1e-9) | (q > np.asarray(upper) + 1e-9))),
+        "perturbations": windows,
+        "sim_seconds": float(sim_seconds),
+        "wall_seconds": float(wall_seconds),
+        "cpu_seconds": float(cpu_seconds),
+        "realtime_factor": float(sim_seconds / wall_seconds) if wall_seconds > 0 else float("nan"),
+        "realtime_factor_cpu": float(sim_seconds / cpu_seconds) if cpu_seconds > 0 else float("nan"),
+    }
+
+
+def json_safe(value):
+    """``value`` with NaN/inf floats as None and numpy scalars as Python numbers."""
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not np.isfinite(value):
+        return None
+    return value

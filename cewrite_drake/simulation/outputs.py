@@ -1,0 +1,109 @@
+"""A run's output folder and its recording: the one writer for both robots.
+
+:func:`simulate_to_folder` plans the scenario (a user error is raised before any Meshcat opens),
+opens a Meshcat (quiet, or ``live`` with its URL printed and the simulation paced to real time),
+frames the letter with the camera, runs, and writes into a staged folder that replaces
+``out_dir`` at the end (a failed run leaves no partial folder):
+
+* ``metrics.json`` (the schema of :mod:`.metrics`), ``trace.npz`` (the logged arrays of
+  :class:`~.runner.SimulationResult`), ``scenario.yaml`` (the scenario as run, paths resolved),
+  ``diagram.dot`` (Graphviz source of the diagram), ``trace.png``;
+* ``recording.html`` (the Meshcat recording, self-contained) when recording is on;
+* ``decoded.npz`` (the joint trajectory that was executed) for a robot that decodes.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import json
+import logging
+from pathlib import Path
+
+import numpy as np
+from pydrake.common.yaml import yaml_dump_typed
+from pydrake.geometry import Meshcat
+
+from ..artifacts import atomic_savez, atomic_write_text, staged_output_dir
+from ..plots.writing import trace_figure
+from .metrics import json_safe
+from .runner import SimulationResult, plan_scenario, run
+from .scenario import WritingScenario
+
+#: The camera looks at the letter's centre from this direction (unit after normalising): from
+#: the front right, above the paper.
+CAMERA_DIRECTION = np.array([0.55, -0.7, 0.45])
+
+
+def quiet_meshcat() -> Meshcat:
+    """A ``Meshcat`` made without Drake's INFO line about its URL (for recordings only), so that
+    a user error is the only line on stderr."""
+    logger = logging.getLogger("drake")
+    level = logger.level
+    logger.setLevel(logging.WARNING)
+    try:
+        return Meshcat()
+    finally:
+        logger.setLevel(level)
+
+
+def frame_letter(meshcat: Meshcat, plan, distance: float = 0.0) -> None:
+    """Aim the camera at the letter's centre from ``distance`` [m] (0: four times the letter's size)."""
+    ref = np.asarray(plan.letter.reference, dtype=float)
+    center = 0.5 * (ref.min(axis=0) + ref.max(axis=0))
+    size = float(np.max(np.ptp(ref, axis=0)))
+    d = distance if distance > 0 else 4.0 * size
+    eye = center + d * CAMERA_DIRECTION / np.linalg.norm(CAMERA_DIRECTION)
+    meshcat.SetCameraPose(camera_in_world=eye, target_in_world=center)
+
+
+def write_outputs(result: SimulationResult, out_dir, *, html: str | None = None) -> list[Path]:
+    """Write every output of ``result`` into ``out_dir`` (see the module doc); returns the paths."""
+    out_dir = Path(out_dir)
+    metrics = json_safe(result.metrics)
+    paths = [
+        atomic_write_text(out_dir / "metrics.json", json.dumps(metrics, indent=1) + "\n"),
+        atomic_savez(out_dir / "trace.npz", **result.trace),
+        atomic_write_text(out_dir / "scenario.yaml", yaml_dump_typed(result.scenario)),
+        atomic_write_text(out_dir / "diagram.dot", result.diagram_dot),
+        trace_figure(result.trace, result.plan.letter, metrics, out_dir / "trace.png"),
+    ]
+    trajectory = getattr(result.plan, "trajectory", None)
+    if trajectory is not None:
+        paths.append(trajectory.save(out_dir / "decoded.npz"))
+    if html is not None:
+        paths.append(atomic_write_text(out_dir / "recording.html", html))
+    return paths
+
+
+def simulate_to_folder(scenario: WritingScenario, out_dir, *, live: bool = False, end_time: float | None = None,
+                       progress: bool = False, on_url=print) -> dict:
+    """Plan, simulate (recorded, or ``live`` at real-time pace) and write ``scenario``'s outputs
+    into ``out_dir`` (staged); returns the JSON-able metrics."""
+    with staged_output_dir(out_dir) as tmp:
+        plan = plan_scenario(scenario, progress=progress)
+        record = scenario.recording.enabled
+        meshcat = None
+        if live:
+            meshcat = Meshcat()
+            on_url(f"meshcat: {meshcat.web_url()}")
+            config = copy.deepcopy(scenario.simulator_config)
+            config.target_realtime_rate = 1.0
+            scenario = dataclasses.replace(scenario, simulator_config=config)
+        elif record:
+            meshcat = quiet_meshcat()
+        if meshcat is not None:
+            frame_letter(meshcat, plan, scenario.recording.camera_distance_m)
+
+        def start(built):
+            if record and built.visualizer is not None:
+                built.visualizer.StartRecording(set_transforms_while_recording=not live)
+
+        result = run(scenario, plan=plan, meshcat=meshcat, end_time=end_time, on_built=start)
+        html = None
+        if record and meshcat is not None:
+            meshcat.StopRecording()
+            meshcat.PublishRecording()
+            html = meshcat.StaticHtml()
+        write_outputs(result, tmp, html=html)
+    return json_safe(result.metrics)

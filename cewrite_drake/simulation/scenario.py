@@ -1,0 +1,273 @@
+"""The one writing scenario: a typed dataclass of Drake's config structs and ours.
+
+A scenario is YAML loaded with Drake's ``yaml_load_typed`` (unknown keys and wrong types are
+errors). The ``robot:`` field is a typed union chosen by the YAML tag, ``!KukaRobot`` or
+``!AllegroRobot``; every other field means the same for both robots. Times are simulated
+seconds: the robot settles for ``timing.settle_s``, writes for ``timing.writing_s`` and holds
+the end point for ``timing.hold_s``. Paths inside a scenario resolve relative to its file.
+
+Scenarios that ship with the package are found by name (``cewrite scenarios`` lists them);
+``--set key.sub=value`` overrides are YAML values merged into the file's tree before the typed
+load, so they are checked like the file.
+"""
+
+# (No "from __future__ import annotations": yaml_load_typed reads the dataclass field types.)
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from importlib.resources import files
+from pathlib import Path
+from typing import Union
+
+from pydrake.common.yaml import yaml_dump, yaml_load, yaml_load_typed
+from pydrake.multibody.plant import MultibodyPlantConfig
+from pydrake.systems.analysis import SimulatorConfig
+
+from ..errors import UserError
+from ..learning.letters import LetterSource
+from ..robots.allegro.config import AllegroRobot
+from ..robots.kuka.config import KukaRobot
+
+DIRECTIONS = ("normal", "tangent", "fixed")
+PROFILES = ("constant", "gaussian")
+#: The package holding the shipped scenario files (the repository's ``diagrams/``).
+SCENARIO_PACKAGE = "cewrite_drake.scenarios"
+
+
+@dataclass
+class Timing:
+    """The run's clock [s]: settle at the start point, write the letter, hold the end point."""
+
+    settle_s: float = 0.5
+    writing_s: float = 10.0
+    hold_s: float = 0.5
+
+    @property
+    def end_s(self) -> float:
+        return self.settle_s + self.writing_s + self.hold_s
+
+
+@dataclass
+class Push:
+    """A push on the pen during a time window.
+
+    Attributes:
+        window: [t0, t1] simulated seconds.
+        direction: ``normal`` / ``tangent`` (of the reference at the current time, in the writing
+            plane) or ``fixed`` (``vector``, world frame).
+        vector: (3,) world direction for ``fixed`` (normalised).
+        magnitude_N: force [N] (constant profile) or its standard deviation (gaussian profile).
+        profile: ``constant`` or ``gaussian`` (N(0, magnitude^2) drawn per Context from the
+            scenario's seed, held for ``hold_s``).
+        hold_s: sample-and-hold period of the gaussian profile [s].
+    """
+
+    window: list[float] = field(default_factory=lambda: [0.0, 0.0])
+    direction: str = "normal"
+    vector: list[float] = field(default_factory=lambda: [1.0, 0.0, 0.0])
+    magnitude_N: float = 5.0
+    profile: str = "constant"
+    hold_s: float = 0.01
+
+
+@dataclass
+class Checks:
+    """When a run counts as diverged (it then stops with the simulated time).
+
+    Attributes:
+        period_s: how often the checks run [s].
+        limit_margin_rad: how far a joint may go past its limit [rad].
+        max_lift_s: longest time the pen may be off the paper [s]; the pen is meant to touch it
+            the whole run (settle, writing and hold alike).
+        lift_height_m: pen-tip height over the paper that counts as off it [m].
+    """
+
+    period_s: float = 0.01
+    limit_margin_rad: float = 0.05
+    max_lift_s: float = 0.25
+    lift_height_m: float = 0.002
+
+
+@dataclass
+class Recording:
+    """The Meshcat recording (``recording.html``) and its camera.
+
+    Attributes:
+        enabled: record the run.
+        publish_period_s: how often poses and ink are drawn [s].
+        camera_distance_m: distance of the camera from the letter's centre [m]; 0: four times
+            the letter's size, so the letter fills the view for either robot.
+    """
+
+    enabled: bool = True
+    publish_period_s: float = 0.02
+    camera_distance_m: float = 0.0
+
+
+@dataclass
+class WritingScenario:
+    """One writing run, for either robot.
+
+    Attributes:
+        letter: the letter's cost model (file or LASA shape encoded on the fly).
+        timing: settle, writing and hold durations [s].
+        random_seed: seed of every random draw (on-the-fly encoding and decoding, gaussian pushes).
+        plant_config: Drake's ``MultibodyPlantConfig`` (time step, contact model).
+        simulator_config: Drake's ``SimulatorConfig`` (target real-time rate, ...).
+        log_period_s: period of the logged signals [s].
+        perturbations: pushes on the pen.
+        checks: divergence checks.
+        recording: the Meshcat recording.
+        robot: the robot and its own settings (``!KukaRobot`` or ``!AllegroRobot``).
+    """
+
+    letter: LetterSource = field(default_factory=LetterSource)
+    timing: Timing = field(default_factory=Timing)
+    random_seed: int = 0
+    plant_config: MultibodyPlantConfig = field(
+        default_factory=lambda: MultibodyPlantConfig(
+            time_step=0.001, contact_model="point", discrete_contact_approximation="lagged"
+        )
+    )
+    simulator_config: SimulatorConfig = field(default_factory=SimulatorConfig)
+    log_period_s: float = 0.005
+    perturbations: list[Push] = field(default_factory=list)
+    checks: Checks = field(default_factory=Checks)
+    recording: Recording = field(default_factory=Recording)
+    robot: Union[KukaRobot, AllegroRobot] = field(default_factory=KukaRobot)
+
+    @property
+    def robot_name(self) -> str:
+        return "kuka" if isinstance(self.robot, KukaRobot) else "allegro"
+
+    @property
+    def end_time(self) -> float:
+        """Simulated seconds of the whole run."""
+        return self.timing.end_s
+
+    def validate(self, where: str = "scenario") -> None:
+        """Raise :class:`UserError` naming the first bad value."""
+        self.letter.validate(f"{where}: letter")
+        if not self.letter.given and not (isinstance(self.robot, AllegroRobot) and self.robot.trajectory):
+            raise UserError(f"{where}: letter needs an 'artifact' path or a 'shape' name")
+        if not isinstance(self.random_seed, int) or self.random_seed < 0:
+            raise UserError(f"{where}: random_seed must be a non-negative integer, got {self.random_seed}")
+        numbers = {
+            "timing.settle_s": (self.timing.settle_s, False), "timing.writing_s": (self.timing.writing_s, True),
+            "timing.hold_s": (self.timing.hold_s, False), "log_period_s": (self.log_period_s, True),
+            "plant_config.time_step": (self.plant_config.time_step, True),
+            "checks.period_s": (self.checks.period_s, True), "checks.limit_margin_rad": (self.checks.limit_margin_rad, False),
+            "checks.max_lift_s": (self.checks.max_lift_s, True), "checks.lift_height_m": (self.checks.lift_height_m, True),
+            "recording.publish_period_s": (self.recording.publish_period_s, True),
+            "recording.camera_distance_m": (self.recording.camera_distance_m, False),
+        }
+        for name, (value, strict) in numbers.items():
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and (value > 0 if strict else value >= 0)):
+                kind = "positive" if strict else "non-negative"
+                raise UserError(f"{where}: {name} must be a finite {kind} number, got {value}")
+        if self.recording.publish_period_s < self.plant_config.time_step:
+            raise UserError(
+                f"{where}: recording.publish_period_s ({self.recording.publish_period_s:g} s) must be at least "
+                f"plant_config.time_step ({self.plant_config.time_step:g} s)"
+            )
+        for i, p in enumerate(self.perturbations):
+            tag = f"{where}: perturbations[{i}]"
+            for name in ("window", "vector", "magnitude_N", "hold_s"):
+                value = getattr(p, name)
+                if not all(math.isfinite(v) for v in (value if isinstance(value, list) else [value])):
+                    raise UserError(f"{tag}.{name} must be finite, got {value}")
+            w = p.window
+            if len(w) != 2 or not w[0] < w[1]:
+                raise UserError(f"{tag}: window must be [t0, t1] with t0 < t1, got {w}")
+            if w[0] < 0 or w[1] > self.end_time:
+                raise UserError(f"{tag}: window {w} lies outside the horizon [0, {self.end_time:g}] s")
+            if p.direction not in DIRECTIONS:
+                raise UserError(f"{tag}: direction must be one of {', '.join(DIRECTIONS)}, got {p.direction!r}")
+            if p.direction == "fixed" and (len(p.vector) != 3 or sum(v * v for v in p.vector) == 0):
+                raise UserError(f"{tag}: vector must be a non-zero [x, y, z]")
+            if p.profile not in PROFILES:
+                raise UserError(f"{tag}: profile must be one of {', '.join(PROFILES)}, got {p.profile!r}")
+            if p.magnitude_N < 0 or p.hold_s <= 0:
+                raise UserError(f"{tag}: need magnitude_N >= 0 and hold_s > 0")
+        self.robot.validate(f"{where}: robot")
+
+    def resolved(self, base_dir) -> "WritingScenario":
+        """A copy whose relative paths (artifacts, trajectory) are taken from ``base_dir``."""
+        return dataclasses.replace(self, letter=self.letter.resolved(base_dir), robot=self.robot.resolved(base_dir))
+
+
+# ----------------------------------------------------------------------------- loading
+
+
+def shipped_scenarios() -> dict[str, Path]:
+    """Name -> file of every scenario that ships with the package (``cewrite scenarios``)."""
+    folder = Path(str(files(SCENARIO_PACKAGE)))
+    return {p.stem: p for p in sorted(folder.glob("*.yaml"))}
+
+
+def scenario_path(name_or_path) -> Path:
+    """The file of a shipped scenario's name, or ``name_or_path`` itself if it is a file."""
+    path = Path(name_or_path)
+    if path.is_file():
+        return path
+    shipped = shipped_scenarios()
+    if str(name_or_path) in shipped:
+        return shipped[str(name_or_path)]
+    raise UserError(
+        f"no scenario file or shipped scenario named {str(name_or_path)!r}; shipped: {', '.join(shipped)}"
+    )
+
+
+def _first_line(e: Exception) -> str:
+    lines = str(e).strip().splitlines()
+    return lines[0] if lines else type(e).__name__
+
+
+def parse_override(text: str) -> tuple[list[str], object]:
+    """``"a.b.c=value"`` -> (["a", "b", "c"], value parsed as YAML)."""
+    key, eq, value = text.partition("=")
+    parts = key.strip().split(".")
+    if not eq or not all(parts):
+        raise UserError(f"--set expects key.sub=value, got {text!r}")
+    try:
+        parsed = yaml_load(data=f"value: {value}")["value"]
+    except Exception as e:  # noqa: BLE001 - the user's YAML
+        raise UserError(f"--set {key}: not a YAML value ({_first_line(e)})") from None
+    return parts, parsed
+
+
+def apply_overrides(tree: dict, overrides) -> dict:
+    """``tree`` (a YAML mapping) with every ``key.sub=value`` of ``overrides`` set (new keys allowed:
+    the typed load refuses the unknown ones)."""
+    for text in overrides:
+        parts, value = parse_override(text)
+        node = tree
+        for part in parts[:-1]:
+            child = node.get(part)
+            if child is None:
+                child = node[part] = {}
+            if not isinstance(child, dict):
+                raise UserError(f"--set {'.'.join(parts)}: {part!r} is not a mapping")
+            node = child
+        node[parts[-1]] = value
+    return tree
+
+
+def load_scenario(name_or_path, overrides=()) -> WritingScenario:
+    """Load, override, validate and resolve a scenario (raises :class:`UserError` with one line)."""
+    path = scenario_path(name_or_path)
+    where = str(path)
+    try:
+        tree = yaml_load(filename=str(path))
+    except Exception as e:  # noqa: BLE001 - any YAML syntax error is the user's
+        raise UserError(f"{where}: not valid YAML ({_first_line(e)})") from None
+    if not isinstance(tree, dict):
+        raise UserError(f"{where}: a scenario is a YAML mapping")
+    tree = apply_overrides(tree, overrides)
+    try:
+        scenario = yaml_load_typed(schema=WritingScenario, data=yaml_dump(tree))
+    except Exception as e:  # noqa: BLE001 - unknown keys, wrong types: the user's YAML
+        raise UserError(f"{where}: {_first_line(e)}") from None
+    scenario.validate(where)
+    return scenario.resolved(path.resolve().parent)

@@ -1,0 +1,155 @@
+"""LeafSystems the simulation layer adds for either robot: pushes on the pen and the ink.
+
+* :class:`PerturbationInjector`: ``ExternallyAppliedSpatialForce`` on the pen during windows.
+* :class:`InkTrace`: the ink the pen leaves on the paper (and, for a pen with no geometry,
+  the pen itself) in Meshcat and in its recording.
+
+Notation: monogram (p_WP: position of the pen tip P in the world W).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.geometry import Cylinder, Rgba, Sphere
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.math import SpatialForce
+from pydrake.multibody.plant import ExternallyAppliedSpatialForce
+from pydrake.systems.framework import LeafSystem
+
+from ..numerics.frames import WritingPlane
+
+
+class PerturbationInjector(LeafSystem):
+    """Pushes on the pen: an ``ExternallyAppliedSpatialForce`` list during time windows.
+
+    Each push acts on ``[t0, t1)`` along ``normal`` / ``tangent`` (the reference's local frame
+    at the current time, nearest sample) or a ``fixed`` world vector, with its magnitude
+    [N]; a ``gaussian`` push multiplies the magnitude by its own input ``noise_<i>`` (a unit
+    Gaussian from Drake's ``RandomSource``, sample-and-hold, seeded per Context through
+    ``SetRandomContext``). The force is split equally among the application points (the pen
+    body, or the fingertips that hold a virtual pen).
+
+    Args:
+        pushes: the scenario's :class:`~cewrite_drake.simulation.scenario.Push` list.
+        t: (T,) times [s] of the reference samples; tangent, normal: (T, 3) their local frame in W.
+        points: [(body index, p_BQ (3,) [m])] where the force is applied.
+
+    Input ports: ``noise_<i>`` (1) for each gaussian push i.
+    Output ports: ``spatial_forces`` (list of ExternallyAppliedSpatialForce), ``force`` (3) the
+    total push on the pen in the world [N].
+    """
+
+    def __init__(self, pushes, *, t, tangent, normal, points):
+        super().__init__()
+        self._t = np.asarray(t, dtype=float)
+        self._tangent = np.asarray(tangent, dtype=float)
+        self._normal = np.asarray(normal, dtype=float)
+        self._points = [(body, np.asarray(p_BQ, dtype=float)) for body, p_BQ in points]
+        windows = []
+        for i, p in enumerate(pushes):
+            vector = np.asarray(p.vector, dtype=float)
+            vector = vector / np.linalg.norm(vector) if np.linalg.norm(vector) > 0 else vector
+            noise = self.DeclareVectorInputPort(f"noise_{i}", 1) if p.profile == "gaussian" else None
+            windows.append((float(p.window[0]), float(p.window[1]), p.direction, vector, float(p.magnitude_N), noise))
+        self._windows = tuple(windows)
+        self._forces_port = self.DeclareAbstractOutputPort(
+            "spatial_forces", lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]), self.CalcSpatialForces
+        )
+        self._force_port = self.DeclareVectorOutputPort("force", 3, self.CalcForce)
+
+    def noise_ports(self):
+        """The ``noise_<i>`` input ports, in push order (gaussian pushes only)."""
+        return [w[5] for w in self._windows if w[5] is not None]
+
+    def force(self, context) -> np.ndarray:
+        """The total push (3,) [N] in the world at the context's time."""
+        t = context.get_time()
+        f = np.zeros(3)
+        for t0, t1, mode, vector, magnitude, noise in self._windows:
+            if not (t0 <= t < t1):
+                continue
+            if mode == "fixed":
+                d = vector
+            else:
+                i = int(np.clip(np.searchsorted(self._t, t), 0, len(self._t) - 1))
+                d = self._normal[i] if mode == "normal" else self._tangent[i]
+            scale = magnitude * (noise.Eval(context)[0] if noise is not None else 1.0)
+            f = f + scale * d
+        return f
+
+    def CalcForce(self, context, output):
+        output.SetFromVector(self.force(context))
+
+    def CalcSpatialForces(self, context, output):
+        t = context.get_time()
+        if not any(w[0] <= t < w[1] for w in self._windows):
+            output.set_value([])  # no push now: nothing to build
+            return
+        share = self.force(context) / len(self._points)
+        forces = []
+        for body, p_BQ in self._points:
+            force = ExternallyAppliedSpatialForce()
+            force.body_index = body
+            force.p_BoBq_B = p_BQ
+            force.F_Bq_W = SpatialForce(np.zeros(3), share)
+            forces.append(force)
+        output.set_value(forces)
+
+
+class InkTrace(LeafSystem):
+    """Draws the ink in Meshcat: a dot at the pen tip every ``period`` seconds while the tip is
+    within ``tolerance`` of the paper; with ``pen_length`` it also draws the pen (a cylinder from
+    the ``pen_base`` input to the tip), for a pen that has no geometry of its own.
+
+    Dots are named by their publish index (a function of time, not of state), and in a Meshcat
+    recording each is hidden until the moment it is drawn, so the replay draws the ink as the
+    pen goes. The system keeps no state.
+
+    Args:
+        meshcat: the Meshcat instance.
+        plane: the paper.
+        period: publish period [s].
+        tolerance: largest tip height over the paper that still inks [m].
+        dot_radius: ink dot radius [m].
+        pen_length: length of the drawn pen [m], or None for no pen (and no ``pen_base`` port).
+        prefix: Meshcat path of the ink.
+
+    Input ports: ``pen_tip`` (3) p_WP [m]; with ``pen_length``: ``pen_base`` (3) [m].
+    """
+
+    def __init__(self, meshcat, *, plane: WritingPlane, period: float, tolerance: float = 0.002,
+                 dot_radius: float = 0.0006, pen_length: float | None = None, prefix: str = "ink"):
+        super().__init__()
+        self._meshcat = meshcat
+        self._plane = plane
+        self._period = float(period)
+        self._tolerance = float(tolerance)
+        self._prefix = prefix
+        self._dot = Sphere(dot_radius)
+        self._ink = Rgba(0.05, 0.1, 0.6, 1.0)
+        self.pen_tip_port = self.DeclareVectorInputPort("pen_tip", 3)
+        self.pen_base_port = None
+        meshcat.Delete(prefix)
+        if pen_length is not None:
+            self.pen_base_port = self.DeclareVectorInputPort("pen_base", 3)
+            meshcat.SetObject(f"{prefix}/pen", Cylinder(0.004, float(pen_length)), Rgba(0.8, 0.1, 0.1, 1.0))
+        self.DeclarePeriodicPublishEvent(self._period, 0.0, self.Draw)
+
+    def Draw(self, context):
+        t = context.get_time()
+        tip = self.pen_tip_port.Eval(context)
+        if self.pen_base_port is not None:
+            base = self.pen_base_port.Eval(context)
+            axis = tip - base
+            length = float(np.linalg.norm(axis))
+            if length > 0:
+                R = RotationMatrix.MakeFromOneVector(axis / length, 2)
+                self._meshcat.SetTransform(f"{self._prefix}/pen", RigidTransform(R, 0.5 * (tip + base)), t)
+        if (tip - self._plane.origin) @ self._plane.normal <= self._tolerance:
+            k = int(round(t / self._period))
+            path = f"{self._prefix}/dots/{k:06d}"
+            self._meshcat.SetObject(path, self._dot, self._ink)
+            self._meshcat.SetTransform(path, RigidTransform(tip), t)
+            self._meshcat.SetProperty(path, "visible", False, 0.0)
+            self._meshcat.SetProperty(path, "visible", True, t)

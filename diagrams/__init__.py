@@ -1,0 +1,1 @@
+"""The shipped writing scenarios (installed as cewrite_drake.scenarios): ``cewrite scenarios`` lists them."""
