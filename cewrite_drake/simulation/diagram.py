@@ -51,13 +51,16 @@ class WritingDiagram:
     driver: RobotDriver
 
 
-def build_writing_diagram(scenario: WritingScenario, plan, *, meshcat=None) -> WritingDiagram:
+def build_writing_diagram(scenario: WritingScenario, plan, *, meshcat=None, extend=None) -> WritingDiagram:
     """Build the writing diagram of a (validated, resolved) ``scenario`` for its ``plan``.
 
     Args:
         scenario: the run.
         plan: the robot's plan for it (``plan_scenario(scenario)``).
         meshcat: a ``Meshcat`` to visualise in (and draw the ink), or None.
+        extend: optional ``extend(builder, plant, ports)`` called just before ``Build``, to add
+            your own systems (e.g. a disturbance on the plant's still free
+            ``applied_generalized_force`` input); ``ports`` is the robot's :class:`RobotPorts`.
     """
     driver = driver_for(scenario.robot)
     letter = plan.letter
@@ -103,6 +106,8 @@ def build_writing_diagram(scenario: WritingScenario, plan, *, meshcat=None) -> W
         if ink.pen_base_port is not None:
             builder.Connect(ports.pen_base, ink.pen_base_port)
 
+    if extend is not None:
+        extend(builder, plant, ports)
     builder.ExportOutput(ports.state, "robot.state")
     builder.ExportOutput(ports.pen_tip, "pen.tip")
     builder.ExportOutput(pushes.GetOutputPort("force"), "pen.push")

@@ -126,7 +126,7 @@ def divergence_check(scenario: WritingScenario, built: WritingDiagram, plan):
 
 
 def run(scenario: WritingScenario, *, plan=None, meshcat=None, end_time: float | None = None,
-        on_built=None, progress: bool = False) -> SimulationResult:
+        on_built=None, extend=None, progress: bool = False) -> SimulationResult:
     """Simulate ``scenario`` (validated and resolved, see :func:`~.scenario.load_scenario`) and measure it.
 
     Args:
@@ -135,6 +135,8 @@ def run(scenario: WritingScenario, *, plan=None, meshcat=None, end_time: float |
         meshcat: a ``Meshcat`` to draw in, or None.
         end_time: stop early at this simulated time [s] (default: the scenario's end).
         on_built: optional ``f(built)`` called with the :class:`WritingDiagram` before simulating.
+        extend: optional ``extend(builder, plant, ports)`` to add your own systems
+            (see :func:`~.diagram.build_writing_diagram`).
         progress: progress bars while encoding or decoding.
 
     Raises:
@@ -142,7 +144,7 @@ def run(scenario: WritingScenario, *, plan=None, meshcat=None, end_time: float |
     """
     if plan is None:
         plan = plan_scenario(scenario, progress=progress)
-    built = build_writing_diagram(scenario, plan, meshcat=meshcat)
+    built = build_writing_diagram(scenario, plan, meshcat=meshcat, extend=extend)
     if on_built is not None:
         on_built(built)
     diagram, plant = built.diagram, built.plant

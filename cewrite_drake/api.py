@@ -1,0 +1,37 @@
+"""The entry points for simulation scripts, in one place.
+
+    import cewrite_drake.api as cw
+
+    demos = cw.load_lasa("GShape")                       # or cw.load_demo_file("mine.csv")
+    cost = cw.encode(demos, cw.EncodeSettings(seed=0))    # Algorithm 1 -> CostModel
+    cost.save("G.npz"); cost = cw.CostModel.load("G.npz")
+    scenario = cw.load_scenario("kuka_write_G", ["timing.writing_s=5"])  # shipped name or YAML file
+    result = cw.run(scenario)                             # -> SimulationResult (trace, metrics)
+    trajectory = cw.decode_allegro(cost)                  # Algorithm 2 on the Allegro hand
+
+To add your own LeafSystem to the writing diagram (a disturbance, a sensor, a logger), pass
+``extend=f`` to :func:`run` (or :func:`build_writing_diagram`): ``f(builder, plant, ports)`` is
+called just before the diagram is built (``examples/custom_disturbance.py``).
+"""
+
+from .artifacts import CostModel, JointTrajectory
+from .errors import UserError
+from .learning.data import Demos, lasa_shapes, load_demo_file, load_lasa, particle_demos
+from .learning.decode import DecodeSettings, decode
+from .learning.encode import EncodeSettings, encode
+from .learning.letters import LetterSource, load_cost
+from .robots.allegro.config import AllegroRobot
+from .robots.allegro.decoding import decode_allegro
+from .robots.kuka.config import KukaRobot
+from .simulation.diagram import WritingDiagram, build_writing_diagram
+from .simulation.outputs import simulate_to_folder, write_outputs
+from .simulation.runner import SimulationResult, plan_scenario, run
+from .simulation.scenario import Push, Timing, WritingScenario, load_scenario, shipped_scenarios
+
+__all__ = [
+    "AllegroRobot", "CostModel", "DecodeSettings", "Demos", "EncodeSettings", "JointTrajectory", "KukaRobot",
+    "LetterSource", "Push", "SimulationResult", "Timing", "UserError", "WritingDiagram", "WritingScenario",
+    "build_writing_diagram", "decode", "decode_allegro", "encode", "lasa_shapes", "load_cost", "load_demo_file",
+    "load_lasa", "load_scenario", "particle_demos", "plan_scenario", "run", "shipped_scenarios",
+    "simulate_to_folder", "write_outputs",
+]
