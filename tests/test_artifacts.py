@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from cewrite_drake.artifacts import CostModel, atomic_savez
-from cewrite_drake.core.frames import local_to_global, tangent_normal
+from cewrite_drake.numerics.frames import local_to_global, tangent_normal
 from cewrite_drake.errors import UserError
 
 

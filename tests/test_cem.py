@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from cewrite_drake.core.cem import CrossEntropyMethod, minimize, soft_weights
-from cewrite_drake.core.nullspace import LinearConstraints
+from cewrite_drake.numerics.cem import CrossEntropyMethod, minimize, soft_weights
+from cewrite_drake.numerics.nullspace import LinearConstraints
 
 
 def rotated_quadratic(P, condition, seed):

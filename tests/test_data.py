@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from cewrite_drake.data import (
+from cewrite_drake.learning.data import (
     ParticleSettings, lasa_shapes, load_demo_file, load_lasa, particle_demos, resample,
 )
 from cewrite_drake.errors import UserError

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 from scipy.stats import spearmanr
 
-from cewrite_drake.core.frames import tangent_normal
-from cewrite_drake.data import Demos, load_lasa, particle_demos
-from cewrite_drake.encode import EncodeSettings, EncodingProblem, encode, heldout_nll
+from cewrite_drake.numerics.frames import tangent_normal
+from cewrite_drake.learning.data import Demos, load_lasa, particle_demos
+from cewrite_drake.learning.encode import EncodeSettings, EncodingProblem, encode, heldout_nll
 from cewrite_drake.errors import UserError
 
 

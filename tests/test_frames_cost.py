@@ -2,8 +2,8 @@ import numpy as np
 from hypothesis import given, settings, strategies as st
 from scipy import integrate
 
-from cewrite_drake.core.cost import local_costs, log_partition_closed_form, trajectory_cost
-from cewrite_drake.core.frames import local_to_global, tangent_normal
+from cewrite_drake.numerics.cost import local_costs, log_partition_closed_form, trajectory_cost
+from cewrite_drake.numerics.frames import local_to_global, tangent_normal
 
 
 def test_frames_of_a_circle_are_orthonormal_and_follow_the_motion():

@@ -10,7 +10,7 @@ from pydrake.systems.controllers import (
 from pydrake.systems.primitives import LinearSystem
 
 from cewrite_drake.errors import UserError
-from cewrite_drake.lqr import constant_gains_like, double_integrator, finite_horizon_lqr, impedance_gains, tool_cost
+from cewrite_drake.numerics.lqr import constant_gains_like, double_integrator, finite_horizon_lqr, impedance_gains, tool_cost
 
 
 def _problem(dt=0.01, mass=3.0):

@@ -1,8 +1,8 @@
 import numpy as np
 from hypothesis import given, settings, strategies as st
 
-from cewrite_drake.core.nullspace import LinearConstraints, nullspace_basis
-from cewrite_drake.core.rbf import RBFBasis
+from cewrite_drake.numerics.nullspace import LinearConstraints, nullspace_basis
+from cewrite_drake.numerics.rbf import RBFBasis
 
 
 @given(

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from cewrite_drake.core.rbf import RBFBasis
+from cewrite_drake.numerics.rbf import RBFBasis
 
 
 @given(st.integers(2, 60), st.floats(0.3, 3.0))
