@@ -108,9 +108,7 @@ def test_console_script_exits_cleanly_without_traceback(tmp_path):
 
 @pytest.mark.parametrize("out", ["file", "file/run"])
 def test_simulate_into_a_file_is_refused_before_the_run(tmp_path, capsys, out):
-    from cewrite_drake.resources import DIAGRAMS_DIR
-
     (tmp_path / "file").write_text("keep")
-    code, _, err = run(capsys, "simulate", str(DIAGRAMS_DIR / "kuka_write_G.yaml"), "--out", str(tmp_path / out))
+    code, _, err = run(capsys, "simulate", "kuka_write_G", "--out", str(tmp_path / out))
     assert code == 2 and err.count("\n") == 1 and err.startswith("error: ") and "output folder" in err, err
     assert [p.name for p in tmp_path.iterdir()] == ["file"] and (tmp_path / "file").read_text() == "keep"
