@@ -254,7 +254,7 @@ class EncodingProblem:
         every t, so the marginal density gamma_t is a known 2-D Gaussian.
         """
         s = self.settings
-        K, T = s.partition_samples, self.n_steps
+        K = s.partition_samples
         floor = (s.min_std_fraction * 10.0) ** 2
         cov = s.proposal_scale**2 * (self.cov + floor * np.eye(2))
         L = np.linalg.cholesky(cov)  # (T, 2, 2)

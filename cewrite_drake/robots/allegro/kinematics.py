@@ -377,10 +377,10 @@ class _Recorder:
         m = len(exprs)
         if out is None:
             o = self._row(m)
-            target, row_handle = ("R", o, o + m), "r"
+            target = ("R", o, o + m)
         else:
             o = out
-            target, row_handle = ("O", o, o + m), "o"
+            target = ("O", o, o + m)
         if used:
             lo, hi = used[0], used[-1] + 1
             W = np.zeros((m, hi - lo))
