@@ -29,9 +29,9 @@ from scipy.optimize import minimize as scipy_minimize
 from scipy.stats import spearmanr
 
 from cewrite_drake.artifacts import atomic_write_text
-from cewrite_drake.core.frames import normal_variance
-from cewrite_drake.data import lasa_shapes, load_lasa, particle_demos
-from cewrite_drake.encode import EncodeSettings, EncodingProblem, _minimize_cma, encode, heldout_nll
+from cewrite_drake.numerics.frames import normal_variance
+from cewrite_drake.learning.data import lasa_shapes, load_lasa, particle_demos
+from cewrite_drake.learning.encode import EncodeSettings, EncodingProblem, _minimize_cma, encode, heldout_nll
 
 
 def loo_numbers(model, train, held_out):
