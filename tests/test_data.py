@@ -15,7 +15,7 @@ def test_thirty_lasa_shapes_with_seven_demos_of_1000_samples():
     d = load_lasa("GShape")
     assert d.positions.shape == (7, 1000, 2)
     assert 0 < d.dt < 0.1
-    # LASA demos all end at the origin (method_notes).
+    # LASA demos all end at the origin.
     np.testing.assert_allclose(d.positions[:, -1], 0.0, atol=1e-9)
 
 

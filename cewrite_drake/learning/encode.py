@@ -2,10 +2,10 @@
 
 theta = (RBF weights of x_ref, RBF weights of log q_tan and log q_nor). The start and end of
 x_ref are pinned to the demos' mean start and end by nullspace sampling; the log-weights are
-clipped per time step into a band (the demos' spread goes to zero where they all meet, see
-``method_notes``). The negative log-likelihood (eq. 9) of the demos under the Boltzmann
-distribution ``exp(-J) / Z`` is minimised by the cross-entropy method of
-:mod:`cewrite_drake.core.cem`, with local credit: the NLL is a sum over time, and each RBF
+clipped per time step into a band (the demos' spread goes to zero where they all meet: the
+LASA demos all end at one point). The negative log-likelihood (eq. 9) of the demos under the
+Boltzmann distribution ``exp(-J) / Z`` is minimised by the cross-entropy method of
+:mod:`cewrite_drake.numerics.cem`, with local credit: the NLL is a sum over time, and each RBF
 weight is scored by the part of it near its own centre.
 
 Everything is computed in normalised coordinates (demos centred and divided by one scale s,

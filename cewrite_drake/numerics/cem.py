@@ -11,7 +11,7 @@ al. 2005). Three additions make it usable on trajectories with a hundred and mor
   own soft weights, like PI^2's per-time-step weighting. With a scalar cost only, every
   parameter shares one set of weights (the plain CEM).
 * **Nullspace projection.** With a projector onto the null space of linear constraints (see
-  :mod:`cewrite_drake.core.nullspace`), every sample and every mean step keeps the constraints.
+  :mod:`cewrite_drake.numerics.nullspace`), every sample and every mean step keeps the constraints.
 * **Covariance floor.** The per-parameter standard deviation never falls below ``sigma_floor``,
   so a covariance that collapses early does not end the search.
 
