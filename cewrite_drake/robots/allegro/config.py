@@ -33,11 +33,14 @@ class AllegroRobot:
 
     def validate(self, where: str = "robot") -> None:
         """Raise :class:`UserError` naming the first bad value."""
-        for name in ("kp", "kd", "effort_limit"):
+        for name in ("kp", "kd", "effort_limit", "letter_height_m"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise UserError(f"{where}.{name} must be positive, got {v!r}")
-        self.decode_settings(seed=0)  # samples, iterations, letter_height_m
+        try:
+            self.decode_settings(seed=0)  # samples, iterations (named alike here and there)
+        except UserError as e:  # with the scenario and the section, as the other keys' errors
+            raise UserError(f"{where}.{e}") from None
 
     def decode_settings(self, *, seed: int) -> DecodeSettings:
         """The decode settings of this section (raises :class:`UserError` for bad ones)."""
