@@ -81,6 +81,12 @@ def test_relative_paths_resolve_from_the_scenario_file(tmp_path):
     assert s.letter.artifact == str(tmp_path / "a" / "g.npz") and s.robot.trajectory == str(folder / "t.npz")
 
 
+def test_relative_paths_given_as_overrides_resolve_from_the_current_folder(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    s = load_scenario("allegro_write_e", ["letter.artifact=runs/e.npz", 'letter.shape=""', "robot.trajectory=t.npz"])
+    assert s.letter.artifact == str(tmp_path / "runs" / "e.npz") and s.robot.trajectory == str(tmp_path / "t.npz")
+
+
 BAD = {
     "unknown key": ("letter: {shape: GShape}\nrobot: !KukaRobot {pen_force: 2}\n", "pen_force"),
     "unknown tag": ("letter: {shape: GShape}\nrobot: !UR5 {}\n", "UR5"),

@@ -20,7 +20,7 @@ from importlib.resources import files
 from pathlib import Path
 from typing import Union
 
-from pydrake.common.yaml import yaml_dump, yaml_load, yaml_load_typed
+from pydrake.common.yaml import yaml_dump, yaml_dump_typed, yaml_load, yaml_load_typed
 from pydrake.multibody.plant import MultibodyPlantConfig
 from pydrake.systems.analysis import SimulatorConfig
 
@@ -254,8 +254,19 @@ def apply_overrides(tree: dict, overrides) -> dict:
     return tree
 
 
+def _typed(tree: dict, where: str) -> WritingScenario:
+    try:
+        return yaml_load_typed(schema=WritingScenario, data=yaml_dump(tree))
+    except Exception as e:  # noqa: BLE001 - unknown keys, wrong types: the user's YAML
+        raise UserError(f"{where}: {_first_line(e)}") from None
+
+
 def load_scenario(name_or_path, overrides=()) -> WritingScenario:
-    """Load, override, validate and resolve a scenario (raises :class:`UserError` with one line)."""
+    """Load, override, validate and resolve a scenario (raises :class:`UserError` with one line).
+
+    Relative paths in the file resolve from the file's folder; relative paths given as
+    overrides resolve from the current folder (where the user typed them).
+    """
     path = scenario_path(name_or_path)
     where = str(path)
     try:
@@ -264,10 +275,9 @@ def load_scenario(name_or_path, overrides=()) -> WritingScenario:
         raise UserError(f"{where}: not valid YAML ({_first_line(e)})") from None
     if not isinstance(tree, dict):
         raise UserError(f"{where}: a scenario is a YAML mapping")
-    tree = apply_overrides(tree, overrides)
-    try:
-        scenario = yaml_load_typed(schema=WritingScenario, data=yaml_dump(tree))
-    except Exception as e:  # noqa: BLE001 - unknown keys, wrong types: the user's YAML
-        raise UserError(f"{where}: {_first_line(e)}") from None
+    scenario = _typed(tree, where).resolved(path.resolve().parent)
+    if overrides:
+        tree = apply_overrides(yaml_load(data=yaml_dump_typed(scenario)), overrides)
+        scenario = _typed(tree, where).resolved(Path.cwd())
     scenario.validate(where)
-    return scenario.resolved(path.resolve().parent)
+    return scenario
