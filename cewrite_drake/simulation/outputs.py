@@ -30,9 +30,10 @@ from .metrics import json_safe
 from .runner import SimulationResult, plan_scenario, run
 from .scenario import WritingScenario
 
-#: The camera looks at the letter's centre from this direction (unit after normalising): from
-#: the front right, above the paper.
-CAMERA_DIRECTION = np.array([0.55, -0.7, 0.45])
+#: The camera looks at the letter's centre from this direction in the paper's frame (letter x,
+#: letter y, paper normal; unit after normalising): from where a reader sits, a little to the
+#: right, above the paper, so the letter reads upright for either robot.
+CAMERA_DIRECTION = np.array([0.25, -0.7, 0.67])
 
 
 def quiet_meshcat() -> Meshcat:
@@ -53,7 +54,9 @@ def frame_letter(meshcat: Meshcat, plan, distance: float = 0.0) -> None:
     center = 0.5 * (ref.min(axis=0) + ref.max(axis=0))
     size = float(np.max(np.ptp(ref, axis=0)))
     d = distance if distance > 0 else 4.0 * size
-    eye = center + d * CAMERA_DIRECTION / np.linalg.norm(CAMERA_DIRECTION)
+    plane = plan.letter.plane
+    direction = np.column_stack([plane.axes, plane.normal]) @ CAMERA_DIRECTION
+    eye = center + d * direction / np.linalg.norm(direction)
     meshcat.SetCameraPose(camera_in_world=eye, target_in_world=center)
 
 

@@ -97,7 +97,9 @@ class WritingPlan:
         return LetterPlan(
             t=self.t, reference=np.hstack([self.p_ref, z]), tangent=np.hstack([self.tangent, zero]),
             normal=np.hstack([self.normal, zero]),
-            plane=WritingPlane(np.array([TABLE_XY[0], TABLE_XY[1], self.surface_z]), np.eye(3)[:, :2]),
+            # The paper's axes are the letter's (x right = world -y, y up = world +x), so that
+            # in-plane coordinates read the letter upright.
+            plane=WritingPlane(np.array([TABLE_XY[0], TABLE_XY[1], self.surface_z]), np.vstack([R_WL, np.zeros(2)])),
             letter_height_m=self.letter_height_m, source=self.source,
         )
 
@@ -141,7 +143,7 @@ def make_plan(scenario: KukaRobot, letter: CostModel, weights: CostModel | None 
     c = 0.5 * (x.min(axis=0) + x.max(axis=0))
     center = np.asarray(scenario.center_xy, dtype=float)
     p_ref = center + s * (x - c) @ R_WL.T
-    check_fits(p_ref, where=f"letter of height {scenario.letter_height_m:g} m at {list(center)}")
+    check_fits(p_ref, where=f"letter of height {scenario.letter_height_m:g} m at {center.tolist()}")
 
     tan_d, nor_d = tangent_normal(x)
     if weights is None:
