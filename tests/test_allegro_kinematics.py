@@ -4,11 +4,18 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
 
-from cewrite_drake.allegro.diagram import DEFAULT_GRASP, PEN_LENGTH, WRITING_JOINTS, hand_plant
-from cewrite_drake.allegro.kinematics import (
-    TRIPOD_TIPS, BatchedTipKinematics, PenKappa, PlantPenKinematics, cos_sin, pen_from_tips, pen_offset, virtual_frame,
+from cewrite_drake.robots.allegro.kinematics import (
+    TRIPOD_TIPS,
+    BatchedTipKinematics,
+    PenKappa,
+    PlantPenKinematics,
+    cos_sin,
+    pen_from_tips,
+    pen_offset,
+    virtual_frame,
     writing_hand,
 )
+from cewrite_drake.robots.allegro.model import DEFAULT_GRASP, PEN_LENGTH, WRITING_JOINTS, hand_plant
 
 ALL_TIPS = ("link_3_tip", "link_7_tip", "link_11_tip", "link_15_tip")
 
@@ -118,14 +125,26 @@ def test_writing_hand_holds_the_pen_on_the_paper(hand):
     tips = hand.fk.tip_positions(q0)
     origin, R = virtual_frame(*tips)
     np.testing.assert_allclose(hand.pen_tip0, origin - [0, 0, PEN_LENGTH], atol=1e-12)
-    assert np.linalg.norm(hand.p_VP) == pytest.approx(PEN_LENGTH) == hand.pen_length
-    np.testing.assert_array_equal(hand.plane.origin, hand.pen_tip0)
+    assert np.linalg.norm(hand.p_VP) == pytest.approx(PEN_LENGTH)
     # The pen is held below the palm (fingers point down), and the grasp is a real triangle.
     assert hand.table_height < 0.3 - 0.095
     d = [np.linalg.norm(tips[a] - tips[b]) for a, b in ((0, 1), (0, 2), (1, 2))]
     assert min(d) > 0.015
+    # The plane's normal points up, to the hand: the divergence check reads pen height along it.
+    plant = hand_plant()
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q0)
+    palm = plant.EvalBodyPoseInWorld(context, plant.GetBodyByName("palm_link")).translation()
+    assert (palm - hand.plane.origin) @ hand.plane.normal > 0.05
+    np.testing.assert_allclose(hand.plane.normal, [0, 0, 1], atol=1e-15)
+    # A longer pen: the tip moves straight down by the difference, the same grasp holds it.
+    longer = writing_hand(pen_length=PEN_LENGTH + 0.02)
+    np.testing.assert_allclose(longer.pen_tip0, hand.pen_tip0 - [0, 0, 0.02], atol=1e-12)
+    assert np.linalg.norm(longer.p_VP) == pytest.approx(PEN_LENGTH + 0.02)
     with pytest.raises(ValueError):
         writing_hand(grasp=np.zeros(3))
+    with pytest.raises(ValueError):
+        writing_hand(pen_length=0.0)
     with pytest.raises(ValueError):
         PenKappa(BatchedTipKinematics.from_plant(hand_plant(), ("link_3_tip",)), hand.p_VP)
 

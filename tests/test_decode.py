@@ -1,28 +1,17 @@
-"""Algorithm 2 (decode.py): nullspace pinning, cost decrease, determinism, artifact, CLI errors."""
+"""Algorithm 2 (learning/decode.py): nullspace pinning, cost decrease, determinism, artifact, CLI errors."""
 
 import json
 
 import numpy as np
 import pytest
 
-from cewrite_drake.artifacts import CostModel
+from cewrite_drake.artifacts import JointTrajectory
 from cewrite_drake.cli import main
-from cewrite_drake.core.frames import local_to_global, tangent_normal
-from cewrite_drake.decode import (
-    DecodeSettings, DecodingProblem, JointTrajectory, WritingPlane, decode, trajectory_metrics,
-)
 from cewrite_drake.errors import UserError
-
-
-def synthetic_cost(T=200, height=20.0):
-    """A looping letter-like reference (demo units) with constant local weights."""
-    t = np.linspace(0.0, 1.0, T)
-    x_ref = np.stack([2.0 * height * t - 0.4 * height * np.sin(2 * np.pi * t),
-                      0.5 * height * (1.0 - np.cos(2 * np.pi * t))], axis=1)
-    q_local = np.tile([0.5, 2.0], (T, 1))
-    Q = local_to_global(q_local, *tangent_normal(x_ref))
-    return CostModel(t=t, x_ref=x_ref, Q=Q, q_local=q_local, demos=x_ref[None].copy(), nll_history=np.zeros(1),
-                     meta={"source": "synthetic", "dt": 0.01})
+from cewrite_drake.learning.decode import DecodeSettings, DecodingProblem, decode, trajectory_metrics
+from cewrite_drake.numerics.frames import WritingPlane
+from cewrite_drake.robots.allegro.kinematics import PlantPenKinematics
+from cewrite_drake.robots.allegro.model import WRITING_JOINTS, hand_plant
 
 
 class PlanarArm:
@@ -43,16 +32,16 @@ Q0 = np.array([0.3, 0.8, 0.5])
 LIMITS = (np.full(3, -2.5), np.full(3, 2.5))
 
 
-def toy_decode(settings, kappa=None, cost=None):
+def toy_decode(cost, settings, kappa=None):
     kappa = PlanarArm() if kappa is None else kappa
     plane = WritingPlane(kappa(Q0[None, None])[0, 0], np.eye(3)[:, :2])
-    return decode(cost or synthetic_cost(), kappa, q0=Q0, active=[0, 1, 2], lower=LIMITS[0], upper=LIMITS[1],
+    return decode(cost, kappa, q0=Q0, active=[0, 1, 2], lower=LIMITS[0], upper=LIMITS[1],
                   plane=plane, joint_names=["a", "b", "c"], settings=settings)
 
 
-def test_nullspace_keeps_q0_exact_for_every_sample():
+def test_nullspace_keeps_q0_exact_for_every_sample(loop_cost):
     kappa = PlanarArm()
-    result = toy_decode(DecodeSettings(iterations=30, stage_iterations=10, letter_height=0.02), kappa)
+    result = toy_decode(loop_cost(), DecodeSettings(iterations=30, stage_iterations=10, letter_height=0.02), kappa)
     rows = np.concatenate(kappa.first_rows)
     assert len(rows) > 30 * 15  # every sample of every iteration passed through kappa
     np.testing.assert_allclose(rows, np.broadcast_to(Q0, rows.shape), atol=1e-12, rtol=0)
@@ -60,34 +49,42 @@ def test_nullspace_keeps_q0_exact_for_every_sample():
     assert result.cost_history.shape == (30, 15)
 
 
-def test_a_short_decode_lowers_the_cost_far_below_its_start():
-    result = toy_decode(DecodeSettings(iterations=150, letter_height=0.02))
+def test_a_short_decode_lowers_the_cost_far_below_its_start(loop_cost):
+    result = toy_decode(loop_cost(), DecodeSettings(iterations=150, letter_height=0.02))
     start, end = np.median(result.cost_history[0]), np.median(result.cost_history[-1])
     assert end < 0.01 * start
     assert result.meta["final_cost"] < 0.01 * result.meta["initial_cost"]
     # The pen follows the reference: it is the only way to make the letter cost small.
     assert result.meta["metrics"]["pen_rmse_mm"] < 0.05 * 20.0
+    # The artifact is one motion: its pen is the arm's pen of its q (which moves), and its metrics are of that pen.
+    np.testing.assert_allclose(PlanarArm()(result.q[None])[0], result.pen_tip, atol=1e-12, rtol=0)
+    assert np.ptp(result.q, axis=0).min() > 0.01
+    plane = WritingPlane(PlanarArm()(Q0[None, None])[0, 0], np.eye(3)[:, :2])
+    again = trajectory_metrics(PlanarArm()(result.q[None])[0], result.reference, result.contacts, result.q, *LIMITS,
+                               plane, letter_height=0.02)
+    assert again["pen_rmse_mm"] == pytest.approx(result.meta["metrics"]["pen_rmse_mm"], rel=1e-9)
 
 
-def test_same_seed_same_trajectory_and_another_seed_differs():
-    a = toy_decode(DecodeSettings(iterations=8, seed=3))
-    b = toy_decode(DecodeSettings(iterations=8, seed=3))
-    c = toy_decode(DecodeSettings(iterations=8, seed=4))
+def test_same_seed_same_trajectory_and_another_seed_differs(loop_cost):
+    cost = loop_cost()
+    a = toy_decode(cost, DecodeSettings(iterations=8, seed=3))
+    b = toy_decode(cost, DecodeSettings(iterations=8, seed=3))
+    c = toy_decode(cost, DecodeSettings(iterations=8, seed=4))
     np.testing.assert_array_equal(a.q, b.q)
     np.testing.assert_array_equal(a.cost_history, b.cost_history)
     assert not np.array_equal(a.q, c.q)
 
 
-def test_joint_limits_are_never_left_and_the_excess_is_penalised():
+def test_joint_limits_are_never_left_and_the_excess_is_penalised(loop_cost):
     narrow = (Q0 - 0.05, Q0 + 0.05)
     kappa = PlanarArm()
     plane = WritingPlane(kappa(Q0[None, None])[0, 0], np.eye(3)[:, :2])
     settings = DecodeSettings(iterations=20, limit_margin=0.01, letter_height=0.02)
-    result = decode(synthetic_cost(), kappa, q0=Q0, active=[0, 1, 2], lower=narrow[0], upper=narrow[1],
+    result = decode(loop_cost(), kappa, q0=Q0, active=[0, 1, 2], lower=narrow[0], upper=narrow[1],
                     plane=plane, joint_names=["a", "b", "c"], settings=settings)
     assert np.all(result.q >= narrow[0] + 0.01 - 1e-12) and np.all(result.q <= narrow[1] - 0.01 + 1e-12)
     assert result.meta["metrics"]["joint_limit_violations"] == 0
-    problem = DecodingProblem(synthetic_cost(), kappa, q0=Q0, active=[0, 1, 2], lower=narrow[0], upper=narrow[1],
+    problem = DecodingProblem(loop_cost(), kappa, q0=Q0, active=[0, 1, 2], lower=narrow[0], upper=narrow[1],
                               plane=plane, settings=settings)
     beta = problem.initial_beta()
     beta[: settings.n_basis] += 1.0  # joint a far beyond its limit away from t = 0
@@ -96,14 +93,14 @@ def test_joint_limits_are_never_left_and_the_excess_is_penalised():
     assert problem.terms(beta[None])["limit"].sum() > 0
 
 
-def test_grasp_term_scores_changes_of_contact_distances():
+def test_grasp_term_scores_changes_of_contact_distances(loop_cost):
     def kappa(q):
         pen = PlanarArm()(q)
         contacts = np.stack([pen, pen * 0.0, pen * 0.0 + [0.0, 0.05, 0.0]], axis=-2)
         return pen, contacts
 
     plane = WritingPlane(kappa(Q0[None, None])[0][0, 0], np.eye(3)[:, :2])
-    problem = DecodingProblem(synthetic_cost(), kappa, q0=Q0, active=[0, 1, 2], lower=LIMITS[0], upper=LIMITS[1],
+    problem = DecodingProblem(loop_cost(), kappa, q0=Q0, active=[0, 1, 2], lower=LIMITS[0], upper=LIMITS[1],
                               plane=plane, settings=DecodeSettings())
     assert len(problem.pairs) == 3
     terms = problem.terms(problem.initial_beta()[None])
@@ -141,9 +138,9 @@ def test_bad_settings_are_user_errors(kwargs):
 
 
 @pytest.fixture(scope="module")
-def cost_file(tmp_path_factory):
+def cost_file(tmp_path_factory, loop_cost):
     path = tmp_path_factory.mktemp("cost") / "letter.npz"
-    synthetic_cost().save(path)
+    loop_cost().save(path)
     return path
 
 
@@ -169,6 +166,12 @@ def test_cli_decode_writes_the_documented_artifact(decoded_file):
     np.testing.assert_allclose(traj.q[:, 8:12], np.broadcast_to(traj.q[0, 8:12], (T, 4)))
     np.testing.assert_allclose(traj.pen_tip[0], traj.reference[0], atol=1e-9)
     assert traj.t[-1] == pytest.approx(0.01 * (T - 1))
+    # Its pen tips and fingertips are Drake's (CalcPointsPositions) at its own q, which moves.
+    assert np.ptp(traj.q[:, list(WRITING_JOINTS)], axis=0).max() > 1e-4
+    reference = PlantPenKinematics(hand_plant(), np.asarray(meta["p_VP"]))
+    for i in (0, T // 3, T - 1):
+        np.testing.assert_allclose(traj.pen_tip[i], reference.pen(traj.q[i]), atol=1e-9, rtol=0)
+        np.testing.assert_allclose(traj.contacts[i], reference.tip_positions(traj.q[i]), atol=1e-9, rtol=0)
 
 
 def write_npz(path, **arrays):
@@ -195,18 +198,18 @@ def bad_cost_files(tmp_path, cost_file, decoded_file):
 
 
 @pytest.mark.parametrize("case", ["missing", "malformed", "another kind", "newer format", "NaN",
-                                  "unknown robot", "zero samples", "zero iterations", "negative iterations",
-                                  "negative seed"])
+                                  "unknown robot", "robot without a decoder", "zero samples", "zero iterations",
+                                  "negative iterations", "negative seed"])
 def test_cli_bad_input_is_one_line_no_traceback_no_file(case, tmp_path, cost_file, decoded_file, capsys):
     files = bad_cost_files(tmp_path, cost_file, decoded_file)
     out = tmp_path / "out.npz"
     argv = ["decode", "--cost", str(files.get(case, cost_file)), "--quiet", "--out", str(out)]
-    argv += {"unknown robot": ["--robot", "kuka3000"], "zero samples": ["--samples", "0"],
-             "zero iterations": ["--iterations", "0"], "negative iterations": ["--iterations", "-2"],
-             "negative seed": ["--seed", "-1"]}.get(case, [])
+    argv += {"unknown robot": ["--robot", "kuka3000"], "robot without a decoder": ["--robot", "kuka"],
+             "zero samples": ["--samples", "0"], "zero iterations": ["--iterations", "0"],
+             "negative iterations": ["--iterations", "-2"], "negative seed": ["--seed", "-1"]}.get(case, [])
     assert main(argv) == 2
     err = capsys.readouterr().err
-    assert err.startswith("error: ") and err.count("\n") == 1 and "Traceback" not in err
+    assert err.startswith("error: ") and err.count("\n") == 1 and "Traceback" not in err, err
     assert not out.exists()
     assert not list(tmp_path.glob(".out.*"))
 
