@@ -9,7 +9,9 @@
 * decoding LASA heee on the defaults (N = 15, 1000 iterations): wall time, the decoded pen
   RMSE against the scaled reference, fingertip-distance error, joint-limit violations, and
   the sampled cost (median over the N samples) at the start, at iteration 400 and at the end.
-* the decoded motion executed in the Drake diagram with PD control: pen RMSE ratio.
+* the decoded motion executed by the shipped ``allegro_write_e`` scenario (its timing,
+  gains and plant; no recording) with this trajectory: executed tracking RMSE and its ratio
+  to the decoded one (the metrics of :data:`cewrite_drake.simulation.metrics.SCHEMA`).
 """
 
 from __future__ import annotations
@@ -18,7 +20,9 @@ import argparse
 import json
 import os
 import platform
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -28,9 +32,10 @@ def kappa_throughput(hand, rng, n_batched=(15 + 1) * 1000, n_plant=1000, repeats
     the first ``n_plant`` of the same configurations, interleaved (batched, plant, batched, ...)
     ``repeats`` times so that both see the same load; each side's best time per configuration.
     Also the fingertips alone, and the per-repeat ratios (their median is reported too)."""
-    from cewrite_drake.allegro.diagram import hand_plant
-    from cewrite_drake.allegro.kinematics import PlantPenKinematics
     from threadpoolctl import threadpool_limits
+
+    from cewrite_drake.robots.allegro.kinematics import PlantPenKinematics
+    from cewrite_drake.robots.allegro.model import hand_plant
 
     reference = PlantPenKinematics(hand_plant(), hand.p_VP)
     Q = rng.uniform(hand.lower, hand.upper, size=(n_batched, hand.fk.n_q))
@@ -70,11 +75,25 @@ def kappa_throughput(hand, rng, n_batched=(15 + 1) * 1000, n_plant=1000, repeats
     }
 
 
+def execute(traj, out_dir: Path) -> dict:
+    """Run ``traj`` in the shipped ``allegro_write_e`` scenario (written in its own duration, no
+    recording); the run's metrics."""
+    from cewrite_drake.simulation.runner import run
+    from cewrite_drake.simulation.scenario import load_scenario
+
+    path = traj.save(out_dir / "decoded.npz")
+    scenario = load_scenario("allegro_write_e", [f"robot.trajectory={path}", f"timing.writing_s={traj.duration!r}",
+                                                 "recording.enabled=false"])
+    return run(scenario).metrics
+
+
 def main(argv=None) -> int:
-    from cewrite_drake.allegro.kinematics import writing_hand
-    from cewrite_drake.allegro.simulate import decode_allegro, default_cost_model, simulate
     from cewrite_drake.artifacts import CostModel
-    from cewrite_drake.decode import DecodeSettings
+    from cewrite_drake.learning.decode import DecodeSettings
+    from cewrite_drake.learning.letters import LetterSource, load_cost
+    from cewrite_drake.robots.allegro.decoding import decode_allegro
+    from cewrite_drake.robots.allegro.kinematics import writing_hand
+    from cewrite_drake.simulation.metrics import json_safe
 
     parser = argparse.ArgumentParser(description="Allegro decoding benchmark (JSON on stdout)")
     parser.add_argument("--cost", help="heee cost model (default: encode it now; not timed)")
@@ -88,7 +107,8 @@ def main(argv=None) -> int:
                        "load_average_at_start": os.getloadavg()}}
     out["kappa"] = kappa_throughput(hand, np.random.default_rng(args.seed))
     t = time.perf_counter()
-    cost = CostModel.load(args.cost) if args.cost else default_cost_model()
+    # (Encoded with seed 0 whatever --seed, as the report's cost.)
+    cost = CostModel.load(args.cost) if args.cost else load_cost(LetterSource(shape="heee"), 0)
     out["encode_seconds"] = None if args.cost else time.perf_counter() - t
     settings = DecodeSettings(seed=args.seed, iterations=args.iterations)
     t = time.perf_counter()
@@ -113,9 +133,11 @@ def main(argv=None) -> int:
         "mean_trajectory_cost_final": traj.meta["final_cost"],
         "final_cost_terms": traj.meta["final_cost_terms"],
     }
-    sim = simulate(traj, hand=hand)["metrics"]
-    out["execute"] = {k: sim[k] for k in ("pen_rmse_mm", "decoded_pen_rmse_mm", "pen_rmse_ratio", "grasp_distance_error_mm",
-                                          "joint_limit_violations", "joint_tracking_rmse_rad", "max_abs_actuation_nm",
+    with tempfile.TemporaryDirectory() as tmp:
+        sim = execute(traj, Path(tmp))
+    out["execute"] = {k: sim[k] for k in ("tracking_rmse_mm", "decoded_tracking_rmse_mm", "tracking_rmse_ratio",
+                                          "contour_rmse_mm", "grasp_distance_error_mm", "joint_limit_violations",
+                                          "joint_tracking_rmse_rad", "max_abs_actuation_Nm", "sim_seconds",
                                           "realtime_factor")}
     d, k, e = out["decode"], out["kappa"], out["execute"]
     out["targets"] = {
@@ -126,10 +148,10 @@ def main(argv=None) -> int:
         "no_joint_limit_violation": d["joint_limit_violations"] == 0,
         "final_median_le_0.2_initial": d["final_over_initial"] <= 0.2,
         "median_at_400_within_5_percent": abs(d["at_400_over_final"] - 1) <= 0.05,
-        "executed_rmse_le_2x_decoded": e["pen_rmse_ratio"] <= 2,
+        "executed_rmse_le_2x_decoded": e["tracking_rmse_ratio"] <= 2,
     }
     out["machine"]["load_average_at_end"] = os.getloadavg()
-    print(json.dumps(out, indent=1))
+    print(json.dumps(json_safe(out), indent=1))
     return 0
 
 
