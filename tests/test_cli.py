@@ -112,3 +112,22 @@ def test_simulate_into_a_file_is_refused_before_the_run(tmp_path, capsys, out):
     code, _, err = run(capsys, "simulate", "kuka_write_G", "--out", str(tmp_path / out))
     assert code == 2 and err.count("\n") == 1 and err.startswith("error: ") and "output folder" in err, err
     assert [p.name for p in tmp_path.iterdir()] == ["file"] and (tmp_path / "file").read_text() == "keep"
+
+
+@pytest.mark.slow
+def test_live_serves_meshcat_and_paces_the_run_to_real_time(tmp_path, g_cost_file):
+    """``--live``: a Meshcat URL on stderr, and the short run takes at least its simulated time."""
+    import json
+    import time
+
+    argv = [sys.executable, "-m", "cewrite_drake.cli", "simulate", "kuka_write_G", "--live", "--quiet",
+            "--out", str(tmp_path / "live"), "--set", f"letter.artifact={g_cost_file}", "--set", 'letter.shape=""',
+            "--set", "perturbations=[]", "--set", "timing={settle_s: 0.1, writing_s: 0.6, hold_s: 0.0}"]
+    start = time.perf_counter()
+    r = subprocess.run(argv, capture_output=True, text=True, cwd=tmp_path)
+    wall = time.perf_counter() - start
+    assert r.returncode == 0, r.stderr
+    assert "meshcat: http://" in r.stderr
+    metrics = json.loads(r.stdout)
+    assert metrics["sim_seconds"] == pytest.approx(0.7) and metrics["wall_seconds"] >= 0.7 * 0.95
+    assert wall > 0.7 and (tmp_path / "live" / "recording.html").is_file()

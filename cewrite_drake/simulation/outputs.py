@@ -18,6 +18,7 @@ import copy
 import dataclasses
 import json
 import logging
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -80,16 +81,17 @@ def write_outputs(result: SimulationResult, out_dir, *, html: str | None = None)
 
 
 def simulate_to_folder(scenario: WritingScenario, out_dir, *, live: bool = False, end_time: float | None = None,
-                       progress: bool = False, on_url=print) -> dict:
+                       progress: bool = False, on_url=None) -> dict:
     """Plan, simulate (recorded, or ``live`` at real-time pace) and write ``scenario``'s outputs
-    into ``out_dir`` (staged); returns the JSON-able metrics."""
+    into ``out_dir`` (staged); returns the JSON-able metrics. ``live`` reports Meshcat's URL
+    through ``on_url(text)`` (default: a line on stderr, so stdout stays the metrics)."""
     with staged_output_dir(out_dir) as tmp:
         plan = plan_scenario(scenario, progress=progress)
         record = scenario.recording.enabled
         meshcat = None
         if live:
             meshcat = Meshcat()
-            on_url(f"meshcat: {meshcat.web_url()}")
+            (on_url or (lambda text: print(text, file=sys.stderr, flush=True)))(f"meshcat: {meshcat.web_url()}")
             config = copy.deepcopy(scenario.simulator_config)
             config.target_realtime_rate = 1.0
             scenario = dataclasses.replace(scenario, simulator_config=config)
