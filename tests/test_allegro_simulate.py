@@ -387,12 +387,9 @@ def test_bad_scenarios_are_one_error_line_exit_2_and_write_nothing(case, tmp_pat
     assert sorted(p.name for p in folder.iterdir()) == before
 
 
-@pytest.mark.xfail(strict=True, raises=AttributeError, reason=(
-    "simulation/scenario.py load_scenario: a scalar robot section (the old 'robot: allegro') is read by "
-    "yaml_load_typed as KukaRobot(weights_from='allegro'); KukaRobot.validate then raises AttributeError"))
 def test_the_old_format_robot_allegro_is_a_user_error(tmp_path):
     path = write_scenario(tmp_path, "letter: {shape: heee}\nrobot: allegro\n")
-    with pytest.raises(UserError, match="robot"):
+    with pytest.raises(UserError, match="'robot' must be a tagged section"):
         load_scenario(path)
 
 

@@ -105,6 +105,11 @@ BAD = {
     "bad decode": ("letter: {shape: heee}\nrobot: !AllegroRobot {samples: 1}\n", "samples"),
     "negative seed": ("letter: {shape: GShape}\nrandom_seed: -3\n", "random_seed"),
     "not a mapping": ("- 1\n- 2\n", "mapping"),
+    "old robot key": ("letter: {shape: heee}\nrobot: allegro\n", "tagged section"),
+    "scalar section": ("letter: heee\n", "'letter' must be a mapping"),
+    "scalar timing": ("letter: {shape: GShape}\ntiming: 5\n", "'timing' must be a mapping"),
+    "scalar nested": ("letter: {shape: GShape}\nrobot: !KukaRobot {weights_from: GShape}\n", "'robot.weights_from'"),
+    "pushes not a list": ("letter: {shape: GShape}\nperturbations: {window: [1, 2]}\n", "list of mappings"),
     "bad yaml": ("letter: {shape: [GShape\n", "not valid YAML"),
 }
 

@@ -15,6 +15,7 @@ load, so they are checked like the file.
 
 import dataclasses
 import math
+import typing
 from dataclasses import dataclass, field
 from importlib.resources import files
 from pathlib import Path
@@ -254,7 +255,46 @@ def apply_overrides(tree: dict, overrides) -> dict:
     return tree
 
 
+def _is_struct(schema) -> bool:
+    return dataclasses.is_dataclass(schema) or hasattr(schema, "__fields__")
+
+
+def check_structure(tree, schema=None, where: str = "scenario", prefix: str = "") -> None:
+    """Raise :class:`UserError` where ``tree`` holds a scalar or a list for a section that is a
+    mapping (Drake's typed load would read ``robot: allegro`` as a misplaced field).
+
+    Follows the dataclass fields of ``schema`` (default: :class:`WritingScenario`), the robot union
+    and lists of sections.
+    """
+    schema = WritingScenario if schema is None else schema
+    if not isinstance(tree, dict):
+        return
+    hints = typing.get_type_hints(schema) if dataclasses.is_dataclass(schema) else {}
+    for name, value in tree.items():
+        kind = hints.get(name)
+        key = f"{prefix}{name}"
+        if kind is None or value is None:
+            continue
+        origin, args = typing.get_origin(kind), typing.get_args(kind)
+        if origin is Union:
+            if not isinstance(value, dict):
+                tags = " or ".join(f"!{a.__name__}" for a in args)
+                raise UserError(f"{where}: '{key}' must be a tagged section, e.g. '{key}: {tags.split(' or ')[-1]} {{...}}' ({tags})")
+            chosen = next((a for a in args if f"!{a.__name__}" == value.get("_tag")), args[0])
+            check_structure(value, chosen, where, f"{key}.")
+        elif origin is list and args and _is_struct(args[0]):
+            if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
+                raise UserError(f"{where}: '{key}' must be a list of mappings")
+            for i, v in enumerate(value):
+                check_structure(v, args[0], where, f"{key}[{i}].")
+        elif _is_struct(kind):
+            if not isinstance(value, dict):
+                raise UserError(f"{where}: '{key}' must be a mapping of its fields, got {value!r}")
+            check_structure(value, kind, where, f"{key}.")
+
+
 def _typed(tree: dict, where: str) -> WritingScenario:
+    check_structure(tree, where=where)
     try:
         return yaml_load_typed(schema=WritingScenario, data=yaml_dump(tree))
     except Exception as e:  # noqa: BLE001 - unknown keys, wrong types: the user's YAML
