@@ -78,3 +78,25 @@ def g_cost_file(tmp_path_factory):
     path = tmp_path_factory.mktemp("cost") / "g.npz"
     _lasa_mean_cost().save(path)
     return path
+
+
+@pytest.fixture(scope="session")
+def kuka_scenario(g_cost_file):
+    """Factory: ``kuka_scenario(settle_s=0.5, writing_s=10.0, hold_s=0.5, *, perturbations=(), checks=None,
+    random_seed=0, **robot) -> (WritingScenario, WritingPlan)``: a validated KUKA scenario on the saved
+    GShape test cost (``g_cost_file``), no recording, ``robot`` the :class:`KukaRobot` fields, and its plan."""
+    from cewrite_drake.learning.letters import LetterSource
+    from cewrite_drake.robots.kuka.config import KukaRobot
+    from cewrite_drake.simulation.runner import plan_scenario
+    from cewrite_drake.simulation.scenario import Checks, Recording, Timing, WritingScenario
+
+    def make(settle_s=0.5, writing_s=10.0, hold_s=0.5, *, perturbations=(), checks=None, random_seed=0, **robot):
+        scenario = WritingScenario(
+            letter=LetterSource(artifact=str(g_cost_file)), timing=Timing(settle_s, writing_s, hold_s),
+            random_seed=random_seed, perturbations=list(perturbations), checks=checks or Checks(),
+            recording=Recording(enabled=False), robot=KukaRobot(**robot),
+        )
+        scenario.validate()
+        return scenario, plan_scenario(scenario)
+
+    return make

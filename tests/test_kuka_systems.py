@@ -5,71 +5,66 @@ import dataclasses
 import numpy as np
 import pytest
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
-from pydrake.multibody.tree import MultibodyForces
+from pydrake.multibody.tree import BodyIndex, MultibodyForces
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
-from cewrite_drake.artifacts import CostModel
-from cewrite_drake.core.frames import local_to_global, tangent_normal
-from cewrite_drake.data import load_lasa
-from cewrite_drake.kuka.diagram import add_arm, make_controller_plant, solve_pen_pose
-from cewrite_drake.kuka.plan import SURFACE_Z, make_plan
-from cewrite_drake.kuka.scenario import KukaScenario, LetterSource, Perturbation
-from cewrite_drake.kuka.systems import (
-    ImpedanceController, PEN_TIP_FRAME, PenForceSensor, PenTrace, PerturbationInjector, ReferenceSource,
-    _rotation_error, p_PenTip,
+from cewrite_drake.numerics.frames import WritingPlane
+from cewrite_drake.robots.kuka.plan import SURFACE_Z, TABLE_XY
+from cewrite_drake.robots.kuka.station import add_arm, make_controller_plant, solve_pen_pose
+from cewrite_drake.robots.kuka.systems import (
+    PEN_TIP_FRAME, ImpedanceController, PenForceSensor, PenTrace, _rotation_error, p_PenTip,
 )
+from cewrite_drake.simulation.diagram import build_writing_diagram
+from cewrite_drake.simulation.runner import run
+from cewrite_drake.simulation.scenario import Push
+from cewrite_drake.simulation.systems import InkTrace, PerturbationInjector
 
 
-def make_cost(shape: str = "GShape") -> CostModel:
-    """A cost model without encoding: the demos' mean as x_ref and a weight pattern along it."""
-    demos = load_lasa(shape).positions
-    x_ref = demos.mean(axis=0)
-    T = len(x_ref)
-    s = np.linspace(0, 1, T)
-    q_local = np.stack([0.05 + 0.2 * s, 0.05 + 0.5 * np.sin(np.pi * s) ** 2], axis=1)
-    tangent, normal = tangent_normal(x_ref)
-    return CostModel(
-        t=s, x_ref=x_ref, Q=local_to_global(q_local, tangent, normal), q_local=q_local, demos=demos,
-        nll_history=np.zeros(1), meta={"source": f"test:{shape}"},
-    )
+def _eval(diagram, context, system_name, port_name):
+    """The value of output port ``port_name`` of the subsystem ``system_name`` in the diagram's ``context``."""
+    system = diagram.GetSubsystemByName(system_name)
+    return system.GetOutputPort(port_name).Eval(system.GetMyContextFromRoot(context)).copy()
 
 
-def make_test_scenario(**changes):
-    """A scenario and its plan on the test cost model (no artifact file: the plan is made here)."""
-    scenario = KukaScenario(letter=LetterSource(artifact="unused.npz"), **changes)
-    return scenario, make_plan(scenario, make_cost())
+def _input(diagram, context, system_name, port_name):
+    """The value the subsystem ``system_name`` sees at its input port ``port_name``."""
+    system = diagram.GetSubsystemByName(system_name)
+    return system.GetInputPort(port_name).Eval(system.GetMyContextFromRoot(context)).copy()
 
 
-def make_test_plan(**changes):
-    return make_test_scenario(**changes)[1]
+def test_reference_trajectory_source_interpolates_and_holds(kuka_scenario):
+    # The controller's reference inputs in the built diagram (Drake's TrajectorySource through the
+    # demultiplexer) against the plan's samples: linear between them, held outside, and the
+    # velocity and acceleration zero before and after writing (the plan starts and ends at rest).
+    scenario, plan = kuka_scenario(settle_s=0.5, writing_s=4.0)
+    assert plan.t_start == 0.5 and plan.t_end == 4.5
+    np.testing.assert_array_equal(plan.v_ref[[0, -1]], 0.0)
+    np.testing.assert_array_equal(plan.a_ref[[0, -1]], 0.0)
+    d = build_writing_diagram(scenario, plan).diagram
+    ctx = d.CreateDefaultContext()
 
-
-def test_reference_source_interpolates_and_holds():
-    plan = make_test_plan(settle_s=0.5, writing_duration_s=4.0)
-    ref = ReferenceSource(plan)
-    ctx = ref.CreateDefaultContext()
-    for t in (0.0, 0.5, 1.2345, 3.3, 4.5, 6.0):
+    def at(t, name):
         ctx.SetTime(t)
-        x = ref.GetOutputPort("x_ref").Eval(ctx)
-        expect = [np.interp(t, plan.t, plan.p_ref[:, j]) for j in range(2)]
-        np.testing.assert_allclose(x, expect, atol=1e-12)
-        K = ref.GetOutputPort("K").Eval(ctx).reshape(2, 2)
-        np.testing.assert_allclose(K[0, 0], np.interp(t, plan.t, plan.gains.K[:, 0, 0]), rtol=1e-12)
-        v = ref.GetOutputPort("xdot_ref").Eval(ctx)
-        if t <= 0.5 or t >= 4.5:
-            np.testing.assert_array_equal(v, 0.0)
-        else:
-            np.testing.assert_allclose(v, [np.interp(t, plan.t, plan.v_ref[:, j]) for j in range(2)], atol=1e-12)
+        return _input(d, ctx, "impedance_controller", name)
+
+    for t in (0.0, 0.5, 0.5 + 0.3 * (plan.t[1] - plan.t[0]), 1.2345, 3.3, 4.5, 6.0):
+        np.testing.assert_allclose(at(t, "x_ref"), [np.interp(t, plan.t, plan.p_ref[:, j]) for j in range(2)],
+                                   atol=1e-12)
+        for name, gain in (("K", plan.gains.K), ("D", plan.gains.D)):
+            expect = [np.interp(t, plan.t, gain[:, i, j]) for i in range(2) for j in range(2)]
+            np.testing.assert_allclose(at(t, name), expect, rtol=1e-12, atol=1e-9)
+        for name, ref in (("xdot_ref", plan.v_ref), ("xddot_ref", plan.a_ref)):
+            value = at(t, name)
+            if t <= 0.5 or t >= 4.5:
+                np.testing.assert_array_equal(value, 0.0)
+            else:
+                np.testing.assert_allclose(value, [np.interp(t, plan.t, ref[:, j]) for j in range(2)], atol=1e-12)
     # The velocity is the derivative of the position (finite differences of the output).
     t, h = 2.0, 1e-4
-    ctx.SetTime(t + h)
-    xp = ref.GetOutputPort("x_ref").Eval(ctx).copy()
-    ctx.SetTime(t - h)
-    xm = ref.GetOutputPort("x_ref").Eval(ctx).copy()
-    ctx.SetTime(t)
-    np.testing.assert_allclose((xp - xm) / (2 * h), ref.GetOutputPort("xdot_ref").Eval(ctx), rtol=0.05, atol=1e-4)
+    xp, xm = at(t + h, "x_ref"), at(t - h, "x_ref")
+    np.testing.assert_allclose((xp - xm) / (2 * h), at(t, "xdot_ref"), rtol=0.05, atol=1e-4)
 
 
 def test_rotation_error_is_drakes_axis_angle():
@@ -125,9 +120,9 @@ def test_controller_torque_at_rest_is_inverse_dynamics_of_the_pen_force():
     np.testing.assert_allclose(tau, expected, atol=1e-8)
 
 
-def _free_arm_loop(K: float, push: Perturbation | None, end: float):
-    """Arm + pen without table: the controller holds the start point; optional push on the tip."""
-    plan = make_test_plan(settle_s=5.0, writing_duration_s=1.0)  # reference holds the start point
+def _free_arm_loop(plan, K: float, push: Push | None, end: float):
+    """Arm + pen without table: the controller holds the plan's start point 5 cm above the table
+    height; optional push on the pen tip. Returns (p0, t, pen tip (N, 3), in contact (N,))."""
     builder = DiagramBuilder()
     plant, _ = AddMultibodyPlant(MultibodyPlantConfig(time_step=1e-3), builder)
     iiwa = add_arm(plant)
@@ -145,99 +140,152 @@ def _free_arm_loop(K: float, push: Perturbation | None, end: float):
         builder.Connect(src.get_output_port(), ctl.GetInputPort(name))
     builder.Connect(plant.get_state_output_port(iiwa), ctl.GetInputPort("iiwa.state"))
     builder.Connect(ctl.GetOutputPort("iiwa.torque"), plant.get_actuation_input_port(iiwa))
-    sensor = builder.AddNamedSystem("pen_force_sensor", PenForceSensor(plant.GetBodyByName("pen").index()))
+    pen = plant.GetBodyByName("pen").index()
+    sensor = builder.AddNamedSystem("pen_force_sensor", PenForceSensor(pen))
     builder.Connect(plant.get_contact_results_output_port(), sensor.GetInputPort("contact_results"))
     builder.Connect(sensor.GetOutputPort("f_normal"), ctl.GetInputPort("f_normal"))
+    letter = plan.letter
     pushes = builder.AddNamedSystem(
-        "perturbations", PerturbationInjector(plan, [push] if push else [], pen_body_index=plant.GetBodyByName("pen").index(), seed=0)
+        "perturbations", PerturbationInjector([push] if push else [], t=letter.t, tangent=letter.tangent,
+                                              normal=letter.normal, points=[(pen, p_PenTip)])
     )
     builder.Connect(pushes.GetOutputPort("spatial_forces"), plant.get_applied_spatial_force_input_port())
-    trace = builder.AddNamedSystem("pen_trace", PenTrace(plant.GetBodyByName("pen").index()))
+    trace = builder.AddNamedSystem("pen_trace", PenTrace(pen))
     builder.Connect(plant.get_body_poses_output_port(), trace.GetInputPort("body_poses"))
     builder.Connect(plant.get_contact_results_output_port(), trace.GetInputPort("contact_results"))
-    log = LogVectorOutput(trace.GetOutputPort("trace"), builder, 0.005)
+    tip_log = LogVectorOutput(trace.GetOutputPort("pen_tip"), builder, 0.005)
+    contact_log = LogVectorOutput(trace.GetOutputPort("in_contact"), builder, 0.005)
     diagram = builder.Build()
     sim = Simulator(diagram)
     ctx = sim.get_mutable_context()
     plant.SetPositions(plant.GetMyMutableContextFromRoot(ctx), iiwa, q0)
     sim.AdvanceTo(end)
-    data = log.FindLog(ctx)
-    return p0, data.sample_times(), data.data().T
+    tip = tip_log.FindLog(ctx)
+    return p0, tip.sample_times(), tip.data().T, contact_log.FindLog(ctx).data()[0]
 
 
-def test_controller_holds_a_pose_under_gravity():
-    p0, t, tr = _free_arm_loop(1000.0, None, 0.4)
-    drift = np.linalg.norm(tr[:, :3] - p0, axis=1)
+def test_controller_holds_a_pose_under_gravity(kuka_scenario):
+    _, plan = kuka_scenario(settle_s=5.0, writing_s=1.0)
+    p0, t, tip, in_contact = _free_arm_loop(plan, 1000.0, None, 0.4)
+    drift = np.linalg.norm(tip - p0, axis=1)
     assert drift.max() < 2e-4, drift.max()  # < 0.2 mm: gravity compensated, pen held
-    assert np.all(tr[:, 6] == 0)  # no table, no contact
+    assert np.all(in_contact == 0)  # no table, no contact
 
 
-def test_push_moves_the_pen_by_F_over_K_and_it_recovers():
+def test_push_moves_the_pen_by_F_over_K_and_it_recovers(kuka_scenario):
+    _, plan = kuka_scenario(settle_s=5.0, writing_s=1.0)
     K, F = 1000.0, 4.0
-    push = Perturbation(window=[0.05, 0.65], direction="fixed", vector=[0, 1, 0], magnitude_N=F)
-    p0, t, tr = _free_arm_loop(K, push, 1.2)
-    dy = tr[:, 1] - p0[1]
+    push = Push(window=[0.05, 0.65], direction="fixed", vector=[0, 1, 0], magnitude_N=F)
+    p0, t, tip, _ = _free_arm_loop(plan, K, push, 1.2)
+    dy = tip[:, 1] - p0[1]
     held = (t > 0.5) & (t < 0.64)
     np.testing.assert_allclose(dy[held], F / K, rtol=0.05)  # static stiffness is the LQR stiffness
     assert abs(dy[-1]) < 0.1 * F / K  # recovered after the push
 
 
-def test_perturbation_directions_windows_and_seeds():
-    plan = make_test_plan()
-    pen = 10  # any index: force_at does not touch the plant
+def test_perturbation_directions_windows_and_application_points(kuka_scenario):
+    _, plan = kuka_scenario()
+    letter = plan.letter
     pushes = [
-        Perturbation(window=[1.0, 1.5], direction="normal", magnitude_N=3.0),
-        Perturbation(window=[2.0, 2.5], direction="tangent", magnitude_N=2.0),
-        Perturbation(window=[3.0, 3.5], direction="fixed", vector=[0, 0, 2], magnitude_N=1.0),
-        Perturbation(window=[4.0, 4.5], direction="fixed", vector=[1, 0, 0], magnitude_N=5.0, profile="gaussian", hold_s=0.05),
+        Push(window=[1.0, 1.5], direction="normal", magnitude_N=3.0),
+        Push(window=[2.0, 2.5], direction="tangent", magnitude_N=2.0),
+        Push(window=[3.0, 3.5], direction="fixed", vector=[0, 0, 2], magnitude_N=1.0),
+        Push(window=[4.0, 4.5], direction="fixed", vector=[1, 0, 0], magnitude_N=5.0, profile="gaussian", hold_s=0.05),
     ]
-    inj = PerturbationInjector(plan, pushes, pen_body_index=pen, seed=7)
+    # Two application points (any body indices: the injector does not touch a plant).
+    points = [(BodyIndex(10), np.array([0.0, 0.0, 0.1])), (BodyIndex(11), np.zeros(3))]
+    inj = PerturbationInjector(pushes, t=letter.t, tangent=letter.tangent, normal=letter.normal, points=points)
+    (noise,) = inj.noise_ports()
+    ctx = inj.CreateDefaultContext()
+    noise.FixValue(ctx, [0.7])  # the unit Gaussian of the gaussian push (RandomSource in the diagram)
+
+    def force(t):
+        ctx.SetTime(t)
+        return inj.GetOutputPort("force").Eval(ctx).copy()
+
     i = int(np.searchsorted(plan.t, 1.2))
-    np.testing.assert_allclose(inj.force_at(1.2), 3.0 * np.append(plan.normal[i], 0.0))
+    np.testing.assert_allclose(force(1.2), 3.0 * np.append(plan.normal[i], 0.0))
     i = int(np.searchsorted(plan.t, 2.2))
-    np.testing.assert_allclose(inj.force_at(2.2), 2.0 * np.append(plan.tangent[i], 0.0))
-    np.testing.assert_allclose(inj.force_at(3.2), [0, 0, 1.0])
-    for t in (0.5, 1.5, 2.7, 3.6, 5.0):
-        np.testing.assert_array_equal(inj.force_at(t), 0.0)
-    g = np.array([inj.force_at(4.0 + 0.05 * k + 0.01)[0] for k in range(10)])
-    again = PerturbationInjector(plan, pushes, pen_body_index=pen, seed=7)
-    other = PerturbationInjector(plan, pushes, pen_body_index=pen, seed=8)
-    np.testing.assert_array_equal(g, [again.force_at(4.0 + 0.05 * k + 0.01)[0] for k in range(10)])
-    assert not np.allclose(g, [other.force_at(4.0 + 0.05 * k + 0.01)[0] for k in range(10)])
-    assert len(set(np.round(g, 9))) == 10 and np.all(np.abs(g) < 5.0 * 5)
+    np.testing.assert_allclose(force(2.2), 2.0 * np.append(plan.tangent[i], 0.0))
+    np.testing.assert_allclose(force(3.2), [0, 0, 1.0])
+    np.testing.assert_allclose(force(4.2), [5.0 * 0.7, 0, 0])
+    for t in (0.5, 1.5, 2.7, 3.6, 4.5, 5.0):
+        np.testing.assert_array_equal(force(t), 0.0)
+    # The spatial forces: split equally among the points, none outside the windows.
+    ctx.SetTime(3.2)
+    forces = inj.GetOutputPort("spatial_forces").Eval(ctx)
+    assert [int(f.body_index) for f in forces] == [10, 11]
+    for f, (_, p_BQ) in zip(forces, points):
+        np.testing.assert_array_equal(f.p_BoBq_B, p_BQ)
+        np.testing.assert_allclose(f.F_Bq_W.translational(), [0, 0, 0.5])
+        np.testing.assert_array_equal(f.F_Bq_W.rotational(), 0.0)
+    ctx.SetTime(3.6)
+    assert inj.GetOutputPort("spatial_forces").Eval(ctx) == []
 
 
-def test_pen_trace_and_force_sensor_report_contact_and_drake_kinematics():
-    scenario, plan = make_test_scenario(settle_s=1.0)
-    from cewrite_drake.kuka.diagram import build_kuka_writing_diagram
+def test_gaussian_push_is_seeded_by_the_scenario(kuka_scenario):
+    # The gaussian push's draws come from Drake's RandomSource, seeded through SetRandomContext
+    # from the scenario's random_seed: the same seed gives the same pushes (and pen), another
+    # seed other pushes; held for hold_s, a new draw each hold, N(0, magnitude^2).
+    push = Push(window=[0.05, 0.15], direction="normal", magnitude_N=2.0, profile="gaussian", hold_s=0.01)
+    scenario, plan = kuka_scenario(settle_s=0.05, writing_s=0.1, hold_s=0.0, perturbations=[push])
+    a, b = run(scenario, plan=plan), run(scenario, plan=plan)
+    other = run(dataclasses.replace(scenario, random_seed=1), plan=plan)
+    np.testing.assert_array_equal(a.trace["push"], b.trace["push"])
+    np.testing.assert_array_equal(a.trace["pen_tip"], b.trace["pen_tip"])
+    t = a.trace["time"]
+    inside = (t >= 0.05 + 1e-9) & (t < 0.15 - 1e-9)
+    assert np.all(np.linalg.norm(a.trace["push"][~((t >= 0.05 - 1e-9) & (t < 0.15 + 1e-9))], axis=1) == 0)
+    assert not np.allclose(a.trace["push"][inside], other.trace["push"][inside])
+    # The push is along the local normal (in the plane), with one signed magnitude per hold period.
+    f = a.trace["push"][inside]
+    np.testing.assert_array_equal(f[:, 2], 0.0)
+    signed = np.einsum("ni,ni->n", f, np.asarray([plan.letter.normal[min(np.searchsorted(plan.t, s), len(plan.t) - 1)]
+                                                  for s in t[inside]]))
+    np.testing.assert_allclose(np.abs(signed), np.linalg.norm(f, axis=1), rtol=1e-9)
+    per_hold = {}  # a log sample at k * hold_s is published before that time's new draw
+    for s, v in zip(t[inside], signed):
+        per_hold.setdefault(int(np.ceil(s / 0.01 - 1e-9)), set()).add(round(float(v), 9))
+    assert all(len(v) == 1 for v in per_hold.values()), per_hold  # held between draws
+    draws = [next(iter(v)) for v in per_hold.values()]
+    assert len(per_hold) >= 9 and len(set(draws)) == len(draws)  # a new draw every hold
+    assert np.all(np.abs(draws) < 5 * 2.0)
 
-    built = build_kuka_writing_diagram(scenario=scenario, plan=plan)
-    sim = Simulator(built.diagram)
+
+def test_pen_trace_and_force_sensor_report_contact_and_drake_kinematics(kuka_scenario):
+    scenario, plan = kuka_scenario(settle_s=1.0)
+    built = build_writing_diagram(scenario, plan)
+    d = built.diagram
+    sim = Simulator(d)
     ctx = sim.get_mutable_context()
     pc = built.plant.GetMyMutableContextFromRoot(ctx)
-    built.plant.SetPositions(pc, built.iiwa, built.q_start)
+    built.plant.SetPositions(pc, built.ports.model, built.ports.q_initial)
     sim.AdvanceTo(0.3)
-    tr = built.diagram.GetOutputPort("pen.trace").Eval(ctx)
+    tip = d.GetOutputPort("pen.tip").Eval(ctx)
+    f = _eval(d, ctx, "pen_trace", "contact_force")
     X = built.plant.GetFrameByName(PEN_TIP_FRAME).CalcPoseInWorld(pc)
-    np.testing.assert_allclose(tr[:3], X.translation(), atol=1e-12)
-    assert tr[6] == 1.0  # touching
-    assert tr[5] == pytest.approx(2.0, rel=0.15)  # the table pushes back with the pen force
-    assert abs(tr[2] - SURFACE_Z) < 1e-3
+    np.testing.assert_allclose(tip, X.translation(), atol=1e-12)
+    assert _eval(d, ctx, "pen_trace", "in_contact")[0] == 1.0  # touching
+    assert f[2] == pytest.approx(2.0, rel=0.15)  # the table pushes back with the pen force
+    assert abs(tip[2] - SURFACE_Z) < 1e-3
     # Contact force = sum over Drake's own contact results.
     results = built.plant.get_contact_results_output_port().Eval(pc)
     total = sum(results.point_pair_contact_info(i).contact_force() for i in range(results.num_point_pair_contacts()))
-    assert abs(abs(total[2]) - tr[5]) < 1e-9
-    # The force sensor: the normal force on the flat table is the vertical force on the pen.
-    f_n = built.diagram.GetOutputPort("pen.f_normal").Eval(ctx)[0]
-    assert f_n == pytest.approx(tr[5], rel=1e-9) and f_n > 0
+    assert abs(abs(total[2]) - f[2]) < 1e-9
+    # The force sensor: the normal force on the flat table is the vertical force on the pen, and
+    # it is what the controller's force regulator reads.
+    f_n = _eval(d, ctx, "pen_force_sensor", "f_normal")[0]
+    assert f_n == pytest.approx(f[2], rel=1e-9) and f_n > 0
+    assert _input(d, ctx, "impedance_controller", "f_normal")[0] == f_n
     # Lifted pen (tip 5 mm above the paper, at rest): the next step has no contact, no force.
     # (Drake's discrete plant reports the contact of its last step, as a sensor would.)
-    q_up = solve_pen_pose(built.controller_plant, [plan.p_ref[0, 0], plan.p_ref[0, 1], SURFACE_Z + 0.005])
-    built.plant.SetPositions(pc, built.iiwa, q_up)
-    built.plant.SetVelocities(pc, built.iiwa, np.zeros(7))
+    q_up = solve_pen_pose(make_controller_plant(), [plan.p_ref[0, 0], plan.p_ref[0, 1], SURFACE_Z + 0.005])
+    built.plant.SetPositions(pc, built.ports.model, q_up)
+    built.plant.SetVelocities(pc, built.ports.model, np.zeros(7))
     sim.AdvanceTo(0.3 + 1e-3)
-    assert built.diagram.GetOutputPort("pen.trace").Eval(ctx)[6] == 0.0
-    assert built.diagram.GetOutputPort("pen.f_normal").Eval(ctx)[0] == 0.0
+    assert _eval(d, ctx, "pen_trace", "in_contact")[0] == 0.0
+    np.testing.assert_array_equal(_eval(d, ctx, "pen_trace", "contact_force"), 0.0)
+    assert _eval(d, ctx, "pen_force_sensor", "f_normal")[0] == 0.0
 
 
 def test_force_regulator_pi_step_clamp_and_freeze():
@@ -256,20 +304,19 @@ def test_force_regulator_pi_step_clamp_and_freeze():
     assert off.normal_force_command(1.0, 0.0) == (2.0, 0.0)  # kp = ki = 0: the old feedforward
 
 
-def test_force_regulator_holds_the_set_force_while_writing(tmp_path):
-    # Closed loop on the test letter, 10 cm, written fast (3 s): the mean normal force over the
+@pytest.mark.slow
+def test_force_regulator_holds_the_set_force_while_writing(kuka_scenario):
+    # Closed loop on the test letter, 5 cm, written fast (1.5 s): the mean normal force over the
     # writing time matches the 2 N set force within 1 %; the feedforward alone (kp = ki = 0, the
     # controller before the regulator) misses it by several times more.
-    from cewrite_drake.kuka.simulate import simulate
-
-    path = tmp_path / "g.npz"
-    make_cost().save(path)
-    base = KukaScenario(letter=LetterSource(artifact=str(path)), settle_s=0.3, writing_duration_s=3.0, hold_s=0.0)
     errors = {}
     for name, gains in {"pi": {}, "feedforward": {"pen_force_kp": 0.0, "pen_force_ki": 0.0}}.items():
-        r = simulate(scenario=dataclasses.replace(base, **gains))
-        errors[name] = abs(r.f_contact[r.writing, 2].mean() - 2.0)
-        assert r.metrics["pen_force_mean_N"] == pytest.approx(r.f_contact[r.writing, 2].mean())
+        scenario, plan = kuka_scenario(settle_s=0.3, writing_s=1.5, hold_s=0.0, letter_height_m=0.05, **gains)
+        r = run(scenario, plan=plan)
+        w = r.trace["writing"]
+        fz = r.trace["contact_force"][w, 2]
+        errors[name] = abs(fz.mean() - 2.0)
+        assert r.metrics["pen_force_mean_N"] == pytest.approx(fz.mean())
         assert r.metrics["contact_fraction"] == 1.0
     assert errors["pi"] < 0.01 * 2.0, errors  # within 1 % of the set force
     assert errors["feedforward"] > 3 * errors["pi"], errors
@@ -298,29 +345,31 @@ def test_controller_plant_context_follows_the_state_input_of_each_context():
         expected = ctl.torque(x, *(np.asarray(ref[n], dtype=float) for n in ("x_ref", "xdot_ref", "xddot_ref", "K", "D")), f_cmd)
         np.testing.assert_allclose(tau, expected, rtol=1e-12, atol=1e-9)
         assert update.get_vector(1).GetAtIndex(0) == pytest.approx(integral) and integral > 0
-    assert not hasattr(ctl, "_plant_context")
 
 
-def test_ink_drawer_draws_only_while_the_pen_touches():
+def test_ink_trace_draws_only_while_the_pen_is_on_the_paper():
     from pydrake.geometry import Meshcat
     from pydrake.systems.primitives import TrajectorySource
     from pydrake.trajectories import PiecewisePolynomial
 
-    from cewrite_drake.kuka.systems import InkDrawer
-
-    # A pen tip moving along x, touching the paper for t < 0.2 s, lifted afterwards.
+    # A pen tip moving along x: pressed 0.1 mm into the paper for t < 0.2 s, 1.5 mm above it
+    # (within the 2 mm tolerance) until 0.3 s, lifted 5 mm after that.
+    plane = WritingPlane(np.array([TABLE_XY[0], TABLE_XY[1], SURFACE_Z]), np.eye(3)[:, :2])
     times = np.arange(0.0, 0.401, 0.01)
-    trace = np.zeros((7, len(times)))
-    trace[0] = 0.5 + 0.1 * times
-    trace[2] = SURFACE_Z
-    trace[6] = times < 0.2 - 1e-9
+    tip = np.zeros((3, len(times)))
+    tip[0] = 0.5 + 0.1 * times
+    tip[2] = SURFACE_Z + np.where(times < 0.2 - 1e-9, -1e-4, np.where(times < 0.3 - 1e-9, 1.5e-3, 5e-3))
     meshcat = Meshcat()
     builder = DiagramBuilder()
-    src = builder.AddSystem(TrajectorySource(PiecewisePolynomial.ZeroOrderHold(times, trace)))
-    ink = builder.AddSystem(InkDrawer(meshcat, period=0.05))
-    builder.Connect(src.get_output_port(), ink.GetInputPort("trace"))
-    sim = Simulator(builder.Build())
+    src = builder.AddSystem(TrajectorySource(PiecewisePolynomial.ZeroOrderHold(times, tip)))
+    ink = builder.AddSystem(InkTrace(meshcat, plane=plane, period=0.05, tolerance=0.002))
+    builder.Connect(src.get_output_port(), ink.pen_tip_port)
+    assert ink.pen_base_port is None and ink.num_input_ports() == 1  # no pen_length: no pen drawn
+    diagram = builder.Build()
+    assert diagram.CreateDefaultContext().num_total_states() == 0  # stateless
+    sim = Simulator(diagram)
     sim.AdvanceTo(0.4)
-    drawn = [ms for ms in range(0, 401, 50) if meshcat.HasPath(f"/ink/{ms:07d}")]
-    # A segment at t joins the samples at t - 0.05 and t: both must touch (t - 0.05 >= 0, t < 0.2).
-    assert drawn == [50, 100, 150]
+    drawn = [k for k in range(0, 9) if meshcat.HasPath(f"/drake/ink/dots/{k:06d}")]
+    # One dot per publish (every 0.05 s, named by its index) while the tip is within the tolerance.
+    assert drawn == [0, 1, 2, 3, 4, 5]
+    assert not meshcat.HasPath("/drake/ink/pen")
