@@ -2,7 +2,7 @@
 
     python benchmarks/bench_simulate.py [--reports reports] [--quick]
 
-Runs (no Meshcat unless noted): G unperturbed (with the PI pen-force regulator, and with the
+Runs (no Meshcat): G unperturbed (with the PI pen-force regulator, and with the
 feedforward pen force alone for comparison), G with the two pushes (learned and constant
 gains), N and W with G's weights, a 1 s cProfile of the loop, finite_horizon_lqr for T = 1000,
 n = 4. Each shape is encoded once (default settings, seed 0). With ``--reports`` it writes the
@@ -24,10 +24,11 @@ from pathlib import Path
 
 import numpy as np
 
-from cewrite_drake.kuka.scenario import LetterSource, load_scenario
-from cewrite_drake.kuka.simulate import simulate
-from cewrite_drake.lqr import double_integrator, finite_horizon_lqr, tool_cost
-from cewrite_drake.resources import DIAGRAMS_DIR
+from cewrite_drake.learning.letters import LetterSource
+from cewrite_drake.numerics.lqr import double_integrator, finite_horizon_lqr, tool_cost
+from cewrite_drake.simulation.metrics import json_safe
+from cewrite_drake.simulation.runner import run
+from cewrite_drake.simulation.scenario import load_scenario
 
 
 def bench_lqr(repeats: int = 20) -> dict:
@@ -43,8 +44,8 @@ def bench_lqr(repeats: int = 20) -> dict:
 
 
 def encode_once(shape: str, folder: Path) -> str:
-    from cewrite_drake.data import load_lasa
-    from cewrite_drake.encode import EncodeSettings, encode
+    from cewrite_drake.learning.data import load_lasa
+    from cewrite_drake.learning.encode import EncodeSettings, encode
 
     path = folder / f"{shape}.npz"
     if not path.exists():
@@ -52,20 +53,27 @@ def encode_once(shape: str, folder: Path) -> str:
     return str(path)
 
 
-def scenario(name: str, artifacts: dict, **changes):
-    s = load_scenario(DIAGRAMS_DIR / name)
-    letter = LetterSource(artifact=artifacts[s.letter.shape])
-    weights = s.weights_from
+def scenario(name: str, artifacts: dict, *, writing_s: float | None = None, perturbations=None, **robot):
+    """The shipped scenario ``name`` on the encoded ``artifacts`` (shape -> path), no recording;
+    optionally its writing time, its pushes and ``robot`` fields changed."""
+    s = load_scenario(name)
+    weights = s.robot.weights_from
     if weights.shape:
         weights = LetterSource(artifact=artifacts[weights.shape])
-    return dataclasses.replace(s, letter=letter, weights_from=weights, **changes)
+    timing = s.timing if writing_s is None else dataclasses.replace(s.timing, writing_s=writing_s)
+    return dataclasses.replace(
+        s, letter=LetterSource(artifact=artifacts[s.letter.shape]), timing=timing,
+        perturbations=s.perturbations if perturbations is None else perturbations,
+        recording=dataclasses.replace(s.recording, enabled=False),
+        robot=dataclasses.replace(s.robot, weights_from=weights, **robot),
+    )
 
 
 def profile_loop(s, seconds: float = 1.0) -> dict:
     """Where the wall time of a run goes (cProfile, tottime grouped)."""
     pr = cProfile.Profile()
     pr.enable()
-    r = simulate(scenario=s, end_time=seconds)
+    r = run(s, end_time=seconds)
     pr.disable()
     stats = pstats.Stats(pr, stream=io.StringIO())
     total = sum(v[2] for v in stats.stats.values())
@@ -73,17 +81,19 @@ def profile_loop(s, seconds: float = 1.0) -> dict:
     by_func = {}
     for (file, line, func), (cc, nc, tt, ct, callers) in stats.stats.items():
         by_func[(Path(file).name, func)] = (tt, ct)
-    ctrl = by_func.get(("systems.py", "torque"), (0, 0))[1]
-    upd = by_func.get(("systems.py", "UpdateTorque"), (0, 0))[1]
-    ref = sum(v[1] for k, v in by_func.items() if k[0] == "systems.py" and k[1] in ("CalcXRef", "CalcXdotRef", "CalcXddotRef", "CalcK", "CalcD"))
-    inj = sum(v[1] for k, v in by_func.items() if k[0] == "systems.py" and k[1] in ("CalcSpatialForces", "CalcForce"))
-    trace = by_func.get(("systems.py", "CalcTrace"), (0, 0))[1]
-    sensor = by_func.get(("systems.py", "CalcNormalForce"), (0, 0))[1]
+    # (robots/kuka/systems.py and simulation/systems.py; the reference is Drake's C++
+    # TrajectorySource, inside AdvanceTo's own time.)
+    def cumulative(*funcs):
+        return sum(v[1] for k, v in by_func.items() if k[0] == "systems.py" and k[1] in funcs)
+
     advance_self = sum(v[0] for k, v in by_func.items() if "AdvanceTo" in k[1])
     out.update({
-        "controller_torque_s": ctrl, "controller_update_incl_input_eval_s": upd, "reference_outputs_s": ref,
-        "perturbation_injector_s": inj, "pen_trace_s": trace, "pen_force_sensor_s": sensor,
-        "advance_to_self_s (plant step, contact, framework)": advance_self,
+        "controller_torque_s": cumulative("torque"),
+        "controller_update_incl_input_eval_s": cumulative("UpdateTorque"),
+        "perturbation_injector_s": cumulative("CalcSpatialForces", "CalcForce"),
+        "pen_trace_s": cumulative("CalcPenTip", "CalcContactForce", "CalcInContact"),
+        "pen_force_sensor_s": cumulative("CalcNormalForce"),
+        "advance_to_self_s (plant step, contact, framework, reference source)": advance_self,
     })
     return out
 
@@ -100,22 +110,19 @@ def main(argv=None) -> int:
         tmp = Path(tmp)
         shapes = ["GShape"] if args.quick else ["GShape", "NShape", "WShape"]
         artifacts = {s: encode_once(s, tmp) for s in shapes}
-        short = {"writing_duration_s": 3.0} if args.quick else {}
-        G = scenario("kuka_write_G.yaml", artifacts, **short)
+        short = {"writing_s": 3.0} if args.quick else {}
         runs = {}
-        runs["G_unperturbed"] = simulate(scenario=dataclasses.replace(G, perturbations=[]))
+        runs["G_unperturbed"] = run(scenario("kuka_write_G", artifacts, perturbations=[], **short))
         if not args.quick:
-            runs["G_unperturbed_feedforward_force"] = simulate(
-                scenario=dataclasses.replace(G, perturbations=[], pen_force_kp=0.0, pen_force_ki=0.0))
-            runs["G_pushed"] = simulate(scenario=G)
-            runs["G_constant_pushed"] = simulate(scenario=scenario("kuka_write_G_constant_stiffness.yaml", artifacts))
-            runs["G_constant_unperturbed"] = simulate(
-                scenario=dataclasses.replace(scenario("kuka_write_G_constant_stiffness.yaml", artifacts), perturbations=[])
-            )
-            runs["N_with_G_cost"] = simulate(scenario=scenario("kuka_write_N_with_G_cost.yaml", artifacts))
-            runs["W_with_G_cost"] = simulate(scenario=scenario("kuka_write_W_with_G_cost.yaml", artifacts))
+            runs["G_unperturbed_feedforward_force"] = run(
+                scenario("kuka_write_G", artifacts, perturbations=[], pen_force_kp=0.0, pen_force_ki=0.0))
+            runs["G_pushed"] = run(scenario("kuka_write_G", artifacts))
+            runs["G_constant_pushed"] = run(scenario("kuka_write_G_constant_stiffness", artifacts))
+            runs["G_constant_unperturbed"] = run(scenario("kuka_write_G_constant_stiffness", artifacts, perturbations=[]))
+            runs["N_with_G_cost"] = run(scenario("kuka_write_N_with_G_cost", artifacts))
+            runs["W_with_G_cost"] = run(scenario("kuka_write_W_with_G_cost", artifacts))
         result["runs"] = {k: v.metrics for k, v in runs.items()}
-        result["profile_1s"] = profile_loop(dataclasses.replace(G, perturbations=[]))
+        result["profile_1s"] = profile_loop(scenario("kuka_write_G", artifacts, perturbations=[]))
 
     g = runs["G_unperturbed"].metrics
     targets = {
@@ -142,14 +149,14 @@ def main(argv=None) -> int:
         for L in ("N", "W"):
             targets[f"{L}_rmse_over_G<=1.5"] = runs[f"{L}_with_G_cost"].metrics["tracking_rmse_mm"] / g["tracking_rmse_mm"]
     result["targets"] = targets
-    print(json.dumps(result, indent=1))
+    print(json.dumps(json_safe(result), indent=1))
     if args.reports and not args.quick:
         write_reports(Path(args.reports), runs, result)
     return 0
 
 
 def write_reports(folder: Path, runs: dict, result: dict) -> None:
-    from cewrite_drake.kuka import report
+    from cewrite_drake.plots import kuka as report
 
     folder.mkdir(parents=True, exist_ok=True)
     report.fig13(runs["G_pushed"], runs["G_constant_pushed"], folder / "kuka_fig13_G_pushed.png")
