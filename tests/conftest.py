@@ -9,7 +9,11 @@ import pytest
 
 from cewrite_drake.artifacts import CostModel
 from cewrite_drake.learning.data import load_lasa
+from cewrite_drake.learning.letters import LetterSource
 from cewrite_drake.numerics.frames import local_to_global, tangent_normal
+from cewrite_drake.robots.kuka.config import KukaRobot
+from cewrite_drake.simulation.runner import plan_scenario
+from cewrite_drake.simulation.scenario import Checks, Recording, Timing, WritingScenario
 
 
 def cost_model(x_ref, q_local, *, demos=None, nll_history=None, meta=None) -> CostModel:
@@ -85,11 +89,6 @@ def kuka_scenario(g_cost_file):
     """Factory: ``kuka_scenario(settle_s=0.5, writing_s=10.0, hold_s=0.5, *, perturbations=(), checks=None,
     random_seed=0, **robot) -> (WritingScenario, WritingPlan)``: a validated KUKA scenario on the saved
     GShape test cost (``g_cost_file``), no recording, ``robot`` the :class:`KukaRobot` fields, and its plan."""
-    from cewrite_drake.learning.letters import LetterSource
-    from cewrite_drake.robots.kuka.config import KukaRobot
-    from cewrite_drake.simulation.runner import plan_scenario
-    from cewrite_drake.simulation.scenario import Checks, Recording, Timing, WritingScenario
-
     def make(settle_s=0.5, writing_s=10.0, hold_s=0.5, *, perturbations=(), checks=None, random_seed=0, **robot):
         scenario = WritingScenario(
             letter=LetterSource(artifact=str(g_cost_file)), timing=Timing(settle_s, writing_s, hold_s),

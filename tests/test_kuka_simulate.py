@@ -340,3 +340,10 @@ def test_cli_user_errors_are_the_only_stderr_line_in_a_real_process(case, g_cost
     assert p.stderr.startswith("error: ") and p.stderr.count("\n") == 1, p.stderr
     assert ("artifact not found" if case == "missing artifact" else "diverged at t = 0.0") in p.stderr
     assert not out.exists() and sorted(x.name for x in tmp_path.iterdir()) == ["s.yaml"]
+
+
+def test_a_plan_of_other_writing_times_is_refused(kuka_scenario):
+    scenario, _ = kuka_scenario(0.1, 0.5, 0.0)
+    _, other = kuka_scenario(0.1, 0.6, 0.0)
+    with pytest.raises(ValueError, match="not the scenario's"):
+        run(scenario, plan=other)

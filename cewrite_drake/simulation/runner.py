@@ -131,7 +131,8 @@ def run(scenario: WritingScenario, *, plan=None, meshcat=None, end_time: float |
 
     Args:
         scenario: the run.
-        plan: its plan if already made (default: :func:`plan_scenario` here).
+        plan: its plan if already made (default: :func:`plan_scenario` here); it must be this
+            scenario's (same writing times), else ``ValueError``.
         meshcat: a ``Meshcat`` to draw in, or None.
         end_time: stop early at this simulated time [s] (default: the scenario's end).
         on_built: optional ``f(built)`` called with the :class:`WritingDiagram` before simulating.
@@ -144,6 +145,12 @@ def run(scenario: WritingScenario, *, plan=None, meshcat=None, end_time: float |
     """
     if plan is None:
         plan = plan_scenario(scenario, progress=progress)
+    t = scenario.timing
+    if not (abs(plan.letter.t_start - t.settle_s) < 1e-9 and abs(plan.letter.t_end - t.settle_s - t.writing_s) < 1e-9):
+        raise ValueError(
+            f"the plan (writing {plan.letter.t_start:g}-{plan.letter.t_end:g} s) is not the scenario's "
+            f"(settle {t.settle_s:g} s, writing {t.writing_s:g} s)"
+        )
     built = build_writing_diagram(scenario, plan, meshcat=meshcat, extend=extend)
     if on_built is not None:
         on_built(built)

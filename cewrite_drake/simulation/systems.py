@@ -24,7 +24,7 @@ class PerturbationInjector(LeafSystem):
     """Pushes on the pen: an ``ExternallyAppliedSpatialForce`` list during time windows.
 
     Each push acts on ``[t0, t1)`` along ``normal`` / ``tangent`` (the reference's local frame
-    at the current time, nearest sample) or a ``fixed`` world vector, with its magnitude
+    at its first sample at or after the current time) or a ``fixed`` world vector, with its magnitude
     [N]; a ``gaussian`` push multiplies the magnitude by its own input ``noise_<i>`` (a unit
     Gaussian from Drake's ``RandomSource``, sample-and-hold, seeded per Context through
     ``SetRandomContext``). The force is split equally among the application points (the pen
