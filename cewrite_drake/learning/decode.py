@@ -49,7 +49,6 @@ from tqdm import tqdm
 from .. import __version__
 from ..artifacts import JOINT_TRAJECTORY_KIND, CostModel, JointTrajectory
 from ..numerics.cem import minimize
-from ..numerics.cost import local_costs
 from ..numerics.frames import WritingPlane, tangent_normal
 from ..numerics.nullspace import LinearConstraints
 from ..numerics.rbf import RBFBasis
@@ -143,6 +142,10 @@ class DecodingProblem:
     Parameter layout: ``beta = [beta_j0 (M), beta_j1 (M), ...]`` for the active joints in the
     order of ``active``; ``q_j(t) = Phi(t) beta_j``.
 
+    Evaluation writes into buffers kept per batch size N (a few sizes), so a call allocates
+    little more than what it returns; everything the public methods return is a new array of
+    the caller's. Not for concurrent use from several threads.
+
     Args:
         cost: the learned cost model (x_ref, q_local in demo units).
         kappa: ``kappa(q (N, T, n_q)) -> pen (N, T, 3)`` or ``(pen, contacts (N, T, K, 3))``.
@@ -206,10 +209,37 @@ class DecodingProblem:
             C[k, k * M:(k + 1) * M] = phi0
         self.constraints = LinearConstraints(C, self.q0[self.active])
         self.credit = np.tile(self.phi, (1, J))  # (T, P): weight (j, m) sees basis m's window
-        self._scatter = np.zeros((J, n_q))
-        self._scatter[np.arange(J), self.active] = 1.0
-        self._q_rest = self.q0.copy()
-        self._q_rest[self.active] = 0.0
+        self._phi_T = self.phi.T  # (M, T)
+        self._lo_active = self.q_lo[self.active][:, None]  # (J, 1) rad
+        self._hi_active = self.q_hi[self.active][:, None]
+        # Weights inside [q_lo + eps, q_hi - eps] give paths inside [q_lo, q_hi]: the rows of
+        # Phi are non-negative and sum to 1 +- delta, so |Phi beta - clip(Phi beta)| can only come
+        # from delta and the rounding of the M-term sums (gamma_M max|beta| at most); eps is
+        # 1e-9 rad per rad of the limits' size, many orders above those. _inner: the bounds
+        # (J, 1) of the weights (J, M) of every sample, or None when Phi does not qualify.
+        delta = float(np.max(np.abs(self.phi.sum(axis=1) - 1.0)))
+        gamma = 2.0 * M * np.finfo(float).eps
+        self._inner = None
+        if np.all(self.phi >= 0.0) and delta + gamma < 1e-12:
+            eps = 1e-9 * np.maximum(1.0, np.maximum(np.abs(self.q_lo), np.abs(self.q_hi)))[self.active]
+            self._inner = (self._lo_active + eps[:, None], self._hi_active - eps[:, None])
+        # Runs of consecutive configuration indices in ``active``: (columns of q, rows of beta's joints).
+        self._runs = []
+        k = 0
+        while k < J:
+            e = k + 1
+            while e < J and self.active[e] == self.active[e - 1] + 1:
+                e += 1
+            self._runs.append((slice(int(self.active[k]), int(self.active[e - 1]) + 1), slice(k, e)))
+            k = e
+        # The cost's constants as contiguous rows (see _evaluate).
+        self._origin_rows = plane.origin[:, None, None]  # (3, 1, 1) m
+        self._axes_rows = np.ascontiguousarray(plane.axes.T)  # (2, 3)
+        self._x_ref0 = self.x_ref[0].copy()  # (2,) demo units
+        self._x_ref_rows = np.ascontiguousarray(self.x_ref.T)  # (2, T)
+        self._frame_rows = tuple(np.ascontiguousarray(f.T) for f in self.frames)  # tangent, normal (2, T)
+        self._q_local_rows = np.ascontiguousarray(self.q_local.T)  # (2, T)
+        self._workspaces = {}  # N -> _Workspace, most recently used last (a few sizes kept)
 
     # -------------------------------------------------------------- parameterisation
 
@@ -218,20 +248,50 @@ class DecodingProblem:
         return np.repeat(self.q0[self.active], self.settings.n_basis)
 
     def joint_paths(self, beta):
-        """(q (N, T, n_q) clipped into the limits' margin, excess (N, T) sum of squared clipping)."""
+        """Joint trajectories of the weights ``beta`` (N, P) (or (P,): N = 1).
+
+        Returns:
+            (q (N, T, n_q) rad, clipped into the limits' margin, the inactive joints at q0;
+            excess (N, T) rad^2, the sum over joints of the squared clipped amount), both new
+            arrays of the caller's.
+        """
+        q, excess, _ = self._joint_paths(beta)
+        return q.copy(), excess.copy()
+
+    def _workspace(self, N: int) -> "_Workspace":
+        """The buffers of batch size N (made at the first call with that N, a few sizes kept)."""
+        work = self._workspaces.pop(N, None)
+        if work is None:
+            work = _Workspace(N, self.t.size, self.active.size, self.q0)
+        self._workspaces[N] = work
+        while len(self._workspaces) > 4:
+            self._workspaces.pop(next(iter(self._workspaces)))
+        return work
+
+    def _joint_paths(self, beta):
+        """:meth:`joint_paths` into the workspace of N: ``(q, excess, workspace)``, where q and
+        excess are the workspace's buffers, overwritten by the next call with the same N."""
         beta = np.atleast_2d(np.asarray(beta, dtype=float))
         N = beta.shape[0]
         J, M = self.active.size, self.settings.n_basis
-        # (N J, M) @ (M, T): one BLAS product for the population, viewed as (N, T, J).
-        raw = (beta.reshape(N * J, M) @ self.phi.T).reshape(N, J, -1).transpose(0, 2, 1)
-        clipped = np.maximum(raw, self.q_lo[self.active])
-        np.minimum(clipped, self.q_hi[self.active], out=clipped)
-        d = raw - clipped
-        excess = np.einsum("ntj,ntj->nt", d, d)
-        # Scatter into the full configuration by a 0/1 matrix: exact (x * 1 + 0 + q0_rest).
-        q = clipped.reshape(-1, J) @ self._scatter
-        q += self._q_rest
-        return q.reshape(N, self.t.size, self.q0.size), excess
+        w = self._workspace(N)
+        weights = beta.reshape(N, J, M)
+        # (N J, M) @ (M, T): one BLAS product for the population, rows (n, j) of (N, J, T).
+        np.matmul(weights.reshape(N * J, M), self._phi_T, out=w.raw.reshape(N * J, -1))
+        if self._inner is not None and np.all(weights >= self._inner[0]) and np.all(weights <= self._inner[1]):
+            # Every weight lies inside its joint's margin by more than the rounding of Phi beta
+            # (see __init__), so no q needs clipping: clipped = raw and excess = 0, exactly.
+            clipped = w.raw
+            w.excess.fill(0.0)
+        else:
+            clipped = np.maximum(w.raw, self._lo_active, out=w.clipped)
+            np.minimum(clipped, self._hi_active, out=clipped)
+            d = np.subtract(w.raw, clipped, out=w.raw)  # the clipped amount (the raw paths are done)
+            np.einsum("njt,njt->nt", d, d, out=w.excess)
+        # Active joints into their columns of q (the others hold q0 since the buffer was made).
+        for columns, rows in self._runs:
+            np.copyto(w.q[:, :, columns], clipped[:, rows, :].transpose(0, 2, 1))
+        return w.q, w.excess, w
 
     def _kappa(self, q):
         out = self.kappa(q)
@@ -287,38 +347,121 @@ class DecodingProblem:
     # ------------------------------------------------------------------------ cost
 
     def terms(self, beta) -> dict[str, np.ndarray]:
-        """Per-time cost terms (N, T) and the pen tips (N, T, 3), contacts, q."""
-        q, excess = self.joint_paths(beta)
-        pen, contacts = self._kappa(q)
-        s = self.settings
-        d = pen - self.plane.origin
-        letter_xy = self.x_ref[0] + (d @ self.plane.axes) / self.scale  # demo units
-        letter = local_costs(letter_xy, self.x_ref, self.q_local, frames=self.frames)
-        height_mm = (d @ self.plane.normal) * 1e3
-        plane = s.plane_weight * height_mm**2
-        grasp = np.zeros_like(letter)
-        if contacts is not None and self.pairs:
-            for (a, b), d0 in zip(self.pairs, self.distances0):
-                e = contacts[..., a, :] - contacts[..., b, :]
-                dist = np.sqrt(e[..., 0] ** 2 + e[..., 1] ** 2 + e[..., 2] ** 2)
-                grasp += ((dist - d0) * 1e3) ** 2
-            grasp *= s.grasp_weight
-        limit = s.limit_weight * excess
-        return {"letter": letter, "plane": plane, "grasp": grasp, "limit": limit,
-                "pen": pen, "contacts": contacts, "q": q}
+        """Per-time cost terms of the weights ``beta`` (N, P) (or (P,): N = 1), in new arrays.
+
+        Returns:
+            ``letter``, ``plane``, ``grasp``, ``limit``: (N, T) cost per time step;
+            ``pen``: (N, T, 3) pen tips (m); ``contacts``: (N, T, K, 3) contact points (m) or
+            None; ``q``: (N, T, n_q) joint paths (rad), as :meth:`joint_paths`.
+        """
+        w, q, pen, contacts = self._evaluate(beta, fresh_q=True)
+        return {"letter": w.letter.copy(), "plane": w.plane.copy(), "grasp": w.grasp.copy(),
+                "limit": w.limit.copy(), "pen": pen, "contacts": contacts, "q": q}
 
     def local_cost(self, beta) -> np.ndarray:
-        """(N, T) total cost per time step."""
-        terms = self.terms(beta)
-        return terms["letter"] + terms["plane"] + terms["grasp"] + terms["limit"]
+        """(N, T) total cost per time step (a new array)."""
+        return self._evaluate(beta)[0].local.copy()
 
     def __call__(self, beta):
-        """``(J (N,), per-weight local cost (N, P))`` (or J alone without local credit)."""
-        local = self.local_cost(beta)
+        """``(J (N,), per-weight local cost (N, P))`` (or J alone without local credit), new arrays."""
+        local = self._evaluate(beta)[0].local
         total = local.sum(axis=1)
         if not self.settings.local_credit:
             return total
         return total, local @ self.credit
+
+    def _evaluate(self, beta, fresh_q: bool = False):
+        """The cost terms of ``beta`` into the workspace of N: ``(workspace, q, pen, contacts)``.
+
+        The workspace's ``letter``, ``plane``, ``grasp``, ``limit`` and their sum ``local``
+        (N, T) are overwritten by the next call with the same N. ``q`` is the workspace's
+        buffer too, unless ``fresh_q`` (then a copy, and so is anything kappa returns that
+        views its input). The terms are the module doc's formulas, computed on one contiguous
+        row per coordinate and operation for operation as written there (the same roundings;
+        the pen's plane coordinates are one 3-term product per row, exact for planes whose
+        axes are coordinate axes).
+        """
+        q, excess, w = self._joint_paths(beta)
+        if fresh_q:
+            q = q.copy()
+        pen, contacts = self._kappa(q)
+        s = self.settings
+        # Pen tip from the plane origin, one row per coordinate (3, N, T), m; then its in-plane
+        # coordinates u, v (rows of axes^T d) and its height h (d . normal).
+        d = np.subtract(pen.transpose(2, 0, 1), self._origin_rows, out=w.d)
+        np.matmul(self._axes_rows, d.reshape(3, -1), out=w.uvh[:2].reshape(2, -1))
+        u, v, h = w.uvh
+        np.matmul(d.transpose(1, 2, 0), self.plane.normal, out=h)
+        A, B = w.tmp
+        # letter, eq. (3) as numerics.cost.local_costs computes it: the pen tip in demo units,
+        # x = x_ref[0] + (u, v) / s, e = x - x_ref, a = e . tangent, b = e . normal,
+        # C = q_tan a a + q_nor b b.
+        for c, row in enumerate((u, v)):
+            np.divide(row, self.scale, out=row)
+            np.add(row, self._x_ref0[c], out=row)
+            np.subtract(row, self._x_ref_rows[c], out=row)
+        tangent, normal = self._frame_rows
+        np.multiply(u, tangent[0], out=A)
+        np.multiply(v, tangent[1], out=B)
+        np.add(A, B, out=A)  # a
+        np.multiply(u, normal[0], out=B)
+        np.multiply(v, normal[1], out=u)
+        np.add(B, u, out=B)  # b
+        np.multiply(self._q_local_rows[0], A, out=w.letter)
+        np.multiply(w.letter, A, out=w.letter)
+        np.multiply(self._q_local_rows[1], B, out=u)
+        np.multiply(u, B, out=u)
+        np.add(w.letter, u, out=w.letter)
+        # plane: w_plane (h in mm)^2.
+        np.multiply(h, 1e3, out=h)
+        np.multiply(h, h, out=w.plane)
+        np.multiply(w.plane, s.plane_weight, out=w.plane)
+        # grasp: w_grasp sum_pairs ((|c_a - c_b| - d0) in mm)^2.
+        w.grasp.fill(0.0)
+        if contacts is not None and self.pairs:
+            for (a, b), d0 in zip(self.pairs, self.distances0):
+                for k in range(3):
+                    np.subtract(contacts[..., a, k], contacts[..., b, k], out=A)
+                    if k == 0:
+                        np.multiply(A, A, out=B)
+                    else:
+                        np.multiply(A, A, out=A)
+                        np.add(B, A, out=B)
+                np.sqrt(B, out=B)
+                np.subtract(B, d0, out=B)
+                np.multiply(B, 1e3, out=B)
+                np.multiply(B, B, out=B)
+                np.add(w.grasp, B, out=w.grasp)
+            np.multiply(w.grasp, s.grasp_weight, out=w.grasp)
+        # limit: w_limit (excess, rad)^2.
+        np.multiply(excess, s.limit_weight, out=w.limit)
+        np.add(w.letter, w.plane, out=w.local)
+        np.add(w.local, w.grasp, out=w.local)
+        np.add(w.local, w.limit, out=w.local)
+        return w, q, pen, contacts
+
+
+class _Workspace:
+    """Buffers of :class:`DecodingProblem` for one batch size N (T time steps, J active joints).
+
+    ``raw``, ``clipped`` (N, J, T): the active joints' paths (rad) before and after clipping
+    (``raw`` then holds the clipped amount); ``excess`` (N, T) rad^2; ``q`` (N, T, n_q) rad,
+    made holding q0 everywhere: only the active joints' columns are written afterwards;
+    ``d``, ``uvh`` (3, N, T): the pen tip from the plane origin (m) and its plane coordinates,
+    one row per coordinate; ``tmp`` (2, N, T) scratch; the cost terms ``letter``, ``plane``,
+    ``grasp``, ``limit`` and their sum ``local`` (N, T).
+    """
+
+    def __init__(self, N: int, T: int, J: int, q0: np.ndarray):
+        self.raw = np.empty((N, J, T))
+        self.clipped = np.empty((N, J, T))
+        self.excess = np.empty((N, T))
+        self.q = np.empty((N, T, q0.size))
+        self.q[...] = q0
+        self.d = np.empty((3, N, T))
+        self.uvh = np.empty((3, N, T))
+        self.tmp = np.empty((2, N, T))
+        self.letter, self.plane, self.grasp, self.limit, self.local = np.empty((5, N, T))
 
 
 def decode(
