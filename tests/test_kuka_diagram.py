@@ -52,7 +52,7 @@ def test_plan_of_the_scenario_and_its_set_force(kuka_scenario, lasa_mean_cost):
     # letter placed as make_plan places the same cost model; the builder uses the scenario's pen
     # force as the regulator's set point.
     scenario, plan = kuka_scenario(settle_s=0.2, writing_s=1.5, pen_force_N=1.5)
-    assert plan.t_start == 0.2 and plan.t_end == pytest.approx(1.7)
+    assert plan.letter.t_start == 0.2 and plan.letter.t_end == pytest.approx(1.7)
     expected = make_plan(scenario.robot, lasa_mean_cost(), settle_s=0.2, writing_s=1.5)
     np.testing.assert_allclose(plan.p_ref, expected.p_ref)
     np.testing.assert_allclose(plan.gains.K, expected.gains.K)

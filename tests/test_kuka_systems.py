@@ -39,7 +39,7 @@ def test_reference_trajectory_source_interpolates_and_holds(kuka_scenario):
     # demultiplexer) against the plan's samples: linear between them, held outside, and the
     # velocity and acceleration zero before and after writing (the plan starts and ends at rest).
     scenario, plan = kuka_scenario(settle_s=0.5, writing_s=4.0)
-    assert plan.t_start == 0.5 and plan.t_end == 4.5
+    assert plan.letter.t_start == 0.5 and plan.letter.t_end == 4.5
     np.testing.assert_array_equal(plan.v_ref[[0, -1]], 0.0)
     np.testing.assert_array_equal(plan.a_ref[[0, -1]], 0.0)
     d = build_writing_diagram(scenario, plan).diagram

@@ -68,14 +68,6 @@ class WritingPlan:
     source: str
     letter_height_m: float
 
-    @property
-    def t_start(self) -> float:
-        return float(self.t[0])
-
-    @property
-    def t_end(self) -> float:
-        return float(self.t[-1])
-
     def stiffness_normal(self, t: float) -> float:
         """n^T K n [N/m] at time ``t`` (nearest sample), n the local normal of the reference."""
         i = int(np.clip(np.searchsorted(self.t, t), 0, len(self.t) - 1))
