@@ -445,8 +445,9 @@ class _Workspace:
     """Buffers of :class:`DecodingProblem` for one batch size N (T time steps, J active joints).
 
     ``raw``, ``clipped`` (N, J, T): the active joints' paths (rad) before and after clipping
-    (``raw`` then holds the clipped amount); ``excess`` (N, T) rad^2; ``q`` (N, T, n_q) rad,
-    made holding q0 everywhere: only the active joints' columns are written afterwards;
+    (when a weight came near a limit; ``raw`` then holds the clipped amount); ``excess``
+    (N, T) rad^2; ``q`` (N, T, n_q) rad, made holding q0 everywhere: only the active joints'
+    columns are written afterwards;
     ``d``, ``uvh`` (3, N, T): the pen tip from the plane origin (m) and its plane coordinates,
     one row per coordinate; ``tmp`` (2, N, T) scratch; the cost terms ``letter``, ``plane``,
     ``grasp``, ``limit`` and their sum ``local`` (N, T).
