@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from typing import Callable
 
 import numpy as np
@@ -178,7 +178,6 @@ class DecodingProblem:
             raise UserError("the initial grasp q0 lies outside the joint limits minus their margin")
         self.plane = plane
         self.t = np.asarray(cost.t, dtype=float)
-        T = self.t.size
         self.x_ref = np.asarray(cost.x_ref, dtype=float)
         self.q_local = np.asarray(cost.q_local, dtype=float)
         self.frames = tangent_normal(self.x_ref)
