@@ -113,6 +113,35 @@ def test_grasp_term_scores_changes_of_contact_distances(loop_cost):
     assert A.shape == (1, 3, 3) and abs(np.linalg.det(A[0])) > 1e-6
 
 
+@pytest.mark.parametrize("tilted", [False, True])
+def test_the_letter_term_is_eq3_of_the_pen_in_demo_units(loop_cost, rng, tilted):
+    """Oracle: numerics.cost.local_costs of the pen tips mapped back into the letter's units
+    (x = x_ref[0] + axes^T (p - origin) / s), for random weights, any batch size, any plane."""
+    from cewrite_drake.numerics.cost import local_costs
+
+    cost = loop_cost(T=80)
+    kappa = PlanarArm()
+    origin = kappa(Q0[None, None])[0, 0]
+    axes = np.eye(3)[:, :2]
+    if tilted:  # a plane turned about x by 0.3 rad and about z by 0.5 rad
+        c, s_ = np.cos(0.3), np.sin(0.3)
+        Rx = np.array([[1, 0, 0], [0, c, -s_], [0, s_, c]])
+        c, s_ = np.cos(0.5), np.sin(0.5)
+        Rz = np.array([[c, -s_, 0], [s_, c, 0], [0, 0, 1]])
+        axes = Rz @ Rx @ axes
+    problem = DecodingProblem(cost, kappa, q0=Q0, active=[0, 1, 2], lower=LIMITS[0], upper=LIMITS[1],
+                              plane=WritingPlane(origin, axes), settings=DecodeSettings(letter_height=0.02))
+    for n in (1, 4, 15, 4):  # batch sizes, one of them again (kept buffers)
+        beta = problem.initial_beta() + 0.05 * rng.standard_normal((n, problem.n_params))
+        terms = problem.terms(beta)
+        x = cost.x_ref[0] + (terms["pen"] - origin) @ axes / problem.scale
+        np.testing.assert_allclose(terms["letter"], local_costs(x, cost.x_ref, cost.q_local), rtol=1e-9, atol=1e-9)
+        height_mm = (terms["pen"] - origin) @ np.cross(axes[:, 0], axes[:, 1]) * 1e3
+        np.testing.assert_allclose(terms["plane"], 10.0 * height_mm**2, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(problem.local_cost(beta), sum(terms[k] for k in ("letter", "plane", "grasp", "limit")),
+                                   rtol=1e-12)
+
+
 def test_metrics_measure_in_plane_error_and_height():
     T = 10
     plane = WritingPlane(np.zeros(3), np.eye(3)[:, :2])
