@@ -1,4 +1,4 @@
-"""Benchmark of the Allegro decoding (issue 4's targets); prints one JSON object.
+"""Benchmark of the Allegro decoding (its targets in reports/allegro_results.md); prints one JSON object.
 
     python benchmarks/bench_decode.py [--cost runs/e.npz] [--seed 0] [--iterations 1000]
 
