@@ -140,6 +140,8 @@ def test_overrides_into_a_scalar_or_an_unknown_field_are_refused():
         load_scenario("kuka_write_G", ["robot.no_such_field=1"])
     with pytest.raises(UserError, match="finite"):
         load_scenario("kuka_write_G", ["robot.tool_mass_kg=.inf"])
+    with pytest.raises(UserError, match=r"^--set robot.pen_force_N=abc: could not convert string to float"):
+        load_scenario("kuka_write_G", ["timing.writing_s=9", "robot.pen_force_N=abc"])
 
 
 def test_unknown_scenario_name_lists_the_shipped_ones():

@@ -317,7 +317,15 @@ def load_scenario(name_or_path, overrides=()) -> WritingScenario:
         raise UserError(f"{where}: a scenario is a YAML mapping")
     scenario = _typed(tree, where).resolved(path.resolve().parent)
     if overrides:
-        tree = apply_overrides(yaml_load(data=yaml_dump_typed(scenario)), overrides)
-        scenario = _typed(tree, where).resolved(Path.cwd())
+        base = yaml_dump_typed(scenario)
+        try:
+            scenario = _typed(apply_overrides(yaml_load(data=base), overrides), where).resolved(Path.cwd())
+        except UserError:
+            for text in overrides:  # name the override that breaks the file (Drake's message may not)
+                try:
+                    _typed(apply_overrides(yaml_load(data=base), [text]), where)
+                except UserError as e:
+                    raise UserError(f"--set {text}: {str(e).removeprefix(where + ': ')}") from None
+            raise
     scenario.validate(where)
     return scenario
