@@ -36,7 +36,7 @@ class LetterSource:
         return bool(self.artifact or self.shape)
 
     def validate(self, where: str) -> None:
-        """Raise :class:`UserError` if both or (with ``required``) neither source is given."""
+        """Raise :class:`UserError` if both sources are given or the iteration count is bad."""
         if self.artifact and self.shape:
             raise UserError(f"{where}: give 'artifact' or 'shape', not both")
         if not isinstance(self.encode_iterations, int) or self.encode_iterations < 0:
