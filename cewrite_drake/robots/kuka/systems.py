@@ -266,6 +266,8 @@ class PenTrace(LeafSystem):
     Input ports: ``body_poses`` (the plant's body poses), ``contact_results``.
     Output ports: ``pen_tip`` (3) p_WP [m], ``contact_force`` (3) f_W on the pen [N],
     ``in_contact`` (1) 1 while the pen touches anything, else 0.
+    Cache entry: the pen's contact (f_W (3), touching (1)), read once per contact result by both
+    contact ports.
     """
 
     def __init__(self, pen_body_index):
@@ -273,16 +275,25 @@ class PenTrace(LeafSystem):
         self._pen = pen_body_index
         self._poses_port = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
         self._contact_port = self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults()))
+        self._contact_entry = self.DeclareCacheEntry(
+            description="the pen's contact force f_W (3) [N] and touching flag (1)",
+            value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros(4)), calc=self._CalcContact),
+            prerequisites_of_calc={self.input_port_ticket(self._contact_port.get_index())},
+        )
         self.pen_tip_port = self.DeclareVectorOutputPort("pen_tip", 3, self.CalcPenTip)
         self.contact_force_port = self.DeclareVectorOutputPort("contact_force", 3, self.CalcContactForce)
         self.in_contact_port = self.DeclareVectorOutputPort("in_contact", 1, self.CalcInContact)
+
+    def _CalcContact(self, context, value):
+        f, _, touching = pen_contact(self._contact_port.Eval(context), self._pen)
+        value.set_value(np.concatenate([f, [1.0 if touching else 0.0]]))
 
     def CalcPenTip(self, context, output):
         X_WPen = self._poses_port.Eval(context)[int(self._pen)]
         output.SetFromVector(X_WPen.multiply(p_PenTip))
 
     def CalcContactForce(self, context, output):
-        output.SetFromVector(pen_contact(self._contact_port.Eval(context), self._pen)[0])
+        output.SetFromVector(self._contact_entry.Eval(context)[:3])
 
     def CalcInContact(self, context, output):
-        output.SetFromVector([1.0 if pen_contact(self._contact_port.Eval(context), self._pen)[2] else 0.0])
+        output.SetFromVector(self._contact_entry.Eval(context)[3:])
