@@ -3,10 +3,12 @@
      shared/reference/robot_models.md (public Allegro kinematics). Primitive geometry only: boxes
      and cylinders sized to the links, spheres at the fingertips. Joint and link names follow the
      public model (joint_0..joint_15, palm_link, link_*_tip). Fingers: index 0-3, middle 4-7,
-     ring 8-11, thumb 12-15. The *_tip frame origin is the fingertip point. Visual geometry only
-     (the pen is virtual: nothing here makes contact). Every revolute joint has its limits,
+     ring 8-11, thumb 12-15. The *_tip frame origin is the fingertip point. Collision geometry: the
+     thumb, index and middle fingertip spheres only (compliant hydroelastic pads, modulus 1e6 Pa,
+     Hunt-Crossley 10 s/m, friction 1.0; point-contact stiffness 3000 N/m for the point-contact
+     option), the fingers that hold the pen; links and the ring finger have visual geometry only. Every revolute joint has its limits,
      effort 0.7 N m, velocity 7 rad/s, damping 0.015 N m s/rad, and an actuator. -->
-<robot name="allegro_hand_right">
+<robot name="allegro_hand_right" xmlns:drake="http://drake.mit.edu">
   <material name="black"><color rgba="0.15 0.15 0.15 1"/></material>
   <material name="white"><color rgba="0.92 0.92 0.92 1"/></material>
   <link name="hand_root"/>
@@ -33,6 +35,8 @@
   <link name="link_3_tip">
     <inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="0.0168"/><inertia ixx="1.19599e-05" iyy="1.19598e-05" izz="1.10345e-06" ixy="0.0" ixz="0.0" iyz="0.0"/></inertial>
     <visual><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.0120"/></geometry><material name="white"/></visual>
+    <collision name="link_3_tip_pad"><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.0120"/></geometry>
+      <drake:proximity_properties><drake:compliant_hydroelastic/><drake:mesh_resolution_hint value="0.004"/><drake:hydroelastic_modulus value="1.0e6"/><drake:hunt_crossley_dissipation value="10"/><drake:mu_dynamic value="1.0"/><drake:mu_static value="1.0"/><drake:point_contact_stiffness value="3000"/></drake:proximity_properties></collision>
   </link>
   <link name="link_4">
     <inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="0.0119"/><inertia ixx="1.95377e-06" iyy="1.17908e-06" izz="1.49673e-06" ixy="3.03372e-09" ixz="8.92323e-08" iyz="-3.7069e-08"/></inertial>
@@ -53,6 +57,8 @@
   <link name="link_7_tip">
     <inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="0.0168"/><inertia ixx="1.19599e-05" iyy="1.19598e-05" izz="1.10345e-06" ixy="0.0" ixz="0.0" iyz="0.0"/></inertial>
     <visual><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.0120"/></geometry><material name="white"/></visual>
+    <collision name="link_7_tip_pad"><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.0120"/></geometry>
+      <drake:proximity_properties><drake:compliant_hydroelastic/><drake:mesh_resolution_hint value="0.004"/><drake:hydroelastic_modulus value="1.0e6"/><drake:hunt_crossley_dissipation value="10"/><drake:mu_dynamic value="1.0"/><drake:mu_static value="1.0"/><drake:point_contact_stiffness value="3000"/></drake:proximity_properties></collision>
   </link>
   <link name="link_8">
     <inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="0.0119"/><inertia ixx="1.95377e-06" iyy="1.17908e-06" izz="1.49673e-06" ixy="3.03372e-09" ixz="8.92323e-08" iyz="-3.7069e-08"/></inertial>
@@ -93,6 +99,8 @@
   <link name="link_15_tip">
     <inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="0.0168"/><inertia ixx="1.19599e-05" iyy="1.19598e-05" izz="1.10345e-06" ixy="0.0" ixz="0.0" iyz="0.0"/></inertial>
     <visual><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.0120"/></geometry><material name="white"/></visual>
+    <collision name="link_15_tip_pad"><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.0120"/></geometry>
+      <drake:proximity_properties><drake:compliant_hydroelastic/><drake:mesh_resolution_hint value="0.004"/><drake:hydroelastic_modulus value="1.0e6"/><drake:hunt_crossley_dissipation value="10"/><drake:mu_dynamic value="1.0"/><drake:mu_static value="1.0"/><drake:point_contact_stiffness value="3000"/></drake:proximity_properties></collision>
   </link>
   <joint name="root_to_base" type="fixed">
     <parent link="hand_root"/><child link="palm_link"/>

@@ -41,6 +41,7 @@ from pydrake.multibody.tree import JointIndex
 
 from ...numerics.frames import WritingPlane
 from . import model
+from .grasp import tripod_geometry
 
 # Fingertip frames of the tripod grip, in the order (thumb, index, middle).
 TRIPOD_TIPS = ("link_15_tip", "link_3_tip", "link_7_tip")
@@ -732,24 +733,21 @@ class WritingHand:
         return WritingPlane(self.pen_tip0, self.plane_axes)
 
 
-def writing_hand(*, grasp=None, pen_length=None) -> WritingHand:
+def writing_hand(*, grasp=None, pen_tip=None) -> WritingHand:
     """Build the hand's kinematics from the model file (start-up; uses pydrake once).
 
-    ``grasp`` (16,) defaults to :data:`~.model.DEFAULT_GRASP`, ``pen_length`` (m) to
-    :data:`~.model.PEN_LENGTH`: the pen tip sits that far straight below the virtual frame's
-    origin at the grasp, which fixes p_VP and the height of the writing plane.
+    ``grasp`` (16,) defaults to :data:`~.model.DEFAULT_GRASP`; ``pen_tip`` (3,) [m], the pen's
+    writing point at that grasp, to the physical pen's (:func:`~.grasp.tripod_geometry`, the world
+    origin, on the paper). It fixes p_VP, the tip in the virtual frame, and the writing plane's height.
     """
     fk = BatchedTipKinematics.from_plant(model.hand_plant(), TRIPOD_TIPS)
     q0 = np.asarray(model.DEFAULT_GRASP if grasp is None else grasp, dtype=float).reshape(-1)
     if q0.shape != (fk.n_q,) or not np.all(np.isfinite(q0)):
         raise ValueError(f"the grasp must hold {fk.n_q} finite joint angles")
-    L = model.PEN_LENGTH if pen_length is None else float(pen_length)
-    if not L > 0:
-        raise ValueError("pen_length must be positive")
-    tips0 = fk.tip_positions(q0)
-    origin, _ = virtual_frame(*tips0)
-    pen_tip0 = origin - np.array([0.0, 0.0, L])
-    p_VP = pen_offset(tips0, pen_tip0)
+    pen_tip0 = tripod_geometry().p_WTip if pen_tip is None else np.asarray(pen_tip, dtype=float).reshape(3)
+    if not np.all(np.isfinite(pen_tip0)):
+        raise ValueError("pen_tip must be finite")
+    p_VP = pen_offset(fk.tip_positions(q0), pen_tip0)
     kappa = PenKappa(fk, p_VP)
     return WritingHand(
         fk=fk, kappa=kappa, q0=q0, active=tuple(model.WRITING_JOINTS), joint_names=fk.joint_names,

@@ -1,8 +1,9 @@
 """The Allegro writing scene: model files, mount, the tripod grasp and the model loaders.
 
-Scene: our Allegro right hand (``models/allegro/allegro_hand_right.urdf``) welded upside down
-over a writing table (``models/allegro/writing_table.sdf``); the thumb, index and middle
-fingertips hold a virtual pen whose tip touches the paper at the initial grasp.
+Scene: our Allegro right hand (``models/allegro/allegro_hand_right.urdf``) welded with its palm
+above a writing table (``models/allegro/writing_table.sdf``, paper top at z = 0); the thumb,
+index and middle fingertips hold a pen (``models/allegro/pen.sdf``, a free body) whose tip
+touches the paper at the world origin at the initial grasp (geometry in :mod:`.grasp`).
 """
 
 from __future__ import annotations
@@ -11,26 +12,30 @@ import numpy as np
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.plant import MultibodyPlant
 
-from ..models import add_welded_model
+from pydrake.multibody.parsing import Parser
+
+from ..models import add_package, add_welded_model
 
 HAND_URL = "package://cewrite_drake/allegro/allegro_hand_right.urdf"
 TABLE_URL = "package://cewrite_drake/allegro/writing_table.sdf"
+PEN_URL = "package://cewrite_drake/allegro/pen.sdf"
 MODEL_NAME = "allegro"
 
-# hand_root in the world: fingers pointing down (roll pi), palm 0.205 m above the world origin.
-HAND_MOUNT_XYZ = (0.0, 0.0, 0.30)
-HAND_MOUNT_RPY = (np.pi, 0.0, 0.0)
-# The tripod grasp (rad), joint_0..joint_15: found once by least squares on the fingertip
-# distances (thumb-index and thumb-middle 30 mm, index-middle 22 mm), a near-vertical
-# triangle normal and joints near mid-range; the ring finger is curled out of the way.
+# hand_root in the world: the palm above the paper, fingers reaching forward and down to a pen
+# leaning back at 50 deg whose tip is at the world origin (the paper's top face is z = 0).
+# Found together with DEFAULT_GRASP and grasp.CONTACT_PHI by least squares (see grasp.py):
+# every pad centre where the pen's barrel needs it (to 1e-6 mm), joints away from their limits,
+# the palm's lowest corner >= 25 mm above the paper, pad centres >= 26.5 mm apart (no overlap).
+HAND_MOUNT_XYZ = (-0.13296326384999554, 0.08123039138991908, 0.0568779781938004)
+HAND_MOUNT_RPY = (0.08671954489791855, 1.060506314526142, -0.7703742707771732)
+# The tripod grasp (rad), joint_0..joint_15; the ring finger is curled out of the way.
 DEFAULT_GRASP = (
-    -0.086, 1.017, 0.864, 0.690,   # index  (joint_0..3)
-    0.160, 0.989, 0.949, 0.749,    # middle (joint_4..7)
-    0.000, 1.000, 1.000, 1.000,    # ring   (joint_8..11), not used for writing
-    0.929, 0.493, 1.016, 0.803,    # thumb  (joint_12..15)
+    -0.055255706158738684, 0.8926085688676031, 0.9072505090146806, 0.7448126166327698,  # index
+    0.1290657322497417, 0.9448333427267404, 0.9351638500965246, 0.7501826617031829,  # middle
+    0.0, 1.0, 1.0, 1.0,  # ring (joint_8..11), not used for writing
+    0.9586433114815602, 0.5713307301809749, 0.8803469329661703, 0.7529832045885432,  # thumb
 )
 WRITING_JOINTS = tuple(range(0, 8)) + tuple(range(12, 16))  # index, middle, thumb: 12 DOF
-PEN_LENGTH = 0.06  # m from the virtual frame's origin to the pen tip, straight down at the grasp
 
 
 def hand_mount():
@@ -56,3 +61,11 @@ def hand_plant(*, X_WH=None):
 def add_table(plant, *, X_WT):
     """Parse the writing table into ``plant``, its paper's top face at X_WT; returns its model instance."""
     return add_welded_model(plant, TABLE_URL, "table_top", X_WT)
+
+
+def add_pen(plant):
+    """Parse the pen into ``plant`` as a free body (no weld, no joint); returns its model instance."""
+    parser = Parser(plant)
+    add_package(parser)
+    (pen,) = parser.AddModels(url=PEN_URL)
+    return pen

@@ -1,0 +1,147 @@
+"""The tripod grasp of a physical pen: its geometry, its grasp map and its static balance.
+
+The pen (``models/allegro/pen.sdf``) is a 4 mm radius, 140 mm, 15 g cylinder with its writing
+point at the origin of its frame Pn and its axis along +z of Pn. At the grasp it leans
+:data:`PEN_INCLINATION_DEG` from the paper; the index pad touches its upper side
+:data:`CONTACT_S` [1] = 28 mm up the axis from the tip, thumb and middle touch it from below-left
+and below-right 42 mm up (the index on top nearer the tip: with all three at one height the pen
+pivots about the line through two of them and lifts off the paper, as a trial here measured).
+
+Statics (all in the world frame W, forces the fingers apply ON the pen, N):
+
+* grasp map ``G`` (6, 9) of three point contacts with friction about a reference point o:
+  ``[sum f_i; sum (c_i - o) x f_i] = G f`` with ``f = [f_thumb; f_index; f_middle]``;
+* :func:`static_forces`: the contact forces that balance the pen's weight and the paper's
+  reaction at the tip exactly (``G f = -w_ext``) and are nearest (least squares) to an equal
+  squeeze along the inward normals: ``f = G^+ (-w_ext) + (I - G^+ G) f_squeeze``, the grasp-map
+  pseudo-inverse plus an internal force in the null space of G.
+
+Monogram notation: p_WC position of contact C in W [m]; R_WPn the pen's orientation in W.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+PEN_RADIUS = 0.004  # m
+PEN_LENGTH = 0.14  # m, tip to back end
+PEN_MASS = 0.015  # kg
+PEN_COM_S = 0.07  # m up the axis from the tip
+PAD_RADIUS = 0.012  # m, the fingertip spheres
+PEN_INCLINATION_DEG = 50.0  # axis from the paper's plane
+#: Contact heights along the pen's axis from the tip [m], (thumb, index, middle).
+CONTACT_S = (0.042, 0.028, 0.042)
+#: Angle of each contact around the axis from the pen's upper side [rad] (thumb, index, middle),
+#: positive towards the pen's left seen from the back end. Found with the joint angles and the mount
+#: (:mod:`.model`) by least squares: each pad centre at PEN_RADIUS + PAD_RADIUS - PAD_PRELOAD
+#: from the axis at its contact height, joints away from their limits, the palm above the paper.
+CONTACT_PHI = (1.7356804650352329, 0.0, -1.8442891139316264)
+#: How far each pad is pressed into the barrel at the grasp [m] (hydroelastic: ~1 N at 1e6 Pa).
+PAD_PRELOAD = 0.0005
+GRAVITY = 9.81
+
+
+def pen_axis(inclination_deg: float = PEN_INCLINATION_DEG) -> np.ndarray:
+    """(3,) the pen's axis (tip to back end) in W at the grasp: leaning back along -x."""
+    a = np.deg2rad(inclination_deg)
+    return np.array([-np.cos(a), 0.0, np.sin(a)])
+
+
+def R_WPn(inclination_deg: float = PEN_INCLINATION_DEG) -> np.ndarray:
+    """(3, 3) the pen frame's orientation at the grasp: z along :func:`pen_axis`, x on its upper side."""
+    z = pen_axis(inclination_deg)
+    up = np.array([0.0, 0.0, 1.0]) - z * z[2]
+    x = up / np.linalg.norm(up)
+    return np.column_stack([x, np.cross(z, x), z])
+
+
+@dataclass(frozen=True)
+class TripodGeometry:
+    """Where the three pads touch the pen at the grasp, in W (pen tip at ``p_WTip``).
+
+    Attributes:
+        p_WTip: (3,) the pen's writing point [m].
+        R_WPn: (3, 3) the pen's orientation.
+        contacts: (3, 3) contact points on the barrel's surface (thumb, index, middle) [m].
+        normals: (3, 3) unit outward normals of the barrel there (from the axis to the pad).
+        pad_centres: (3, 3) where the pad sphere centres must be [m].
+    """
+
+    p_WTip: np.ndarray
+    R_WPn: np.ndarray
+    contacts: np.ndarray
+    normals: np.ndarray
+    pad_centres: np.ndarray
+
+    @property
+    def axis(self) -> np.ndarray:
+        return self.R_WPn[:, 2]
+
+    @property
+    def p_WCom(self) -> np.ndarray:
+        return self.p_WTip + PEN_COM_S * self.axis
+
+
+def tripod_geometry(p_WTip=(0.0, 0.0, 0.0), *, inclination_deg: float = PEN_INCLINATION_DEG,
+                    radius: float = PEN_RADIUS, preload: float = PAD_PRELOAD) -> TripodGeometry:
+    """The grasp's contact geometry for a pen of ``radius`` [m] with its tip at ``p_WTip``."""
+    R = R_WPn(inclination_deg)
+    tip = np.asarray(p_WTip, dtype=float)
+    normals = np.array([np.cos(phi) * R[:, 0] + np.sin(phi) * R[:, 1] for phi in CONTACT_PHI])
+    on_axis = tip + np.outer(CONTACT_S, R[:, 2])
+    return TripodGeometry(p_WTip=tip, R_WPn=R, contacts=on_axis + radius * normals, normals=normals,
+                          pad_centres=on_axis + (radius + PAD_RADIUS - preload) * normals)
+
+
+def skew(v) -> np.ndarray:
+    """(3, 3) the cross-product matrix: ``skew(a) @ b = a x b``."""
+    x, y, z = np.asarray(v, dtype=float)
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+
+
+def grasp_map(contacts, origin) -> np.ndarray:
+    """(6, 3 k) the grasp map of k point contacts (k, 3) [m] about ``origin`` (3,): force rows, then moment rows."""
+    c = np.asarray(contacts, dtype=float) - np.asarray(origin, dtype=float)
+    return np.vstack([np.hstack([np.eye(3)] * len(c)), np.hstack([skew(ci) for ci in c])])
+
+
+def squeeze_forces(normals, squeeze_N) -> np.ndarray:
+    """(k, 3) equal inward forces of ``squeeze_N`` [N] along the outward normals (k, 3)."""
+    return -float(squeeze_N) * np.asarray(normals, dtype=float)
+
+
+def static_forces(contacts, normals, origin, w_ext, squeeze_N: float) -> np.ndarray:
+    """(k, 3) contact forces [N] with ``G f = -w_ext`` exactly, nearest to an equal squeeze.
+
+    Args:
+        contacts, normals: (k, 3) contact points [m] and outward unit normals of the object.
+        origin: (3,) the point moments are taken about [m].
+        w_ext: (6,) the other wrench on the object about ``origin`` [N; N m] (weight, paper).
+        squeeze_N: the internal squeeze [N] along each inward normal.
+    """
+    G = grasp_map(contacts, origin)
+    f_sq = squeeze_forces(normals, squeeze_N).reshape(-1)
+    G_pinv = np.linalg.pinv(G)
+    f = G_pinv @ (-np.asarray(w_ext, dtype=float)) + (np.eye(G.shape[1]) - G_pinv @ G) @ f_sq
+    return f.reshape(-1, 3)
+
+
+def pen_wrench(geometry: TripodGeometry, origin, *, paper_force_N: float, mass: float = PEN_MASS) -> np.ndarray:
+    """(6,) the pen's weight plus the paper's normal reaction ``paper_force_N`` [N] at the tip,
+    about ``origin`` (the wrench the fingers must balance)."""
+    weight = np.array([0.0, 0.0, -mass * GRAVITY])
+    paper = np.array([0.0, 0.0, float(paper_force_N)])
+    o = np.asarray(origin, dtype=float)
+    return np.concatenate([weight + paper, np.cross(geometry.p_WCom - o, weight) + np.cross(geometry.p_WTip - o, paper)])
+
+
+def friction_ratio(forces, normals) -> np.ndarray:
+    """(k,) |tangential| / normal of each force (k, 3) the fingers apply (inward = positive normal);
+    inf where the force pulls."""
+    f = np.asarray(forces, dtype=float)
+    n = np.asarray(normals, dtype=float)
+    fn = -np.einsum("kd,kd->k", f, n)
+    ft = np.linalg.norm(f + fn[:, None] * n, axis=1)
+    return np.where(fn > 0, ft / np.maximum(fn, 1e-300), np.inf)
