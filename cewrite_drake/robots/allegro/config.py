@@ -3,24 +3,40 @@
 # (No "from __future__ import annotations": yaml_load_typed reads the dataclass field types.)
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from ...errors import UserError
 from ...learning.decode import DecodeSettings
 
+PENS = ("physical", "virtual")
+
 
 @dataclass
 class AllegroRobot:
-    """The Allegro right hand writing with a virtual pen held by thumb, index and middle finger.
+    """The Allegro right hand writing with a pen held by thumb, index and middle finger.
 
     Attributes:
+        pen: ``physical`` (a free pen body held by the fingertip pads' contact and friction, an
+            object-level impedance from the letter's Q_t) or ``virtual`` (the pen a fixed point of
+            the fingertips' virtual frame, the decoded joints replayed by a PD loop; no contact).
         trajectory: a decoded joint trajectory (.npz from ``cewrite decode``, relative to the
             scenario file); empty: decode the letter now (Algorithm 2) with the settings below.
         samples, iterations: CEM samples per iteration and iterations of that decoding.
         letter_height_m: the letter's height on the paper [m] (decoding).
-        kp, kd: PD gains of the inverse-dynamics controller [1/s^2, 1/s].
+        kp, kd: PD gains of the virtual pen's inverse-dynamics controller [1/s^2, 1/s].
         effort_limit: joint torque bound [N m] (the Allegro's 0.7 N m).
+        pen_radius_m: the physical pen's barrel radius [m]; the grasp is made for 4 mm.
+        pen_force_N: the pen-tip force on the paper the physical grasp is balanced for [N].
+        pen_force_band_N: [low, high] the band the measured pen-tip force should stay in [N].
+        squeeze_N: the internal squeeze along each pad's normal [N].
+        friction_design: the friction coefficient the controller keeps every pad force inside
+            (raising the squeeze if needed); the pads' own is 1.0.
+        control_cost_R: R = control_cost_R * I of the Riccati on Q_t [1/N^2].
+        rotation_stiffness, rotation_damping: the virtual frame's orientation hold [N m/rad, N m s/rad].
+        normal_damping: damping of the virtual frame along the paper's normal [N s/m].
+        posture_kp, posture_kd: tracking of the decoded joints within each finger's null space
+            (the joint motion that leaves the fingertip in place) [N m/rad, N m s/rad].
     """
 
     trajectory: str = ""
@@ -30,13 +46,32 @@ class AllegroRobot:
     kp: float = 400.0
     kd: float = 40.0
     effort_limit: float = 0.7
+    pen: str = "physical"
+    pen_radius_m: float = 0.004
+    pen_force_N: float = 0.7
+    pen_force_band_N: list[float] = field(default_factory=lambda: [0.35, 1.05])
+    squeeze_N: float = 1.5
+    friction_design: float = 0.5
+    control_cost_R: float = 1.0
+    rotation_stiffness: float = 1.0
+    rotation_damping: float = 0.01
+    normal_damping: float = 5.0
+    posture_kp: float = 0.2
+    posture_kd: float = 0.005
 
     def validate(self, where: str = "robot") -> None:
         """Raise :class:`UserError` naming the first bad value."""
-        for name in ("kp", "kd", "effort_limit", "letter_height_m"):
+        if self.pen not in PENS:
+            raise UserError(f"{where}.pen must be one of {', '.join(PENS)}, got {self.pen!r}")
+        for name in ("kp", "kd", "effort_limit", "letter_height_m", "pen_radius_m", "pen_force_N", "squeeze_N",
+                     "friction_design", "control_cost_R", "rotation_stiffness", "rotation_damping", "normal_damping",
+                     "posture_kp", "posture_kd"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise UserError(f"{where}.{name} must be positive, got {v!r}")
+        band = self.pen_force_band_N
+        if not (len(band) == 2 and all(math.isfinite(b) for b in band) and 0 <= band[0] < self.pen_force_N < band[1]):
+            raise UserError(f"{where}.pen_force_band_N must be [low, high] around pen_force_N, got {band}")
         try:
             self.decode_settings(seed=0)  # samples, iterations (named alike here and there)
         except UserError as e:  # with the scenario and the section, as the other keys' errors

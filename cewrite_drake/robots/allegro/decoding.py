@@ -15,10 +15,21 @@ from ...artifacts import CostModel, JointTrajectory
 from ...errors import UserError
 from ...learning.decode import DecodeSettings, decode
 from ...learning.letters import LetterSource, load_cost
+from pydrake.multibody.tree import JacobianWrtVariable
+
 from ...numerics.frames import tangent_normal
+from ...numerics.lqr import ImpedanceGains, impedance_gains
 from ..base import LetterPlan
 from .config import AllegroRobot
-from .kinematics import WritingHand, writing_hand
+from .grasp import (PAD_PRELOAD, PEN_MASS, PEN_RADIUS, friction_ratio, pen_wrench, static_forces,
+                    tripod_geometry)
+from .kinematics import TRIPOD_TIPS, WritingHand, writing_hand
+from .model import hand_plant
+
+#: A decoded path that misses the letter by more than this share of its height (RMS): out of reach.
+UNREACHABLE_FRACTION = 0.10
+#: The deepest a pad may be pressed into the pen at the grasp [m] (a thicker pen: bad input).
+MAX_PRESS_M = 0.0015
 
 
 def decode_allegro(cost: CostModel, settings: DecodeSettings = DecodeSettings(), *, hand: WritingHand | None = None,
@@ -44,6 +55,12 @@ class AllegroPlan:
         hand: the hand it was decoded for.
         letter: the robot-independent view (reference pen path on the paper).
         decode_seconds: wall time of the decoding [s], or None if the trajectory was loaded.
+        pen: ``physical`` or ``virtual`` (the section's).
+        pen_radius_m: the physical pen's radius [m].
+        gains: the object-level impedance's K_t, D_t [N/m, N s/m] in the paper's x, y on the
+            same clock (the Riccati of the letter's Q_t with the hand-plus-pen tool model), or None
+            for the virtual pen.
+        tool_mass_kg: the tool model's mass: the pads' apparent mass at the grasp plus the pen [kg].
     """
 
     trajectory: JointTrajectory
@@ -51,6 +68,90 @@ class AllegroPlan:
     hand: WritingHand
     letter: LetterPlan
     decode_seconds: float | None = None
+    pen: str = "virtual"
+    pen_radius_m: float = PEN_RADIUS
+    gains: ImpedanceGains | None = None
+    tool_mass_kg: float | None = None
+
+    def stiffness_along(self, t: float, direction) -> float:
+        """d^T K_t d [N/m] at time ``t`` (nearest sample) for a unit in-plane ``direction`` (3,) in W."""
+        if self.gains is None:
+            return float("nan")
+        i = int(np.clip(np.searchsorted(self.t, t), 0, len(self.t) - 1))
+        d = np.asarray(direction, dtype=float)[:2]
+        return float(d @ self.gains.K[i] @ d)
+
+
+def tool_mass(hand: WritingHand, pen_mass: float = PEN_MASS) -> float:
+    """The tool model's mass [kg]: the apparent translational mass of the three pads at the grasp,
+    ``sum_i (J_i M^-1 J_i^T)^-1`` (the mean of its in-plane diagonal), plus the pen's."""
+    plant = hand_plant()
+    ctx = plant.CreateDefaultContext()
+    plant.SetPositions(ctx, hand.q0)
+    M = plant.CalcMassMatrix(ctx)
+    W = plant.world_frame()
+    Lam = np.zeros((3, 3))
+    for tip in TRIPOD_TIPS:
+        J = plant.CalcJacobianTranslationalVelocity(ctx, JacobianWrtVariable.kV, plant.GetFrameByName(tip), np.zeros(3), W, W)
+        Lam += np.linalg.inv(J @ np.linalg.solve(M, J.T))
+    return float(np.mean(np.diag(Lam)[:2])) + pen_mass
+
+
+def grasp_torques(hand: WritingHand, *, pen_force_N: float, squeeze_N: float, pen_radius_m: float = PEN_RADIUS):
+    """(tau (16,) [N m], pad forces (3, 3) [N]) that hold the pen still at the grasp: the static
+    balance of the pen's weight and ``pen_force_N`` at its tip with ``squeeze_N``, plus gravity."""
+    plant = hand_plant()
+    ctx = plant.CreateDefaultContext()
+    plant.SetPositions(ctx, hand.q0)
+    geometry = tripod_geometry(hand.pen_tip0, radius=pen_radius_m)
+    origin = geometry.p_WCom
+    f = static_forces(geometry.contacts, geometry.normals, origin,
+                      pen_wrench(geometry, origin, paper_force_N=pen_force_N), squeeze_N)
+    W = plant.world_frame()
+    tau = -plant.CalcGravityGeneralizedForces(ctx)
+    for tip, fi in zip(TRIPOD_TIPS, f):
+        J = plant.CalcJacobianTranslationalVelocity(ctx, JacobianWrtVariable.kV, plant.GetFrameByName(tip), np.zeros(3), W, W)
+        tau += J.T @ fi
+    return tau, f
+
+
+def check_physical_grasp(hand: WritingHand, section: AllegroRobot) -> None:
+    """Raise :class:`UserError` (before any simulation) if the grasp cannot hold ``section``'s pen:
+    pads that would not touch a thinner pen or press more than 1.5 mm into a thicker one, or a
+    pen force and squeeze whose static balance needs more than the torque limit or leaves a pad's
+    friction cone (``friction_design``)."""
+    press = PAD_PRELOAD + section.pen_radius_m - PEN_RADIUS
+    if press <= 0:
+        raise UserError(f"robot.pen_radius_m = {section.pen_radius_m:g} m: the fingertips do not touch the pen "
+                        f"(the pads stop {-1e3 * press:.2f} mm short of it; the grasp holds a {1e3 * PEN_RADIUS:g} mm pen)")
+    if press > MAX_PRESS_M:
+        raise UserError(f"robot.pen_radius_m = {section.pen_radius_m:g} m: the pen is too thick for the grasp "
+                        f"(the pads would press {1e3 * press:.2f} mm into it, more than {1e3 * MAX_PRESS_M:g} mm)")
+    tau, f = grasp_torques(hand, pen_force_N=section.pen_force_N, squeeze_N=section.squeeze_N,
+                           pen_radius_m=section.pen_radius_m)
+    j = int(np.argmax(np.abs(tau)))
+    if abs(tau[j]) > section.effort_limit:
+        raise UserError(f"robot.pen_force_N = {section.pen_force_N:g} N with squeeze_N = {section.squeeze_N:g} N needs "
+                        f"{abs(tau[j]):.2f} N m at {hand.joint_names[j]}, above the {section.effort_limit:g} N m limit")
+    ratio = friction_ratio(f, tripod_geometry(hand.pen_tip0, radius=section.pen_radius_m).normals)
+    if np.any(ratio > section.friction_design):
+        raise UserError(f"robot.pen_force_N = {section.pen_force_N:g} N with squeeze_N = {section.squeeze_N:g} N: a pad "
+                        f"force leaves its friction cone ({ratio.max():.2f} > friction_design {section.friction_design:g})")
+
+
+def physical_gains(cost: CostModel, trajectory: JointTrajectory, hand: WritingHand, section: AllegroRobot, *,
+                   writing_s: float, t) -> tuple[ImpedanceGains, float]:
+    """K_t, D_t of the object-level impedance on the clock ``t``, and the tool model's mass [kg]:
+    the Riccati (:func:`~cewrite_drake.numerics.lqr.impedance_gains`) of the letter's Q_t scaled
+    to the paper (1/m^2) and turned into its axes."""
+    if len(cost.Q) != len(t):
+        raise UserError(f"the letter's cost has {len(cost.Q)} samples, its decoded trajectory {len(t)}")
+    s = float(trajectory.meta.get("scale_m_per_unit", section.letter_height_m / np.ptp(cost.x_ref[:, 1])))
+    A = hand.plane.axes[:2, :]  # letter axes -> the paper's x, y (W)
+    Q = np.einsum("ij,tjk,lk->til", A, np.asarray(cost.Q, dtype=float), A) / s**2
+    mass = tool_mass(hand)
+    gains = impedance_gains(Q, duration=writing_s, mass=mass, R=section.control_cost_R)
+    return ImpedanceGains(t=np.asarray(t, dtype=float), K=gains.K, D=gains.D, L=gains.L, S=gains.S), mass
 
 
 def plan_allegro(section: AllegroRobot, letter: LetterSource, *, seed: int, settle_s: float, writing_s: float,
@@ -59,11 +160,16 @@ def plan_allegro(section: AllegroRobot, letter: LetterSource, *, seed: int, sett
     path is written in ``writing_s`` seconds starting at ``settle_s`` (its samples keep their
     phase, ``(t_i - t_0) / (t_T - t_0)``)."""
     hand = writing_hand()
+    physical = section.pen == "physical"
+    if physical:
+        check_physical_grasp(hand, section)
+        if not letter.given:
+            raise UserError("robot.pen = physical needs the letter's cost (letter: artifact or shape) for its Q_t")
     decode_seconds = None
+    cost = load_cost(letter, seed, progress=progress) if (physical or not section.trajectory) else None
     if section.trajectory:
         trajectory = JointTrajectory.load(section.trajectory)
     else:
-        cost = load_cost(letter, seed, progress=progress)
         trajectory = decode_allegro(cost, section.decode_settings(seed=seed), hand=hand, progress=progress)
         decode_seconds = float(trajectory.meta["elapsed_seconds"])
     if list(trajectory.joint_names) != list(hand.joint_names):
@@ -75,9 +181,17 @@ def plan_allegro(section: AllegroRobot, letter: LetterSource, *, seed: int, sett
     tangent, normal = tangent_normal(xy)
     height = float(trajectory.meta.get("letter_height_m", section.letter_height_m))
     source = trajectory.meta.get("cost_source") or "decoded letter"
+    rmse = trajectory.meta.get("metrics", {}).get("pen_rmse_mm")
+    if rmse is not None and rmse > 1e3 * UNREACHABLE_FRACTION * height:
+        raise UserError(f"the letter is out of the hand's reach: its decoded pen path misses it by {rmse:.2f} mm RMS, "
+                        f"more than {100 * UNREACHABLE_FRACTION:g} % of its {1e3 * height:g} mm height")
+    gains = mass = None
+    if physical:
+        gains, mass = physical_gains(cost, trajectory, hand, section, writing_s=writing_s, t=t)
     return AllegroPlan(
         trajectory=trajectory, t=t, hand=hand,
         letter=LetterPlan(t=t, reference=np.asarray(trajectory.reference, dtype=float), tangent=tangent @ plane.axes.T,
                           normal=normal @ plane.axes.T, plane=plane, letter_height_m=height, source=str(source)),
-        decode_seconds=decode_seconds,
+        decode_seconds=decode_seconds, pen=section.pen, pen_radius_m=section.pen_radius_m, gains=gains,
+        tool_mass_kg=mass,
     )

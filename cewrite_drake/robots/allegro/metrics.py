@@ -8,28 +8,69 @@ from ...learning.decode import trajectory_metrics
 from .config import AllegroRobot
 from .decoding import AllegroPlan
 
+#: A contact force above this counts as touching [N].
+TOUCH_N = 1e-3
+
 
 def allegro_metrics(plan: AllegroPlan, section: AllegroRobot, trace: dict, info: dict) -> dict:
-    """Decoded vs executed pen path, grasp, joint tracking and torque, from a run's ``trace``
-    (``state``, ``desired_state``, ``grasp_distances``, ``actuation``) and its shared metrics in ``info``."""
+    """Decoded vs executed pen path, grasp, joint tracking and torque, from a run's ``trace`` and
+    its shared metrics in ``info``; for the physical pen also the pen's slip in the grasp, the
+    paper's and the pads' contact and the gains."""
     traj, hand = plan.trajectory, plan.hand
     n = len(hand.joint_names)
     decoded = trajectory_metrics(traj.pen_tip, traj.reference, np.zeros((len(traj.t), 0, 3)), traj.q, hand.lower,
                                  hand.upper, hand.plane, letter_height=plan.letter.letter_height_m)
     distances = trace["grasp_distances"]
     executed = info.get("tracking_rmse_mm", float("nan"))
-    return {
+    q_des = trace["q_ref"] if "q_ref" in trace else trace["desired_state"][:, :n]
+    out = {
+        "pen": plan.pen,
         "decoded_tracking_rmse_mm": decoded["pen_rmse_mm"],
         "tracking_rmse_ratio": executed / max(decoded["pen_rmse_mm"], 1e-12),
         "grasp_distance_error_mm": float(np.max(np.abs(distances - distances[0]))) * 1e3,
         "decoded_grasp_distance_error_mm": traj.meta.get("metrics", {}).get("grasp_distance_error_mm"),
         "decoded_joint_limit_violations": decoded["joint_limit_violations"],
-        "joint_tracking_rmse_rad": float(np.sqrt(np.mean((trace["state"][:, :n] - trace["desired_state"][:, :n]) ** 2))),
+        "joint_tracking_rmse_rad": float(np.sqrt(np.mean((trace["state"][:, :n] - q_des) ** 2))),
         "max_abs_actuation_Nm": float(np.max(np.abs(trace["actuation"]))),
+        "effort_limit_Nm": section.effort_limit,
         "decode_seconds": plan.decode_seconds,
     }
+    if plan.pen != "physical":
+        return out
+    w = trace["writing"]
+    pig = trace["pen_in_grasp"]
+    slip = np.linalg.norm(pig[:, :3] - pig[0, :3], axis=1) * 1e3
+    tilt = np.degrees(np.arccos(np.clip(np.einsum("nd,d->n", pig[:, 3:], pig[0, 3:]), -1.0, 1.0)))
+    forces = trace["contact_forces"]
+    f_paper = forces[:, 3]
+    lo, hi = section.pen_force_band_N
+    K = plan.gains.K
+    eig = np.linalg.eigvalsh(0.5 * (K + np.swapaxes(K, 1, 2)))
+    kappa_error = np.linalg.norm(trace["kappa_tip"] - trace["pen_tip"], axis=1) * 1e3
+    out.update({
+        "pen_slip_mm": float(slip.max()),
+        "pen_tilt_in_grasp_deg": float(tilt.max()),
+        "kappa_pen_distance_max_mm": float(kappa_error.max()),
+        "pen_force_command_N": section.pen_force_N,
+        "pen_force_band_N": [float(lo), float(hi)],
+        "pen_force_mean_N": float(f_paper[w].mean()) if w.any() else float("nan"),
+        "pen_force_std_N": float(f_paper[w].std()) if w.any() else float("nan"),
+        "contact_fraction": float(np.mean(f_paper[w] > TOUCH_N)) if w.any() else float("nan"),
+        "pen_force_in_band_fraction": float(np.mean((f_paper[w] >= lo) & (f_paper[w] <= hi))) if w.any() else float("nan"),
+        "fingertip_contact_fraction": [float(np.mean(forces[:, k] > TOUCH_N)) for k in range(3)],
+        "fingertip_force_mean_N": [float(forces[:, k].mean()) for k in range(3)],
+        "tool_mass_kg": plan.tool_mass_kg,
+        "stiffness_range_N_per_m": [float(eig.min()), float(eig.max())],
+        "stiffness_mean_N_per_m": float(np.mean(np.trace(K, axis1=1, axis2=2)) / 2),
+    })
+    return out
 
 
 def window_metrics(plan: AllegroPlan, t_mid: float) -> dict:
-    """No local stiffness: the hand tracks joint positions."""
-    return {}
+    """The physical pen's local stiffness [N/m] along the reference's normal and tangent at a
+    push's middle (the virtual pen tracks joint positions: none)."""
+    if plan.gains is None:
+        return {}
+    i = int(np.clip(np.searchsorted(plan.t, t_mid), 0, len(plan.t) - 1))
+    return {"stiffness_normal": plan.stiffness_along(t_mid, plan.letter.normal[i]),
+            "stiffness_tangent": plan.stiffness_along(t_mid, plan.letter.tangent[i])}

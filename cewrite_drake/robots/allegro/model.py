@@ -14,11 +14,12 @@ from pydrake.multibody.plant import MultibodyPlant
 
 from pydrake.multibody.parsing import Parser
 
-from ..models import add_package, add_welded_model
+from ..models import add_package, add_welded_model, models_dir
+from .grasp import PEN_RADIUS
 
 HAND_URL = "package://cewrite_drake/allegro/allegro_hand_right.urdf"
 TABLE_URL = "package://cewrite_drake/allegro/writing_table.sdf"
-PEN_URL = "package://cewrite_drake/allegro/pen.sdf"
+PEN_BODY = "pen"
 MODEL_NAME = "allegro"
 
 # hand_root in the world: the palm above the paper, fingers reaching forward and down to a pen
@@ -36,6 +37,7 @@ DEFAULT_GRASP = (
     0.9586433114815602, 0.5713307301809749, 0.8803469329661703, 0.7529832045885432,  # thumb
 )
 WRITING_JOINTS = tuple(range(0, 8)) + tuple(range(12, 16))  # index, middle, thumb: 12 DOF
+RING_JOINTS = tuple(range(8, 12))
 
 
 def hand_mount():
@@ -63,9 +65,16 @@ def add_table(plant, *, X_WT):
     return add_welded_model(plant, TABLE_URL, "table_top", X_WT)
 
 
-def add_pen(plant):
-    """Parse the pen into ``plant`` as a free body (no weld, no joint); returns its model instance."""
+def add_pen(plant, *, radius: float = PEN_RADIUS, X_WPen=None):
+    """Parse the pen into ``plant`` as a free body (no weld, no joint), its barrel ``radius`` [m]
+    (the file's 4 mm replaced), its default pose X_WPen; returns its model instance."""
     parser = Parser(plant)
     add_package(parser)
-    (pen,) = parser.AddModels(url=PEN_URL)
+    text = (models_dir() / "allegro" / "pen.sdf").read_text()
+    barrel = f"<radius>{PEN_RADIUS:g}</radius>"
+    if text.count(barrel) != 2:
+        raise ValueError("pen.sdf: expected the barrel radius in its visual and its collision")
+    (pen,) = parser.AddModelsFromString(text.replace(barrel, f"<radius>{float(radius)!r}</radius>"), "sdf")
+    if X_WPen is not None:
+        plant.SetDefaultFloatingBaseBodyPose(plant.GetBodyByName(PEN_BODY, pen), X_WPen)
     return pen

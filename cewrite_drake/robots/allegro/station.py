@@ -1,8 +1,9 @@
-"""The Allegro hand in the writing diagram: its models, its controller and its virtual pen.
+"""The Allegro hand in the writing diagram: its models, its controllers and its pen.
 
-:func:`add_models` adds the hand (fingers down) and the writing table, whose paper is where the
-pen tip of the grasp touches it, before the plant is finalized. :func:`add_systems` adds, after
-it, the named systems ``trajectory`` (Drake's ``TrajectorySource`` of the decoded q(t), a cubic
+:func:`add_models` adds the hand and the writing table, whose paper is where the pen tip of the
+grasp touches it, and for ``pen: physical`` the pen body, before the plant is finalized.
+:func:`add_systems` adds, after it, the physical pen's systems (:func:`add_physical_systems`) or
+for ``pen: virtual`` the named systems ``trajectory`` (Drake's ``TrajectorySource`` of the decoded q(t), a cubic
 spline with zero end velocities, and its first two derivatives), ``pd_control`` (Drake's
 ``InverseDynamicsController``: joint PD with gains kp [1/s^2] and kd [1/s], mass-matrix scaled,
 gravity compensated, the spline's acceleration as feedforward), ``effort_limit`` (a
@@ -11,26 +12,43 @@ gravity compensated, the spline's acceleration as feedforward), ``effort_limit``
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
-from pydrake.math import RigidTransform
+from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.controllers import InverseDynamicsController
-from pydrake.systems.primitives import Saturation
+from pydrake.systems.primitives import Demultiplexer, DiscreteDerivative, Saturation
 from pydrake.trajectories import PiecewisePolynomial
 
 from ..base import RobotPorts, add_trajectory_source
 from .config import AllegroRobot
 from .decoding import AllegroPlan
-from .kinematics import TRIPOD_TIPS
-from .model import add_hand, add_table
-from .systems import VirtualFramePen
+from .grasp import PAD_RADIUS, PEN_COM_S, PEN_LENGTH, PEN_MASS, tripod_geometry
+from .kinematics import TRIPOD_TIPS, virtual_frame
+from .model import PEN_BODY, RING_JOINTS, add_hand, add_pen, add_table, hand_plant
+from .systems import GraspContacts, ObjectImpedanceController, ObjectImpedanceGains, PhysicalPen, VirtualFramePen
 
 
-def add_models(plant, plan: AllegroPlan):
-    """Add the hand and the table (paper at the grasp's pen tip) to an unfinalized ``plant``; returns the hand's model instance."""
+@dataclass
+class AllegroModels:
+    """The model instances :func:`add_models` added (``pen`` None for the virtual pen)."""
+
+    hand: object
+    table: object
+    pen: object | None = None
+
+
+def add_models(plant, plan: AllegroPlan) -> AllegroModels:
+    """Add the hand and the table (paper at the grasp's pen tip) to an unfinalized ``plant``, and
+    for the physical pen the pen, a free body resting in the grasp; returns the model instances."""
     hand = plan.hand
-    model = add_hand(plant)
-    add_table(plant, X_WT=RigidTransform([*hand.pen_tip0[:2], hand.table_height]))
-    return model
+    models = AllegroModels(hand=add_hand(plant),
+                           table=add_table(plant, X_WT=RigidTransform([*hand.pen_tip0[:2], hand.table_height])))
+    if plan.pen == "physical":
+        geometry = tripod_geometry(hand.pen_tip0, radius=plan.pen_radius_m)
+        models.pen = add_pen(plant, radius=plan.pen_radius_m,
+                             X_WPen=RigidTransform(RotationMatrix(geometry.R_WPn), geometry.p_WTip))
+    return models
 
 
 def joint_trajectory(plan: AllegroPlan) -> PiecewisePolynomial:
@@ -41,13 +59,21 @@ def joint_trajectory(plan: AllegroPlan) -> PiecewisePolynomial:
     return PiecewisePolynomial.CubicWithContinuousSecondDerivatives(plan.t, q.T, zero, zero)
 
 
-def add_systems(builder, plant, scene_graph, model, plan: AllegroPlan, section: AllegroRobot):
+def add_systems(builder, plant, scene_graph, models: AllegroModels, plan: AllegroPlan, section: AllegroRobot):
+    """Add the robot's systems: :func:`add_physical_systems` or :func:`add_virtual_systems`."""
+    if plan.pen == "physical":
+        return add_physical_systems(builder, plant, scene_graph, models, plan, section)
+    return add_virtual_systems(builder, plant, scene_graph, models, plan, section)
+
+
+def add_virtual_systems(builder, plant, scene_graph, models: AllegroModels, plan: AllegroPlan, section: AllegroRobot):
     """Add the trajectory source, the PD controller, the torque limit and the virtual pen.
 
     Returns ``(ports, info)``: the :class:`~cewrite_drake.robots.base.RobotPorts` (logs:
     ``desired_state`` (2 n_q) [rad, rad/s], ``actuation`` (n_q) [N m], ``grasp_distances`` (3) [m]) and the
     facts ``{"pen_length_m": |p_VP|}`` (to draw the virtual pen).
     """
+    model = models.hand
     n = plant.num_positions(model)
     # [q; qdot; qddot] from one source: the first 2 n are the desired state, the rest the feedforward.
     desired, a_ref = add_trajectory_source(builder, "trajectory", joint_trajectory(plan), (2 * n, n),
@@ -78,3 +104,73 @@ def add_systems(builder, plant, scene_graph, model, plan: AllegroPlan, section: 
         logs={"desired_state": desired, "actuation": limit.get_output_port(), "grasp_distances": pen.grasp_port},
     )
     return ports, {"pen_length_m": plan.hand.pen_length}
+
+
+def _geometries(plant, body):
+    return plant.GetCollisionGeometriesForBody(body)
+
+
+def add_physical_systems(builder, plant, scene_graph, models: AllegroModels, plan: AllegroPlan, section: AllegroRobot):
+    """Add the physical pen's systems: ``trajectory`` (the decoded q_ref, qdot_ref), ``gains``
+    (K_t, D_t, Drake's ``TrajectorySource``, linear between samples), ``encoders`` (the hand's
+    measured joint positions; the plant's velocities are not read), ``velocity_estimate`` (Drake's
+    ``DiscreteDerivative`` of the positions at the plant's step), ``object_impedance``
+    (:class:`~.systems.ObjectImpedanceController`), ``effort_limit``, ``pen`` (the pen body's tip and
+    its pose in the grasp), ``virtual_pen`` (kappa(q), the decoder's pen, for comparison) and
+    ``grasp_contacts`` (the pads' and the paper's forces on the pen).
+
+    Returns ``(ports, info)``: logs ``q_ref`` (16), ``actuation`` (16) [N m] after the limit,
+    ``pad_forces`` (9) commanded [N], ``contact_forces`` (4) [N], ``pen_in_grasp`` (6),
+    ``kappa_tip`` (3) [m], ``grasp_distances`` (3) [m]; info: the pen's length, the tool mass.
+    """
+    hand = plan.hand
+    model = models.hand
+    n = plant.num_positions(model)
+    controller_plant = hand_plant()
+    q_ref, v_ref = add_trajectory_source(builder, "trajectory", joint_trajectory(plan), (n, n), derivative_order=1)
+    T = len(plan.t)
+    gains = PiecewisePolynomial.FirstOrderHold(plan.t, np.hstack([plan.gains.K.reshape(T, 4), plan.gains.D.reshape(T, 4)]).T)
+    K, D = add_trajectory_source(builder, "gains", gains, (4, 4))
+    state = plant.get_state_output_port(model)
+    encoders = builder.AddNamedSystem("encoders", Demultiplexer(output_ports_sizes=[n, n]))
+    builder.Connect(state, encoders.get_input_port())
+    q_meas = encoders.get_output_port(0)
+    velocity = builder.AddNamedSystem("velocity_estimate", DiscreteDerivative(n, plant.time_step(), True))
+    builder.Connect(q_meas, velocity.get_input_port())
+    geometry = tripod_geometry(hand.pen_tip0, radius=plan.pen_radius_m)
+    p_V0, R_V0 = virtual_frame(*hand.fk.tip_positions(hand.q0))
+    controller = builder.AddNamedSystem("object_impedance", ObjectImpedanceController(
+        controller_plant, TRIPOD_TIPS, p_VTip=R_V0.T @ (geometry.p_WTip - p_V0), p_VCom=R_V0.T @ (geometry.p_WCom - p_V0),
+        n_V=geometry.normals @ R_V0, pad_radius=PAD_RADIUS, pen_mass=PEN_MASS, q_ring=RING_JOINTS,
+        gains=ObjectImpedanceGains(
+            pen_force=section.pen_force_N, squeeze=section.squeeze_N, friction=section.friction_design,
+            k_rot=section.rotation_stiffness, d_rot=section.rotation_damping, d_normal=section.normal_damping,
+            k_posture=section.posture_kp, d_posture=section.posture_kd),
+    ))
+    for name, port in (("q", q_meas), ("v", velocity.get_output_port()), ("q_ref", q_ref), ("v_ref", v_ref),
+                       ("K", K), ("D", D)):
+        builder.Connect(port, controller.GetInputPort(name))
+    limit = builder.AddNamedSystem(
+        "effort_limit", Saturation(np.full(n, -section.effort_limit), np.full(n, section.effort_limit))
+    )
+    builder.Connect(controller.actuation_port, limit.get_input_port())
+    builder.Connect(limit.get_output_port(), plant.get_actuation_input_port(model))
+    pen_body = plant.GetBodyByName(PEN_BODY, models.pen)
+    pen = builder.AddNamedSystem("pen", PhysicalPen(pen_body.index(), hand.fk, n))
+    builder.Connect(plant.get_body_poses_output_port(), pen.GetInputPort("body_poses"))
+    builder.Connect(state, pen.state_port)
+    virtual = builder.AddNamedSystem("virtual_pen", VirtualFramePen(hand.kappa))
+    builder.Connect(state, virtual.state_port)
+    pads = [plant.GetBodyByName(tip, model) for tip in TRIPOD_TIPS]
+    paper = plant.GetBodyByName("table_top", models.table)
+    contacts = builder.AddNamedSystem("grasp_contacts", GraspContacts(
+        _geometries(plant, pen_body), pen_body.index(), [(_geometries(plant, b), b.index()) for b in pads + [paper]]))
+    builder.Connect(plant.get_contact_results_output_port(), contacts.GetInputPort("contact_results"))
+    ports = RobotPorts(
+        model=model, state=state, pen_tip=pen.pen_tip_port, q_initial=np.asarray(plan.trajectory.q[0], dtype=float),
+        push_points=[(pen_body.index(), np.array([0.0, 0.0, PEN_COM_S]))],
+        logs={"q_ref": q_ref, "actuation": limit.get_output_port(), "pad_forces": controller.pad_forces_port,
+              "contact_forces": contacts.forces_port, "pen_in_grasp": pen.pen_in_grasp_port,
+              "kappa_tip": virtual.pen_tip_port, "grasp_distances": virtual.grasp_port},
+    )
+    return ports, {"pen_length_m": PEN_LENGTH, "tool_mass_kg": plan.tool_mass_kg}

@@ -2,6 +2,10 @@
 
 * :class:`VirtualFramePen`: the pen tip (and the virtual frame's origin and the fingertip
   distances) from the plant's state, by the batched kinematics of :mod:`.kinematics`.
+* :class:`ObjectImpedanceController`: the physical pen's controller (virtual-frame impedance
+  with the letter's K_t, D_t, grasp-map force distribution, internal squeeze, null-space posture).
+* :class:`PhysicalPen`: the pen body's tip and its pose in the virtual frame (slip).
+* :class:`GraspContacts`: the pads' and the paper's forces on the pen from the contact results.
 
 The decoded q(t) comes from Drake's ``TrajectorySource`` (see :mod:`.station`); the ink is the
 simulation layer's, shared with the other robot.
@@ -9,11 +13,18 @@ simulation layer's, shared with the other robot.
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+
 import numpy as np
 from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import ContactResults
+from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
-from .kinematics import PenKappa, pen_from_components
+from .grasp import GRAVITY, friction_ratio, grasp_map, skew, squeeze_forces
+from .kinematics import PenKappa, pen_from_components, virtual_frame
 
 
 class VirtualFramePen(LeafSystem):
@@ -57,3 +68,277 @@ class VirtualFramePen(LeafSystem):
     def CalcGraspDistances(self, context, output: BasicVector):
         p = self._tips(context)[:, :, 0]
         output.SetFromVector([np.linalg.norm(p[a] - p[b]) for a, b in ((0, 1), (0, 2), (1, 2))])
+
+
+def _rotation_vector(R) -> np.ndarray:
+    """Axis-angle vector (3,) of a rotation matrix (3, 3) near the identity (the log map, angle < pi)."""
+    c = min(max(0.5 * (float(np.trace(R)) - 1.0), -1.0), 1.0)
+    angle = math.acos(c)
+    w = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    s = math.sin(angle)
+    return w * (angle / s) if s > 1e-9 else w
+
+
+@dataclass(frozen=True)
+class ObjectImpedanceGains:
+    """The constant part of the object-level impedance (the letter's K_t, D_t come on ports).
+
+    Attributes:
+        pen_force: the pen-tip force on the paper the grasp is balanced for [N].
+        squeeze: internal squeeze along each pad's inward normal [N].
+        friction: the friction coefficient every commanded pad force is kept inside.
+        k_rot, d_rot: orientation hold of the virtual frame [N m/rad, N m s/rad].
+        d_normal: damping along the paper's normal [N s/m].
+        k_posture, d_posture: decoded-joint tracking in each finger's null space [N m/rad, N m s/rad].
+        k_ring, d_ring: PD holding the unused ring finger [N m/rad, N m s/rad].
+    """
+
+    pen_force: float = 0.7
+    squeeze: float = 1.5
+    friction: float = 0.5
+    k_rot: float = 1.0
+    d_rot: float = 0.01
+    d_normal: float = 5.0
+    k_posture: float = 0.2
+    d_posture: float = 0.005
+    k_ring: float = 1.0
+    d_ring: float = 0.01
+
+
+class ObjectImpedanceController(LeafSystem):
+    """Object-level (virtual-frame) impedance of a three-finger grasp (the paper's ref. [14] style).
+
+    From the measured joint positions q and an estimate of their velocity v (the hand measures
+    positions only; see :mod:`.station`), with the fingertip pad centres p_i(q), their Jacobians
+    J_i (3 x 16) and the virtual frame V (origin = their mean, axes of Fig. 10), the same at the
+    decoded q_ref(t), qdot_ref(t):
+
+        F_V = [K_t e_xy + D_t edot_xy ; d_n edot_z ; k_rot log(R_Vref R_V^T) - d_rot w_V]   (about p_V)
+        f   = G^+ (F_V - w_ext) + (I - G^+ G) f_squeeze        (f: forces of the pads ON the pen)
+        tau = sum_i J_i^T f_i - tau_g(q) + N_i (k_p (q_ref - q) + d_p (qdot_ref - v)) + ring PD
+
+    with e = p_Vref - p_V, the letter's K_t, D_t (2 x 2, the Riccati of Q_t, in the paper's x, y)
+    on ports, G the grasp map of the pad contacts where the pen model (rigid in V, as at the grasp)
+    puts them, w_ext the pen's weight plus the paper's reaction ``pen_force`` at the tip (the
+    static balance: the pen-tip force is regulated by feedforward, the hand has no force sensor
+    there), f_squeeze an equal inward squeeze, N_i the null-space projector of finger i (its one
+    joint motion that leaves the pad in place). If a commanded pad force leaves the friction cone
+    ``friction``, the internal part is scaled up (x1.5, x2, x3) until all are inside.
+
+    Input ports: ``q`` (16) [rad], ``v`` (16) [rad/s], ``q_ref`` (16), ``v_ref`` (16), ``K`` (4),
+    ``D`` (4) row-major 2x2 [N/m, N s/m].
+    Output ports: ``actuation`` (16) [N m] (before the torque limit), ``pad_forces`` (9) the
+    commanded f [N].
+    Cache entries: the controller plant's Contexts at q and at q_ref (in this system's Context),
+    the command (25 numbers) computed once per input.
+    """
+
+    def __init__(self, controller_plant, tips, *, p_VTip, p_VCom, n_V, pad_radius: float, pen_mass: float,
+                 q_ring, gains: ObjectImpedanceGains):
+        super().__init__()
+        self._plant = controller_plant
+        self._frames = [controller_plant.GetFrameByName(t) for t in tips]
+        self._W = controller_plant.world_frame()
+        n = controller_plant.num_positions()
+        self._n = n
+        self._p_VTip = np.asarray(p_VTip, dtype=float)
+        self._p_VCom = np.asarray(p_VCom, dtype=float)
+        self._n_V = np.asarray(n_V, dtype=float)  # (3 pads, 3) outward barrel normals in V
+        self._pad_radius = float(pad_radius)
+        self._pen_mass = float(pen_mass)
+        self._ring = np.asarray(q_ring, dtype=int)
+        self._g = gains
+        self._columns = []  # per finger: the joints that move its pad (from the model's Jacobian sparsity)
+        self._q_port = self.DeclareVectorInputPort("q", n)
+        self._v_port = self.DeclareVectorInputPort("v", n)
+        self._q_ref_port = self.DeclareVectorInputPort("q_ref", n)
+        self._v_ref_port = self.DeclareVectorInputPort("v_ref", n)
+        self._K_port = self.DeclareVectorInputPort("K", 4)
+        self._D_port = self.DeclareVectorInputPort("D", 4)
+        ctx = controller_plant.CreateDefaultContext()
+        for f in self._frames:
+            J = controller_plant.CalcJacobianTranslationalVelocity(ctx, JacobianWrtVariable.kV, f, np.zeros(3),
+                                                                   self._W, self._W)
+            self._columns.append(np.flatnonzero(np.abs(J).sum(axis=0) > 0))
+        tickets = {self.input_port_ticket(p.get_index()) for p in
+                   (self._q_port, self._v_port, self._q_ref_port, self._v_ref_port, self._K_port, self._D_port)}
+        self._command_entry = self.DeclareCacheEntry(
+            description="tau (16) [N m] and the commanded pad forces (9) [N]",
+            value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros(n + 9)), calc=self._CalcCommand),
+            prerequisites_of_calc=tickets,
+        )
+        self._contexts_entry = self.DeclareCacheEntry(
+            description="controller plant contexts at q and at q_ref",
+            value_producer=ValueProducer(
+                allocate=lambda: AbstractValue.Make([controller_plant.CreateDefaultContext(),
+                                                     controller_plant.CreateDefaultContext()]),
+                calc=self._CalcContexts),
+            prerequisites_of_calc={self.input_port_ticket(self._q_port.get_index()),
+                                   self.input_port_ticket(self._q_ref_port.get_index())},
+        )
+        self.actuation_port = self.DeclareVectorOutputPort("actuation", n, self.CalcActuation)
+        self.pad_forces_port = self.DeclareVectorOutputPort("pad_forces", 9, self.CalcPadForces)
+
+    def _CalcContexts(self, context, value):
+        at_q, at_ref = value.get_mutable_value()
+        self._plant.SetPositions(at_q, self._q_port.Eval(context))
+        self._plant.SetPositions(at_ref, self._q_ref_port.Eval(context))
+
+    def _pads(self, ctx, v):
+        """Pad centres (3, 3) [m], their Jacobians [3 x (3, 16)] and velocities (3, 3) [m/s] at ``ctx``'s q."""
+        plant = self._plant
+        p = np.array([plant.CalcPointsPositions(ctx, f, np.zeros(3), self._W)[:, 0] for f in self._frames])
+        J = [plant.CalcJacobianTranslationalVelocity(ctx, JacobianWrtVariable.kV, f, np.zeros(3), self._W, self._W)
+             for f in self._frames]
+        v_p = np.array([Ji @ v for Ji in J])
+        return p, J, v_p
+
+    @staticmethod
+    def _frame_velocity(p, v_p, p_V):
+        """(v_V, w_V): the rigid motion that best explains the pads' velocities (least squares)."""
+        v_V = v_p.mean(axis=0)
+        A = np.vstack([-skew(pi - p_V) for pi in p])
+        w = np.linalg.lstsq(A, (v_p - v_V).reshape(-1), rcond=None)[0]
+        return v_V, w
+
+    def command(self, q, v, q_ref, v_ref, K, D, contexts=None):
+        """(tau (16,) [N m], pad forces (3, 3) [N]) for the given inputs (see the class doc);
+        ``contexts``: controller-plant Contexts already at q and at q_ref (default: made here)."""
+        g = self._g
+        if contexts is None:
+            contexts = [self._plant.CreateDefaultContext(), self._plant.CreateDefaultContext()]
+            self._plant.SetPositions(contexts[0], q)
+            self._plant.SetPositions(contexts[1], q_ref)
+        p, J, v_p = self._pads(contexts[0], v)
+        p_r, _, v_pr = self._pads(contexts[1], v_ref)
+        p_V, R_V = virtual_frame(*p)
+        p_Vr, R_Vr = virtual_frame(*p_r)
+        v_V, w_V = self._frame_velocity(p, v_p, p_V)
+        v_Vr = v_pr.mean(axis=0)
+        e, edot = p_Vr - p_V, v_Vr - v_V
+        K2, D2 = np.asarray(K).reshape(2, 2), np.asarray(D).reshape(2, 2)
+        force = np.concatenate([K2 @ e[:2] + D2 @ edot[:2], [g.d_normal * edot[2]]])
+        moment = g.k_rot * _rotation_vector(R_Vr @ R_V.T) - g.d_rot * w_V
+        F_V = np.concatenate([force, moment])
+        normals = self._n_V @ R_V.T
+        contacts = p - self._pad_radius * normals
+        weight = np.array([0.0, 0.0, -self._pen_mass * GRAVITY])
+        paper = np.array([0.0, 0.0, g.pen_force])
+        tip, com = p_V + R_V @ self._p_VTip, p_V + R_V @ self._p_VCom
+        w_ext = np.concatenate([weight + paper, np.cross(com - p_V, weight) + np.cross(tip - p_V, paper)])
+        G = grasp_map(contacts, p_V)
+        G_pinv = np.linalg.pinv(G)
+        external = (G_pinv @ (F_V - w_ext)).reshape(3, 3)
+        internal = ((np.eye(9) - G_pinv @ G) @ squeeze_forces(normals, g.squeeze).reshape(-1)).reshape(3, 3)
+        for scale in (1.0, 1.5, 2.0, 3.0):
+            f = external + scale * internal
+            if np.all(friction_ratio(f, normals) <= g.friction):
+                break
+        plant, ctx = self._plant, contexts[0]
+        tau = -plant.CalcGravityGeneralizedForces(ctx)
+        posture = g.k_posture * (q_ref - q) + g.d_posture * (v_ref - v)
+        for Ji, fi, cols in zip(J, f, self._columns):
+            tau += Ji.T @ fi
+            Jc = Ji[:, cols]
+            tau[cols] += posture[cols] - np.linalg.pinv(Jc) @ (Jc @ posture[cols])
+        r = self._ring
+        tau[r] += g.k_ring * (q_ref[r] - q[r]) - g.d_ring * v[r]
+        return tau, f
+
+    def _CalcCommand(self, context, value):
+        tau, f = self.command(self._q_port.Eval(context), self._v_port.Eval(context), self._q_ref_port.Eval(context),
+                              self._v_ref_port.Eval(context), self._K_port.Eval(context), self._D_port.Eval(context),
+                              contexts=self._contexts_entry.Eval(context))
+        value.set_value(np.concatenate([tau, f.reshape(-1)]))
+
+    def CalcActuation(self, context, output):
+        output.SetFromVector(self._command_entry.Eval(context)[: self._n])
+
+    def CalcPadForces(self, context, output):
+        output.SetFromVector(self._command_entry.Eval(context)[self._n:])
+
+
+class PhysicalPen(LeafSystem):
+    """The pen body's writing point and its pose in the fingertips' virtual frame (the simulated
+    truth, for logs, metrics and checks; no controller reads it).
+
+    Input ports: ``body_poses`` (the plant's), ``state`` (the hand's [q; v]).
+    Output ports: ``pen_tip`` (3) p_WTip [m]; ``pen_in_grasp`` (6) the pen tip and the pen's axis
+    in the virtual frame V of the pads (p_VTip [m], unit z_V), whose drift is the slip.
+    """
+
+    def __init__(self, pen_body_index, fk, n_q: int):
+        super().__init__()
+        self._pen = int(pen_body_index)
+        self._fk = fk
+        self._n_q = n_q
+        self._poses_port = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+        self.state_port = self.DeclareVectorInputPort("state", 2 * n_q)
+        self.pen_tip_port = self.DeclareVectorOutputPort("pen_tip", 3, self.CalcPenTip)
+        self.pen_in_grasp_port = self.DeclareVectorOutputPort("pen_in_grasp", 6, self.CalcPenInGrasp)
+
+    def _pose(self, context):
+        return self._poses_port.Eval(context)[self._pen]
+
+    def CalcPenTip(self, context, output):
+        output.SetFromVector(self._pose(context).translation())
+
+    def CalcPenInGrasp(self, context, output):
+        X = self._pose(context)
+        tips = self._fk.tip_positions(self.state_port.Eval(context)[: self._n_q])
+        p_V, R_V = virtual_frame(*tips)
+        output.SetFromVector(np.concatenate([R_V.T @ (X.translation() - p_V), R_V.T @ X.rotation().matrix()[:, 2]]))
+
+
+class GraspContacts(LeafSystem):
+    """The contact forces on the pen, by what touches it, from the plant's ``ContactResults``
+    (hydroelastic patches and point pairs alike; the simulated truth, for logs and metrics).
+
+    Args:
+        pen_geometries: GeometryIds of the pen's collision geometry; pen_body: its body index.
+        others: [(GeometryIds, body index)] of the thumb, index and middle pads and the paper.
+
+    Input port: ``contact_results``.
+    Output port: ``forces`` (4) [N]: the magnitude of each pad's force on the pen (thumb, index,
+    middle), and the paper's normal (+z) force on the pen.
+    """
+
+    def __init__(self, pen_geometries, pen_body, others):
+        super().__init__()
+        self._pen_geometries = set(pen_geometries)
+        self._pen_body = pen_body
+        self._slot_of_geometry = {g: k for k, (geometries, _) in enumerate(others) for g in geometries}
+        self._slot_of_body = {body: k for k, (_, body) in enumerate(others)}
+        self._contact_port = self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults()))
+        self.forces_port = self.DeclareVectorOutputPort("forces", 4, self.CalcForces)
+
+    def forces(self, results) -> np.ndarray:
+        """(4,) the output for one ``ContactResults``: per pad |f| [N], then the paper's f_z [N]."""
+        sums = np.zeros((4, 3))
+        for i in range(results.num_hydroelastic_contacts()):
+            info = results.hydroelastic_contact_info(i)
+            surface = info.contact_surface()
+            f_on_m = info.F_Ac_W().translational()  # on the body of geometry M
+            if surface.id_M() in self._pen_geometries:
+                k, f_pen = self._slot_of_geometry.get(surface.id_N()), f_on_m
+            elif surface.id_N() in self._pen_geometries:
+                k, f_pen = self._slot_of_geometry.get(surface.id_M()), -f_on_m
+            else:
+                continue
+            if k is not None:
+                sums[k] += f_pen
+        for i in range(results.num_point_pair_contacts()):
+            info = results.point_pair_contact_info(i)
+            f_on_b = info.contact_force()  # on body B
+            if info.bodyB_index() == self._pen_body:
+                k, f_pen = self._slot_of_body.get(info.bodyA_index()), f_on_b
+            elif info.bodyA_index() == self._pen_body:
+                k, f_pen = self._slot_of_body.get(info.bodyB_index()), -f_on_b
+            else:
+                continue
+            if k is not None:
+                sums[k] += f_pen
+        return np.concatenate([np.linalg.norm(sums[:3], axis=1), [sums[3, 2]]])
+
+    def CalcForces(self, context, output):
+        output.SetFromVector(self.forces(self._contact_port.Eval(context)))
