@@ -35,6 +35,8 @@ class AllegroRobot:
         control_cost_R: R = control_cost_R * I of the Riccati on Q_t [1/N^2].
         rotation_stiffness, rotation_damping: the virtual frame's orientation hold [N m/rad, N m s/rad].
         normal_damping: damping of the virtual frame along the paper's normal [N s/m].
+        shape_stiffness, shape_damping: each pad held at its place in the reference grasp relative to
+            the virtual frame, along the barrel, by internal forces [N/m, N s/m].
         posture_kp, posture_kd: tracking of the decoded joints within each finger's null space
             (the joint motion that leaves the fingertip in place) [N m/rad, N m s/rad].
     """
@@ -46,7 +48,7 @@ class AllegroRobot:
     kp: float = 400.0
     kd: float = 40.0
     effort_limit: float = 0.7
-    pen: str = "physical"
+    pen: str = "virtual"
     pen_radius_m: float = 0.004
     pen_force_N: float = 0.7
     pen_force_band_N: list[float] = field(default_factory=lambda: [0.35, 1.05])
@@ -56,6 +58,8 @@ class AllegroRobot:
     rotation_stiffness: float = 1.0
     rotation_damping: float = 0.01
     normal_damping: float = 5.0
+    shape_stiffness: float = 50.0
+    shape_damping: float = 0.3
     posture_kp: float = 0.2
     posture_kd: float = 0.005
 
@@ -64,11 +68,15 @@ class AllegroRobot:
         if self.pen not in PENS:
             raise UserError(f"{where}.pen must be one of {', '.join(PENS)}, got {self.pen!r}")
         for name in ("kp", "kd", "effort_limit", "letter_height_m", "pen_radius_m", "pen_force_N", "squeeze_N",
-                     "friction_design", "control_cost_R", "rotation_stiffness", "rotation_damping", "normal_damping",
-                     "posture_kp", "posture_kd"):
+                     "friction_design", "control_cost_R"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise UserError(f"{where}.{name} must be positive, got {v!r}")
+        for name in ("rotation_stiffness", "rotation_damping", "normal_damping", "shape_stiffness", "shape_damping",
+                     "posture_kp", "posture_kd"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise UserError(f"{where}.{name} must be non-negative, got {v!r}")
         band = self.pen_force_band_N
         if not (len(band) == 2 and all(math.isfinite(b) for b in band) and 0 <= band[0] < self.pen_force_N < band[1]):
             raise UserError(f"{where}.pen_force_band_N must be [low, high] around pen_force_N, got {band}")

@@ -145,7 +145,8 @@ def add_physical_systems(builder, plant, scene_graph, models: AllegroModels, pla
         gains=ObjectImpedanceGains(
             pen_force=section.pen_force_N, squeeze=section.squeeze_N, friction=section.friction_design,
             k_rot=section.rotation_stiffness, d_rot=section.rotation_damping, d_normal=section.normal_damping,
-            k_posture=section.posture_kp, d_posture=section.posture_kd),
+            k_posture=section.posture_kp, d_posture=section.posture_kd,
+            k_shape=section.shape_stiffness, d_shape=section.shape_damping),
     ))
     for name, port in (("q", q_meas), ("v", velocity.get_output_port()), ("q_ref", q_ref), ("v_ref", v_ref),
                        ("K", K), ("D", D)):

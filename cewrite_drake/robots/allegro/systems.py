@@ -90,6 +90,8 @@ class ObjectImpedanceGains:
         k_rot, d_rot: orientation hold of the virtual frame [N m/rad, N m s/rad].
         d_normal: damping along the paper's normal [N s/m].
         k_posture, d_posture: decoded-joint tracking in each finger's null space [N m/rad, N m s/rad].
+        k_shape, d_shape: each pad held at its place in the reference grasp relative to V, along the
+            barrel's surface, by internal forces (the grasp's shape) [N/m, N s/m].
         k_ring, d_ring: PD holding the unused ring finger [N m/rad, N m s/rad].
     """
 
@@ -101,6 +103,8 @@ class ObjectImpedanceGains:
     d_normal: float = 5.0
     k_posture: float = 0.2
     d_posture: float = 0.005
+    k_shape: float = 50.0
+    d_shape: float = 0.3
     k_ring: float = 1.0
     d_ring: float = 0.01
 
@@ -114,14 +118,16 @@ class ObjectImpedanceController(LeafSystem):
     decoded q_ref(t), qdot_ref(t):
 
         F_V = [K_t e_xy + D_t edot_xy ; d_n edot_z ; k_rot log(R_Vref R_V^T) - d_rot w_V]   (about p_V)
-        f   = G^+ (F_V - w_ext) + (I - G^+ G) f_squeeze        (f: forces of the pads ON the pen)
+        f   = G^+ (F_V - w_ext) + (I - G^+ G) (f_squeeze + f_shape)   (f: forces of the pads ON the pen)
         tau = sum_i J_i^T f_i - tau_g(q) + N_i (k_p (q_ref - q) + d_p (qdot_ref - v)) + ring PD
 
     with e = p_Vref - p_V, the letter's K_t, D_t (2 x 2, the Riccati of Q_t, in the paper's x, y)
     on ports, G the grasp map of the pad contacts where the pen model (rigid in V, as at the grasp)
     puts them, w_ext the pen's weight plus the paper's reaction ``pen_force`` at the tip (the
     static balance: the pen-tip force is regulated by feedforward, the hand has no force sensor
-    there), f_squeeze an equal inward squeeze, N_i the null-space projector of finger i (its one
+    there), f_squeeze an equal inward squeeze, f_shape a spring-damper holding each pad where it
+    sits relative to V in the reference grasp, along the barrel's surface (without it the
+    fingertips creep around the pen: internal motions have no other stiffness), N_i the null-space projector of finger i (its one
     joint motion that leaves the pad in place). If a commanded pad force leaves the friction cone
     ``friction``, the internal part is scaled up (x1.5, x2, x3) until all are inside.
 
@@ -229,7 +235,15 @@ class ObjectImpedanceController(LeafSystem):
         G = grasp_map(contacts, p_V)
         G_pinv = np.linalg.pinv(G)
         external = (G_pinv @ (F_V - w_ext)).reshape(3, 3)
-        internal = ((np.eye(9) - G_pinv @ G) @ squeeze_forces(normals, g.squeeze).reshape(-1)).reshape(3, 3)
+        # The grasp's shape: each pad held where it sits in the reference grasp (relative to V),
+        # along the barrel's surface only (the normal is the squeeze's), as internal forces.
+        p_des = p_V + (p_r - p_Vr) @ (R_V @ R_Vr.T).T
+        v_rigid = v_V + np.cross(w_V, p - p_V)
+        tangential = np.eye(3)[None] - normals[:, :, None] * normals[:, None, :]
+        shape = np.einsum("kij,kj->ki", tangential, g.k_shape * (p_des - p) + g.d_shape * (v_rigid - v_p))
+        null = np.eye(9) - G_pinv @ G
+        internal = (null @ squeeze_forces(normals, g.squeeze).reshape(-1)).reshape(3, 3)
+        external = external + (null @ shape.reshape(-1)).reshape(3, 3)
         for scale in (1.0, 1.5, 2.0, 3.0):
             f = external + scale * internal
             if np.all(friction_ratio(f, normals) <= g.friction):
