@@ -15,7 +15,8 @@ from cewrite_drake.robots.allegro.kinematics import (
     virtual_frame,
     writing_hand,
 )
-from cewrite_drake.robots.allegro.model import DEFAULT_GRASP, PEN_LENGTH, WRITING_JOINTS, hand_plant
+from cewrite_drake.robots.allegro.grasp import PAD_RADIUS, tripod_geometry
+from cewrite_drake.robots.allegro.model import DEFAULT_GRASP, WRITING_JOINTS, hand_plant
 
 ALL_TIPS = ("link_3_tip", "link_7_tip", "link_11_tip", "link_15_tip")
 
@@ -123,13 +124,12 @@ def test_writing_hand_holds_the_pen_on_the_paper(hand):
     assert np.all(q0 >= hand.lower) and np.all(q0 <= hand.upper)
     assert hand.active == WRITING_JOINTS and len(hand.active) == 12
     tips = hand.fk.tip_positions(q0)
-    origin, R = virtual_frame(*tips)
-    np.testing.assert_allclose(hand.pen_tip0, origin - [0, 0, PEN_LENGTH], atol=1e-12)
-    assert np.linalg.norm(hand.p_VP) == pytest.approx(PEN_LENGTH)
-    # The pen is held below the palm (fingers point down), and the grasp is a real triangle.
-    assert hand.table_height < 0.3 - 0.095
+    # The virtual pen's tip is the physical pen's writing point at the grasp (the world origin).
+    np.testing.assert_allclose(hand.pen_tip0, tripod_geometry().p_WTip, atol=1e-12)
+    origin, _ = virtual_frame(*tips)
+    assert np.linalg.norm(hand.p_VP) == pytest.approx(np.linalg.norm(origin - hand.pen_tip0), abs=1e-12)
     d = [np.linalg.norm(tips[a] - tips[b]) for a, b in ((0, 1), (0, 2), (1, 2))]
-    assert min(d) > 0.015
+    assert min(d) > 2 * PAD_RADIUS  # no two pads overlap
     # The plane's normal points up, to the hand: the divergence check reads pen height along it.
     plant = hand_plant()
     context = plant.CreateDefaultContext()
@@ -137,14 +137,13 @@ def test_writing_hand_holds_the_pen_on_the_paper(hand):
     palm = plant.EvalBodyPoseInWorld(context, plant.GetBodyByName("palm_link")).translation()
     assert (palm - hand.plane.origin) @ hand.plane.normal > 0.05
     np.testing.assert_allclose(hand.plane.normal, [0, 0, 1], atol=1e-15)
-    # A longer pen: the tip moves straight down by the difference, the same grasp holds it.
-    longer = writing_hand(pen_length=PEN_LENGTH + 0.02)
-    np.testing.assert_allclose(longer.pen_tip0, hand.pen_tip0 - [0, 0, 0.02], atol=1e-12)
-    assert np.linalg.norm(longer.p_VP) == pytest.approx(PEN_LENGTH + 0.02)
+    # Another pen tip: p_VP follows, the same grasp holds it.
+    other = writing_hand(pen_tip=hand.pen_tip0 - [0, 0, 0.02])
+    np.testing.assert_allclose(other.pen_tip0, hand.pen_tip0 - [0, 0, 0.02], atol=1e-12)
     with pytest.raises(ValueError):
         writing_hand(grasp=np.zeros(3))
     with pytest.raises(ValueError):
-        writing_hand(pen_length=0.0)
+        writing_hand(pen_tip=[np.nan, 0.0, 0.0])
     with pytest.raises(ValueError):
         PenKappa(BatchedTipKinematics.from_plant(hand_plant(), ("link_3_tip",)), hand.p_VP)
 

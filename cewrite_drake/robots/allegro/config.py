@@ -58,8 +58,8 @@ class AllegroRobot:
     rotation_stiffness: float = 1.0
     rotation_damping: float = 0.01
     normal_damping: float = 5.0
-    shape_stiffness: float = 50.0
-    shape_damping: float = 0.3
+    shape_stiffness: float = 0.0
+    shape_damping: float = 0.0
     posture_kp: float = 0.2
     posture_kd: float = 0.005
 

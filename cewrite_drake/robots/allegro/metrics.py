@@ -57,7 +57,7 @@ def allegro_metrics(plan: AllegroPlan, section: AllegroRobot, trace: dict, info:
         "pen_force_std_N": float(f_paper[w].std()) if w.any() else float("nan"),
         "contact_fraction": float(np.mean(f_paper[w] > TOUCH_N)) if w.any() else float("nan"),
         "pen_force_in_band_fraction": float(np.mean((f_paper[w] >= lo) & (f_paper[w] <= hi))) if w.any() else float("nan"),
-        "fingertip_contact_fraction": [float(np.mean(forces[:, k] > TOUCH_N)) for k in range(3)],
+        "fingertip_contact_fraction": [float(np.mean(forces[w, k] > TOUCH_N)) if w.any() else float("nan") for k in range(3)],
         "fingertip_force_mean_N": [float(forces[:, k].mean()) for k in range(3)],
         "tool_mass_kg": plan.tool_mass_kg,
         "stiffness_range_N_per_m": [float(eig.min()), float(eig.max())],

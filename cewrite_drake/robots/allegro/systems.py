@@ -103,8 +103,8 @@ class ObjectImpedanceGains:
     d_normal: float = 5.0
     k_posture: float = 0.2
     d_posture: float = 0.005
-    k_shape: float = 50.0
-    d_shape: float = 0.3
+    k_shape: float = 0.0
+    d_shape: float = 0.0
     k_ring: float = 1.0
     d_ring: float = 0.01
 
