@@ -12,6 +12,7 @@ random_seed: 0            # the encoding's and the decoding's seed
 plant_config: {time_step: 0.001, contact_model: point, discrete_contact_approximation: lagged}
 recording: {enabled: true, publish_period_s: 0.02}
 robot: !AllegroRobot
+  pen: virtual            # virtual (the pen a point of the fingertips' frame) | physical: see allegro_write_e_physical
   trajectory: ""          # e.g. ../runs/e_allegro.npz (from 'cewrite decode')
   samples: 15             # CEM samples per iteration (paper: N = 15)
   iterations: 1000        # CEM iterations (paper: 1000)

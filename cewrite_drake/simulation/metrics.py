@@ -36,12 +36,12 @@ SCHEMA = {
     # KUKA only
     "gains": "-: KUKA: learned (LQR of Q_t) or constant gains",
     "friction_coefficient": "-: KUKA: dynamic friction pen/paper from the model files",
-    "pen_force_command_N": "N: KUKA: the force regulator's set point",
-    "pen_force_mean_N": "N: KUKA: mean normal (z) contact force of the table on the pen over the writing time",
+    "pen_force_command_N": "N: KUKA: the force regulator's set point; Allegro physical: the paper force of the static balance (feedforward)",
+    "pen_force_mean_N": "N: KUKA, Allegro physical: mean normal (z) contact force of the table on the pen over the writing time",
     "pen_force_std_N": "N: KUKA: its standard deviation",
-    "contact_fraction": "-: KUKA: share of writing-time samples in which the pen touches the paper (Drake's contact results)",
-    "stiffness_range_N_per_m": "N/m: KUKA: smallest and largest eigenvalue of the stiffness K_t over the plan",
-    "stiffness_mean_N_per_m": "N/m: KUKA: mean over the plan of trace(K_t) / 2",
+    "contact_fraction": "-: KUKA, Allegro physical: share of writing-time samples in which the pen touches the paper (Drake's contact results)",
+    "stiffness_range_N_per_m": "N/m: KUKA, Allegro physical: smallest and largest eigenvalue of the stiffness K_t over the plan",
+    "stiffness_mean_N_per_m": "N/m: KUKA, Allegro physical: mean over the plan of trace(K_t) / 2",
     # Allegro only
     "decoded_tracking_rmse_mm": "mm: Allegro: tracking_rmse_mm of the decoded kappa(q) (before simulation), at the trajectory's samples",
     "tracking_rmse_ratio": "-: Allegro: tracking_rmse_mm / decoded_tracking_rmse_mm (what the PD loses)",
@@ -51,6 +51,16 @@ SCHEMA = {
     "joint_tracking_rmse_rad": "rad: Allegro: RMS of q - q_desired over all logged samples and joints",
     "max_abs_actuation_Nm": "N m: Allegro: largest commanded joint torque after the limit",
     "decode_seconds": "s: Allegro: wall time of the decoding (null if the trajectory was loaded)",
+    "pen": "-: Allegro: physical (a free pen body held by contact) or virtual (a fixed point of the fingertips' virtual frame)",
+    "effort_limit_Nm": "N m: Allegro: the joint torque bound the actuation is limited to",
+    "pen_slip_mm": "mm: Allegro physical: largest change over the run of the pen tip's position in the fingertips' virtual frame",
+    "pen_tilt_in_grasp_deg": "deg: Allegro physical: largest change of the pen axis' direction in the virtual frame",
+    "kappa_pen_distance_max_mm": "mm: Allegro physical: largest distance between the pen body's tip and kappa(q), the decoder's pen",
+    "pen_force_band_N": "N: Allegro physical: [low, high] band of the paper's normal force on the pen",
+    "pen_force_in_band_fraction": "-: Allegro physical: share of writing-time samples with the paper's normal force in its band",
+    "fingertip_contact_fraction": "-: Allegro physical: per pad (thumb, index, middle), share of writing-time samples in which it touches the pen (Drake's contact results, > 1 mN)",
+    "fingertip_force_mean_N": "N: Allegro physical: per pad, mean magnitude of its contact force on the pen over the run",
+    "tool_mass_kg": "kg: Allegro physical: the Riccati's tool model mass (the pads' apparent mass at the grasp plus the pen)",
 }
 
 

@@ -182,7 +182,7 @@ def plan_allegro(section: AllegroRobot, letter: LetterSource, *, seed: int, sett
     height = float(trajectory.meta.get("letter_height_m", section.letter_height_m))
     source = trajectory.meta.get("cost_source") or "decoded letter"
     rmse = trajectory.meta.get("metrics", {}).get("pen_rmse_mm")
-    if rmse is not None and rmse > 1e3 * UNREACHABLE_FRACTION * height:
+    if physical and rmse is not None and rmse > 1e3 * UNREACHABLE_FRACTION * height:
         raise UserError(f"the letter is out of the hand's reach: its decoded pen path misses it by {rmse:.2f} mm RMS, "
                         f"more than {100 * UNREACHABLE_FRACTION:g} % of its {1e3 * height:g} mm height")
     gains = mass = None
