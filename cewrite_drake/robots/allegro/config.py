@@ -35,8 +35,6 @@ class AllegroRobot:
         control_cost_R: R = control_cost_R * I of the Riccati on Q_t [1/N^2].
         rotation_stiffness, rotation_damping: the virtual frame's orientation hold [N m/rad, N m s/rad].
         normal_damping: damping of the virtual frame along the paper's normal [N s/m].
-        shape_stiffness, shape_damping: each pad held at its place in the reference grasp relative to
-            the virtual frame, along the barrel, by internal forces [N/m, N s/m].
         posture_kp, posture_kd: tracking of the decoded joints within each finger's null space
             (the joint motion that leaves the fingertip in place) [N m/rad, N m s/rad].
     """
@@ -58,8 +56,6 @@ class AllegroRobot:
     rotation_stiffness: float = 1.0
     rotation_damping: float = 0.01
     normal_damping: float = 5.0
-    shape_stiffness: float = 0.0
-    shape_damping: float = 0.0
     posture_kp: float = 0.2
     posture_kd: float = 0.005
 
@@ -72,7 +68,7 @@ class AllegroRobot:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise UserError(f"{where}.{name} must be positive, got {v!r}")
-        for name in ("rotation_stiffness", "rotation_damping", "normal_damping", "shape_stiffness", "shape_damping",
+        for name in ("rotation_stiffness", "rotation_damping", "normal_damping",
                      "posture_kp", "posture_kd"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):

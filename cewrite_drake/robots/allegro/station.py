@@ -138,15 +138,15 @@ def add_physical_systems(builder, plant, scene_graph, models: AllegroModels, pla
     velocity = builder.AddNamedSystem("velocity_estimate", DiscreteDerivative(n, plant.time_step(), True))
     builder.Connect(q_meas, velocity.get_input_port())
     geometry = tripod_geometry(hand.pen_tip0, radius=plan.pen_radius_m)
-    p_V0, R_V0 = virtual_frame(*hand.fk.tip_positions(hand.q0))
+    _, R_V0 = virtual_frame(*hand.fk.tip_positions(hand.q0))
     controller = builder.AddNamedSystem("object_impedance", ObjectImpedanceController(
-        controller_plant, TRIPOD_TIPS, p_VTip=R_V0.T @ (geometry.p_WTip - p_V0), p_VCom=R_V0.T @ (geometry.p_WCom - p_V0),
-        n_V=geometry.normals @ R_V0, pad_radius=PAD_RADIUS, pen_mass=PEN_MASS, q_ring=RING_JOINTS,
+        controller_plant, TRIPOD_TIPS, X_WPen0=RigidTransform(RotationMatrix(geometry.R_WPn), geometry.p_WTip),
+        p_VTip=hand.p_VP, R_V0=R_V0, pad_radius=PAD_RADIUS, pen_mass=PEN_MASS, com_s=PEN_COM_S, q_ring=RING_JOINTS,
+        period=plant.time_step(),
         gains=ObjectImpedanceGains(
             pen_force=section.pen_force_N, squeeze=section.squeeze_N, friction=section.friction_design,
             k_rot=section.rotation_stiffness, d_rot=section.rotation_damping, d_normal=section.normal_damping,
-            k_posture=section.posture_kp, d_posture=section.posture_kd,
-            k_shape=section.shape_stiffness, d_shape=section.shape_damping),
+            k_posture=section.posture_kp, d_posture=section.posture_kd),
     ))
     for name, port in (("q", q_meas), ("v", velocity.get_output_port()), ("q_ref", q_ref), ("v_ref", v_ref),
                        ("K", K), ("D", D)):
@@ -169,9 +169,10 @@ def add_physical_systems(builder, plant, scene_graph, models: AllegroModels, pla
     builder.Connect(plant.get_contact_results_output_port(), contacts.GetInputPort("contact_results"))
     ports = RobotPorts(
         model=model, state=state, pen_tip=pen.pen_tip_port, q_initial=np.asarray(plan.trajectory.q[0], dtype=float),
-        push_points=[(pen_body.index(), np.array([0.0, 0.0, PEN_COM_S]))],
+        push_points=[(pen_body.index(), np.zeros(3))],  # at the writing point, as the KUKA's
         logs={"q_ref": q_ref, "actuation": limit.get_output_port(), "pad_forces": controller.pad_forces_port,
               "contact_forces": contacts.forces_port, "pen_in_grasp": pen.pen_in_grasp_port,
-              "kappa_tip": virtual.pen_tip_port, "grasp_distances": virtual.grasp_port},
+              "kappa_tip": virtual.pen_tip_port, "grasp_distances": virtual.grasp_port,
+              "pen_estimate": controller.pen_estimate_port},
     )
     return ports, {"pen_length_m": PEN_LENGTH, "tool_mass_kg": plan.tool_mass_kg}

@@ -21,7 +21,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import ContactResults
 from pydrake.multibody.tree import JacobianWrtVariable
-from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem, ValueProducer
 
 from .grasp import GRAVITY, friction_ratio, grasp_map, skew, squeeze_forces
 from .kinematics import PenKappa, pen_from_components, virtual_frame
@@ -90,8 +90,6 @@ class ObjectImpedanceGains:
         k_rot, d_rot: orientation hold of the virtual frame [N m/rad, N m s/rad].
         d_normal: damping along the paper's normal [N s/m].
         k_posture, d_posture: decoded-joint tracking in each finger's null space [N m/rad, N m s/rad].
-        k_shape, d_shape: each pad held at its place in the reference grasp relative to V, along the
-            barrel's surface, by internal forces (the grasp's shape) [N/m, N s/m].
         k_ring, d_ring: PD holding the unused ring finger [N m/rad, N m s/rad].
     """
 
@@ -103,56 +101,86 @@ class ObjectImpedanceGains:
     d_normal: float = 5.0
     k_posture: float = 0.2
     d_posture: float = 0.005
-    k_shape: float = 0.0
-    d_shape: float = 0.0
     k_ring: float = 1.0
     d_ring: float = 0.01
 
 
+def rolling_pen_twist(pads, w_pads, v_pads, p_WTip, axis, pad_radius: float):
+    """The pen's twist (v_Tip (3,) [m/s], w (3,) [rad/s]) that the pads' material at the contacts
+    imposes when nothing slips (least squares over the three contacts).
+
+    Each pad is a sphere (centre p_i, velocity v_i, angular velocity w_i) touching the barrel at
+    ``c_i = p_i - pad_radius n_i``, ``n_i`` the barrel's outward normal towards p_i (from the pen's
+    axis through ``p_WTip`` along ``axis``); the pen's material there moves with the pad's:
+    ``v_Tip + w x (c_i - p_WTip) = v_i + w_i x (c_i - p_i)``. Rolling moves a pad's centre over
+    the pen, so the pads' centres alone (the virtual frame) do not say where the pen is.
+
+    Returns (v_Tip, w, contacts (3, 3), normals (3, 3)).
+    """
+    pads = np.asarray(pads, dtype=float)
+    r = pads - p_WTip
+    radial = r - np.outer(r @ axis, axis)
+    normals = radial / np.linalg.norm(radial, axis=1, keepdims=True)
+    contacts = pads - pad_radius * normals
+    v_c = np.asarray(v_pads) + np.cross(np.asarray(w_pads), contacts - pads)
+    A = np.vstack([np.hstack([np.eye(3), -skew(c - p_WTip)]) for c in contacts])
+    x = np.linalg.lstsq(A, v_c.reshape(-1), rcond=None)[0]
+    return x[:3], x[3:], contacts, normals
+
+
+def _exp_so3(w) -> np.ndarray:
+    """exp([w]x) (3, 3), Rodrigues."""
+    angle = float(np.linalg.norm(w))
+    if angle < 1e-12:
+        return np.eye(3) + skew(w)
+    K = skew(np.asarray(w) / angle)
+    return np.eye(3) + math.sin(angle) * K + (1.0 - math.cos(angle)) * (K @ K)
+
+
 class ObjectImpedanceController(LeafSystem):
-    """Object-level (virtual-frame) impedance of a three-finger grasp (the paper's ref. [14] style).
+    """Object-level impedance of the pen held by three pads (the paper's ref. [14] style).
 
-    From the measured joint positions q and an estimate of their velocity v (the hand measures
-    positions only; see :mod:`.station`), with the fingertip pad centres p_i(q), their Jacobians
-    J_i (3 x 16) and the virtual frame V (origin = their mean, axes of Fig. 10), the same at the
-    decoded q_ref(t), qdot_ref(t):
+    The pen's pose is estimated from the joint encoders alone: from the known grasp at t = 0 it
+    moves with the pads' material at the contacts (:func:`rolling_pen_twist`: no slip, rolling
+    allowed), integrated at the controller's period (discrete state). With the estimated tip P
+    and orientation R, the pads' centres p_i, Jacobians J_i (6 x 16) at the measured q and the
+    estimate v of its rate, and the decoded pen at q_ref(t) (kappa: the virtual frame of the
+    reference pads with the grasp's p_VP; its orientation R_ref = R_Vref R_V0^T R_0):
 
-        F_V = [K_t e_xy + D_t edot_xy ; d_n edot_z ; k_rot log(R_Vref R_V^T) - d_rot w_V]   (about p_V)
-        f   = G^+ (F_V - w_ext) + (I - G^+ G) (f_squeeze + f_shape)   (f: forces of the pads ON the pen)
+        F   = [K_t e_xy + D_t edot_xy ; d_n edot_z ; P_a (k_rot log(R_ref R^T) - d_rot w)]   (about the pads' centre)
+        f   = G^+ (F - w_ext) + (I - G^+ G) f_squeeze          (f: forces of the pads ON the pen)
         tau = sum_i J_i^T f_i - tau_g(q) + N_i (k_p (q_ref - q) + d_p (qdot_ref - v)) + ring PD
 
-    with e = p_Vref - p_V, the letter's K_t, D_t (2 x 2, the Riccati of Q_t, in the paper's x, y)
-    on ports, G the grasp map of the pad contacts where the pen model (rigid in V, as at the grasp)
-    puts them, w_ext the pen's weight plus the paper's reaction ``pen_force`` at the tip (the
-    static balance: the pen-tip force is regulated by feedforward, the hand has no force sensor
-    there), f_squeeze an equal inward squeeze, f_shape a spring-damper holding each pad where it
-    sits relative to V in the reference grasp, along the barrel's surface (without it the
-    fingertips creep around the pen: internal motions have no other stiffness), N_i the null-space projector of finger i (its one
-    joint motion that leaves the pad in place). If a commanded pad force leaves the friction cone
-    ``friction``, the internal part is scaled up (x1.5, x2, x3) until all are inside.
+    with e = kappa(q_ref) - P, the letter's K_t, D_t (2 x 2, the Riccati of Q_t, in the paper's
+    x, y) on ports, P_a the projection across the pen's axis (no spin moment), G the grasp map of the estimated contacts about P, w_ext the pen's weight
+    plus the paper's reaction ``pen_force`` at the tip (the static balance: the pen-tip force is
+    regulated by feedforward, the hand has no force sensor there), f_squeeze an equal inward
+    squeeze, N_i the null-space projector of finger i. If a commanded pad force leaves the
+    friction cone ``friction``, the squeeze is scaled up (x1.5, x2, x3) until all are inside.
 
     Input ports: ``q`` (16) [rad], ``v`` (16) [rad/s], ``q_ref`` (16), ``v_ref`` (16), ``K`` (4),
     ``D`` (4) row-major 2x2 [N/m, N s/m].
     Output ports: ``actuation`` (16) [N m] (before the torque limit), ``pad_forces`` (9) the
-    commanded f [N].
-    Cache entries: the controller plant's Contexts at q and at q_ref (in this system's Context),
-    the command (25 numbers) computed once per input.
+    commanded f [N], ``pen_estimate`` (6) the estimated tip [m] and axis.
+    Discrete state: the pen estimate, p_WTip (3) [m] and R_WPn (9, row-major), updated every ``period``.
+    Cache entries: the controller plant's Contexts at q and at q_ref, the command.
     """
 
-    def __init__(self, controller_plant, tips, *, p_VTip, p_VCom, n_V, pad_radius: float, pen_mass: float,
-                 q_ring, gains: ObjectImpedanceGains):
+    def __init__(self, controller_plant, tips, *, X_WPen0, p_VTip, R_V0, pad_radius: float, pen_mass: float,
+                 com_s: float, q_ring, period: float, gains: ObjectImpedanceGains):
         super().__init__()
         self._plant = controller_plant
         self._frames = [controller_plant.GetFrameByName(t) for t in tips]
         self._W = controller_plant.world_frame()
         n = controller_plant.num_positions()
         self._n = n
-        self._p_VTip = np.asarray(p_VTip, dtype=float)
-        self._p_VCom = np.asarray(p_VCom, dtype=float)
-        self._n_V = np.asarray(n_V, dtype=float)  # (3 pads, 3) outward barrel normals in V
+        self._p_VTip = np.asarray(p_VTip, dtype=float)  # the grasp's pen tip in V (kappa's p_VP)
+        self._R_V0 = np.asarray(R_V0, dtype=float)  # V at the grasp
         self._pad_radius = float(pad_radius)
         self._pen_mass = float(pen_mass)
+        self._com_s = float(com_s)
         self._ring = np.asarray(q_ring, dtype=int)
+        self._period = float(period)
         self._g = gains
         self._columns = []  # per finger: the joints that move its pad (from the model's Jacobian sparsity)
         self._q_port = self.DeclareVectorInputPort("q", n)
@@ -166,13 +194,10 @@ class ObjectImpedanceController(LeafSystem):
             J = controller_plant.CalcJacobianTranslationalVelocity(ctx, JacobianWrtVariable.kV, f, np.zeros(3),
                                                                    self._W, self._W)
             self._columns.append(np.flatnonzero(np.abs(J).sum(axis=0) > 0))
-        tickets = {self.input_port_ticket(p.get_index()) for p in
-                   (self._q_port, self._v_port, self._q_ref_port, self._v_ref_port, self._K_port, self._D_port)}
-        self._command_entry = self.DeclareCacheEntry(
-            description="tau (16) [N m] and the commanded pad forces (9) [N]",
-            value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros(n + 9)), calc=self._CalcCommand),
-            prerequisites_of_calc=tickets,
-        )
+        X0 = X_WPen0
+        self._R_0 = X0.rotation().matrix()
+        self._estimate = self.DeclareDiscreteState(np.concatenate([X0.translation(), self._R_0.reshape(-1)]))
+        self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self.UpdateEstimate)
         self._contexts_entry = self.DeclareCacheEntry(
             description="controller plant contexts at q and at q_ref",
             value_producer=ValueProducer(
@@ -182,8 +207,18 @@ class ObjectImpedanceController(LeafSystem):
             prerequisites_of_calc={self.input_port_ticket(self._q_port.get_index()),
                                    self.input_port_ticket(self._q_ref_port.get_index())},
         )
+        tickets = {self.input_port_ticket(p.get_index()) for p in
+                   (self._q_port, self._v_port, self._q_ref_port, self._v_ref_port, self._K_port, self._D_port)}
+        tickets.add(self.discrete_state_ticket(self._estimate))
+        self._command_entry = self.DeclareCacheEntry(
+            description="tau (16) [N m] and the commanded pad forces (9) [N]",
+            value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros(n + 9)), calc=self._CalcCommand),
+            prerequisites_of_calc=tickets,
+        )
         self.actuation_port = self.DeclareVectorOutputPort("actuation", n, self.CalcActuation)
         self.pad_forces_port = self.DeclareVectorOutputPort("pad_forces", 9, self.CalcPadForces)
+        self.pen_estimate_port = self.DeclareVectorOutputPort(
+            "pen_estimate", 6, self.CalcPenEstimate, prerequisites_of_calc={self.discrete_state_ticket(self._estimate)})
 
     def _CalcContexts(self, context, value):
         at_q, at_ref = value.get_mutable_value()
@@ -191,59 +226,71 @@ class ObjectImpedanceController(LeafSystem):
         self._plant.SetPositions(at_ref, self._q_ref_port.Eval(context))
 
     def _pads(self, ctx, v):
-        """Pad centres (3, 3) [m], their Jacobians [3 x (3, 16)] and velocities (3, 3) [m/s] at ``ctx``'s q."""
+        """Pad centres (3, 3) [m], spatial Jacobians [3 x (6, 16)], angular and linear velocities (3, 3)."""
         plant = self._plant
         p = np.array([plant.CalcPointsPositions(ctx, f, np.zeros(3), self._W)[:, 0] for f in self._frames])
-        J = [plant.CalcJacobianTranslationalVelocity(ctx, JacobianWrtVariable.kV, f, np.zeros(3), self._W, self._W)
+        J = [plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, f, np.zeros(3), self._W, self._W)
              for f in self._frames]
-        v_p = np.array([Ji @ v for Ji in J])
-        return p, J, v_p
+        V = np.array([Ji @ v for Ji in J])
+        return p, J, V[:, :3], V[:, 3:]
 
     @staticmethod
-    def _frame_velocity(p, v_p, p_V):
-        """(v_V, w_V): the rigid motion that best explains the pads' velocities (least squares)."""
-        v_V = v_p.mean(axis=0)
-        A = np.vstack([-skew(pi - p_V) for pi in p])
-        w = np.linalg.lstsq(A, (v_p - v_V).reshape(-1), rcond=None)[0]
-        return v_V, w
+    def _unpack(x):
+        x = np.asarray(x, dtype=float)
+        return x[:3], x[3:].reshape(3, 3)
 
-    def command(self, q, v, q_ref, v_ref, K, D, contexts=None):
-        """(tau (16,) [N m], pad forces (3, 3) [N]) for the given inputs (see the class doc);
-        ``contexts``: controller-plant Contexts already at q and at q_ref (default: made here)."""
+    def estimate_step(self, x, q, v, contexts=None):
+        """The pen estimate (12,) one period later, from the estimate ``x`` (12,) and the measured q, v."""
+        if contexts is None:
+            contexts = [self._plant.CreateDefaultContext()]
+            self._plant.SetPositions(contexts[0], q)
+        tip, R = self._unpack(x)
+        p, _, w_p, v_p = self._pads(contexts[0], v)
+        v_tip, w, _, _ = rolling_pen_twist(p, w_p, v_p, tip, R[:, 2], self._pad_radius)
+        R = _exp_so3(w * self._period) @ R
+        U, _, Vt = np.linalg.svd(R)  # stay a rotation
+        return np.concatenate([tip + v_tip * self._period, (U @ Vt).reshape(-1)])
+
+    def UpdateEstimate(self, context, discrete_state):
+        x = context.get_discrete_state(self._estimate).get_value()
+        discrete_state.set_value(self._estimate, self.estimate_step(
+            x, self._q_port.Eval(context), self._v_port.Eval(context), contexts=self._contexts_entry.Eval(context)))
+        return EventStatus.Succeeded()
+
+    def command(self, x, q, v, q_ref, v_ref, K, D, contexts=None):
+        """(tau (16,) [N m], pad forces (3, 3) [N]) for the pen estimate ``x`` (12,) and the inputs
+        (see the class doc); ``contexts``: controller-plant Contexts already at q and at q_ref."""
         g = self._g
         if contexts is None:
             contexts = [self._plant.CreateDefaultContext(), self._plant.CreateDefaultContext()]
             self._plant.SetPositions(contexts[0], q)
             self._plant.SetPositions(contexts[1], q_ref)
-        p, J, v_p = self._pads(contexts[0], v)
-        p_r, _, v_pr = self._pads(contexts[1], v_ref)
-        p_V, R_V = virtual_frame(*p)
+        tip, R = self._unpack(x)
+        p, J, w_p, v_p = self._pads(contexts[0], v)
+        p_r, _, _, v_pr = self._pads(contexts[1], v_ref)
+        v_tip, w, contacts, normals = rolling_pen_twist(p, w_p, v_p, tip, R[:, 2], self._pad_radius)
         p_Vr, R_Vr = virtual_frame(*p_r)
-        v_V, w_V = self._frame_velocity(p, v_p, p_V)
-        v_Vr = v_pr.mean(axis=0)
-        e, edot = p_Vr - p_V, v_Vr - v_V
+        tip_ref = p_Vr + R_Vr @ self._p_VTip
+        v_tip_ref = v_pr.mean(axis=0)  # the reference frame's translation (its rotation is slow)
+        R_ref = R_Vr @ self._R_V0.T @ self._R_0
+        e, edot = tip_ref - tip, v_tip_ref - v_tip
         K2, D2 = np.asarray(K).reshape(2, 2), np.asarray(D).reshape(2, 2)
         force = np.concatenate([K2 @ e[:2] + D2 @ edot[:2], [g.d_normal * edot[2]]])
-        moment = g.k_rot * _rotation_vector(R_Vr @ R_V.T) - g.d_rot * w_V
-        F_V = np.concatenate([force, moment])
-        normals = self._n_V @ R_V.T
-        contacts = p - self._pad_radius * normals
+        # No moment about the pen's own axis: spinning a 4 mm barrel takes tangential pad forces
+        # 1 / radius times the moment, and the spin does not move the tip.
+        across = np.eye(3) - np.outer(R[:, 2], R[:, 2])
+        moment = across @ (g.k_rot * _rotation_vector(R_ref @ R.T) - g.d_rot * w)
         weight = np.array([0.0, 0.0, -self._pen_mass * GRAVITY])
         paper = np.array([0.0, 0.0, g.pen_force])
-        tip, com = p_V + R_V @ self._p_VTip, p_V + R_V @ self._p_VCom
-        w_ext = np.concatenate([weight + paper, np.cross(com - p_V, weight) + np.cross(tip - p_V, paper)])
-        G = grasp_map(contacts, p_V)
+        com = tip + self._com_s * R[:, 2]
+        # The wrench acts about the pads' centre: a force at the tip would need pad forces ~2.5x
+        # larger (the tip is 35 mm from the contacts, which are 14 mm apart along the axis).
+        o = p.mean(axis=0)
+        w_ext = np.concatenate([weight + paper, np.cross(com - o, weight) + np.cross(tip - o, paper)])
+        G = grasp_map(contacts, o)
         G_pinv = np.linalg.pinv(G)
-        external = (G_pinv @ (F_V - w_ext)).reshape(3, 3)
-        # The grasp's shape: each pad held where it sits in the reference grasp (relative to V),
-        # along the barrel's surface only (the normal is the squeeze's), as internal forces.
-        p_des = p_V + (p_r - p_Vr) @ (R_V @ R_Vr.T).T
-        v_rigid = v_V + np.cross(w_V, p - p_V)
-        tangential = np.eye(3)[None] - normals[:, :, None] * normals[:, None, :]
-        shape = np.einsum("kij,kj->ki", tangential, g.k_shape * (p_des - p) + g.d_shape * (v_rigid - v_p))
-        null = np.eye(9) - G_pinv @ G
-        internal = (null @ squeeze_forces(normals, g.squeeze).reshape(-1)).reshape(3, 3)
-        external = external + (null @ shape.reshape(-1)).reshape(3, 3)
+        external = (G_pinv @ (np.concatenate([force, moment]) - w_ext)).reshape(3, 3)
+        internal = ((np.eye(9) - G_pinv @ G) @ squeeze_forces(normals, g.squeeze).reshape(-1)).reshape(3, 3)
         for scale in (1.0, 1.5, 2.0, 3.0):
             f = external + scale * internal
             if np.all(friction_ratio(f, normals) <= g.friction):
@@ -252,15 +299,17 @@ class ObjectImpedanceController(LeafSystem):
         tau = -plant.CalcGravityGeneralizedForces(ctx)
         posture = g.k_posture * (q_ref - q) + g.d_posture * (v_ref - v)
         for Ji, fi, cols in zip(J, f, self._columns):
-            tau += Ji.T @ fi
-            Jc = Ji[:, cols]
+            Jt = Ji[3:]
+            tau += Jt.T @ fi
+            Jc = Jt[:, cols]
             tau[cols] += posture[cols] - np.linalg.pinv(Jc) @ (Jc @ posture[cols])
         r = self._ring
         tau[r] += g.k_ring * (q_ref[r] - q[r]) - g.d_ring * v[r]
         return tau, f
 
     def _CalcCommand(self, context, value):
-        tau, f = self.command(self._q_port.Eval(context), self._v_port.Eval(context), self._q_ref_port.Eval(context),
+        tau, f = self.command(context.get_discrete_state(self._estimate).get_value(), self._q_port.Eval(context),
+                              self._v_port.Eval(context), self._q_ref_port.Eval(context),
                               self._v_ref_port.Eval(context), self._K_port.Eval(context), self._D_port.Eval(context),
                               contexts=self._contexts_entry.Eval(context))
         value.set_value(np.concatenate([tau, f.reshape(-1)]))
@@ -270,6 +319,10 @@ class ObjectImpedanceController(LeafSystem):
 
     def CalcPadForces(self, context, output):
         output.SetFromVector(self._command_entry.Eval(context)[self._n:])
+
+    def CalcPenEstimate(self, context, output):
+        tip, R = self._unpack(context.get_discrete_state(self._estimate).get_value())
+        output.SetFromVector(np.concatenate([tip, R[:, 2]]))
 
 
 class PhysicalPen(LeafSystem):
