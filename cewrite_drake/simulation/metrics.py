@@ -56,6 +56,8 @@ SCHEMA = {
     "pen_slip_mm": "mm: Allegro physical: largest change over the run of the pen tip's position in the fingertips' virtual frame",
     "pen_tilt_in_grasp_deg": "deg: Allegro physical: largest change of the pen axis' direction in the virtual frame",
     "kappa_pen_distance_max_mm": "mm: Allegro physical: largest distance between the pen body's tip and kappa(q), the decoder's pen",
+    "pen_estimate_error_max_mm": "mm: Allegro physical: largest distance between the controller's pen-tip estimate (rolling contacts from the encoders) and the pen body's tip",
+    "pen_estimate_error_final_mm": "mm: Allegro physical: that distance at the last logged sample",
     "pen_force_band_N": "N: Allegro physical: [low, high] band of the paper's normal force on the pen",
     "pen_force_in_band_fraction": "-: Allegro physical: share of writing-time samples with the paper's normal force in its band",
     "fingertip_contact_fraction": "-: Allegro physical: per pad (thumb, index, middle), share of writing-time samples in which it touches the pen (Drake's contact results, > 1 mN)",

@@ -47,10 +47,13 @@ def allegro_metrics(plan: AllegroPlan, section: AllegroRobot, trace: dict, info:
     K = plan.gains.K
     eig = np.linalg.eigvalsh(0.5 * (K + np.swapaxes(K, 1, 2)))
     kappa_error = np.linalg.norm(trace["kappa_tip"] - trace["pen_tip"], axis=1) * 1e3
+    estimate_error = np.linalg.norm(trace["pen_estimate"][:, :3] - trace["pen_tip"], axis=1) * 1e3
     out.update({
         "pen_slip_mm": float(slip.max()),
         "pen_tilt_in_grasp_deg": float(tilt.max()),
         "kappa_pen_distance_max_mm": float(kappa_error.max()),
+        "pen_estimate_error_max_mm": float(estimate_error.max()),
+        "pen_estimate_error_final_mm": float(estimate_error[-1]),
         "pen_force_command_N": section.pen_force_N,
         "pen_force_band_N": [float(lo), float(hi)],
         "pen_force_mean_N": float(f_paper[w].mean()) if w.any() else float("nan"),
