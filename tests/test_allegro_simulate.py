@@ -105,7 +105,7 @@ def test_the_plan_places_the_decoded_samples_on_the_scenario_clock(scenario, sho
     np.testing.assert_array_equal(plan.trajectory.q, traj.q)
     np.testing.assert_array_equal(plan.letter.reference, traj.reference)
     # The letter's height is the decoded one (10 mm), not the section's default (20 mm); loaded, not decoded.
-    assert plan.letter.letter_height_m == 0.01 and AllegroRobot().letter_height_m == 0.02
+    assert plan.letter.letter_height_m == pytest.approx(0.01, rel=1e-12) and AllegroRobot().letter_height_m == 0.02
     assert plan.decode_seconds is None
     # Another writing time keeps each sample's phase.
     slow = scenario(settle_s=0.1)
@@ -247,7 +247,8 @@ def test_a_push_moves_the_grasp_along_it_and_it_recovers(scenario, hand, vector)
     assert np.abs(d[t > 0.35]).max() < 0.25 * np.linalg.norm(moved)  # recovered within 0.2 s
 
 
-@pytest.mark.parametrize("magnitude, message", [(1000.0, "the pen left the paper"), (1e20, "Drake stopped")])
+@pytest.mark.parametrize("magnitude, message", [(1000.0, "past its velocity limit (70 rad/s) (check 'joint_velocity')"),
+                                                (1e20, "Drake stopped")])
 def test_a_run_that_diverges_stops_with_the_simulated_time(scenario, magnitude, message):
     s = scenario(perturbations=[Push(window=[0.05, 0.5], direction="fixed", vector=[0, 0, 1], magnitude_N=magnitude)],
                  checks=Checks(max_lift_s=0.05))

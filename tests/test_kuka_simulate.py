@@ -69,10 +69,11 @@ def test_cli_simulate_writes_every_output_with_relative_paths(g_cost_file, tmp_p
 
 def test_cli_simulates_a_shipped_scenario_by_name_with_overrides(g_cost_file, tmp_path, monkeypatch, capsys):
     # By name, from a folder that holds no scenario; the --set overrides shorten the run, drop the
-    # pushes and the recording, and swap the on-the-fly GShape encoding for a cost artifact.
+    # pushes and the recording, and swap the on-the-fly GShape encoding for a cost artifact. A 3 cm
+    # letter: a 10 cm G in 0.3 s needs 2.5x the iiwa's rated joint speed (the joint_velocity check).
     monkeypatch.chdir(tmp_path)
     out = tmp_path / "G"
-    argv = ["simulate", "kuka_write_G", "--out", "G",
+    argv = ["simulate", "kuka_write_G", "--out", "G", "--set", "robot.letter_height_m=0.03",
             "--set", "timing.writing_s=0.3", "--set", "timing.settle_s=0.1", "--set", "timing.hold_s=0.0",
             "--set", "perturbations=[]", "--set", "recording.enabled=false",
             "--set", f"letter.artifact={g_cost_file}", "--set", 'letter.shape=""', "--quiet"]
@@ -136,7 +137,7 @@ def test_pen_lift_is_caught_outside_the_writing_time(kuka_scenario, phase, windo
 PUSHED = """letter:
   artifact: {artifact}
 timing: {{settle_s: 0.5, writing_s: 0.1, hold_s: 0.0}}
-checks: {{max_lift_s: 5.0}}
+checks: {{max_lift_s: 5.0, velocity_limit_scale: 1.0e6}}  # the joint_velocity check would fire first
 perturbations:
   - window: [0.05, 0.5]
     direction: fixed

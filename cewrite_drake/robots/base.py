@@ -3,13 +3,15 @@
 A robot package (``robots/kuka``, ``robots/allegro``) turns its scenario section into a plan
 before any diagram is built (encoding, decoding and gains happen there), adds its models to
 the plant, and after ``Finalize`` adds its controller and pen systems. The simulation layer
-only sees the two types below, so that pushes, ink, logs, divergence checks and metrics are
-written once for both robots.
+only sees the types below, so that pushes, ink, logs, divergence checks and metrics are
+written once for both robots. A robot adds its own physical checks as :class:`Monitor` s (the
+runner evaluates them beside the shared ones: finite state, joint limits, pen on the paper).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder, OutputPort
@@ -47,6 +49,39 @@ class LetterPlan:
     @property
     def t_end(self) -> float:
         return float(self.t[-1])
+
+
+@dataclass(frozen=True)
+class Monitor:
+    """One named physical check of a run, evaluated by the runner every ``checks.period_s``.
+
+    At each check time t the runner evaluates each of ``ports`` in its own system's context and
+    calls ``violation(t, *values)``; a message (str) means the check is violated now, None that
+    it holds. The check fires (the run stops with a :class:`~cewrite_drake.errors.DivergenceError`
+    naming ``name`` and t) once it has been violated at every check for longer than
+    ``window_s`` since it last held (0: at the first violation).
+
+    Attributes:
+        name: the check's name, e.g. ``pen_depth`` (in the error message and ``DivergenceError.check``).
+        ports: an output port of any system in the diagram, or a tuple of them.
+        violation: ``violation(t [s], *values) -> str | None``: what is wrong, in a few words with
+            the value, its limit and units, e.g. ``"the pen tip is 7.2 mm below the paper (limit 5 mm)"``.
+        window_s: how long the violation may last before the check fires [s].
+    """
+
+    name: str
+    ports: OutputPort | tuple
+    violation: Callable
+    window_s: float = 0.0
+
+    def __post_init__(self):
+        if not isinstance(self.ports, tuple):
+            object.__setattr__(self, "ports", (self.ports,))
+
+
+def no_monitors(ports, plan, section, checks) -> list:
+    """A robot with no checks of its own (the runner's shared checks still apply)."""
+    return []
 
 
 @dataclass

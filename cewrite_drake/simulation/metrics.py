@@ -46,7 +46,7 @@ SCHEMA = {
     "decoded_tracking_rmse_mm": "mm: Allegro: tracking_rmse_mm of the decoded kappa(q) (before simulation), at the trajectory's samples",
     "tracking_rmse_ratio": "-: Allegro: tracking_rmse_mm / decoded_tracking_rmse_mm (what the PD loses)",
     "grasp_distance_error_mm": "mm: Allegro: largest change of a thumb/index/middle fingertip distance from its first logged value",
-    "decoded_grasp_distance_error_mm": "mm: Allegro: the same in the decoded trajectory",
+    "decoded_grasp_distance_error_mm": "mm: Allegro: the same of the decoded joints through this hand's kinematics (not read from the file)",
     "decoded_joint_limit_violations": "count: Allegro: samples x joints of the decoded trajectory outside the limits",
     "joint_tracking_rmse_rad": "rad: Allegro: RMS of q - q_desired over all logged samples and joints",
     "max_abs_actuation_Nm": "N m: Allegro: largest commanded joint torque after the limit",

@@ -9,10 +9,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable
 
+from ..robots.allegro import checks as allegro_checks
 from ..robots.allegro import metrics as allegro_metrics
 from ..robots.allegro import station as allegro_station
 from ..robots.allegro.config import AllegroRobot
 from ..robots.allegro.decoding import decode_allegro, plan_allegro
+from ..robots.base import no_monitors
+from ..robots.kuka import checks as kuka_checks
 from ..robots.kuka import metrics as kuka_metrics
 from ..robots.kuka import station as kuka_station
 from ..robots.kuka.config import KukaRobot
@@ -33,6 +36,10 @@ class RobotDriver:
         metrics: ``metrics(plan, section, trace, info) -> dict`` of the robot's own metrics.
         window_metrics: ``window_metrics(plan, t_mid) -> dict`` added to each push's metrics.
         decode: Algorithm 2 for this robot, ``decode(cost, settings, progress=...)``, or None.
+        monitors: ``monitors(ports, plan, section, checks) -> list[Monitor]``: the robot's own
+            physical checks (:class:`~cewrite_drake.robots.base.Monitor`), with ``ports`` its
+            :class:`~cewrite_drake.robots.base.RobotPorts` and ``checks`` the scenario's
+            :class:`~.scenario.Checks`; the runner adds the shared ones.
     """
 
     name: str
@@ -43,13 +50,15 @@ class RobotDriver:
     metrics: Callable
     window_metrics: Callable
     decode: Callable | None = None
+    monitors: Callable = no_monitors
 
 
 DRIVERS = (
     RobotDriver("kuka", KukaRobot, plan_kuka, kuka_station.add_models, kuka_station.add_systems,
-                kuka_metrics.kuka_metrics, kuka_metrics.window_metrics),
+                kuka_metrics.kuka_metrics, kuka_metrics.window_metrics, monitors=kuka_checks.kuka_monitors),
     RobotDriver("allegro", AllegroRobot, plan_allegro, allegro_station.add_models, allegro_station.add_systems,
-                allegro_metrics.allegro_metrics, allegro_metrics.window_metrics, decode=decode_allegro),
+                allegro_metrics.allegro_metrics, allegro_metrics.window_metrics, decode=decode_allegro,
+                monitors=allegro_checks.allegro_monitors),
 )
 
 

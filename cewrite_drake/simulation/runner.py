@@ -17,7 +17,8 @@ from pydrake.common import RandomGenerator
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from threadpoolctl import threadpool_limits
 
-from ..errors import UserError
+from ..errors import DivergenceError
+from ..robots.base import Monitor
 from .diagram import WritingDiagram, build_writing_diagram
 from .metrics import reference_at, shared_metrics
 from .robots import driver_for
@@ -56,7 +57,8 @@ def plan_scenario(scenario: WritingScenario, *, progress: bool = False):
 
 
 def check_robot_state(t: float, x, lo, hi, *, robot: str = "robot") -> None:
-    """Raise :class:`UserError` naming the simulated time if a robot state has diverged.
+    """Raise :class:`DivergenceError` naming the simulated time if a robot state has diverged
+    (the ``finite_state`` and ``joint_limits`` checks on one state).
 
     Args:
         t: simulated time [s] of the state.
@@ -64,13 +66,31 @@ def check_robot_state(t: float, x, lo, hi, *, robot: str = "robot") -> None:
         lo, hi: (n_q,) joint limits [rad], already widened by the allowed overshoot.
         robot: what the message calls the robot.
     """
-    x = np.asarray(x, dtype=float)
-    if not np.all(np.isfinite(x)):
-        raise UserError(f"simulation diverged at t = {t:.3f} s: the {robot} state is NaN or infinite")
-    q = x[: len(lo)]
-    if np.any(q < lo) or np.any(q > hi):
-        j = int(np.argmax(np.maximum(lo - q, q - hi)))
-        raise UserError(f"simulation diverged at t = {t:.3f} s: joint {j + 1} at {q[j]:.3f} rad is past its limit")
+    for name, detail in (("finite_state", _not_finite(x, robot)), ("joint_limits", _past_limits(x, lo, hi))):
+        if detail is not None:
+            raise DivergenceError(t, name, detail)
+
+
+def _not_finite(x, robot: str) -> str | None:
+    return None if np.all(np.isfinite(x)) else f"the {robot} state is NaN or infinite"
+
+
+def _past_limits(x, lo, hi) -> str | None:
+    """Which joint of the positions in ``x`` (n_q first) is outside [lo, hi] [rad], or None."""
+    q = np.asarray(x, dtype=float)[: len(lo)]
+    if not (np.any(q < lo) or np.any(q > hi)):
+        return None
+    j = int(np.argmax(np.maximum(lo - q, q - hi)))
+    return f"joint {j + 1} at {q[j]:.3f} rad is past its limit"
+
+
+def _too_fast(x, n_q: int, v_max) -> str | None:
+    """Which joint of the velocities in ``x`` (after the n_q positions) is faster than ``v_max`` [rad/s], or None."""
+    v = np.abs(np.asarray(x, dtype=float)[n_q:])
+    if not np.any(v > v_max):
+        return None
+    j = int(np.argmax(v / v_max))
+    return f"joint {j + 1} moves at {v[j]:.3g} rad/s, past its velocity limit ({v_max[j]:.3g} rad/s)"
 
 
 def _first_sentence(e: Exception) -> str:
@@ -82,8 +102,8 @@ def _first_sentence(e: Exception) -> str:
 
 def advance_checked(simulator, t_final: float, *, period: float, check) -> None:
     """Advance ``simulator`` to ``t_final`` [s] in ``period`` chunks, calling ``check(t, context)``
-    after each; raise :class:`UserError` with the simulated time if Drake stops (e.g. its contact
-    solver meets NaN: the run diverged). ``check`` raises its own :class:`UserError`."""
+    after each; raise :class:`DivergenceError` (check ``drake``) with the simulated time if Drake
+    stops (e.g. its contact solver meets NaN: the run diverged). ``check`` raises its own."""
     context = simulator.get_context()
     t = context.get_time()
     while t < t_final - 1e-12:
@@ -91,38 +111,82 @@ def advance_checked(simulator, t_final: float, *, period: float, check) -> None:
         try:
             simulator.AdvanceTo(t)
         except RuntimeError as e:
-            raise UserError(
-                f"simulation diverged at t = {context.get_time():.3f} s: Drake stopped: {_first_sentence(e)}"
-            ) from None
+            raise DivergenceError(context.get_time(), "drake", f"Drake stopped: {_first_sentence(e)}") from None
         check(context.get_time(), context)
 
 
-def divergence_check(scenario: WritingScenario, built: WritingDiagram, plan):
-    """The ``check(t, context)`` of a run: a finite robot state within its joint limits (+ the
-    margin), and the pen on the paper. The pen is meant to touch the paper the whole run (it starts
-    on it, writes in one stroke and stays at the end point), so the tip higher than
-    ``checks.lift_height_m`` above it for more than ``checks.max_lift_s`` at any time diverges."""
-    checks = scenario.checks
-    lo, hi = _limits(built.plant, built.ports.model)
-    lo, hi = lo - checks.limit_margin_rad, hi + checks.limit_margin_rad
-    plane = plan.letter.plane
-    state_port = built.diagram.GetOutputPort("robot.state")
-    pen_port = built.diagram.GetOutputPort("pen.tip")
-    robot = built.driver.name
-    last_touch = [0.0]
+def monitor_check(monitors, t_start: float = 0.0):
+    """The ``check(t, root_context)`` of :func:`advance_checked` that evaluates ``monitors``
+    (:class:`~cewrite_drake.robots.base.Monitor`, in order) and raises a :class:`DivergenceError`
+    for the first that fires: violated at ``t`` and not held since ``t - window_s`` or earlier.
+    The only bookkeeping is each monitor's last time it held (from ``t_start`` [s])."""
+    monitors = list(monitors)
+    last_held = [float(t_start)] * len(monitors)
+    systems = [[port.get_system() for port in m.ports] for m in monitors]
 
-    def check(t, context):
-        check_robot_state(t, state_port.Eval(context), lo, hi, robot=robot)
-        height = float((pen_port.Eval(context) - plane.origin) @ plane.normal)
-        if height < checks.lift_height_m:
-            last_touch[0] = t
-        elif t - last_touch[0] > checks.max_lift_s:
-            raise UserError(
-                f"simulation diverged at t = {t:.3f} s: the pen left the paper for more than "
-                f"{checks.max_lift_s:g} s (tip {1000 * height:.1f} mm above it)"
-            )
+    def check(t, root_context):
+        for i, (m, owners) in enumerate(zip(monitors, systems)):
+            values = [port.Eval(s.GetMyContextFromRoot(root_context)) for port, s in zip(m.ports, owners)]
+            detail = m.violation(t, *values)
+            if detail is None:
+                last_held[i] = t
+            elif t - last_held[i] > m.window_s + 1e-9:  # (t is a sum of periods: no rounding-early firing)
+                raise DivergenceError(t, m.name, detail)
 
     return check
+
+
+def shared_monitors(scenario: WritingScenario, built: WritingDiagram, plan) -> list[Monitor]:
+    """The checks of every run, for either robot (named as in :class:`~.scenario.Checks`):
+
+    * ``finite_state``: the robot's state is finite;
+    * ``joint_limits``: its joints within their position limits + ``checks.limit_margin_rad``;
+    * ``joint_velocity``: its joints slower than ``checks.velocity_limit_scale`` x the model's
+      velocity limits (an unstable controller shows here before the joints reach a limit);
+    * ``pen_depth``: the pen tip not deeper than ``checks.max_depth_m`` below the paper;
+    * ``pen_lift``: the tip not higher than ``checks.lift_height_m`` above the paper for more
+      than ``checks.max_lift_s`` (the pen is meant to touch the paper the whole run: it starts on
+      it, writes in one stroke and stays at the end point).
+    """
+    checks = scenario.checks
+    plant, model = built.plant, built.ports.model
+    lo, hi = _limits(plant, model)
+    lo, hi = lo - checks.limit_margin_rad, hi + checks.limit_margin_rad
+    v_max = checks.velocity_limit_scale * plant.GetVelocitiesFromArray(model, plant.GetVelocityUpperLimits())
+    n_q = len(lo)
+    plane = plan.letter.plane
+    robot = built.driver.name
+    state, pen = built.ports.state, built.ports.pen_tip
+
+    def height(p_WP) -> float:
+        return float((np.asarray(p_WP) - plane.origin) @ plane.normal)
+
+    def depth(t, p_WP):
+        h = height(p_WP)
+        if h >= -checks.max_depth_m:
+            return None
+        return f"the pen tip is {-1000 * h:.1f} mm below the paper (limit {1000 * checks.max_depth_m:g} mm)"
+
+    def lift(t, p_WP):
+        h = height(p_WP)
+        if h < checks.lift_height_m:
+            return None
+        return f"the pen left the paper for more than {checks.max_lift_s:g} s (tip {1000 * h:.1f} mm above it)"
+
+    return [
+        Monitor("finite_state", state, lambda t, x: _not_finite(x, robot)),
+        Monitor("joint_limits", state, lambda t, x: _past_limits(x, lo, hi)),
+        Monitor("joint_velocity", state, lambda t, x: _too_fast(x, n_q, v_max)),
+        Monitor("pen_depth", pen, depth),
+        Monitor("pen_lift", pen, lift, window_s=checks.max_lift_s),
+    ]
+
+
+def divergence_check(scenario: WritingScenario, built: WritingDiagram, plan):
+    """The ``check(t, context)`` of a run: the :func:`shared_monitors` and then the robot's own
+    (its driver's ``monitors``), each firing with its name and the simulated time."""
+    own = built.driver.monitors(built.ports, plan, scenario.robot, scenario.checks)
+    return monitor_check([*shared_monitors(scenario, built, plan), *own])
 
 
 def run(scenario: WritingScenario, *, plan=None, meshcat=None, end_time: float | None = None,
@@ -141,7 +205,7 @@ def run(scenario: WritingScenario, *, plan=None, meshcat=None, end_time: float |
         progress: progress bars while encoding or decoding.
 
     Raises:
-        UserError: if the simulation diverges (with the simulated time).
+        DivergenceError: if a check fires or Drake stops (with the check and the simulated time).
     """
     if plan is None:
         plan = plan_scenario(scenario, progress=progress)

@@ -76,18 +76,37 @@ class Push:
 class Checks:
     """When a run counts as diverged (it then stops with the simulated time).
 
+    Every check has a name (in the error message): ``finite_state``, ``joint_limits``,
+    ``joint_velocity``, ``pen_depth``, ``pen_lift`` for both robots, and the robot's own
+    (KUKA: ``pen_force``); see :func:`cewrite_drake.simulation.runner.divergence_check`.
+
     Attributes:
         period_s: how often the checks run [s].
-        limit_margin_rad: how far a joint may go past its limit [rad].
-        max_lift_s: longest time the pen may be off the paper [s]; the pen is meant to touch it
-            the whole run (settle, writing and hold alike).
+        limit_margin_rad: how far a joint may go past its position limit [rad] (``joint_limits``).
+        velocity_limit_scale: a joint may move up to this times its model's velocity limit
+            (``joint_velocity``; the iiwa's rated 1.3-2.4 rad/s, the Allegro's 7 rad/s). The
+            shipped runs stay below 0.14 of the limits (G: 0.13, e: 0.02), but short test runs
+            write a 10 cm G in 0.6, 0.3 or 0.1 s (2.0, 2.5, 3.8 times the limit); an unstable
+            controller goes far past (an Allegro PD at kp = 1e9: 23 times). So 10: no robot
+            moves like that, and any writing that a test compresses still runs.
+        max_lift_s: longest time the pen may be off the paper [s] (``pen_lift``); the pen is
+            meant to touch it the whole run (settle, writing and hold alike).
         lift_height_m: pen-tip height over the paper that counts as off it [m].
+        max_depth_m: deepest the pen tip may be below the paper's surface [m] (``pen_depth``;
+            the KUKA's 2 N pen sits 0.1-0.3 mm deep, a 20 N one 2 mm).
+        pen_force_band_N: largest departure of the pen's normal force from the robot's set point
+            [N] (``pen_force``, robots that press a physical pen).
+        pen_force_window_s: how long the force may stay outside that band [s].
     """
 
     period_s: float = 0.01
     limit_margin_rad: float = 0.05
+    velocity_limit_scale: float = 10.0
     max_lift_s: float = 0.25
     lift_height_m: float = 0.002
+    max_depth_m: float = 0.005
+    pen_force_band_N: float = 5.0
+    pen_force_window_s: float = 0.1
 
 
 @dataclass
@@ -160,6 +179,10 @@ class WritingScenario:
             "plant_config.time_step": (self.plant_config.time_step, True),
             "checks.period_s": (self.checks.period_s, True), "checks.limit_margin_rad": (self.checks.limit_margin_rad, False),
             "checks.max_lift_s": (self.checks.max_lift_s, True), "checks.lift_height_m": (self.checks.lift_height_m, True),
+            "checks.velocity_limit_scale": (self.checks.velocity_limit_scale, True),
+            "checks.max_depth_m": (self.checks.max_depth_m, True),
+            "checks.pen_force_band_N": (self.checks.pen_force_band_N, True),
+            "checks.pen_force_window_s": (self.checks.pen_force_window_s, False),
             "recording.publish_period_s": (self.recording.publish_period_s, True),
             "recording.camera_distance_m": (self.recording.camera_distance_m, False),
         }
@@ -185,8 +208,15 @@ class WritingScenario:
                 raise UserError(f"{tag}: window {w} lies outside the horizon [0, {self.end_time:g}] s")
             if p.direction not in DIRECTIONS:
                 raise UserError(f"{tag}: direction must be one of {', '.join(DIRECTIONS)}, got {p.direction!r}")
-            if p.direction == "fixed" and (len(p.vector) != 3 or sum(v * v for v in p.vector) == 0):
-                raise UserError(f"{tag}: vector must be a non-zero [x, y, z]")
+            if p.direction == "fixed":
+                if len(p.vector) != 3:
+                    raise UserError(f"{tag}: vector must be a non-zero [x, y, z]")
+                # Normalised as v / |v|: |v|^2 must be a finite, non-zero double, else the push
+                # would silently become zero or NaN.
+                squared = sum(v * v for v in p.vector)
+                if not (0 < squared < math.inf):
+                    raise UserError(f"{tag}: vector {p.vector} cannot be normalised: give a non-zero direction "
+                                    f"with entries between 1e-150 and 1e150, e.g. [0, 0, -1]")
             if p.profile not in PROFILES:
                 raise UserError(f"{tag}: profile must be one of {', '.join(PROFILES)}, got {p.profile!r}")
             if p.magnitude_N < 0 or p.hold_s <= 0:

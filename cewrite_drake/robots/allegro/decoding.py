@@ -34,6 +34,19 @@ def decode_allegro(cost: CostModel, settings: DecodeSettings = DecodeSettings(),
     )
 
 
+def check_within_limits(trajectory: JointTrajectory, hand: WritingHand, *, where: str) -> None:
+    """Raise :class:`UserError` if a sample of ``trajectory`` puts a joint outside the hand's
+    position limits (an input the hand cannot execute, refused before any simulation)."""
+    q = np.asarray(trajectory.q, dtype=float)
+    over = np.maximum(hand.lower - q, q - hand.upper)  # (T, n_q) > 0 outside
+    if np.max(over) > 1e-9:
+        i, j = np.unravel_index(int(np.argmax(over)), over.shape)
+        raise UserError(
+            f"{where}: joint '{hand.joint_names[j]}' at sample {i} is {q[i, j]:.3f} rad, outside its limits "
+            f"[{hand.lower[j]:.3f}, {hand.upper[j]:.3f}] rad"
+        )
+
+
 @dataclass(frozen=True)
 class AllegroPlan:
     """A decoded letter on the scenario's clock.
@@ -68,12 +81,15 @@ def plan_allegro(section: AllegroRobot, letter: LetterSource, *, seed: int, sett
         decode_seconds = float(trajectory.meta["elapsed_seconds"])
     if list(trajectory.joint_names) != list(hand.joint_names):
         raise UserError("the decoded trajectory's joints do not match the Allegro model")
+    check_within_limits(trajectory, hand, where=section.trajectory or "the decoded trajectory")
     phase = (trajectory.t - trajectory.t[0]) / trajectory.duration
     t = settle_s + writing_s * phase
     plane = hand.plane
     xy = (trajectory.reference - plane.origin) @ plane.axes  # (T, 2) on the paper
     tangent, normal = tangent_normal(xy)
-    height = float(trajectory.meta.get("letter_height_m", section.letter_height_m))
+    height = float(np.ptp(xy[:, 1]))  # the decoder scales the letter to this height (not read from 'meta')
+    if not height > 0:
+        raise UserError(f"{section.trajectory or 'the decoded trajectory'}: its reference has no height on the paper")
     source = trajectory.meta.get("cost_source") or "decoded letter"
     return AllegroPlan(
         trajectory=trajectory, t=t, hand=hand,

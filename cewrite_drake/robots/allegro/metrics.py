@@ -14,15 +14,21 @@ def allegro_metrics(plan: AllegroPlan, section: AllegroRobot, trace: dict, info:
     (``state``, ``desired_state``, ``grasp_distances``, ``actuation``) and its shared metrics in ``info``."""
     traj, hand = plan.trajectory, plan.hand
     n = len(hand.joint_names)
-    decoded = trajectory_metrics(traj.pen_tip, traj.reference, np.zeros((len(traj.t), 0, 3)), traj.q, hand.lower,
-                                 hand.upper, hand.plane, letter_height=plan.letter.letter_height_m)
+    # The decoded path as this hand writes it: kappa of the trajectory's joints, not the pen
+    # path or the metrics stored in the file (a file's numbers are its own claims).
+    pen, tips = hand.kappa(np.asarray(traj.q, dtype=float))
+    _, tips0 = hand.kappa(hand.q0)
+    pairs = [(a, b) for a in range(tips0.shape[0]) for b in range(a + 1, tips0.shape[0])]
+    distances0 = [float(np.linalg.norm(tips0[a] - tips0[b])) for a, b in pairs]
+    decoded = trajectory_metrics(pen, traj.reference, tips, traj.q, hand.lower, hand.upper, hand.plane,
+                                 letter_height=plan.letter.letter_height_m, pairs=pairs, distances0=distances0)
     distances = trace["grasp_distances"]
     executed = info.get("tracking_rmse_mm", float("nan"))
     return {
         "decoded_tracking_rmse_mm": decoded["pen_rmse_mm"],
         "tracking_rmse_ratio": executed / max(decoded["pen_rmse_mm"], 1e-12),
         "grasp_distance_error_mm": float(np.max(np.abs(distances - distances[0]))) * 1e3,
-        "decoded_grasp_distance_error_mm": traj.meta.get("metrics", {}).get("grasp_distance_error_mm"),
+        "decoded_grasp_distance_error_mm": decoded["grasp_distance_error_mm"],
         "decoded_joint_limit_violations": decoded["joint_limit_violations"],
         "joint_tracking_rmse_rad": float(np.sqrt(np.mean((trace["state"][:, :n] - trace["desired_state"][:, :n]) ** 2))),
         "max_abs_actuation_Nm": float(np.max(np.abs(trace["actuation"]))),
