@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from cewrite_drake.cli import main
-from cewrite_drake.errors import UserError
+from cewrite_drake.errors import DivergenceError, UserError
 from cewrite_drake.learning.decode import DecodeSettings
 from cewrite_drake.learning.letters import LetterSource
 from cewrite_drake.robots.allegro import grasp
@@ -94,21 +94,32 @@ def test_bad_grasps_are_refused_before_any_simulation(hand):
 
 
 @pytest.fixture(scope="module")
-def held(hand, loop_cost, tmp_path_factory):
-    """A short physical run: 0.15 s settle and the first 0.3 s of a decoded 10 mm letter written in
-    2.5 s (T = 26), a 0.3 N push along the letter's normal on the pen's tip at 0.25-0.35 s;
-    hydroelastic contact."""
+def physical_files(hand, loop_cost, tmp_path_factory):
+    """A 10 mm test letter (T = 26) and its quick decoding for the grasp, saved."""
+    folder = tmp_path_factory.mktemp("held")
     cost = loop_cost(T=26)
-    cost_file = cost.save(tmp_path_factory.mktemp("held") / "c.npz")
     traj = decode_allegro(cost, DecodeSettings(iterations=40, letter_height=0.01), hand=hand)
-    traj_file = traj.save(tmp_path_factory.mktemp("held") / "t.npz")
+    return cost.save(folder / "c.npz"), traj.save(folder / "t.npz")
+
+
+def physical_scenario(files, pushes=()):
+    cost_file, traj_file = files
     scenario = WritingScenario(
         letter=LetterSource(artifact=str(cost_file)), timing=Timing(0.15, 2.5, 0.05), recording=Recording(enabled=False),
-        perturbations=[Push(window=[0.25, 0.35], direction="normal", magnitude_N=0.3)],
+        perturbations=list(pushes),
         robot=AllegroRobot(pen="physical", trajectory=str(traj_file), letter_height_m=0.01),
     )
     scenario.plant_config.contact_model = "hydroelastic_with_fallback"
     scenario.validate()
+    return scenario
+
+
+@pytest.fixture(scope="module")
+def held(physical_files):
+    """A short physical run: 0.15 s settle and the first 0.3 s of a decoded 10 mm letter written in
+    2.5 s (T = 26), a 0.3 N push along the letter's normal on the pen's tip at 0.25-0.35 s;
+    hydroelastic contact."""
+    scenario = physical_scenario(physical_files, [Push(window=[0.25, 0.35], direction="normal", magnitude_N=0.3)])
     return run(scenario, end_time=0.45)
 
 
@@ -136,3 +147,13 @@ def test_cli_refuses_a_pen_the_grasp_cannot_hold(tmp_path, capsys, loop_cost):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error:") and "too thick" in err[0]
     assert not out.exists() and sorted(tmp_path.iterdir()) == sorted([cost, path])
+
+
+def test_a_pen_knocked_out_of_the_grasp_stops_the_run_with_the_time(physical_files):
+    """A 5 N blow upwards on the pen's tip at 0.1 s: the pads lose it; the run stops, naming the check."""
+    scenario = physical_scenario(physical_files, [Push(window=[0.1, 0.13], direction="fixed", vector=[0.0, 0.0, 1.0],
+                                                       magnitude_N=5.0)])
+    with pytest.raises(DivergenceError) as e:
+        run(scenario, end_time=0.45)
+    assert e.value.check in ("pen_dropped", "fingertip_contact", "pen_lift") and 0.1 < e.value.t < 0.45
+    assert str(e.value).startswith(f"simulation diverged at t = {e.value.t:.3f} s")

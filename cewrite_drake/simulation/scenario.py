@@ -78,7 +78,8 @@ class Checks:
 
     Every check has a name (in the error message): ``finite_state``, ``joint_limits``,
     ``joint_velocity``, ``pen_depth``, ``pen_lift`` for both robots, and the robot's own
-    (KUKA: ``pen_force``); see :func:`cewrite_drake.simulation.runner.divergence_check`.
+    (KUKA: ``pen_force``; Allegro: ``joint_tracking``, and with the physical pen
+    ``pen_dropped``, ``fingertip_contact``); see :func:`cewrite_drake.simulation.runner.divergence_check`.
 
     Attributes:
         period_s: how often the checks run [s].
@@ -97,6 +98,11 @@ class Checks:
         pen_force_band_N: largest departure of the pen's normal force from the robot's set point
             [N] (``pen_force``, robots that press a physical pen).
         pen_force_window_s: how long the force may stay outside that band [s].
+        pen_drop_m: how far the Allegro's physical pen may move in the grasp (its tip in the pads'
+            virtual frame) before it counts as dropped [m] (``pen_dropped``; rolling moves it up
+            to ~10 mm over the shipped "e").
+        contact_loss_s: how long a pad of the Allegro's physical grasp may lose the pen [s]
+            (``fingertip_contact``).
     """
 
     period_s: float = 0.01
@@ -107,6 +113,8 @@ class Checks:
     max_depth_m: float = 0.005
     pen_force_band_N: float = 5.0
     pen_force_window_s: float = 0.1
+    pen_drop_m: float = 0.02
+    contact_loss_s: float = 0.1
 
 
 @dataclass
@@ -183,6 +191,7 @@ class WritingScenario:
             "checks.max_depth_m": (self.checks.max_depth_m, True),
             "checks.pen_force_band_N": (self.checks.pen_force_band_N, True),
             "checks.pen_force_window_s": (self.checks.pen_force_window_s, False),
+            "checks.pen_drop_m": (self.checks.pen_drop_m, True), "checks.contact_loss_s": (self.checks.contact_loss_s, False),
             "recording.publish_period_s": (self.recording.publish_period_s, True),
             "recording.camera_distance_m": (self.recording.camera_distance_m, False),
         }

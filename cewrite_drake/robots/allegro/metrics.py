@@ -28,7 +28,7 @@ def allegro_metrics(plan: AllegroPlan, section: AllegroRobot, trace: dict, info:
                                  letter_height=plan.letter.letter_height_m, pairs=pairs, distances0=distances0)
     distances = trace["grasp_distances"]
     executed = info.get("tracking_rmse_mm", float("nan"))
-    q_des = trace["q_ref"] if "q_ref" in trace else trace["desired_state"][:, :n]
+    q_des = trace["desired_state"][:, :n]
     out = {
         "pen": plan.pen,
         "decoded_tracking_rmse_mm": decoded["pen_rmse_mm"],

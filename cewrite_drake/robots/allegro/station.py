@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.controllers import InverseDynamicsController
-from pydrake.systems.primitives import Demultiplexer, DiscreteDerivative, Saturation
+from pydrake.systems.primitives import Demultiplexer, DiscreteDerivative, Multiplexer, Saturation
 from pydrake.trajectories import PiecewisePolynomial
 
 from ..base import RobotPorts, add_trajectory_source
@@ -119,7 +119,7 @@ def add_physical_systems(builder, plant, scene_graph, models: AllegroModels, pla
     its pose in the grasp), ``virtual_pen`` (kappa(q), the decoder's pen, for comparison) and
     ``grasp_contacts`` (the pads' and the paper's forces on the pen).
 
-    Returns ``(ports, info)``: logs ``q_ref`` (16), ``actuation`` (16) [N m] after the limit,
+    Returns ``(ports, info)``: logs ``desired_state`` (32) [q_ref; qdot_ref], ``actuation`` (16) [N m] after the limit,
     ``pad_forces`` (9) commanded [N], ``contact_forces`` (4) [N], ``pen_in_grasp`` (6),
     ``kappa_tip`` (3) [m], ``grasp_distances`` (3) [m]; info: the pen's length, the tool mass.
     """
@@ -167,10 +167,13 @@ def add_physical_systems(builder, plant, scene_graph, models: AllegroModels, pla
     contacts = builder.AddNamedSystem("grasp_contacts", GraspContacts(
         _geometries(plant, pen_body), pen_body.index(), [(_geometries(plant, b), b.index()) for b in pads + [paper]]))
     builder.Connect(plant.get_contact_results_output_port(), contacts.GetInputPort("contact_results"))
+    desired = builder.AddNamedSystem("desired_state", Multiplexer(input_sizes=[n, n]))
+    builder.Connect(q_ref, desired.get_input_port(0))
+    builder.Connect(v_ref, desired.get_input_port(1))
     ports = RobotPorts(
         model=model, state=state, pen_tip=pen.pen_tip_port, q_initial=np.asarray(plan.trajectory.q[0], dtype=float),
         push_points=[(pen_body.index(), np.zeros(3))],  # at the writing point, as the KUKA's
-        logs={"q_ref": q_ref, "actuation": limit.get_output_port(), "pad_forces": controller.pad_forces_port,
+        logs={"desired_state": desired.get_output_port(), "actuation": limit.get_output_port(), "pad_forces": controller.pad_forces_port,
               "contact_forces": contacts.forces_port, "pen_in_grasp": pen.pen_in_grasp_port,
               "kappa_tip": virtual.pen_tip_port, "grasp_distances": virtual.grasp_port,
               "pen_estimate": controller.pen_estimate_port},
