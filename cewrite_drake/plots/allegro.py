@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ..artifacts import JointTrajectory
+from ..robots.allegro import grasp
 from ..robots.allegro.kinematics import virtual_frame
 from ..robots.allegro.model import hand_plant
 from .common import graphviz_svg, pyplot, save_figure
@@ -113,6 +114,58 @@ def plot_snapshots(trajectory, path, *, n: int = 5) -> Path:
         ax.set_yticks([])
         ax.set_zticks([])
     fig.suptitle("Fig. 12: snapshots of the decoded writing motion (thumb, index, middle hold the pen)", fontsize=10)
+    return save_figure(fig, path, dpi=110)
+
+
+def plot_grasp(path, *, pen_force_N: float = 0.7, squeeze_N: float = 1.5, friction: float = 0.5, mu: float = 1.0) -> Path:
+    """The physical grasp: the pen, the three pads, their contacts, the static-balance forces the
+    pads apply and the friction cones (the pads' mu and the controller's design cone), side view
+    and view along the pen."""
+    g = grasp.tripod_geometry()
+    f = grasp.static_forces(g.contacts, g.normals, g.p_WCom, grasp.pen_wrench(g, g.p_WCom, paper_force_N=pen_force_N),
+                            squeeze_N)
+    ratio = grasp.friction_ratio(f, g.normals)
+    plt = pyplot()
+    fig = plt.figure(figsize=(11, 5))
+    names = ("thumb", "index", "middle")
+    colors = ("tab:green", "tab:orange", "tab:purple")
+    u = np.linspace(0, 2 * np.pi, 24)
+    for k, (elev, azim, title) in enumerate(((15, -100, "side"), (np.degrees(np.arcsin(g.axis[2])), 180, "along the pen"))):
+        ax = fig.add_subplot(1, 2, k + 1, projection="3d")
+        end = g.p_WTip + 0.07 * g.axis
+        ax.plot(*np.stack([g.p_WTip, end]).T * 1e3, color="tab:red", lw=6, alpha=0.6, label="pen (4 mm radius)")
+        for c, n, fc, pc, name, col, r in zip(g.contacts, g.normals, f, g.pad_centres, names, colors, ratio):
+            sph = pc[:, None, None] + grasp.PAD_RADIUS * np.array([np.outer(np.cos(u), np.sin(u[:12])),
+                                                                  np.outer(np.sin(u), np.sin(u[:12])),
+                                                                  np.outer(np.ones_like(u), np.cos(u[:12]))])
+            ax.plot_wireframe(*(sph * 1e3), color=col, alpha=0.15, lw=0.5)
+            ax.scatter(*(c * 1e3), color=col, s=25)
+            ax.quiver(*(c * 1e3), *(fc * 5), color=col, lw=1.5)  # 5 mm per N
+            a = -n  # the cone opens along the inward normal
+            e1 = np.cross(a, [0, 0, 1.0])
+            e1 /= np.linalg.norm(e1)
+            e2 = np.cross(a, e1)
+            for m, ls in ((mu, "-"), (friction, ":")):
+                rim = c[:, None] + 0.008 * (a[:, None] + m * (np.outer(e1, np.cos(u)) + np.outer(e2, np.sin(u))))
+                ax.plot(*(rim * 1e3), color=col, ls=ls, lw=0.8)
+                for i in range(0, len(u), 6):
+                    ax.plot(*np.stack([c, rim[:, i]]).T * 1e3, color=col, ls=ls, lw=0.5)
+            ax.text(*(pc * 1e3 + [0, 0, 14]), f"{name}\n|f| {np.linalg.norm(fc):.2f} N, ft/fn {r:.2f}", fontsize=7)
+        ax.scatter(*(g.p_WTip * 1e3), color="k", s=15)
+        ax.set_xlabel("x (mm)")
+        ax.set_ylabel("y (mm)")
+        ax.set_zlabel("z (mm)")
+        ax.view_init(elev=elev, azim=azim)
+        ax.set_box_aspect((1, 1, 1))
+        lo, hi = np.min(g.pad_centres, axis=0) * 1e3 - 20, np.max(g.pad_centres, axis=0) * 1e3 + 20
+        lo[2] = 0.0
+        span = (hi - lo).max()
+        for setter, a0 in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), lo):
+            setter(a0, a0 + span)
+        ax.set_title(title, fontsize=9)
+    fig.suptitle(f"The tripod grasp of the physical pen: contacts, static-balance pad forces ({squeeze_N:g} N squeeze, "
+                 f"{pen_force_N:g} N on the paper; arrows 5 mm/N), friction cones mu {mu:g} (solid) and {friction:g} (dotted)",
+                 fontsize=9)
     return save_figure(fig, path, dpi=110)
 
 

@@ -35,6 +35,9 @@ class AllegroRobot:
         control_cost_R: R = control_cost_R * I of the Riccati on Q_t [1/N^2].
         rotation_stiffness, rotation_damping: the virtual frame's orientation hold [N m/rad, N m s/rad].
         normal_damping: damping of the virtual frame along the paper's normal [N s/m].
+        camera_rate_hz, camera_noise_m, camera_time_constant_s: a camera tracking the pen (frames
+            per second, noise of the tip's coordinates [m]) whose reading corrects the controller's
+            rolling estimate of the pen with that time constant [s]; rate 0: no camera.
         posture_kp, posture_kd: tracking of the decoded joints within each finger's null space
             (the joint motion that leaves the fingertip in place) [N m/rad, N m s/rad].
     """
@@ -56,6 +59,9 @@ class AllegroRobot:
     rotation_stiffness: float = 1.0
     rotation_damping: float = 0.01
     normal_damping: float = 5.0
+    camera_rate_hz: float = 30.0
+    camera_noise_m: float = 1e-4
+    camera_time_constant_s: float = 0.2
     posture_kp: float = 0.2
     posture_kd: float = 0.005
 
@@ -68,7 +74,11 @@ class AllegroRobot:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise UserError(f"{where}.{name} must be positive, got {v!r}")
-        for name in ("rotation_stiffness", "rotation_damping", "normal_damping",
+        if self.camera_rate_hz > 0 and not (self.camera_time_constant_s > 0 and self.camera_noise_m >= 0):
+            raise UserError(f"{where}.camera_time_constant_s must be positive and camera_noise_m non-negative "
+                            "with a camera (camera_rate_hz > 0)")
+        for name in ("camera_rate_hz", "camera_noise_m", "camera_time_constant_s", "rotation_stiffness",
+                     "rotation_damping", "normal_damping",
                      "posture_kp", "posture_kd"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):

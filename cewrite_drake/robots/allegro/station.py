@@ -15,9 +15,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from pydrake.common import RandomDistribution
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.controllers import InverseDynamicsController
-from pydrake.systems.primitives import Demultiplexer, DiscreteDerivative, Multiplexer, Saturation
+from pydrake.systems.primitives import Demultiplexer, DiscreteDerivative, Multiplexer, RandomSource, Saturation
 from pydrake.trajectories import PiecewisePolynomial
 
 from ..base import RobotPorts, add_trajectory_source
@@ -26,7 +27,8 @@ from .decoding import AllegroPlan
 from .grasp import PAD_RADIUS, PEN_COM_S, PEN_LENGTH, PEN_MASS, tripod_geometry
 from .kinematics import TRIPOD_TIPS, virtual_frame
 from .model import PEN_BODY, RING_JOINTS, add_hand, add_pen, add_table, hand_plant
-from .systems import GraspContacts, ObjectImpedanceController, ObjectImpedanceGains, PhysicalPen, VirtualFramePen
+from .systems import (GraspContacts, ObjectImpedanceController, ObjectImpedanceGains, PenCamera, PhysicalPen,
+                      VirtualFramePen)
 
 
 @dataclass
@@ -143,6 +145,7 @@ def add_physical_systems(builder, plant, scene_graph, models: AllegroModels, pla
         controller_plant, TRIPOD_TIPS, X_WPen0=RigidTransform(RotationMatrix(geometry.R_WPn), geometry.p_WTip),
         p_VTip=hand.p_VP, R_V0=R_V0, pad_radius=PAD_RADIUS, pen_mass=PEN_MASS, com_s=PEN_COM_S, q_ring=RING_JOINTS,
         period=plant.time_step(),
+        camera_time_constant=section.camera_time_constant_s if section.camera_rate_hz > 0 else 0.0,
         gains=ObjectImpedanceGains(
             pen_force=section.pen_force_N, squeeze=section.squeeze_N, friction=section.friction_design,
             k_rot=section.rotation_stiffness, d_rot=section.rotation_damping, d_normal=section.normal_damping,
@@ -151,12 +154,21 @@ def add_physical_systems(builder, plant, scene_graph, models: AllegroModels, pla
     for name, port in (("q", q_meas), ("v", velocity.get_output_port()), ("q_ref", q_ref), ("v_ref", v_ref),
                        ("K", K), ("D", D)):
         builder.Connect(port, controller.GetInputPort(name))
+    pen_body = plant.GetBodyByName(PEN_BODY, models.pen)
+    if section.camera_rate_hz > 0:
+        camera = builder.AddNamedSystem("pen_camera", PenCamera(
+            pen_body.index(), rate=section.camera_rate_hz, noise_m=section.camera_noise_m,
+            X_WPen0=RigidTransform(RotationMatrix(geometry.R_WPn), geometry.p_WTip)))
+        noise = builder.AddNamedSystem("pen_camera_noise", RandomSource(RandomDistribution.kGaussian, 6,
+                                                                        1.0 / section.camera_rate_hz))
+        builder.Connect(noise.get_output_port(), camera.noise_port)
+        builder.Connect(plant.get_body_poses_output_port(), camera.GetInputPort("body_poses"))
+        builder.Connect(camera.reading_port, controller.GetInputPort("pen_camera"))
     limit = builder.AddNamedSystem(
         "effort_limit", Saturation(np.full(n, -section.effort_limit), np.full(n, section.effort_limit))
     )
     builder.Connect(controller.actuation_port, limit.get_input_port())
     builder.Connect(limit.get_output_port(), plant.get_actuation_input_port(model))
-    pen_body = plant.GetBodyByName(PEN_BODY, models.pen)
     pen = builder.AddNamedSystem("pen", PhysicalPen(pen_body.index(), hand.fk, n))
     builder.Connect(plant.get_body_poses_output_port(), pen.GetInputPort("body_poses"))
     builder.Connect(state, pen.state_port)

@@ -4,6 +4,7 @@
   distances) from the plant's state, by the batched kinematics of :mod:`.kinematics`.
 * :class:`ObjectImpedanceController`: the physical pen's controller (virtual-frame impedance
   with the letter's K_t, D_t, grasp-map force distribution, internal squeeze, null-space posture).
+* :class:`PenCamera`: a camera's noisy, low-rate reading of the pen's tip and axis.
 * :class:`PhysicalPen`: the pen body's tip and its pose in the virtual frame (slip).
 * :class:`GraspContacts`: the pads' and the paper's forces on the pen from the contact results.
 
@@ -158,8 +159,13 @@ class ObjectImpedanceController(LeafSystem):
     squeeze, N_i the null-space projector of finger i. If a commanded pad force leaves the
     friction cone ``friction``, the squeeze is scaled up (x1.5, x2, x3) until all are inside.
 
+    The rolling estimate drifts where the pads creep over the barrel (~1 mm/s of slip at the
+    contacts while writing, measured on Drake's contact; 5 mm over the "e"); with
+    ``camera_time_constant`` tau > 0 a ``pen_camera`` input (the pen's tip and axis from a
+    camera, :class:`PenCamera`) pulls the estimate towards it with that time constant.
+
     Input ports: ``q`` (16) [rad], ``v`` (16) [rad/s], ``q_ref`` (16), ``v_ref`` (16), ``K`` (4),
-    ``D`` (4) row-major 2x2 [N/m, N s/m].
+    ``D`` (4) row-major 2x2 [N/m, N s/m]; with a camera ``pen_camera`` (6) [m, unit].
     Output ports: ``actuation`` (16) [N m] (before the torque limit), ``pad_forces`` (9) the
     commanded f [N], ``pen_estimate`` (6) the estimated tip [m] and axis.
     Discrete state: the pen estimate, p_WTip (3) [m] and R_WPn (9, row-major), updated every ``period``.
@@ -167,7 +173,7 @@ class ObjectImpedanceController(LeafSystem):
     """
 
     def __init__(self, controller_plant, tips, *, X_WPen0, p_VTip, R_V0, pad_radius: float, pen_mass: float,
-                 com_s: float, q_ring, period: float, gains: ObjectImpedanceGains):
+                 com_s: float, q_ring, period: float, gains: ObjectImpedanceGains, camera_time_constant: float = 0.0):
         super().__init__()
         self._plant = controller_plant
         self._frames = [controller_plant.GetFrameByName(t) for t in tips]
@@ -189,6 +195,10 @@ class ObjectImpedanceController(LeafSystem):
         self._v_ref_port = self.DeclareVectorInputPort("v_ref", n)
         self._K_port = self.DeclareVectorInputPort("K", 4)
         self._D_port = self.DeclareVectorInputPort("D", 4)
+        # The camera's correction: each step the estimate moves h / tau of the way to the last
+        # camera reading (a complementary filter: rolling kinematics at high, vision at low rates).
+        self._blend = self._period / camera_time_constant if camera_time_constant > 0 else 0.0
+        self._camera_port = self.DeclareVectorInputPort("pen_camera", 6) if self._blend > 0 else None
         ctx = controller_plant.CreateDefaultContext()
         for f in self._frames:
             J = controller_plant.CalcJacobianTranslationalVelocity(ctx, JacobianWrtVariable.kV, f, np.zeros(3),
@@ -251,10 +261,24 @@ class ObjectImpedanceController(LeafSystem):
         U, _, Vt = np.linalg.svd(R)  # stay a rotation
         return np.concatenate([tip + v_tip * self._period, (U @ Vt).reshape(-1)])
 
+    def corrected(self, x, reading) -> np.ndarray:
+        """The estimate ``x`` (12,) moved ``h / tau`` of the way towards a camera ``reading`` (6,):
+        the tip [m] and the axis (unit) of the pen (the axis by a rotation about their cross product)."""
+        tip, R = self._unpack(x)
+        a = self._blend
+        tip = tip + a * (np.asarray(reading[:3]) - tip)
+        z, z_m = R[:, 2], np.asarray(reading[3:]) / np.linalg.norm(reading[3:])
+        w = np.cross(z, z_m)  # |w| = sin(angle between them), about the axis that turns z to z_m
+        R = _exp_so3(a * w) @ R
+        return np.concatenate([tip, R.reshape(-1)])
+
     def UpdateEstimate(self, context, discrete_state):
         x = context.get_discrete_state(self._estimate).get_value()
-        discrete_state.set_value(self._estimate, self.estimate_step(
-            x, self._q_port.Eval(context), self._v_port.Eval(context), contexts=self._contexts_entry.Eval(context)))
+        x = self.estimate_step(x, self._q_port.Eval(context), self._v_port.Eval(context),
+                               contexts=self._contexts_entry.Eval(context))
+        if self._camera_port is not None:
+            x = self.corrected(x, self._camera_port.Eval(context))
+        discrete_state.set_value(self._estimate, x)
         return EventStatus.Succeeded()
 
     def command(self, x, q, v, q_ref, v_ref, K, D, contexts=None):
@@ -323,6 +347,35 @@ class ObjectImpedanceController(LeafSystem):
     def CalcPenEstimate(self, context, output):
         tip, R = self._unpack(context.get_discrete_state(self._estimate).get_value())
         output.SetFromVector(np.concatenate([tip, R[:, 2]]))
+
+
+class PenCamera(LeafSystem):
+    """A camera tracking the pen: its tip and axis at ``rate`` frames per second with Gaussian
+    noise (``noise_m`` on each coordinate of the tip, ``noise_m / 0.07`` on the axis: a marker
+    70 mm up the pen), held between frames (the controller sees the last frame).
+
+    Input ports: ``body_poses`` (the plant's), ``noise`` (6) unit Gaussians (Drake's
+    ``RandomSource`` at the frame rate, seeded per Context).
+    Output port: ``reading`` (6): tip [m], unit axis. Discrete state: the last reading.
+    """
+
+    def __init__(self, pen_body_index, *, rate: float, noise_m: float, X_WPen0):
+        super().__init__()
+        self._pen = int(pen_body_index)
+        self._noise = np.concatenate([np.full(3, float(noise_m)), np.full(3, float(noise_m) / 0.07)])
+        self._poses_port = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+        self.noise_port = self.DeclareVectorInputPort("noise", 6)
+        x0 = np.concatenate([X_WPen0.translation(), X_WPen0.rotation().matrix()[:, 2]])
+        self._reading = self.DeclareDiscreteState(x0)
+        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / float(rate), 0.0, self.Capture)
+        self.reading_port = self.DeclareStateOutputPort("reading", self._reading)
+
+    def Capture(self, context, discrete_state):
+        X = self._poses_port.Eval(context)[self._pen]
+        x = np.concatenate([X.translation(), X.rotation().matrix()[:, 2]]) + self._noise * self.noise_port.Eval(context)
+        x[3:] /= np.linalg.norm(x[3:])
+        discrete_state.set_value(self._reading, x)
+        return EventStatus.Succeeded()
 
 
 class PhysicalPen(LeafSystem):
