@@ -61,7 +61,7 @@ class AllegroRobot:
     normal_damping: float = 5.0
     camera_rate_hz: float = 30.0
     camera_noise_m: float = 1e-4
-    camera_time_constant_s: float = 0.2
+    camera_time_constant_s: float = 0.1
     posture_kp: float = 0.2
     posture_kd: float = 0.005
 

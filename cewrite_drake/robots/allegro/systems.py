@@ -129,6 +129,24 @@ def rolling_pen_twist(pads, w_pads, v_pads, p_WTip, axis, pad_radius: float):
     return x[:3], x[3:], contacts, normals
 
 
+def squeeze_scale(external, internal, normals, friction: float, *, largest: float = 3.0, steps: int = 12) -> float:
+    """The smallest s in [1, ``largest``] with every pad force ``external + s internal`` (3, 3)
+    inside the cone ``friction`` (bisection; ``largest`` if even that is not enough). Continuous in
+    the forces, so the squeeze rises and falls smoothly (jumps of it made the pads slip)."""
+    def inside(s):
+        return bool(np.all(friction_ratio(external + s * internal, normals) <= friction))
+
+    if inside(1.0):
+        return 1.0
+    if not inside(largest):
+        return largest
+    lo, hi = 1.0, largest
+    for _ in range(steps):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if inside(mid) else (mid, hi)
+    return hi
+
+
 def _exp_so3(w) -> np.ndarray:
     """exp([w]x) (3, 3), Rodrigues."""
     angle = float(np.linalg.norm(w))
@@ -157,7 +175,8 @@ class ObjectImpedanceController(LeafSystem):
     plus the paper's reaction ``pen_force`` at the tip (the static balance: the pen-tip force is
     regulated by feedforward, the hand has no force sensor there), f_squeeze an equal inward
     squeeze, N_i the null-space projector of finger i. If a commanded pad force leaves the
-    friction cone ``friction``, the squeeze is scaled up (x1.5, x2, x3) until all are inside.
+    friction cone ``friction``, the squeeze is scaled up by the least factor (up to 3) that puts
+    all inside (:func:`squeeze_scale`).
 
     The rolling estimate drifts where the pads creep over the barrel (~1 mm/s of slip at the
     contacts while writing, measured on Drake's contact; 5 mm over the "e"); with
@@ -315,10 +334,7 @@ class ObjectImpedanceController(LeafSystem):
         G_pinv = np.linalg.pinv(G)
         external = (G_pinv @ (np.concatenate([force, moment]) - w_ext)).reshape(3, 3)
         internal = ((np.eye(9) - G_pinv @ G) @ squeeze_forces(normals, g.squeeze).reshape(-1)).reshape(3, 3)
-        for scale in (1.0, 1.5, 2.0, 3.0):
-            f = external + scale * internal
-            if np.all(friction_ratio(f, normals) <= g.friction):
-                break
+        f = external + squeeze_scale(external, internal, normals, g.friction) * internal
         plant, ctx = self._plant, contexts[0]
         tau = -plant.CalcGravityGeneralizedForces(ctx)
         posture = g.k_posture * (q_ref - q) + g.d_posture * (v_ref - v)
