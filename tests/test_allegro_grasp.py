@@ -17,6 +17,7 @@ from cewrite_drake.robots.allegro.config import AllegroRobot
 from cewrite_drake.robots.allegro.decoding import check_physical_grasp, decode_allegro, grasp_torques
 from cewrite_drake.robots.allegro.kinematics import TRIPOD_TIPS, writing_hand
 from cewrite_drake.robots.allegro.model import DEFAULT_GRASP, hand_plant
+from cewrite_drake.robots.allegro.systems import rolling_pen_twist, squeeze_scale
 from cewrite_drake.simulation.runner import run
 from cewrite_drake.simulation.scenario import Push, Recording, Timing, WritingScenario
 
@@ -157,3 +158,25 @@ def test_a_pen_knocked_out_of_the_grasp_stops_the_run_with_the_time(physical_fil
         run(scenario, end_time=0.45)
     assert e.value.check in ("pen_dropped", "fingertip_contact", "pen_lift") and 0.1 < e.value.t < 0.45
     assert str(e.value).startswith(f"simulation diverged at t = {e.value.t:.3f} s")
+
+
+def test_rolling_estimate_is_exact_for_rigid_motion_and_squeeze_scale_is_least(rng):
+    """Pads moving rigidly with the pen (no slip, no rolling): the estimated twist is the pen's;
+    pads that rotate in place (rolling) move the pen by what no-slip demands. squeeze_scale:
+    the least factor found by bisection, checked against a fine scan."""
+    g = grasp.tripod_geometry()
+    for _ in range(10):
+        v, w = rng.normal(size=3) * 0.01, rng.normal(size=3)
+        v_pads = v + np.cross(w, g.pad_centres - g.p_WTip)
+        v_tip, w_est, contacts, normals = rolling_pen_twist(g.pad_centres, np.tile(w, (3, 1)), v_pads, g.p_WTip,
+                                                            g.axis, grasp.PAD_RADIUS)
+        np.testing.assert_allclose(v_tip, v, atol=1e-12)
+        np.testing.assert_allclose(w_est, w, atol=1e-9)
+    np.testing.assert_allclose(contacts, g.contacts - grasp.PAD_PRELOAD * g.normals, atol=1e-12)
+    for _ in range(10):
+        external = rng.normal(size=(3, 3)) * 0.5
+        internal = grasp.squeeze_forces(g.normals, 1.0)
+        s = squeeze_scale(external, internal, g.normals, 0.5)
+        scan = [x for x in np.linspace(1.0, 3.0, 2001)
+                if np.all(grasp.friction_ratio(external + x * internal, g.normals) <= 0.5)]
+        assert s == pytest.approx(scan[0] if scan else 3.0, abs=2e-3)
