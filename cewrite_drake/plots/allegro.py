@@ -48,7 +48,7 @@ def plot_cost_history(trajectory, path) -> Path:
     return save_figure(fig, path, dpi=130)
 
 
-def plot_pen_path(trajectory, path, *, executed=None) -> Path:
+def plot_pen_path(trajectory, path, *, executed=None, executed_label="executed (PD, Drake)") -> Path:
     """Fig. 12 (left): the decoded and executed pen paths over the scaled reference, in mm."""
     plt = pyplot()
     origin = np.asarray(trajectory.meta["plane_origin"])
@@ -64,7 +64,7 @@ def plot_pen_path(trajectory, path, *, executed=None) -> Path:
     ax.plot(pen[:, 0], pen[:, 1], color="tab:blue", lw=1.2, label="decoded kappa(q)")
     if executed is not None:
         ex = in_plane(executed)
-        ax.plot(ex[:, 0], ex[:, 1], color="tab:red", lw=0.8, ls="--", label="executed (PD, Drake)")
+        ax.plot(ex[:, 0], ex[:, 1], color="tab:red", lw=0.8, ls="--", label=executed_label)
     ax.plot(*ref[0], "ko", ms=4)
     ax.set_aspect("equal")
     ax.set_xlabel("x on the paper [mm]")
