@@ -1,31 +1,23 @@
 """Artifacts passed between stages: one ``.npz`` each, no object arrays, validated on load.
 
 Every artifact stores ``kind`` (a string) and ``format_version`` (an integer) so that a file of
-another stage or of a newer format is refused with a clear message. Files are written to a
-temporary name in the target folder and renamed, so a crash never leaves half a file.
+another stage or of a different format is refused with a clear message. Files are written
+through :mod:`cewrite_drake.files` (a temporary name in the target folder, then a rename), so a
+crash never leaves half a file.
 """
 
 from __future__ import annotations
 
-import contextlib
 import json
-import os
-import shutil
-import tempfile
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from .numerics.frames import local_to_global, tangent_normal
 from .errors import UserError
-
-# mkstemp creates files readable by their owner only; results get the usual umask-based mode.
-_UMASK = os.umask(0)
-os.umask(_UMASK)
-FILE_MODE = 0o666 & ~_UMASK
-DIR_MODE = 0o777 & ~_UMASK
+from .files import atomic_open, atomic_write_text, quote, staged_output_dir  # noqa: F401 - the writers, re-exported
+from .numerics.frames import local_to_global, tangent_normal
 
 COST_MODEL_KIND = "cost_model"
 COST_MODEL_VERSION = 1
@@ -33,105 +25,119 @@ JOINT_TRAJECTORY_KIND = "joint_trajectory"
 JOINT_TRAJECTORY_VERSION = 1
 
 
-@contextlib.contextmanager
-def staged_output_dir(out_dir):
-    """Write an output folder all at once: yields a temporary folder beside ``out_dir``.
-
-    On success the temporary folder replaces ``out_dir`` (an older one is removed); on any
-    error it is removed and ``out_dir`` is left as it was, so a failed run leaves no partial
-    output folder.
-    """
-    out_dir = Path(out_dir)
-    # Checked before the run, not after it: the rename at the end needs a folder to replace.
-    if out_dir.exists() and not out_dir.is_dir():
-        raise UserError(f"output folder {out_dir} is an existing file")
-    try:
-        out_dir.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
-    except OSError as e:  # e.g. a parent is a file, or no permission
-        raise UserError(f"cannot create the output folder {out_dir}: {e.strerror or e} ({e.filename})") from None
-    tmp.chmod(DIR_MODE)  # mkdtemp makes it private; the output folder is an ordinary one
-    try:
-        yield tmp
-        if out_dir.exists():
-            shutil.rmtree(out_dir)
-        tmp.rename(out_dir)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-
-
-@contextlib.contextmanager
-def atomic_open(path, mode: str = "wb"):
-    """Open a temporary file beside ``path`` for writing; rename it to ``path`` on success.
-
-    On any exception the temporary file is removed and ``path`` keeps its old content. A
-    folder that cannot be created or written, or a ``path`` that is a folder, is a
-    :class:`UserError`.
-    """
-    path = Path(path)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    except OSError as e:  # e.g. a parent is a file, or no permission
-        raise UserError(f"cannot write {path}: {e.strerror or e} ({e.filename})") from None
-    try:
-        with os.fdopen(fd, mode) as f:
-            yield f
-        os.chmod(tmp, FILE_MODE)
-        try:
-            os.replace(tmp, path)
-        except OSError as e:  # e.g. path is a folder
-            raise UserError(f"cannot write {path}: {e.strerror or e}") from None
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+#: Largest total of uncompressed arrays an artifact may hold [bytes] (the zip directory's sizes,
+#: checked before any array is read; the shipped artifacts hold 0.1-20 MB).
+MAX_ARTIFACT_BYTES = 1 << 30
+#: Keys of ``meta`` that are not written to an artifact: wall-clock timings differ from run to
+#: run, and the same inputs and seed must give the same bytes (sweeps and caches compare them).
+TIMING_META_KEYS = ("elapsed_seconds",)
+_ZIP_EPOCH = (1980, 1, 1, 0, 0, 0)
+_NPY_MAGIC = b"\x93NUMPY"
 
 
 def atomic_savez(path, **arrays) -> Path:
-    """``np.savez_compressed`` to ``path`` (.npz) through a temporary file and a rename."""
+    """A compressed ``.npz`` at ``path`` through a temporary file and a rename, byte-identical for
+    equal arrays: entries in the given order, every entry dated 1980-01-01 (``np.savez`` stamps
+    the clock), no pickles."""
     path = Path(path)
     if path.suffix != ".npz":
-        raise UserError(f"output file must end in .npz: {path}")
+        raise UserError(f"output file must end in .npz: {quote(path)}")
     with atomic_open(path, "wb") as f:
-        np.savez_compressed(f, **arrays)
+        with zipfile.ZipFile(f, mode="w", compression=zipfile.ZIP_DEFLATED) as z:
+            for key, value in arrays.items():
+                info = zipfile.ZipInfo(f"{key}.npy", date_time=_ZIP_EPOCH)
+                info.compress_type = zipfile.ZIP_DEFLATED
+                info.external_attr = 0o644 << 16
+                with z.open(info, "w", force_zip64=True) as entry:
+                    np.lib.format.write_array(entry, np.asanyarray(value), allow_pickle=False)
     return path
 
 
-def atomic_write_text(path, text: str) -> Path:
-    """Write ``text`` to ``path`` through a temporary file and a rename."""
-    with atomic_open(path, "w") as f:
-        f.write(text)
-    return Path(path)
+def _container(path: Path) -> zipfile.ZipFile:
+    """``path`` opened as a zip, or a :class:`UserError` saying what the file is instead."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(8)
+    except OSError as e:
+        raise UserError(f"{quote(path)}: cannot read ({e.strerror or e})") from None
+    if head.startswith(_NPY_MAGIC):
+        raise UserError(f"{quote(path)}: a single .npy array, not a .npz artifact (from cewrite encode or decode)")
+    if not head.startswith(b"PK"):
+        raise UserError(f"{quote(path)}: not a .npz artifact (not a zip file)")
+    try:
+        return zipfile.ZipFile(path)
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as e:
+        raise UserError(f"{quote(path)}: not a readable .npz artifact ({e})") from None
 
 
-def read_npz(path, *, kind: str, version: int) -> dict[str, np.ndarray]:
-    """Arrays of an artifact ``path`` of the given ``kind``, refusing pickles and other kinds.
+def _read_entries(path: Path, z: zipfile.ZipFile, limit: int) -> dict[str, np.ndarray]:
+    """Every ``.npy`` entry of ``z``, after checking from the zip directory and each array's
+    header that no more than ``limit`` bytes will be allocated and no object array is read."""
+    infos = z.infolist()
+    if any(not i.filename.endswith(".npy") or "/" in i.filename for i in infos):
+        raise UserError(f"{quote(path)}: a zip with other files than .npy arrays, not a cewrite artifact")
+    total = sum(i.file_size for i in infos)
+    if total > limit:
+        raise UserError(f"{quote(path)}: its arrays would take {total / 2**20:.0f} MiB, over the "
+                        f"{limit / 2**20:.0f} MiB an artifact may hold")
+    arrays = {}
+    for info in infos:
+        key = info.filename[:-4]
+        with z.open(info) as f:
+            version = np.lib.format.read_magic(f)
+            header = (np.lib.format.read_array_header_1_0 if version == (1, 0)
+                      else np.lib.format.read_array_header_2_0)(f)
+        shape, _, dtype = header
+        if dtype.hasobject:
+            raise UserError(f"{quote(path)}: '{key}' is an object array (pickles are not loaded)")
+        if int(np.prod(shape, dtype=np.float64)) * dtype.itemsize > info.file_size:
+            raise UserError(f"{quote(path)}: '{key}' claims a shape {shape} larger than its data")
+        with z.open(info) as f:
+            arrays[key] = np.lib.format.read_array(f, allow_pickle=False)
+    return arrays
 
-    Raises :class:`UserError` for a missing or unreadable file, an object array, a missing
-    ``kind``/``format_version``, another kind, or a newer format version.
+
+def read_npz(path, *, kind: str, version: int, limit: int = MAX_ARTIFACT_BYTES) -> dict[str, np.ndarray]:
+    """Arrays of an artifact ``path`` of the given ``kind`` and exactly ``version``.
+
+    Checked in order, each failure a one-line :class:`UserError`: the file exists; it is a zip
+    (a ``.npy`` or a text file is named as such); it holds only ``.npy`` entries whose sizes in
+    the zip directory add up to at most ``limit`` bytes; no object array; ``kind`` is one string
+    equal to ``kind``; ``format_version`` is one integer equal to ``version``.
     """
     path = Path(path)
     if not path.is_file():
-        raise UserError(f"artifact not found: {path}")
+        raise UserError(f"artifact not found: {quote(path)}")
     try:
-        with np.load(path, allow_pickle=False) as npz:
-            arrays = {k: npz[k] for k in npz.files}
-    except (ValueError, OSError, zipfile.BadZipFile, EOFError) as e:
-        raise UserError(f"{path}: not a readable .npz artifact ({e})") from None
+        with _container(path) as z:
+            arrays = _read_entries(path, z, limit)
+    except UserError:
+        raise
+    except (ValueError, OSError, zipfile.BadZipFile, EOFError, RuntimeError, NotImplementedError) as e:
+        raise UserError(f"{quote(path)}: not a readable .npz artifact ({str(e)[:200]})") from None
     for key in ("kind", "format_version"):
         if key not in arrays:
-            raise UserError(f"{path}: not a cewrite artifact (no '{key}')")
-    found = str(arrays["kind"])
+            raise UserError(f"{quote(path)}: not a cewrite artifact (no '{key}')")
+    kind_array = arrays["kind"]
+    if kind_array.ndim != 0 or kind_array.dtype.kind != "U":
+        raise UserError(f"{quote(path)}: 'kind' must be one string")
+    found = str(kind_array)
     if found != kind:
-        raise UserError(f"{path}: expected a {kind} artifact, got a {found} artifact")
+        raise UserError(f"{quote(path)}: expected a {kind} artifact, got a {quote(found, 60)} artifact")
     version_array = arrays["format_version"]
     if version_array.ndim != 0 or version_array.dtype.kind not in "iu":
-        raise UserError(f"{path}: 'format_version' must be one integer")
+        raise UserError(f"{quote(path)}: 'format_version' must be one integer")
     v = int(version_array)
     if v > version:
-        raise UserError(f"{path}: format version {v} is newer than this cewrite reads ({version}); upgrade cewrite")
+        raise UserError(f"{quote(path)}: format version {v} is newer than this cewrite reads ({version}); upgrade cewrite")
+    if v != version:
+        raise UserError(f"{quote(path)}: format version {v} is not one this cewrite reads (it reads {version})")
     return arrays
+
+
+def stored_meta(meta: dict) -> str:
+    """``meta`` as the JSON an artifact stores: without :data:`TIMING_META_KEYS`, keys sorted."""
+    return json.dumps({k: v for k, v in meta.items() if k not in TIMING_META_KEYS}, sort_keys=True)
 
 
 def read_artifact(path, *, kind: str, version: int, numeric, strings=(), label: str = "artifact"):
@@ -146,6 +152,8 @@ def read_artifact(path, *, kind: str, version: int, numeric, strings=(), label: 
     missing = [k for k in (*numeric, *strings, "meta") if k not in a]
     if missing:
         raise UserError(f"{path}: {label} lacks '{missing[0]}'")
+    if a["meta"].ndim != 0 or a["meta"].dtype.kind != "U":
+        raise UserError(f"{quote(path)}: 'meta' must be one JSON string")
     try:
         meta = json.loads(str(a["meta"]))
     except json.JSONDecodeError as e:
@@ -155,10 +163,10 @@ def read_artifact(path, *, kind: str, version: int, numeric, strings=(), label: 
     for k in strings:
         if a[k].dtype.kind != "U":
             raise UserError(f"{path}: '{k}' must be strings")
-    try:
-        a.update({k: np.asarray(a[k], dtype=float) for k in numeric})
-    except (TypeError, ValueError):
-        raise UserError(f"{path}: {label} arrays must be numeric") from None
+    for k in numeric:
+        if a[k].dtype.kind not in "fiu":
+            raise UserError(f"{quote(path)}: {label} '{k}' must be numeric (real numbers), got {a[k].dtype}")
+    a.update({k: np.asarray(a[k], dtype=float) for k in numeric})
     return a, meta
 
 
@@ -259,7 +267,7 @@ class CostModel:
             format_version=np.array(COST_MODEL_VERSION),
             t=self.t, x_ref=self.x_ref, Q=self.Q, q_local=self.q_local, demos=self.demos,
             nll_history=np.asarray(self.nll_history, dtype=float),
-            meta=np.array(json.dumps(self.meta)),
+            meta=np.array(stored_meta(self.meta)),
             snapshot_iterations=np.asarray(self.snapshot_iterations, dtype=int),
             snapshots=np.asarray(self.snapshots, dtype=float),
             snapshot_means=np.asarray(self.snapshot_means, dtype=float),
@@ -276,10 +284,10 @@ class CostModel:
             "snapshots": (float, np.zeros((0, 0, T, 2))),
             "snapshot_means": (float, np.zeros((0, T, 2))),
         }
-        try:
-            snaps = {k: np.asarray(a.get(k, empty), dtype=dtype) for k, (dtype, empty) in optional.items()}
-        except (TypeError, ValueError):
-            raise UserError(f"{path}: cost model arrays must be numeric") from None
+        for k in optional:
+            if k in a and a[k].dtype.kind not in "fiu":
+                raise UserError(f"{quote(path)}: cost model '{k}' must be numeric (real numbers), got {a[k].dtype}")
+        snaps = {k: np.asarray(a.get(k, empty), dtype=dtype) for k, (dtype, empty) in optional.items()}
         model = cls.__new__(cls)  # fields first, then one validation naming the file
         model.__dict__.update({k: a[k] for k in numeric}, meta=meta, **snaps)
         model.validate(where=str(path))
@@ -354,7 +362,7 @@ class JointTrajectory:
             path, kind=np.array(JOINT_TRAJECTORY_KIND), format_version=np.array(JOINT_TRAJECTORY_VERSION),
             t=self.t, q=self.q, joint_names=np.asarray(self.joint_names, dtype=str), pen_tip=self.pen_tip,
             reference=self.reference, contacts=self.contacts, cost_history=self.cost_history,
-            mean_cost_history=self.mean_cost_history, meta=np.array(json.dumps(self.meta)),
+            mean_cost_history=self.mean_cost_history, meta=np.array(stored_meta(self.meta)),
         )
 
     @classmethod

@@ -1,21 +1,31 @@
 """``cewrite``: the command line. Thin: parse, call the library, print, map errors to exit codes.
 
 A :class:`~cewrite_drake.errors.UserError` becomes ``error: <message>`` on stderr and exit
-status 2, never a traceback. The robots come from the registry
-:data:`cewrite_drake.simulation.robots.DRIVERS`.
+status 2, never a traceback; running out of memory or an OS error (a full disk, no permission,
+a closed pipe) is one ``error:`` line and status 1; SIGINT and SIGTERM are one line and 130 or
+143. Every command writes through the output contract of :mod:`cewrite_drake.files`. The robots
+come from the registry :data:`cewrite_drake.simulation.robots.DRIVERS`.
 """
 
 from __future__ import annotations
 
 import argparse
+import errno
 import json
+import os
+import signal
 import sys
+import threading
 from pathlib import Path
 
 import numpy as np
 
 from .artifacts import CostModel
 from .errors import UserError
+from .files import check_not_input, quote, staged_files
+from .learning.budget import (
+    DECODE_BYTES_PER_SAMPLE_STEP, DEFAULT_MAX_MEMORY_GB, ENCODE_BYTES_PER_SAMPLE_STEP, check_memory,
+)
 from .learning.data import lasa_shapes, load_demo_file, load_lasa, particle_demos
 from .learning.decode import DecodeSettings
 from .learning.encode import OPTIMIZERS, PARTITIONS, EncodeSettings, encode
@@ -23,6 +33,7 @@ from .plots.encoding import FIG7_ITERATIONS, write_encoding_report
 from .simulation.demo import run_demo
 from .simulation.outputs import simulate_to_folder
 from .simulation.robots import DRIVERS, driver_named
+from .simulation.runner import DEFAULT_MAX_STEPS
 from .simulation.scenario import load_scenario, shipped_scenarios
 
 
@@ -30,7 +41,7 @@ def _parse_indices(text: str) -> list[int]:
     try:
         return [int(s) for s in text.split(",") if s.strip() != ""]
     except ValueError:
-        raise UserError(f"--demos expects comma-separated integers such as 0,1,2, got {text!r}") from None
+        raise UserError(f"--demos expects comma-separated integers such as 0,1,2, got {quote(text)}") from None
 
 
 def load_training_demos(args):
@@ -47,7 +58,7 @@ def load_training_demos(args):
         demos = load_demo_file(args.demo_file)
     else:
         if args.synthetic != "particle":
-            raise UserError(f"unknown synthetic set {args.synthetic!r}; valid: particle")
+            raise UserError(f"unknown synthetic set {quote(args.synthetic)}; valid: particle")
         demos = particle_demos(np.random.default_rng(args.seed))
     if args.demos is not None:
         demos = demos.select(_parse_indices(args.demos))
@@ -72,6 +83,11 @@ def _add_encode_options(p) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
+def _add_memory_option(p) -> None:
+    p.add_argument("--max-memory-gb", type=float, default=DEFAULT_MAX_MEMORY_GB,
+                   help="refuse a search estimated to need more memory (default %(default)s GB)")
+
+
 def encode_settings(args):
     return EncodeSettings(
         seed=args.seed, iterations=args.iterations, samples=args.samples, partition=args.partition,
@@ -90,9 +106,12 @@ def _cmd_shapes(args) -> int:
 def _cmd_encode(args) -> int:
     out = Path(args.out)
     if out.suffix != ".npz":
-        raise UserError(f"--out must end in .npz, got {out}")
+        raise UserError(f"--out must end in .npz, got {quote(out)}")
     settings = encode_settings(args)  # first: a bad option is refused before any file is read
+    check_not_input(out, [args.demo_file])
     demos = load_training_demos(args)
+    samples = settings.samples + (settings.partition_samples if settings.partition == "sampled" else 0)
+    check_memory("encoding", samples, demos.n_samples, ENCODE_BYTES_PER_SAMPLE_STEP, args.max_memory_gb)
     model = encode(demos, settings, progress=not args.quiet, snapshot_iterations=FIG7_ITERATIONS)
     model.save(out)
     m = model.meta
@@ -105,17 +124,17 @@ def _cmd_encode(args) -> int:
 
 
 def _cmd_report(args) -> int:
-    paths = write_encoding_report(
-        out_dir=Path(args.out), cost=args.cost, particle=args.particle, seed=args.seed,
-        progress=not args.quiet,
-    )
+    out = Path(args.out)
+    with staged_files(out) as tmp:  # the figure set as a whole: an interrupt leaves the old one
+        paths = write_encoding_report(out_dir=tmp, cost=args.cost, particle=args.particle, seed=args.seed,
+                                      progress=not args.quiet)
     for p in paths:
-        print(p)
+        print(out / Path(p).name)
     return 0
 
 
 def _cmd_demo(args) -> int:
-    print(run_demo(Path(args.out), cost=args.cost, progress=True))
+    print(run_demo(Path(args.out), cost=args.cost, progress=True, force=args.force))
     return 0
 
 
@@ -128,7 +147,9 @@ def _cmd_scenarios(args) -> int:
 
 def _cmd_simulate(args) -> int:
     scenario = load_scenario(args.scenario, args.set or ())
-    metrics = simulate_to_folder(scenario, Path(args.out), live=args.live, progress=not args.quiet)
+    source = Path(args.scenario)
+    metrics = simulate_to_folder(scenario, args.out, live=args.live, progress=not args.quiet, force=args.force,
+                                 inputs=[source] if source.is_file() else [], max_steps=args.max_steps)
     print(json.dumps(metrics, indent=1))
     return 0
 
@@ -137,15 +158,15 @@ def _cmd_decode(args) -> int:
     driver = driver_named(args.robot)
     if driver is None or driver.decode is None:
         valid = ", ".join(d.name for d in DRIVERS if d.decode is not None)
-        raise UserError(f"unknown robot {args.robot!r} for decoding; valid: {valid}")
+        raise UserError(f"unknown robot {quote(args.robot)} for decoding; valid: {valid}")
     out = Path(args.out)
     if out.suffix != ".npz":
-        raise UserError(f"--out must end in .npz, got {out}")
+        raise UserError(f"--out must end in .npz, got {quote(out)}")
     settings = DecodeSettings(seed=args.seed, iterations=args.iterations, samples=args.samples,
                               letter_height=args.letter_height)
-    if out.resolve() == Path(args.cost).resolve():
-        raise UserError(f"--out {out} is the --cost input; give another file")
+    check_not_input(out, [args.cost])
     cost = CostModel.load(args.cost)
+    check_memory("decoding", settings.samples, cost.n_steps, DECODE_BYTES_PER_SAMPLE_STEP, args.max_memory_gb)
     result = driver.decode(cost, settings, progress=not args.quiet)
     result.save(out)
     m = result.meta["metrics"]
@@ -180,6 +201,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_demo_source(p)
     _add_encode_options(p)
     p.add_argument("--out", required=True, help="output .npz cost model")
+    _add_memory_option(p)
     p.set_defaults(func=_cmd_encode)
 
     p = sub.add_parser("report", help="write the encoding figures (Figs. 6-8, NLL curve) into a folder")
@@ -200,6 +222,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override a field, e.g. --set timing.writing_s=5 --set robot.pen_force_N=3 (YAML values)")
     p.add_argument("--live", action="store_true", help="serve Meshcat (URL printed) and simulate at real-time pace")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument("--force", action="store_true", help="replace an existing --out folder that is not a cewrite output")
+    p.add_argument("--max-steps", type=int, default=DEFAULT_MAX_STEPS,
+                   help="most plant steps, log samples, checks or frames a run may take (default %(default)s)")
     p.set_defaults(func=_cmd_simulate)
 
     d = DecodeSettings()
@@ -213,26 +238,73 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--letter-height", type=float, default=d.letter_height, help="letter height in m (default %(default)s)")
     p.add_argument("--out", required=True, help="output .npz joint trajectory")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_memory_option(p)
     p.set_defaults(func=_cmd_decode)
 
     p = sub.add_parser("demo", help="the main job: encode G, write it with the KUKA arm (pushed), record it for Meshcat")
     p.add_argument("--out", default="runs/demo", help="folder (default %(default)s)")
     p.add_argument("--cost", help="a GShape cost model to use (default: encode GShape now)")
+    p.add_argument("--force", action="store_true", help="replace an existing --out folder that is not a cewrite output")
     p.set_defaults(func=_cmd_demo)
     return parser
+
+
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, delivered like SIGINT so that every staged output is cleaned up."""
+
+
+def _terminate(signum, frame):
+    raise _Terminated
+
+
+def _quiet_stdout() -> None:
+    """Point stdout at /dev/null after it failed (a closed pipe, a full disk), so that the
+    interpreter's final flush does not print a second error."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):
+        pass
 
 
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    handle = _in_main_thread()
+    previous = signal.signal(signal.SIGTERM, _terminate) if handle else None
     try:
-        return int(args.func(args) or 0)
+        code = int(args.func(args) or 0)
+        sys.stdout.flush()
+        return code
     except UserError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    except _Terminated:
+        print("error: terminated", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
         return 130
+    except MemoryError:
+        print("error: out of memory (use fewer samples or a shorter run)", file=sys.stderr)
+        return 1
+    except OSError as e:
+        where = f": {quote(e.filename)}" if e.filename else ""
+        if e.errno == errno.EPIPE or isinstance(e, BrokenPipeError):
+            _quiet_stdout()
+            print("error: the output pipe was closed", file=sys.stderr)
+        else:
+            if e.errno == errno.ENOSPC:
+                _quiet_stdout()
+            print(f"error: {e.strerror or e}{where}", file=sys.stderr)
+        return 1
+    finally:
+        if handle:
+            signal.signal(signal.SIGTERM, previous if previous is not None else signal.SIG_DFL)
+
+
+def _in_main_thread() -> bool:
+    return threading.current_thread() is threading.main_thread()
 
 
 if __name__ == "__main__":

@@ -285,7 +285,8 @@ def test_cli_run_writes_metrics_trace_recording_and_the_report_draws_from_them(s
     out = tmp_path / "runs" / "e"
     assert main(["simulate", str(path), "--out", str(out), "--quiet"]) == 0
     assert sorted(p.name for p in out.iterdir()) == sorted(
-        ["metrics.json", "trace.npz", "scenario.yaml", "diagram.dot", "trace.png", "decoded.npz", "recording.html"])
+        [".cewrite-output", "metrics.json", "trace.npz", "scenario.yaml", "diagram.dot", "trace.png", "decoded.npz",
+         "recording.html"])
     metrics = json.loads((out / "metrics.json").read_text())
     assert all(k in metrics for k in SHARED_KEYS + ALLEGRO_KEYS)
     assert metrics["sim_seconds"] == pytest.approx(0.1 + short_trajectory.duration)

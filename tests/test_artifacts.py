@@ -65,7 +65,7 @@ def test_object_arrays_are_never_unpickled(tmp_path):
     path = tmp_path / "c.npz"
     make_model().save(path)
     _rewrite(path, meta=np.array([{"evil": 1}], dtype=object))
-    with pytest.raises(UserError, match="readable"):
+    with pytest.raises(UserError, match=r"'meta' is an object array \(pickles are not loaded\)"):
         CostModel.load(path)
 
 
@@ -73,7 +73,7 @@ def test_missing_and_garbage_files(tmp_path):
     with pytest.raises(UserError, match="not found"):
         CostModel.load(tmp_path / "none.npz")
     (tmp_path / "g.npz").write_bytes(b"garbage")
-    with pytest.raises(UserError, match="readable"):
+    with pytest.raises(UserError, match="not a zip file"):
         CostModel.load(tmp_path / "g.npz")
     np.savez(tmp_path / "plain.npz", x=np.zeros(3))
     with pytest.raises(UserError, match="not a cewrite artifact"):
@@ -96,7 +96,7 @@ def test_atomic_save_leaves_the_old_file_when_writing_fails(tmp_path):
 
 
 def test_saved_files_get_the_umask_mode_not_a_private_one(tmp_path):
-    from cewrite_drake.artifacts import FILE_MODE, atomic_write_text
+    from cewrite_drake.files import FILE_MODE, atomic_write_text
 
     path = make_model().save(tmp_path / "c.npz")
     text = atomic_write_text(tmp_path / "m.json", "{}")

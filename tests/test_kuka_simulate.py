@@ -86,8 +86,8 @@ def test_cli_simulates_a_shipped_scenario_by_name_with_overrides(g_cost_file, tm
     assert m["sim_seconds"] == pytest.approx(0.4) and m["perturbations"] == []
     assert 0 < m["tracking_rmse_mm"] < 5 and 0 < m["contour_rmse_mm"] <= m["tracking_rmse_mm"] + 1e-9
     assert m["wall_seconds"] > 0 and m["realtime_factor"] == pytest.approx(m["sim_seconds"] / m["wall_seconds"])
-    assert sorted(p.name for p in out.iterdir()) == ["diagram.dot", "metrics.json", "scenario.yaml", "trace.npz",
-                                                      "trace.png"]  # no recording
+    assert sorted(p.name for p in out.iterdir()) == [".cewrite-output", "diagram.dot", "metrics.json", "scenario.yaml",
+                                                      "trace.npz", "trace.png"]  # no recording
     assert load_scenario(out / "scenario.yaml").letter.artifact == str(g_cost_file)
 
 

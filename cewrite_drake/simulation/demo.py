@@ -12,7 +12,7 @@ from pathlib import Path
 
 from pydrake.common.yaml import yaml_dump_typed
 
-from ..artifacts import atomic_write_text, staged_output_dir
+from ..files import atomic_write_text, staged_output_dir
 from ..learning.letters import LetterSource
 from ..plots.encoding import write_encoding_report
 from .outputs import simulate_to_folder
@@ -21,9 +21,10 @@ from .scenario import load_scenario
 DEMO_SCENARIO = "kuka_write_G"
 
 
-def run_demo(out_dir, *, cost=None, progress: bool = False) -> Path:
-    """Write everything under ``out_dir`` (staged: a failed demo leaves no partial folder, and an
-    older ``out_dir`` as it was); returns the path of ``kuka_G/recording.html``.
+def run_demo(out_dir, *, cost=None, progress: bool = False, force: bool = False) -> Path:
+    """Write everything under ``out_dir`` (staged, the output contract of :mod:`cewrite_drake.files`:
+    a failed demo leaves no partial folder, and an older ``out_dir`` as it was; ``force``
+    replaces a folder that is not a cewrite output); returns the path of ``kuka_G/recording.html``.
 
     ``encoding/``: the figures and ``G.npz`` (GShape encoded with seed 0 unless ``cost`` names a
     GShape cost model); ``kuka_write_G.yaml``: the shipped scenario with that artifact as its
@@ -31,7 +32,7 @@ def run_demo(out_dir, *, cost=None, progress: bool = False) -> Path:
     """
     out_dir = Path(out_dir)
     scenario = load_scenario(DEMO_SCENARIO)
-    with staged_output_dir(out_dir) as tmp:
+    with staged_output_dir(out_dir, inputs=[cost] if cost else [], force=force) as tmp:
         write_encoding_report(out_dir=tmp / "encoding", cost=cost, particle=None, seed=0, progress=progress,
                               save_costs=True)
         artifact = str(Path(cost).resolve()) if cost else "encoding/G.npz"  # relative: resolves next to the copy

@@ -3,7 +3,9 @@
 :func:`simulate_to_folder` plans the scenario (a user error is raised before any Meshcat opens),
 opens a Meshcat (quiet, or ``live`` with its URL printed and the simulation paced to real time),
 frames the letter with the camera, runs, and writes into a staged folder that replaces
-``out_dir`` at the end (a failed run leaves no partial folder):
+``out_dir`` at the end under the output contract of :mod:`cewrite_drake.files` (a failed or
+interrupted run leaves no partial folder; an existing folder is replaced only if it is a
+previous cewrite output; ``--out`` never holds an input):
 
 * ``metrics.json`` (the schema of :mod:`.metrics`), ``trace.npz`` (the logged arrays of
   :class:`~.runner.SimulationResult`), ``scenario.yaml`` (the scenario as run, paths resolved),
@@ -25,10 +27,11 @@ import numpy as np
 from pydrake.common.yaml import yaml_dump_typed
 from pydrake.geometry import Meshcat
 
-from ..artifacts import atomic_savez, atomic_write_text, staged_output_dir
+from ..artifacts import atomic_savez
+from ..files import atomic_write_text, staged_output_dir
 from ..plots.writing import trace_figure
 from .metrics import json_safe
-from .runner import SimulationResult, plan_scenario, run
+from .runner import DEFAULT_MAX_STEPS, SimulationResult, check_bounds, plan_scenario, run
 from .scenario import WritingScenario
 
 #: The camera looks at the letter's centre from this direction in the paper's frame (letter x,
@@ -80,12 +83,26 @@ def write_outputs(result: SimulationResult, out_dir, *, html: str | None = None)
     return paths
 
 
+def scenario_inputs(scenario: WritingScenario) -> list[str]:
+    """The files a scenario reads (cost models, a decoded trajectory): what ``--out`` must not hold."""
+    robot = scenario.robot
+    paths = [scenario.letter.artifact, getattr(getattr(robot, "weights_from", None), "artifact", ""),
+             getattr(robot, "trajectory", "")]
+    return [p for p in paths if p]
+
+
 def simulate_to_folder(scenario: WritingScenario, out_dir, *, live: bool = False, end_time: float | None = None,
-                       progress: bool = False, on_url=None) -> dict:
+                       progress: bool = False, on_url=None, inputs=(), force: bool = False,
+                       max_steps: int = DEFAULT_MAX_STEPS) -> dict:
     """Plan, simulate (recorded, or ``live`` at real-time pace) and write ``scenario``'s outputs
     into ``out_dir`` (staged); returns the JSON-able metrics. ``live`` reports Meshcat's URL
-    through ``on_url(text)`` (default: a line on stderr, so stdout stays the metrics)."""
-    with staged_output_dir(out_dir) as tmp:
+    through ``on_url(text)`` (default: a line on stderr, so stdout stays the metrics).
+
+    ``inputs`` (e.g. the scenario file) and the scenario's own files may not lie inside
+    ``out_dir``; ``force`` replaces an existing folder that is not a cewrite output; the run's
+    size is checked against ``max_steps`` (:func:`~.runner.check_bounds`) before any work."""
+    check_bounds(scenario, max_steps=max_steps)
+    with staged_output_dir(out_dir, inputs=[*inputs, *scenario_inputs(scenario)], force=force) as tmp:
         plan = plan_scenario(scenario, progress=progress)
         record = scenario.recording.enabled
         meshcat = None
@@ -104,7 +121,7 @@ def simulate_to_folder(scenario: WritingScenario, out_dir, *, live: bool = False
             if record and built.visualizer is not None:
                 built.visualizer.StartRecording(set_transforms_while_recording=not live)
 
-        result = run(scenario, plan=plan, meshcat=meshcat, end_time=end_time, on_built=start)
+        result = run(scenario, plan=plan, meshcat=meshcat, end_time=end_time, on_built=start, max_steps=max_steps)
         html = None
         if record and meshcat is not None:
             meshcat.StopRecording()

@@ -17,7 +17,7 @@ from pydrake.common import RandomGenerator
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from threadpoolctl import threadpool_limits
 
-from ..errors import DivergenceError
+from ..errors import DivergenceError, UserError
 from ..robots.base import Monitor
 from .diagram import WritingDiagram, build_writing_diagram
 from .metrics import reference_at, shared_metrics
@@ -47,6 +47,40 @@ class SimulationResult:
     trace: dict
     metrics: dict
     diagram_dot: str = ""
+
+
+#: Most events of one kind a run may take (plant steps, controller updates, log samples, checks,
+#: recorded frames): 1e6 plant steps are 1000 s simulated at 1 ms, about 6 minutes of wall time.
+#: ``cewrite simulate --max-steps`` raises it.
+DEFAULT_MAX_STEPS = 1_000_000
+
+
+def run_size(scenario: WritingScenario) -> dict[str, tuple[float, str]]:
+    """How many events of each periodic kind ``scenario`` takes: name -> (count, the setting that sets it)."""
+    end = scenario.end_time
+    sizes = {
+        "plant steps": (end / scenario.plant_config.time_step, f"plant_config.time_step {scenario.plant_config.time_step:g} s"),
+        "log samples": (end / scenario.log_period_s, f"log_period_s {scenario.log_period_s:g} s"),
+        "checks": (end / scenario.checks.period_s, f"checks.period_s {scenario.checks.period_s:g} s"),
+    }
+    if scenario.recording.enabled:
+        sizes["recorded frames"] = (end / scenario.recording.publish_period_s,
+                                    f"recording.publish_period_s {scenario.recording.publish_period_s:g} s")
+    period = getattr(scenario.robot, "controller_period", None)
+    if period:
+        sizes["controller updates"] = (end / period, f"robot.controller_period {period:g} s")
+    return sizes
+
+
+def check_bounds(scenario: WritingScenario, *, max_steps: int = DEFAULT_MAX_STEPS) -> None:
+    """Raise :class:`UserError` before any work if ``scenario`` would take more than ``max_steps``
+    events of one kind (:func:`run_size`), naming the count, the settings and the flag."""
+    for name, (count, setting) in run_size(scenario).items():
+        if count > max_steps:
+            raise UserError(
+                f"the run needs {count:.3g} {name} ({scenario.end_time:g} s simulated, {setting}), over the limit "
+                f"of {max_steps:.3g}; shorten the run, or raise the limit with --max-steps"
+            )
 
 
 def plan_scenario(scenario: WritingScenario, *, progress: bool = False):
@@ -190,7 +224,7 @@ def divergence_check(scenario: WritingScenario, built: WritingDiagram, plan):
 
 
 def run(scenario: WritingScenario, *, plan=None, meshcat=None, end_time: float | None = None,
-        on_built=None, extend=None, progress: bool = False) -> SimulationResult:
+        on_built=None, extend=None, progress: bool = False, max_steps: int = DEFAULT_MAX_STEPS) -> SimulationResult:
     """Simulate ``scenario`` (validated and resolved, see :func:`~.scenario.load_scenario`) and measure it.
 
     Args:
@@ -203,10 +237,13 @@ def run(scenario: WritingScenario, *, plan=None, meshcat=None, end_time: float |
         extend: optional ``extend(builder, plant, ports)`` to add your own systems
             (see :func:`~.diagram.build_writing_diagram`).
         progress: progress bars while encoding or decoding.
+        max_steps: the most events of one kind the run may take (:func:`check_bounds`, checked first).
 
     Raises:
+        UserError: if the run is larger than ``max_steps``.
         DivergenceError: if a check fires or Drake stops (with the check and the simulated time).
     """
+    check_bounds(scenario, max_steps=max_steps)
     if plan is None:
         plan = plan_scenario(scenario, progress=progress)
     t = scenario.timing
