@@ -277,7 +277,7 @@ def main(argv=None) -> int:
         sys.stdout.flush()
         return code
     except UserError as e:
-        print(f"error: {e}", file=sys.stderr)
+        print(f"error: {quote(e, 1000)}", file=sys.stderr)  # one line, never a page of a user's value
         return 2
     except _Terminated:
         print("error: terminated", file=sys.stderr)

@@ -26,6 +26,7 @@ from pydrake.multibody.plant import MultibodyPlantConfig
 from pydrake.systems.analysis import SimulatorConfig
 
 from ..errors import UserError
+from ..files import quote
 from ..learning.letters import LetterSource
 from ..robots.allegro.config import AllegroRobot
 from ..robots.kuka.config import KukaRobot
@@ -246,13 +247,40 @@ def scenario_path(name_or_path) -> Path:
     if str(name_or_path) in shipped:
         return shipped[str(name_or_path)]
     raise UserError(
-        f"no scenario file or shipped scenario named {str(name_or_path)!r}; shipped: {', '.join(shipped)}"
+        f"no scenario file or shipped scenario named {quote(repr(str(name_or_path)))}; shipped: {', '.join(shipped)}"
     )
+
+
+#: Most values a scenario's YAML may expand to (aliases included): the shipped ones hold ~60.
+MAX_YAML_VALUES = 100_000
 
 
 def _first_line(e: Exception) -> str:
     lines = str(e).strip().splitlines()
-    return lines[0] if lines else type(e).__name__
+    return quote(lines[0] if lines else type(e).__name__)
+
+
+def _expanded_size(tree, memo=None) -> int:
+    """How many values ``tree`` holds once its YAML aliases are expanded (shared nodes counted
+    once per use, each computed once)."""
+    memo = {} if memo is None else memo
+    if not isinstance(tree, (dict, list)):
+        return 1
+    key = id(tree)
+    if key not in memo:
+        memo[key] = 0  # a node that contains itself counts once
+        items = tree.values() if isinstance(tree, dict) else tree
+        memo[key] = 1 + sum(_expanded_size(v, memo) for v in items)
+    return memo[key]
+
+
+def check_yaml_size(tree, where: str) -> None:
+    """Raise :class:`UserError` if ``tree`` expands to more than :data:`MAX_YAML_VALUES` values
+    (a YAML alias bomb: a few lines that expand to gigabytes)."""
+    n = _expanded_size(tree)
+    if n > MAX_YAML_VALUES:
+        raise UserError(f"{where}: the YAML expands to {n:.3g} values (through aliases?), over the "
+                        f"{MAX_YAML_VALUES} a scenario may hold")
 
 
 def parse_override(text: str) -> tuple[list[str], object]:
@@ -260,11 +288,12 @@ def parse_override(text: str) -> tuple[list[str], object]:
     key, eq, value = text.partition("=")
     parts = key.strip().split(".")
     if not eq or not all(parts):
-        raise UserError(f"--set expects key.sub=value, got {text!r}")
+        raise UserError(f"--set expects key.sub=value, got {quote(repr(text))}")
     try:
         parsed = yaml_load(data=f"value: {value}")["value"]
     except Exception as e:  # noqa: BLE001 - the user's YAML
-        raise UserError(f"--set {key}: not a YAML value ({_first_line(e)})") from None
+        raise UserError(f"--set {quote(key)}: not a YAML value ({_first_line(e)})") from None
+    check_yaml_size(parsed, f"--set {quote(key)}")
     return parts, parsed
 
 
@@ -279,7 +308,7 @@ def apply_overrides(tree: dict, overrides) -> dict:
             if child is None:
                 child = node[part] = {}
             if not isinstance(child, dict):
-                raise UserError(f"--set {'.'.join(parts)}: {part!r} is not a mapping")
+                raise UserError(f"--set {quote('.'.join(parts))}: {quote(repr(part))} is not a mapping")
             node = child
         node[parts[-1]] = value
     return tree
@@ -319,7 +348,7 @@ def check_structure(tree, schema=None, where: str = "scenario", prefix: str = ""
                 check_structure(v, args[0], where, f"{key}[{i}].")
         elif _is_struct(kind):
             if not isinstance(value, dict):
-                raise UserError(f"{where}: '{key}' must be a mapping of its fields, got {value!r}")
+                raise UserError(f"{where}: '{key}' must be a mapping of its fields, got {quote(repr(value))}")
             check_structure(value, kind, where, f"{key}.")
 
 
@@ -345,6 +374,7 @@ def load_scenario(name_or_path, overrides=()) -> WritingScenario:
         raise UserError(f"{where}: not valid YAML ({_first_line(e)})") from None
     if not isinstance(tree, dict):
         raise UserError(f"{where}: a scenario is a YAML mapping")
+    check_yaml_size(tree, where)
     scenario = _typed(tree, where).resolved(path.resolve().parent)
     if overrides:
         base = yaml_dump_typed(scenario)
@@ -355,7 +385,7 @@ def load_scenario(name_or_path, overrides=()) -> WritingScenario:
                 try:
                     _typed(apply_overrides(yaml_load(data=base), [text]), where)
                 except UserError as e:
-                    raise UserError(f"--set {text}: {str(e).removeprefix(where + ': ')}") from None
+                    raise UserError(f"--set {quote(text)}: {str(e).removeprefix(where + ': ')}") from None
             raise
     scenario.validate(where)
     return scenario
