@@ -256,11 +256,13 @@ def staged_files(out_dir):
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise UserError(f"output folder {quote(out_dir)} is an existing file")
+    created = not out_dir.exists()
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(prefix=".staging.", dir=out_dir))
     except OSError as e:
         raise _os_error(f"cannot create the output folder {quote(out_dir)}", e) from None
+    done = False
     try:
         yield tmp
         names = sorted(p.name for p in tmp.iterdir())
@@ -271,5 +273,9 @@ def staged_files(out_dir):
         with signals_deferred():
             for name in names:
                 os.replace(tmp / name, out_dir / name)
+        done = True
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+        if created and not done:
+            with contextlib.suppress(OSError):
+                out_dir.rmdir()  # a folder made for this set, still empty
