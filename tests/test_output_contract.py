@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import cewrite_drake.cli as cli
 from cewrite_drake import files
 from cewrite_drake.cli import main
 from cewrite_drake.errors import UserError
@@ -267,3 +268,24 @@ def test_a_yaml_alias_bomb_is_one_short_line(workdir, capsys):
         nodes.append(1 + 10 * nodes[-1])
     expanded = 1 + 2 + 2 + (1 + sum(nodes))  # the mapping, letter, timing, x
     assert f"expands to {expanded:.3g} values" in err and len(err) < 300
+
+
+@pytest.mark.parametrize("error, code, line", [
+    (MemoryError(), 1, "error: out of memory (use fewer samples or a shorter run)\n"),
+    (PermissionError(13, "Permission denied", "/somewhere/x.npz"), 1, "error: Permission denied: /somewhere/x.npz\n"),
+    (OSError(28, "No space left on device"), 1, "error: No space left on device\n"),
+    (BrokenPipeError(32, "Broken pipe"), 1, "error: the output pipe was closed\n"),
+    (UserError("x" * 5000), 2, None),
+])
+def test_memory_and_os_errors_anywhere_are_one_line(monkeypatch, capsys, error, code, line):
+    def fail(args):
+        raise error
+
+    monkeypatch.setattr(cli, "_cmd_scenarios", fail)
+    monkeypatch.setattr(cli, "_quiet_stdout", lambda: None)  # pytest's captured stdout has no file descriptor
+    assert main(["scenarios"]) == code
+    err = one_error_line(capsys)
+    if line is not None:
+        assert err == line
+    else:
+        assert len(err) < 1100  # a user's value is cut

@@ -19,13 +19,14 @@ DEFAULT_MAX_MEMORY_GB = 4.0
 
 
 def check_memory(what: str, samples: int, steps: int, bytes_per_sample_step: float,
-                 max_memory_gb: float = DEFAULT_MAX_MEMORY_GB) -> float:
+                 max_memory_gb: float = DEFAULT_MAX_MEMORY_GB, *,
+                 remedy: str = "use fewer samples, or raise the limit with --max-memory-gb") -> float:
     """Raise :class:`UserError` if ``samples`` x ``steps`` x ``bytes_per_sample_step`` is over
-    ``max_memory_gb``; returns the estimate [GB]."""
+    ``max_memory_gb``, saying what to do (``remedy``); returns the estimate [GB]."""
     need = float(samples) * float(steps) * bytes_per_sample_step / 1e9
     if need > max_memory_gb:
         raise UserError(
             f"{what} with {samples} samples x {steps} time steps needs about {need:.3g} GB, over the limit of "
-            f"{max_memory_gb:g} GB; use fewer samples, or raise the limit with --max-memory-gb"
+            f"{max_memory_gb:g} GB; {remedy}"
         )
     return need

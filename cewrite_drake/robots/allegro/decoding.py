@@ -13,6 +13,7 @@ import numpy as np
 
 from ...artifacts import CostModel, JointTrajectory
 from ...errors import UserError
+from ...learning.budget import DECODE_BYTES_PER_SAMPLE_STEP, check_memory
 from ...learning.decode import DecodeSettings, decode
 from ...learning.letters import LetterSource, load_cost
 from ...numerics.frames import tangent_normal
@@ -77,6 +78,8 @@ def plan_allegro(section: AllegroRobot, letter: LetterSource, *, seed: int, sett
         trajectory = JointTrajectory.load(section.trajectory)
     else:
         cost = load_cost(letter, seed, progress=progress)
+        check_memory("decoding", section.samples, cost.n_steps, DECODE_BYTES_PER_SAMPLE_STEP,
+                     remedy="use fewer robot.samples, or decode with 'cewrite decode --max-memory-gb'")
         trajectory = decode_allegro(cost, section.decode_settings(seed=seed), hand=hand, progress=progress)
         decode_seconds = float(trajectory.meta["elapsed_seconds"])
     if list(trajectory.joint_names) != list(hand.joint_names):
