@@ -11,17 +11,20 @@
 
 To add your own LeafSystem to the writing diagram (a disturbance, a sensor, a logger), pass
 ``extend=f`` to :func:`run` (or :func:`build_writing_diagram`): ``f(builder, plant, ports)`` is
-called just before the diagram is built (``examples/custom_disturbance.py``).
+called just before the diagram is built (``examples/custom_disturbance.py``). A robot's own
+physical check is a :class:`Monitor` returned by its driver's ``monitors``; a run that one stops
+raises :class:`DivergenceError` (``.check``, ``.t``).
 """
 
 from .artifacts import CostModel, JointTrajectory
-from .errors import UserError
+from .errors import DivergenceError, UserError
 from .learning.data import Demos, lasa_shapes, load_demo_file, load_lasa, particle_demos
 from .learning.decode import DecodeSettings, decode
 from .learning.encode import EncodeSettings, encode
 from .learning.letters import LetterSource, load_cost
 from .robots.allegro.config import AllegroRobot
 from .robots.allegro.decoding import decode_allegro
+from .robots.base import Monitor
 from .robots.kuka.config import KukaRobot
 from .simulation.diagram import WritingDiagram, build_writing_diagram
 from .simulation.outputs import simulate_to_folder, write_outputs
@@ -29,8 +32,8 @@ from .simulation.runner import SimulationResult, plan_scenario, run
 from .simulation.scenario import Push, Timing, WritingScenario, load_scenario, shipped_scenarios
 
 __all__ = [
-    "AllegroRobot", "CostModel", "DecodeSettings", "Demos", "EncodeSettings", "JointTrajectory", "KukaRobot",
-    "LetterSource", "Push", "SimulationResult", "Timing", "UserError", "WritingDiagram", "WritingScenario",
+    "AllegroRobot", "CostModel", "DecodeSettings", "Demos", "DivergenceError", "EncodeSettings", "JointTrajectory",
+    "KukaRobot", "LetterSource", "Monitor", "Push", "SimulationResult", "Timing", "UserError", "WritingDiagram", "WritingScenario",
     "build_writing_diagram", "decode", "decode_allegro", "encode", "lasa_shapes", "load_cost", "load_demo_file",
     "load_lasa", "load_scenario", "particle_demos", "plan_scenario", "run", "shipped_scenarios",
     "simulate_to_folder", "write_outputs",
