@@ -161,10 +161,14 @@ def check_output_folder(out_dir, *, inputs=(), force: bool = False, what: str = 
     if given.is_symlink() and not given.exists():
         raise UserError(f"{what} {quote(out_dir)} is a symlink to a missing folder ({quote(os.readlink(given))})")
     real = Path(os.path.realpath(given))
-    home, cwd = Path(os.path.realpath(Path.home())), Path(os.path.realpath(Path.cwd()))
+    cwd = Path(os.path.realpath(Path.cwd()))
+    try:
+        home = Path(os.path.realpath(Path.home()))
+    except (RuntimeError, KeyError):  # no HOME and no passwd entry: nothing to protect there
+        home = None
     if real == Path(real.anchor):
         raise UserError(f"{what} {quote(out_dir)} is the root folder; give a folder of its own, e.g. runs/out")
-    if _is_within(home, real):
+    if home is not None and _is_within(home, real):
         raise UserError(f"{what} {quote(out_dir)} is your home folder or holds it; give a folder of its own")
     if _is_within(cwd, real):
         raise UserError(f"{what} {quote(out_dir)} is the working folder or holds it; give a folder of its own, "
