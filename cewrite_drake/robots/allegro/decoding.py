@@ -13,6 +13,7 @@ import numpy as np
 
 from ...artifacts import CostModel, JointTrajectory
 from ...errors import UserError
+from ...learning.budget import DECODE_BYTES_PER_SAMPLE_STEP, check_memory
 from ...learning.decode import DecodeSettings, decode
 from ...learning.letters import LetterSource, load_cost
 from pydrake.multibody.tree import JacobianWrtVariable
@@ -183,6 +184,8 @@ def plan_allegro(section: AllegroRobot, letter: LetterSource, *, seed: int, sett
     if section.trajectory:
         trajectory = JointTrajectory.load(section.trajectory)
     else:
+        check_memory("decoding", section.samples, cost.n_steps, DECODE_BYTES_PER_SAMPLE_STEP,
+                     remedy="use fewer robot.samples, or decode with 'cewrite decode --max-memory-gb'")
         trajectory = decode_allegro(cost, section.decode_settings(seed=seed), hand=hand, progress=progress)
         decode_seconds = float(trajectory.meta["elapsed_seconds"])
     if list(trajectory.joint_names) != list(hand.joint_names):
@@ -197,8 +200,10 @@ def plan_allegro(section: AllegroRobot, letter: LetterSource, *, seed: int, sett
     if not height > 0:
         raise UserError(f"{section.trajectory or 'the decoded trajectory'}: its reference has no height on the paper")
     source = trajectory.meta.get("cost_source") or "decoded letter"
-    rmse = trajectory.meta.get("metrics", {}).get("pen_rmse_mm")
-    if physical and rmse is not None and rmse > 1e3 * UNREACHABLE_FRACTION * height:
+    # The decoded path as this hand writes it (kappa of the joints, not the file's own numbers).
+    miss = (hand.kappa.pen(np.asarray(trajectory.q, dtype=float)) - trajectory.reference) @ plane.axes
+    rmse = 1e3 * float(np.sqrt(np.mean(np.sum(miss**2, axis=1))))
+    if physical and rmse > 1e3 * UNREACHABLE_FRACTION * height:
         raise UserError(f"the letter is out of the hand's reach: its decoded pen path misses it by {rmse:.2f} mm RMS, "
                         f"more than {100 * UNREACHABLE_FRACTION:g} % of its {1e3 * height:g} mm height")
     gains = mass = None
