@@ -156,7 +156,8 @@ def test_a_pen_knocked_out_of_the_grasp_stops_the_run_with_the_time(physical_fil
                                                        magnitude_N=5.0)])
     with pytest.raises(DivergenceError) as e:
         run(scenario, end_time=0.45)
-    assert e.value.check in ("pen_dropped", "fingertip_contact", "pen_lift") and 0.1 < e.value.t < 0.45
+    # The first check to see it: the pen out of the grasp, a pad off it, or the emptied finger racing off its path.
+    assert e.value.check in ("pen_dropped", "fingertip_contact", "pen_lift", "joint_tracking") and 0.1 < e.value.t < 0.45
     assert str(e.value).startswith(f"simulation diverged at t = {e.value.t:.3f} s")
 
 
