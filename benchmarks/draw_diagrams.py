@@ -22,7 +22,11 @@ QUICK = {"kuka": [], "allegro": ["robot.iterations=2"]}
 
 
 def draw(name: str, path: Path, out_dir: Path | None) -> Path:
-    scenario = load_scenario(path, QUICK[load_scenario(path).robot_name])
+    shipped = load_scenario(path)
+    quick = QUICK[shipped.robot_name]
+    if getattr(shipped.robot, "pen", "") == "physical":
+        quick = ["robot.iterations=150"]  # the physical pen refuses a letter decoded too coarsely to reach
+    scenario = load_scenario(path, quick)
     built = build_writing_diagram(scenario, plan_scenario(scenario), meshcat=quiet_meshcat())
     target = (out_dir or path.parent) / f"{name}.svg"
     return graphviz_svg(built.diagram.GetGraphvizString(max_depth=1), target)

@@ -3,8 +3,8 @@
 # object-level impedance from the letter's Q_t (robots/allegro/systems.ObjectImpedanceController):
 #   cewrite simulate allegro_write_e_physical --out runs/allegro_e_physical/
 # The same decoding as allegro_write_e (the virtual pen), so the two can be compared side by side.
-# Known limit (issue 10 note): the pen creeps in the grasp while the letter is written and drops
-# at 3.7-4.8 s of the 5.1 s letter; the run then stops with the simulated time.
+# Measured (reports/allegro_physical.md): the whole e is written with both pushes; under random
+# pushes (sigma 0.3 N) 4 of 10 seeds lose the pen at 3.3-3.9 s and stop with the simulated time.
 letter:
   shape: heee
 timing: {settle_s: 0.2, writing_s: 5.096326215253539, hold_s: 0.2}
