@@ -15,6 +15,7 @@ import pytest
 from cewrite_drake.artifacts import MAX_ARTIFACT_BYTES, CostModel, JointTrajectory, atomic_savez
 from cewrite_drake.cli import main
 from cewrite_drake.errors import UserError
+from cewrite_drake.learning.data import load_demo_file
 
 
 def _arrays(path):
@@ -139,3 +140,16 @@ def test_encode_and_decode_give_byte_identical_artifacts(tmp_path, capsys):
     assert "elapsed_seconds" not in JointTrajectory.load(tmp_path / "d1.npz").meta
     printed = capsys.readouterr().out
     assert printed.count(" s; wrote ") == 2 and printed.count(" s; pen RMSE") == 2  # the time is still printed
+
+
+def test_a_demo_file_of_the_wrong_kind_is_refused_before_reading(tmp_path, cost_file):
+    buffer = io.BytesIO()  # a header claiming (1e5, 1e5, 2) float64 (160 GB) in front of 16 bytes
+    np.lib.format.write_array_header_1_0(buffer, {"descr": "<f8", "fortran_order": False, "shape": (100000, 100000, 2)})
+    (tmp_path / "lie.npy").write_bytes(buffer.getvalue() + bytes(16))
+    (tmp_path / "zip.npy").write_bytes(cost_file.read_bytes())
+    (tmp_path / "text.npy").write_text("demo,x,y\n")
+    for name, message in (("lie.npy", r"claims a shape \(100000, 100000, 2\) larger than the file"),
+                          ("zip.npy", r"a \.npz \(zip\) file; --demo-file takes a \.npy array"),
+                          ("text.npy", "not a .npy array")):
+        with pytest.raises(UserError, match=message):
+            load_demo_file(tmp_path / name)

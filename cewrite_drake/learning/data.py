@@ -161,6 +161,7 @@ def load_demo_file(path) -> Demos:
         raise UserError(f"demo file not found: {path}")
     suffix = path.suffix.lower()
     if suffix == ".npy":
+        _check_npy_header(path)
         try:
             x = np.load(path, allow_pickle=False)
         except ValueError as e:
@@ -175,6 +176,28 @@ def load_demo_file(path) -> Demos:
         raise UserError(f"{path}: unsupported demo file type {suffix!r}; use .npy or .csv")
     check_positions(np.asarray(x), str(path))
     return Demos(x, math.nan, f"file:{path}")
+
+
+def _check_npy_header(path: Path) -> None:
+    """Raise :class:`UserError` unless ``path`` starts like a ``.npy`` array whose header claims no
+    more data than the file holds (checked before numpy allocates the array)."""
+    try:
+        with open(path, "rb") as f:
+            if not f.read(6) == b"\x93NUMPY":
+                f.seek(0)
+                kind = "a .npz (zip) file" if f.read(2) == b"PK" else "not a .npy array"
+                raise UserError(f"{path}: {kind}; --demo-file takes a .npy array (D, T, 2) or a .csv")
+            f.seek(0)
+            version = np.lib.format.read_magic(f)
+            reader = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
+            shape, _, dtype = reader(f)
+            data = path.stat().st_size - f.tell()
+    except (ValueError, OSError, EOFError) as e:
+        raise UserError(f"{path}: unreadable .npy file ({e})") from None
+    if dtype.hasobject:
+        raise UserError(f"{path}: an object array, not numeric (pickles are not loaded)")
+    if float(np.prod(shape, dtype=np.float64)) * dtype.itemsize > data:
+        raise UserError(f"{path}: its header claims a shape {shape} larger than the file")
 
 
 def _read_csv(path: Path) -> np.ndarray:
