@@ -289,3 +289,17 @@ def test_memory_and_os_errors_anywhere_are_one_line(monkeypatch, capsys, error, 
         assert err == line
     else:
         assert len(err) < 1100  # a user's value is cut
+
+
+def test_a_full_disk_while_writing_an_artifact_leaves_the_old_file_and_no_temporary(workdir, capsys, monkeypatch):
+    old = (workdir / "cost.npz").read_bytes()
+    (workdir / "out.npz").write_bytes(old)
+    before = snapshot(workdir)
+
+    def full(*args, **kwargs):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(np.lib.format, "write_array", full)
+    assert main(["decode", "--cost", "cost.npz", "--out", "out.npz", "--iterations", "2", "--quiet"]) == 1
+    assert one_error_line(capsys) == "error: No space left on device\n"
+    assert snapshot(workdir) == before  # the old out.npz as it was, no .out.npz.* left
