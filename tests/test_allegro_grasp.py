@@ -18,7 +18,7 @@ from cewrite_drake.robots.allegro.decoding import check_physical_grasp, decode_a
 from cewrite_drake.robots.allegro.kinematics import TRIPOD_TIPS, writing_hand
 from cewrite_drake.robots.allegro.model import DEFAULT_GRASP, hand_plant
 from cewrite_drake.robots.allegro.systems import rolling_pen_twist, squeeze_scale
-from cewrite_drake.simulation.runner import run
+from cewrite_drake.simulation.runner import plan_scenario, run
 from cewrite_drake.simulation.scenario import Push, Recording, Timing, WritingScenario
 
 
@@ -181,3 +181,16 @@ def test_rolling_estimate_is_exact_for_rigid_motion_and_squeeze_scale_is_least(r
         scan = [x for x in np.linspace(1.0, 3.0, 2001)
                 if np.all(grasp.friction_ratio(external + x * internal, g.normals) <= 0.5)]
         assert s == pytest.approx(scan[0] if scan else 3.0, abs=2e-3)
+
+
+def test_a_letter_out_of_reach_is_refused_before_any_simulation(hand, loop_cost, tmp_path):
+    """A 60 mm letter decoded for 2 iterations misses its reference by more than 10 % of its
+    height (measured from kappa of the joints): the physical pen refuses it in the plan."""
+    cost = loop_cost(T=26)
+    traj = decode_allegro(cost, DecodeSettings(iterations=2, letter_height=0.06), hand=hand)
+    pen = hand.kappa.pen(np.asarray(traj.q))
+    miss = np.sqrt(np.mean(np.sum(((pen - traj.reference) @ hand.plane.axes) ** 2, axis=1)))
+    assert miss > 0.006
+    scenario = physical_scenario((cost.save(tmp_path / "c.npz"), traj.save(tmp_path / "t.npz")))
+    with pytest.raises(UserError, match="out of the hand's reach"):
+        plan_scenario(scenario)
