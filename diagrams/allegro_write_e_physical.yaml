@@ -23,6 +23,6 @@ robot: !AllegroRobot
   pen_force_N: 0.7        # N, the paper's reaction the grasp is balanced for (feedforward)
   pen_force_band_N: [0.35, 1.05]
   squeeze_N: 1.5          # N, internal squeeze per pad
-  friction_design: 0.5    # commanded pad forces stay inside this cone (the pads' mu is 1.0)
+  friction_design: 0.8    # commanded pad forces stay inside this cone (the pads' mu is 1.0)
   control_cost_R: 1.0     # 1/N^2, Riccati on Q_t: K_t 127-6766 N/m (median 474)
   effort_limit: 0.7

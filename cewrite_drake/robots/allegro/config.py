@@ -54,7 +54,7 @@ class AllegroRobot:
     pen_force_N: float = 0.7
     pen_force_band_N: list[float] = field(default_factory=lambda: [0.35, 1.05])
     squeeze_N: float = 1.5
-    friction_design: float = 0.5
+    friction_design: float = 0.8
     control_cost_R: float = 1.0
     rotation_stiffness: float = 1.0
     rotation_damping: float = 0.01

@@ -96,7 +96,7 @@ class ObjectImpedanceGains:
 
     pen_force: float = 0.7
     squeeze: float = 1.5
-    friction: float = 0.5
+    friction: float = 0.8
     k_rot: float = 1.0
     d_rot: float = 0.01
     d_normal: float = 5.0
