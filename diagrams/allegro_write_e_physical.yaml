@@ -4,7 +4,7 @@
 #   cewrite simulate allegro_write_e_physical --out runs/allegro_e_physical/
 # The same decoding as allegro_write_e (the virtual pen), so the two can be compared side by side.
 # Measured (reports/allegro_physical.md): the whole e is written with both pushes; under random
-# pushes (sigma 0.3 N) 4 of 10 seeds lose the pen at 3.3-3.9 s and stop with the simulated time.
+# pushes (sigma 0.3 N) 5 of 10 seeds lose the pen at 2.7-3.5 s and stop with the simulated time.
 letter:
   shape: heee
 timing: {settle_s: 0.2, writing_s: 5.096326215253539, hold_s: 0.2}

@@ -117,7 +117,7 @@ def plot_snapshots(trajectory, path, *, n: int = 5) -> Path:
     return save_figure(fig, path, dpi=110)
 
 
-def plot_grasp(path, *, pen_force_N: float = 0.7, squeeze_N: float = 1.5, friction: float = 0.5, mu: float = 1.0) -> Path:
+def plot_grasp(path, *, pen_force_N: float = 0.7, squeeze_N: float = 1.5, friction: float = 0.8, mu: float = 1.0) -> Path:
     """The physical grasp: the pen, the three pads, their contacts, the static-balance forces the
     pads apply and the friction cones (the pads' mu and the controller's design cone), side view
     and view along the pen."""
