@@ -88,6 +88,31 @@ def _solve_small(G, Y):
     return np.linalg.solve(G, Y)
 
 
+def point_mass_model(dt: float, mass_matrix):
+    """The tool model (eq. 10) with a mass matrix: ``M pddot = u`` sampled every ``dt`` [s] (zero-order hold).
+
+    Args:
+        dt: sample period [s].
+        mass_matrix: (d, d) symmetric positive definite mass [kg] (e.g. the apparent mass of
+            the pen tip), or (T, d, d) one per sample.
+
+    Returns:
+        (A (2d, 2d) or (T, 2d, 2d), B (2d, d) or (T, 2d, d)), state (p, pdot) in m, m/s.
+    """
+    Mm = np.asarray(mass_matrix, dtype=float)
+    if dt <= 0 or not np.all(np.isfinite(Mm)):
+        raise ValueError(f"need dt > 0 and a finite mass matrix, got dt={dt}")
+    Minv = np.linalg.inv(Mm)
+    d = Mm.shape[-1]
+    I = np.eye(d)
+    Z = np.zeros((d, d))
+    A = np.block([[I, dt * I], [Z, I]])
+    B = np.concatenate([0.5 * dt * dt * Minv, dt * Minv], axis=-2)
+    if Mm.ndim == 3:
+        A = np.broadcast_to(A, (len(Mm),) + A.shape)
+    return A, B
+
+
 def double_integrator(dt: float, mass: float, dim: int = 2):
     """The tool model (eq. 10): a point mass ``mass`` [kg] driven by a force, sampled every ``dt`` [s].
 
@@ -134,13 +159,41 @@ def tool_cost(Q_m, velocity_weight: float = DEFAULT_VELOCITY_WEIGHT) -> np.ndarr
     return Qbar
 
 
+def _refine(X, substeps: int) -> np.ndarray:
+    """(T, ...) samples -> ((T - 1) * substeps + 1, ...), linear between samples."""
+    X = np.asarray(X, dtype=float)
+    if substeps == 1:
+        return X
+    T = X.shape[0]
+    s = np.linspace(0.0, T - 1.0, (T - 1) * substeps + 1)
+    flat = X.reshape(T, -1)
+    return np.stack([np.interp(s, np.arange(T), flat[:, j]) for j in range(flat.shape[1])], axis=1).reshape(
+        (len(s),) + X.shape[1:])
+
+
+def tool_mass_matrices(mass, T: int) -> np.ndarray:
+    """(T, 2, 2) mass matrices [kg] from a scalar point mass or a (T, 2, 2) array (checked)."""
+    m = np.asarray(mass, dtype=float)
+    if m.ndim == 0:
+        if not (np.isfinite(m) and m > 0):
+            raise UserError(f"the tool mass must be positive and finite, got {float(m)}")
+        return np.broadcast_to(float(m) * np.eye(2), (T, 2, 2))
+    if m.shape != (T, 2, 2) or not np.all(np.isfinite(m)) or np.any(np.linalg.eigvalsh(0.5 * (m + np.swapaxes(m, 1, 2))) <= 0):
+        raise UserError(f"the tool mass must be (T, 2, 2) = ({T}, 2, 2) positive definite matrices, got shape {m.shape}")
+    return m
+
+
 def impedance_gains(
-    Q_m, *, duration: float, mass: float, R: float, velocity_weight: float = DEFAULT_VELOCITY_WEIGHT
+    Q_m, *, duration: float, mass, R: float, velocity_weight: float = DEFAULT_VELOCITY_WEIGHT, substeps: int = 1
 ) -> ImpedanceGains:
     """Gains of the tool model for weights ``Q_m`` (T, 2, 2) [1/m^2] spread over ``duration`` [s].
 
-    The T samples of Q_t are mapped uniformly onto [0, duration], so the LQR step is
-    ``duration / (T - 1)``; the input weight is ``R * I`` [1/N^2] and the terminal weight Qbar_T.
+    The T samples of Q_t are mapped uniformly onto [0, duration]. The tool model (eq. 10) is a
+    point mass ``mass`` [kg] or, with ``mass`` (T, 2, 2), the time-varying A_t, B_t of a mass
+    matrix per sample (the apparent mass of the pen tip along the plan). The recursion runs
+    ``substeps`` LQR steps per sample interval (step ``duration / ((T - 1) substeps)``, Q_t and
+    the mass linear in between), so that it can be designed at the rate the controller applies
+    it; the gains are returned at the T samples. Input weight ``R * I`` [1/N^2], terminal weight Qbar_T.
     """
     Q_m = np.asarray(Q_m, dtype=float)
     T = Q_m.shape[0]
@@ -148,42 +201,139 @@ def impedance_gains(
         raise UserError(f"need a positive writing duration and at least 2 samples, got {duration} s, {T}")
     if R <= 0:
         raise UserError(f"control_cost_R must be positive, got {R}")
-    dt = duration / (T - 1)
-    A, B = double_integrator(dt, mass)
-    Qbar = tool_cost(Q_m, velocity_weight)
+    if int(substeps) != substeps or substeps < 1:
+        raise ValueError(f"substeps must be a positive integer, got {substeps}")
+    substeps = int(substeps)
+    masses = _refine(tool_mass_matrices(mass, T), substeps)
+    Qbar = tool_cost(_refine(Q_m, substeps), velocity_weight)
+    dt = duration / ((T - 1) * substeps)
+    A, B = point_mass_model(dt, masses)
     L, S = finite_horizon_lqr(A, B, Qbar, R * np.eye(2), Qbar[-1])
+    L, S = L[::substeps], S[:-1][::substeps]
+    S = np.concatenate([S, S[-1:]])
     return ImpedanceGains(t=np.linspace(0.0, duration, T), K=-L[:, :, :2], D=-L[:, :, 2:], L=L, S=S)
 
 
+def clip_stiffness(gains: ImpedanceGains, k_max: float) -> ImpedanceGains:
+    """The gains with every eigenvalue of K_t above ``k_max`` [N/m] lowered to it.
+
+    The damping D_t is scaled along the same eigenvectors by sqrt(k_max / k), which keeps the
+    damping ratio of each clipped direction (c / (2 sqrt(k m)) with m unchanged). Gains with
+    all eigenvalues at or below ``k_max`` are returned unchanged.
+    """
+    K = 0.5 * (gains.K + np.swapaxes(gains.K, 1, 2))
+    w, V = np.linalg.eigh(K)
+    if not np.any(w > k_max):
+        return gains
+    scale = np.sqrt(np.minimum(1.0, k_max / np.maximum(w, 1e-300)))
+    Kc = np.einsum("tij,tj,tkj->tik", V, np.minimum(w, k_max), V)
+    S_ = np.einsum("tij,tj,tkj->tik", V, scale, V)
+    Dc = S_ @ gains.D @ S_
+    hit = np.any(w > k_max, axis=1)
+    K_out = np.where(hit[:, None, None], Kc, gains.K)
+    D_out = np.where(hit[:, None, None], Dc, gains.D)
+    return ImpedanceGains(t=gains.t, K=K_out, D=D_out, L=-np.concatenate([K_out, D_out], axis=2), S=gains.S)
+
+
+def finite_horizon_kalman(A, C, W, V, x0_cov, *, steps: int | None = None):
+    """Forward Riccati recursion of a discrete time-varying Kalman filter (the dual of
+    :func:`finite_horizon_lqr`).
+
+    Model ``x_{k+1} = A_k x_k + B_k u_k + w_k``, ``y_k = C_k x_k + v_k`` with ``w ~ N(0, W_k)``,
+    ``v ~ N(0, V_k)`` and a prior ``x_0 ~ N(xhat_0, x0_cov)``. At step k the measurement update is
+    ``xhat_{k|k} = xhat_{k|k-1} + G_k (y_k - C_k xhat_{k|k-1})`` with the gain
+    ``G_k = P_{k|k-1} C^T (C P_{k|k-1} C^T + V)^-1``, then the prediction
+    ``P_{k+1|k} = A P_{k|k} A^T + W``.
+
+    Args:
+        A: (n, n) or (N, n, n); C: (p, n) or (N, p, n); W: (n, n) or (N, n, n); V: (p, p) or
+            (N, p, p); x0_cov: (n, n) covariance of the prior at step 0.
+        steps: N, needed when every matrix is constant.
+
+    Returns:
+        (G, P_prior, P_post): G (N, n, p) the gains; P_prior (N + 1, n, n) the covariances
+        P_{k|k-1} (P_prior[0] = x0_cov); P_post (N, n, n) the covariances P_{k|k}.
+    """
+    A, C, W, V = (np.asarray(X, dtype=float) for X in (A, C, W, V))
+    N = steps
+    for X in (A, C, W, V):
+        if X.ndim == 3:
+            N = X.shape[0] if N is None else N
+    if N is None:
+        raise ValueError("steps is needed when A, C, W and V are all constant")
+    n = A.shape[-1]
+    p = C.shape[-2]
+    A = _stack(A, N, (n, n), "A")
+    C = _stack(C, N, (p, n), "C")
+    W = _stack(W, N, (n, n), "W")
+    V = _stack(V, N, (p, p), "V")
+    P = np.asarray(x0_cov, dtype=float)
+    if P.shape != (n, n):
+        raise ValueError(f"x0_cov must be ({n}, {n}), got {P.shape}")
+    G = np.empty((N, n, p))
+    P_prior = np.empty((N + 1, n, n))
+    P_post = np.empty((N, n, n))
+    P_prior[0] = P
+    for k in range(N):
+        Gk, Pk = kalman_update_covariance(P_prior[k], C[k], V[k])
+        G[k] = Gk
+        P_post[k] = Pk
+        P_prior[k + 1] = A[k] @ Pk @ A[k].T + W[k]
+    return G, P_prior, P_post
+
+
+def kalman_update_covariance(P, C, V):
+    """One measurement update of a covariance: ``(G, P_post)`` from the prior ``P`` (..., n, n),
+    ``C`` (..., p, n) and the measurement noise ``V`` (..., p, p) (batched over leading axes).
+
+    Joseph form ``(I - G C) P (I - G C)^T + G V G^T``: symmetric and positive semi-definite in
+    floating point, whatever the gain.
+    """
+    P = np.asarray(P, dtype=float)
+    Ct = np.swapaxes(C, -1, -2)
+    S = C @ P @ Ct + V
+    G = np.swapaxes(np.linalg.solve(S, C @ P), -1, -2)  # P C^T S^-1 (S, P symmetric)
+    IGC = np.eye(P.shape[-1]) - G @ C
+    P_post = IGC @ P @ np.swapaxes(IGC, -1, -2) + G @ V @ np.swapaxes(G, -1, -2)
+    return G, 0.5 * (P_post + np.swapaxes(P_post, -1, -2))
+
+
 def constant_gains_like(
-    gains: ImpedanceGains, *, mass: float, R: float, velocity_weight: float = DEFAULT_VELOCITY_WEIGHT
+    gains: ImpedanceGains, *, mass, R: float, velocity_weight: float = DEFAULT_VELOCITY_WEIGHT,
+    stiffness: float | None = None, substeps: int = 1,
 ) -> ImpedanceGains:
-    """Constant isotropic gains whose stiffness equals the mean stiffness of ``gains``.
+    """Constant isotropic stiffness: by default the mean stiffness of ``gains``, else ``stiffness`` [N/m].
 
     The mean stiffness is the mean over time of trace(K_t) / 2. The constant gains are the LQR
-    gains of a constant isotropic weight q I (found by bisection on log q), so their damping is
-    the one the same tool model and R would give; the recursion runs over the same horizon
-    and its stiffness is matched at mid-horizon.
+    gains of a constant isotropic weight q I (found by bisection on log q) on the same tool
+    model (``mass`` as in :func:`impedance_gains`), so their damping is the one the same tool
+    model and R give; the recursion runs over the same horizon and its stiffness is matched at
+    mid-horizon. K is then that constant; D_t follows the tool mass (with a point mass:
+    constant), so the damping ratio is the design's along the whole letter.
     """
     T = gains.K.shape[0]
     duration = float(gains.t[-1])
-    target = float(np.mean(np.trace(gains.K, axis1=1, axis2=2)) / 2)
+    target = float(np.mean(np.trace(gains.K, axis1=1, axis2=2)) / 2) if stiffness is None else float(stiffness)
 
     def run(logq):
         Q = np.broadcast_to(np.exp(logq) * np.eye(2), (T, 2, 2))
-        return impedance_gains(Q, duration=duration, mass=mass, R=R, velocity_weight=velocity_weight)
+        return impedance_gains(Q, duration=duration, mass=mass, R=R, velocity_weight=velocity_weight, substeps=substeps)
 
     lo, hi = -10.0, 40.0
     for _ in range(60):
         mid = 0.5 * (lo + hi)
-        if run(mid).K[T // 2, 0, 0] < target:
+        if np.trace(run(mid).K[T // 2]) / 2 < target:
             lo = mid
         else:
             hi = mid
     g = run(0.5 * (lo + hi))
-    k = g.K[T // 2]
-    d = g.D[T // 2]
-    K = np.broadcast_to(k, g.K.shape).copy()
-    D = np.broadcast_to(d, g.D.shape).copy()
+    k = 0.5 * np.trace(g.K[T // 2])
+    K = np.broadcast_to(k * np.eye(2), g.K.shape).copy()
+    # The recursion's terminal transient is not the constant baseline: D where K has settled.
+    settled = np.abs(np.trace(g.K, axis1=1, axis2=2) / 2 - k) <= 0.01 * k
+    D = g.D.copy()
+    last = int(np.nonzero(settled)[0].max()) if settled.any() else T // 2
+    D[last:] = D[last]
+    D[: T // 2][~settled[: T // 2]] = D[T // 2]
     L = -np.concatenate([K, D], axis=2)
     return ImpedanceGains(t=gains.t, K=K, D=D, L=L, S=g.S)

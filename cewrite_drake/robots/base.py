@@ -61,6 +61,9 @@ class RobotPorts:
         push_points: where a push on the pen is applied: (body index, p_BQ (3,) [m]) pairs; the
             push force is split equally among them.
         logs: further signals to log, name -> output port (each becomes a ``trace.npz`` array).
+        log_periods: name -> log period [s] for signals (of ``logs``, or ``pen_tip``) logged
+            faster than the scenario's ``log_period_s`` as well; such a signal is logged a
+            second time, as the arrays ``<name>_fast`` and ``<name>_fast_time``.
         pen_base: output port (3) of a point on the pen's axis away from the tip [m], for drawing
             a pen that has no geometry; None if the pen is a body of the plant.
     """
@@ -71,6 +74,7 @@ class RobotPorts:
     q_initial: np.ndarray
     push_points: list
     logs: dict = field(default_factory=dict)
+    log_periods: dict = field(default_factory=dict)
     pen_base: OutputPort | None = None
 
 

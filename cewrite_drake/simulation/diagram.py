@@ -35,7 +35,8 @@ class WritingDiagram:
         diagram: the Diagram; exported outputs ``robot.state``, ``pen.tip`` (3) [m], ``pen.push`` (3) [N].
         plant, scene_graph: the MultibodyPlant (named ``plant``) and its SceneGraph.
         ports: the robot's :class:`~cewrite_drake.robots.base.RobotPorts`.
-        loggers: name -> VectorLogSink (``state``, ``pen_tip``, ``push`` and the robot's logs).
+        loggers: name -> VectorLogSink (``state``, ``pen_tip``, ``push`` and the robot's logs;
+            ``<name>_fast`` for the robot's ``log_periods``).
         visualizer: the MeshcatVisualizer, or None.
         info: the robot's facts for its metrics.
         driver: the robot's driver.
@@ -89,6 +90,10 @@ def build_writing_diagram(scenario: WritingScenario, plan, *, meshcat=None, exte
         logger = builder.AddNamedSystem(f"{name}_log", VectorLogSink(port.size(), scenario.log_period_s))
         builder.Connect(port, logger.get_input_port())
         loggers[name] = logger
+    for name, period in ports.log_periods.items():  # the fast logs (e.g. the controller's force at its rate)
+        logger = builder.AddNamedSystem(f"{name}_fast_log", VectorLogSink(signals[name].size(), float(period)))
+        builder.Connect(signals[name], logger.get_input_port())
+        loggers[f"{name}_fast"] = logger
 
     visualizer = None
     if meshcat is not None:

@@ -16,7 +16,7 @@ from ..robots.allegro.decoding import decode_allegro, plan_allegro
 from ..robots.kuka import metrics as kuka_metrics
 from ..robots.kuka import station as kuka_station
 from ..robots.kuka.config import KukaRobot
-from ..robots.kuka.plan import plan_kuka
+from ..robots.kuka.design import plan_kuka
 
 
 @dataclass(frozen=True)

@@ -35,7 +35,9 @@ class SimulationResult:
             [rad, rad/s], ``pen_tip`` (N, 3) p_WP [m], ``reference`` (N, 3) the reference at
             the same times [m], ``push`` (N, 3) the push on the pen [N], ``writing`` (N,) bool,
             plus the robot's own logs (KUKA: ``contact_force`` (N, 3) [N], ``in_contact`` (N,),
-            ``f_normal`` (N,) [N], ``torque`` (N, 7) [N m]; Allegro: ``desired_state``
+            ``f_W`` (N, 3) the wrist sensor [N], ``torque`` (N, 7) [N m], ``impedance_force``
+            (N, 2) [N], ``state_estimate`` (N, 14), and at the controller's rate
+            ``impedance_force_fast``, ``pen_tip_fast`` with their ``*_fast_time``; Allegro: ``desired_state``
             (N, 32), ``actuation`` (N, 16) [N m], ``grasp_distances`` (N, 3) [m]).
         metrics: the JSON-able metrics (:data:`cewrite_drake.simulation.metrics.SCHEMA`).
         diagram_dot: the diagram's Graphviz source.
@@ -195,7 +197,10 @@ def collect_trace(built: WritingDiagram, context, plan) -> dict:
     trace = {}
     for name, logger in built.loggers.items():
         log = logger.FindLog(context)
-        trace.setdefault("time", log.sample_times().copy())
+        if name.endswith("_fast"):
+            trace[f"{name}_time"] = log.sample_times().copy()
+        else:
+            trace.setdefault("time", log.sample_times().copy())
         data = log.data().T.copy()
         trace[name] = data[:, 0] if data.shape[1] == 1 else data
     letter = plan.letter

@@ -9,6 +9,53 @@ from ...errors import UserError
 from ...learning.letters import LetterSource
 
 GAINS = ("learned", "constant")
+TOOL_MODELS = ("apparent_mass", "point_mass")
+ESTIMATORS = ("perfect", "finite_difference", "kalman")
+#: Largest sensor noise we accept (beyond these a "sensor" carries no information at all).
+MAX_ENCODER_NOISE_RAD = 0.01
+MAX_FT_NOISE_N = 10.0
+
+
+@dataclass
+class KukaSensors:
+    """What the KUKA's controller measures (defaults: an iiwa-class arm with a wrist F/T sensor).
+
+    Joint encoders measure positions only (no velocity sensor); the wrist force/torque sensor
+    sits at the pen mount. Default levels (reports/kuka_lqg.md says where from): encoder noise
+    2e-5 rad per joint (about 16 um at the pen tip), a 20-bit encoder's step (2 pi / 2^20 rad);
+    F/T noise 0.05 N per axis, a per-run bias of 0.05 N per axis, a 100 Hz low-pass.
+
+    Attributes:
+        encoder_noise_rad: standard deviation of the white noise on each joint position [rad].
+        encoder_step_rad: quantisation step of the encoders [rad] (0: none).
+        ft_noise_N: standard deviation of the white noise on each force axis [N].
+        ft_bias_N: standard deviation of the constant bias per force axis, drawn once per run
+            from the scenario's seed [N].
+        ft_cutoff_hz: cutoff of the sensor's first-order low-pass [Hz].
+    """
+
+    encoder_noise_rad: float = 2e-5
+    encoder_step_rad: float = 2.0 * math.pi / 2**20
+    ft_noise_N: float = 0.05
+    ft_bias_N: float = 0.05
+    ft_cutoff_hz: float = 100.0
+
+    def validate(self, where: str, controller_period: float) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise UserError(f"{where}.{f.name} must be a finite non-negative number, got {value}")
+        limits = {"encoder_noise_rad": MAX_ENCODER_NOISE_RAD, "encoder_step_rad": MAX_ENCODER_NOISE_RAD,
+                  "ft_noise_N": MAX_FT_NOISE_N, "ft_bias_N": MAX_FT_NOISE_N}
+        for name, limit in limits.items():
+            if getattr(self, name) > limit:
+                raise UserError(f"{where}.{name} = {getattr(self, name):g} is absurd (at most {limit:g})")
+        nyquist = 0.5 / controller_period
+        if not 0 < self.ft_cutoff_hz <= nyquist:
+            raise UserError(
+                f"{where}.ft_cutoff_hz must be in (0, {nyquist:g}] Hz (the controller's Nyquist frequency), "
+                f"got {self.ft_cutoff_hz:g}"
+            )
 
 
 @dataclass
@@ -22,29 +69,54 @@ class KukaRobot:
             the letter's own tangent/normal frame (Fig. 14); else the letter's own Q_t.
         letter_height_m: the letter's height on the table [m].
         center_xy: [x, y] world position of the letter's bounding-box centre [m].
-        gains: ``learned`` (LQR of Q_t) or ``constant`` (isotropic, same mean stiffness).
+        gains: ``learned`` (LQR of Q_t) or ``constant`` (isotropic, same mean stiffness unless
+            ``constant_stiffness_N_per_m`` says otherwise).
+        constant_stiffness_N_per_m: the constant gains' stiffness [N/m]; 0: the learned mean.
         control_cost_R: R = control_cost_R * I of the LQR [1/N^2].
-        tool_mass_kg: mass of the tool model (eq. 10) [kg].
+        tool_model: the tool model of eq. (10): ``apparent_mass`` (time-varying A_t, B_t from
+            the pen tip's apparent mass at the planned configurations, in the plane with z held
+            by the contact) or ``point_mass`` (``tool_mass_kg``).
+        tool_mass_kg: mass of the ``point_mass`` tool model [kg].
+        max_stiffness_N_per_m: stiffness limit [N/m]: eigenvalues of K_t above it are clipped
+            (5 kN/m: what an iiwa-class Cartesian impedance allows).
         velocity_weight: velocity weight of Qbar_t [s^2/m^2].
         pen_force_N: normal force the pen presses with [N] (the force regulator's set point).
         pen_force_kp: proportional gain of the force regulator on the measured normal force [N/N].
         pen_force_ki: its integral gain [1/s] (0 and 0: feedforward only, no force feedback).
         pen_force_i_max_N: anti-windup clamp of the integral [N].
-        controller_period: period of the impedance controller [s].
+        controller_period: period of the impedance controller, its sensors and estimator [s];
+            the LQR is designed at this step.
+        estimator: what the controller acts on: ``perfect`` (the plant's exact q, v),
+            ``finite_difference`` (encoder positions, velocity by backward difference) or
+            ``kalman`` (the joint Kalman filter on the encoders, :class:`KalmanEstimator`).
+        estimator_bandwidth_hz: bandwidth of the Kalman filter's disturbance model [Hz].
+        sensors: encoder and force/torque sensor levels.
+        model_mass_error: relative error of every link mass in the controller's model (0.1:
+            the controller believes the links 10 % heavier than they are).
+        actuation_delay_s: delay between the commanded and the applied torque [s] (a multiple
+            of the plant's time step; 0: none).
     """
 
     weights_from: LetterSource = field(default_factory=LetterSource)
     letter_height_m: float = 0.10
     center_xy: list[float] = field(default_factory=lambda: [0.6, 0.0])
     gains: str = "learned"
+    constant_stiffness_N_per_m: float = 0.0
     control_cost_R: float = 0.01
+    tool_model: str = "apparent_mass"
     tool_mass_kg: float = 3.0
+    max_stiffness_N_per_m: float = 5000.0
     velocity_weight: float = 1e-4
     pen_force_N: float = 2.0
     pen_force_kp: float = 1.0
     pen_force_ki: float = 20.0
     pen_force_i_max_N: float = 1.0
     controller_period: float = 0.001
+    estimator: str = "perfect"
+    estimator_bandwidth_hz: float = 25.0
+    sensors: KukaSensors = field(default_factory=KukaSensors)
+    model_mass_error: float = 0.0
+    actuation_delay_s: float = 0.0
 
     def validate(self, where: str = "robot") -> None:
         """Raise :class:`UserError` naming the first bad value."""
@@ -54,16 +126,32 @@ class KukaRobot:
             if isinstance(value, (float, list)):  # YAML's .nan / .inf are floats: refuse them here
                 if not all(math.isfinite(v) for v in (value if isinstance(value, list) else [value])):
                     raise UserError(f"{where}.{f.name} must be finite, got {value}")
-        for name in ("letter_height_m", "control_cost_R", "tool_mass_kg", "controller_period"):
+        for name in ("letter_height_m", "control_cost_R", "tool_mass_kg", "controller_period",
+                     "max_stiffness_N_per_m", "estimator_bandwidth_hz"):
             if not getattr(self, name) > 0:
                 raise UserError(f"{where}.{name} must be positive, got {getattr(self, name)}")
-        for name in ("velocity_weight", "pen_force_N", "pen_force_kp", "pen_force_ki", "pen_force_i_max_N"):
+        for name in ("velocity_weight", "pen_force_N", "pen_force_kp", "pen_force_ki", "pen_force_i_max_N",
+                     "constant_stiffness_N_per_m", "actuation_delay_s"):
             if not getattr(self, name) >= 0:
                 raise UserError(f"{where}.{name} must be non-negative, got {getattr(self, name)}")
         if len(self.center_xy) != 2:
             raise UserError(f"{where}.center_xy must be [x, y], got {self.center_xy}")
         if self.gains not in GAINS:
             raise UserError(f"{where}.gains must be one of {', '.join(GAINS)}, got {self.gains!r}")
+        if self.tool_model not in TOOL_MODELS:
+            raise UserError(f"{where}.tool_model must be one of {', '.join(TOOL_MODELS)}, got {self.tool_model!r}")
+        if self.estimator not in ESTIMATORS:
+            raise UserError(f"{where}.estimator must be one of {', '.join(ESTIMATORS)}, got {self.estimator!r}")
+        if self.controller_period > 0.1:
+            raise UserError(f"{where}.controller_period = {self.controller_period:g} s is no impedance controller (at most 0.1 s)")
+        if self.estimator_bandwidth_hz > 0.5 / self.controller_period:
+            raise UserError(
+                f"{where}.estimator_bandwidth_hz must be below the controller's Nyquist frequency "
+                f"{0.5 / self.controller_period:g} Hz, got {self.estimator_bandwidth_hz:g}"
+            )
+        if not -0.5 <= self.model_mass_error <= 1.0:
+            raise UserError(f"{where}.model_mass_error must be in [-0.5, 1], got {self.model_mass_error:g}")
+        self.sensors.validate(f"{where}.sensors", self.controller_period)
 
     def resolved(self, base_dir) -> "KukaRobot":
         """A copy whose relative artifact paths are taken from ``base_dir``."""

@@ -1,6 +1,8 @@
 """The writing plan of a scenario: the letter placed on the table, in metres, and its LQR gains.
 
 Numpy on top of the cost-model artifact (no Drake): the diagram only reads a :class:`WritingPlan`.
+The arm's apparent mass (the tool model of eq. 10) comes in as a function of the placed letter
+(:mod:`.design` computes it with the arm's model).
 
 The letter's demo coordinates (LASA: x right, y up, about mm) are scaled to ``letter_height_m``
 and turned so that the letter's "up" points away from the robot (world +x) and its "right" to
@@ -18,7 +20,7 @@ from ...artifacts import CostModel
 from ...errors import UserError
 from ...learning.letters import LetterSource, load_cost
 from ...numerics.frames import WritingPlane, local_to_global, tangent_normal
-from ...numerics.lqr import ImpedanceGains, constant_gains_like, impedance_gains
+from ...numerics.lqr import ImpedanceGains, clip_stiffness, constant_gains_like, impedance_gains
 from ..base import LetterPlan
 from .config import KukaRobot
 
@@ -48,6 +50,7 @@ class WritingPlan:
         tangent, normal: (T, 2) the local frame of p_ref in the world.
         Q: (T, 2, 2) weights in the world frame [1/m^2]; q_local: (T, 2) along (tangent, normal), 1/m^2.
         gains: the LQR impedance gains (K [N/m], D [N s/m]) on the same time grid.
+        tool_mass: (T, 2, 2) the mass matrix of the tool model at each sample [kg] (in W's xy).
         surface_z: writing-surface height [m].
         scale: metres per demo unit of the letter.
         source: a short description of letter and weights.
@@ -67,18 +70,37 @@ class WritingPlan:
     scale: float
     source: str
     letter_height_m: float
+    tool_mass: np.ndarray
+
+    def _index(self, t: float) -> int:
+        return int(np.clip(np.searchsorted(self.t, t), 0, len(self.t) - 1))
+
+    def stiffness_along(self, t: float, direction) -> float:
+        """u^T K u [N/m] at time ``t`` (nearest sample) along the unit in-plane ``direction`` (2,) or (3,)."""
+        u = np.asarray(direction, dtype=float)[:2]
+        u = u / np.linalg.norm(u)
+        return float(u @ self.gains.K[self._index(t)] @ u)
+
+    def design_response(self, t: float, direction) -> dict:
+        """The design model's closed loop along ``direction`` at time ``t``: the tool mass
+        m = (u^T M^-1 u)^-1 [kg], stiffness k = u^T K u [N/m] and damping c = u^T D u [N s/m]
+        seen along u, its natural frequency sqrt(k / m) [rad/s] and damping ratio c / (2 sqrt(k m))."""
+        i = self._index(t)
+        u = np.asarray(direction, dtype=float)[:2]
+        u = u / np.linalg.norm(u)
+        m = 1.0 / float(u @ np.linalg.solve(self.tool_mass[i], u))
+        k = float(u @ self.gains.K[i] @ u)
+        c = float(u @ self.gains.D[i] @ u)
+        return {"mass_kg": m, "stiffness_N_per_m": k, "damping_N_s_per_m": c,
+                "omega_rad_per_s": float(np.sqrt(k / m)), "damping_ratio": float(c / (2.0 * np.sqrt(k * m)))}
 
     def stiffness_normal(self, t: float) -> float:
         """n^T K n [N/m] at time ``t`` (nearest sample), n the local normal of the reference."""
-        i = int(np.clip(np.searchsorted(self.t, t), 0, len(self.t) - 1))
-        n = self.normal[i]
-        return float(n @ self.gains.K[i] @ n)
+        return self.stiffness_along(t, self.normal[self._index(t)])
 
     def stiffness_tangent(self, t: float) -> float:
         """d^T K d [N/m] at time ``t`` (nearest sample), d the local tangent of the reference."""
-        i = int(np.clip(np.searchsorted(self.t, t), 0, len(self.t) - 1))
-        d = self.tangent[i]
-        return float(d @ self.gains.K[i] @ d)
+        return self.stiffness_along(t, self.tangent[self._index(t)])
 
     @property
     def letter(self) -> LetterPlan:
@@ -96,12 +118,11 @@ class WritingPlan:
         )
 
 
-def plan_kuka(section: KukaRobot, letter: LetterSource, *, seed: int, settle_s: float, writing_s: float,
-              progress: bool = False) -> WritingPlan:
-    """The writing plan of a KUKA run: load or encode its cost models (seeded), place the letter."""
+def load_costs(section: KukaRobot, letter: LetterSource, *, seed: int, progress: bool = False):
+    """The letter's cost model and the weights' (or None), loaded or encoded (seeded)."""
     cost = load_cost(letter, seed, progress=progress)
     weights = load_cost(section.weights_from, seed, progress=progress) if section.weights_from.given else None
-    return make_plan(section, cost, weights, settle_s=settle_s, writing_s=writing_s)
+    return cost, weights
 
 
 def _height(x) -> float:
@@ -118,8 +139,13 @@ def _resample(a, n: int) -> np.ndarray:
     return np.stack([np.interp(s_new, s, a[:, j]) for j in range(a.shape[1])], axis=1)
 
 
+def design_substeps(section: KukaRobot, writing_s: float, T: int) -> int:
+    """LQR steps per letter sample so that the LQR step is the controller's period (at least 1)."""
+    return max(1, int(round(writing_s / (T - 1) / section.controller_period)))
+
+
 def make_plan(scenario: KukaRobot, letter: CostModel, weights: CostModel | None = None, *,
-              settle_s: float, writing_s: float) -> WritingPlan:
+              settle_s: float, writing_s: float, mass_of=None) -> WritingPlan:
     """Place ``letter`` on the table as ``scenario`` (the KUKA section) says and compute its gains.
 
     Writing starts at ``settle_s`` and lasts ``writing_s`` [s] of simulated time. The reference
@@ -128,6 +154,11 @@ def make_plan(scenario: KukaRobot, letter: CostModel, weights: CostModel | None 
 
     ``weights`` (optional): a cost model whose local weights q_local are applied along the
     letter's own frame (Fig. 14), scaled with that model's own letter height.
+
+    ``mass_of(p_ref) -> (T, 2, 2)``: the tool model's mass matrix [kg] at the placed letter's
+    samples p_ref (T, 2) [m] (needed with ``tool_model: apparent_mass``; see :mod:`.design`);
+    with ``point_mass`` the mass is ``tool_mass_kg``. The LQR runs at the controller's period
+    and its stiffness is clipped at ``max_stiffness_N_per_m``.
     """
     x = np.asarray(letter.x_ref, dtype=float)
     T = len(x)
@@ -154,20 +185,24 @@ def make_plan(scenario: KukaRobot, letter: CostModel, weights: CostModel | None 
     a_ref = np.gradient(v_ref, t, axis=0)
     v_ref[[0, -1]] = 0.0
     a_ref[[0, -1]] = 0.0
-    gains = impedance_gains(
-        Q, duration=writing_s, mass=scenario.tool_mass_kg,
-        R=scenario.control_cost_R, velocity_weight=scenario.velocity_weight,
-    )
+    if scenario.tool_model == "apparent_mass":
+        if mass_of is None:
+            raise ValueError("tool_model apparent_mass needs mass_of (the arm's apparent mass along the letter)")
+        mass = np.asarray(mass_of(p_ref), dtype=float)
+    else:
+        mass = np.broadcast_to(scenario.tool_mass_kg * np.eye(2), (T, 2, 2))
+    substeps = design_substeps(scenario, writing_s, T)
+    design = dict(mass=mass, R=scenario.control_cost_R, velocity_weight=scenario.velocity_weight, substeps=substeps)
+    gains = clip_stiffness(impedance_gains(Q, duration=writing_s, **design), scenario.max_stiffness_N_per_m)
     if scenario.gains == "constant":
-        gains = constant_gains_like(
-            gains, mass=scenario.tool_mass_kg, R=scenario.control_cost_R, velocity_weight=scenario.velocity_weight
-        )
-        source += " (constant gains of the same mean stiffness)"
+        k = scenario.constant_stiffness_N_per_m
+        gains = constant_gains_like(gains, stiffness=k if k > 0 else None, **design)
+        source += f" (constant gains, {k:g} N/m)" if k > 0 else " (constant gains of the same mean stiffness)"
     gains = ImpedanceGains(t=t, K=gains.K, D=gains.D, L=gains.L, S=gains.S)
     return WritingPlan(
         t=t, p_ref=p_ref, v_ref=v_ref, a_ref=a_ref, tangent=tangent, normal=normal, Q=Q,
         q_local=q_local, gains=gains, surface_z=SURFACE_Z, scale=s, source=str(source),
-        letter_height_m=scenario.letter_height_m,
+        letter_height_m=scenario.letter_height_m, tool_mass=np.array(mass),
     )
 
 

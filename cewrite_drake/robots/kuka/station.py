@@ -5,8 +5,8 @@ Models: our iiwa14 with a pen (``models/kuka/iiwa14_pen.urdf``) and a table
 (friction from the model files). :func:`add_models` adds them before the plant is finalized;
 :func:`add_systems` adds, after it, the named systems ``reference`` (Drake's
 ``TrajectorySource`` of x_ref, xdot_ref, xddot_ref, K_t, D_t), ``impedance_controller``,
-``pen_force_sensor`` (the measured normal force fed back to the controller's force regulator)
-and ``pen_trace``, and returns their ports for the simulation layer.
+the sensors (joint encoders, a wrist force/torque sensor), the state estimator and ``pen_trace``,
+and returns their ports for the simulation layer.
 """
 
 from __future__ import annotations
@@ -14,9 +14,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from pydrake.common import RandomDistribution
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import CalcContactFrictionFromSurfaceProperties, MultibodyPlant
-from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.multibody.tree import BodyIndex, JacobianWrtVariable
+from pydrake.systems.primitives import DiscreteTimeDelay, LinearSystem, RandomSource
 from pydrake.trajectories import PiecewisePolynomial
 
 from ...errors import UserError
@@ -24,7 +26,8 @@ from ..base import RobotPorts, add_trajectory_source
 from ..models import add_welded_model
 from .config import KukaRobot
 from .plan import SURFACE_Z, TABLE_XY, WritingPlan
-from .systems import PEN_BODY, PEN_TIP_FRAME, ImpedanceController, PenForceSensor, PenTrace, R_WPen_desired, p_PenTip
+from .sensing import FiniteDifferenceEstimator, JointEncoders, KalmanEstimator, WristForceSensor
+from .systems import PEN_BODY, PEN_TIP_FRAME, ImpedanceController, PenTrace, R_WPen_desired, p_PenTip
 
 ARM_URL = "package://cewrite_drake/kuka/iiwa14_pen.urdf"
 TABLE_URL = "package://cewrite_drake/kuka/table.sdf"
@@ -112,44 +115,141 @@ def reference_trajectory(plan: WritingPlan) -> PiecewisePolynomial:
     return PiecewisePolynomial.FirstOrderHold(plan.t, rows.T)
 
 
+#: Sampling interval of the F/T bias source [s]: longer than any run, so one draw per run.
+BIAS_HOLD_S = 1e9
+
+
+def pen_weld(plant, pen_body):
+    """The weld joint that holds the pen (the pen its child body)."""
+    for j in plant.GetJointIndices():
+        joint = plant.get_joint(j)
+        if joint.child_body().index() == pen_body.index():
+            return joint
+    raise ValueError("the pen is held by no joint")
+
+
+def model_context(controller_plant, mass_error: float):
+    """A context of the controller plant whose link masses are (1 + ``mass_error``) times the model's."""
+    context = controller_plant.CreateDefaultContext()
+    if mass_error:
+        for i in range(1, controller_plant.num_bodies()):  # every body but the world
+            body = controller_plant.get_body(BodyIndex(i))
+            if body.default_mass() > 0:
+                body.SetMass(context, body.default_mass() * (1.0 + mass_error))
+    return context
+
+
 def add_systems(builder, plant, scene_graph, models: KukaModels, plan: WritingPlan, section: KukaRobot):
-    """Add the reference, the impedance controller, the force sensor and the pen trace to a
-    diagram whose ``plant`` (finalized) holds :func:`add_models`' models.
+    """Add the reference, the sensors, the estimator, the impedance controller and the pen trace
+    to a diagram whose ``plant`` (finalized) holds :func:`add_models`' models.
+
+    Named systems: ``reference`` (Drake's ``TrajectorySource``), ``joint_encoders`` (with its
+    ``encoder_noise`` ``RandomSource``), ``wrist_sensor`` (``ft_noise``, ``ft_bias`` sources) and
+    its low-pass ``wrist_lowpass`` (Drake's discrete ``LinearSystem``), ``state_estimator``
+    (finite_difference / kalman; ``perfect`` wires the plant's state), ``impedance_controller``,
+    ``actuation_delay`` (Drake's ``DiscreteTimeDelay``, with a delay), ``pen_trace``.
 
     Returns ``(ports, info)``: the :class:`~cewrite_drake.robots.base.RobotPorts` (logs:
-    ``contact_force`` (3) [N], ``in_contact`` (1), ``f_normal`` (1) the sensor's reading [N])
-    and a dict of facts for the metrics (``friction_coefficient``).
+    ``contact_force`` (3) [N], ``in_contact`` (1), ``f_W`` (3) the wrist sensor's reading [N],
+    ``torque`` (7) [N m], ``impedance_force`` (2) [N], ``state_estimate`` (14)) and a dict of facts
+    for the metrics (``friction_coefficient``, ``controller_period``, ``control_cost_R``).
+
+    Raises:
+        UserError: an actuation delay that is not a multiple of the plant's step.
     """
     iiwa = models.iiwa
+    n = plant.num_positions(iiwa)
     pen_body = plant.GetBodyByName(PEN_BODY, iiwa)
     pen = pen_body.index()
     friction = pen_paper_friction(plant, scene_graph, pen_body, plant.GetBodyByName("table_top", models.table))
     controller_plant = make_controller_plant()
+    context_model = model_context(controller_plant, section.model_mass_error)
     p_start = np.array([plan.p_ref[0, 0], plan.p_ref[0, 1], SURFACE_Z - START_PENETRATION])
     q_start = solve_pen_pose(controller_plant, p_start)
+    period = section.controller_period
+    sensors = section.sensors
 
     reference = add_trajectory_source(builder, "reference", reference_trajectory(plan), (2, 2, 2, 4, 4))
     controller = builder.AddNamedSystem(
         "impedance_controller",
         ImpedanceController(
-            controller_plant, period=section.controller_period, pen_force=section.pen_force_N, q_nominal=q_start,
+            controller_plant, period=period, pen_force=section.pen_force_N, q_nominal=q_start,
             force_kp=section.pen_force_kp, force_ki=section.pen_force_ki, force_i_max=section.pen_force_i_max_N,
+            model_context=context_model,
         ),
     )
-    sensor = builder.AddNamedSystem("pen_force_sensor", PenForceSensor(pen))
-    trace = builder.AddNamedSystem("pen_trace", PenTrace(pen))
     for name, port in zip(("x_ref", "xdot_ref", "xddot_ref", "K", "D"), reference):
         builder.Connect(port, controller.GetInputPort(name))
-    builder.Connect(plant.get_state_output_port(iiwa), controller.GetInputPort("iiwa.state"))
-    builder.Connect(plant.get_contact_results_output_port(), sensor.GetInputPort("contact_results"))
-    builder.Connect(sensor.GetOutputPort("f_normal"), controller.GetInputPort("f_normal"))
-    builder.Connect(controller.GetOutputPort("iiwa.torque"), plant.get_actuation_input_port(iiwa))
+
+    # Encoders: positions only, seeded noise (Drake's RandomSource), quantised.
+    encoders = builder.AddNamedSystem(
+        "joint_encoders", JointEncoders(n, noise_std=sensors.encoder_noise_rad, step=sensors.encoder_step_rad))
+    encoder_noise = builder.AddNamedSystem("encoder_noise", RandomSource(RandomDistribution.kGaussian, n, period))
+    builder.Connect(plant.get_state_output_port(iiwa), encoders.GetInputPort("state"))
+    builder.Connect(encoder_noise.get_output_port(), encoders.GetInputPort("noise"))
+
+    # Wrist F/T sensor: the weld's reaction force, noise, a per-run bias, a first-order low-pass
+    # (its state starts at the set force: the pen starts pressed on the paper).
+    weld = pen_weld(plant, pen_body)
+    wrist = builder.AddNamedSystem("wrist_sensor", WristForceSensor(
+        weld.index(), pen, weld.frame_on_child().GetFixedPoseInBodyFrame(),
+        pen_mass=pen_body.default_mass(), gravity_W=plant.gravity_field().gravity_vector(),
+        noise_std=sensors.ft_noise_N, bias_std=sensors.ft_bias_N))
+    ft_noise = builder.AddNamedSystem("ft_noise", RandomSource(RandomDistribution.kGaussian, 3, period))
+    ft_bias = builder.AddNamedSystem("ft_bias", RandomSource(RandomDistribution.kGaussian, 3, BIAS_HOLD_S))
+    a = float(np.exp(-2.0 * np.pi * sensors.ft_cutoff_hz * period))
+    lowpass = LinearSystem(a * np.eye(3), (1.0 - a) * np.eye(3), np.eye(3), np.zeros((3, 3)), period)
+    lowpass.configure_default_state([0.0, 0.0, section.pen_force_N])
+    lowpass = builder.AddNamedSystem("wrist_lowpass", lowpass)
+    builder.Connect(plant.get_reaction_forces_output_port(), wrist.GetInputPort("reaction_forces"))
+    builder.Connect(plant.get_body_poses_output_port(), wrist.GetInputPort("body_poses"))
+    builder.Connect(ft_noise.get_output_port(), wrist.GetInputPort("noise"))
+    builder.Connect(ft_bias.get_output_port(), wrist.GetInputPort("bias"))
+    builder.Connect(wrist.GetOutputPort("f_W"), lowpass.get_input_port())
+    f_W = lowpass.get_output_port()
+    builder.Connect(f_W, controller.GetInputPort("f_W"))
+
+    # The applied torque: the controller's, after the actuation delay.
+    torque = controller.GetOutputPort("iiwa.torque")
+    if section.actuation_delay_s > 0:
+        h = plant.time_step()
+        steps = int(round(section.actuation_delay_s / h))
+        if steps < 1 or abs(steps * h - section.actuation_delay_s) > 1e-9:
+            raise UserError(f"robot.actuation_delay_s ({section.actuation_delay_s:g} s) must be a multiple of "
+                            f"the plant's time step ({h:g} s)")
+        delay = builder.AddNamedSystem("actuation_delay", DiscreteTimeDelay(h, steps, n))
+        builder.Connect(torque, delay.get_input_port())
+        torque = delay.get_output_port()
+    builder.Connect(torque, plant.get_actuation_input_port(iiwa))
+
+    # What the controller acts on.
+    if section.estimator == "perfect":
+        estimate = plant.get_state_output_port(iiwa)
+    elif section.estimator == "finite_difference":
+        estimator = builder.AddNamedSystem(
+            "state_estimator", FiniteDifferenceEstimator(n, period=period, q_initial=q_start))
+        builder.Connect(encoders.GetOutputPort("q_measured"), estimator.GetInputPort("q_measured"))
+        estimate = estimator.GetOutputPort("state_estimate")
+    else:
+        estimator = builder.AddNamedSystem("state_estimator", KalmanEstimator(
+            controller_plant, period=period, q_initial=q_start, noise_std=sensors.encoder_noise_rad,
+            step=sensors.encoder_step_rad, bandwidth_hz=section.estimator_bandwidth_hz, model_context=context_model))
+        builder.Connect(encoders.GetOutputPort("q_measured"), estimator.GetInputPort("q_measured"))
+        builder.Connect(torque, estimator.GetInputPort("tau"))
+        builder.Connect(f_W, estimator.GetInputPort("f_W"))
+        estimate = estimator.GetOutputPort("state_estimate")
+    builder.Connect(estimate, controller.GetInputPort("iiwa.state"))
+
+    trace = builder.AddNamedSystem("pen_trace", PenTrace(pen))
     builder.Connect(plant.get_body_poses_output_port(), trace.GetInputPort("body_poses"))
     builder.Connect(plant.get_contact_results_output_port(), trace.GetInputPort("contact_results"))
     ports = RobotPorts(
         model=iiwa, state=plant.get_state_output_port(iiwa), pen_tip=trace.pen_tip_port, q_initial=q_start,
         push_points=[(pen, p_PenTip)],
         logs={"contact_force": trace.contact_force_port, "in_contact": trace.in_contact_port,
-              "f_normal": sensor.GetOutputPort("f_normal"), "torque": controller.GetOutputPort("iiwa.torque")},
+              "f_W": f_W, "torque": controller.GetOutputPort("iiwa.torque"),
+              "impedance_force": controller.GetOutputPort("impedance_force"), "state_estimate": estimate},
+        log_periods={"impedance_force": period, "pen_tip": period},
     )
-    return ports, {"friction_coefficient": friction}
+    info = {"friction_coefficient": friction, "controller_period": period, "control_cost_R": section.control_cost_R}
+    return ports, info

@@ -1,11 +1,10 @@
 """LeafSystems of the KUKA writing diagram.
 
-- :class:`PenForceSensor`: the normal force of the table on the pen, read off the plant's
-  ``ContactResults`` (a force sensor at the pen tip).
 - :class:`ImpedanceController`: pen-tip Cartesian impedance (LQR gains) in the writing plane, a PI
-  force regulator (feedforward + PI on the measured normal force, anti-windup) along the surface
-  normal, orientation hold, gravity and Coriolis compensation, null-space posture; a 1 kHz
-  discrete controller with its own contact-free plant.
+  force regulator (feedforward + PI on the wrist sensor's normal force, anti-windup) along the
+  surface normal, orientation hold, gravity, Coriolis and joint-damping compensation, null-space
+  posture; a discrete controller (1 kHz by default) with its own contact-free plant, acting on
+  the state estimate (:mod:`.sensing`).
 - :class:`PenTrace`: pen tip position, contact force and contact flag (for the logs and metrics).
 
 The reference and its gains come from Drake's ``TrajectorySource`` (see :mod:`.station`);
@@ -79,26 +78,14 @@ def pen_contact(results, pen_index) -> tuple[np.ndarray, float, bool]:
     return f, f_n, touching
 
 
-class PenForceSensor(LeafSystem):
-    """A force sensor at the pen tip: the normal force the table applies on the pen.
-
-    Reads the plant's ``ContactResults`` (point contact). Drake's discrete plant samples them at
-    each step: the reading is the contact force of the last plant step, one step old, as a real
-    sensor's would be (and the controller reading it is no algebraic loop). Keeps no state.
-
-    Input port: ``contact_results`` (the plant's).
-    Output port: ``f_normal`` (1) [N], the normal contact force on the pen (>= 0, 0 when lifted).
-    """
-
-    def __init__(self, pen_body_index):
-        super().__init__()
-        self._pen = pen_body_index
-        self._contact_port = self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults()))
-        self._f_port = self.DeclareVectorOutputPort("f_normal", 1, self.CalcNormalForce)
-
-    def CalcNormalForce(self, context, output):
-        _, f_n, _ = pen_contact(self._contact_port.Eval(context), self._pen)
-        output.SetAtIndex(0, f_n)
+def joint_damping(plant) -> np.ndarray:
+    """(n_v,) the viscous damping of every joint [N m s/rad] (the model files' ``damping``), in velocity order."""
+    b = np.zeros(plant.num_velocities())
+    for j in plant.GetJointIndices():
+        joint = plant.get_joint(j)
+        if joint.num_velocities():
+            b[joint.velocity_start():joint.velocity_start() + joint.num_velocities()] = joint.default_damping_vector()
+    return b
 
 
 class ImpedanceController(LeafSystem):
@@ -109,9 +96,9 @@ class ImpedanceController(LeafSystem):
     Lambda = (J M^-1 J^T)^-1, the torque is
 
         F = Lambda (a_ff + [a_rot; 0] - Jdot v) + [0; F_xy; F_z]
-        tau = J^T F + C v - tau_g + (I - J^T Lambda J M^-1) M a_null,  a_null = k_null (q0 - q) - d_null v
+        tau = J^T F + C v + b v - tau_g + (I - J^T Lambda J M^-1) M a_null,  a_null = k_null (q0 - q) - d_null v
 
-    with F_xy = K_t (x_ref - p_xy) + D_t (xdot_ref - v_xy) (the LQR gains), a_ff = (0, xddot_ref, 0),
+    (b the joints' viscous damping of the model) with F_xy = K_t (x_ref - p_xy) + D_t (xdot_ref - v_xy) (the LQR gains), a_ff = (0, xddot_ref, 0),
     a_rot = k_rot * axis_angle(R_des R_WP^T) - d_rot w (orientation hold and posture are set in
     acceleration units [1/s^2, 1/s], so the light wrist stays stable at 1 kHz), and the normal
     force regulator
@@ -119,17 +106,21 @@ class ImpedanceController(LeafSystem):
         F_z = -f_cmd - d_z v_z,  f_cmd = pen_force + k_pf e_k + I_k,  e_k = pen_force - f_meas_k
         I_k = clip(I_{k-1} + k_if * period * e_k, -i_max, i_max)   (only while f_meas_k > 0)
 
-    (feedforward + PI on the measured normal force ``f_normal``; anti-windup: the integral is
+    (feedforward + PI on the measured normal force f_meas = z component of the wrist sensor's
+    ``f_W``; anti-windup: the integral is
     clamped and frozen while the pen is off the paper, so a lift does not wind it up). The
     integral I [N] is discrete state in the Context. With ``k_pf = k_if = 0`` it is the plain
     feedforward.
 
-    The controller plant is the arm with its pen and no table (no contact), as Drake practice does.
+    The controller plant is the arm with its pen and no table (no contact), as Drake practice does;
+    ``model_context`` (optional) is a context of it whose parameters (e.g. link masses with an
+    error) the controller's model uses.
 
-    Input ports: ``iiwa.state`` (14) [rad, rad/s], ``x_ref`` (2), ``xdot_ref`` (2),
-    ``xddot_ref`` (2), ``K`` (4), ``D`` (4), ``f_normal`` (1) the measured normal force [N].
-    Output port: ``iiwa.torque`` (7) [N m], held between updates (discrete state).
-    Discrete state: the torque (7) [N m] and the force integral I (1) [N].
+    Input ports: ``iiwa.state`` (14) the state estimate [rad, rad/s], ``x_ref`` (2), ``xdot_ref`` (2),
+    ``xddot_ref`` (2), ``K`` (4), ``D`` (4), ``f_W`` (3) the wrist sensor's force on the pen [N].
+    Output ports: ``iiwa.torque`` (7) [N m], held between updates (discrete state);
+    ``impedance_force`` (2) F_xy [N] of the same update (the LQR's input u).
+    Discrete state: the torque (7) [N m], the force integral I (1) [N], F_xy (2) [N].
     Cache entry: the controller plant's Context at the measured state (allocated in this
     system's Context, so the system itself holds no mutable state).
     """
@@ -137,7 +128,7 @@ class ImpedanceController(LeafSystem):
     def __init__(
         self, controller_plant, *, period: float, pen_force: float, q_nominal,
         k_rot: float = 400.0, d_rot: float = 40.0, d_z: float = 40.0, k_null: float = 10.0, d_null: float = 6.0,
-        force_kp: float = 1.0, force_ki: float = 20.0, force_i_max: float = 1.0,
+        force_kp: float = 1.0, force_ki: float = 20.0, force_i_max: float = 1.0, model_context=None,
     ):
         super().__init__()
         self._plant = controller_plant
@@ -157,24 +148,28 @@ class ImpedanceController(LeafSystem):
         self._xddot_port = self.DeclareVectorInputPort("xddot_ref", 2)
         self._K_port = self.DeclareVectorInputPort("K", 4)
         self._D_port = self.DeclareVectorInputPort("D", 4)
-        self._f_port = self.DeclareVectorInputPort("f_normal", 1)
+        self._f_port = self.DeclareVectorInputPort("f_W", 3)
+        self._damping = joint_damping(controller_plant)
+        context0 = controller_plant.CreateDefaultContext() if model_context is None else model_context
         # The controller plant's Context lives in this system's Context (a cache entry that
         # depends on the measured state only), not on the system: clones and parallel
         # simulations of the diagram each get their own.
         self._plant_context_entry = self.DeclareCacheEntry(
             description="controller plant context at the measured state",
             value_producer=ValueProducer(
-                allocate=lambda: AbstractValue.Make(controller_plant.CreateDefaultContext()),
+                allocate=lambda: AbstractValue.Make(context0.Clone()),
                 calc=self._CalcPlantContext,
             ),
             prerequisites_of_calc={self.input_port_ticket(self._state_port.get_index())},
         )
         self._torque_state = self.DeclareDiscreteState(n)
         self._integral_state = self.DeclareDiscreteState(1)
+        self._force_state = self.DeclareDiscreteState(2)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self.UpdateTorque)
         # No zero-torque first step: the initial torque is the feedforward (no measurement yet).
         self.DeclareInitializationDiscreteUpdateEvent(self.InitializeTorque)
         self._torque_port = self.DeclareStateOutputPort("iiwa.torque", self._torque_state)
+        self.DeclareStateOutputPort("impedance_force", self._force_state)
 
     def _CalcPlantContext(self, context, value):
         self._plant.SetPositionsAndVelocities(value.get_mutable_value(), self._state_port.Eval(context))
@@ -193,7 +188,12 @@ class ImpedanceController(LeafSystem):
         return self._pen_force + kp * e + integral, integral
 
     def torque(self, x, x_ref, xdot_ref, xddot_ref, K, D, f_cmd: float, *, plant_context=None) -> np.ndarray:
-        """The commanded torque (7,) [N m] (see the class doc).
+        """The commanded torque (7,) [N m] (see the class doc); arguments as :meth:`command`."""
+        return self.command(x, x_ref, xdot_ref, xddot_ref, K, D, f_cmd, plant_context=plant_context)[0]
+
+    def command(self, x, x_ref, xdot_ref, xddot_ref, K, D, f_cmd: float, *, plant_context=None):
+        """``(tau (7,) [N m], F_xy (2,) [N])``: the commanded torque and its impedance force
+        F_xy = K_t e + D_t edot (the LQR's u, see the class doc).
 
         Args:
             x: (14,) arm state q [rad], v [rad/s].
@@ -205,6 +205,7 @@ class ImpedanceController(LeafSystem):
         """
         plant, g = self._plant, self._gains
         n = self._n
+        x = np.asarray(x)
         q, v = x[:n], x[n:]
         ctx = plant_context
         if ctx is None:
@@ -235,10 +236,10 @@ class ImpedanceController(LeafSystem):
         a_task = np.array([a_rot[0], a_rot[1], a_rot[2], xddot_ref[0], xddot_ref[1], 0.0]) - Jdot_v - J @ a_null
         F = Lambda @ a_task
         F[3:] += (F_x, F_y, F_z)
-        return J.T @ F + M @ a_null + Cv - tau_g
+        return J.T @ F + M @ a_null + Cv + self._damping * v - tau_g, np.array([F_x, F_y])
 
-    def _torque_now(self, context, f_cmd: float) -> np.ndarray:
-        return self.torque(
+    def _command_now(self, context, f_cmd: float):
+        return self.command(
             self._state_port.Eval(context), self._x_port.Eval(context), self._xdot_port.Eval(context),
             self._xddot_port.Eval(context), self._K_port.Eval(context), self._D_port.Eval(context), f_cmd,
             plant_context=self._plant_context_entry.Eval(context),
@@ -247,15 +248,19 @@ class ImpedanceController(LeafSystem):
     def UpdateTorque(self, context, discrete_state):
         """Periodic update: one PI step on the measured normal force, then the torque."""
         integral = context.get_discrete_state(self._integral_state).GetAtIndex(0)
-        f_cmd, integral = self.normal_force_command(float(self._f_port.Eval(context)[0]), integral)
-        discrete_state.set_value(self._torque_state, self._torque_now(context, f_cmd))
+        f_cmd, integral = self.normal_force_command(float(self._f_port.Eval(context)[2]), integral)
+        tau, F_xy = self._command_now(context, f_cmd)
+        discrete_state.set_value(self._torque_state, tau)
+        discrete_state.set_value(self._force_state, F_xy)
         discrete_state.get_mutable_vector(self._integral_state).SetAtIndex(0, integral)
         return EventStatus.Succeeded()
 
     def InitializeTorque(self, context, discrete_state):
         """Initialization: the feedforward torque with the integral as it is (no force reading yet)."""
         integral = context.get_discrete_state(self._integral_state).GetAtIndex(0)
-        discrete_state.set_value(self._torque_state, self._torque_now(context, self._pen_force + integral))
+        tau, F_xy = self._command_now(context, self._pen_force + integral)
+        discrete_state.set_value(self._torque_state, tau)
+        discrete_state.set_value(self._force_state, F_xy)
         return EventStatus.Succeeded()
 
 
