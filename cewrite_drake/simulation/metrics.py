@@ -9,6 +9,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..numerics.signals import (  # noqa: F401 - the shared metric functions, re-exported for both robots
+    CHATTER_CUTOFF_HZ,
+    CONTACT_FORCE_SHARE,
+    high_frequency_rms,
+    pen_force_metrics,
+    realised_cost,
+)
 from ..robots.base import LetterPlan
 
 #: Seconds after a push window in which its deviation still counts (the recovery).
@@ -27,7 +34,12 @@ SCHEMA = {
     "contour_rmse_mm": "mm: RMS over the writing time of the in-plane distance from the pen tip to the nearest point of the reference curve (the shape, whatever the timing)",
     "plane_error_max_mm": "mm: largest distance of the pen tip from the paper's plane over the writing time (either side)",
     "joint_limit_violations": "count: logged samples x joints outside the model's position limits",
-    "perturbations": "list: per push, window [s], direction, magnitude_N, profile, max_deviation_mm (largest tracking error from t0 to t1 + 0.3 s), push_deviation_mm (that minus the median error in the 0.3 s before t0), and the robot's local stiffness where it has one",
+    "perturbations": "list: per push, window [s], direction, magnitude_N, profile, max_deviation_mm (largest tracking error from t0 to t1 + 0.3 s), push_deviation_mm (that minus the median error in the 0.3 s before t0), push_vector (the mean unit direction of the push force over the window, in W), deviation_along_push_mm (largest displacement of the pen along push_vector from t0 to t1 + 0.3 s, relative to the median error vector of the 0.3 s before t0), and the robot's local stiffness where it has one (KUKA: stiffness_normal, stiffness_tangent and stiffness_along_push [N/m], u^T K u at the window's middle)",
+    "pen_force_min_N": "N: smallest normal contact force of the paper on the pen over the writing time",
+    "realised_cost_per_s": "1/s: time mean over the writing of the LQR's running cost xbar^T Qbar_t xbar + u^T R u, with xbar the true pen tip's in-plane position and velocity error [m, m/s] at the controller's rate and u the commanded impedance force [N] (per second of writing; the LQR sums the same cost per step)",
+    "realised_cost_state_per_s": "1/s: its state part xbar^T Qbar_t xbar",
+    "realised_cost_input_per_s": "1/s: its input part u^T R u",
+    "force_chatter_N": "N: RMS over the writing time of the commanded in-plane impedance force's content above 50 Hz (FFT of the controller-rate log, Euclidean over the axes)",
     "sim_seconds": "s: simulated time reached",
     "wall_seconds": "s: wall-clock time of the simulation loop (no planning, no files)",
     "cpu_seconds": "s: CPU time of this process in that loop",
@@ -39,7 +51,12 @@ SCHEMA = {
     "pen_force_command_N": "N: KUKA: the force regulator's set point",
     "pen_force_mean_N": "N: KUKA: mean normal (z) contact force of the table on the pen over the writing time",
     "pen_force_std_N": "N: KUKA: its standard deviation",
-    "contact_fraction": "-: KUKA: share of writing-time samples in which the pen touches the paper (Drake's contact results)",
+    "contact_fraction": "-: KUKA: share of writing-time samples in which the paper pushes on the pen with at least 25 % of the set pen force (the pen inks; Drake's contact results, not the sensor)",
+    "pen_force_sensor_mean_N": "N: KUKA: mean over the writing time of the wrist sensor's normal force (what the force regulator sees: bias and noise included)",
+    "estimator": "-: KUKA: what the controller acts on (perfect, finite_difference, kalman)",
+    "estimate_rmse_q_rad": "rad: KUKA: RMS over the writing time and the joints of the estimated minus the true joint position",
+    "estimate_rmse_v_rad_per_s": "rad/s: KUKA: the same for the joint velocities",
+    "tool_model": "-: KUKA: the LQR's tool model (apparent_mass, point_mass)",
     "stiffness_range_N_per_m": "N/m: KUKA: smallest and largest eigenvalue of the stiffness K_t over the plan",
     "stiffness_mean_N_per_m": "N/m: KUKA: mean over the plan of trace(K_t) / 2",
     # Allegro only
@@ -84,13 +101,35 @@ def _rms(e, mask) -> float:
     return float(np.sqrt(np.mean(e[mask] ** 2))) if mask.any() else float("nan")
 
 
+def deviation_along_push(t, e_vec_mm, push_xy, t0: float, t1: float, axes) -> dict:
+    """The pen's displacement along a push: ``push_vector`` (3,) the unit mean direction in W of the
+    in-plane push force ``push_xy`` (N, 2) [N] over [t0, t1), and ``deviation_along_push_mm``, the
+    largest of ``(e(t) - e_0) . u`` over [t0, t1 + RECOVERY_S] with e the in-plane error vectors
+    ``e_vec_mm`` (N, 2) [mm] and e_0 their median over the BASELINE_S before t0 (the lag the pen
+    had anyway). ``axes`` (3, 2): the paper's in-plane axes in W. NaN if the push force is zero."""
+    t = np.asarray(t, dtype=float)
+    during = (t >= t0) & (t < t1)
+    sel = (t >= t0) & (t <= t1 + RECOVERY_S)
+    before = (t >= t0 - BASELINE_S) & (t < t0)
+    mean_push = np.asarray(push_xy, dtype=float)[during].mean(axis=0) if during.any() else np.zeros(2)
+    norm = float(np.linalg.norm(mean_push))
+    if norm == 0 or not sel.any():
+        return {"push_vector": [float("nan")] * 3, "deviation_along_push_mm": float("nan")}
+    u = mean_push / norm
+    e0 = np.median(e_vec_mm[before], axis=0) if before.any() else np.zeros(2)
+    along = (e_vec_mm[sel] - e0) @ u
+    return {"push_vector": (np.asarray(axes) @ u).tolist(), "deviation_along_push_mm": float(along.max())}
+
+
 def shared_metrics(trace: dict, letter: LetterPlan, pushes, *, lower, upper, sim_seconds: float,
                    wall_seconds: float, cpu_seconds: float) -> dict:
     """The metrics both robots have (see :data:`SCHEMA`) from the logged ``trace`` arrays
     (``time``, ``pen_tip``, ``state``; ``writing`` mask)."""
     t = trace["time"]
     w = trace["writing"]
-    e = np.linalg.norm(in_plane(letter, trace["pen_tip"]) - in_plane(letter, trace["reference"]), axis=1) * 1e3
+    e_vec = (in_plane(letter, trace["pen_tip"]) - in_plane(letter, trace["reference"])) * 1e3
+    e = np.linalg.norm(e_vec, axis=1)
+    push_xy = in_plane(letter, trace["push"] + letter.plane.origin) if "push" in trace else np.zeros((len(t), 2))
     quiet = w.copy()
     windows = []
     for p in pushes:
@@ -100,10 +139,12 @@ def shared_metrics(trace: dict, letter: LetterPlan, pushes, *, lower, upper, sim
         before = (t >= t0 - BASELINE_S) & (t < t0)
         max_dev = float(e[sel].max()) if sel.any() else float("nan")
         base = float(np.median(e[before])) if before.any() else 0.0
-        windows.append({
+        window = {
             "window": [t0, t1], "direction": p.direction, "magnitude_N": float(p.magnitude_N), "profile": p.profile,
             "max_deviation_mm": max_dev, "push_deviation_mm": max_dev - base,
-        })
+        }
+        window.update(deviation_along_push(t, e_vec, push_xy, t0, t1, letter.plane.axes))
+        windows.append(window)
     contour = distance_to_curve(in_plane(letter, trace["pen_tip"][w]), in_plane(letter, letter.reference)) * 1e3 \
         if w.any() else np.zeros(0)
     height = (trace["pen_tip"] - letter.plane.origin) @ letter.plane.normal

@@ -1,29 +1,71 @@
-"""The KUKA's own metrics of a writing run (keys and units in :data:`cewrite_drake.simulation.metrics.SCHEMA`)."""
+"""The KUKA's own metrics of a writing run (keys and units in :data:`cewrite_drake.simulation.metrics.SCHEMA`).
+
+The shared metric functions (pen force, realised cost, chatter) are :mod:`cewrite_drake.numerics.signals`.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 
+from ...numerics.lqr import tool_cost
+from ...numerics.signals import high_frequency_rms, pen_force_metrics, realised_cost
 from .config import KukaRobot
 from .plan import WritingPlan
 
 
+def interpolate_rows(t_new, t, X) -> np.ndarray:
+    """(N, ...) rows of ``X`` (T, ...) linear in time at ``t_new`` (N,), held outside ``t``."""
+    X = np.asarray(X, dtype=float)
+    flat = X.reshape(len(X), -1)
+    out = np.stack([np.interp(t_new, t, flat[:, j]) for j in range(flat.shape[1])], axis=1)
+    return out.reshape((len(t_new),) + X.shape[1:])
+
+
+def lqr_signals(plan: WritingPlan, section: KukaRobot, trace: dict):
+    """At the controller's rate: ``(t (N,), writing (N,), xbar (N, 4), Qbar (N, 4, 4), u (N, 2))``,
+    xbar the true pen tip's in-plane error (position [m], velocity [m/s] by central differences
+    of the true tip), Qbar_t of the plan and u the commanded impedance force [N]."""
+    t = trace["pen_tip_fast_time"]
+    p = trace["pen_tip_fast"][:, :2]
+    v = np.gradient(p, t, axis=0)
+    xbar = np.hstack([p - interpolate_rows(t, plan.t, plan.p_ref), v - interpolate_rows(t, plan.t, plan.v_ref)])
+    Qbar = tool_cost(interpolate_rows(t, plan.t, plan.Q), section.velocity_weight)
+    n = min(len(t), len(trace["impedance_force_fast"]))
+    writing = (t >= plan.t[0]) & (t <= plan.t[-1])
+    return t[:n], writing[:n], xbar[:n], Qbar[:n], trace["impedance_force_fast"][:n]
+
+
 def kuka_metrics(plan: WritingPlan, section: KukaRobot, trace: dict, info: dict) -> dict:
-    """Pen force, contact and stiffness of a run from its ``trace`` (``contact_force``, ``in_contact``, ``writing``)."""
+    """Stiffness, estimator and sensor facts of a run from its ``trace`` (``state``,
+    ``state_estimate``, ``f_W``, ``writing``); adds the stiffness along each push to
+    ``info["perturbations"]`` (the shared windows) in place."""
     w = trace["writing"]
-    fz = trace["contact_force"][:, 2]
     K = plan.gains.K
     eig = np.linalg.eigvalsh(0.5 * (K + np.swapaxes(K, 1, 2)))
-    return {
+    err = trace["state_estimate"] - trace["state"]
+    n = err.shape[1] // 2
+    for window in info.get("perturbations", []):
+        u = np.asarray(window.get("push_vector", [np.nan] * 3), dtype=float)
+        t_mid = 0.5 * (window["window"][0] + window["window"][1])
+        window["stiffness_along_push"] = plan.stiffness_along(t_mid, u) if np.all(np.isfinite(u)) else float("nan")
+    t_fast, w_fast, xbar, Qbar, u = lqr_signals(plan, section, trace)
+    out = {
         "gains": section.gains,
+        "tool_model": section.tool_model,
+        "estimator": section.estimator,
         "friction_coefficient": info.get("friction_coefficient", float("nan")),
         "pen_force_command_N": section.pen_force_N,
-        "pen_force_mean_N": float(fz[w].mean()) if w.any() else float("nan"),
-        "pen_force_std_N": float(fz[w].std()) if w.any() else float("nan"),
-        "contact_fraction": float(np.mean(trace["in_contact"][w] > 0.5)) if w.any() else float("nan"),
+        "pen_force_sensor_mean_N": float(trace["f_W"][w, 2].mean()) if w.any() else float("nan"),
+        "estimate_rmse_q_rad": float(np.sqrt(np.mean(err[w, :n] ** 2))) if w.any() else float("nan"),
+        "estimate_rmse_v_rad_per_s": float(np.sqrt(np.mean(err[w, n:] ** 2))) if w.any() else float("nan"),
         "stiffness_range_N_per_m": [float(eig.min()), float(eig.max())],
         "stiffness_mean_N_per_m": float(np.mean(np.trace(K, axis1=1, axis2=2)) / 2),
     }
+    # The normal force of the paper on the pen: Drake's contact force (the truth), z in W.
+    out.update(pen_force_metrics(trace["contact_force"][:, 2], w, section.pen_force_N))
+    out.update(realised_cost(xbar, Qbar, u, section.control_cost_R * np.eye(2), w_fast))
+    out["force_chatter_N"] = high_frequency_rms(t_fast, u, w_fast)
+    return out
 
 
 def window_metrics(plan: WritingPlan, t_mid: float) -> dict:
