@@ -19,6 +19,6 @@ robot: !KukaRobot
   center_xy: [0.6, 0.0]
   gains: constant
   control_cost_R: 0.01
-  tool_mass_kg: 3.0
+  tool_model: apparent_mass
   pen_force_N: 2.0
   controller_period: 0.001

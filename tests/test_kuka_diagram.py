@@ -5,6 +5,7 @@ import pytest
 from pydrake.geometry import Meshcat
 from pydrake.systems.analysis import Simulator
 
+from cewrite_drake.robots.kuka.design import apparent_mass_along
 from cewrite_drake.robots.kuka.plan import make_plan
 from cewrite_drake.simulation.diagram import build_writing_diagram
 from cewrite_drake.simulation.scenario import Push
@@ -19,24 +20,26 @@ def test_diagram_names_ports_and_short_run(kuka_scenario):
     built = build_writing_diagram(scenario, plan, meshcat=meshcat)
     d = built.diagram
     names = {s.get_name() for s in d.GetSystems()}
-    assert {"plant", "scene_graph", "reference", "reference_split", "impedance_controller", "pen_force_sensor",
+    assert {"plant", "scene_graph", "reference", "reference_split", "impedance_controller", "wrist_sensor",
+            "wrist_lowpass", "ft_noise", "ft_bias", "joint_encoders", "encoder_noise",
             "perturbations", "pen_trace", "state_log", "pen_tip_log", "push_log", "contact_force_log",
-            "in_contact_log", "f_normal_log", "torque_log", "ink", "meshcat_visualizer"} <= names
+            "in_contact_log", "f_W_log", "torque_log", "impedance_force_fast_log", "ink", "meshcat_visualizer"} <= names
+    assert "state_estimator" not in names  # perfect: the plant's state
     outputs = {d.get_output_port(i).get_name(): d.get_output_port(i).size() for i in range(d.num_output_ports())}
     assert outputs == {"robot.state": 14, "pen.tip": 3, "pen.push": 3}
     assert d.num_input_ports() == 0
     assert built.info["friction_coefficient"] == 0.3  # pen/paper friction read from the model files
     ctl = d.GetSubsystemByName("impedance_controller")
     assert [ctl.get_input_port(i).get_name() for i in range(ctl.num_input_ports())] == [
-        "iiwa.state", "x_ref", "xdot_ref", "xddot_ref", "K", "D", "f_normal"]
+        "iiwa.state", "x_ref", "xdot_ref", "xddot_ref", "K", "D", "f_W"]
     sim = Simulator(d)
     ctx = sim.get_mutable_context()
     built.plant.SetPositions(built.plant.GetMyMutableContextFromRoot(ctx), built.ports.model, built.ports.q_initial)
     sim.AdvanceTo(0.1)
-    # The regulator's measurement is the sensor's reading of the plant's contact results.
-    sensor = d.GetSubsystemByName("pen_force_sensor")
-    f_n = sensor.GetOutputPort("f_normal").Eval(sensor.GetMyContextFromRoot(ctx))[0]
-    assert f_n > 0 and ctl.GetInputPort("f_normal").Eval(ctl.GetMyContextFromRoot(ctx))[0] == f_n
+    # The regulator's measurement is the wrist sensor's low-passed reading.
+    lowpass = d.GetSubsystemByName("wrist_lowpass")
+    f_W = lowpass.get_output_port().Eval(lowpass.GetMyContextFromRoot(ctx))
+    assert f_W[2] > 0 and np.array_equal(ctl.GetInputPort("f_W").Eval(ctl.GetMyContextFromRoot(ctx)), f_W)
     trace = d.GetSubsystemByName("pen_trace")
     assert np.all(np.isfinite(d.GetOutputPort("pen.tip").Eval(ctx)))
     assert trace.GetOutputPort("in_contact").Eval(trace.GetMyContextFromRoot(ctx))[0] == 1.0
@@ -53,7 +56,7 @@ def test_plan_of_the_scenario_and_its_set_force(kuka_scenario, lasa_mean_cost):
     # force as the regulator's set point.
     scenario, plan = kuka_scenario(settle_s=0.2, writing_s=1.5, pen_force_N=1.5)
     assert plan.letter.t_start == 0.2 and plan.letter.t_end == pytest.approx(1.7)
-    expected = make_plan(scenario.robot, lasa_mean_cost(), settle_s=0.2, writing_s=1.5)
+    expected = make_plan(scenario.robot, lasa_mean_cost(), settle_s=0.2, writing_s=1.5, mass_of=apparent_mass_along)
     np.testing.assert_allclose(plan.p_ref, expected.p_ref)
     np.testing.assert_allclose(plan.gains.K, expected.gains.K)
     ctl = build_writing_diagram(scenario, plan).diagram.GetSubsystemByName("impedance_controller")

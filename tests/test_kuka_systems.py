@@ -14,8 +14,9 @@ from cewrite_drake.numerics.frames import WritingPlane
 from cewrite_drake.robots.kuka.plan import SURFACE_Z, TABLE_XY
 from cewrite_drake.robots.kuka.station import add_arm, make_controller_plant, solve_pen_pose
 from cewrite_drake.robots.kuka.systems import (
-    PEN_TIP_FRAME, ImpedanceController, PenForceSensor, PenTrace, _rotation_error, p_PenTip,
+    PEN_TIP_FRAME, ImpedanceController, PenTrace, _rotation_error, p_PenTip,
 )
+from cewrite_drake.robots.kuka.config import KukaSensors
 from cewrite_drake.simulation.diagram import build_writing_diagram
 from cewrite_drake.simulation.runner import run
 from cewrite_drake.simulation.scenario import Push
@@ -141,9 +142,8 @@ def _free_arm_loop(plan, K: float, push: Push | None, end: float):
     builder.Connect(plant.get_state_output_port(iiwa), ctl.GetInputPort("iiwa.state"))
     builder.Connect(ctl.GetOutputPort("iiwa.torque"), plant.get_actuation_input_port(iiwa))
     pen = plant.GetBodyByName("pen").index()
-    sensor = builder.AddNamedSystem("pen_force_sensor", PenForceSensor(pen))
-    builder.Connect(plant.get_contact_results_output_port(), sensor.GetInputPort("contact_results"))
-    builder.Connect(sensor.GetOutputPort("f_normal"), ctl.GetInputPort("f_normal"))
+    no_force = builder.AddNamedSystem("wrist_force", ConstantVectorSource(np.zeros(3)))  # no table
+    builder.Connect(no_force.get_output_port(), ctl.GetInputPort("f_W"))
     letter = plan.letter
     pushes = builder.AddNamedSystem(
         "perturbations", PerturbationInjector([push] if push else [], t=letter.t, tangent=letter.tangent,
@@ -253,7 +253,7 @@ def test_gaussian_push_is_seeded_by_the_scenario(kuka_scenario):
 
 
 def test_pen_trace_and_force_sensor_report_contact_and_drake_kinematics(kuka_scenario):
-    scenario, plan = kuka_scenario(settle_s=1.0)
+    scenario, plan = kuka_scenario(settle_s=1.0, sensors=KukaSensors(ft_noise_N=0.0, ft_bias_N=0.0))
     built = build_writing_diagram(scenario, plan)
     d = built.diagram
     sim = Simulator(d)
@@ -272,11 +272,12 @@ def test_pen_trace_and_force_sensor_report_contact_and_drake_kinematics(kuka_sce
     results = built.plant.get_contact_results_output_port().Eval(pc)
     total = sum(results.point_pair_contact_info(i).contact_force() for i in range(results.num_point_pair_contacts()))
     assert abs(abs(total[2]) - f[2]) < 1e-9
-    # The force sensor: the normal force on the flat table is the vertical force on the pen, and
-    # it is what the controller's force regulator reads.
-    f_n = _eval(d, ctx, "pen_force_sensor", "f_normal")[0]
-    assert f_n == pytest.approx(f[2], rel=1e-9) and f_n > 0
-    assert _input(d, ctx, "impedance_controller", "f_normal")[0] == f_n
+    # The wrist sensor (noise and bias off): the weld's reaction force with the pen's weight
+    # compensated is the contact force of Drake's contact results (the pen at rest: its inertial
+    # force is below a millinewton), and its low-passed reading is what the regulator reads.
+    f_wrist = _eval(d, ctx, "wrist_sensor", "f_W")
+    np.testing.assert_allclose(f_wrist, f, atol=2e-3)
+    assert _input(d, ctx, "impedance_controller", "f_W")[2] == pytest.approx(f[2], rel=0.02)
     # Lifted pen (tip 5 mm above the paper, at rest): the next step has no contact, no force.
     # (Drake's discrete plant reports the contact of its last step, as a sensor would.)
     q_up = solve_pen_pose(make_controller_plant(), [plan.p_ref[0, 0], plan.p_ref[0, 1], SURFACE_Z + 0.005])
@@ -285,7 +286,7 @@ def test_pen_trace_and_force_sensor_report_contact_and_drake_kinematics(kuka_sce
     sim.AdvanceTo(0.3 + 1e-3)
     assert _eval(d, ctx, "pen_trace", "in_contact")[0] == 0.0
     np.testing.assert_array_equal(_eval(d, ctx, "pen_trace", "contact_force"), 0.0)
-    assert _eval(d, ctx, "pen_force_sensor", "f_normal")[0] == 0.0
+    assert abs(_eval(d, ctx, "wrist_sensor", "f_W")[2]) < 0.05  # only the lifted pen's inertia
 
 
 def test_force_regulator_pi_step_clamp_and_freeze():
@@ -306,20 +307,23 @@ def test_force_regulator_pi_step_clamp_and_freeze():
 
 @pytest.mark.slow
 def test_force_regulator_holds_the_set_force_while_writing(kuka_scenario):
-    # Closed loop on the test letter, 5 cm, written fast (1.5 s): the mean normal force over the
-    # writing time matches the 2 N set force within 1 %; the feedforward alone (kp = ki = 0, the
-    # controller before the regulator) misses it by several times more.
+    # Closed loop on the test letter, 5 cm, written fast (1.5 s): the regulator holds its sensor's
+    # mean reading at the 2 N set force within 1 %; with an unbiased sensor the true contact force
+    # (Drake's) is then within 1 % too, and with a biased one it is off by the bias the regulator
+    # cannot see (the sensor's reading is on target, the truth is not).
     errors = {}
-    for name, gains in {"pi": {}, "feedforward": {"pen_force_kp": 0.0, "pen_force_ki": 0.0}}.items():
-        scenario, plan = kuka_scenario(settle_s=0.3, writing_s=1.5, hold_s=0.0, letter_height_m=0.05, **gains)
+    for name, bias in {"unbiased": 0.0, "biased": 0.3}.items():
+        scenario, plan = kuka_scenario(settle_s=0.3, writing_s=1.5, hold_s=0.0, letter_height_m=0.05,
+                                       sensors=KukaSensors(ft_bias_N=bias), random_seed=3)
         r = run(scenario, plan=plan)
         w = r.trace["writing"]
         fz = r.trace["contact_force"][w, 2]
-        errors[name] = abs(fz.mean() - 2.0)
+        errors[name] = fz.mean() - 2.0
         assert r.metrics["pen_force_mean_N"] == pytest.approx(fz.mean())
-        assert r.metrics["contact_fraction"] == 1.0
-    assert errors["pi"] < 0.01 * 2.0, errors  # within 1 % of the set force
-    assert errors["feedforward"] > 3 * errors["pi"], errors
+        assert r.metrics["pen_force_sensor_mean_N"] == pytest.approx(2.0, rel=0.01)
+        assert r.metrics["contact_fraction"] == 1.0 and r.metrics["pen_force_min_N"] > 0.5
+    assert abs(errors["unbiased"]) < 0.01 * 2.0, errors
+    assert abs(errors["biased"]) > 5 * abs(errors["unbiased"]), errors
 
 
 def test_controller_plant_context_follows_the_state_input_of_each_context():
@@ -333,7 +337,7 @@ def test_controller_plant_context_follows_the_state_input_of_each_context():
     for c in contexts:
         for name, value in ref.items():
             ctl.GetInputPort(name).FixValue(c, np.asarray(value, dtype=float))
-        ctl.GetInputPort("f_normal").FixValue(c, [1.5])  # 0.5 N short of the set force
+        ctl.GetInputPort("f_W").FixValue(c, [0.0, 0.0, 1.5])  # 0.5 N short of the set force
     rng = np.random.default_rng(0)
     states = [np.concatenate([q + rng.uniform(-0.1, 0.1, 7), rng.uniform(-0.3, 0.3, 7)]) for _ in range(4)]
     for k, x in enumerate(states):  # alternate contexts, change the input every time

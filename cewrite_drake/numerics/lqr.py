@@ -287,9 +287,18 @@ def kalman_update_covariance(P, C, V):
     ``C`` (..., p, n) and the measurement noise ``V`` (..., p, p) (batched over leading axes).
 
     Joseph form ``(I - G C) P (I - G C)^T + G V G^T``: symmetric and positive semi-definite in
-    floating point, whatever the gain.
+    floating point (for one scalar measurement its equal ``P - s G G^T``, cheaper).
     """
     P = np.asarray(P, dtype=float)
+    C = np.asarray(C, dtype=float)
+    V = np.asarray(V, dtype=float)
+    if P.ndim == 2 and C.shape[0] == 1:
+        # One scalar measurement (the joint filter, every tick): with the optimal gain the Joseph
+        # form equals P - s G G^T, s = C P C^T + V; no solve, no identity.
+        PC = P @ C[0]
+        s = float(C[0] @ PC + V[0, 0])
+        G = PC / s
+        return G[:, None], P - s * np.outer(G, G)
     Ct = np.swapaxes(C, -1, -2)
     S = C @ P @ Ct + V
     G = np.swapaxes(np.linalg.solve(S, C @ P), -1, -2)  # P C^T S^-1 (S, P symmetric)

@@ -22,17 +22,20 @@ def interpolate_rows(t_new, t, X) -> np.ndarray:
 
 
 def lqr_signals(plan: WritingPlan, section: KukaRobot, trace: dict):
-    """At the controller's rate: ``(t (N,), writing (N,), xbar (N, 4), Qbar (N, 4, 4), u (N, 2))``,
-    xbar the true pen tip's in-plane error (position [m], velocity [m/s] by central differences
-    of the true tip), Qbar_t of the plan and u the commanded impedance force [N]."""
-    t = trace["pen_tip_fast_time"]
-    p = trace["pen_tip_fast"][:, :2]
-    v = np.gradient(p, t, axis=0)
+    """The LQR's running-cost signals: ``(writing (N,), xbar (N, 4), Qbar (N, 4, 4))`` at the log's
+    samples, xbar the true pen tip's in-plane error (position [m], velocity [m/s] by central
+    differences of the true tip: smooth, no need for the controller's rate), and
+    ``(t_fast (M,), writing_fast (M,), u (M, 2))`` the commanded impedance force [N] at the
+    controller's rate (where its noise is)."""
+    t = trace["time"]
+    p = trace["pen_tip"][:, :2]
+    v = np.gradient(p, t, axis=0) if len(t) > 1 else np.zeros_like(p)
     xbar = np.hstack([p - interpolate_rows(t, plan.t, plan.p_ref), v - interpolate_rows(t, plan.t, plan.v_ref)])
     Qbar = tool_cost(interpolate_rows(t, plan.t, plan.Q), section.velocity_weight)
-    n = min(len(t), len(trace["impedance_force_fast"]))
-    writing = (t >= plan.t[0]) & (t <= plan.t[-1])
-    return t[:n], writing[:n], xbar[:n], Qbar[:n], trace["impedance_force_fast"][:n]
+    t_fast = trace["impedance_force_fast_time"]
+    u = trace["impedance_force_fast"]
+    w_fast = (t_fast >= plan.t[0]) & (t_fast <= plan.t[-1])
+    return (trace["writing"], xbar, Qbar), (t_fast, w_fast, u)
 
 
 def kuka_metrics(plan: WritingPlan, section: KukaRobot, trace: dict, info: dict) -> dict:
@@ -48,7 +51,7 @@ def kuka_metrics(plan: WritingPlan, section: KukaRobot, trace: dict, info: dict)
         u = np.asarray(window.get("push_vector", [np.nan] * 3), dtype=float)
         t_mid = 0.5 * (window["window"][0] + window["window"][1])
         window["stiffness_along_push"] = plan.stiffness_along(t_mid, u) if np.all(np.isfinite(u)) else float("nan")
-    t_fast, w_fast, xbar, Qbar, u = lqr_signals(plan, section, trace)
+    (w_log, xbar, Qbar), (t_fast, w_fast, u) = lqr_signals(plan, section, trace)
     out = {
         "gains": section.gains,
         "tool_model": section.tool_model,
@@ -63,7 +66,7 @@ def kuka_metrics(plan: WritingPlan, section: KukaRobot, trace: dict, info: dict)
     }
     # The normal force of the paper on the pen: Drake's contact force (the truth), z in W.
     out.update(pen_force_metrics(trace["contact_force"][:, 2], w, section.pen_force_N))
-    out.update(realised_cost(xbar, Qbar, u, section.control_cost_R * np.eye(2), w_fast))
+    out.update(realised_cost(xbar, Qbar, w_log, u, section.control_cost_R * np.eye(2), w_fast))
     out["force_chatter_N"] = high_frequency_rms(t_fast, u, w_fast)
     return out
 

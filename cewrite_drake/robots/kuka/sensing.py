@@ -142,7 +142,9 @@ class KalmanEstimator(LeafSystem):
     sensor's force f_W at the pen tip P) plus a disturbance acceleration d that a white jerk moves
     (process noise from ``bandwidth_hz``, :func:`~cewrite_drake.numerics.estimation.process_noise_for_bandwidth`);
     the measurement is the encoder's q_i with variance noise^2 + step^2 / 12. The joints share
-    the model only through a (the inertia couples them there), so each keeps a 3 x 3 covariance.
+    the model only through a (the inertia couples them there, and a is known), and A, C, W, V are
+    the same for every joint, so they share one 3 x 3 covariance (a joint's covariance does not
+    depend on its data).
 
     At the tick k the output is the posterior ``xhat_{k|k}`` of the prior in the Context and the
     reading y_k (the controller acts on it in the same tick); the periodic update then predicts
@@ -152,8 +154,8 @@ class KalmanEstimator(LeafSystem):
     Input ports: ``q_measured`` (n) [rad], ``tau`` (n) the applied torque [N m], ``f_W`` (3) the
     measured force on the pen [N].
     Output ports: ``state_estimate`` (2n) [q; v] [rad, rad/s]; ``disturbance`` (n) d [rad/s^2];
-    ``covariance`` (9n) the posterior covariances, row-major 3 x 3 per joint.
-    Discrete state: the prior estimate (3n, joint-major (q_i, v_i, d_i)) and its covariances (9n).
+    ``covariance`` (9) the posterior covariance, row-major 3 x 3 (every joint's).
+    Discrete state: the prior estimate (3n, joint-major (q_i, v_i, d_i)) and its covariance (9).
     Cache entries: the posterior (estimate and covariance); the model plant's Context at the
     posterior.
     """
@@ -171,18 +173,19 @@ class KalmanEstimator(LeafSystem):
         A, B, C = joint_filter_model(self._period)
         self._A, self._B, self._C = A, B, C
         self._r = measurement_variance(noise_std, step)
+        self._V = np.array([[self._r]])
         self._Wq = process_noise_for_bandwidth(self._period, bandwidth_hz, self._r)
         self._q_port = self.DeclareVectorInputPort("q_measured", n)
         self._tau_port = self.DeclareVectorInputPort("tau", n)
         self._f_port = self.DeclareVectorInputPort("f_W", 3)
         x0 = np.zeros((n, 3))
         x0[:, 0] = np.asarray(q_initial, dtype=float)
-        P0 = np.broadcast_to(np.diag([self._r, PRIOR_V_STD**2, PRIOR_D_STD**2]), (n, 3, 3))
+        P0 = np.diag([self._r, PRIOR_V_STD**2, PRIOR_D_STD**2])
         self._x_state = self.DeclareDiscreteState(BasicVector(x0.ravel()))
-        self._P_state = self.DeclareDiscreteState(BasicVector(np.array(P0).ravel()))
+        self._P_state = self.DeclareDiscreteState(BasicVector(P0.ravel()))
         self._posterior = self.DeclareCacheEntry(
-            description="posterior estimate (n, 3) and covariance (n, 3, 3)",
-            value_producer=ValueProducer(allocate=lambda: AbstractValue.Make((np.zeros((n, 3)), np.zeros((n, 3, 3)))),
+            description="posterior estimate (n, 3) and covariance (3, 3)",
+            value_producer=ValueProducer(allocate=lambda: AbstractValue.Make((np.zeros((n, 3)), np.zeros((3, 3)))),
                                          calc=self._CalcPosterior),
             prerequisites_of_calc={self.xd_ticket(), self.input_port_ticket(self._q_port.get_index())},
         )
@@ -197,7 +200,7 @@ class KalmanEstimator(LeafSystem):
         tickets = {self.xd_ticket(), self.input_port_ticket(self._q_port.get_index())}
         self.DeclareVectorOutputPort("state_estimate", 2 * n, self.CalcEstimate, tickets)
         self.DeclareVectorOutputPort("disturbance", n, self.CalcDisturbance, tickets)
-        self.DeclareVectorOutputPort("covariance", 9 * n, self.CalcCovariance, tickets)
+        self.DeclareVectorOutputPort("covariance", 9, self.CalcCovariance, tickets)
 
     @property
     def process_noise(self) -> np.ndarray:
@@ -212,11 +215,10 @@ class KalmanEstimator(LeafSystem):
     def _CalcPosterior(self, context, value):
         n = self._n
         x = context.get_discrete_state(self._x_state).get_value().reshape(n, 3)
-        P = context.get_discrete_state(self._P_state).get_value().reshape(n, 3, 3)
-        C = np.broadcast_to(self._C, (n, 1, 3))
-        G, P_post = kalman_update_covariance(P, C, np.full((n, 1, 1), self._r))
+        P = context.get_discrete_state(self._P_state).get_value().reshape(3, 3)
+        G, P_post = kalman_update_covariance(P, self._C, self._V)
         innovation = self._q_port.Eval(context) - x[:, 0]
-        value.set_value((x + G[:, :, 0] * innovation[:, None], P_post))
+        value.set_value((x + innovation[:, None] * G[:, 0][None, :], P_post))
 
     def _CalcPlantContext(self, context, value):
         x, _ = self._posterior.Eval(context)
@@ -248,7 +250,7 @@ class KalmanEstimator(LeafSystem):
         a = self.model_acceleration(self._plant_context.Eval(context), x[:, 1], self._tau_port.Eval(context),
                                     self._f_port.Eval(context))
         x_next = x @ self._A.T + a[:, None] * self._B[None, :]
-        P_next = self._A @ P @ self._A.T + self._Wq
+        P_next = self._A @ P @ self._A.T + self._Wq  # the prediction step of finite_horizon_kalman
         discrete_state.set_value(self._x_state, x_next.ravel())
         discrete_state.set_value(self._P_state, P_next.ravel())
         return EventStatus.Succeeded()

@@ -249,7 +249,7 @@ def add_systems(builder, plant, scene_graph, models: KukaModels, plan: WritingPl
         logs={"contact_force": trace.contact_force_port, "in_contact": trace.in_contact_port,
               "f_W": f_W, "torque": controller.GetOutputPort("iiwa.torque"),
               "impedance_force": controller.GetOutputPort("impedance_force"), "state_estimate": estimate},
-        log_periods={"impedance_force": period, "pen_tip": period},
+        log_periods={"impedance_force": period},
     )
     info = {"friction_coefficient": friction, "controller_period": period, "control_cost_R": section.control_cost_R}
     return ports, info
