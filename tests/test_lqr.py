@@ -10,7 +10,13 @@ from pydrake.systems.controllers import (
 from pydrake.systems.primitives import LinearSystem
 
 from cewrite_drake.errors import UserError
-from cewrite_drake.numerics.lqr import constant_gains_like, double_integrator, finite_horizon_lqr, impedance_gains, tool_cost
+from cewrite_drake.numerics.estimation import (
+    joint_filter_model, measurement_variance, process_noise_for_bandwidth, white_jerk_covariance,
+)
+from cewrite_drake.numerics.lqr import (
+    clip_stiffness, constant_gains_like, double_integrator, finite_horizon_kalman, finite_horizon_lqr, impedance_gains,
+    point_mass_model, tool_cost,
+)
 
 
 def _problem(dt=0.01, mass=3.0):
@@ -129,3 +135,199 @@ def test_bad_inputs():
         impedance_gains(np.broadcast_to(np.eye(2), (10, 2, 2)), duration=-1.0, mass=1.0, R=1.0)
     with pytest.raises(UserError):
         impedance_gains(np.broadcast_to(np.eye(2), (10, 2, 2)), duration=1.0, mass=1.0, R=0.0)
+
+
+# ----------------------------------------------------------------------------- tool model, clip, Kalman
+
+
+def test_point_mass_model_with_a_mass_matrix_is_the_exact_zoh_of_M_pddot_u():
+    # Oracle: Drake's own discretisation is not needed: the zero-order hold of M pddot = u is
+    # exact for a double integrator; check against the matrix exponential of the augmented system.
+    from scipy.linalg import expm
+
+    rng = np.random.default_rng(0)
+    X = rng.normal(size=(2, 2))
+    Mm = X @ X.T + 0.3 * np.eye(2)
+    dt = 0.004
+    A, B = point_mass_model(dt, Mm)
+    Ac = np.zeros((6, 6))
+    Ac[:2, 2:4] = np.eye(2)
+    Ac[2:4, 4:] = np.linalg.inv(Mm)
+    E = expm(Ac * dt)
+    np.testing.assert_allclose(A, E[:4, :4], atol=1e-12)
+    np.testing.assert_allclose(B, E[:4, 4:], atol=1e-12)
+    # A scalar mass gives the double integrator.
+    A2, B2 = point_mass_model(dt, 3.0 * np.eye(2))
+    np.testing.assert_allclose(B2, double_integrator(dt, 3.0)[1])
+    A3, B3 = point_mass_model(dt, np.stack([Mm, 2 * Mm]))
+    assert A3.shape == (2, 4, 4) and B3.shape == (2, 4, 2)
+    np.testing.assert_allclose(B3[1], 0.5 * B3[0])
+
+
+def test_time_varying_mass_gains_equal_the_riccati_of_the_refined_model():
+    # impedance_gains with substeps and a (T, 2, 2) mass = finite_horizon_lqr on the model refined
+    # by hand (Q and M linear between samples), sampled back at the letter's samples.
+    rng = np.random.default_rng(1)
+    T, sub, duration = 12, 4, 1.1
+    Q = np.stack([np.diag(rng.uniform(1e3, 1e5, 2)) for _ in range(T)])
+    Mm = np.stack([np.diag(rng.uniform(0.3, 0.6, 2)) for _ in range(T)])
+    g = impedance_gains(Q, duration=duration, mass=Mm, R=1e-2, substeps=sub)
+    s = np.linspace(0, T - 1, (T - 1) * sub + 1)
+    lin = lambda X: np.stack([[np.interp(s, np.arange(T), X[:, i, j]) for j in range(2)] for i in range(2)]).transpose(2, 0, 1)  # noqa: E731
+    dt = duration / ((T - 1) * sub)
+    A, B = zip(*(point_mass_model(dt, m) for m in lin(Mm)))
+    Qbar = tool_cost(lin(Q))
+    L, _ = finite_horizon_lqr(np.array(A), np.array(B), Qbar, 1e-2 * np.eye(2), Qbar[-1])
+    np.testing.assert_allclose(g.K, -L[::sub, :, :2], rtol=1e-10)
+    np.testing.assert_allclose(g.D, -L[::sub, :, 2:], rtol=1e-10)
+
+
+def test_lighter_tool_keeps_the_stiffness_and_lowers_the_damping_as_the_continuous_lqr_says():
+    # Continuous LQR of m pddot = u with cost q p^2 + w pdot^2 + r u^2: k = sqrt(q / r),
+    # c = sqrt(2 m k + w / r). A fine discrete design approaches it for 3 kg and for 0.4 kg.
+    T, q, r, w = 201, 1e4, 1e-2, 1e-4
+    for m in (3.0, 0.4):
+        g = impedance_gains(np.broadcast_to(q * np.eye(2), (T, 2, 2)), duration=2.0, mass=m, R=r, velocity_weight=w,
+                            substeps=40)  # 0.25 ms steps: the discrete design is within O(omega dt) of it
+        k, c = np.sqrt(q / r), np.sqrt(2 * m * np.sqrt(q / r) + w / r)
+        assert g.K[T // 2, 0, 0] == pytest.approx(k, rel=0.01)
+        assert g.D[T // 2, 0, 0] == pytest.approx(c, rel=0.01)
+
+
+def test_clip_stiffness_caps_the_eigenvalues_and_keeps_the_damping_ratio():
+    rng = np.random.default_rng(2)
+    T = 30
+    Q = np.stack([np.diag(rng.uniform(1e3, 1e6, 2)) for _ in range(T)])
+    g = impedance_gains(Q, duration=1.0, mass=0.4, R=1e-2)
+    c = clip_stiffness(g, 3000.0)
+    w_before = np.linalg.eigvalsh(g.K)
+    w_after = np.linalg.eigvalsh(0.5 * (c.K + np.swapaxes(c.K, 1, 2)))
+    assert w_after.max() <= 3000.0 * (1 + 1e-12)
+    keep = w_before.max(axis=1) <= 3000.0
+    np.testing.assert_array_equal(c.K[keep], g.K[keep])
+    np.testing.assert_array_equal(c.D[keep], g.D[keep])
+    # Along each clipped eigenvector u: the ratio (u^T D u) / sqrt(u^T K u) is unchanged.
+    for t in np.nonzero(~keep)[0]:
+        w, V = np.linalg.eigh(0.5 * (g.K[t] + g.K[t].T))
+        for u in V.T:
+            before = u @ g.D[t] @ u / np.sqrt(u @ g.K[t] @ u)
+            after = u @ c.D[t] @ u / np.sqrt(u @ c.K[t] @ u)
+            assert after == pytest.approx(before, rel=1e-6)
+    assert clip_stiffness(g, 1e9) is g
+
+
+def _joint_filter(dt=0.002, bandwidth=25.0, sigma=2e-5):
+    A, _, C = joint_filter_model(dt)
+    r = measurement_variance(sigma, 0.0)
+    return A, C, process_noise_for_bandwidth(dt, bandwidth, r), np.array([[r]])
+
+
+def test_kalman_converges_to_drakes_steady_state_filter():
+    from pydrake.systems.estimators import DiscreteTimeSteadyStateKalmanFilter
+
+    A, C, W, V = _joint_filter()
+    G, P_prior, P_post = finite_horizon_kalman(A, C, W, V, np.eye(3), steps=3000)
+    L_drake = DiscreteTimeSteadyStateKalmanFilter(A, C, W, V)  # predictor form: A P C^T (C P C^T + V)^-1
+    np.testing.assert_allclose(A @ G[-1], L_drake, rtol=1e-6)
+    # Its prior covariance solves the DARE of the dual problem: Drake's DARE on (A^T, C^T).
+    from pydrake.math import DiscreteAlgebraicRiccatiEquation
+
+    np.testing.assert_allclose(P_prior[-1], DiscreteAlgebraicRiccatiEquation(A.T, C.T, W, V), rtol=1e-6)
+    # A random MIMO system too.
+    rng = np.random.default_rng(3)
+    A = 0.9 * np.linalg.qr(rng.normal(size=(4, 4)))[0]
+    C = rng.normal(size=(2, 4))
+    X = rng.normal(size=(4, 4))
+    W, V = X @ X.T * 0.01, np.diag([0.1, 0.2])
+    G, P_prior, _ = finite_horizon_kalman(A, C, W, V, np.eye(4), steps=2000)
+    np.testing.assert_allclose(A @ G[-1], DiscreteTimeSteadyStateKalmanFilter(A, C, W, V), rtol=1e-6)
+
+
+def test_kalman_is_the_dual_riccati_of_the_lqr():
+    # P_{k+1|k} of the filter with (A_k, C_k, W_k, V_k) is the cost-to-go of the LQR with
+    # (A^T, C^T, Q = W, R = V) run backwards: finite_horizon_lqr on the time-reversed sequence.
+    rng = np.random.default_rng(4)
+    N, n, p = 25, 3, 1
+    A = np.stack([np.eye(n) + 0.1 * rng.normal(size=(n, n)) for _ in range(N)])
+    C = rng.normal(size=(N, p, n))
+    W = np.stack([np.diag(rng.uniform(0.01, 0.1, n)) for _ in range(N)])
+    V = np.array([[0.05]])
+    P0 = np.diag([1.0, 2.0, 0.5])
+    G, P_prior, _ = finite_horizon_kalman(A, C, W, V, P0)
+    # The dual: S_k = Q_k + A_k^T S_{k+1} A_k - ... with the roles reversed in time. The filter's
+    # prediction P_{k+1|k} = A_k P_{k|k} A_k^T + W_k and P_{k|k} = P - P C^T (C P C^T + V)^-1 C P.
+    # The LQR step on (A^T, C^T) with S = P_{k|k-1}: S' = A S A^T + W - A S C^T (V + C S C^T)^-1 C S A^T.
+    for k in range(N):
+        Pk = P_prior[k]
+        S = C[k] @ Pk @ C[k].T + V
+        expected = A[k] @ (Pk - Pk @ C[k].T @ np.linalg.solve(S, C[k] @ Pk)) @ A[k].T + W[k]
+        np.testing.assert_allclose(P_prior[k + 1], expected, rtol=1e-10)
+    # The same through finite_horizon_lqr: one step from S_{T} = P_k, Q = W, (A^T, C^T).
+    for k in (0, 7, 19):
+        _, S_l = finite_horizon_lqr(A[k].T[None], C[k].T[None], np.zeros((1, n, n)), V, P_prior[k])
+        np.testing.assert_allclose(A[k] @ (P_prior[k] - P_prior[k] @ C[k].T @ np.linalg.solve(
+            C[k] @ P_prior[k] @ C[k].T + V, C[k] @ P_prior[k])) @ A[k].T, S_l[0], rtol=1e-9)
+
+
+def test_kalman_estimate_equals_the_batch_least_squares_estimate():
+    # Independent loop: for a linear Gaussian model the filtered estimate xhat_{N-1|N-1} is the
+    # last state of the MAP trajectory (weighted least squares over all states, solved at once).
+    rng = np.random.default_rng(5)
+    dt = 0.01
+    A, B, C = joint_filter_model(dt)
+    N = 40
+    W = white_jerk_covariance(dt, 50.0) + 1e-12 * np.eye(3)
+    V = np.array([[1e-4]])
+    P0 = np.diag([1e-2, 1e-1, 1.0])
+    m0 = np.array([0.1, 0.0, 0.0])
+    u = rng.normal(size=N)
+    y = rng.normal(size=N) * 0.01 + np.cumsum(np.cumsum(u)) * dt * dt
+    G, P_prior, P_post = finite_horizon_kalman(A, C, W, V, P0, steps=N)
+    x = m0.copy()
+    for k in range(N):
+        x = x + G[k, :, 0] * (y[k] - C[0] @ x)
+        post = x
+        x = A @ x + B * u[k]
+    # Batch: minimise |x0 - m0|^2_P0^-1 + sum |x_{k+1} - A x_k - B u_k|^2_W^-1 + sum |y_k - C x_k|^2_V^-1.
+    n = 3
+    rows, rhs, wts = [], [], []
+
+    def block(k):
+        return slice(n * k, n * (k + 1))
+
+    def add(J, r, info):
+        Lc = np.linalg.cholesky(info)
+        rows.append(Lc.T @ J)
+        rhs.append(Lc.T @ r)
+        wts.append(None)
+
+    J = np.zeros((n, n * N)); J[:, block(0)] = np.eye(n); add(J, m0, np.linalg.inv(P0))
+    for k in range(N - 1):
+        J = np.zeros((n, n * N)); J[:, block(k + 1)] = np.eye(n); J[:, block(k)] = -A
+        add(J, B * u[k], np.linalg.inv(W))
+    for k in range(N):
+        J = np.zeros((1, n * N)); J[:, block(k)] = C; add(J, np.array([y[k]]), np.linalg.inv(V))
+    X, *_ = np.linalg.lstsq(np.vstack(rows), np.concatenate(rhs), rcond=None)
+    np.testing.assert_allclose(post, X[block(N - 1)], rtol=1e-6, atol=1e-9)
+    # And the posterior covariance is the marginal of the batch information matrix's inverse.
+    H = np.vstack(rows)
+    cov = np.linalg.inv(H.T @ H)
+    np.testing.assert_allclose(P_post[-1], cov[block(N - 1), block(N - 1)], rtol=1e-5)
+
+
+def test_bandwidth_sets_the_steady_state_filter_poles():
+    # The white-jerk intensity omega^6 r dt puts the filter's closed-loop poles (A - A G C) near
+    # the bandwidth: their continuous magnitudes within a factor 1.5 of 2 pi f, for 12-50 Hz.
+    for f in (12.0, 25.0, 50.0):
+        A, C, W, V = _joint_filter(dt=0.001, bandwidth=f)
+        G, _, _ = finite_horizon_kalman(A, C, W, V, np.eye(3), steps=5000)
+        z = np.linalg.eigvals(A - A @ G[-1] @ C)
+        s = np.abs(np.log(z.astype(complex))) / 0.001
+        assert np.all((s > 2 * np.pi * f / 1.5) & (s < 2 * np.pi * f * 1.5)), (f, s / (2 * np.pi))
+
+
+def test_kalman_rejects_bad_shapes():
+    with pytest.raises(ValueError, match="steps"):
+        finite_horizon_kalman(np.eye(2), np.eye(2), np.eye(2), np.eye(2), np.eye(2))
+    with pytest.raises(ValueError, match="x0_cov"):
+        finite_horizon_kalman(np.eye(2), np.eye(2), np.eye(2), np.eye(2), np.eye(3), steps=3)
