@@ -38,6 +38,21 @@ def lqr_signals(plan: WritingPlan, section: KukaRobot, trace: dict):
     return (trace["writing"], xbar, Qbar), (t_fast, w_fast, u)
 
 
+def estimated_truth(trace: dict, section: KukaRobot, info: dict) -> np.ndarray:
+    """(N, 14) the true state each logged estimate estimates.
+
+    Drake's discrete plant steps before the discrete updates of a tick, and a log sample at t is
+    taken before the updates at t: the estimate logged at t is the one of the last tick before t,
+    t_k = ceil(t / period - 1) * period, which read the plant stepped to t_k + h (h the plant's
+    step). The perfect estimator is the plant's state itself."""
+    if section.estimator == "perfect":
+        return trace["state"]
+    t = trace["time"]
+    period, h = info.get("controller_period", section.controller_period), info.get("plant_time_step", 0.0)
+    t_est = np.maximum(np.ceil(t / period - 1.0 - 1e-9) * period + h, t[0])
+    return interpolate_rows(t_est, t, trace["state"])
+
+
 def kuka_metrics(plan: WritingPlan, section: KukaRobot, trace: dict, info: dict) -> dict:
     """Stiffness, estimator and sensor facts of a run from its ``trace`` (``state``,
     ``state_estimate``, ``f_W``, ``writing``); adds the stiffness along each push to
@@ -45,7 +60,7 @@ def kuka_metrics(plan: WritingPlan, section: KukaRobot, trace: dict, info: dict)
     w = trace["writing"]
     K = plan.gains.K
     eig = np.linalg.eigvalsh(0.5 * (K + np.swapaxes(K, 1, 2)))
-    err = trace["state_estimate"] - trace["state"]
+    err = trace["state_estimate"] - estimated_truth(trace, section, info)
     n = err.shape[1] // 2
     for window in info.get("perturbations", []):
         u = np.asarray(window.get("push_vector", [np.nan] * 3), dtype=float)

@@ -106,11 +106,13 @@ class WristForceSensor(LeafSystem):
 class FiniteDifferenceEstimator(LeafSystem):
     """The encoders' positions and their backward difference as the velocity.
 
-    ``v_k = (q_k - q_{k-1}) / period``; the previous reading is discrete state (its default the
-    start posture, so the first velocity is not a jump from zero).
+    ``v_k = (q_k - q_{k-1}) / period``; the last reading and its velocity are discrete state
+    (by default the start posture at rest, so the first velocity is not a jump from zero).
 
     Input port: ``q_measured`` (n) [rad].
-    Output port: ``state_estimate`` (2n) [rad, rad/s].
+    Output ports: ``state_estimate`` (2n) [rad, rad/s] from this tick's reading (for the
+    controller); ``last_estimate`` (2n) the one stored at the last tick (for logs, as
+    :class:`KalmanEstimator`'s).
     """
 
     def __init__(self, n: int, *, period: float, q_initial):
@@ -118,18 +120,23 @@ class FiniteDifferenceEstimator(LeafSystem):
         self._n = int(n)
         self._period = float(period)
         self._q_port = self.DeclareVectorInputPort("q_measured", self._n)
-        self._previous = self.DeclareDiscreteState(BasicVector(np.asarray(q_initial, dtype=float)))
+        self._last = self.DeclareDiscreteState(BasicVector(np.concatenate([np.asarray(q_initial, dtype=float),
+                                                                             np.zeros(self._n)])))
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self.Update)
         self.DeclareVectorOutputPort("state_estimate", 2 * self._n, self.CalcEstimate,
                                      {self.xd_ticket(), self.input_port_ticket(self._q_port.get_index())})
+        self.DeclareStateOutputPort("last_estimate", self._last)
+
+    def _estimate(self, context) -> np.ndarray:
+        q = self._q_port.Eval(context)
+        q_prev = context.get_discrete_state(self._last).get_value()[: self._n]
+        return np.concatenate([q, (q - q_prev) / self._period])
 
     def CalcEstimate(self, context, output):
-        q = self._q_port.Eval(context)
-        q_prev = context.get_discrete_state(self._previous).get_value()
-        output.SetFromVector(np.concatenate([q, (q - q_prev) / self._period]))
+        output.SetFromVector(self._estimate(context))
 
     def Update(self, context, discrete_state):
-        discrete_state.set_value(self._previous, self._q_port.Eval(context))
+        discrete_state.set_value(self._last, self._estimate(context))
         return EventStatus.Succeeded()
 
 
@@ -146,18 +153,24 @@ class KalmanEstimator(LeafSystem):
     the same for every joint, so they share one 3 x 3 covariance (a joint's covariance does not
     depend on its data).
 
-    At the tick k the output is the posterior ``xhat_{k|k}`` of the prior in the Context and the
-    reading y_k (the controller acts on it in the same tick); the periodic update then predicts
-    the prior of k + 1 with the torque applied over the step. The covariances follow the
-    time-varying recursion of :func:`~cewrite_drake.numerics.lqr.finite_horizon_kalman`.
+    Timing: Drake's discrete plant steps before the discrete updates of the same tick, so a
+    reading at tick k sees the state the torque held since tick k - 1 produced. The Context
+    holds the posterior of the last tick; at tick k the estimate is that posterior predicted
+    with the torque applied since then (the ``tau`` input, the controller's held output), then
+    corrected with the reading y_k: ``xhat_{k|k}``, what the controller acts on in the same
+    tick. The periodic update stores it. The covariances follow the time-varying recursion of
+    :func:`~cewrite_drake.numerics.lqr.finite_horizon_kalman`.
 
     Input ports: ``q_measured`` (n) [rad], ``tau`` (n) the applied torque [N m], ``f_W`` (3) the
     measured force on the pen [N].
-    Output ports: ``state_estimate`` (2n) [q; v] [rad, rad/s]; ``disturbance`` (n) d [rad/s^2];
-    ``covariance`` (9) the posterior covariance, row-major 3 x 3 (every joint's).
-    Discrete state: the prior estimate (3n, joint-major (q_i, v_i, d_i)) and its covariance (9).
-    Cache entries: the posterior (estimate and covariance); the model plant's Context at the
-    posterior.
+    Output ports: ``state_estimate`` (2n) [q; v] [rad, rad/s] (this tick's posterior, for the
+    controller); ``disturbance`` (n) d [rad/s^2]; ``covariance`` (9) the posterior covariance,
+    row-major 3 x 3 (every joint's); ``last_estimate`` (2n) the stored posterior of the last
+    tick (for logs: between ticks it is the estimate of the plant's current state, while
+    ``state_estimate`` would predict once more with the torque computed since).
+    Discrete state: the last posterior estimate (3n, joint-major (q_i, v_i, d_i)) and its
+    covariance (9), by default the start posture at rest with an uncertain disturbance.
+    Cache entries: the model plant's Context at the last posterior; the new posterior.
     """
 
     def __init__(self, controller_plant, *, period: float, q_initial, noise_std: float, step: float,
@@ -183,24 +196,26 @@ class KalmanEstimator(LeafSystem):
         P0 = np.diag([self._r, PRIOR_V_STD**2, PRIOR_D_STD**2])
         self._x_state = self.DeclareDiscreteState(BasicVector(x0.ravel()))
         self._P_state = self.DeclareDiscreteState(BasicVector(P0.ravel()))
-        self._posterior = self.DeclareCacheEntry(
-            description="posterior estimate (n, 3) and covariance (3, 3)",
-            value_producer=ValueProducer(allocate=lambda: AbstractValue.Make((np.zeros((n, 3)), np.zeros((3, 3)))),
-                                         calc=self._CalcPosterior),
-            prerequisites_of_calc={self.xd_ticket(), self.input_port_ticket(self._q_port.get_index())},
-        )
         context0 = controller_plant.CreateDefaultContext() if model_context is None else model_context
         self._plant_context = self.DeclareCacheEntry(
-            description="model plant context at the posterior",
+            description="model plant context at the last posterior",
             value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(context0.Clone()),
                                          calc=self._CalcPlantContext),
-            prerequisites_of_calc={self.xd_ticket(), self.input_port_ticket(self._q_port.get_index())},
+            prerequisites_of_calc={self.xd_ticket()},
         )
-        self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self.Predict)
-        tickets = {self.xd_ticket(), self.input_port_ticket(self._q_port.get_index())}
-        self.DeclareVectorOutputPort("state_estimate", 2 * n, self.CalcEstimate, tickets)
-        self.DeclareVectorOutputPort("disturbance", n, self.CalcDisturbance, tickets)
-        self.DeclareVectorOutputPort("covariance", 9, self.CalcCovariance, tickets)
+        inputs = {self.xd_ticket()} | {self.input_port_ticket(p.get_index())
+                                       for p in (self._q_port, self._tau_port, self._f_port)}
+        self._posterior = self.DeclareCacheEntry(
+            description="new posterior estimate (n, 3) and covariance (3, 3)",
+            value_producer=ValueProducer(allocate=lambda: AbstractValue.Make((np.zeros((n, 3)), np.zeros((3, 3)))),
+                                         calc=self._CalcPosterior),
+            prerequisites_of_calc=inputs,
+        )
+        self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self.Update)
+        self.DeclareVectorOutputPort("state_estimate", 2 * n, self.CalcEstimate, inputs)
+        self.DeclareVectorOutputPort("disturbance", n, self.CalcDisturbance, inputs)
+        self.DeclareVectorOutputPort("covariance", 9, self.CalcCovariance, inputs)
+        self.DeclareVectorOutputPort("last_estimate", 2 * n, self.CalcLastEstimate, {self.xd_ticket()})
 
     @property
     def process_noise(self) -> np.ndarray:
@@ -212,20 +227,31 @@ class KalmanEstimator(LeafSystem):
         """The encoders' variance [rad^2] the filter assumes."""
         return self._r
 
-    def _CalcPosterior(self, context, value):
-        n = self._n
-        x = context.get_discrete_state(self._x_state).get_value().reshape(n, 3)
+    def _last(self, context):
+        x = context.get_discrete_state(self._x_state).get_value().reshape(self._n, 3)
         P = context.get_discrete_state(self._P_state).get_value().reshape(3, 3)
-        G, P_post = kalman_update_covariance(P, self._C, self._V)
-        innovation = self._q_port.Eval(context) - x[:, 0]
-        value.set_value((x + innovation[:, None] * G[:, 0][None, :], P_post))
+        return x, P
 
     def _CalcPlantContext(self, context, value):
-        x, _ = self._posterior.Eval(context)
+        x, _ = self._last(context)
         self._plant.SetPositionsAndVelocities(value.get_mutable_value(), np.concatenate([x[:, 0], x[:, 1]]))
+
+    def _CalcPosterior(self, context, value):
+        x, P = self._last(context)
+        a = self.model_acceleration(self._plant_context.Eval(context), x[:, 1], self._tau_port.Eval(context),
+                                    self._f_port.Eval(context))
+        x_prior = x @ self._A.T + a[:, None] * self._B[None, :]
+        P_prior = self._A @ P @ self._A.T + self._Wq  # the prediction step of finite_horizon_kalman
+        G, P_post = kalman_update_covariance(P_prior, self._C, self._V)
+        innovation = self._q_port.Eval(context) - x_prior[:, 0]
+        value.set_value((x_prior + innovation[:, None] * G[:, 0][None, :], P_post))
 
     def CalcEstimate(self, context, output):
         x, _ = self._posterior.Eval(context)
+        output.SetFromVector(np.concatenate([x[:, 0], x[:, 1]]))
+
+    def CalcLastEstimate(self, context, output):
+        x, _ = self._last(context)
         output.SetFromVector(np.concatenate([x[:, 0], x[:, 1]]))
 
     def CalcDisturbance(self, context, output):
@@ -244,13 +270,9 @@ class KalmanEstimator(LeafSystem):
             plant_context, JacobianWrtVariable.kV, self._frame_P, np.zeros(3), self._W, self._W)
         return np.linalg.solve(M, tau - Cv - self._damping * v + tau_g + Jv.T @ f_W)
 
-    def Predict(self, context, discrete_state):
-        """Periodic update: the prior of the next tick from the posterior and the applied torque."""
+    def Update(self, context, discrete_state):
+        """Periodic update: keep this tick's posterior for the next."""
         x, P = self._posterior.Eval(context)
-        a = self.model_acceleration(self._plant_context.Eval(context), x[:, 1], self._tau_port.Eval(context),
-                                    self._f_port.Eval(context))
-        x_next = x @ self._A.T + a[:, None] * self._B[None, :]
-        P_next = self._A @ P @ self._A.T + self._Wq  # the prediction step of finite_horizon_kalman
-        discrete_state.set_value(self._x_state, x_next.ravel())
-        discrete_state.set_value(self._P_state, P_next.ravel())
+        discrete_state.set_value(self._x_state, x.ravel())
+        discrete_state.set_value(self._P_state, P.ravel())
         return EventStatus.Succeeded()

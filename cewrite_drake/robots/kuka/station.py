@@ -152,7 +152,8 @@ def add_systems(builder, plant, scene_graph, models: KukaModels, plan: WritingPl
     Returns ``(ports, info)``: the :class:`~cewrite_drake.robots.base.RobotPorts` (logs:
     ``contact_force`` (3) [N], ``in_contact`` (1), ``f_W`` (3) the wrist sensor's reading [N],
     ``torque`` (7) [N m], ``impedance_force`` (2) [N], ``state_estimate`` (14)) and a dict of facts
-    for the metrics (``friction_coefficient``, ``controller_period``, ``control_cost_R``).
+    for the metrics (``friction_coefficient``, ``controller_period``, ``plant_time_step``).
+    The logged ``state_estimate`` is the estimator's ``last_estimate`` (the one of its last tick).
 
     Raises:
         UserError: an actuation delay that is not a multiple of the plant's step.
@@ -239,6 +240,7 @@ def add_systems(builder, plant, scene_graph, models: KukaModels, plan: WritingPl
         builder.Connect(f_W, estimator.GetInputPort("f_W"))
         estimate = estimator.GetOutputPort("state_estimate")
     builder.Connect(estimate, controller.GetInputPort("iiwa.state"))
+    logged_estimate = estimate if section.estimator == "perfect" else estimator.GetOutputPort("last_estimate")
 
     trace = builder.AddNamedSystem("pen_trace", PenTrace(pen))
     builder.Connect(plant.get_body_poses_output_port(), trace.GetInputPort("body_poses"))
@@ -248,8 +250,8 @@ def add_systems(builder, plant, scene_graph, models: KukaModels, plan: WritingPl
         push_points=[(pen, p_PenTip)],
         logs={"contact_force": trace.contact_force_port, "in_contact": trace.in_contact_port,
               "f_W": f_W, "torque": controller.GetOutputPort("iiwa.torque"),
-              "impedance_force": controller.GetOutputPort("impedance_force"), "state_estimate": estimate},
+              "impedance_force": controller.GetOutputPort("impedance_force"), "state_estimate": logged_estimate},
         log_periods={"impedance_force": period},
     )
-    info = {"friction_coefficient": friction, "controller_period": period, "control_cost_R": section.control_cost_R}
+    info = {"friction_coefficient": friction, "controller_period": period, "plant_time_step": plant.time_step()}
     return ports, info
