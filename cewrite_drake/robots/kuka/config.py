@@ -149,6 +149,9 @@ class KukaRobot:
                 f"{where}.estimator_bandwidth_hz must be below the controller's Nyquist frequency "
                 f"{0.5 / self.controller_period:g} Hz, got {self.estimator_bandwidth_hz:g}"
             )
+        if self.actuation_delay_s > 0.1:
+            raise UserError(f"{where}.actuation_delay_s = {self.actuation_delay_s:g} s is absurd for an impedance "
+                            "controller (at most 0.1 s)")
         if not -0.5 <= self.model_mass_error <= 1.0:
             raise UserError(f"{where}.model_mass_error must be in [-0.5, 1], got {self.model_mass_error:g}")
         self.sensors.validate(f"{where}.sensors", self.controller_period)

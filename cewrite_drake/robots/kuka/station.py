@@ -215,6 +215,9 @@ def add_systems(builder, plant, scene_graph, models: KukaModels, plan: WritingPl
     if section.actuation_delay_s > 0:
         h = plant.time_step()
         steps = int(round(section.actuation_delay_s / h))
+        if section.actuation_delay_s >= plan.t[-1]:
+            raise UserError(f"robot.actuation_delay_s ({section.actuation_delay_s:g} s) is longer than the run "
+                            f"until the end of the writing ({plan.t[-1]:g} s)")
         if steps < 1 or abs(steps * h - section.actuation_delay_s) > 1e-9:
             raise UserError(f"robot.actuation_delay_s ({section.actuation_delay_s:g} s) must be a multiple of "
                             f"the plant's time step ({h:g} s)")

@@ -1,0 +1,247 @@
+"""The KUKA's LQG: sensors, estimators, the tool model and the metrics, each against an oracle
+(short horizons)."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from pydrake.common import RandomDistribution, RandomGenerator
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, RandomSource
+
+from cewrite_drake.cli import main as cli_main
+from cewrite_drake.numerics.estimation import identify_second_order
+from cewrite_drake.numerics.lqr import finite_horizon_kalman
+from cewrite_drake.numerics.signals import high_frequency_rms, pen_force_metrics, realised_cost
+from cewrite_drake.robots.kuka.config import KukaSensors
+from cewrite_drake.robots.kuka.design import apparent_mass
+from cewrite_drake.robots.kuka.plan import SURFACE_Z
+from cewrite_drake.robots.kuka.sensing import FiniteDifferenceEstimator, JointEncoders
+from cewrite_drake.robots.kuka.station import make_controller_plant, solve_pen_pose
+from cewrite_drake.robots.kuka.systems import PEN_TIP_FRAME
+from cewrite_drake.simulation.diagram import build_writing_diagram
+from cewrite_drake.simulation.metrics import deviation_along_push
+from cewrite_drake.simulation.runner import run
+from cewrite_drake.simulation.scenario import Push
+
+SIGMA = 2e-5
+
+
+def _encoder_log(seed: int, sigma=SIGMA, step=1e-5, T=0.5, dt=1e-3):
+    builder = DiagramBuilder()
+    q = np.linspace(0.1, 0.7, 7)
+    state = builder.AddSystem(ConstantVectorSource(np.concatenate([q, np.zeros(7)])))
+    noise = builder.AddSystem(RandomSource(RandomDistribution.kGaussian, 7, dt))
+    enc = builder.AddSystem(JointEncoders(7, noise_std=sigma, step=step))
+    builder.Connect(state.get_output_port(), enc.GetInputPort("state"))
+    builder.Connect(noise.get_output_port(), enc.GetInputPort("noise"))
+    log = LogVectorOutput(enc.GetOutputPort("q_measured"), builder, dt)
+    diagram = builder.Build()
+    sim = Simulator(diagram)
+    diagram.SetRandomContext(sim.get_mutable_context(), RandomGenerator(seed))
+    sim.AdvanceTo(T)
+    return q, log.FindLog(sim.get_context()).data().T
+
+
+def test_encoders_are_seeded_noisy_and_quantised():
+    q, a = _encoder_log(0)
+    _, b = _encoder_log(0)
+    _, c = _encoder_log(1)
+    np.testing.assert_array_equal(a, b)  # same seed, same bytes
+    assert not np.array_equal(a, c)
+    steps = a / 1e-5
+    np.testing.assert_allclose(steps, np.round(steps), atol=1e-6)  # on the encoder's grid
+    err = a - q
+    # Noise + rounding: variance sigma^2 + step^2 / 12, mean zero (3500 samples: 5 % / 4 sigma).
+    assert np.std(err) == pytest.approx(np.sqrt(SIGMA**2 + 1e-10 / 12), rel=0.05)
+    assert abs(np.mean(err)) < 4 * SIGMA / np.sqrt(err.size)
+
+
+def test_finite_difference_is_the_backward_difference_of_the_readings():
+    fd = FiniteDifferenceEstimator(7, period=0.002, q_initial=np.zeros(7))
+    ctx = fd.CreateDefaultContext()
+    readings = np.random.default_rng(0).normal(size=(4, 7))
+    prev = np.zeros(7)
+    for y in readings:
+        fd.GetInputPort("q_measured").FixValue(ctx, y)
+        est = fd.GetOutputPort("state_estimate").Eval(ctx)
+        np.testing.assert_allclose(est, np.concatenate([y, (y - prev) / 0.002]), rtol=1e-12)
+        ctx.SetDiscreteState(fd.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector(0).CopyToVector())
+        np.testing.assert_allclose(fd.GetOutputPort("last_estimate").Eval(ctx), est)
+        prev = y
+
+
+def test_apparent_mass_is_the_inverse_mobility_drake_computes():
+    # Oracle: with z held, a force F_xy at the pen tip of a free arm gives the tip acceleration
+    # (J M^-1 J^T F) of Drake's forward dynamics; the apparent mass maps the in-plane part of it
+    # back to F once the z component is cancelled by a z force (the contact's).
+    from pydrake.multibody.tree import JacobianWrtVariable
+
+    plant = make_controller_plant()
+    ctx = plant.CreateDefaultContext()
+    frame = plant.GetFrameByName(PEN_TIP_FRAME)
+    W = plant.world_frame()
+    for p in ([0.6, 0.0], [0.55, 0.08], [0.65, -0.07]):
+        plant.SetPositions(ctx, solve_pen_pose(plant, [p[0], p[1], SURFACE_Z]))
+        Mapp = apparent_mass(plant, ctx, frame)
+        J = plant.CalcJacobianTranslationalVelocity(ctx, JacobianWrtVariable.kV, frame, np.zeros(3), W, W)
+        Minv = np.linalg.inv(plant.CalcMassMatrix(ctx))
+        rng = np.random.default_rng(1)
+        F_xy = rng.normal(size=2)
+        # The z force that keeps the tip's z acceleration zero (6-D mobility, orientation free).
+        Js = plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, frame, np.zeros(3), W, W)
+        mob = (Js @ Minv @ Js.T)[3:, 3:]
+        f_z = -(mob[2, :2] @ F_xy) / mob[2, 2]
+        a = J @ Minv @ J.T @ np.array([F_xy[0], F_xy[1], f_z])
+        assert abs(a[2]) < 1e-9
+        np.testing.assert_allclose(Mapp @ a[:2], F_xy, rtol=1e-9)
+        assert np.all(np.linalg.eigvalsh(Mapp) > 0.2) and np.all(np.linalg.eigvalsh(Mapp) < 0.7)
+
+
+def test_identify_second_order_recovers_a_known_system():
+    # Closed form: m x'' + c x' + k x = F step then release, simulated exactly (matrix exponential).
+    from scipy.linalg import expm
+
+    for zeta, omega in ((0.7, 50.0), (0.3, 80.0), (1.6, 40.0)):
+        m = 0.4
+        k, c = m * omega**2, 2 * zeta * omega * m
+        dt = 1e-3
+        Ad = expm(np.array([[0.0, 1.0, 0.0], [-k / m, -c / m, 1.0 / m], [0.0, 0.0, 0.0]]) * dt)
+        t = np.arange(0, 0.5, dt)
+        f = np.where((t >= 0.02) & (t < 0.22), 3.0, 0.0)
+        x = np.zeros(3)
+        xs = []
+        for fk in f:
+            xs.append(x[0])
+            x = Ad @ np.array([x[0], x[1], fk])
+        r = identify_second_order(t, np.array(xs), f)
+        assert r["omega_rad_per_s"] == pytest.approx(omega, rel=1e-4)
+        assert r["damping_ratio"] == pytest.approx(zeta, rel=1e-4)
+        assert r["static_gain"] == pytest.approx(1 / k, rel=1e-3)
+
+
+def test_shared_signal_metrics_against_closed_forms():
+    t = np.arange(0, 2.0, 1e-3)
+    F = np.stack([0.3 * np.sin(2 * np.pi * 120 * t) + 2.0 * np.sin(2 * np.pi * 5 * t), 0.4 * np.sin(2 * np.pi * 200 * t)], 1)
+    w = np.ones_like(t, dtype=bool)
+    assert high_frequency_rms(t, F, w) == pytest.approx(np.sqrt(0.3**2 / 2 + 0.4**2 / 2), rel=1e-6)
+    assert high_frequency_rms(t, F[:, :1] * 0 + 1.0, w) == pytest.approx(0.0, abs=1e-12)
+    xbar = np.tile([1e-3, 0, 0.01, 0], (len(t), 1))
+    Q = np.tile(np.diag([2e4, 1e4, 1e-4, 1e-4]), (len(t), 1, 1))
+    u = np.tile([0.5, -1.0], (len(t), 1))
+    c = realised_cost(xbar, Q, w, u, 0.01 * np.eye(2), w)
+    assert c["realised_cost_state_per_s"] == pytest.approx(2e4 * 1e-6 + 1e-4 * 1e-4)
+    assert c["realised_cost_input_per_s"] == pytest.approx(0.01 * 1.25)
+    f = np.array([2.0, 0.2, 1.9, 2.1, 0.0])
+    m = pen_force_metrics(f, np.array([1, 1, 1, 1, 0], dtype=bool), 2.0)
+    assert (m["pen_force_min_N"], m["contact_fraction"]) == (0.2, 0.75)
+    # A push along u moving the pen 3 mm along u and 4 mm across: 3 mm along the push, whatever
+    # the lag the pen had before (the norm difference would say 5 - 1 = 4 mm).
+    t = np.arange(0, 1.0, 0.005)
+    u = np.array([0.6, 0.8])
+    e = np.tile([1.0, 0.0], (len(t), 1))  # 1 mm of lag along x before and after
+    bump = (t >= 0.5) & (t < 0.6)
+    e[bump] += 3.0 * u + 4.0 * np.array([-0.8, 0.6])
+    push = np.where(bump[:, None], 2.0 * u, 0.0)
+    r = deviation_along_push(t, e, push, 0.5, 0.6, np.eye(3)[:, :2])
+    assert r["deviation_along_push_mm"] == pytest.approx(3.0)
+    np.testing.assert_allclose(r["push_vector"], [0.6, 0.8, 0.0])
+
+
+@pytest.fixture(scope="module")
+def lqg_runs(kuka_scenario):
+    """G written in 2 s with each estimator on the same noisy sensors (1 kHz)."""
+    make = kuka_scenario
+    runs = {}
+    plan = None
+    for est in ("perfect", "finite_difference", "kalman"):
+        scenario, p = make(settle_s=0.2, writing_s=2.0, hold_s=0.0, estimator=est)
+        plan = plan or p
+        runs[est] = run(scenario, plan=plan)
+    return runs
+
+
+def test_kalman_beats_the_encoders_and_finite_differences(lqg_runs):
+    k, fd, perfect = (lqg_runs[e].metrics for e in ("kalman", "finite_difference", "perfect"))
+    assert perfect["estimate_rmse_q_rad"] == 0.0
+    assert fd["estimate_rmse_q_rad"] == pytest.approx(np.sqrt(SIGMA**2 + (2 * np.pi / 2**20) ** 2 / 12), rel=0.15)
+    assert k["estimate_rmse_q_rad"] < 0.8 * fd["estimate_rmse_q_rad"]  # the filter beats the raw encoder
+    assert k["estimate_rmse_v_rad_per_s"] < 0.1 * fd["estimate_rmse_v_rad_per_s"]
+    assert k["force_chatter_N"] < 0.1 * fd["force_chatter_N"]
+    assert k["tracking_rmse_mm"] < 1.05 * perfect["tracking_rmse_mm"]
+
+
+def test_kalman_covariance_in_the_context_follows_finite_horizon_kalman(kuka_scenario):
+    # The estimator's covariance after k ticks is the posterior of finite_horizon_kalman on the
+    # same (A, C, W, V, P0) (the Context's covariance is the time-varying recursion, not a constant).
+    scenario, plan = kuka_scenario(settle_s=0.05, writing_s=0.1, hold_s=0.0, estimator="kalman")
+    built = build_writing_diagram(scenario, plan)
+    sim = Simulator(built.diagram)
+    ctx = sim.get_mutable_context()
+    built.plant.SetPositions(built.plant.GetMyMutableContextFromRoot(ctx), built.ports.model, built.ports.q_initial)
+    est = built.diagram.GetSubsystemByName("state_estimator")
+    ec = est.GetMyContextFromRoot(ctx)
+    P0 = ec.get_discrete_state(1).get_value().reshape(3, 3).copy()
+    sim.AdvanceTo(0.0105)  # ticks at 0, 1, ..., 10 ms done
+    A, _, C = est._A, est._B, est._C
+    G, P_prior, P_post = finite_horizon_kalman(A, C, est.process_noise, [[est.measurement_variance]],
+                                               A @ P0 @ A.T + est.process_noise, steps=11)
+    np.testing.assert_allclose(ec.get_discrete_state(1).get_value().reshape(3, 3), P_post[10], rtol=1e-9)
+    assert P_post[10][1, 1] < 0.5 * P_post[0][1, 1]  # the velocity uncertainty shrinks
+
+
+def test_push_identification_matches_the_design_loop(kuka_scenario):
+    # Item 1 on a short horizon: an 8 N normal push at one point of G; the identified natural
+    # frequency and damping ratio of the deviation along the push (pushed minus unpushed run)
+    # against the apparent-mass design (the full study is benchmarks/bench_push_study.py).
+    push = Push(window=[1.0, 1.2], direction="normal", magnitude_N=8.0)
+    scenario, plan = kuka_scenario(settle_s=0.3, writing_s=1.5, hold_s=0.0)
+    scenario = dataclasses.replace(scenario, log_period_s=0.001)
+    free = run(scenario, plan=plan)
+    pushed = run(dataclasses.replace(scenario, perturbations=[push]), plan=plan)
+    t = pushed.trace["time"]
+    f = pushed.trace["push"][:, :2]
+    u = f[(t >= 1.0) & (t < 1.2)].mean(axis=0)
+    u /= np.linalg.norm(u)
+    sel = (t >= 0.98) & (t <= 1.5)
+    x = (pushed.trace["pen_tip"][:, :2] - free.trace["pen_tip"][:, :2])[sel] @ u
+    ident = identify_second_order(t[sel], x, f[sel] @ u)
+    design = plan.design_response(1.1, u)
+    assert ident["omega_rad_per_s"] == pytest.approx(design["omega_rad_per_s"], rel=0.15)
+    assert ident["damping_ratio"] == pytest.approx(design["damping_ratio"], rel=0.25)
+    assert ident["static_gain"] == pytest.approx(1 / design["stiffness_N_per_m"], rel=0.1)
+
+
+BAD = {
+    "negative noise": ("robot.sensors.encoder_noise_rad=-1e-5", "encoder_noise_rad"),
+    "nan noise": ("robot.sensors.ft_noise_N=.nan", "ft_noise_N"),
+    "absurd noise": ("robot.sensors.encoder_noise_rad=0.5", "absurd"),
+    "cutoff above nyquist": ("robot.sensors.ft_cutoff_hz=900", "Nyquist"),
+    "unknown estimator": ("robot.estimator=particle", "estimator must be one of"),
+    "unknown tool model": ("robot.tool_model=rigid", "tool_model"),
+    "bandwidth above nyquist": ("robot.estimator_bandwidth_hz=600", "Nyquist"),
+    "absurd delay": ("robot.actuation_delay_s=5", "absurd"),
+    "delay past the writing": ("robot.actuation_delay_s=0.05", "longer than the run"),
+    "delay off the step": ("robot.actuation_delay_s=0.0015", "multiple"),
+    "mass error": ("robot.model_mass_error=-0.9", "model_mass_error"),
+    "zero stiffness limit": ("robot.max_stiffness_N_per_m=0", "max_stiffness_N_per_m"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_bad_lqg_keys_are_one_line_errors_and_write_nothing(case, tmp_path, capsys, g_cost_file):
+    override, message = BAD[case]
+    out = tmp_path / "run"
+    code = cli_main(["simulate", "kuka_write_G_lqg", "--out", str(out), "--set", f"letter.artifact={g_cost_file}",
+                     "--set", "letter.shape=''", "--set", "timing.writing_s=0.04", "--set", "timing.settle_s=0.0",
+                     "--set", "timing.hold_s=0.0", "--set", "perturbations=[]", "--set", "recording.enabled=false",
+                     "--set", override])
+    err = capsys.readouterr().err
+    assert code == 2 and err.startswith("error: ") and err.count("\n") == 1 and message in err, err
+    assert not out.exists()
+
+
+def test_sensor_defaults_are_an_iiwa_class_arm():
+    s = KukaSensors()
+    assert s.encoder_noise_rad == 2e-5 and s.ft_noise_N == 0.05 and s.ft_cutoff_hz == 100.0
