@@ -25,17 +25,18 @@ def pen_force_metrics(f_normal, mask, set_force: float) -> dict:
             "contact_fraction": float(np.mean(f >= CONTACT_FORCE_SHARE * set_force))}
 
 
-def realised_cost(xbar, Qbar, u, R, mask) -> dict:
-    """The LQR's running cost as realised: time means over ``mask`` of ``xbar^T Qbar xbar`` and
-    ``u^T R u`` for uniformly sampled ``xbar`` (N, n), ``Qbar`` (N, n, n), ``u`` (N, m), ``R`` (m, m).
+def realised_cost(xbar, Qbar, mask, u, R, mask_u) -> dict:
+    """The LQR's running cost as realised: the time mean over ``mask`` of ``xbar^T Qbar xbar`` plus
+    the time mean over ``mask_u`` of ``u^T R u``, for uniformly sampled ``xbar`` (N, n),
+    ``Qbar`` (N, n, n) and ``u`` (M, m) (its own, faster, samples), ``R`` (m, m).
 
     Returns ``realised_cost_per_s`` (their sum), ``realised_cost_state_per_s``, ``realised_cost_input_per_s``.
     """
-    m = np.asarray(mask, dtype=bool)
-    if not m.any():
+    m, mu = np.asarray(mask, dtype=bool), np.asarray(mask_u, dtype=bool)
+    if not m.any() or not mu.any():
         return {"realised_cost_per_s": float("nan"), "realised_cost_state_per_s": float("nan"),
                 "realised_cost_input_per_s": float("nan")}
-    xbar, u = np.asarray(xbar, dtype=float)[m], np.asarray(u, dtype=float)[m]
+    xbar, u = np.asarray(xbar, dtype=float)[m], np.asarray(u, dtype=float)[mu]
     state = float(np.mean(np.einsum("ni,nij,nj->n", xbar, np.asarray(Qbar, dtype=float)[m], xbar)))
     effort = float(np.mean(np.einsum("ni,ij,nj->n", u, np.asarray(R, dtype=float), u)))
     return {"realised_cost_per_s": state + effort, "realised_cost_state_per_s": state, "realised_cost_input_per_s": effort}
