@@ -47,10 +47,10 @@ def high_frequency_rms(t, F, mask, cutoff_hz: float = CHATTER_CUTOFF_HZ) -> floa
     sampled times ``t[mask]`` (one contiguous window): the FFT of each axis (mean removed) with the
     bins at or below the cutoff zeroed, Euclidean over the axes (Parseval)."""
     m = np.asarray(mask, dtype=bool)
+    if m.sum() < 4:
+        return float("nan")
     F = np.asarray(F, dtype=float)
     F = F[m].reshape(int(m.sum()), -1)
-    if len(F) < 4:
-        return float("nan")
     dt = float(np.median(np.diff(np.asarray(t, dtype=float)[m])))
     spectrum = np.fft.rfft(F - F.mean(axis=0), axis=0)
     freqs = np.fft.rfftfreq(len(F), dt)

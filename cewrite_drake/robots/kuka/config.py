@@ -9,6 +9,7 @@ from ...errors import UserError
 from ...learning.letters import LetterSource
 
 GAINS = ("learned", "constant")
+WEIGHT_FRAMES = ("local", "global")
 TOOL_MODELS = ("apparent_mass", "point_mass")
 ESTIMATORS = ("perfect", "finite_difference", "kalman")
 #: Largest sensor noise we accept (beyond these a "sensor" carries no information at all).
@@ -98,6 +99,7 @@ class KukaRobot:
     """
 
     weights_from: LetterSource = field(default_factory=LetterSource)
+    weights_frame: str = "local"
     letter_height_m: float = 0.10
     center_xy: list[float] = field(default_factory=lambda: [0.6, 0.0])
     gains: str = "learned"
@@ -138,6 +140,8 @@ class KukaRobot:
             raise UserError(f"{where}.center_xy must be [x, y], got {self.center_xy}")
         if self.gains not in GAINS:
             raise UserError(f"{where}.gains must be one of {', '.join(GAINS)}, got {self.gains!r}")
+        if self.weights_frame not in WEIGHT_FRAMES:
+            raise UserError(f"{where}.weights_frame must be one of {', '.join(WEIGHT_FRAMES)}, got {self.weights_frame!r}")
         if self.tool_model not in TOOL_MODELS:
             raise UserError(f"{where}.tool_model must be one of {', '.join(TOOL_MODELS)}, got {self.tool_model!r}")
         if self.estimator not in ESTIMATORS:

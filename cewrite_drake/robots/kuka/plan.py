@@ -139,6 +139,15 @@ def _resample(a, n: int) -> np.ndarray:
     return np.stack([np.interp(s_new, s, a[:, j]) for j in range(a.shape[1])], axis=1)
 
 
+def letter_to_world(section: KukaRobot, x_ref, x) -> np.ndarray:
+    """Points ``x`` (..., 2) in the demo units of a letter whose reference is ``x_ref`` (T, 2), placed
+    on the table as :func:`make_plan` places that letter [m]."""
+    x_ref = np.asarray(x_ref, dtype=float)
+    s = section.letter_height_m / _height(x_ref)
+    c = 0.5 * (x_ref.min(axis=0) + x_ref.max(axis=0))
+    return np.asarray(section.center_xy, dtype=float) + s * (np.asarray(x, dtype=float) - c) @ R_WL.T
+
+
 def design_substeps(section: KukaRobot, writing_s: float, T: int) -> int:
     """LQR steps per letter sample so that the LQR step is the controller's period (at least 1)."""
     return max(1, int(round(writing_s / (T - 1) / section.controller_period)))
@@ -163,9 +172,8 @@ def make_plan(scenario: KukaRobot, letter: CostModel, weights: CostModel | None 
     x = np.asarray(letter.x_ref, dtype=float)
     T = len(x)
     s = scenario.letter_height_m / _height(x)
-    c = 0.5 * (x.min(axis=0) + x.max(axis=0))
     center = np.asarray(scenario.center_xy, dtype=float)
-    p_ref = center + s * (x - c) @ R_WL.T
+    p_ref = letter_to_world(scenario, x, x)
     check_fits(p_ref, where=f"letter of height {scenario.letter_height_m:g} m at {center.tolist()}")
 
     tan_d, nor_d = tangent_normal(x)
@@ -179,6 +187,12 @@ def make_plan(scenario: KukaRobot, letter: CostModel, weights: CostModel | None 
     tangent = tan_d @ R_WL.T
     normal = nor_d @ R_WL.T
     Q = local_to_global(q_local, tangent, normal)
+    if weights is not None and scenario.weights_frame == "global":
+        # The weights' own Q_t as world matrices (their letter placed as this one is), in time.
+        Q_w = R_WL @ np.asarray(weights.Q, dtype=float) @ R_WL.T / s_w**2
+        Q = _resample(Q_w.reshape(len(Q_w), 4), T).reshape(T, 2, 2)
+        Q = 0.5 * (Q + np.swapaxes(Q, 1, 2))
+        source += " in the global frame"
 
     t = settle_s + np.linspace(0.0, writing_s, T)
     v_ref = np.gradient(p_ref, t, axis=0)
