@@ -137,7 +137,7 @@ def test_pen_lift_is_caught_outside_the_writing_time(kuka_scenario, phase, windo
 PUSHED = """letter:
   artifact: {artifact}
 timing: {{settle_s: 0.5, writing_s: 0.1, hold_s: 0.0}}
-checks: {{max_lift_s: 5.0, velocity_limit_scale: 1.0e6}}  # the joint_velocity check would fire first
+checks: {{max_lift_s: 5.0, velocity_limit_scale: 1.0e6, max_depth_m: 10.0}}  # the joint_velocity and pen_depth checks would fire first
 perturbations:
   - window: [0.05, 0.5]
     direction: fixed
@@ -249,7 +249,7 @@ def test_bad_scenarios_give_one_line_errors(case, g_cost_file, tmp_path, capsys)
 def test_shipped_scenarios_load_and_have_their_pictures():
     shipped = shipped_scenarios()
     names = sorted(name for name in shipped if name.startswith("kuka_"))
-    assert names == ["kuka_write_G", "kuka_write_G_constant_stiffness", "kuka_write_N_with_G_cost",
+    assert names == ["kuka_write_G", "kuka_write_G_constant_stiffness", "kuka_write_G_lqg", "kuka_write_N_with_G_cost",
                      "kuka_write_W_with_G_cost"]
     for name in names:
         s = load_scenario(name)

@@ -227,10 +227,11 @@ def test_gaussian_push_is_seeded_by_the_scenario(kuka_scenario):
     # The gaussian push's draws come from Drake's RandomSource, seeded through SetRandomContext
     # from the scenario's random_seed: the same seed gives the same pushes (and pen), another
     # seed other pushes; held for hold_s, a new draw each hold, N(0, magnitude^2).
+    # (Pushed while the pen rests at the start point: the test is about the draws, not the writing.)
     push = Push(window=[0.05, 0.15], direction="normal", magnitude_N=2.0, profile="gaussian", hold_s=0.01)
-    scenario, plan = kuka_scenario(settle_s=0.05, writing_s=0.1, hold_s=0.0, perturbations=[push])
-    a, b = run(scenario, plan=plan), run(scenario, plan=plan)
-    other = run(dataclasses.replace(scenario, random_seed=1), plan=plan)
+    scenario, plan = kuka_scenario(settle_s=0.2, writing_s=0.1, hold_s=0.0, perturbations=[push])
+    a, b = run(scenario, plan=plan, end_time=0.2), run(scenario, plan=plan, end_time=0.2)
+    other = run(dataclasses.replace(scenario, random_seed=1), plan=plan, end_time=0.2)
     np.testing.assert_array_equal(a.trace["push"], b.trace["push"])
     np.testing.assert_array_equal(a.trace["pen_tip"], b.trace["pen_tip"])
     t = a.trace["time"]

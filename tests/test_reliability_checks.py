@@ -70,20 +70,26 @@ def test_the_kuka_driver_adds_its_pen_force_check(kuka_scenario):
 # ----------------------------------------------------------------------------- KUKA
 
 
+#: A press that is far out of the pen-force band and still well above the pen_depth limit: the
+#: force regulator reads the wrist F/T sensor, which a push on the pen itself bypasses, so 100 N
+#: now pushes the tip about 5 mm into the paper (issue 9).
+HARD_PRESS_N = 40.0
+
+
 def _down_push(magnitude, window=(0.1, 0.4)):
     return [Push(window=list(window), direction="fixed", vector=[0, 0, -1], magnitude_N=magnitude)]
 
 
 def test_pen_pressed_too_hard_fires_pen_force_after_its_window(kuka_scenario):
     checks = Checks()
-    scenario, plan = kuka_scenario(settle_s=0.5, writing_s=0.1, hold_s=0.0, perturbations=_down_push(100.0))
+    scenario, plan = kuka_scenario(settle_s=0.5, writing_s=0.1, hold_s=0.0, perturbations=_down_push(HARD_PRESS_N))
     with pytest.raises(DivergenceError) as e:
         run(scenario, plan=plan, end_time=0.45)  # the pen stands at the start point: no writing yet
     assert e.value.check == "pen_force", str(e.value)
     t = e.value.t
     assert 0.1 + checks.pen_force_window_s < t <= 0.1 + checks.pen_force_window_s + 2 * checks.period_s
     # What the check saw: the same run without it, its logged normal force over the window.
-    loose, _ = kuka_scenario(settle_s=0.5, writing_s=0.1, hold_s=0.0, perturbations=_down_push(100.0),
+    loose, _ = kuka_scenario(settle_s=0.5, writing_s=0.1, hold_s=0.0, perturbations=_down_push(HARD_PRESS_N),
                              checks=Checks(pen_force_band_N=1e9))
     tr = run(loose, plan=plan, end_time=t).trace
     f = tr["contact_force"][:, 2]
@@ -92,9 +98,9 @@ def test_pen_pressed_too_hard_fires_pen_force_after_its_window(kuka_scenario):
     assert np.all(np.abs(f[(tr["time"] > 0.02) & (tr["time"] < 0.1)] - 2.0) < 1.0)  # before the push: near the set point
 
 
-@pytest.mark.parametrize("magnitude, window", [(3.0, (0.1, 0.4)), (100.0, (0.1, 0.15))])
+@pytest.mark.parametrize("magnitude, window", [(3.0, (0.1, 0.4)), (HARD_PRESS_N, (0.1, 0.15))])
 def test_a_moderate_or_brief_press_is_no_divergence(kuka_scenario, magnitude, window):
-    # 3 N more on the pen stays inside the 5 N band; 100 N for 0.05 s is shorter than the 0.1 s window.
+    # 3 N more on the pen stays inside the 5 N band; 40 N for 0.05 s is shorter than the 0.1 s window.
     scenario, plan = kuka_scenario(settle_s=0.5, writing_s=0.1, hold_s=0.0, perturbations=_down_push(magnitude, window))
     r = run(scenario, plan=plan, end_time=0.45)
     assert r.metrics["sim_seconds"] == pytest.approx(0.45)
