@@ -4,8 +4,9 @@
 
 Runs (no Meshcat): G unperturbed (with the PI pen-force regulator, and with the
 feedforward pen force alone for comparison), G with the two pushes (learned and constant
-gains), N and W with G's weights, a 1 s cProfile of the loop, finite_horizon_lqr for T = 1000,
-n = 4. Each shape is encoded once (default settings, seed 0). With ``--reports`` it writes the
+gains), N and W with G's weights in the local frame (the paper) and in the global frame (the
+control of Fig. 14), the LQG scenario (kuka_write_G_lqg at 500 Hz, and at 1 kHz), a 1 s cProfile
+of the LQG loop, finite_horizon_lqr for T = 1000, n = 4. Each shape is encoded once (default settings, seed 0). With ``--reports`` it writes the
 figures reports/kuka_*.png and reports/kuka_results.md from these numbers.
 """
 
@@ -87,13 +88,18 @@ def profile_loop(s, seconds: float = 1.0) -> dict:
         return sum(v[1] for k, v in by_func.items() if k[0] == "systems.py" and k[1] in funcs)
 
     advance_self = sum(v[0] for k, v in by_func.items() if "AdvanceTo" in k[1])
+    def cumulative_in(file, *funcs):
+        return sum(v[1] for k, v in by_func.items() if k[0] == file and k[1] in funcs)
+
     out.update({
-        "controller_torque_s": cumulative("torque"),
+        "controller_command_s": cumulative("command"),
         "controller_update_incl_input_eval_s": cumulative("UpdateTorque"),
-        "perturbation_injector_s": cumulative("CalcSpatialForces", "CalcForce"),
+        "kalman_posterior_s (prediction with M^-1, update)": cumulative_in("sensing.py", "_CalcPosterior"),
+        "wrist_sensor_s": cumulative_in("sensing.py", "CalcForce"),
+        "encoders_s": cumulative_in("sensing.py", "CalcMeasurement"),
+        "perturbation_injector_s": cumulative("CalcSpatialForces", "CalcForce") - cumulative_in("sensing.py", "CalcForce"),
         "pen_trace_s": cumulative("CalcPenTip", "CalcContactForce", "CalcInContact"),
-        "pen_force_sensor_s": cumulative("CalcNormalForce"),
-        "advance_to_self_s (plant step, contact, framework, reference source)": advance_self,
+        "advance_to_self_s (plant step, contact, framework, C++ systems)": advance_self,
     })
     return out
 
@@ -121,8 +127,14 @@ def main(argv=None) -> int:
             runs["G_constant_unperturbed"] = run(scenario("kuka_write_G_constant_stiffness", artifacts, perturbations=[]))
             runs["N_with_G_cost"] = run(scenario("kuka_write_N_with_G_cost", artifacts))
             runs["W_with_G_cost"] = run(scenario("kuka_write_W_with_G_cost", artifacts))
+            runs["N_with_G_cost_global"] = run(scenario("kuka_write_N_with_G_cost", artifacts, weights_frame="global"))
+            runs["W_with_G_cost_global"] = run(scenario("kuka_write_W_with_G_cost", artifacts, weights_frame="global"))
+        runs["G_lqg_pushed"] = run(scenario("kuka_write_G_lqg", artifacts, **short))
+        runs["G_lqg_unperturbed"] = run(scenario("kuka_write_G_lqg", artifacts, perturbations=[], **short))
+        runs["G_lqg_unperturbed_1kHz"] = run(scenario("kuka_write_G_lqg", artifacts, perturbations=[],
+                                                      controller_period=0.001, **short))
         result["runs"] = {k: v.metrics for k, v in runs.items()}
-        result["profile_1s"] = profile_loop(scenario("kuka_write_G", artifacts, perturbations=[]))
+        result["profile_1s"] = profile_loop(scenario("kuka_write_G_lqg", artifacts, perturbations=[]))
 
     g = runs["G_unperturbed"].metrics
     targets = {
@@ -148,6 +160,13 @@ def main(argv=None) -> int:
         targets["pen_force_mean_N (feedforward only)"] = ff["pen_force_mean_N"]
         for L in ("N", "W"):
             targets[f"{L}_rmse_over_G<=1.5"] = runs[f"{L}_with_G_cost"].metrics["tracking_rmse_mm"] / g["tracking_rmse_mm"]
+            targets[f"{L}_local_vs_global: tracking / contour RMSE [mm]"] = [
+                runs[f"{L}_with_G_cost{sfx}"].metrics[k] for sfx in ("", "_global") for k in ("tracking_rmse_mm", "contour_rmse_mm")]
+    lqg = runs["G_lqg_unperturbed"].metrics
+    targets["G_lqg_500Hz realtime_factor_cpu>=3"] = lqg["realtime_factor_cpu"]
+    targets["G_lqg_1kHz realtime_factor_cpu>=3"] = runs["G_lqg_unperturbed_1kHz"].metrics["realtime_factor_cpu"]
+    targets["G_lqg tracking RMSE 500 Hz / 1 kHz [mm]"] = [lqg["tracking_rmse_mm"],
+                                                         runs["G_lqg_unperturbed_1kHz"].metrics["tracking_rmse_mm"]]
     result["targets"] = targets
     print(json.dumps(json_safe(result), indent=1))
     if args.reports and not args.quick:
@@ -160,7 +179,8 @@ def write_reports(folder: Path, runs: dict, result: dict) -> None:
 
     folder.mkdir(parents=True, exist_ok=True)
     report.fig13(runs["G_pushed"], runs["G_constant_pushed"], folder / "kuka_fig13_G_pushed.png")
-    report.fig14({"N with G's weights": runs["N_with_G_cost"], "W with G's weights": runs["W_with_G_cost"]},
+    report.fig14({"N, G's weights local": runs["N_with_G_cost"], "W, G's weights local": runs["W_with_G_cost"],
+                  "N, G's Q_t global": runs["N_with_G_cost_global"], "W, G's Q_t global": runs["W_with_G_cost_global"]},
                  folder / "kuka_fig14_N_W_with_G_cost.png")
     report.stiffness_ellipses_figure(runs["G_pushed"].plan, folder / "kuka_stiffness_ellipses_G.png")
     report.learned_vs_constant_figure(runs["G_pushed"], runs["G_constant_pushed"], folder / "kuka_learned_vs_constant.png")
@@ -190,7 +210,21 @@ def write_reports(folder: Path, runs: dict, result: dict) -> None:
          f"{m['N_with_G_cost']['tracking_rmse_mm']:.3f}, {t['N_rmse_over_G<=1.5']:.2f}"),
         ("W with G's weights: RMSE [mm], ratio to G (target <= 1.5)",
          f"{m['W_with_G_cost']['tracking_rmse_mm']:.3f}, {t['W_rmse_over_G<=1.5']:.2f}"),
-        ("real-time factor, G unperturbed, no Meshcat (target >= 1, aim 3): wall / process CPU",
+    ]
+    for L in ("N", "W"):
+        for sfx, frame in (("", "local frame (the paper)"), ("_global", "global frame (control)")):
+            r = m[f"{L}_with_G_cost{sfx}"]
+            rows.append((f"Fig. 14: {L} with G's weights, {frame}: tracking RMSE / contour RMSE / max error [mm]",
+                         f"{r['tracking_rmse_mm']:.3f} / {r['contour_rmse_mm']:.3f} / {r['tracking_max_error_mm']:.2f}"))
+    for name in ("G_lqg_unperturbed", "G_lqg_unperturbed_1kHz", "G_lqg_pushed"):
+        r = m[name]
+        rows.append((f"{name}: tracking / contour RMSE [mm], realised cost [1/s], chatter [N], pen force min / mean [N], "
+                     "RTF wall / CPU",
+                     f"{r['tracking_rmse_mm']:.3f} / {r['contour_rmse_mm']:.3f}, {r['realised_cost_per_s']:.4f}, "
+                     f"{r['force_chatter_N']:.3f}, {r['pen_force_min_N']:.2f} / {r['pen_force_mean_N']:.3f}, "
+                     f"{r['realtime_factor']:.2f} / {r['realtime_factor_cpu']:.2f}"))
+    rows += [
+        ("real-time factor, G unperturbed (perfect state, 1 kHz), no Meshcat: wall / process CPU",
          f"{m['G_unperturbed']['realtime_factor']:.2f} / {m['G_unperturbed']['realtime_factor_cpu']:.2f}"),
         ("real-time factor of every run (wall / CPU)",
          ", ".join(f"{k} {v['realtime_factor']:.2f} / {v['realtime_factor_cpu']:.2f}" for k, v in m.items())),
@@ -207,7 +241,7 @@ def write_reports(folder: Path, runs: dict, result: dict) -> None:
         "|---|---|",
     ] + [f"| {a} | {b} |" for a, b in rows] + [
         "",
-        "Where the time of a 1 s run goes (cProfile, seconds; the profiler itself slows Python down):",
+        "Where the time of a 1 s run of kuka_write_G_lqg goes (cProfile, seconds; the profiler itself slows Python down):",
         "",
         "| part | s |",
         "|---|---|",
@@ -224,15 +258,16 @@ def write_reports(folder: Path, runs: dict, result: dict) -> None:
         f"({t['unperturbed_rmse_mm learned vs constant'][0]:.3f} vs {t['unperturbed_rmse_mm learned vs constant'][1]:.3f} mm): "
         "the mean is pulled up by the very stiff end of the letter (the demos all end at the origin), so most of the "
         "letter runs below the constant stiffness and friction (0.3 x 2 N) drags it further.",
-        "- Pen force: the controller presses with the set force plus a PI loop on the measured normal force of the "
-        "table on the pen (`pen_force_sensor` reads the plant's contact results, one step old; gains kp 1, ki 20 1/s, "
-        "the integral clamped at +-1 N and frozen while the pen is off the paper), at the controller's 1 kHz: mean "
+        "- Pen force: the controller presses with the set force plus a PI loop on the wrist force/torque sensor's "
+        "normal force (the pen weld's reaction force, weight compensated, 0.05 N noise, a per-run bias, 100 Hz "
+        "low-pass; gains kp 1, ki 20 1/s, the integral clamped at +-1 N and frozen while the pen is off the paper): mean "
         f"{m['G_unperturbed']['pen_force_mean_N']:.3f} N for {m['G_unperturbed']['pen_force_command_N']} N over G's "
         f"writing time, against {m['G_unperturbed_feedforward_force']['pen_force_mean_N']:.3f} N with the feedforward alone.",
         "- The real-time factor is sim seconds over wall seconds of the simulation loop (no Meshcat), on a 2-core "
         "machine shared with other jobs; the CPU column divides by this process's CPU time instead.",
-        "- The gains are the LQR gains of the tool model; the state (arm joints) is measured, so there is no estimator "
-        "(the 'G' of LQG is not modelled).",
+        "- The gains are the LQR gains of the apparent-mass tool model (reports/kuka_push_study.md checks it). "
+        "kuka_write_G and its variants act on the plant's exact state (estimator: perfect); kuka_write_G_lqg acts on a "
+        "joint Kalman filter over noisy encoders (reports/kuka_lqg.md compares the estimators).",
         "",
     ]
     (folder / "kuka_results.md").write_text("\n".join(lines))

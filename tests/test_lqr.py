@@ -290,23 +290,25 @@ def test_kalman_estimate_equals_the_batch_least_squares_estimate():
         x = A @ x + B * u[k]
     # Batch: minimise |x0 - m0|^2_P0^-1 + sum |x_{k+1} - A x_k - B u_k|^2_W^-1 + sum |y_k - C x_k|^2_V^-1.
     n = 3
-    rows, rhs, wts = [], [], []
+    rows, rhs = [], []
 
     def block(k):
         return slice(n * k, n * (k + 1))
 
-    def add(J, r, info):
+    def add(blocks, r, info):
+        """One weighted residual r - sum_k J_k x_k with information matrix ``info``."""
+        J = np.zeros((len(r), n * N))
+        for k, Jk in blocks:
+            J[:, block(k)] = Jk
         Lc = np.linalg.cholesky(info)
         rows.append(Lc.T @ J)
         rhs.append(Lc.T @ r)
-        wts.append(None)
 
-    J = np.zeros((n, n * N)); J[:, block(0)] = np.eye(n); add(J, m0, np.linalg.inv(P0))
+    add([(0, np.eye(n))], m0, np.linalg.inv(P0))
     for k in range(N - 1):
-        J = np.zeros((n, n * N)); J[:, block(k + 1)] = np.eye(n); J[:, block(k)] = -A
-        add(J, B * u[k], np.linalg.inv(W))
+        add([(k + 1, np.eye(n)), (k, -A)], B * u[k], np.linalg.inv(W))
     for k in range(N):
-        J = np.zeros((1, n * N)); J[:, block(k)] = C; add(J, np.array([y[k]]), np.linalg.inv(V))
+        add([(k, C)], np.array([y[k]]), np.linalg.inv(V))
     X, *_ = np.linalg.lstsq(np.vstack(rows), np.concatenate(rhs), rcond=None)
     np.testing.assert_allclose(post, X[block(N - 1)], rtol=1e-6, atol=1e-9)
     # And the posterior covariance is the marginal of the batch information matrix's inverse.

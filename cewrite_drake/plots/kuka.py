@@ -95,18 +95,22 @@ def fig13(learned, constant, path) -> Path:
 
 
 def fig14(results: dict, path) -> Path:
-    """Fig. 14: letters written with the weights learned from G (one panel per letter)."""
+    """Fig. 14: letters written with the weights learned from G (one panel per run; with four runs,
+    the paper's local-frame weights on top, the global-frame control below)."""
     plt = pyplot()
     path = Path(path)
-    fig, axes = plt.subplots(1, len(results), figsize=(5 * len(results), 5))
-    for ax, (name, r) in zip(np.atleast_1d(axes), results.items()):
+    cols = 2 if len(results) == 4 else len(results)
+    rows = len(results) // cols
+    fig, axes = plt.subplots(rows, cols, figsize=(5 * cols, 5 * rows))
+    for ax, (name, r) in zip(np.ravel(axes), results.items()):
         w = r.trace["writing"]
         p = r.plan.p_ref * 1000
         ax.plot(-p[:, 1], p[:, 0], "r--", lw=1, label="reference")
         ax.plot(-r.trace["pen_tip"][w, 1] * 1000, r.trace["pen_tip"][w, 0] * 1000, "k", lw=0.9, label="pen")
         _draw_ellipses(ax, r.plan, every=40, size_mm=5.0, lw=0.6)
         _letter_axes(ax)
-        ax.set_title(f"{name}: RMSE {r.metrics['tracking_rmse_mm']:.2f} mm", fontsize=9)
+        ax.set_title(f"{name}: RMSE {r.metrics['tracking_rmse_mm']:.2f} mm, contour {r.metrics['contour_rmse_mm']:.2f} mm",
+                     fontsize=9)
         ax.legend(fontsize=7)
     return _save(fig, path)
 
