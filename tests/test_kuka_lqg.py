@@ -245,3 +245,29 @@ def test_bad_lqg_keys_are_one_line_errors_and_write_nothing(case, tmp_path, caps
 def test_sensor_defaults_are_an_iiwa_class_arm():
     s = KukaSensors()
     assert s.encoder_noise_rad == 2e-5 and s.ft_noise_N == 0.05 and s.ft_cutoff_hz == 100.0
+
+
+def test_weights_in_the_global_frame_are_the_weights_own_world_matrices(g_cost_file):
+    # Oracle: a letter written with its own weights is its own plan in either frame; another
+    # letter's weights in the global frame are that letter's world Q_t (placed alike), in time.
+    from cewrite_drake.artifacts import CostModel
+    from cewrite_drake.robots.kuka.config import KukaRobot
+    from cewrite_drake.robots.kuka.plan import R_WL, make_plan
+
+    g = CostModel.load(g_cost_file)
+    section = KukaRobot(tool_model="point_mass")
+    own = make_plan(section, g, settle_s=0.5, writing_s=2.0)
+    for frame in ("local", "global"):
+        p = make_plan(dataclasses.replace(section, weights_frame=frame), g, g, settle_s=0.5, writing_s=2.0)
+        np.testing.assert_allclose(p.Q, own.Q, rtol=1e-9, atol=1e-6 * np.abs(own.Q).max())
+    # A turned copy of G (x_ref, Q, demos turned by R): the local frame follows the letter (G's
+    # weights come out turned), the global frame does not (G's world matrices as they are).
+    c, s_ = np.cos(0.7), np.sin(0.7)
+    R = np.array([[c, -s_], [s_, c]])
+    turned = dataclasses.replace(g, x_ref=g.x_ref @ R.T, Q=R @ g.Q @ R.T, demos=g.demos @ R.T)
+    loc = make_plan(section, turned, g, settle_s=0.5, writing_s=2.0)
+    glob = make_plan(dataclasses.replace(section, weights_frame="global"), turned, g, settle_s=0.5, writing_s=2.0)
+    tol = 1e-6 * np.abs(own.Q).max()
+    np.testing.assert_allclose(glob.Q, R_WL @ g.Q @ R_WL.T / own.scale**2, rtol=1e-9, atol=tol)
+    np.testing.assert_allclose(loc.Q, R_WL @ R @ g.Q @ R.T @ R_WL.T / own.scale**2, rtol=1e-6, atol=tol)
+    assert not np.allclose(loc.Q, glob.Q, rtol=0.05)
