@@ -1,7 +1,8 @@
 # Fig. 13: write "G" (LASA GShape, encoded on the fly with seed 0) 10 cm tall on the table with
 # the LQR impedance of its learned Q_t; the same 4 N push along the local normal, 0.2 s long,
-# once in a compliant section (t = 7.4 s, normal stiffness ~ 800 N/m) and once in a stiff
-# section (t = 9.4 s, ~ 2500 N/m). Friction pen/paper 0.3 (models/kuka), pen force 2 N.
+# once in a compliant section (t = 7.4 s, normal stiffness ~ 890 N/m) and once in a stiff
+# section (t = 9.4 s, ~ 2900 N/m). Friction pen/paper 0.3 (models/kuka), pen force 2 N. The LQR is
+# designed on the arm's apparent mass at the pen tip; the controller acts on the exact state.
 #   cewrite simulate kuka_write_G --out runs/kuka_G/
 letter:
   shape: GShape
