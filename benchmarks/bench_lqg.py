@@ -1,14 +1,14 @@
 """LQG study of the KUKA's G (issue item 4): perfect / finite_difference / kalman on the same noisy
 sensors, seeded random pushes; the filter's bandwidth trade-off; prints JSON.
 
-    python benchmarks/bench_lqg.py [--seeds 10] [--pushes 4] [--noise 2e-5 1e-4]
+    python benchmarks/bench_lqg.py [--seeds 10 [4]] [--pushes 4] [--noise 2e-5 1e-4]
                                    [--bandwidths 12 25 50 100] [--sweep-seeds 3]
                                    [--period 0.001] [--workers 2] [--report reports/kuka_lqg.md]
 
 Every run is the shipped ``kuka_write_G_lqg`` (encoders, wrist F/T sensor, the apparent-mass LQR)
 with the estimator, the encoder noise and the controller period set, and ``--pushes`` random
 pushes drawn from the seed (random time, in-plane direction, 2-5 N, 0.2 s); the seed also seeds
-the sensors. Ratios are per seed (the same sensors and pushes), then the median over seeds.
+the sensors. ``--seeds`` gives one count for every noise level, or one per level. Ratios are per seed (the same sensors and pushes), then the median over seeds.
 """
 
 from __future__ import annotations
@@ -43,7 +43,7 @@ def ratio_table(rows_by_seed: dict, a: str, b: str, key: str) -> float:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--seeds", type=int, nargs="+", default=[10], help="seeds per noise level (one, or one per level)")
     ap.add_argument("--pushes", type=int, default=4)
     ap.add_argument("--noise", type=float, nargs="+", default=[2e-5, 1e-4], help="encoder noise levels [rad]")
     ap.add_argument("--bandwidths", type=float, nargs="*", default=[12.0, 25.0, 50.0, 100.0])
@@ -52,15 +52,18 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--report", help="write the Markdown tables here")
     args = ap.parse_args(argv)
-    if args.seeds < 1 or args.pushes < 0 or args.workers < 1 or not all(n >= 0 for n in args.noise):
-        print("error: need --seeds >= 1, --pushes >= 0, --workers >= 1 and non-negative noise", file=sys.stderr)
+    seeds = args.seeds * len(args.noise) if len(args.seeds) == 1 else args.seeds
+    if (len(seeds) != len(args.noise) or min(seeds) < 1 or args.pushes < 0 or args.workers < 1
+            or not all(n >= 0 for n in args.noise)):
+        print("error: need one --seeds count (>= 1) or one per noise level, --pushes >= 0, --workers >= 1 and "
+              "non-negative noise", file=sys.stderr)
         return 2
     t0, load0 = time.time(), load_now()
     g = encode_once("GShape", scratch())
     base = ["letter.shape=''", f"letter.artifact={g}", f"robot.controller_period={args.period}"]
     cases, keys = [], []
-    for noise in args.noise:
-        for seed in range(args.seeds):
+    for noise, n_seeds in zip(args.noise, seeds):
+        for seed in range(n_seeds):
             for est in ESTIMATORS:
                 cases.append(("kuka_write_G_lqg", base + [f"random_seed={seed}", f"robot.estimator={est}",
                                                           f"robot.sensors.encoder_noise_rad={noise}"],
@@ -120,13 +123,13 @@ def write_report(args, out) -> None:
     from pathlib import Path
 
     lines = ["# KUKA LQG study (G, random pushes)", "",
-             f"`python benchmarks/bench_lqg.py --seeds {args.seeds} --pushes {args.pushes} --noise "
+             f"`python benchmarks/bench_lqg.py --seeds {' '.join(map(str, args.seeds))} --pushes {args.pushes} --noise "
              f"{' '.join(f'{n:g}' for n in args.noise)} --bandwidths {' '.join(f'{b:g}' for b in args.bandwidths)} "
-             f"--sweep-seeds {args.sweep_seeds} --period {args.period:g}`; {args.seeds} seeds x {args.pushes} random pushes "
+             f"--sweep-seeds {args.sweep_seeds} --period {args.period:g}`; {'/'.join(map(str, args.seeds))} seeds x {args.pushes} random pushes "
              "(2-5 N, 0.2 s, random in-plane direction); ratios are per seed, median over seeds. The scenario is "
              "`kuka_write_G_lqg` with the estimator, the encoder noise and the controller period set.", ""]
     for noise, level in out["levels"].items():
-        lines += [f"## Encoder noise {float(noise):g} rad", ""]
+        lines += [f"## Encoder noise {float(noise):g} rad ({len(level['runs'])} seeds)", ""]
         rows = [[est] + [level["medians"][est][k] for k in KEYS] for est in ESTIMATORS]
         lines += [table(rows, ["estimator"] + list(KEYS)), ""]
         lines += [table([[k, v] for k, v in level["ratios"].items()], ["ratio (median over seeds)", "value"]), ""]
