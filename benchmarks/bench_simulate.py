@@ -97,7 +97,7 @@ def profile_loop(s, seconds: float = 1.0) -> dict:
         "kalman_posterior_s (prediction with M^-1, update)": cumulative_in("sensing.py", "_CalcPosterior"),
         "wrist_sensor_s": cumulative_in("sensing.py", "CalcForce"),
         "encoders_s": cumulative_in("sensing.py", "CalcMeasurement"),
-        "perturbation_injector_s": cumulative("CalcSpatialForces", "CalcForce") - cumulative_in("sensing.py", "CalcForce"),
+        "perturbation_injector_s": cumulative("CalcSpatialForces", "CalcForce"),
         "pen_trace_s": cumulative("CalcPenTip", "CalcContactForce", "CalcInContact"),
         "advance_to_self_s (plant step, contact, framework, C++ systems)": advance_self,
     })
