@@ -21,6 +21,7 @@ import time
 import numpy as np
 
 from _study import encode_once, load_now, random_pushes, run_all, scratch, table
+from cewrite_drake.files import atomic_write_text
 
 ESTIMATORS = ("perfect", "finite_difference", "kalman")
 KEYS = ("realised_cost_per_s", "realised_cost_input_per_s", "force_chatter_N", "tracking_rmse_mm", "contour_rmse_mm",
@@ -120,7 +121,6 @@ def main(argv=None) -> int:
 
 
 def write_report(args, out) -> None:
-    from pathlib import Path
 
     lines = ["# KUKA LQG study (G, random pushes)", "",
              f"`python benchmarks/bench_lqg.py --seeds {' '.join(map(str, args.seeds))} --pushes {args.pushes} --noise "
@@ -140,7 +140,7 @@ def write_report(args, out) -> None:
     if out["errors"]:
         lines += ["Diverged runs:", ""] + [f"- {e['case']}: {e['error']}" for e in out["errors"]] + [""]
     lines += [f"Load average at start {out['machine']['load_average_1min_at_start']:.2f}; wall {out['wall_seconds']:.0f} s.", ""]
-    Path(args.report).write_text("\n".join(lines))
+    atomic_write_text(args.report, "\n".join(lines))
 
 
 if __name__ == "__main__":

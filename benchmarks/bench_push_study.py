@@ -26,12 +26,12 @@ import argparse
 import json
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 from scipy.stats import spearmanr
 
 from _study import encode_once, load_now, random_pushes, run_all, scratch, table
+from cewrite_drake.files import atomic_write_text
 from cewrite_drake.artifacts import CostModel
 from cewrite_drake.numerics.estimation import identify_second_order
 from cewrite_drake.robots.kuka.plan import letter_to_world
@@ -248,7 +248,7 @@ def write_report(args, out) -> None:
     if out["errors"]:
         lines += ["Diverged runs:", ""] + [f"- {e['case']}: {e['error']}" for e in out["errors"]] + [""]
     lines += [f"Load average at start {out['machine']['load_average_1min_at_start']:.2f}; wall {out['wall_seconds']:.0f} s.", ""]
-    Path(args.report).write_text("\n".join(lines))
+    atomic_write_text(args.report, "\n".join(lines))
 
 
 if __name__ == "__main__":
