@@ -8,7 +8,8 @@ Layers, each importing only the ones before it:
 4. :mod:`.robots` - one package per robot (Drake models, LeafSystems, kappa);
 5. :mod:`.plots` - figures;
 6. :mod:`.simulation` - the scenario, the one builder and runner, metrics, outputs;
-7. :mod:`.cli` - ``cewrite``.
+7. :mod:`.sweeps` - sweeps of encode / decode / simulate tasks on Dask (``cewrite sweep``);
+8. :mod:`.cli` - ``cewrite``.
 
 The entry points for scripts are collected in :mod:`cewrite_drake.api`.
 """

@@ -24,6 +24,8 @@ from .simulation.demo import run_demo
 from .simulation.outputs import simulate_to_folder
 from .simulation.robots import DRIVERS, driver_named
 from .simulation.scenario import load_scenario, shipped_scenarios
+from .sweeps.engine import run_sweep
+from .sweeps.spec import load_spec, shipped_sweeps
 
 
 def _parse_indices(text: str) -> list[int]:
@@ -159,6 +161,15 @@ def _cmd_decode(args) -> int:
     return 0
 
 
+def _cmd_sweep(args) -> int:
+    """Run a sweep spec; exit 0 if every task is ok, 1 if some ended error or crashed (see DIR/results.csv)."""
+    summary = run_sweep(load_spec(args.spec), Path(args.out), workers=args.workers, address=args.address,
+                        resume=args.resume, retries=args.retries, max_tasks=args.max_tasks, limit=args.limit,
+                        progress=not args.quiet)
+    print(summary.line())
+    return 0 if summary.error == 0 and summary.crashed == 0 else 1
+
+
 class _Parser(argparse.ArgumentParser):
     """An ArgumentParser whose usage errors are one line, like every other user error."""
 
@@ -214,6 +225,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output .npz joint trajectory")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_decode)
+
+    p = sub.add_parser("sweep", help="run a sweep (grid / random draws of encode, decode or simulate tasks) on Dask")
+    p.add_argument("spec", help=f"a sweep YAML file or a shipped sweep's name ({', '.join(shipped_sweeps())})")
+    p.add_argument("--out", required=True, help="output folder (results.csv, runs/<id>/...)")
+    p.add_argument("--workers", type=int, help="worker processes of the embedded cluster (default: as many as cores)")
+    p.add_argument("--address", help="an existing Dask scheduler, e.g. tcp://10.0.0.5:8786, instead of the embedded cluster")
+    p.add_argument("--resume", action="store_true", help="continue the sweep in --out: finished tasks are not run again")
+    p.add_argument("--retries", type=int, default=2, help="runs again of a task whose worker died (default %(default)s)")
+    p.add_argument("--max-tasks", type=int, help="allow more tasks than the default limit of 5000")
+    p.add_argument("--limit", type=int, help="run only the first N unfinished tasks (the rest later with --resume)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_sweep)
 
     p = sub.add_parser("demo", help="the main job: encode G, write it with the KUKA arm (pushed), record it for Meshcat")
     p.add_argument("--out", default="runs/demo", help="folder (default %(default)s)")

@@ -19,6 +19,7 @@ LAYERS = [
     ("cewrite_drake.robots",),
     ("cewrite_drake.plots",),
     ("cewrite_drake.simulation",),
+    ("cewrite_drake.sweeps",),
     ("cewrite_drake.api", "cewrite_drake.cli"),
 ]
 #: The layers that must not import pydrake (nor anything above them).

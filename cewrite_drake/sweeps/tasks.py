@@ -1,0 +1,439 @@
+"""Tasks: a spec expanded into plain dicts, and the function a worker runs on one of them.
+
+A task is ``{"id", "job", "params", "base", "options"}`` of plain Python values (no pydrake
+object crosses a process): ``params`` are the swept keys and their values, ``base`` what the job
+starts from, already resolved on the driver (the scenario as YAML text, a cost model's bytes, the
+encode settings), so that a worker on another machine needs no file of the driver's. Every task
+is checked on the driver while the spec is expanded (its scenario built, its settings
+constructed), so a bad value is one ``error:`` line before anything runs.
+
+:func:`execute` returns ``{"id", "status", "error", "metrics", "files", "wall_s", "cpu_s",
+"worker", "started"}``: status ``ok`` or ``error`` (the exception's first line; an error is
+deterministic for a seeded task and is not retried). ``crashed`` is the engine's: the worker
+process died running the task more times than allowed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import json
+import os
+import socket
+import tempfile
+import time
+import traceback
+from dataclasses import asdict
+from pathlib import Path
+
+from distributed import get_worker
+from pydrake.common.yaml import yaml_dump_typed, yaml_load, yaml_load_typed
+from threadpoolctl import threadpool_limits
+
+from ..artifacts import CostModel
+from ..errors import UserError
+from ..learning.data import lasa_shapes, load_lasa
+from ..learning.decode import DecodeSettings
+from ..learning.encode import EncodeSettings, encode
+from ..learning.heldout import cost_model_gaussian, leave_one_out, mean_covariance_model, tangent_normal_model
+from ..learning.letters import LetterSource, load_cost
+from ..simulation.metrics import json_safe
+from ..simulation.outputs import simulate_to_folder
+from ..simulation.robots import DRIVERS, driver_named
+from ..simulation.runner import run
+from ..simulation.scenario import Recording, load_scenario, scenario_path
+from . import peers as peer_models
+from .spec import DEFAULT_MAX_TASKS, SweepSpec, draw, grid_points, task_id
+
+#: Peer models of the encode job on a held-out demo: name -> f(training demos (D, T, 2), seed).
+PEERS = {
+    "mean": lambda demos, seed: mean_covariance_model(demos),
+    "tangent_normal": lambda demos, seed: tangent_normal_model(demos),
+    "gmr": lambda demos, seed: peer_models.gmr_model(demos, seed=seed),
+    "promp": lambda demos, seed: peer_models.promp_model(demos),
+}
+_PEER_PACKAGES = {"gmr": peer_models.GMM, "promp": peer_models.ProMP}
+
+
+def _first_line(text: str) -> str:
+    lines = str(text).strip().splitlines()
+    return lines[0] if lines else ""
+
+
+def _typed_settings(cls, values: dict, where: str):
+    """``cls(**values)`` with unknown keys and wrong types as one-line user errors."""
+    fields = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(values) - fields)
+    if unknown:
+        raise UserError(f"{where}: unknown key {unknown[0]!r}")
+    try:
+        return cls(**values)
+    except TypeError as e:  # a string where a number belongs: the comparisons in __post_init__
+        raise UserError(f"{where}: a value has the wrong type ({_first_line(e)})") from None
+
+
+def _read_files(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def _expand_shapes(key, values, shapes):
+    """``shape: all`` (alone or in a list) -> every LASA shape, in the dataset's order."""
+    return list(shapes) if key == "shape" and "all" in values else values
+
+
+# --------------------------------------------------------------------------------- jobs
+
+
+class EncodeJob:
+    """Algorithm 1 on a LASA shape; with ``heldout``, ours and the spec's peers scored on that demo.
+
+    Keys: ``shape`` (a LASA name, or ``all``), ``heldout`` (a demo index, or null: train on all
+    seven), and any :class:`EncodeSettings` field (``seed``, ``iterations``, ...). Metrics:
+    ``final_nll``, ``initial_nll``; with a held-out demo, per model ``<model>.loglik_per_step``
+    and ``<model>.rmse``, ``rmse_ratio`` (ours over the plain mean) and ``heldout_nll_per_step``
+    (ours). Artifact: ``cost.npz``.
+    """
+
+    own_keys = ("shape", "heldout")
+
+    def prepare(self, spec: SweepSpec, where: str) -> dict:
+        unknown = [p for p in spec.peers if p not in PEERS]
+        if unknown:
+            raise UserError(f"{where}: unknown peer {unknown[0]!r}; valid: {', '.join(PEERS)}")
+        missing = [p for p in spec.peers if p in _PEER_PACKAGES and _PEER_PACKAGES[p] is None]
+        if missing:
+            raise UserError(f"{where}: the {missing[0]} peer needs its package: pip install 'cewrite-drake[bench]'")
+        if spec.base in ("", "default"):
+            settings = {}
+        else:
+            path = Path(spec.base)
+            if not path.is_absolute():
+                path = Path(spec.source).parent / path
+            if not path.is_file():
+                raise UserError(f"{where}: base {spec.base!r}: no such encode-settings file")
+            try:
+                settings = asdict(yaml_load_typed(schema=EncodeSettings, filename=str(path)))
+            except UserError as e:
+                raise UserError(f"{path}: {e}") from None
+            except Exception as e:  # noqa: BLE001 - unknown keys, wrong types: the user's YAML
+                raise UserError(f"{path}: {_first_line(e)}") from None
+        return {"settings": settings, "shapes": lasa_shapes()}
+
+    def expand(self, key, values, prepared):
+        return _expand_shapes(key, values, prepared["shapes"])
+
+    def build(self, params: dict, prepared: dict, where: str) -> dict:
+        shape = params.get("shape")
+        if shape not in prepared["shapes"]:
+            raise UserError(f"{where}: the encode job needs 'shape', one of the LASA shapes or 'all', got {shape!r}")
+        heldout = params.get("heldout")
+        if heldout is not None and not (isinstance(heldout, int) and 0 <= heldout < load_lasa(shape).n_demos):
+            raise UserError(f"{where}: heldout must be a demo index of {shape} (0..6) or null, got {heldout!r}")
+        values = {**prepared["settings"], **{k: v for k, v in params.items() if k not in self.own_keys}}
+        return {"settings": asdict(_typed_settings(EncodeSettings, values, where))}
+
+    def run(self, params, base, options):
+        settings = EncodeSettings(**base["settings"])
+        demos = load_lasa(params["shape"])
+        heldout = params.get("heldout")
+        train, held = (demos, None) if heldout is None else leave_one_out(demos, heldout)
+        model = encode(train, settings)
+        metrics = {"final_nll": model.meta["final_nll"], "initial_nll": model.meta["initial_nll"],
+                   "encode_s": model.meta["elapsed_seconds"]}
+        if held is not None:
+            scores = {"ours": cost_model_gaussian(model).scores(held)}
+            for name in options.get("peers", ()):
+                t0 = time.perf_counter()
+                scores[name] = {**PEERS[name](train.positions, settings.seed).scores(held),
+                                "fit_s": time.perf_counter() - t0}
+            metrics.update(scores)
+            metrics["heldout_nll_per_step"] = -scores["ours"]["loglik_per_step"]
+            if "mean" in scores:
+                metrics["rmse_ratio"] = scores["ours"]["rmse"] / scores["mean"]["rmse"]
+        files = {}
+        if options.get("artifacts"):
+            with tempfile.TemporaryDirectory() as tmp:
+                files["cost.npz"] = model.save(Path(tmp) / "cost.npz").read_bytes()
+        return metrics, files
+
+
+def _yaml_value(value) -> str:
+    """``value`` as YAML flow text that reads back as the same types (a float stays a float:
+    YAML 1.1 reads ``1e-05`` as a string, so exponents get a mantissa with a dot)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if value is None:
+        return "null"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        text = repr(value)
+        if text in ("nan", "inf", "-inf"):
+            return {"nan": ".nan", "inf": ".inf", "-inf": "-.inf"}[text]
+        if "e" in text and "." not in text.split("e")[0]:
+            mantissa, exponent = text.split("e")
+            text = f"{mantissa}.0e{exponent}"
+        return text
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, list):
+        return "[" + ", ".join(_yaml_value(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{_yaml_value(str(k))}: {_yaml_value(v)}" for k, v in value.items()) + "}"
+    raise UserError(f"cannot write {value!r} as a YAML value")
+
+
+def _parse_key(key: str) -> list:
+    """``"perturbations[0].window"`` -> ``["perturbations", 0, "window"]``."""
+    parts = []
+    for name in key.split("."):
+        head, *indices = name.replace("]", "").split("[")
+        parts.append(head)
+        parts.extend(int(i) for i in indices)
+    return parts
+
+
+def scenario_overrides(tree: dict, params: dict, where: str) -> list[str]:
+    """``key=value`` overrides of :func:`load_scenario` for swept keys, some with list indices.
+
+    A key without an index is one override. A key with an index (``perturbations[0].window``)
+    changes the list it indexes: the list is copied from the base scenario's ``tree``, every
+    swept element set, and the whole list given as one override of the mapping path before it.
+    """
+    plain, lists = [], {}
+    for key, value in params.items():
+        parts = _parse_key(key)
+        first = next((i for i, p in enumerate(parts) if isinstance(p, int)), None)
+        if first is None:
+            plain.append(f"{key}={_yaml_value(value)}")
+            continue
+        prefix = ".".join(parts[:first])
+        if prefix not in lists:
+            node = tree
+            for p in parts[:first]:
+                node = node.get(p) if isinstance(node, dict) else None
+            if not isinstance(node, list):
+                raise UserError(f"{where}: {key}: the base scenario's {prefix!r} is not a list")
+            lists[prefix] = yaml_load(data="v: " + _yaml_value(node))["v"]  # a deep copy
+        node = lists[prefix]
+        rest = parts[first:]
+        for i, p in enumerate(rest[:-1]):
+            try:
+                node = node[p]
+            except (IndexError, KeyError, TypeError):
+                raise UserError(f"{where}: {key}: the base scenario has no {''.join(map(str, rest[:i + 1]))!r}") from None
+        try:
+            if isinstance(rest[-1], int) and not (isinstance(node, list) and 0 <= rest[-1] < len(node)):
+                raise IndexError
+            node[rest[-1]] = value
+        except (IndexError, TypeError):
+            raise UserError(f"{where}: {key}: index out of range in the base scenario") from None
+    return plain + [f"{prefix}={_yaml_value(v)}" for prefix, v in lists.items()]
+
+
+class SimulateJob:
+    """A writing scenario run (the ``cewrite simulate`` runner); keys are scenario keys.
+
+    Keys: any scenario field path, with list indices (``robot.control_cost_R``,
+    ``perturbations[0].window``, ``random_seed``). Metrics: the run's ``metrics.json``
+    (:data:`cewrite_drake.simulation.metrics.SCHEMA`). A diverged run is an ``error`` naming the
+    simulated time. Artifacts: the ``cewrite simulate`` output folder (recording included when
+    the scenario records); without artifacts, nothing is recorded.
+    """
+
+    own_keys = ()
+
+    def prepare(self, spec, where):
+        path = scenario_path(spec.base)
+        base = load_scenario(path)
+        return {"path": path, "tree": yaml_load(data=yaml_dump_typed(base))}
+
+    def expand(self, key, values, prepared):
+        return values
+
+    def build(self, params, prepared, where):
+        overrides = scenario_overrides(prepared["tree"], params, where)
+        try:
+            scenario = load_scenario(prepared["path"], overrides)
+        except UserError as e:
+            raise UserError(f"{where}: {e}") from None
+        return {"scenario_yaml": yaml_dump_typed(scenario)}
+
+    def run(self, params, base, options):
+        with tempfile.TemporaryDirectory() as tmp:
+            path = Path(tmp) / "scenario.yaml"
+            path.write_text(base["scenario_yaml"])
+            scenario = load_scenario(path)
+            if options.get("artifacts"):
+                out = Path(tmp) / "out"
+                metrics = simulate_to_folder(scenario, out)
+                return metrics, _read_files(out)
+            scenario = dataclasses.replace(scenario, recording=Recording(enabled=False))
+            return json_safe(run(scenario).metrics), {}
+
+
+class DecodeJob:
+    """Algorithm 2 on a robot (``cewrite decode``).
+
+    Base: ``default`` (each task names a LASA ``shape``, encoded with the task's ``seed``) or a
+    cost model .npz (its bytes travel with the task). Keys: ``robot``, ``shape``,
+    ``encode_iterations`` and any :class:`DecodeSettings` field. Metrics: the decoder's
+    (``pen_rmse_mm``, ...), ``initial_cost``, ``final_cost``, ``decode_s``. Artifact: ``decoded.npz``.
+    """
+
+    own_keys = ("robot", "shape", "encode_iterations")
+
+    def prepare(self, spec, where):
+        if spec.base in ("", "default"):
+            return {"cost": None, "shapes": lasa_shapes()}
+        path = Path(spec.base)
+        if not path.is_absolute():
+            path = Path(spec.source).parent / path
+        CostModel.load(path)  # a bad file is refused now, not on every worker
+        return {"cost": path.read_bytes(), "shapes": lasa_shapes()}
+
+    def expand(self, key, values, prepared):
+        return _expand_shapes(key, values, prepared["shapes"])
+
+    def build(self, params, prepared, where):
+        decoders = [d.name for d in DRIVERS if d.decode is not None]
+        robot = params.get("robot", decoders[0])
+        if robot not in decoders:
+            raise UserError(f"{where}: unknown robot {robot!r} for decoding; valid: {', '.join(decoders)}")
+        if prepared["cost"] is None and params.get("shape") not in prepared["shapes"]:
+            raise UserError(f"{where}: with base 'default' every decode task needs a LASA 'shape', got {params.get('shape')!r}")
+        if prepared["cost"] is not None and "shape" in params:
+            raise UserError(f"{where}: 'shape' conflicts with the base cost model {where}")
+        letter = LetterSource(shape=params.get("shape", ""), encode_iterations=params.get("encode_iterations", 0))
+        letter.validate(where)
+        values = {k: v for k, v in params.items() if k not in self.own_keys}
+        settings = asdict(_typed_settings(DecodeSettings, values, where))
+        return {"robot": robot, "settings": settings, "cost": prepared["cost"],
+                "letter": {"shape": letter.shape, "encode_iterations": letter.encode_iterations}}
+
+    def run(self, params, base, options):
+        settings = DecodeSettings(**base["settings"])
+        with tempfile.TemporaryDirectory() as tmp:
+            if base["cost"] is not None:
+                path = Path(tmp) / "cost.npz"
+                path.write_bytes(base["cost"])
+                cost = CostModel.load(path)
+            else:
+                cost = load_cost(LetterSource(**base["letter"]), settings.seed)
+            result = driver_named(base["robot"]).decode(cost, settings, progress=False)
+            metrics = {**result.meta["metrics"], "initial_cost": result.meta["initial_cost"],
+                       "final_cost": result.meta["final_cost"], "decode_s": result.meta["elapsed_seconds"]}
+            files = {"decoded.npz": result.save(Path(tmp) / "decoded.npz").read_bytes()} if options.get("artifacts") else {}
+        return metrics, files
+
+
+def _import_function(name: str, where: str):
+    module, _, attr = name.partition(":")
+    if not module or not attr:
+        raise UserError(f"{where}: function must be 'package.module:function', got {name!r}")
+    try:
+        fn = getattr(importlib.import_module(module), attr)
+    except (ImportError, AttributeError) as e:
+        raise UserError(f"{where}: cannot import {name!r} ({_first_line(e)})") from None
+    if not callable(fn):
+        raise UserError(f"{where}: {name!r} is not callable")
+    return fn
+
+
+class PythonJob:
+    """Your own function: ``function: package.module:name`` is called as ``f(params)`` on the
+    worker (the module must import there) and returns a JSON-able dict of metrics."""
+
+    own_keys = ()
+
+    def prepare(self, spec, where):
+        _import_function(spec.function, where)
+        return {"function": spec.function}
+
+    def expand(self, key, values, prepared):
+        return values
+
+    def build(self, params, prepared, where):
+        return {"function": prepared["function"]}
+
+    def run(self, params, base, options):
+        metrics = _import_function(base["function"], "python job")(dict(params))
+        if not isinstance(metrics, dict):
+            raise UserError(f"{base['function']} returned {type(metrics).__name__}, not a dict of metrics")
+        return metrics, {}
+
+
+JOB_TYPES = {"encode": EncodeJob(), "decode": DecodeJob(), "simulate": SimulateJob(), "python": PythonJob()}
+
+
+# ------------------------------------------------------------------------------ expanding
+
+
+def expand(spec: SweepSpec, *, max_tasks: int | None = None) -> list[dict]:
+    """Every task of ``spec``, checked (raises :class:`UserError` on the first bad one).
+
+    Order: the grid's product in file order, each point crossed with the random draws. More
+    than ``max_tasks`` (default :data:`DEFAULT_MAX_TASKS`) is refused before any task is built.
+    """
+    where = spec.source or "sweep spec"
+    job = JOB_TYPES[spec.job]
+    if spec.peers and spec.job != "encode":
+        raise UserError(f"{where}: peers belong to the encode job")
+    if spec.function and spec.job != "python":
+        raise UserError(f"{where}: function belongs to the python job")
+    prepared = job.prepare(spec, where)
+    points = grid_points(spec.grid, lambda k, v: job.expand(k, v, prepared)) if spec.grid else [{}]
+    draws = draw(spec)
+    limit = DEFAULT_MAX_TASKS if max_tasks is None else int(max_tasks)
+    count = len(points) * len(draws)
+    if count > limit:
+        hint = "" if max_tasks is not None else " (pass --max-tasks to allow more)"
+        raise UserError(f"{where}: the sweep has {count} tasks, more than the limit {limit}{hint}")
+    options = {"artifacts": bool(spec.artifacts), "peers": list(spec.peers)}
+    tasks, seen = [], set()
+    # The readable part of an id names what varies (a key with one value is the same for all).
+    varying = [k for k in spec.grid if len({json.dumps(p[k], default=str) for p in points}) > 1]
+    for point in points:
+        for k, values in enumerate(draws):
+            params = {**point, **values}
+            label = {**({"draw": k} if spec.distributions else {}), **{key: point[key] for key in varying}}
+            tid = task_id(label, params)
+            if tid in seen:
+                raise UserError(f"{where}: two tasks have the same parameters ({tid}); a grid list repeats a value")
+            seen.add(tid)
+            base = job.build(params, prepared, f"{where}: task {tid}")
+            tasks.append({"id": tid, "job": spec.job, "params": params, "base": base, "options": options})
+    return tasks
+
+
+# ------------------------------------------------------------------------------ executing
+
+
+def execute(task: dict) -> dict:
+    """Run one task (on a worker); never raises for the task's own errors."""
+    started = time.time()
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    metrics, files, status, error = {}, {}, "ok", ""
+    try:
+        # One BLAS thread per worker: the jobs' products are small (see encode.py).
+        with threadpool_limits(limits=1, user_api="blas"):
+            metrics, files = JOB_TYPES[task["job"]].run(task["params"], task["base"], task["options"])
+    except UserError as e:
+        status, error = "error", _first_line(e)
+    except Exception as e:  # noqa: BLE001 - any failure of a task is reported in its row, not raised
+        frame = traceback.extract_tb(e.__traceback__)[-1]
+        status = "error"
+        error = f"{type(e).__name__}: {_first_line(e)} (at {Path(frame.filename).name}:{frame.lineno})"
+    return {
+        "id": task["id"], "status": status, "error": error, "metrics": json_safe(metrics), "files": files,
+        "wall_s": time.perf_counter() - wall0, "cpu_s": time.process_time() - cpu0,
+        "worker": f"{socket.gethostname()}:{os.getpid()}", "started": started, "dask_worker": _dask_worker(),
+    }
+
+
+def _dask_worker() -> str:
+    """The Dask address of the worker running this (the engine recycles workers by it), or ""."""
+    try:
+        return get_worker().address
+    except ValueError:  # not on a Dask worker (called directly)
+        return ""
