@@ -217,17 +217,19 @@ def scenario_overrides(tree: dict, params: dict, where: str) -> list[str]:
             lists[prefix] = yaml_load(data="v: " + _yaml_value(node))["v"]  # a deep copy
         node = lists[prefix]
         rest = parts[first:]
+        def name(n):
+            return prefix + "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in rest[:n])
+
         for i, p in enumerate(rest[:-1]):
             try:
                 node = node[p]
             except (IndexError, KeyError, TypeError):
-                raise UserError(f"{where}: {key}: the base scenario has no {''.join(map(str, rest[:i + 1]))!r}") from None
-        try:
-            if isinstance(rest[-1], int) and not (isinstance(node, list) and 0 <= rest[-1] < len(node)):
-                raise IndexError
-            node[rest[-1]] = value
-        except (IndexError, TypeError):
-            raise UserError(f"{where}: {key}: index out of range in the base scenario") from None
+                raise UserError(f"{where}: {key}: the base scenario has no {name(i + 1)}") from None
+        if isinstance(rest[-1], int) and not (isinstance(node, list) and 0 <= rest[-1] < len(node)):
+            raise UserError(f"{where}: {key}: the base scenario has no {name(len(rest))}")
+        if isinstance(rest[-1], str) and not isinstance(node, dict):
+            raise UserError(f"{where}: {key}: {name(len(rest) - 1)} is not a mapping")
+        node[rest[-1]] = value
     return plain + [f"{prefix}={_yaml_value(v)}" for prefix, v in lists.items()]
 
 

@@ -1,0 +1,235 @@
+"""Sweep specs, task expansion, the tasks themselves (run in process) and the results table."""
+
+import csv
+import json
+import math
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet
+import pytest
+from hypothesis import given, settings, strategies as st
+from pydrake.common.yaml import yaml_load
+
+from cewrite_drake.cli import main
+from cewrite_drake.errors import UserError
+from cewrite_drake.learning.data import lasa_shapes, load_lasa
+from cewrite_drake.learning.heldout import leave_one_out, mean_covariance_model
+from cewrite_drake.simulation.scenario import load_scenario
+from cewrite_drake.sweeps import peers
+from cewrite_drake.sweeps.results import flatten, read_records, rows, write_record, write_tables
+from cewrite_drake.sweeps.spec import draw, grid_points, load_spec, shipped_sweeps
+from cewrite_drake.sweeps.tasks import _yaml_value, execute, expand
+
+HELPERS = "sweep_helpers:burn"
+
+
+def write_spec(tmp_path, text, name="spec.yaml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def test_shipped_sweeps_expand_to_the_documented_task_counts():
+    # (The 200 Monte Carlo tasks are counted, not built: building checks each task's scenario.)
+    mc = load_spec("kuka_push_monte_carlo")
+    assert len(grid_points(mc.grid)) * len(draw(mc)) == 200
+    assert len(expand(load_spec("kuka_R_tool_grid"))) == 6
+    loo = expand(load_spec("lasa_loo"))
+    assert {t["params"]["shape"] for t in loo} == set(lasa_shapes())
+    assert len({t["id"] for t in loo}) == len(loo)  # ids are unique, and stable:
+    assert [t["id"] for t in expand(load_spec("lasa_loo"))] == [t["id"] for t in loo]
+
+
+def test_random_draws_are_seeded_and_within_their_distributions(tmp_path):
+    path = write_spec(tmp_path, f"""
+job: python
+function: {HELPERS}
+grid: {{i: [0, 1]}}
+random:
+  n: 400
+  seed: 3
+  keys:
+    w: {{uniform: [1.0, 9.0], offset: [0.0, 0.2]}}
+    d: {{choice: [normal, tangent]}}
+    m: {{normal: [4.0, 1.0]}}
+    s: {{integers: [0, 5]}}
+""")
+    spec = load_spec(path)
+    a, b = draw(spec), draw(load_spec(path))
+    assert a == b and len(a) == 400
+    w = np.array([d["w"] for d in a])
+    assert np.all((w[:, 0] >= 1.0) & (w[:, 0] < 9.0)) and np.allclose(w[:, 1] - w[:, 0], 0.2)
+    m = np.array([d["m"] for d in a])
+    assert abs(m.mean() - 4.0) < 4 * 1.0 / math.sqrt(400) and abs(m.std() - 1.0) < 0.15
+    assert {d["d"] for d in a} == {"normal", "tangent"} and {d["s"] for d in a} == set(range(5))
+    tasks = expand(spec)
+    assert len(tasks) == 2 * 400
+    # Common random numbers: each grid point gets the same draws.
+    assert [t["params"]["w"] for t in tasks[:400]] == [t["params"]["w"] for t in tasks[400:]]
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.recursive(
+    st.none() | st.booleans() | st.integers(-10**9, 10**9) | st.floats(allow_nan=False, width=64)
+    | st.text(st.characters(codec="utf-8", exclude_categories=("Cs", "Cc")), max_size=8),
+    lambda children: st.lists(children, max_size=3), max_leaves=6))
+def test_yaml_values_read_back_as_the_same_value(value):
+    """Drake's YAML reader is the oracle (YAML 1.1 reads '1e-05' as text; ours must not)."""
+    back = yaml_load(data="v: " + _yaml_value(value))["v"]
+    assert back == value and type(back) is type(value)
+
+
+def test_indexed_scenario_keys_reach_the_scenario():
+    """perturbations[0].window and robot.control_cost_R in the task's scenario, the rest as the base's."""
+    spec = load_spec("kuka_push_monte_carlo")
+    spec.random.n = 6
+    task = expand(spec)[5]
+    scenario = load_scenario_text(task["base"]["scenario_yaml"])
+    base = load_scenario("kuka_write_G")
+    assert scenario.perturbations[0].window == task["params"]["perturbations[0].window"]
+    assert scenario.perturbations[0].direction == task["params"]["perturbations[0].direction"]
+    assert scenario.perturbations[1].magnitude_N == 0.0 and scenario.perturbations[1].window == [10.9, 10.901]
+    assert scenario.robot.control_cost_R == base.robot.control_cost_R
+    grid = expand(load_spec("kuka_R_tool_grid"))
+    values = {(t["params"]["robot.control_cost_R"], t["params"]["robot.tool_mass_kg"]) for t in grid}
+    assert {(load_scenario_text(t["base"]["scenario_yaml"]).robot.control_cost_R,
+             load_scenario_text(t["base"]["scenario_yaml"]).robot.tool_mass_kg) for t in grid} == values
+
+
+def load_scenario_text(text):
+    with tempfile.TemporaryDirectory() as tmp:
+        p = Path(tmp) / "s.yaml"
+        p.write_text(text)
+        return load_scenario(p)
+
+
+@pytest.mark.parametrize("text, message", [
+    ("job: train\ngrid: {seed: [0]}", "job must be one of"),
+    ("job: encode\ngrid: {shape: [GShape]}\ncolour: red", "colour"),
+    ("job: encode\ngrid: {shape: [GShape], iterationz: [3]}", "unknown key 'iterationz'"),
+    ("job: encode\ngrid: {shape: [GShape], seed: []}", "empty list"),
+    ("job: encode", "no parameters"),
+    ("job: encode\ngrid: {shape: [Gshape]}", "LASA shapes"),
+    ("job: encode\ngrid: {shape: [GShape], iterations: [-1]}", "iterations must be non-negative"),
+    ("job: encode\ngrid: {shape: [GShape], heldout: [7]}", "heldout must be"),
+    ("job: encode\ngrid: {shape: [GShape, GShape]}", "repeats a value"),
+    ("job: python\nfunction: sweep_helpers:burn\nrandom: {n: 3, keys: {x: {uniform: [2, 1]}}}", "need low < high"),
+    ("job: python\nfunction: sweep_helpers:burn\nrandom: {n: 3, keys: {x: {normal: [0, -1]}}}", "must be positive"),
+    ("job: python\nfunction: sweep_helpers:burn\nrandom: {n: 3, keys: {x: {poisson: [1]}}}", "unknown field 'poisson'"),
+    ("job: python\nfunction: sweep_helpers:burn\nrandom: {n: 0, keys: {x: {uniform: [0, 1]}}}", "random.n"),
+    ("job: python\nfunction: nosuch.module:f\ngrid: {i: [0]}", "cannot import"),
+    ("job: simulate\nbase: kuka_write_G\ngrid: {robot.control_cost_R: [-1.0]}", "control_cost_R"),
+    ("job: simulate\nbase: kuka_write_G\ngrid: {'perturbations[5].window': [[1, 2]]}", "has no perturbations[5]"),
+    ("job: simulate\nbase: kuka_write_G\ngrid: {robot.colour: [1]}", "colour"),
+    ("job: simulate\nbase: kuka_write_G\ngrid: {'perturbations[0]]': [1]}", "is not a key"),
+    ("job: python\nfunction: sweep_helpers:burn\ngrid: {i: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]}\n", "more than the limit 5"),
+])
+def test_bad_specs_give_one_line_and_write_nothing(tmp_path, capsys, text, message):
+    path = write_spec(tmp_path, text)
+    out = tmp_path / "out"
+    extra = ["--max-tasks", "5"] if "limit 5" in message else []
+    assert main(["sweep", str(path), "--out", str(out), "--quiet", *extra]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and err.count("\n") == 1 and message in err, err
+    assert not out.exists()
+
+
+def test_more_tasks_than_the_default_limit_need_max_tasks(tmp_path, capsys):
+    path = write_spec(tmp_path, f"job: python\nfunction: {HELPERS}\ngrid: {{i: {list(range(80))}, j: {list(range(80))}}}")
+    assert main(["sweep", str(path), "--out", str(tmp_path / "o"), "--quiet"]) == 2
+    assert "6400 tasks, more than the limit 5000 (pass --max-tasks" in capsys.readouterr().err
+    assert len(expand(load_spec(path), max_tasks=6400)) == 6400
+
+
+def test_an_unreachable_address_is_a_clean_error_within_seconds(tmp_path, capsys):
+    path = write_spec(tmp_path, f"job: python\nfunction: {HELPERS}\ngrid: {{i: [0]}}")
+    t0 = time.perf_counter()
+    assert main(["sweep", str(path), "--out", str(tmp_path / "o"), "--address", "tcp://127.0.0.1:9", "--quiet"]) == 2
+    assert time.perf_counter() - t0 < 15
+    assert "no Dask scheduler reached within 5 s" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
+def test_encode_task_scores_ours_and_the_peers_on_the_held_out_demo():
+    """One lasa_loo task, short: the metrics are the held-out module's numbers on the same fold."""
+    path = shipped_sweeps()["lasa_loo"]
+    spec = load_spec(path)
+    spec.grid = {"shape": ["GShape"], "heldout": [6], "seed": [0], "iterations": [3]}
+    (task,) = expand(spec)
+    result = execute(task)
+    assert result["status"] == "ok", result["error"]
+    m = result["metrics"]
+    train, held = leave_one_out(load_lasa("GShape"), 6)
+    assert m["mean"]["loglik_per_step"] == pytest.approx(mean_covariance_model(train).loglik_per_step(held))
+    assert m["rmse_ratio"] == pytest.approx(m["ours"]["rmse"] / m["mean"]["rmse"])
+    assert m["heldout_nll_per_step"] == pytest.approx(-m["ours"]["loglik_per_step"])
+    assert m["tangent_normal"]["rmse"] == pytest.approx(m["mean"]["rmse"])  # the same per-time mean
+    for name in ("gmr", "promp"):
+        assert math.isfinite(m[name]["loglik_per_step"]) and m[name]["rmse"] < 3 * m["mean"]["rmse"]
+
+
+def test_a_failing_task_is_an_error_row_naming_the_exception(tmp_path):
+    path = write_spec(tmp_path, f"job: python\nfunction: {HELPERS}\ngrid: {{i: [0], dir: ['{tmp_path}'], fail: [true]}}")
+    (task,) = expand(load_spec(path))
+    result = execute(task)
+    assert result["status"] == "error"
+    assert result["error"].startswith("ValueError: task 0 fails on purpose (at sweep_helpers.py:")
+
+
+def test_gmr_conditioning_matches_the_gmr_package():
+    rng = np.random.default_rng(1)
+    X = np.column_stack([np.tile(np.linspace(0, 5, 60), 4), rng.normal(size=(240, 2)) + np.linspace(0, 3, 240)[:, None]])
+    gmm = peers.GMM(n_components=3, random_state=0)
+    gmm.from_samples(X)
+    s = np.array([0.3, 2.0, 4.7])
+    mean, cov = peers.gmr_condition(gmm.priors, gmm.means, gmm.covariances, s)
+    for k, sk in enumerate(s):
+        mvn = gmm.condition([0], [sk]).to_mvn()
+        np.testing.assert_allclose(mean[k], mvn.mean, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(cov[k], mvn.covariance, rtol=1e-9, atol=1e-9)
+
+
+def test_promp_per_step_covariance_is_the_packages_trajectory_covariance():
+    demos = load_lasa("GShape").positions[:6, ::20]
+    model = peers.promp_model(demos, floor=1e-12)
+    promp = peers.ProMP(n_dims=2, n_weights_per_dim=peers.PROMP_WEIGHTS)
+    t = np.linspace(0, 1, demos.shape[1])
+    promp.imitate(np.tile(t, (6, 1)), demos)
+    np.testing.assert_allclose(model.mean, promp.mean_trajectory(t))
+    # The diagonal of each step's block is the package's own per-coordinate variance (+ noise).
+    np.testing.assert_allclose(np.diagonal(model.cov, axis1=1, axis2=2), promp.var_trajectory(t) + promp.variance,
+                               rtol=1e-6)
+
+
+def test_results_table_flattens_metrics_and_keeps_every_row(tmp_path):
+    tasks = [{"id": f"t{i}", "params": {"shape": "G", "window": [1.0, 1.2 + i]}} for i in range(3)]
+    metrics = {"ours": {"rmse": 1.5}, "perturbations": [{"deviation_mm": 2.0}], "shape": "x", "curve": [1, 2]}
+    for i, task in enumerate(tasks[:2]):
+        record = {"id": task["id"], "status": ["ok", "crashed"][i], "error": "", "attempts": 1, "wall_s": 0.5,
+                  "cpu_s": 0.4, "worker": "w", "metrics": metrics if i == 0 else {}}
+        write_record(tmp_path, task, record, {"cost.npz": b"abc"} if i == 0 else {})
+    records = read_records(tmp_path)
+    assert set(records) == {"t0", "t1"} and (tmp_path / "runs" / "t0" / "cost.npz").read_bytes() == b"abc"
+    paths = write_tables(tmp_path, tasks, records)
+    table = list(csv.DictReader(open(paths[0])))
+    assert [r["id"] for r in table] == ["t0", "t1"] and [r["status"] for r in table] == ["ok", "crashed"]
+    assert table[0]["ours.rmse"] == "1.5" and table[0]["perturbations[0].deviation_mm"] == "2.0"
+    assert table[0]["metric.shape"] == "x" and table[0]["shape"] == "G"  # a metric named like a parameter
+    assert json.loads(table[0]["window"]) == [1.0, 1.2] and json.loads(table[0]["curve"]) == [1, 2]
+    assert flatten({"a": {"b": [{"c": 1}]}}) == {"a.b[0].c": 1}
+    columns, _ = rows(tasks, records)
+    assert columns[:7] == ["id", "status", "error", "attempts", "wall_s", "cpu_s", "worker"]
+    if len(paths) == 2:  # pyarrow installed
+        t = pyarrow.parquet.read_table(paths[1]).to_pylist()
+        assert [r["id"] for r in t] == ["t0", "t1"] and t[0]["ours.rmse"] == 1.5
+
+
+def test_a_missing_spec_and_a_bad_yaml_are_one_line(tmp_path, capsys):
+    assert main(["sweep", str(tmp_path / "none.yaml"), "--out", str(tmp_path / "o")]) == 2
+    assert "no sweep spec file or shipped sweep named" in capsys.readouterr().err
+    bad = write_spec(tmp_path, "job: [encode")
+    with pytest.raises(UserError, match="not valid YAML"):
+        load_spec(bad)
