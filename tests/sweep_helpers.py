@@ -30,6 +30,11 @@ def burn(params):
     return {"loops": n, "pid": os.getpid()}
 
 
+def burn_case(params):
+    """:func:`burn` with the keys of ``params["case"]`` (one grid key pairing ``i`` and ``kill``)."""
+    return burn({**params, **params["case"]})
+
+
 def runs(folder):
     """i -> list of pids that ran task i."""
     out = {}

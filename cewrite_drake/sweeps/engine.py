@@ -142,7 +142,8 @@ def dask_client(*, workers: int | None, address: str | None, connect_timeout_s: 
         raise UserError(f"--workers must be at least 1, got {n}")
     with dask.config.set(local_config()):
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                               dashboard_address=None, silence_logs=logging.CRITICAL)
+                               # (its HTTP server too: on 127.0.0.1, any free port)
+                               dashboard_address="127.0.0.1:0", silence_logs=logging.CRITICAL)
         try:
             client = Client(cluster, set_as_default=False)
             try:
