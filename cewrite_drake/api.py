@@ -8,6 +8,8 @@
     scenario = cw.load_scenario("kuka_write_G", ["timing.writing_s=5"])  # shipped name or YAML file
     result = cw.run(scenario)                             # -> SimulationResult (trace, metrics)
     trajectory = cw.decode_allegro(cost)                  # Algorithm 2 on the Allegro hand
+    summary = cw.run_sweep(cw.load_spec("lasa_loo"), "runs/loo", workers=2)  # a sweep on Dask
+    cw.cost_model_gaussian(cost).scores(held_out_demo)    # held-out log-likelihood per step, RMSE
 
 To add your own LeafSystem to the writing diagram (a disturbance, a sensor, a logger), pass
 ``extend=f`` to :func:`run` (or :func:`build_writing_diagram`): ``f(builder, plant, ports)`` is
@@ -19,6 +21,9 @@ from .errors import UserError
 from .learning.data import Demos, lasa_shapes, load_demo_file, load_lasa, particle_demos
 from .learning.decode import DecodeSettings, decode
 from .learning.encode import EncodeSettings, encode
+from .learning.heldout import (
+    PerTimeGaussian, cost_model_gaussian, leave_one_out, mean_covariance_model, tangent_normal_model,
+)
 from .learning.letters import LetterSource, load_cost
 from .robots.allegro.config import AllegroRobot
 from .robots.allegro.decoding import decode_allegro
@@ -27,10 +32,14 @@ from .simulation.diagram import WritingDiagram, build_writing_diagram
 from .simulation.outputs import simulate_to_folder, write_outputs
 from .simulation.runner import SimulationResult, plan_scenario, run
 from .simulation.scenario import Push, Timing, WritingScenario, load_scenario, shipped_scenarios
+from .sweeps.engine import SweepSummary, run_sweep
+from .sweeps.spec import SweepSpec, load_spec, shipped_sweeps
 
 __all__ = [
     "AllegroRobot", "CostModel", "DecodeSettings", "Demos", "EncodeSettings", "JointTrajectory", "KukaRobot",
-    "LetterSource", "Push", "SimulationResult", "Timing", "UserError", "WritingDiagram", "WritingScenario",
+    "LetterSource", "PerTimeGaussian", "Push", "SimulationResult", "SweepSpec", "SweepSummary", "Timing", "UserError",
+    "WritingDiagram", "WritingScenario", "cost_model_gaussian", "leave_one_out", "load_spec", "mean_covariance_model",
+    "run_sweep", "shipped_sweeps", "tangent_normal_model",
     "build_writing_diagram", "decode", "decode_allegro", "encode", "lasa_shapes", "load_cost", "load_demo_file",
     "load_lasa", "load_scenario", "particle_demos", "plan_scenario", "run", "shipped_scenarios",
     "simulate_to_folder", "write_outputs",

@@ -1,0 +1,276 @@
+"""Tables and figures of the shipped sweeps, from a sweep folder's results.csv.
+
+Usage::
+
+    python benchmarks/sweep_reports.py lasa_loo DIR [--out reports]
+    python benchmarks/sweep_reports.py kuka_push_monte_carlo DIR [--out reports]
+    python benchmarks/sweep_reports.py kuka_R_tool_grid DIR [--out reports]
+
+Prints one JSON document (the summary numbers) and writes ``reports/lasa_loo.{md,json,png}``,
+``reports/sweep_kuka_push_monte_carlo.{md,png}`` or ``reports/sweep_kuka_R_tool_grid.{md,png}``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+from collections import Counter, defaultdict
+from pathlib import Path
+
+import numpy as np
+from scipy.stats import spearmanr
+
+from cewrite_drake.artifacts import atomic_write_text
+from cewrite_drake.plots.common import pyplot, save_figure
+
+MODELS = ("ours", "mean", "tangent_normal", "gmr", "promp")
+
+
+def read(folder):
+    path = Path(folder) / "results.csv"
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    sweep = json.loads((Path(folder) / "sweep.json").read_text())
+    return rows, sweep
+
+
+def num(row, key):
+    v = row.get(key, "")
+    return float(v) if v not in ("", None) else math.nan
+
+
+# ------------------------------------------------------------------------------------ LASA
+
+
+def lasa_loo(rows, sweep, out: Path):
+    ok = [r for r in rows if r["status"] == "ok"]
+    models = [m for m in MODELS if f"{m}.loglik_per_step" in ok[0]]
+    ll = {m: np.array([num(r, f"{m}.loglik_per_step") for r in ok]) for m in models}
+    rmse = {m: np.array([num(r, f"{m}.rmse") for r in ok]) for m in models}
+    shapes = sorted({r["shape"] for r in ok}, key=str.lower)
+    folds = sorted({int(r["heldout"]) for r in ok})
+
+    def wins(mask):
+        stack = np.stack([ll[m][mask] for m in models])
+        return dict(Counter(models[i] for i in np.argmax(stack, axis=0)))
+
+    def wins_among(mask, among):
+        stack = np.stack([ll[m][mask] for m in among])
+        return dict(Counter(among[i] for i in np.argmax(stack, axis=0)))
+
+    every = np.ones(len(ok), bool)
+    fold6 = np.array([int(r["heldout"]) == 6 for r in ok])
+    # Per shape: the mean over its folds (one number per shape and model).
+    per_shape = {m: {s: float(np.mean([ll[m][i] for i, r in enumerate(ok) if r["shape"] == s])) for s in shapes}
+                 for m in models}
+    shape_stack = np.array([[per_shape[m][s] for s in shapes] for m in models])
+    shape_wins = dict(Counter(models[i] for i in np.argmax(shape_stack, axis=0)))
+    gain = {m: float(np.median(ll[m] - ll["mean"])) for m in models}
+    ratio = np.array([num(r, "rmse_ratio") for r in ok])
+    worst = int(np.nanargmax(ratio))
+    summary = {
+        "tasks": len(rows), "ok": len(ok), "shapes": len(shapes), "folds": folds, "models": models,
+        "wins_loglik_all_tasks": wins(every), "wins_loglik_heldout_6": wins(fold6),
+        # The four models of the review's measurement (without our family's closed form):
+        "wins_loglik_heldout_6_ours_gmr_promp_mean": wins_among(fold6, [m for m in models if m != "tangent_normal"]),
+        "wins_loglik_all_tasks_ours_gmr_promp_mean": wins_among(every, [m for m in models if m != "tangent_normal"]),
+        "wins_loglik_per_shape_mean_over_folds": shape_wins,
+        "median_loglik_gain_over_mean_nats": gain,
+        "median_loglik_gain_over_mean_heldout_6": {m: float(np.median(ll[m][fold6] - ll["mean"][fold6])) for m in models},
+        "ours_minus_tangent_normal_median": float(np.median(ll["ours"] - ll["tangent_normal"])) if "tangent_normal" in ll else None,
+        "rmse_ratio_median": float(np.nanmedian(ratio)), "rmse_ratio_p90": float(np.nanpercentile(ratio, 90)),
+        "rmse_ratio_worst": {"ratio": float(ratio[worst]), "shape": ok[worst]["shape"], "heldout": int(ok[worst]["heldout"])},
+        "rmse_ratio_heldout_6_median": float(np.nanmedian(ratio[fold6])),
+        "rmse_ratio_heldout_6_worst": {"ratio": float(np.nanmax(ratio[fold6])),
+                                       "shape": ok[int(np.flatnonzero(fold6)[np.nanargmax(ratio[fold6])])]["shape"]},
+        "median_rmse": {m: float(np.median(rmse[m])) for m in models},
+        "task_cpu_s_median": float(np.median([num(r, "cpu_s") for r in ok])),
+        "fit_s_median": {m: float(np.nanmedian([num(r, f"{m}.fit_s") for r in ok])) for m in models if m != "ours"},
+    }
+    lines = [
+        "# Leave-one-out over LASA: our encoding and its peers",
+        "",
+        f"`cewrite sweep lasa_loo --out DIR --workers 2`, then `python benchmarks/sweep_reports.py lasa_loo DIR`: "
+        f"{len(ok)} of {len(rows)} tasks ok, {len(shapes)} shapes x folds {folds} (each trained on the other six demos, "
+        "default encode settings, seed 0). Every model is a per-time 2-D Gaussian scored on the held-out demo "
+        "(`cewrite_drake.learning.heldout`), all with the encoding's variance floor.",
+        "",
+        "Models: **ours** (x_ref, covariance (2 Q_t)^-1); **mean** (per-time mean and covariance); **tangent_normal** "
+        "(per-time mean, variances diagonal in its tangent/normal frame: the closed-form estimator of our model "
+        "family); **gmr** (10 components on (phase, x, y), conditioned on the phase, moment-matched); **promp** "
+        "(30 weights per coordinate, EM of `movement_primitives`, with its observation noise).",
+        "",
+        "## Wins on held-out log-likelihood per step (higher wins)",
+        "",
+        "| model | all tasks | held-out demo 6 | per shape (mean over folds) | median gain over mean [nats/step] | median RMSE [mm] |",
+        "|---|---|---|---|---|---|",
+    ]
+    for m in models:
+        lines.append(f"| {m} | {summary['wins_loglik_all_tasks'].get(m, 0)} | {summary['wins_loglik_heldout_6'].get(m, 0)} | "
+                     f"{shape_wins.get(m, 0)} | {gain[m]:+.3f} | {summary['median_rmse'][m]:.2f} |")
+    w = summary["rmse_ratio_worst"]
+    four = [m for m in models if m != "tangent_normal"]
+    lines += [
+        "",
+        "Without the closed-form estimator (ours, mean, GMR, ProMP only): wins on held-out demo 6 "
+        + ", ".join(f"{m} {summary['wins_loglik_heldout_6_ours_gmr_promp_mean'].get(m, 0)}" for m in four)
+        + "; over all tasks "
+        + ", ".join(f"{m} {summary['wins_loglik_all_tasks_ours_gmr_promp_mean'].get(m, 0)}" for m in four) + ".",
+        "",
+        f"RMSE of x_ref to the held-out demo over the plain mean's: median **{summary['rmse_ratio_median']:.3f}**, "
+        f"90th percentile {summary['rmse_ratio_p90']:.3f}, worst {w['ratio']:.3f} ({w['shape']}, demo {w['heldout']}); "
+        f"held-out demo 6 only: median {summary['rmse_ratio_heldout_6_median']:.3f}, worst "
+        f"{summary['rmse_ratio_heldout_6_worst']['ratio']:.3f} ({summary['rmse_ratio_heldout_6_worst']['shape']}).",
+        f"Ours minus the closed-form tangent/normal estimator: median {summary['ours_minus_tangent_normal_median']:+.3f} nats/step.",
+        "",
+        "## Per shape: held-out log-likelihood per step, mean over the folds",
+        "",
+        "| shape | " + " | ".join(models) + " | best | RMSE ratio (median) |",
+        "|---|" + "---|" * (len(models) + 2),
+    ]
+    for j, s in enumerate(shapes):
+        best = models[int(np.argmax(shape_stack[:, j]))]
+        r = np.median([num(x, "rmse_ratio") for x in ok if x["shape"] == s])
+        lines.append(f"| {s} | " + " | ".join(f"{per_shape[m][s]:.2f}" for m in models) + f" | {best} | {r:.3f} |")
+    lines.append("")
+    atomic_write_text(out / "lasa_loo.md", "\n".join(lines))
+    atomic_write_text(out / "lasa_loo.json", json.dumps({"summary": summary, "per_shape": per_shape}, indent=1) + "\n")
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(11, 4.5))
+    x = np.arange(len(shapes))
+    for k, m in enumerate([m for m in models if m != "mean"]):
+        ax.plot(x + 0.15 * (k - 1.5), [per_shape[m][s] - per_shape["mean"][s] for s in shapes], "o", label=m, ms=4)
+    ax.axhline(0.0, color="k", lw=0.8)
+    ax.set_xticks(x, shapes, rotation=70, fontsize=7)
+    ax.set_ylabel("held-out log-lik. per step\nminus the plain mean's [nats]")
+    ax.set_ylim(-3, 3)
+    ax.set_title(f"Leave-one-out over LASA ({len(folds)} folds per shape, mean over folds; clipped to +-3)")
+    ax.legend(fontsize=8, ncol=4)
+    save_figure(fig, out / "lasa_loo.png")
+    return summary
+
+
+# ------------------------------------------------------------------------------------ KUKA
+
+
+def kuka_push_monte_carlo(rows, sweep, out: Path):
+    ok = [r for r in rows if r["status"] == "ok"]
+    pushes = []
+    for r in ok:
+        direction = r["perturbations[0].direction"]
+        k = num(r, f"perturbations[0].stiffness_{direction}")
+        F = num(r, "perturbations[0].magnitude_N")
+        d = num(r, "perturbations[0].push_deviation_mm")
+        t0 = json.loads(r["perturbations[0].window"])[0]
+        pushes.append({"t": t0, "direction": direction, "F": F, "k": k, "dev": d, "static_mm": 1e3 * F / k})
+    summary = {"tasks": len(rows), "ok": len(ok), "errors": [r["error"] for r in rows if r["status"] != "ok"]}
+    for direction in ("normal", "tangent", "all"):
+        sel = [p for p in pushes if direction == "all" or p["direction"] == direction]
+        if len(sel) < 3:
+            continue
+        compliance = np.array([p["dev"] / p["F"] for p in sel])
+        inv_k = np.array([1e3 / p["k"] for p in sel])
+        summary[direction] = {
+            "n": len(sel), "spearman_deviation_per_N_vs_1_over_k": float(spearmanr(compliance, inv_k).statistic),
+            "median_deviation_over_static_F_over_k": float(np.median(compliance / inv_k)),
+            "median_push_deviation_mm": float(np.median([p["dev"] for p in sel])),
+        }
+    lines = [
+        "# Monte Carlo pushes on the KUKA writing G (sample)",
+        "",
+        f"Spec `sweeps/kuka_push_monte_carlo.yaml` ({sweep['n_tasks']} draws); this report: {len(ok)} tasks ok of "
+        f"{len(rows)} run (`cewrite sweep kuka_push_monte_carlo --out DIR --workers 2 --limit {len(rows)}`; the rest run "
+        "with `--resume`). One push per run, 0.2 s, start uniform over the writing time, normal or tangent, N(4, 1) N.",
+        "",
+        "| direction | pushes | Spearman(deviation / F, 1 / k) | median deviation / (F / k) | median push deviation [mm] |",
+        "|---|---|---|---|---|",
+    ]
+    for direction in ("normal", "tangent", "all"):
+        if direction in summary:
+            s = summary[direction]
+            lines.append(f"| {direction} | {s['n']} | {s['spearman_deviation_per_N_vs_1_over_k']:.2f} | "
+                         f"{s['median_deviation_over_static_F_over_k']:.2f} | {s['median_push_deviation_mm']:.2f} |")
+    lines += ["", "| start [s] | direction | F [N] | k along the push [N/m] | push deviation [mm] | F / k [mm] |",
+              "|---|---|---|---|---|---|"]
+    for p in sorted(pushes, key=lambda p: p["t"]):
+        lines.append(f"| {p['t']:.2f} | {p['direction']} | {p['F']:.2f} | {p['k']:.0f} | {p['dev']:.2f} | {p['static_mm']:.2f} |")
+    lines.append("")
+    atomic_write_text(out / "sweep_kuka_push_monte_carlo.md", "\n".join(lines))
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(5, 4))
+    for direction, marker in (("normal", "o"), ("tangent", "s")):
+        sel = [p for p in pushes if p["direction"] == direction]
+        ax.plot([p["static_mm"] for p in sel], [p["dev"] for p in sel], marker, label=direction, ms=5)
+    lim = max([p["static_mm"] for p in pushes] + [p["dev"] for p in pushes]) * 1.1
+    ax.plot([0, lim], [0, lim], "k--", lw=0.8, label="deviation = F / k")
+    ax.set_xlabel("F / k along the push [mm]")
+    ax.set_ylabel("measured push deviation [mm]")
+    ax.legend(fontsize=8)
+    ax.set_title("Random pushes on G (learned LQR impedance)", fontsize=9)
+    save_figure(fig, out / "sweep_kuka_push_monte_carlo.png")
+    return summary
+
+
+def kuka_R_tool_grid(rows, sweep, out: Path):
+    ok = [r for r in rows if r["status"] == "ok"]
+    table = defaultdict(dict)
+    for r in ok:
+        table[float(r["robot.tool_mass_kg"])][float(r["robot.control_cost_R"])] = {
+            "push1_mm": num(r, "perturbations[0].push_deviation_mm"), "push2_mm": num(r, "perturbations[1].push_deviation_mm"),
+            "k_n_push1": num(r, "perturbations[0].stiffness_normal"), "k_n_push2": num(r, "perturbations[1].stiffness_normal"),
+            "tracking_rmse_mm": num(r, "tracking_rmse_mm"), "contour_rmse_mm": num(r, "contour_rmse_mm"),
+        }
+    lines = [
+        "# Grid: LQR control cost R x tool model mass on the KUKA writing G",
+        "",
+        f"`cewrite sweep kuka_R_tool_grid --out DIR --workers 2` ({len(ok)} of {len(rows)} tasks ok); kuka_write_G with its "
+        "two 4 N normal pushes (t = 7.4 s compliant section, 9.4 s stiff section).",
+        "",
+        "| tool mass [kg] | R [1/N^2] | push 1 deviation [mm] | k_n at push 1 [N/m] | push 2 deviation [mm] | k_n at push 2 [N/m] | tracking RMSE [mm] | contour RMSE [mm] |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for m in sorted(table):
+        for R in sorted(table[m]):
+            c = table[m][R]
+            lines.append(f"| {m:g} | {R:g} | {c['push1_mm']:.2f} | {c['k_n_push1']:.0f} | {c['push2_mm']:.2f} | "
+                         f"{c['k_n_push2']:.0f} | {c['tracking_rmse_mm']:.3f} | {c['contour_rmse_mm']:.3f} |")
+    lines += [""] + [f"- {r['id']}: {r['status']} {r['error']}" for r in rows if r["status"] != "ok"]
+    atomic_write_text(out / "sweep_kuka_R_tool_grid.md", "\n".join(lines) + "\n")
+    plt = pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.6))
+    for m in sorted(table):
+        Rs = sorted(table[m])
+        axes[0].plot(Rs, [table[m][R]["push1_mm"] for R in Rs], "o-", label=f"tool {m:g} kg, push 1 (7.4 s)")
+        axes[0].plot(Rs, [table[m][R]["push2_mm"] for R in Rs], "s--", label=f"tool {m:g} kg, push 2 (9.4 s)")
+        axes[1].plot(Rs, [table[m][R]["tracking_rmse_mm"] for R in Rs], "o-", label=f"tool {m:g} kg")
+    for ax in axes:
+        ax.set_xscale("log")
+        ax.set_xlabel("control cost R [1/N^2]")
+    axes[0].set_ylabel("push deviation [mm]")
+    axes[1].set_ylabel("tracking RMSE [mm]")
+    axes[0].legend(fontsize=7)
+    axes[1].legend(fontsize=7)
+    save_figure(fig, out / "sweep_kuka_R_tool_grid.png")
+    return {"tasks": len(rows), "ok": len(ok), "table": {str(k): v for k, v in table.items()}}
+
+
+REPORTS = {"lasa_loo": lasa_loo, "kuka_push_monte_carlo": kuka_push_monte_carlo, "kuka_R_tool_grid": kuka_R_tool_grid}
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("sweep", choices=sorted(REPORTS))
+    parser.add_argument("folder", help="the sweep's output folder (with results.csv)")
+    parser.add_argument("--out", default="reports")
+    args = parser.parse_args(argv)
+    rows, sweep = read(args.folder)
+    summary = REPORTS[args.sweep](rows, sweep, Path(args.out))
+    print(json.dumps(summary, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
