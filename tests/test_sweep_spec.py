@@ -233,3 +233,32 @@ def test_a_missing_spec_and_a_bad_yaml_are_one_line(tmp_path, capsys):
     bad = write_spec(tmp_path, "job: [encode")
     with pytest.raises(UserError, match="not valid YAML"):
         load_spec(bad)
+
+
+@pytest.mark.slow
+def test_simulate_tasks_run_the_scenario_with_the_swept_push_and_report_divergence():
+    """Short KUKA runs through the simulate job: the metrics report the push window that was
+    swept; G written in 1 s lifts the pen, an error row naming the simulated time."""
+    spec = load_spec("kuka_R_tool_grid")
+    spec.grid = {"timing.writing_s": [4.0, 1.0], "letter.encode_iterations": [3], "robot.control_cost_R": [0.02],
+                 "perturbations[0].window": [[0.8, 1.0]], "perturbations[1].window": [[1.4, 1.5]]}
+    ok, fast = expand(spec)
+    result = execute(ok)
+    assert result["status"] == "ok", result["error"]
+    m = result["metrics"]
+    assert [p["window"] for p in m["perturbations"]] == [[0.8, 1.0], [1.4, 1.5]]
+    assert m["sim_seconds"] == pytest.approx(5.0)
+    assert m["perturbations"][0]["push_deviation_mm"] > 0.1  # a 4 N push moves the pen
+    result = execute(fast)
+    assert result["status"] == "error" and result["error"].startswith("simulation diverged at t = ")
+
+
+@pytest.mark.slow
+def test_decode_task_decodes_a_shape_on_the_allegro(tmp_path):
+    path = write_spec(tmp_path, "job: decode\nartifacts: true\ngrid: {robot: [allegro], shape: [heee], "
+                                "encode_iterations: [3], iterations: [2], seed: [0]}")
+    (task,) = expand(load_spec(path))
+    result = execute(task)
+    assert result["status"] == "ok", result["error"]
+    assert result["metrics"]["final_cost"] <= result["metrics"]["initial_cost"] * 1.5
+    assert math.isfinite(result["metrics"]["pen_rmse_mm"]) and "decoded.npz" in result["files"]
