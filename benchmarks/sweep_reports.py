@@ -142,12 +142,13 @@ def lasa_loo(rows, sweep, out: Path):
     fig, ax = plt.subplots(figsize=(11, 4.5))
     x = np.arange(len(shapes))
     for k, m in enumerate([m for m in models if m != "mean"]):
-        ax.plot(x + 0.15 * (k - 1.5), [per_shape[m][s] - per_shape["mean"][s] for s in shapes], "o", label=m, ms=4)
+        d = np.clip([per_shape[m][s] - per_shape["mean"][s] for s in shapes], -2.9, 2.9)  # outliers at the edge
+        ax.plot(x + 0.15 * (k - 1.5), d, "o", label=m, ms=4)
     ax.axhline(0.0, color="k", lw=0.8)
     ax.set_xticks(x, shapes, rotation=70, fontsize=7)
     ax.set_ylabel("held-out log-lik. per step\nminus the plain mean's [nats]")
     ax.set_ylim(-3, 3)
-    ax.set_title(f"Leave-one-out over LASA ({len(folds)} folds per shape, mean over folds; clipped to +-3)")
+    ax.set_title(f"Leave-one-out over LASA ({len(folds)} folds per shape, mean over folds; beyond +-3 drawn at the edge)")
     ax.legend(fontsize=8, ncol=4)
     save_figure(fig, out / "lasa_loo.png")
     return summary
