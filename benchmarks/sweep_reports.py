@@ -247,8 +247,11 @@ def kuka_R_tool_grid(rows, sweep, out: Path):
         axes[0].plot(Rs, [table[m][R]["push1_mm"] for R in Rs], "o-", label=f"tool {m:g} kg, push 1 (7.4 s)")
         axes[0].plot(Rs, [table[m][R]["push2_mm"] for R in Rs], "s--", label=f"tool {m:g} kg, push 2 (9.4 s)")
         axes[1].plot(Rs, [table[m][R]["tracking_rmse_mm"] for R in Rs], "o-", label=f"tool {m:g} kg")
+    Rs = sorted({R for m in table for R in table[m]})
     for ax in axes:
         ax.set_xscale("log")
+        ax.minorticks_off()
+        ax.set_xticks(Rs, [f"{R:g}" for R in Rs])
         ax.set_xlabel("control cost R [1/N^2]")
     axes[0].set_ylabel("push deviation [mm]")
     axes[1].set_ylabel("tracking RMSE [mm]")

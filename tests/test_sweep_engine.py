@@ -136,7 +136,10 @@ def test_an_interrupted_sweep_resumes_without_recomputing_finished_tasks(tmp_pat
     path, marks = spec_file(tmp_path, {"i": list(range(6)), "cpu_s": [0.3]}, worker_tasks=3)
     out = tmp_path / "out"
     cli = [sys.executable, "-m", "cewrite_drake.cli", "sweep", str(path), "--out", str(out), "--workers", "1", "--quiet"]
-    p = subprocess.Popen(cli, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    # SIGINT's default disposition in the child: a shell's background job (nohup ... &) ignores it,
+    # and Python then installs no KeyboardInterrupt handler (this test failed so once).
+    p = subprocess.Popen(cli, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         deadline = time.time() + 120
         while len(records(out)) < 2 and time.time() < deadline and p.poll() is None:
