@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cewrite_drake.artifacts import atomic_write_text
+from cewrite_drake.files import atomic_write_text
 from cewrite_drake.sweeps.engine import run_sweep
 from cewrite_drake.sweeps.spec import load_spec
 

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 from scipy.stats import spearmanr
 
-from cewrite_drake.artifacts import atomic_write_text
+from cewrite_drake.files import atomic_write_text
 from cewrite_drake.plots.common import pyplot, save_figure
 
 MODELS = ("ours", "mean", "tangent_normal", "gmr", "promp")

@@ -13,11 +13,13 @@
 
 To add your own LeafSystem to the writing diagram (a disturbance, a sensor, a logger), pass
 ``extend=f`` to :func:`run` (or :func:`build_writing_diagram`): ``f(builder, plant, ports)`` is
-called just before the diagram is built (``examples/custom_disturbance.py``).
+called just before the diagram is built (``examples/custom_disturbance.py``). A robot's own
+physical check is a :class:`Monitor` returned by its driver's ``monitors``; a run that one stops
+raises :class:`DivergenceError` (``.check``, ``.t``).
 """
 
 from .artifacts import CostModel, JointTrajectory
-from .errors import UserError
+from .errors import DivergenceError, UserError
 from .learning.data import Demos, lasa_shapes, load_demo_file, load_lasa, particle_demos
 from .learning.decode import DecodeSettings, decode
 from .learning.encode import EncodeSettings, encode
@@ -27,6 +29,7 @@ from .learning.heldout import (
 from .learning.letters import LetterSource, load_cost
 from .robots.allegro.config import AllegroRobot
 from .robots.allegro.decoding import decode_allegro
+from .robots.base import Monitor
 from .robots.kuka.config import KukaRobot
 from .simulation.diagram import WritingDiagram, build_writing_diagram
 from .simulation.outputs import simulate_to_folder, write_outputs
@@ -36,10 +39,10 @@ from .sweeps.engine import SweepSummary, run_sweep
 from .sweeps.spec import SweepSpec, load_spec, shipped_sweeps
 
 __all__ = [
-    "AllegroRobot", "CostModel", "DecodeSettings", "Demos", "EncodeSettings", "JointTrajectory", "KukaRobot",
-    "LetterSource", "PerTimeGaussian", "Push", "SimulationResult", "SweepSpec", "SweepSummary", "Timing", "UserError",
-    "WritingDiagram", "WritingScenario", "cost_model_gaussian", "leave_one_out", "load_spec", "mean_covariance_model",
-    "run_sweep", "shipped_sweeps", "tangent_normal_model",
+    "AllegroRobot", "CostModel", "DecodeSettings", "Demos", "DivergenceError", "EncodeSettings", "JointTrajectory",
+    "KukaRobot", "LetterSource", "Monitor", "PerTimeGaussian", "Push", "SimulationResult", "SweepSpec", "SweepSummary",
+    "Timing", "UserError", "WritingDiagram", "WritingScenario", "cost_model_gaussian", "leave_one_out", "load_spec",
+    "mean_covariance_model", "run_sweep", "shipped_sweeps", "tangent_normal_model",
     "build_writing_diagram", "decode", "decode_allegro", "encode", "lasa_shapes", "load_cost", "load_demo_file",
     "load_lasa", "load_scenario", "particle_demos", "plan_scenario", "run", "shipped_scenarios",
     "simulate_to_folder", "write_outputs",

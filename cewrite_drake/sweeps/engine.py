@@ -42,7 +42,7 @@ import dask
 from distributed import Client, KilledWorker, LocalCluster, as_completed
 from tqdm import tqdm
 
-from ..artifacts import atomic_write_text
+from ..files import MARKER, atomic_write_text, check_output_folder
 from ..errors import UserError
 from .results import SWEEP_FILE, read_records, write_record, write_tables
 from .spec import SweepSpec
@@ -86,7 +86,13 @@ def local_config(retries_counted_by_driver: bool = True) -> dict:
 
 
 def check_out_dir(out_dir: Path, spec: SweepSpec, resume: bool) -> None:
-    """Refuse an output folder that is a file, another sweep's, or someone's other files."""
+    """Refuse an output folder that is a file, another sweep's, or someone's other files.
+
+    The project's output rules first (not the root, home, working folder or a parent of them, nor
+    a folder holding the spec); a sweep never removes anything, so instead of a marker check a
+    non-empty folder must be this spec's sweep, resumed.
+    """
+    check_output_folder(out_dir, inputs=[spec.source], force=True)
     if out_dir.exists() and not out_dir.is_dir():
         raise UserError(f"--out {out_dir} is an existing file")
     if not out_dir.exists() or not any(out_dir.iterdir()):
@@ -202,6 +208,7 @@ def run_sweep(spec: SweepSpec, out_dir, *, workers: int | None = None, address: 
                                         connect_timeout_s=connect_timeout_s) as client:
         n_workers = len(client.scheduler_info().get("workers", {}))
         # Only now, with the spec checked and the engine reached, is anything written.
+        atomic_write_text(out_dir / MARKER, "cewrite sweep\n")
         atomic_write_text(out_dir / SWEEP_FILE, json.dumps({
             "spec": spec.source, "spec_digest": spec.digest, "spec_text": spec.text, "job": spec.job,
             "n_tasks": len(tasks), "engine": address or f"LocalCluster({n_workers} workers)",

@@ -26,7 +26,7 @@ import io
 import json
 from pathlib import Path
 
-from ..artifacts import atomic_open, atomic_write_text
+from ..files import atomic_open, atomic_write_text
 from ..errors import UserError
 
 try:  # optional: results.parquet
