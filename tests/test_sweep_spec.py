@@ -262,3 +262,23 @@ def test_decode_task_decodes_a_shape_on_the_allegro(tmp_path):
     assert result["status"] == "ok", result["error"]
     assert result["metrics"]["final_cost"] <= result["metrics"]["initial_cost"] * 1.5
     assert math.isfinite(result["metrics"]["pen_rmse_mm"]) and "decoded.npz" in result["files"]
+
+
+def test_the_output_folder_rules_hold_for_a_sweep(tmp_path, capsys, monkeypatch):
+    """Not the working folder, nor the folder that holds the spec, nor someone's other files."""
+    path = write_spec(tmp_path, f"job: python\nfunction: {HELPERS}\ngrid: {{i: [0]}}")
+    monkeypatch.chdir(tmp_path)
+    for out, message in ((".", "is the working folder"), (str(tmp_path.parent), "is the working folder or holds it")):
+        assert main(["sweep", str(path), "--out", out, "--quiet"]) == 2
+        assert message in capsys.readouterr().err
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "notes.txt").write_text("mine")
+    assert main(["sweep", str(path), "--out", str(other), "--quiet"]) == 2
+    assert "exists and is not a sweep folder" in capsys.readouterr().err
+    assert sorted(p.name for p in other.iterdir()) == ["notes.txt"]
+    nested = tmp_path / "specs" / "s.yaml"
+    nested.parent.mkdir()
+    nested.write_text(path.read_text())
+    assert main(["sweep", str(nested), "--out", str(nested.parent), "--quiet"]) == 2
+    assert "holds the input" in capsys.readouterr().err
