@@ -27,7 +27,7 @@ def burn(params):
         os.kill(os.getpid(), signal.SIGKILL)
     if params.get("fail"):
         raise ValueError(f"task {params['i']} fails on purpose")
-    return {"loops": n, "pid": os.getpid()}
+    return {"loops": n, "pid": os.getpid(), "malloc_trim_threshold": os.environ.get("MALLOC_TRIM_THRESHOLD_")}
 
 
 def burn_case(params):

@@ -72,6 +72,8 @@ def test_two_workers_run_a_cpu_bound_sweep_about_twice_as_fast(tmp_path):
         assert (s.ok, s.workers) == (8, n)
         spans[n] = busy_span(tmp_path / f"out{n}")
     assert spans[1][1] == 1 and spans[2][1] == 2  # one at a time, then two at once
+    # The embedded cluster unsets Dask's MALLOC_TRIM_THRESHOLD_=65536 (1.42 x slower encoding here).
+    assert {r["metrics"]["malloc_trim_threshold"] for r in records(tmp_path / "out2").values()} == {None}
     speedup = spans[1][0] / spans[2][0]
     print(f"2 vs 1 worker: {speedup:.2f} x (1-min load average {load:.1f})")
     # On an otherwise idle 2-core machine (CI) the 8 x 0.4 CPU-s run in half the time. When other
@@ -86,7 +88,12 @@ def test_an_external_scheduler_and_worker_run_the_same_sweep(tmp_path):
     path, marks = spec_file(tmp_path, {"i": [0, 1, 2]})
     dask = str(Path(sys.executable).with_name("dask"))
     file = tmp_path / "scheduler.json"
-    env = dict(os.environ, MALLOC_TRIM_THRESHOLD_="")
+    # The README's recipe for a lab's workers: Dask's default MALLOC_TRIM_THRESHOLD_ unset by a config file.
+    config = tmp_path / "dask-config"
+    config.mkdir()
+    (config / "nanny.yaml").write_text("distributed:\n  nanny:\n    pre-spawn-environ:\n      MALLOC_TRIM_THRESHOLD_: null\n")
+    env = {k: v for k, v in os.environ.items() if k != "MALLOC_TRIM_THRESHOLD_"}
+    env["DASK_CONFIG"] = str(config)
     scheduler = subprocess.Popen([dask, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
                                   "--scheduler-file", str(file)], env=env, stdout=subprocess.DEVNULL,
                                  stderr=subprocess.DEVNULL, start_new_session=True)
@@ -104,6 +111,7 @@ def test_an_external_scheduler_and_worker_run_the_same_sweep(tmp_path):
         assert (s.ok, s.workers) == (3, 1)
         pids = {r["metrics"]["pid"] for r in records(tmp_path / "out").values()}
         assert len(pids) == 1 and os.getpid() not in pids  # all three in the external worker process
+        assert {r["metrics"]["malloc_trim_threshold"] for r in records(tmp_path / "out").values()} == {None}
         assert sorted(runs(marks)) == [0, 1, 2]
         with pytest.raises(UserError, match="--workers and --address conflict"):
             run_sweep(load_spec(path), tmp_path / "out2", address=address, workers=2, progress=False)
