@@ -123,9 +123,20 @@ def test_force_replaces_a_user_folder(workdir, capsys):
     capsys.readouterr()
 
 
+@pytest.fixture
+def sigint_raises():
+    """SIGINT raises KeyboardInterrupt during the test, as in a foreground shell: a background job
+    (``cmd &`` in a non-interactive shell, as some CI runners start the suite) inherits SIGINT
+    ignored, and the signal sent below would then do nothing."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
+
+
 @pytest.mark.parametrize("exchange", [True, False])
 @pytest.mark.parametrize("at", ["before", "during"])
-def test_an_interrupt_during_the_replacement_leaves_the_old_or_the_new_output(tmp_path, monkeypatch, exchange, at):
+def test_an_interrupt_during_the_replacement_leaves_the_old_or_the_new_output(tmp_path, monkeypatch, exchange, at,
+                                                                               sigint_raises):
     # A SIGINT sent from inside the swap (the atomic exchange, or the fallback's first rename) is
     # held back until the new output is complete in place; one sent before it (while writing the
     # staged content) leaves the old output untouched. Never a mix, never a leftover.
