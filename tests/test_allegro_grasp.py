@@ -137,6 +137,9 @@ def test_the_free_pen_is_held_by_contact_alone(held):
     assert m["max_abs_actuation_Nm"] <= 0.7 and m["joint_limit_violations"] == 0
     push = m["perturbations"][0]
     assert push["stiffness_normal"] > 0 and np.isfinite(push["max_deviation_mm"])
+    # The push is along the letter's normal: K_t along the push is K_t along the normal.
+    assert push["stiffness_along_push"] == pytest.approx(push["stiffness_normal"], rel=0.05)
+    assert push["deviation_along_push_mm"] > 0
 
 
 def test_cli_refuses_a_pen_the_grasp_cannot_hold(tmp_path, capsys, loop_cost):

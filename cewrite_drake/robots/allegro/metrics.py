@@ -15,7 +15,8 @@ TOUCH_N = 1e-3
 def allegro_metrics(plan: AllegroPlan, section: AllegroRobot, trace: dict, info: dict) -> dict:
     """Decoded vs executed pen path, grasp, joint tracking and torque, from a run's ``trace`` and
     its shared metrics in ``info``; for the physical pen also the pen's slip in the grasp, the
-    paper's and the pads' contact and the gains."""
+    paper's and the pads' contact and the gains, and the stiffness K_t along each push (added to
+    ``info["perturbations"]``, the shared windows, in place)."""
     traj, hand = plan.trajectory, plan.hand
     n = len(hand.joint_names)
     # The decoded path as this hand writes it: kappa of the trajectory's joints, not the pen
@@ -44,6 +45,10 @@ def allegro_metrics(plan: AllegroPlan, section: AllegroRobot, trace: dict, info:
     if plan.pen != "physical":
         return out
     w = trace["writing"]
+    for window in info.get("perturbations", []):  # the shared windows, in place (as the KUKA's)
+        u = np.asarray(window.get("push_vector", [np.nan] * 3), dtype=float)
+        t_mid = 0.5 * (window["window"][0] + window["window"][1])
+        window["stiffness_along_push"] = plan.stiffness_along(t_mid, u) if np.all(np.isfinite(u)) else float("nan")
     pig = trace["pen_in_grasp"]
     slip = np.linalg.norm(pig[:, :3] - pig[0, :3], axis=1) * 1e3
     tilt = np.degrees(np.arccos(np.clip(np.einsum("nd,d->n", pig[:, 3:], pig[0, 3:]), -1.0, 1.0)))
