@@ -182,7 +182,7 @@ def test_a_failing_task_is_an_error_row_naming_the_exception(tmp_path):
 def test_gmr_conditioning_matches_the_gmr_package():
     rng = np.random.default_rng(1)
     X = np.column_stack([np.tile(np.linspace(0, 5, 60), 4), rng.normal(size=(240, 2)) + np.linspace(0, 3, 240)[:, None]])
-    gmm = peers.GMM(n_components=3, random_state=0)
+    gmm = peers.peer_class("gmr")(n_components=3, random_state=0)
     gmm.from_samples(X)
     s = np.array([0.3, 2.0, 4.7])
     mean, cov = peers.gmr_condition(gmm.priors, gmm.means, gmm.covariances, s)
@@ -195,7 +195,7 @@ def test_gmr_conditioning_matches_the_gmr_package():
 def test_promp_per_step_covariance_is_the_packages_trajectory_covariance():
     demos = load_lasa("GShape").positions[:6, ::20]
     model = peers.promp_model(demos, floor=1e-12)
-    promp = peers.ProMP(n_dims=2, n_weights_per_dim=peers.PROMP_WEIGHTS)
+    promp = peers.peer_class("promp")(n_dims=2, n_weights_per_dim=peers.PROMP_WEIGHTS)
     t = np.linspace(0, 1, demos.shape[1])
     promp.imitate(np.tile(t, (6, 1)), demos)
     np.testing.assert_allclose(model.mean, promp.mean_trajectory(t))

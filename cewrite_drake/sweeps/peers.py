@@ -17,20 +17,19 @@ held-out scores compare the models, not their floors. The packages are in the ``
 
 from __future__ import annotations
 
+import importlib
+import importlib.util
+
 import numpy as np
 from threadpoolctl import threadpool_limits
 
 from ..errors import UserError
 from ..learning.heldout import PerTimeGaussian, letter_scale, variance_floor
 
-try:  # the bench extra
-    from gmr import GMM
-except ImportError:  # pragma: no cover - depends on the install
-    GMM = None
-try:
-    from movement_primitives.promp import ProMP
-except ImportError:  # pragma: no cover
-    ProMP = None
+#: Each peer's (module, class), from the bench extra. They are imported when a peer is first
+#: fitted, not with this module: gmr pulls in scipy.stats, ~1 s that every cewrite command (the
+#: CLI imports the sweep engine) would otherwise pay at start.
+PEER_CLASSES = {"gmr": ("gmr", "GMM"), "promp": ("movement_primitives.promp", "ProMP")}
 
 #: Mixture components of GMR (a usual choice for a LASA letter).
 GMR_COMPONENTS = 10
@@ -38,9 +37,18 @@ GMR_COMPONENTS = 10
 PROMP_WEIGHTS = 30
 
 
-def _need(module, name):
-    if module is None:
-        raise UserError(f"the {name} peer needs its package: pip install 'cewrite-drake[bench]'")
+def installed(peer: str) -> bool:
+    """Whether the package of ``peer`` (a key of :data:`PEER_CLASSES`) is installed (not imported)."""
+    return importlib.util.find_spec(PEER_CLASSES[peer][0].split(".")[0]) is not None
+
+
+def peer_class(peer: str):
+    """The class of ``peer`` (``gmr.GMM``, ``movement_primitives.promp.ProMP``), imported now."""
+    module, name = PEER_CLASSES[peer]
+    try:
+        return getattr(importlib.import_module(module), name)
+    except ImportError:
+        raise UserError(f"the {peer} peer needs its package: pip install 'cewrite-drake[bench]'") from None
 
 
 def floored(mean, cov, floor: float) -> PerTimeGaussian:
@@ -78,7 +86,7 @@ def gmr_condition(priors, means, covariances, s):
 
 def gmr_model(demos, *, seed: int, n_components: int = GMR_COMPONENTS, floor: float | None = None) -> PerTimeGaussian:
     """GMR of demos (D, T, 2) conditioned on the phase, per step, floored."""
-    _need(GMM, "gmr")
+    GMM = peer_class("gmr")
     demos = np.asarray(demos, dtype=float)
     D, T, _ = demos.shape
     s = np.linspace(0.0, 1.0, T) * letter_scale(demos)
@@ -93,7 +101,7 @@ def gmr_model(demos, *, seed: int, n_components: int = GMR_COMPONENTS, floor: fl
 
 def promp_model(demos, *, n_weights: int = PROMP_WEIGHTS, floor: float | None = None) -> PerTimeGaussian:
     """ProMP of demos (D, T, 2): per-step mean and covariance (weights plus observation noise), floored."""
-    _need(ProMP, "promp")
+    ProMP = peer_class("promp")
     demos = np.asarray(demos, dtype=float)
     D, T, _ = demos.shape
     t = np.linspace(0.0, 1.0, T)

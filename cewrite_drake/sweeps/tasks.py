@@ -52,9 +52,6 @@ PEERS = {
     "gmr": lambda demos, seed: peer_models.gmr_model(demos, seed=seed),
     "promp": lambda demos, seed: peer_models.promp_model(demos),
 }
-_PEER_PACKAGES = {"gmr": peer_models.GMM, "promp": peer_models.ProMP}
-
-
 def _first_line(text: str) -> str:
     lines = str(text).strip().splitlines()
     return lines[0] if lines else ""
@@ -100,7 +97,7 @@ class EncodeJob:
         unknown = [p for p in spec.peers if p not in PEERS]
         if unknown:
             raise UserError(f"{where}: unknown peer {unknown[0]!r}; valid: {', '.join(PEERS)}")
-        missing = [p for p in spec.peers if p in _PEER_PACKAGES and _PEER_PACKAGES[p] is None]
+        missing = [p for p in spec.peers if p in peer_models.PEER_CLASSES and not peer_models.installed(p)]
         if missing:
             raise UserError(f"{where}: the {missing[0]} peer needs its package: pip install 'cewrite-drake[bench]'")
         if spec.base in ("", "default"):
