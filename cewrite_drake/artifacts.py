@@ -18,7 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .numerics.frames import local_to_global, tangent_normal
+from .numerics.cost import PRECISION_MODELS
+from .numerics.frames import local_to_global, principal_axes, tangent_normal
 from .errors import UserError
 
 # mkstemp creates files readable by their owner only; results get the usual umask-based mode.
@@ -170,13 +171,19 @@ class CostModel:
         t: (T,) phase in [0, 1].
         x_ref: (T, 2) reference trajectory, the demos' units (LASA: treated as mm).
         Q: (T, 2, 2) symmetric positive definite weights in the global frame, 1 / units^2.
-        q_local: (T, 2) the weights along (tangent, normal) of x_ref: ``Q_t = R_t diag(q) R_t^T``.
+        q_local: (T, 2) principal weights of Q_t: ``Q_t = R(theta_t + phi_t) diag(q) R(theta_t + phi_t)^T``
+            with theta_t the direction of x_ref's tangent and phi_t = ``phi_local``. For the
+            paper's ``local-diagonal`` model phi_t = 0 and q_local are the weights along
+            (tangent, normal); for ``local-full`` they are the weights along the axes turned by phi_t.
         demos: (D, T, 2) exactly the demonstrations used for training.
         nll_history: (iterations,) NLL (eq. 9, demos' units) of the CEM mean after each iteration.
-        meta: JSON-able dict (source, demo indices, seed, settings, package version, elapsed seconds, ...).
+        meta: JSON-able dict (source, demo indices, seed, settings, package version, elapsed seconds,
+            ``precision_model``: one of PRECISION_MODELS; a file without it is ``local-diagonal``, ...).
         snapshot_iterations: (S,) iterations whose samples are kept (may be empty).
         snapshots: (S, n, T, 2) x_ref of n CEM samples at those iterations (Fig. 7).
         snapshot_means: (S, T, 2) x_ref of the CEM mean after those iterations.
+        phi_local: (T,) angle (rad) of q_local's first axis from the tangent; None: zeros (and a
+            file without it loads with zeros, the paper's model).
     """
 
     t: np.ndarray
@@ -189,8 +196,11 @@ class CostModel:
     snapshot_iterations: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
     snapshots: np.ndarray | None = None
     snapshot_means: np.ndarray | None = None
+    phi_local: np.ndarray | None = None
 
     def __post_init__(self):
+        if self.phi_local is None:
+            self.phi_local = np.zeros(len(self.t))
         if self.snapshots is None:
             self.snapshots = np.zeros((0, 0, len(self.t), 2))
         if self.snapshot_means is None:
@@ -205,12 +215,22 @@ class CostModel:
         """(tangent, normal), each (T, 2): the local frame of x_ref."""
         return tangent_normal(self.x_ref)
 
+    @property
+    def precision_model(self) -> str:
+        """``local-diagonal`` (the paper; also every file written before the choice existed) or ``local-full``."""
+        meta = self.meta if isinstance(self.meta, dict) else {}
+        return meta.get("precision_model", PRECISION_MODELS[0])
+
+    def principal_frames(self):
+        """(u1, u2), each (T, 2): the axes of q_local, the local frame turned by phi_local."""
+        return principal_axes(*self.frames(), self.phi_local)
+
     def validate(self, where: str = "cost model") -> None:
         """Raise :class:`UserError` naming the first inconsistency."""
         if np.ndim(self.t) != 1 or len(self.t) < 2:
             raise UserError(f"{where}: 't' has shape {np.shape(self.t)}, expected (T,) with T >= 2")
         T = len(self.t)
-        expect = {"x_ref": (T, 2), "Q": (T, 2, 2), "q_local": (T, 2)}
+        expect = {"x_ref": (T, 2), "Q": (T, 2, 2), "q_local": (T, 2), "phi_local": (T,)}
         for name, shape in expect.items():
             a = np.asarray(getattr(self, name))
             if a.shape != shape:
@@ -220,7 +240,7 @@ class CostModel:
             raise UserError(f"{where}: 'demos' has shape {demos.shape}, expected (D, {T}, 2)")
         if np.ndim(self.nll_history) != 1:
             raise UserError(f"{where}: 'nll_history' has shape {np.shape(self.nll_history)}, expected (iterations,)")
-        for name in ("t", "x_ref", "Q", "q_local", "demos", "nll_history"):
+        for name in ("t", "x_ref", "Q", "q_local", "demos", "nll_history", "phi_local"):
             if not np.all(np.isfinite(np.asarray(getattr(self, name), dtype=float))):
                 raise UserError(f"{where}: '{name}' holds NaN or inf")
         t = np.asarray(self.t)
@@ -234,10 +254,13 @@ class CostModel:
             raise UserError(f"{where}: 'Q' is not symmetric")
         if np.any(np.linalg.eigvalsh(Q) <= 0):
             raise UserError(f"{where}: 'Q' is not positive definite")
-        tangent, normal = self.frames()
-        rebuilt = local_to_global(self.q_local, tangent, normal)
+        if self.precision_model not in PRECISION_MODELS:
+            raise UserError(f"{where}: precision_model must be one of {', '.join(PRECISION_MODELS)}, got {self.precision_model!r}")
+        if self.precision_model == "local-diagonal" and np.any(np.asarray(self.phi_local) != 0):
+            raise UserError(f"{where}: a local-diagonal model has phi_local = 0")
+        rebuilt = local_to_global(self.q_local, *self.principal_frames())
         if np.max(np.abs(rebuilt - Q)) > 1e-6 * scale:
-            raise UserError(f"{where}: 'Q' does not match 'q_local' in the frame of 'x_ref'")
+            raise UserError(f"{where}: 'Q' does not match 'q_local' and 'phi_local' in the frame of 'x_ref'")
         if np.ndim(self.snapshot_iterations) != 1:
             raise UserError(
                 f"{where}: 'snapshot_iterations' has shape {np.shape(self.snapshot_iterations)}, expected (S,)"
@@ -263,6 +286,7 @@ class CostModel:
             snapshot_iterations=np.asarray(self.snapshot_iterations, dtype=int),
             snapshots=np.asarray(self.snapshots, dtype=float),
             snapshot_means=np.asarray(self.snapshot_means, dtype=float),
+            phi_local=np.asarray(self.phi_local, dtype=float),
         )
 
     @classmethod
@@ -275,6 +299,7 @@ class CostModel:
             "snapshot_iterations": (int, np.zeros(0, dtype=int)),
             "snapshots": (float, np.zeros((0, 0, T, 2))),
             "snapshot_means": (float, np.zeros((0, T, 2))),
+            "phi_local": (float, np.zeros(T)),  # older files: the paper's model
         }
         try:
             snaps = {k: np.asarray(a.get(k, empty), dtype=dtype) for k, (dtype, empty) in optional.items()}

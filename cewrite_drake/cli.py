@@ -18,7 +18,7 @@ from .artifacts import CostModel
 from .errors import UserError
 from .learning.data import lasa_shapes, load_demo_file, load_lasa, particle_demos
 from .learning.decode import DecodeSettings
-from .learning.encode import OPTIMIZERS, PARTITIONS, EncodeSettings, encode
+from .learning.encode import OPTIMIZERS, PARTITIONS, PRECISION_MODELS, EncodeSettings, encode
 from .plots.encoding import FIG7_ITERATIONS, write_encoding_report
 from .simulation.demo import run_demo
 from .simulation.outputs import simulate_to_folder
@@ -66,6 +66,8 @@ def _add_encode_options(p) -> None:
     p.add_argument("--seed", type=int, default=d.seed, help="random seed (default %(default)s)")
     p.add_argument("--iterations", type=int, default=d.iterations, help="CEM iterations (default %(default)s)")
     p.add_argument("--samples", type=int, default=d.samples, help="CEM samples per iteration (default %(default)s)")
+    p.add_argument("--precision", choices=PRECISION_MODELS, default=d.precision,
+                   help="Q_t's form: local-diagonal (the paper) or local-full (axes at a learned angle; default %(default)s)")
     p.add_argument("--partition", choices=PARTITIONS, default=d.partition, help="log Z estimator (default %(default)s)")
     p.add_argument("--partition-samples", type=int, default=d.partition_samples, help="K for --partition sampled (default %(default)s)")
     p.add_argument("--optimizer", choices=OPTIMIZERS, default=d.optimizer, help="cem (default) or cma (needs the bench extra)")
@@ -74,7 +76,7 @@ def _add_encode_options(p) -> None:
 
 def encode_settings(args):
     return EncodeSettings(
-        seed=args.seed, iterations=args.iterations, samples=args.samples, partition=args.partition,
+        seed=args.seed, iterations=args.iterations, samples=args.samples, precision=args.precision, partition=args.partition,
         partition_samples=args.partition_samples, optimizer=args.optimizer,
     )
 
@@ -97,7 +99,7 @@ def _cmd_encode(args) -> int:
     model.save(out)
     m = model.meta
     print(
-        f"encoded {m['source']} demos {','.join(map(str, m['demo_indices']))}: "
+        f"encoded {m['source']} demos {','.join(map(str, m['demo_indices']))} ({m['precision_model']}): "
         f"NLL {m['initial_nll']:.1f} (straight line) -> {m['final_nll']:.1f} in {settings.iterations} iterations, "
         f"{m['elapsed_seconds']:.1f} s; wrote {out}"
     )

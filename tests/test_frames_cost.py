@@ -3,7 +3,7 @@ from hypothesis import given, settings, strategies as st
 from scipy import integrate
 
 from cewrite_drake.numerics.cost import local_costs, log_partition_closed_form, trajectory_cost
-from cewrite_drake.numerics.frames import local_to_global, tangent_normal
+from cewrite_drake.numerics.frames import local_to_global, principal_axes, tangent_normal, weights_along
 
 
 def test_frames_of_a_circle_are_orthonormal_and_follow_the_motion():
@@ -65,3 +65,42 @@ def test_closed_form_log_partition_equals_a_numerical_integral():
             c[0] - half, c[0] + half, c[1] - half, c[1] + half, epsabs=1e-12, epsrel=1e-10,
         )
         np.testing.assert_allclose(log_partition_closed_form(np.log(q)), np.log(value), rtol=1e-7, atol=1e-9)
+
+
+def _rotation(angle):
+    return np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+
+
+@given(seed=st.integers(0, 2**31 - 1))
+@settings(max_examples=30, deadline=None)
+def test_turned_cost_equals_the_rotation_of_the_tangent_angle_plus_phi(seed):
+    """local-full: Q_t = R(theta_t + phi_t) diag(q) R(theta_t + phi_t)^T, theta_t = atan2 of the
+    tangent, built here from explicit rotation matrices; phi = 0 is the paper's cost."""
+    rng = np.random.default_rng(seed)
+    T = 25
+    x_ref = np.cumsum(rng.standard_normal((T, 2)), axis=0)
+    x = x_ref + rng.standard_normal((T, 2))
+    q = rng.uniform(0.1, 10, (T, 2))
+    phi = rng.uniform(-4, 4, T)
+    tangent, normal = tangent_normal(x_ref)
+    theta = np.arctan2(tangent[:, 1], tangent[:, 0])
+    Qs = np.stack([_rotation(theta[k] + phi[k]) @ np.diag(q[k]) @ _rotation(theta[k] + phi[k]).T for k in range(T)])
+    e = x - x_ref
+    np.testing.assert_allclose(local_costs(x, x_ref, q, phi_local=phi), np.einsum("ti,tij,tj->t", e, Qs, e), rtol=1e-10)
+    np.testing.assert_allclose(local_to_global(q, *principal_axes(tangent, normal, phi)), Qs, rtol=1e-10, atol=1e-12)
+    np.testing.assert_array_equal(local_costs(x, x_ref, q, phi_local=np.zeros(T)), local_costs(x, x_ref, q))
+    u1, u2 = principal_axes(tangent, normal, phi)
+    # [u1, u2] is a rotation (det +1), and turning by pi/2 swaps the axes: u1 -> normal.
+    np.testing.assert_allclose(u1[:, 0] * u2[:, 1] - u1[:, 1] * u2[:, 0], 1.0)
+    np.testing.assert_allclose(principal_axes(tangent, normal, np.full(T, np.pi / 2))[0], normal, atol=1e-12)
+
+
+def test_weights_along_the_frame_are_q_local_for_the_paper_model_and_rotate_for_a_turned_one():
+    s = np.linspace(0, 2, 60)
+    x_ref = np.stack([np.cos(s), np.sin(s)], axis=1)
+    tangent, normal = tangent_normal(x_ref)
+    q = np.stack([np.full(60, 0.5), np.full(60, 4.0)], axis=1)
+    np.testing.assert_allclose(weights_along(local_to_global(q, tangent, normal), tangent, normal), q)
+    # At 45 degrees both directions see the mean of the principal weights.
+    Q = local_to_global(q, *principal_axes(tangent, normal, np.full(60, np.pi / 4)))
+    np.testing.assert_allclose(weights_along(Q, tangent, normal), np.full((60, 2), 2.25))

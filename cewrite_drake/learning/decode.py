@@ -49,7 +49,7 @@ from tqdm import tqdm
 from .. import __version__
 from ..artifacts import JOINT_TRAJECTORY_KIND, CostModel, JointTrajectory
 from ..numerics.cem import minimize
-from ..numerics.frames import WritingPlane, tangent_normal
+from ..numerics.frames import WritingPlane
 from ..numerics.nullspace import LinearConstraints
 from ..numerics.rbf import RBFBasis
 from ..errors import UserError
@@ -180,7 +180,7 @@ class DecodingProblem:
         self.t = np.asarray(cost.t, dtype=float)
         self.x_ref = np.asarray(cost.x_ref, dtype=float)
         self.q_local = np.asarray(cost.q_local, dtype=float)
-        self.frames = tangent_normal(self.x_ref)
+        self.frames = cost.principal_frames()  # the axes of q_local (tangent, normal for local-diagonal)
         height = float(np.ptp(self.x_ref[:, 1]))
         if not height > 0:
             raise UserError("the cost model's x_ref has no height to scale")
@@ -393,7 +393,7 @@ class DecodingProblem:
         np.matmul(d.transpose(1, 2, 0), self.plane.normal, out=h)
         A, B = w.tmp
         # letter, eq. (3) as numerics.cost.local_costs computes it: the pen tip in demo units,
-        # x = x_ref[0] + (u, v) / s, e = x - x_ref, a = e . tangent, b = e . normal,
+        # x = x_ref[0] + (u, v) / s, e = x - x_ref, a = e . u1, b = e . u2 (principal_frames),
         # C = q_tan a a + q_nor b b.
         for c, row in enumerate((u, v)):
             np.divide(row, self.scale, out=row)

@@ -1,6 +1,11 @@
 """Algorithm 1: learn the reference trajectory and the local-frame weights Q_t from demos.
 
-theta = (RBF weights of x_ref, RBF weights of log q_tan and log q_nor). The start and end of
+theta = (RBF weights of x_ref, RBF weights of log q_1 and log q_2 and, for the ``local-full``
+precision, of the angle phi of the principal axes from x_ref's tangent):
+``Q_t = R(theta_t + phi_t) diag(q_1, q_2) R(theta_t + phi_t)^T``. The paper's ``local-diagonal``
+model is phi = 0 (q_1, q_2 = q_tan, q_nor); an angle lets the precision follow demos that
+spread obliquely to the tangent at a fixed phase, instead of bending x_ref until its frame lines
+up with the spread. The start and end of
 x_ref are pinned to the demos' mean start and end by nullspace sampling; the log-weights are
 clipped per time step into a band (the demos' spread goes to zero where they all meet: the
 LASA demos all end at one point). The negative log-likelihood (eq. 9) of the demos under the
@@ -27,8 +32,8 @@ from tqdm import tqdm
 from .. import __version__
 from ..artifacts import CostModel
 from ..numerics.cem import minimize
-from ..numerics.cost import log_partition_closed_form
-from ..numerics.frames import local_to_global, tangent_normal
+from ..numerics.cost import PRECISION_MODELS, log_partition_closed_form
+from ..numerics.frames import local_to_global, principal_axes, tangent_normal
 from ..numerics.nullspace import LinearConstraints
 from ..numerics.rbf import RBFBasis
 from .data import Demos
@@ -44,7 +49,9 @@ class EncodeSettings:
 
     Attributes:
         n_basis_ref: RBF features per coordinate of x_ref.
-        n_basis_weight: RBF features for each of log q_tan, log q_nor.
+        precision: ``"local-diagonal"`` (the paper: Q_t diagonal in x_ref's tangent/normal
+            frame) or ``"local-full"`` (principal axes at a learned angle phi_t from the tangent).
+        n_basis_weight: RBF features for each of log q_1, log q_2 (and phi for local-full).
         rbf_width: Gaussian width in units of the centre spacing (both bases).
         iterations: CEM iterations.
         samples: CEM samples per iteration (N).
@@ -52,6 +59,7 @@ class EncodeSettings:
         smoothing: update smoothing factor in (0, 1].
         initial_variance: initial CEM variance of the x_ref weights, normalised units (paper: 0.05).
         initial_log_weight_std: initial CEM standard deviation of the log-weight RBF weights.
+        initial_angle_std: initial CEM standard deviation of the angle's RBF weights (rad).
         min_std_fraction: smallest standard deviation a weight may express, as a fraction of
             the letter's scale (bounds log q from above: q <= 1 / (2 (fraction s)^2)).
         max_std_fraction: largest one (bounds log q from below).
@@ -64,6 +72,7 @@ class EncodeSettings:
         seed: seed of every random draw (CEM samples, partition samples), a non-negative integer.
     """
 
+    precision: str = "local-diagonal"
     n_basis_ref: int = 30
     n_basis_weight: int = 20
     rbf_width: float = 1.0
@@ -73,6 +82,7 @@ class EncodeSettings:
     smoothing: float = 0.5
     initial_variance: float = 0.05
     initial_log_weight_std: float = 1.0
+    initial_angle_std: float = 0.5
     min_std_fraction: float = 1e-3
     max_std_fraction: float = 1.0
     partition: str = "closed-form"
@@ -93,6 +103,8 @@ class EncodeSettings:
             (0 < self.smoothing <= 1, "smoothing must lie in (0, 1]"),
             (self.initial_variance > 0, "initial_variance must be positive"),
             (self.initial_log_weight_std > 0, "initial_log_weight_std must be positive"),
+            (self.initial_angle_std > 0, "initial_angle_std must be positive"),
+            (self.precision in PRECISION_MODELS, f"precision must be one of {', '.join(PRECISION_MODELS)}, got {self.precision!r}"),
             (0 < self.min_std_fraction < self.max_std_fraction, "need 0 < min_std_fraction < max_std_fraction"),
             (self.partition in PARTITIONS, f"partition must be one of {', '.join(PARTITIONS)}, got {self.partition!r}"),
             (self.partition_samples >= 1, f"partition_samples must be positive, got {self.partition_samples}"),
@@ -109,8 +121,11 @@ class EncodeSettings:
 class EncodingProblem:
     """The NLL of eq. (9) as a vectorised function of theta, in normalised coordinates.
 
-    Parameter layout (P = 2 M_ref + 2 M_w): ``[w_x (M_ref), w_y (M_ref), w_tan (M_w), w_nor (M_w)]``
-    with ``x_ref(t) = Phi_ref(t) [w_x, w_y]`` and ``log q(t) = clip(Phi_w(t) [w_tan, w_nor])``.
+    Parameter layout (P = 2 M_ref + 2 M_w, + M_w for local-full):
+    ``[w_x (M_ref), w_y (M_ref), w_tan (M_w), w_nor (M_w), w_phi (M_w)]`` with
+    ``x_ref(t) = Phi_ref(t) [w_x, w_y]``, ``log q(t) = clip(Phi_w(t) [w_tan, w_nor])`` and
+    ``phi(t) = Phi_w(t) w_phi`` (rad; 0 for local-diagonal). "tan" and "nor" name q_1, q_2:
+    the weights along the tangent and the normal turned by phi.
 
     Args:
         demos: (D, T, 2) demonstrations in their own units.
@@ -140,11 +155,14 @@ class EncodingProblem:
         self.phi_ref = self.basis_ref.features(self.t)
         self.phi_w = self.basis_w.features(self.t)
         M, Mw = settings.n_basis_ref, settings.n_basis_weight
-        self.n_params = 2 * M + 2 * Mw
+        self.turns = settings.precision == "local-full"
+        self.n_params = 2 * M + (3 if self.turns else 2) * Mw
         self.slices = {
             "x": slice(0, M), "y": slice(M, 2 * M),
             "tan": slice(2 * M, 2 * M + Mw), "nor": slice(2 * M + Mw, 2 * M + 2 * Mw),
         }
+        if self.turns:
+            self.slices["phi"] = slice(2 * M + 2 * Mw, 2 * M + 3 * Mw)
         # log q bounds in normalised units: std between min_std_fraction and max_std_fraction.
         self.log_q_max = -math.log(2.0 * settings.min_std_fraction**2)
         self.log_q_min = -math.log(2.0 * settings.max_std_fraction**2)
@@ -153,7 +171,7 @@ class EncodingProblem:
         credit = np.zeros((T, self.n_params))
         for key in ("x", "y"):
             credit[:, self.slices[key]] = self.phi_ref
-        for key in ("tan", "nor"):
+        for key in ("tan", "nor", "phi")[: 3 if self.turns else 2]:
             credit[:, self.slices[key]] = self.phi_w
         self.credit = credit
         if settings.partition == "sampled":
@@ -191,6 +209,8 @@ class EncodingProblem:
         s = self.settings
         sigma = np.full(self.n_params, s.initial_log_weight_std)
         sigma[: 2 * s.n_basis_ref] = math.sqrt(s.initial_variance)
+        if self.turns:
+            sigma[self.slices["phi"]] = s.initial_angle_std
         return sigma
 
     def unpack(self, theta):
@@ -201,10 +221,21 @@ class EncodingProblem:
         log_q = np.stack([theta[:, sl["tan"]] @ self.phi_w.T, theta[:, sl["nor"]] @ self.phi_w.T], axis=-1)
         return x_ref, np.clip(log_q, self.log_q_min, self.log_q_max)
 
+    def angle(self, theta):
+        """phi (N, T) (rad) of parameters (N, P), or None for local-diagonal (phi = 0)."""
+        if not self.turns:
+            return None
+        return np.atleast_2d(theta)[:, self.slices["phi"]] @ self.phi_w.T
+
+    def axes(self, theta, x_ref):
+        """(u1, u2) (N, T, 2): the axes of q_1, q_2 (the tangent, normal of x_ref turned by phi)."""
+        return principal_axes(*tangent_normal(x_ref), self.angle(theta))
+
     # ---------------------------------------------------------------------- likelihood
 
     def _demo_costs(self, x_ref, q, frames):
-        """(N, T) sum over demos of C_t(x*_d), via the demos' mean and covariance."""
+        """(N, T) sum over demos of C_t(x*_d), via the demos' mean and covariance; ``frames`` are
+        the axes (u1, u2) of q (N, T, 2 each)."""
         tangent, normal = frames
         delta = self.mean - x_ref
         a = delta[..., 0] * tangent[..., 0] + delta[..., 1] * tangent[..., 1]
@@ -219,7 +250,7 @@ class EncodingProblem:
         """(N, T) per-time NLL terms (normalised units); their sum over t is eq. (9)."""
         x_ref, log_q = self.unpack(theta)
         q = np.exp(log_q)
-        frames = tangent_normal(x_ref)
+        frames = self.axes(theta, x_ref)
         data = self._demo_costs(x_ref, q, frames)
         if self.settings.partition == "closed-form":
             log_z = log_partition_closed_form(log_q)
@@ -303,13 +334,15 @@ class EncodingProblem:
     # ------------------------------------------------------------------- outputs
 
     def weights(self, theta):
-        """x_ref (T, 2), q_local (T, 2), Q (T, 2, 2) in the demos' units, for one theta (P,)."""
+        """x_ref (T, 2), q_local (T, 2), Q (T, 2, 2), phi_local (T,) in the demos' units, for
+        one theta (P,)."""
         x_ref, log_q = self.unpack(theta)
-        x_ref, log_q = x_ref[0], log_q[0]
-        tangent, normal = tangent_normal(x_ref)
-        q_local = np.exp(log_q) / self.scale**2
-        Q = local_to_global(q_local, tangent, normal)
-        return x_ref * self.scale + self.center, q_local, Q
+        u1, u2 = self.axes(theta, x_ref)
+        q_local = np.exp(log_q[0]) / self.scale**2
+        Q = local_to_global(q_local, u1[0], u2[0])
+        phi = self.angle(theta)
+        phi_local = np.zeros(self.n_steps) if phi is None else phi[0]
+        return x_ref[0] * self.scale + self.center, q_local, Q, phi_local
 
 
 def heldout_nll(x_ref, Q, demo) -> float:
@@ -377,7 +410,7 @@ def _encode(demos, settings, progress, snapshot_iterations, snapshot_samples) ->
         theta, history, evaluations = result.x, result.history, result.evaluations
     else:
         theta, history, evaluations = _minimize_cma(problem, theta0, sigma0, settings, cem_rng, progress, keep if wanted else None)
-    x_ref, q_local, Q = problem.weights(theta)
+    x_ref, q_local, Q, phi_local = problem.weights(theta)
     nll_history = problem.to_units(history)
     final_nll = float(problem.to_units(problem.nll(theta[None])[0]))
     elapsed = time.perf_counter() - start
@@ -387,6 +420,7 @@ def _encode(demos, settings, progress, snapshot_iterations, snapshot_samples) ->
         "demo_indices": list(demos.indices),
         "dt": None if math.isnan(demos.dt) else demos.dt,
         "seed": settings.seed,
+        "precision_model": settings.precision,
         "settings": asdict(settings),
         "package_version": __version__,
         "elapsed_seconds": elapsed,
@@ -401,7 +435,7 @@ def _encode(demos, settings, progress, snapshot_iterations, snapshot_samples) ->
         nll_history=np.asarray(nll_history, dtype=float), meta=meta,
         snapshot_iterations=np.asarray(snap_its, dtype=int),
         snapshots=np.asarray(snaps) if snaps else None,
-        snapshot_means=np.asarray(snap_means) if snap_means else None,
+        snapshot_means=np.asarray(snap_means) if snap_means else None, phi_local=phi_local,
     )
 
 

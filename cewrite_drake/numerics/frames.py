@@ -42,17 +42,46 @@ def tangent_normal(x, *, rel_tol: float = 1e-9):
     return tangent, normal
 
 
-def local_to_global(q_local, tangent, normal) -> np.ndarray:
-    """Weight matrices ``Q_t = R_t diag(q_tan, q_nor) R_t^T`` (..., T, 2, 2).
+def principal_axes(tangent, normal, phi=None):
+    """The local frame turned by ``phi`` (..., T) rad, counter-clockwise from the tangent.
 
-    ``q_local`` (..., T, 2) holds the weights along (tangent, normal); ``tangent`` and
-    ``normal`` (..., T, 2) are the frame's unit axes.
+    ``u1 = cos(phi) tangent + sin(phi) normal`` and ``u2 = -sin(phi) tangent + cos(phi) normal``
+    (so ``[u1, u2]`` is again a rotation): the principal axes of a precision whose eigenvectors
+    make the angle ``phi`` with the tangent. ``phi=None`` returns (tangent, normal) unchanged.
+
+    Returns:
+        (u1, u2), each (..., T, 2).
+    """
+    if phi is None:
+        return tangent, normal
+    phi = np.asarray(phi, dtype=float)[..., None]
+    c, s = np.cos(phi), np.sin(phi)
+    return c * tangent + s * normal, c * normal - s * tangent
+
+
+def local_to_global(q_local, tangent, normal) -> np.ndarray:
+    """Weight matrices ``Q_t = R_t diag(q_1, q_2) R_t^T`` (..., T, 2, 2).
+
+    ``q_local`` (..., T, 2) holds the weights along the frame's two unit axes ``tangent`` and
+    ``normal`` (..., T, 2): the (tangent, normal) of x_ref, or the principal axes of
+    :func:`principal_axes` for a precision that turns.
     """
     q_local = np.asarray(q_local, dtype=float)
     return (
         q_local[..., 0, None, None] * tangent[..., :, None] * tangent[..., None, :]
         + q_local[..., 1, None, None] * normal[..., :, None] * normal[..., None, :]
     )
+
+
+def weights_along(Q, tangent, normal) -> np.ndarray:
+    """(..., T, 2) the cost of a unit deviation along the tangent and along the normal,
+    ``(t^T Q_t t, n^T Q_t n)``, of weights ``Q`` (..., T, 2, 2).
+
+    The frame-free reading of "q_tan, q_nor" for either precision model: for the paper's
+    local-diagonal Q_t these are exactly its q_local.
+    """
+    Q = np.asarray(Q, dtype=float)
+    return np.stack([np.einsum("...i,...ij,...j->...", u, Q, u) for u in (tangent, normal)], axis=-1)
 
 
 def normal_variance(demos, x_ref) -> np.ndarray:

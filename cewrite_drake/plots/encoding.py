@@ -12,7 +12,7 @@ from matplotlib.patches import Ellipse
 from ..artifacts import CostModel
 from ..learning.data import ParticleSettings, load_lasa, particle_demos
 from ..learning.encode import EncodeSettings, encode
-from ..numerics.frames import normal_variance
+from ..numerics.frames import normal_variance, weights_along
 from .common import pyplot, save_figure
 
 FIG7_ITERATIONS = tuple(range(1, 11))
@@ -22,15 +22,17 @@ def std_ellipses(model: CostModel, every: int):
     """Ellipses of one standard deviation of the Boltzmann density exp(-C_t) at every ``every``-th step.
 
     Returns (index (k,), centre (k, 2), width (k,), height (k,), angle_deg (k,)): full axis
-    lengths ``2 / sqrt(2 q)`` along tangent (width) and normal (height), in the demos' units.
-    A small ellipse is a large weight (stiff), a large one a small weight (compliant).
+    lengths ``2 / sqrt(2 q)`` along q_local's axes (width: the first, at phi_local from the
+    tangent; height: the second), in the demos' units. The ellipses turn with the letter in
+    both models and, for local-full, also against its tangent. A small ellipse is a large
+    weight (stiff), a large one a small weight (compliant).
     """
-    tangent, _ = model.frames()
+    u1, _ = model.principal_frames()
     idx = np.arange(0, model.n_steps, every)
     q = model.q_local[idx]
     width = 2.0 / np.sqrt(2.0 * q[:, 0])
     height = 2.0 / np.sqrt(2.0 * q[:, 1])
-    angle = np.degrees(np.arctan2(tangent[idx, 1], tangent[idx, 0]))
+    angle = np.degrees(np.arctan2(u1[idx, 1], u1[idx, 0]))
     return idx, model.x_ref[idx], width, height, angle
 
 
@@ -82,8 +84,10 @@ def fig6_particle(model: CostModel, path: Path) -> Path:
     ax.set_title("Fig. 6: particle demonstrations, $x_{ref}$ and exp(-C$_t$) (red: wide = small weight)")
     ax.legend(loc="upper left", fontsize=8)
     steps = np.arange(model.n_steps)
-    bx.semilogy(steps, model.q_local[:, 1] * scale**-2, color="tab:red", label="$q_{nor}$ (normal)")
-    bx.semilogy(steps, model.q_local[:, 0] * scale**-2, color="tab:blue", label="$q_{tan}$ (tangent)")
+    # t^T Q t and n^T Q n: q_local itself for local-diagonal, the same reading for local-full.
+    q = weights_along(model.Q, *model.frames())
+    bx.semilogy(steps, q[:, 1] * scale**-2, color="tab:red", label="$q_{nor} = n^T Q n$ (normal)")
+    bx.semilogy(steps, q[:, 0] * scale**-2, color="tab:blue", label="$q_{tan} = t^T Q t$ (tangent)")
     windows = ParticleSettings().windows
     for first, last, _ in windows:
         bx.axvspan(first, last, color="0.85")
@@ -129,16 +133,22 @@ def fig8_ellipses(model: CostModel, path: Path, title: str = "G") -> Path:
     ax.plot(model.x_ref[:, 0], model.x_ref[:, 1], color="k", lw=1.4, label="learned $x_{ref}$")
     _draw_ellipses(ax, model, every=25, max_size=20.0)
     ax.set_aspect("equal", adjustable="datalim")
-    ax.set_title(f"Fig. 8: {title}, 1-sigma ellipses of exp(-C$_t$) (small = stiff)")
+    ax.set_title(f"Fig. 8: {title} ({model.precision_model}), 1-sigma ellipses of exp(-C$_t$) (small = stiff)")
     ax.legend(fontsize=8)
-    bx.semilogy(model.t, model.q_local[:, 1], color="tab:red", label="$q_{nor}$")
-    bx.semilogy(model.t, model.q_local[:, 0], color="tab:blue", label="$q_{tan}$")
+    q = weights_along(model.Q, *model.frames())
+    bx.semilogy(model.t, q[:, 1], color="tab:red", label="$q_{nor} = n^T Q n$")
+    bx.semilogy(model.t, q[:, 0], color="tab:blue", label="$q_{tan} = t^T Q t$")
+    if model.precision_model != "local-diagonal":
+        cx = bx.twinx()
+        cx.plot(model.t, np.degrees(model.phi_local), color="tab:green", lw=0.9, label="$\\phi$ (axes from the tangent)")
+        cx.set_ylabel("$\\phi$ [deg]", color="tab:green")
+        cx.legend(fontsize=8, loc="lower right")
     var_nor = normal_variance(model.demos, model.x_ref)
     bx.semilogy(model.t, 1.0 / (2.0 * np.maximum(var_nor, 1e-12)), color="tab:red", ls=":", lw=0.8,
                 label="1 / (2 var$_{nor}$) of the demos")
     bx.set_xlabel("phase t")
     bx.set_ylabel("weight [1/unit$^2$]")
-    bx.set_ylim(np.min(model.q_local) / 3, np.max(model.q_local) * 3)
+    bx.set_ylim(np.min(q) / 3, np.max(q) * 3)
     bx.legend(fontsize=8)
     bx.set_title("weights along the local frame")
     return save_figure(fig, path)

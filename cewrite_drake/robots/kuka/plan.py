@@ -17,7 +17,7 @@ import numpy as np
 from ...artifacts import CostModel
 from ...errors import UserError
 from ...learning.letters import LetterSource, load_cost
-from ...numerics.frames import WritingPlane, local_to_global, tangent_normal
+from ...numerics.frames import WritingPlane, local_to_global, principal_axes, tangent_normal
 from ...numerics.lqr import ImpedanceGains, constant_gains_like, impedance_gains
 from ..base import LetterPlan
 from .config import KukaRobot
@@ -46,7 +46,8 @@ class WritingPlan:
         p_ref: (T, 2) reference pen tip in the world's xy plane [m].
         v_ref: (T, 2) its velocity [m/s]; a_ref: (T, 2) its acceleration [m/s^2].
         tangent, normal: (T, 2) the local frame of p_ref in the world.
-        Q: (T, 2, 2) weights in the world frame [1/m^2]; q_local: (T, 2) along (tangent, normal), 1/m^2.
+        Q: (T, 2, 2) weights in the world frame [1/m^2]; q_local: (T, 2) principal weights, 1/m^2, along
+            (tangent, normal) turned by the cost model's phi_local (unturned for local-diagonal).
         gains: the LQR impedance gains (K [N/m], D [N s/m]) on the same time grid.
         surface_z: writing-surface height [m].
         scale: metres per demo unit of the letter.
@@ -126,8 +127,8 @@ def make_plan(scenario: KukaRobot, letter: CostModel, weights: CostModel | None 
     starts and ends at rest (zero velocity and acceleration at its first and last sample), as
     the pen does before and after writing.
 
-    ``weights`` (optional): a cost model whose local weights q_local are applied along the
-    letter's own frame (Fig. 14), scaled with that model's own letter height.
+    ``weights`` (optional): a cost model whose local weights q_local (and angles phi_local)
+    are applied along the letter's own frame (Fig. 14), scaled with that model's own letter height.
     """
     x = np.asarray(letter.x_ref, dtype=float)
     T = len(x)
@@ -140,14 +141,16 @@ def make_plan(scenario: KukaRobot, letter: CostModel, weights: CostModel | None 
     tan_d, nor_d = tangent_normal(x)
     if weights is None:
         q_local = np.asarray(letter.q_local, dtype=float) / s**2
+        phi_local = np.asarray(letter.phi_local, dtype=float)
         source = letter.meta.get("source", "letter")
     else:
         s_w = scenario.letter_height_m / _height(np.asarray(weights.x_ref))
         q_local = _resample(weights.q_local, T) / s_w**2
+        phi_local = _resample(np.asarray(weights.phi_local)[:, None], T)[:, 0]
         source = f"{letter.meta.get('source', 'letter')} with the weights of {weights.meta.get('source', 'another letter')}"
     tangent = tan_d @ R_WL.T
     normal = nor_d @ R_WL.T
-    Q = local_to_global(q_local, tangent, normal)
+    Q = local_to_global(q_local, *principal_axes(tangent, normal, phi_local))
 
     t = settle_s + np.linspace(0.0, writing_s, T)
     v_ref = np.gradient(p_ref, t, axis=0)

@@ -1,0 +1,177 @@
+"""The local-full precision (issue 12): Q_t = R(theta_t + phi_t) diag(q_1, q_2) R^T, learned by
+the same CEM, stored in the artifact and used downstream (decoding cost, KUKA gains)."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from cewrite_drake.artifacts import CostModel
+from cewrite_drake.errors import UserError
+from cewrite_drake.learning.data import Demos, load_lasa
+from cewrite_drake.learning.decode import DecodeSettings, DecodingProblem
+from cewrite_drake.learning.encode import EncodeSettings, EncodingProblem, encode, heldout_nll
+from cewrite_drake.numerics.cost import local_costs
+from cewrite_drake.numerics.frames import WritingPlane, local_to_global, principal_axes, tangent_normal
+from cewrite_drake.robots.kuka.config import KukaRobot
+from cewrite_drake.robots.kuka.plan import R_WL, _height, make_plan
+
+
+def _rotation(angle):
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s], [s, c]])
+
+
+def turned_model(base: CostModel, phi) -> CostModel:
+    """``base`` with its weights turned by ``phi`` (T,) from the tangent: a local-full model."""
+    phi = np.asarray(phi, dtype=float)
+    Q = local_to_global(base.q_local, *principal_axes(*tangent_normal(base.x_ref), phi))
+    return CostModel(t=base.t, x_ref=base.x_ref, Q=Q, q_local=base.q_local, demos=base.demos,
+                     nll_history=base.nll_history, meta={**base.meta, "precision_model": "local-full"}, phi_local=phi)
+
+
+@pytest.fixture(scope="module")
+def g_small():
+    return load_lasa("GShape").select(range(6)).positions[:, ::10]  # (6, 100, 2)
+
+
+def _random_theta(problem, rng):
+    theta = problem.initial_theta() + 0.3 * problem.initial_sigma() * rng.standard_normal(problem.n_params)
+    return problem.constraints.project(theta)
+
+
+@pytest.mark.parametrize("precision", ["local-diagonal", "local-full"])
+def test_the_cem_objective_is_the_brute_force_nll_of_the_demos(g_small, precision, rng):
+    """Oracle: sum over demos of the NLL under exp(-J) / Z with Q_t built from explicit rotation
+    matrices R(theta_t + phi_t), theta_t = atan2 of x_ref's tangent, and log det by slogdet."""
+    problem = EncodingProblem(g_small, EncodeSettings(precision=precision), rng)
+    for _ in range(3):
+        theta = _random_theta(problem, rng)
+        x_ref, q_local, Q, phi = problem.weights(theta)
+        tangent, _ = tangent_normal(x_ref)
+        heading = np.arctan2(tangent[:, 1], tangent[:, 0])
+        Q_loop = np.stack([_rotation(h + p) @ np.diag(q) @ _rotation(h + p).T for h, p, q in zip(heading, phi, q_local)])
+        np.testing.assert_allclose(Q, Q_loop, rtol=1e-9, atol=1e-12 * np.abs(Q).max())
+        brute = sum(heldout_nll(x_ref, Q_loop, demo) for demo in g_small)
+        assert problem.to_units(problem.nll(theta[None])[0]) == pytest.approx(brute, rel=1e-10)
+        assert (np.any(phi != 0) if precision == "local-full" else np.all(phi == 0))
+
+
+def test_local_full_at_zero_angle_is_exactly_the_paper_model(g_small, rng):
+    diag = EncodingProblem(g_small, EncodeSettings(precision="local-diagonal"), rng)
+    full = EncodingProblem(g_small, EncodeSettings(precision="local-full"), rng)
+    assert full.n_params == diag.n_params + diag.settings.n_basis_weight
+    theta = _random_theta(diag, rng)
+    theta_full = np.concatenate([theta, np.zeros(diag.settings.n_basis_weight)])
+    np.testing.assert_array_equal(full.local_nll(theta_full[None]), diag.local_nll(theta[None]))
+    # The angle's weights get their own local credit: the RBF features of the weight basis.
+    np.testing.assert_array_equal(full.credit[:, full.slices["phi"]], full.phi_w)
+
+
+def oblique_demos(rng, D=8, T=200):
+    """Demos along +x whose spread at phase t lies along a direction at 30 -> 60 degrees from the
+    tangent (std 2 along it, 0.2 across), plus the true angle (T,)."""
+    t = np.linspace(0, 1, T)
+    angle = np.radians(30 + 30 * t)
+    axis, across = np.stack([np.cos(angle), np.sin(angle)], 1), np.stack([-np.sin(angle), np.cos(angle)], 1)
+    envelope = np.sin(np.pi * t) ** 0.5  # the demos start and end together
+    a = rng.standard_normal((D, 1)) * 2.0 + 0.3 * rng.standard_normal((D, T))
+    b = rng.standard_normal((D, 1)) * 0.2 + 0.03 * rng.standard_normal((D, T))
+    x = np.stack([100 * t, np.zeros(T)], 1) + envelope[:, None] * (a[..., None] * axis + b[..., None] * across)
+    return Demos(x, float("nan"), "test:oblique"), angle
+
+
+def test_local_full_learns_the_oblique_axis_and_does_not_bend_x_ref(rng):
+    demos, angle = oblique_demos(rng)
+    s = EncodeSettings(iterations=150, seed=0)
+    full = encode(demos, replace(s, precision="local-full"))
+    diag = encode(demos, s)
+    assert full.precision_model == "local-full" and diag.precision_model == "local-diagonal"
+    inner = slice(30, 170)
+    # The first principal axis is the demos' long one (q_1 small) or, equivalently, q_2's axis
+    # is it turned by 90 degrees: compare the axis of the smaller weight, modulo pi.
+    u1, u2 = full.principal_frames()
+    soft = np.where((full.q_local[:, 0] < full.q_local[:, 1])[:, None], u1, u2)
+    cos = np.abs(soft[:, 0] * np.cos(angle) + soft[:, 1] * np.sin(angle))
+    assert np.median(np.degrees(np.arccos(np.clip(cos[inner], 0, 1)))) < 10.0
+    # x_ref stays on the demos' mean (within a tenth of their spread).
+    mean = demos.positions.mean(axis=0)
+    spread = np.sqrt(np.mean(np.sum((demos.positions - mean)[:, inner] ** 2, axis=-1)))
+    assert np.sqrt(np.mean(np.sum((full.x_ref - mean)[inner] ** 2, axis=1))) < 0.1 * spread
+    assert full.meta["final_nll"] < diag.meta["final_nll"]
+
+
+def test_artifact_round_trip_and_old_files_are_the_paper_model(tmp_path, arc_cost):
+    base = arc_cost()
+    full = turned_model(base, np.linspace(-1.0, 2.0, base.n_steps))
+    full.save(tmp_path / "full.npz")
+    back = CostModel.load(tmp_path / "full.npz")
+    np.testing.assert_array_equal(back.phi_local, full.phi_local)
+    np.testing.assert_array_equal(back.Q, full.Q)
+    assert back.precision_model == "local-full"
+    # A file written before the choice existed: no phi_local, no precision_model.
+    base.save(tmp_path / "old.npz")
+    with np.load(tmp_path / "old.npz", allow_pickle=False) as f:
+        arrays = {k: f[k] for k in f.files if k != "phi_local"}
+    np.savez(tmp_path / "old.npz", **arrays)
+    old = CostModel.load(tmp_path / "old.npz")
+    assert old.precision_model == "local-diagonal"
+    np.testing.assert_array_equal(old.phi_local, np.zeros(base.n_steps))
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        (lambda m: {"meta": {"precision_model": "local-diagonal"}}, "phi_local = 0"),
+        (lambda m: {"meta": {"precision_model": "full"}}, "precision_model must be one of"),
+        (lambda m: {"phi_local": np.zeros(m.n_steps)}, "does not match"),
+        (lambda m: {"phi_local": np.zeros(3)}, "'phi_local' has shape"),
+        (lambda m: {"phi_local": np.full(m.n_steps, np.nan)}, "NaN"),
+    ],
+)
+def test_inconsistent_turned_models_are_refused(tmp_path, arc_cost, change, message):
+    full = turned_model(arc_cost(), np.full(arc_cost().n_steps, 0.7))
+    fields = {k: getattr(full, k) for k in ("t", "x_ref", "Q", "q_local", "demos", "nll_history", "meta", "phi_local")}
+    with pytest.raises(UserError, match=message):
+        CostModel(**{**fields, **change(full)})
+
+
+def test_kuka_gains_see_the_turned_weights_of_the_letter_and_of_a_transferred_model(lasa_mean_cost, loop_cost):
+    """Oracle: the plan's Q is the model's own Q / s^2 turned into the world by R_WL; weights from
+    another model are its q_local, phi_local along the letter's frame (Fig. 14)."""
+    letter = lasa_mean_cost()
+    full = turned_model(letter, np.linspace(0.2, 1.2, letter.n_steps))
+    robot = KukaRobot()
+    plan = make_plan(robot, full, settle_s=0.1, writing_s=2.0)
+    np.testing.assert_allclose(plan.Q, np.einsum("ij,tjk,lk->til", R_WL, full.Q, R_WL) / plan.scale**2,
+                               rtol=1e-9, atol=1e-12 * np.abs(plan.Q).max())
+    donor = turned_model(loop_cost(T=letter.n_steps), np.full(letter.n_steps, 0.4))
+    moved = make_plan(robot, letter, weights=donor, settle_s=0.1, writing_s=2.0)
+    s_w = robot.letter_height_m / _height(donor.x_ref)
+    tangent, normal = tangent_normal(letter.x_ref)
+    expect = local_to_global(donor.q_local / s_w**2, *principal_axes(tangent, normal, donor.phi_local))
+    np.testing.assert_allclose(moved.Q, np.einsum("ij,tjk,lk->til", R_WL, expect, R_WL), rtol=1e-9,
+                               atol=1e-12 * np.abs(moved.Q).max())
+    # The turn changes the gains: the stiffness follows Q's axes.
+    plain = make_plan(robot, letter, settle_s=0.1, writing_s=2.0)
+    assert not np.allclose(plain.gains.K, plan.gains.K)
+
+
+def test_the_decoding_cost_is_eq3_with_the_turned_weights(loop_cost, rng):
+    """Oracle: local_costs with phi_local of the pen tips mapped back into the letter's units."""
+    def kappa(q):  # a planar 3-link arm whose end point is the pen
+        a = np.cumsum(q, axis=-1)
+        return np.stack([0.1 * np.cos(a).sum(-1), 0.1 * np.sin(a).sum(-1), np.zeros(q.shape[:-1])], axis=-1)
+
+    base = loop_cost(T=60)
+    cost = turned_model(base, np.linspace(-0.5, 1.5, 60))
+    q0 = np.array([0.3, 0.8, 0.5])
+    origin = kappa(q0[None, None])[0, 0]
+    problem = DecodingProblem(cost, kappa, q0=q0, active=[0, 1, 2], lower=np.full(3, -2.5), upper=np.full(3, 2.5),
+                              plane=WritingPlane(origin, np.eye(3)[:, :2]), settings=DecodeSettings(letter_height=0.02))
+    beta = problem.initial_beta() + 0.05 * rng.standard_normal((5, problem.n_params))
+    terms = problem.terms(beta)
+    x = cost.x_ref[0] + (terms["pen"] - origin)[..., :2] / problem.scale
+    expect = local_costs(x, cost.x_ref, cost.q_local, phi_local=cost.phi_local)
+    np.testing.assert_allclose(terms["letter"], expect, rtol=1e-9, atol=1e-9)
+    assert not np.allclose(expect, local_costs(x, cost.x_ref, cost.q_local))  # the turn matters
