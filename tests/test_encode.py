@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 from scipy.stats import spearmanr
 
-from cewrite_drake.numerics.frames import tangent_normal
+from cewrite_drake.numerics.cost import PRECISION_MODELS
+from cewrite_drake.numerics.frames import tangent_normal, weights_along
 from cewrite_drake.learning.data import Demos, load_lasa, particle_demos
 from cewrite_drake.learning.encode import EncodeSettings, EncodingProblem, encode, heldout_nll
 from cewrite_drake.errors import UserError
@@ -17,6 +18,13 @@ def g_train():
 
 @pytest.fixture(scope="module")
 def g_model(g_train):
+    """The paper's model (local-diagonal) on G."""
+    return encode(g_train, EncodeSettings(seed=0, precision="local-diagonal"))
+
+
+@pytest.fixture(scope="module")
+def g_default(g_train):
+    """The default model (local-full) on G."""
     return encode(g_train, EncodeSettings(seed=0))
 
 
@@ -97,10 +105,11 @@ def test_endpoints_are_pinned_and_weights_are_the_closed_form_ml(g_model, g_trai
     assert np.median(np.abs(np.log(g_model.q_local[inner, 1] / ml_nor[inner]))) < 0.3
 
 
-def test_synthetic_particle_shows_the_sec_iv_a_pattern():
+@pytest.mark.parametrize("precision", PRECISION_MODELS)
+def test_synthetic_particle_shows_the_sec_iv_a_pattern(precision):
     demos = particle_demos(np.random.default_rng(0))
-    m = encode(demos, EncodeSettings(seed=0))
-    q_nor = m.q_local[:, 1]
+    m = encode(demos, EncodeSettings(seed=0, precision=precision))
+    q_nor = weights_along(m.Q, *m.frames())[:, 1]  # n^T Q n: q_local[:, 1] for local-diagonal
     steps = np.arange(1000)
     w1 = (steps >= 300) & (steps <= 350)
     w2 = (steps >= 700) & (steps <= 750)
@@ -158,3 +167,21 @@ def test_demos_without_spread_encode_at_the_weight_bound():
 def test_bad_settings(kw, message):
     with pytest.raises(UserError, match=message):
         EncodeSettings(**kw)
+
+
+def test_default_model_weights_are_the_ml_of_the_regularised_covariance_and_meet_the_targets(g_default, g_train):
+    """For a fixed reference the ML precision is Q_t = (2 (S'_t + d_t d_t^T))^-1, S'_t the
+    regularised covariance (EncodingProblem.cov) and d_t the mean's offset from x_ref; the CEM's
+    RBF-smooth Q_t is within a factor e^0.3 of it (median over the inner steps, both eigenvalues)."""
+    assert g_default.precision_model == "local-full" and np.any(g_default.phi_local != 0)
+    problem = EncodingProblem(g_train.positions, EncodeSettings(), np.random.default_rng(0))
+    S = problem.cov * problem.scale**2  # demos' units
+    d = g_train.positions.mean(axis=0) - g_default.x_ref
+    ml = np.linalg.inv(2 * (S + d[:, :, None] * d[:, None, :]))
+    inner = slice(50, 950)
+    ratio = np.log(np.linalg.eigvalsh(g_default.Q[inner]) / np.linalg.eigvalsh(ml[inner]))
+    assert np.median(np.abs(ratio)) < 0.3
+    # Leave-one-out on demo 6: x_ref stays on the mean (the likelihoods are the benchmark's).
+    held_out = load_lasa("GShape").positions[6]
+    rmse = lambda x: np.sqrt(np.mean(np.sum((x - held_out) ** 2, axis=1)))  # noqa: E731
+    assert rmse(g_default.x_ref) <= 1.05 * rmse(g_train.positions.mean(axis=0))

@@ -5,12 +5,14 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from scipy.ndimage import uniform_filter1d
 
 from cewrite_drake.artifacts import CostModel
+from cewrite_drake.cli import main
 from cewrite_drake.errors import UserError
 from cewrite_drake.learning.data import Demos, load_lasa
 from cewrite_drake.learning.decode import DecodeSettings, DecodingProblem
-from cewrite_drake.learning.encode import EncodeSettings, EncodingProblem, encode, heldout_nll
+from cewrite_drake.learning.encode import EncodeSettings, EncodingProblem, encode, heldout_nll, regularised_covariance
 from cewrite_drake.numerics.cost import local_costs
 from cewrite_drake.numerics.frames import WritingPlane, local_to_global, principal_axes, tangent_normal
 from cewrite_drake.robots.kuka.config import KukaRobot
@@ -41,10 +43,19 @@ def _random_theta(problem, rng):
 
 
 @pytest.mark.parametrize("precision", ["local-diagonal", "local-full"])
-def test_the_cem_objective_is_the_brute_force_nll_of_the_demos(g_small, precision, rng):
+@pytest.mark.parametrize("regularised", [False, True])
+def test_the_cem_objective_is_the_brute_force_nll_of_the_demos(g_small, precision, regularised, rng):
     """Oracle: sum over demos of the NLL under exp(-J) / Z with Q_t built from explicit rotation
-    matrices R(theta_t + phi_t), theta_t = atan2 of x_ref's tangent, and log det by slogdet."""
-    problem = EncodingProblem(g_small, EncodeSettings(precision=precision), rng)
+    matrices R(theta_t + phi_t), theta_t = atan2 of x_ref's tangent, and log det by slogdet; with
+    a regularised covariance S'_t, plus D sum_t tr(Q_t (S'_t - S_t)) (S'_t by scipy's filter)."""
+    cov = {"covariance_window": 5, "shrinkage": 0.3, "variance_inflation": 1.4} if regularised else \
+        {"covariance_window": 1, "shrinkage": 0.0, "variance_inflation": 1.0}
+    problem = EncodingProblem(g_small, EncodeSettings(precision=precision, **cov), rng)
+    dev = g_small - g_small.mean(axis=0)
+    S = np.einsum("dti,dtj->tij", dev, dev) / len(g_small)
+    pooled = uniform_filter1d(S, cov["covariance_window"], axis=0, mode="nearest")
+    S_reg = cov["variance_inflation"] * ((1 - cov["shrinkage"]) * pooled + cov["shrinkage"] *
+                                         np.trace(pooled, axis1=1, axis2=2)[:, None, None] / 2 * np.eye(2))
     for _ in range(3):
         theta = _random_theta(problem, rng)
         x_ref, q_local, Q, phi = problem.weights(theta)
@@ -53,13 +64,15 @@ def test_the_cem_objective_is_the_brute_force_nll_of_the_demos(g_small, precisio
         Q_loop = np.stack([_rotation(h + p) @ np.diag(q) @ _rotation(h + p).T for h, p, q in zip(heading, phi, q_local)])
         np.testing.assert_allclose(Q, Q_loop, rtol=1e-9, atol=1e-12 * np.abs(Q).max())
         brute = sum(heldout_nll(x_ref, Q_loop, demo) for demo in g_small)
+        brute += len(g_small) * np.einsum("tij,tji->", Q_loop, S_reg - S)
         assert problem.to_units(problem.nll(theta[None])[0]) == pytest.approx(brute, rel=1e-10)
         assert (np.any(phi != 0) if precision == "local-full" else np.all(phi == 0))
 
 
 def test_local_full_at_zero_angle_is_exactly_the_paper_model(g_small, rng):
     diag = EncodingProblem(g_small, EncodeSettings(precision="local-diagonal"), rng)
-    full = EncodingProblem(g_small, EncodeSettings(precision="local-full"), rng)
+    paper_covariance = {"covariance_window": 1, "shrinkage": 0.0, "variance_inflation": 1.0}
+    full = EncodingProblem(g_small, EncodeSettings(precision="local-full", **paper_covariance), rng)
     assert full.n_params == diag.n_params + diag.settings.n_basis_weight
     theta = _random_theta(diag, rng)
     theta_full = np.concatenate([theta, np.zeros(diag.settings.n_basis_weight)])
@@ -83,9 +96,10 @@ def oblique_demos(rng, D=8, T=200):
 
 def test_local_full_learns_the_oblique_axis_and_does_not_bend_x_ref(rng):
     demos, angle = oblique_demos(rng)
-    s = EncodeSettings(iterations=150, seed=0)
+    # The two models on the same likelihood (the demos' own covariance): only the angle differs.
+    s = EncodeSettings(iterations=150, seed=0, covariance_window=1, shrinkage=0.0, variance_inflation=1.0)
     full = encode(demos, replace(s, precision="local-full"))
-    diag = encode(demos, s)
+    diag = encode(demos, replace(s, precision="local-diagonal"))
     assert full.precision_model == "local-full" and diag.precision_model == "local-diagonal"
     inner = slice(30, 170)
     # The first principal axis is the demos' long one (q_1 small) or, equivalently, q_2's axis
@@ -175,3 +189,57 @@ def test_the_decoding_cost_is_eq3_with_the_turned_weights(loop_cost, rng):
     expect = local_costs(x, cost.x_ref, cost.q_local, phi_local=cost.phi_local)
     np.testing.assert_allclose(terms["letter"], expect, rtol=1e-9, atol=1e-9)
     assert not np.allclose(expect, local_costs(x, cost.x_ref, cost.q_local))  # the turn matters
+
+
+def test_regularised_covariance_is_a_moving_average_shrunk_toward_isotropic(rng):
+    """Oracle: scipy's uniform filter with repeated ends, then the shrinkage formula; the paper's
+    settings return the demos' covariance itself."""
+    A = rng.standard_normal((40, 2, 2))
+    cov = A @ np.swapaxes(A, 1, 2)
+    assert regularised_covariance(cov) is cov
+    pooled = uniform_filter1d(cov, 7, axis=0, mode="nearest")
+    iso = np.trace(pooled, axis1=1, axis2=2)[:, None, None] / 2 * np.eye(2)
+    np.testing.assert_allclose(regularised_covariance(cov, window=7, shrinkage=0.3, inflation=1.4),
+                               1.4 * (0.7 * pooled + 0.3 * iso), rtol=1e-12)
+    # Shrinkage keeps the trace and raises the smallest eigenvalue.
+    shrunk = regularised_covariance(cov, shrinkage=0.5)
+    np.testing.assert_allclose(np.trace(shrunk, axis1=1, axis2=2), np.trace(cov, axis1=1, axis2=2))
+    assert np.all(np.linalg.eigvalsh(shrunk)[:, 0] >= np.linalg.eigvalsh(cov)[:, 0] - 1e-12)
+
+
+def test_with_the_demos_mean_as_x_ref_the_nll_is_minimised_by_the_regularised_covariance(g_small, rng):
+    """Closed form: at x_ref = the demos' mean the per-step NLL D [tr(Q S) + log pi - log det Q / 2]
+    is minimised by Q = (2 S)^-1 with S the regularised covariance: perturbing Q raises it."""
+    s = EncodeSettings(precision="local-full", covariance_window=5, shrinkage=0.2, variance_inflation=1.4)
+    problem = EncodingProblem(g_small, s, rng)
+    S = problem.cov[10:90]
+    D = problem.n_demos
+    nll = lambda Q: D * (np.einsum("tij,tji->t", Q, S) + np.log(np.pi) - 0.5 * np.linalg.slogdet(Q)[1])  # noqa: E731
+    best = np.linalg.inv(2 * S)
+    for _ in range(5):
+        B = 0.1 * rng.standard_normal((80, 2, 2))
+        Q = best + B @ np.swapaxes(B, 1, 2) * np.abs(best).max()
+        assert np.all(nll(Q) >= nll(best))
+    # That is the data term the CEM sees: the demos' mean has no offset term.
+    theta = problem.initial_theta()
+    w = problem.basis_ref.fit(problem.t, problem.mean)
+    theta[problem.slices["x"]], theta[problem.slices["y"]] = w[:, 0], w[:, 1]
+    x_ref, log_q = problem.unpack(theta)
+    frames = problem.axes(theta, x_ref)
+    data = problem._demo_costs(problem.mean[None], np.exp(log_q), frames)
+    Q = local_to_global(np.exp(log_q[0]), frames[0][0], frames[1][0])
+    np.testing.assert_allclose(data[0], D * np.einsum("tij,tji->t", Q, problem.cov), rtol=1e-9)
+
+
+def test_the_cli_flag_picks_the_model_and_refuses_another(tmp_path, capsys):
+    out = tmp_path / "paper.npz"
+    assert main(["encode", "--shape", "GShape", "--iterations", "3", "--precision", "local-diagonal",
+                 "--quiet", "--out", str(out)]) == 0
+    assert "(local-diagonal)" in capsys.readouterr().out
+    model = CostModel.load(out)
+    assert model.precision_model == "local-diagonal" and np.all(model.phi_local == 0)
+    assert model.meta["covariance"] == {"window": 1, "shrinkage": 0.0, "inflation": 1.0}
+    with pytest.raises(SystemExit) as e:
+        main(["encode", "--shape", "GShape", "--precision", "full", "--out", str(tmp_path / "x.npz")])
+    assert e.value.code == 2 and "local-full" in capsys.readouterr().err
+    assert not (tmp_path / "x.npz").exists()

@@ -40,6 +40,13 @@ from .data import Demos
 from ..errors import UserError
 
 PARTITIONS = ("closed-form", "sampled")
+#: What ``None`` in the covariance settings means for each precision model: the paper's model
+#: sees the demos' own per-step covariance; local-full's values were chosen by held-out
+#: likelihood on the LASA leave-one-out benchmark (reports/encode_results.md).
+PRECISION_DEFAULTS = {
+    "local-diagonal": {"covariance_window": 1, "shrinkage": 0.0, "variance_inflation": 1.0},
+    "local-full": {"covariance_window": 51, "shrinkage": 0.2, "variance_inflation": 1.4},
+}
 OPTIMIZERS = ("cem", "cma")
 
 
@@ -60,6 +67,17 @@ class EncodeSettings:
         initial_variance: initial CEM variance of the x_ref weights, normalised units (paper: 0.05).
         initial_log_weight_std: initial CEM standard deviation of the log-weight RBF weights.
         initial_angle_std: initial CEM standard deviation of the angle's RBF weights (rad).
+        covariance_window: odd number of time steps whose demo deviations are pooled into the
+            covariance the likelihood sees at each step (1: the step alone, the paper). Six demos
+            give a noisy per-step covariance; neighbouring steps share most of their spread.
+        shrinkage: alpha in [0, 1]: that covariance is shrunk toward its isotropic part,
+            ``(1 - alpha) S_t + alpha tr(S_t) / 2 I`` (Ledoit-Wolf style; 0: none, the paper).
+            The smallest eigenvalue of a covariance from a few demos is biased low; a held-out
+            demo off the training demos' line then pays for it.
+            ``None`` (these three): the precision model's value in ``PRECISION_DEFAULTS``.
+        variance_inflation: c > 0 multiplying that covariance (1: the paper's ML of the
+            training demos; (D + 1) / (D - 1) = 1.4 for six demos is the variance of a new demo
+            about the sample mean, with the unbiased covariance estimate).
         min_std_fraction: smallest standard deviation a weight may express, as a fraction of
             the letter's scale (bounds log q from above: q <= 1 / (2 (fraction s)^2)).
         max_std_fraction: largest one (bounds log q from below).
@@ -72,7 +90,7 @@ class EncodeSettings:
         seed: seed of every random draw (CEM samples, partition samples), a non-negative integer.
     """
 
-    precision: str = "local-diagonal"
+    precision: str = "local-full"
     n_basis_ref: int = 30
     n_basis_weight: int = 20
     rbf_width: float = 1.0
@@ -83,6 +101,9 @@ class EncodeSettings:
     initial_variance: float = 0.05
     initial_log_weight_std: float = 1.0
     initial_angle_std: float = 0.5
+    covariance_window: int | None = None
+    shrinkage: float | None = None
+    variance_inflation: float | None = None
     min_std_fraction: float = 1e-3
     max_std_fraction: float = 1.0
     partition: str = "closed-form"
@@ -93,6 +114,11 @@ class EncodeSettings:
     seed: int = 0
 
     def __post_init__(self):
+        if self.precision not in PRECISION_MODELS:
+            raise UserError(f"precision must be one of {', '.join(PRECISION_MODELS)}, got {self.precision!r}")
+        # Kept as None (not resolved in place) so that replace(settings, precision=...) takes the
+        # other model's defaults.
+        c = self.covariance
         checks = [
             (self.n_basis_ref >= 3, "n_basis_ref must be at least 3"),
             (self.n_basis_weight >= 2, "n_basis_weight must be at least 2"),
@@ -104,7 +130,10 @@ class EncodeSettings:
             (self.initial_variance > 0, "initial_variance must be positive"),
             (self.initial_log_weight_std > 0, "initial_log_weight_std must be positive"),
             (self.initial_angle_std > 0, "initial_angle_std must be positive"),
-            (self.precision in PRECISION_MODELS, f"precision must be one of {', '.join(PRECISION_MODELS)}, got {self.precision!r}"),
+            (isinstance(c["window"], (int, np.integer)) and c["window"] >= 1 and c["window"] % 2 == 1,
+             f"covariance_window must be an odd positive integer, got {c['window']}"),
+            (0 <= c["shrinkage"] <= 1, f"shrinkage must lie in [0, 1], got {c['shrinkage']}"),
+            (c["inflation"] > 0, f"variance_inflation must be positive, got {c['inflation']}"),
             (0 < self.min_std_fraction < self.max_std_fraction, "need 0 < min_std_fraction < max_std_fraction"),
             (self.partition in PARTITIONS, f"partition must be one of {', '.join(PARTITIONS)}, got {self.partition!r}"),
             (self.partition_samples >= 1, f"partition_samples must be positive, got {self.partition_samples}"),
@@ -116,6 +145,32 @@ class EncodeSettings:
         for ok, message in checks:
             if not ok:
                 raise UserError(message)
+
+    @property
+    def covariance(self) -> dict:
+        """The covariance settings in effect: ``window``, ``shrinkage``, ``inflation`` (None -> the
+        precision model's ``PRECISION_DEFAULTS``)."""
+        d = PRECISION_DEFAULTS[self.precision]
+        pick = lambda name: d[name] if getattr(self, name) is None else getattr(self, name)  # noqa: E731
+        return {"window": pick("covariance_window"), "shrinkage": pick("shrinkage"), "inflation": pick("variance_inflation")}
+
+
+def regularised_covariance(cov, *, window: int = 1, shrinkage: float = 0.0, inflation: float = 1.0) -> np.ndarray:
+    """(T, 2, 2) ``c ((1 - alpha) S_t + alpha tr(S_t) / 2 I)`` of per-step covariances ``cov`` (T, 2, 2).
+
+    ``S_t`` is the mean of ``cov`` over the ``window`` (odd) steps centred on t, the first and
+    last step repeated beyond the ends (so the spread at a converged end stays small, but not
+    smaller than its neighbours'). ``window=1, shrinkage=0, inflation=1`` returns ``cov`` itself.
+    """
+    cov = np.asarray(cov, dtype=float)
+    if window == 1 and shrinkage == 0.0 and inflation == 1.0:
+        return cov
+    h = window // 2
+    padded = np.concatenate([np.repeat(cov[:1], h, axis=0), cov, np.repeat(cov[-1:], h, axis=0)])
+    c = np.concatenate([np.zeros((1, 2, 2)), np.cumsum(padded, axis=0)])
+    pooled = (c[window:] - c[:-window]) / window
+    iso = 0.5 * np.trace(pooled, axis1=1, axis2=2)[:, None, None] * np.eye(2)
+    return inflation * ((1.0 - shrinkage) * pooled + shrinkage * iso)
 
 
 class EncodingProblem:
@@ -147,7 +202,9 @@ class EncodingProblem:
         self.demos = (demos - self.center) / self.scale
         self.mean = self.demos.mean(axis=0)
         dev = self.demos - self.mean
-        self.cov = np.einsum("dti,dtj->tij", dev, dev) / D  # (T, 2, 2) demos' covariance
+        self.demo_cov = np.einsum("dti,dtj->tij", dev, dev) / D  # (T, 2, 2) demos' covariance
+        # The covariance the likelihood sees (the demos' own one on the paper's settings).
+        self.cov = regularised_covariance(self.demo_cov, **settings.covariance)
         self._cxx, self._cxy, self._cyy = self.cov[:, 0, 0], self.cov[:, 0, 1], self.cov[:, 1, 1]
         self._trace = self._cxx + self._cyy
         self.basis_ref = RBFBasis(settings.n_basis_ref, settings.rbf_width)
@@ -287,7 +344,7 @@ class EncodingProblem:
         s = self.settings
         K = s.partition_samples
         floor = (s.min_std_fraction * 10.0) ** 2
-        cov = s.proposal_scale**2 * (self.cov + floor * np.eye(2))
+        cov = s.proposal_scale**2 * (self.demo_cov + floor * np.eye(2))
         L = np.linalg.cholesky(cov)  # (T, 2, 2)
         phi = self.phi_ref / np.linalg.norm(self.phi_ref, axis=1, keepdims=True)
         eta = rng.standard_normal((K, s.n_basis_ref, 2))
@@ -422,6 +479,7 @@ def _encode(demos, settings, progress, snapshot_iterations, snapshot_samples) ->
         "seed": settings.seed,
         "precision_model": settings.precision,
         "settings": asdict(settings),
+        "covariance": settings.covariance,
         "package_version": __version__,
         "elapsed_seconds": elapsed,
         "evaluations": evaluations,
