@@ -2,13 +2,16 @@
 
 Prints one JSON document and writes ``reports/encode_results.{json,md}``:
 
-* ``timing``: GShape on default settings (wall seconds, iterations, evaluations per second).
+* ``timing``: GShape on default settings (wall seconds, iterations, evaluations per second), and
+  ``timing_paper``: the same with the paper's precision model (``local-diagonal``).
 * ``optimizers``: our CEM vs pycma's CMA-ES (separable and full) with the same evaluation budget,
   and scipy's L-BFGS-B (central-difference gradients, one vectorised call per gradient) from the
   same straight-line start on the closed-form NLL.
 * ``partition``: closed-form vs sampled log Z: wall time and held-out NLL (demo 6 of G, N, W, heee).
 * ``leave_one_out``: for every LASA shape, train on demos 0-5 and compare x_ref's RMSE to demo 6
-  with that of the plain mean of demos 0-5; Spearman of q_nor against 1 / var_nor.
+  with that of the plain mean of demos 0-5; Spearman of q_nor against 1 / var_nor; held-out NLL.
+  ``leave_one_out_paper``: the same for the paper's precision model. (All 7 folds and the
+  peers: ``benchmarks/bench_loo.py`` / the sweep.)
 * ``synthetic``: the Sec. IV-A pattern numbers.
 
 Usage: ``python benchmarks/bench_encode.py [--quick] [--out reports]`` (needs the bench extra).
@@ -29,7 +32,7 @@ from scipy.optimize import minimize as scipy_minimize
 from scipy.stats import spearmanr
 
 from cewrite_drake.artifacts import atomic_write_text
-from cewrite_drake.numerics.frames import normal_variance
+from cewrite_drake.numerics.frames import normal_variance, tangent_normal, weights_along
 from cewrite_drake.learning.data import lasa_shapes, load_lasa, particle_demos
 from cewrite_drake.learning.encode import EncodeSettings, EncodingProblem, _minimize_cma, encode, heldout_nll
 
@@ -43,9 +46,14 @@ def loo_numbers(model, train, held_out):
         "rmse_x_ref": rmse(model.x_ref),
         "rmse_mean": rmse(mean),
         "ratio": rmse(model.x_ref) / rmse(mean),
-        "spearman_q_nor": float(spearmanr(model.q_local[inner, 1], 1.0 / var_nor[inner]).statistic),
+        "spearman_q_nor": float(spearmanr(_q_nor(model)[inner], 1.0 / var_nor[inner]).statistic),
         "heldout_nll": heldout_nll(model.x_ref, model.Q, held_out),
     }
+
+
+def _q_nor(model):
+    """n^T Q_t n along x_ref's normal: q_local[:, 1] for the paper's model, the same reading for local-full."""
+    return weights_along(model.Q, *tangent_normal(model.x_ref))[:, 1]
 
 
 def split(shape):
@@ -117,7 +125,7 @@ def bench_optimizers(settings, shapes):
                 theta, evaluations, note = _lbfgs(problem, theta0, 100 * budget)
             wall = time.perf_counter() - t0
             if theta is not None:
-                x_ref, q_local, Q = problem.weights(theta)
+                x_ref, q_local, Q, _ = problem.weights(theta)
                 m = SimpleNamespace(x_ref=x_ref, q_local=q_local, Q=Q)
                 final = float(problem.to_units(problem.nll(theta[None])[0]))
             else:
@@ -163,7 +171,7 @@ def bench_loo(settings, shapes):
 def bench_synthetic(settings):
     demos = particle_demos(np.random.default_rng(settings.seed))
     m = encode(demos, settings)
-    q = m.q_local[:, 1]
+    q = _q_nor(m)
     steps = np.arange(len(q))
     w1, w2 = (steps >= 300) & (steps <= 350), (steps >= 700) & (steps <= 750)
     spread = float(np.abs(demos.positions[..., 1]).max())
@@ -177,7 +185,7 @@ def bench_synthetic(settings):
 
 
 def markdown(results) -> str:
-    t = results["timing"]
+    t, tp = results["timing"], results["timing_paper"]
     lines = [
         "# Encoding results",
         "",
@@ -186,7 +194,11 @@ def markdown(results) -> str:
         "",
         f"GShape, demos 0-5, defaults ({t['iterations']} iterations x {t['samples']} samples): "
         f"**{t['wall_seconds']:.2f} s** wall, {t['evaluations_per_second']:.0f} NLL evaluations/s "
-        f"(target <= {t['target_wall_seconds']:.0f} s).",
+        f"(target <= {t['target_wall_seconds']:.0f} s); the paper's local-diagonal model: {tp['wall_seconds']:.2f} s.",
+        "",
+        f"Default precision model: `{results['settings']['precision']}`, covariance settings "
+        f"{results['settings']['covariance']} (see `EncodeSettings`). The optimiser and partition tables "
+        "below use the default model.",
         "",
         "## Optimisers at equal budget (closed-form NLL, demo units; lower is better)",
         "",
@@ -212,19 +224,27 @@ def markdown(results) -> str:
     for shape, row in results["partition"].items():
         c, s = row["closed-form"], row["sampled"]
         lines.append(f"| {shape} | {c['heldout_nll']:.1f} | {c['wall_seconds']:.1f} | {s['heldout_nll']:.1f} | {s['wall_seconds']:.1f} |")
-    loo = results["leave_one_out"]
+    loo, lp = results["leave_one_out"], results["leave_one_out_paper"]
     lines += ["", f"## Leave-one-out (train 0-5, test 6): {loo['n_within_target']}/{loo['n_shapes']} shapes "
-              f"within ratio {loo['target_ratio']}", "",
-              "| shape | RMSE x_ref | RMSE mean | ratio | Spearman q_nor |", "|---|---|---|---|---|"]
+              f"within ratio {loo['target_ratio']} (paper's model: {lp['n_within_target']}/{lp['n_shapes']})", "",
+              "Held-out NLL of demo 6 (lower is better), default model / paper's model. One fold; all 7 folds with "
+              "the peers are in `reports/loo_results.md`.", "",
+              "| shape | RMSE x_ref | RMSE mean | ratio | Spearman q_nor | held-out NLL | paper: ratio | paper: held-out NLL |",
+              "|---|---|---|---|---|---|---|---|"]
     for shape, r in loo["shapes"].items():
         flag = "" if r["ratio"] <= loo["target_ratio"] else " **over**"
-        lines.append(f"| {shape} | {r['rmse_x_ref']:.2f} | {r['rmse_mean']:.2f} | {r['ratio']:.3f}{flag} | {r['spearman_q_nor']:.2f} |")
-    s = results["synthetic"]
-    lines += ["", "## Synthetic particle (Sec. IV-A)", "",
-              f"- median q_nor [1/m^2]: window [300, 350] {s['median_q_nor_window_300_350']:.3g}, "
-              f"window [700, 750] {s['median_q_nor_window_700_750']:.3g}, outside {s['median_q_nor_outside']:.3g}",
-              f"- x_ref's largest deviation from the line: {100 * s['x_ref_max_deviation_over_spread']:.1f} % of the demos' "
-              f"spread (plain mean of the 8 demos: {100 * s['plain_mean_max_deviation_over_spread']:.1f} %)", ""]
+        p = lp["shapes"][shape]
+        pflag = "" if p["ratio"] <= lp["target_ratio"] else " **over**"
+        lines.append(f"| {shape} | {r['rmse_x_ref']:.2f} | {r['rmse_mean']:.2f} | {r['ratio']:.3f}{flag} | "
+                     f"{r['spearman_q_nor']:.2f} | {r['heldout_nll']:.0f} | {p['ratio']:.3f}{pflag} | {p['heldout_nll']:.0f} |")
+    lines += ["", "## Synthetic particle (Sec. IV-A)", "", "q_nor = n^T Q_t n along x_ref's normal.", ""]
+    for label, key in (("default", "synthetic"), ("paper's model", "synthetic_paper")):
+        s = results[key]
+        lines += [f"- {label}: median q_nor [1/m^2]: window [300, 350] {s['median_q_nor_window_300_350']:.3g}, "
+                  f"window [700, 750] {s['median_q_nor_window_700_750']:.3g}, outside {s['median_q_nor_outside']:.3g}; "
+                  f"x_ref's largest deviation from the line: {100 * s['x_ref_max_deviation_over_spread']:.1f} % of the demos' "
+                  f"spread (plain mean of the 8 demos: {100 * s['plain_mean_max_deviation_over_spread']:.1f} %)"]
+    lines.append("")
     return "\n".join(lines)
 
 
@@ -236,15 +256,19 @@ def main(argv=None) -> int:
     import cewrite_drake
 
     settings = EncodeSettings()
+    paper = EncodeSettings(precision="local-diagonal")
     compare = ["GShape"] if args.quick else ["GShape", "NShape", "WShape", "heee"]
     results = {
         "package_version": cewrite_drake.__version__, "seed": settings.seed,
-        "settings": settings.__dict__.copy(),
+        "settings": {**settings.__dict__, "covariance": settings.covariance},
         "timing": bench_timing(settings),
+        "timing_paper": bench_timing(paper),
         "optimizers": bench_optimizers(settings, compare),
         "partition": bench_partition(settings, compare),
         "leave_one_out": bench_loo(settings, compare if args.quick else lasa_shapes()),
+        "leave_one_out_paper": bench_loo(paper, compare if args.quick else lasa_shapes()),
         "synthetic": bench_synthetic(settings),
+        "synthetic_paper": bench_synthetic(paper),
     }
     text = json.dumps(results, indent=1)
     print(text)
