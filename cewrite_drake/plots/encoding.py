@@ -171,6 +171,33 @@ def nll_curve(models: dict[str, CostModel], path: Path) -> Path:
     return save_figure(fig, path)
 
 
+def loo_likelihood(per_shape: dict, path: Path, reference: str = "mean") -> Path:
+    """Per-shape held-out log-likelihood per step of every model minus ``reference``'s.
+
+    ``per_shape``: {shape: {model: {"loglik_per_step": float, ...}}} (the leave-one-out
+    benchmark's medians over folds). Shapes sorted by the first model's gain.
+    """
+    plt = pyplot()
+    shapes = list(per_shape)
+    models = [m for m in next(iter(per_shape.values())) if m != reference]
+    gain = {m: np.array([per_shape[s][m]["loglik_per_step"] - per_shape[s][reference]["loglik_per_step"]
+                         for s in shapes]) for m in models}
+    order = np.argsort(gain[models[0]])
+    fig, ax = plt.subplots(figsize=(12, 4.8))
+    x = np.arange(len(shapes))
+    markers = "osD^vx*"
+    for k, m in enumerate(models):
+        ax.plot(x, gain[m][order], markers[k % len(markers)], ms=5, label=m, alpha=0.85)
+    ax.axhline(0.0, color="0.4", lw=0.8)
+    ax.set_xticks(x)
+    ax.set_xticklabels([shapes[i] for i in order], rotation=70, fontsize=7)
+    ax.set_yscale("symlog", linthresh=1.0)
+    ax.set_ylabel(f"held-out log-lik. per step - {reference}'s [nats]")
+    ax.set_title("LASA leave-one-out: held-out log-likelihood per step against the plain per-time mean (median over folds)")
+    ax.legend(fontsize=8)
+    return save_figure(fig, path)
+
+
 def write_encoding_report(*, out_dir, cost=None, particle=None, seed=0, progress=False, save_costs=False):
     """Write Figs. 6-8 and the NLL curve into ``out_dir``; encode G and the particle if not given.
 

@@ -1,0 +1,160 @@
+"""LASA leave-one-out benchmark of the precision models against the per-time peers; prints JSON.
+
+    python benchmarks/bench_loo.py [--folds 0,1,2,3,4,5,6] [--shapes GShape,heee] [--workers 2] [--out reports]
+
+For every shape and fold k (train on the other six demos, hold out demo k), with
+:mod:`cewrite_drake.learning.heldout`: held-out log-likelihood per step (nats, higher is
+better) and RMSE of the model's mean to the held-out demo, for
+
+* ``full``: our encoding, default settings (``local-full``), seed 0;
+* ``paper``: our encoding with the paper's model (``--precision local-diagonal``), seed 0;
+* ``mean``: the plain per-time mean and covariance;
+* ``tangent_normal``: the closed-form estimate of the paper's model family;
+
+all floored at the encoding's variance floor. Per shape the median over folds; the targets of
+the precision issue are counted on those medians. With ``--out`` it writes
+``loo_results.{json,md}`` and ``loo_likelihood.png`` there. Encodings run in a pool of
+``--workers`` spawned processes (one BLAS thread each).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from multiprocessing import get_context
+from pathlib import Path
+
+import numpy as np
+
+from cewrite_drake.artifacts import atomic_write_text
+from cewrite_drake.learning.data import lasa_shapes, load_lasa
+from cewrite_drake.learning.encode import EncodeSettings, encode
+from cewrite_drake.plots.encoding import loo_likelihood
+from cewrite_drake.learning.heldout import (cost_model_gaussian, leave_one_out, mean_covariance_model,
+                                            tangent_normal_model)
+
+MODELS = ("full", "paper", "mean", "tangent_normal")
+SETTINGS = {"full": EncodeSettings(seed=0), "paper": EncodeSettings(seed=0, precision="local-diagonal")}
+
+
+def one_fold(task):
+    """Scores {model: {loglik_per_step, rmse}} and encode wall seconds of one (shape, fold)."""
+    shape, fold, extra = task
+    train, held = leave_one_out(load_lasa(shape), fold)
+    row = {"shape": shape, "fold": fold}
+    candidates = {name: EncodeSettings(seed=0, **kw) for name, kw in extra.items()}
+    for name, settings in {**SETTINGS, **candidates}.items():
+        t0 = time.perf_counter()
+        model = encode(train, settings)
+        row[f"{name}_seconds"] = time.perf_counter() - t0
+        row[name] = cost_model_gaussian(model).scores(held)
+    row["mean"] = mean_covariance_model(train).scores(held)
+    row["tangent_normal"] = tangent_normal_model(train).scores(held)
+    return row
+
+
+def summarise(rows, models=MODELS, encoded=tuple(SETTINGS)) -> dict:
+    shapes = list(dict.fromkeys(r["shape"] for r in rows))
+    per_shape = {}
+    for shape in shapes:
+        mine = [r for r in rows if r["shape"] == shape]
+        per_shape[shape] = {
+            m: {k: float(np.median([r[m][k] for r in mine])) for k in ("loglik_per_step", "rmse")} for m in models
+        }
+        for m in models:
+            per_shape[shape][m]["rmse_over_mean"] = float(np.median([r[m]["rmse"] / r["mean"]["rmse"] for r in mine]))
+    ll = {m: np.array([per_shape[s][m]["loglik_per_step"] for s in shapes]) for m in models}
+    ratio = {m: np.array([per_shape[s][m]["rmse_over_mean"] for s in shapes]) for m in models}
+    summary = {
+        "n_shapes": len(shapes), "folds": sorted({r["fold"] for r in rows}),
+        "median_gain_over_mean": {m: float(np.median(ll[m] - ll["mean"])) for m in models},
+        "x_ref_rmse_within_1.05_of_mean": {m: int(np.sum(ratio[m] <= 1.05)) for m in encoded},
+        "x_ref_rmse_worst": {m: [shapes[int(np.argmax(ratio[m]))], float(np.max(ratio[m]))] for m in encoded},
+        "loglik_at_least_tangent_normal": {m: int(np.sum(ll[m] >= ll["tangent_normal"])) for m in encoded},
+        "full_at_least_paper": int(np.sum(ll["full"] >= ll["paper"])),
+        "encode_seconds_median": {m: float(np.median([r[f"{m}_seconds"] for r in rows])) for m in encoded},
+    }
+    for peer in models:
+        if peer not in MODELS and peer not in encoded:  # peers added from elsewhere (e.g. gmr)
+            summary[f"loglik_at_least_{peer}"] = {m: int(np.sum(ll[m] >= ll[peer])) for m in encoded}
+    return {"summary": summary, "shapes": per_shape}
+
+
+def markdown(result) -> str:
+    s = result["summary"]
+    models = list(next(iter(result["shapes"].values())))
+    lines = [
+        "# LASA leave-one-out: precision models against the per-time peers",
+        "",
+        f"Produced by `python benchmarks/bench_loo.py --out reports` ({s['n_shapes']} shapes x folds "
+        f"{','.join(map(str, s['folds']))}, seed 0). Per shape: the median over folds of the held-out "
+        "log-likelihood per step (nats, higher is better) and of the RMSE of the model's mean over the plain mean's. "
+        "`full`: default encoding (local-full); `paper`: `--precision local-diagonal`; `mean`: per-time mean and "
+        "covariance; `tangent_normal`: closed-form estimate of the paper's model family; all at the encoding's "
+        "variance floor.",
+        "",
+        "- median gain over the plain mean [nats/step]: "
+        + ", ".join(f"{m} {v:+.2f}" for m, v in s["median_gain_over_mean"].items()),
+        "- x_ref RMSE <= 1.05 x the mean's (shapes): " + ", ".join(
+            f"{m} {v}/{s['n_shapes']} (worst {s['x_ref_rmse_worst'][m][0]} {s['x_ref_rmse_worst'][m][1]:.3f})"
+            for m, v in s["x_ref_rmse_within_1.05_of_mean"].items()),
+        f"- full >= paper on {s['full_at_least_paper']}/{s['n_shapes']} shapes",
+    ]
+    for key, v in s.items():
+        if key.startswith("loglik_at_least_"):
+            lines.append(f"- log-likelihood >= {key[len('loglik_at_least_'):]} (shapes): "
+                         + ", ".join(f"{m} {n}/{s['n_shapes']}" for m, n in v.items()))
+    if result.get("extra"):
+        lines.append("- extra encodings (EncodeSettings fields over the defaults): "
+                     + "; ".join(f"`{m}` {kw}" for m, kw in result["extra"].items()))
+    lines.append(f"- encode wall seconds per fold (median, {os.cpu_count()}-core machine shared with other jobs): "
+                 + ", ".join(f"{m} {v:.2f}" for m, v in s["encode_seconds_median"].items()))
+    lines += ["", "| shape | " + " | ".join(f"{m} loglik" for m in models) + " | full RMSE/mean | paper RMSE/mean |",
+              "|---|" + "---|" * (len(models) + 2)]
+    for shape, r in result["shapes"].items():
+        best = max(models, key=lambda m: r[m]["loglik_per_step"])
+        cells = [f"**{r[m]['loglik_per_step']:.2f}**" if m == best else f"{r[m]['loglik_per_step']:.2f}" for m in models]
+        lines.append(f"| {shape} | " + " | ".join(cells)
+                     + f" | {r['full']['rmse_over_mean']:.3f} | {r['paper']['rmse_over_mean']:.3f} |")
+    lines.append("")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--folds", default="0,1,2,3,4,5,6", help="held-out demo indices")
+    ap.add_argument("--shapes", help="comma-separated LASA shapes (default: all 30)")
+    ap.add_argument("--workers", type=int, default=2, help="spawned worker processes")
+    ap.add_argument("--out", help="folder for loo_results.{json,md} and loo_likelihood.png")
+    ap.add_argument("--extra", action="append", default=[], metavar="NAME=JSON",
+                    help='another encoding to score, e.g. full_w1=\'{"covariance_window": 1}\' (EncodeSettings fields)')
+    args = ap.parse_args(argv)
+    shapes = args.shapes.split(",") if args.shapes else lasa_shapes()
+    extra = dict(item.split("=", 1) for item in args.extra)
+    extra = {name: json.loads(kw) for name, kw in extra.items()}
+    tasks = [(shape, int(k), extra) for shape in shapes for k in args.folds.split(",")]
+    t0 = time.perf_counter()
+    load0 = os.getloadavg()[0]
+    with get_context("spawn").Pool(args.workers) as pool:
+        rows = pool.map(one_fold, tasks, chunksize=1)
+    result = summarise(rows, MODELS + tuple(extra), tuple(SETTINGS) + tuple(extra))
+    result["extra"] = extra
+    result["machine"] = {"cpus": os.cpu_count(), "workers": args.workers, "wall_seconds": time.perf_counter() - t0,
+                         "load_average_1min_at_start": load0}
+    result["rows"] = rows
+    text = json.dumps(result, indent=1)
+    print(text)
+    if args.out:
+        out = Path(args.out)
+        atomic_write_text(out / "loo_results.json", text + "\n")
+        atomic_write_text(out / "loo_results.md", markdown(result))
+        loo_likelihood(result["shapes"], out / "loo_likelihood.png")
+    return 0
+
+
+if __name__ == "__main__":
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # inherited by the spawned workers
+    sys.exit(main())
