@@ -170,17 +170,23 @@ def test_bad_settings(kw, message):
 
 
 def test_default_model_weights_are_the_ml_of_the_regularised_covariance_and_meet_the_targets(g_default, g_train):
-    """For a fixed reference the ML precision is Q_t = (2 (S'_t + d_t d_t^T))^-1, S'_t the
-    regularised covariance (EncodingProblem.cov) and d_t the mean's offset from x_ref; the CEM's
-    RBF-smooth Q_t is within a factor e^0.3 of it (median over the inner steps, both eigenvalues)."""
+    """For a fixed reference and angle the ML weights are q_i = 1 / (2 (u_i^T S'_t u_i + (d_t . u_i)^2)),
+    S'_t the regularised covariance (EncodingProblem.cov shrunk toward its diagonal in x_ref's
+    frame by diagonal_shrinkage), u_i the model's principal axes, d_t the mean's offset from x_ref;
+    the CEM's RBF-smooth weights are within a factor e^0.3 of them (median over the inner steps)."""
     assert g_default.precision_model == "local-full" and np.any(g_default.phi_local != 0)
     problem = EncodingProblem(g_train.positions, EncodeSettings(), np.random.default_rng(0))
+    beta = EncodeSettings().covariance["diagonal_shrinkage"]
     S = problem.cov * problem.scale**2  # demos' units
+    tangent, normal = g_default.frames()
+    diag = (np.einsum("ti,tij,tj->t", tangent, S, tangent)[:, None, None] * tangent[:, :, None] * tangent[:, None, :]
+            + np.einsum("ti,tij,tj->t", normal, S, normal)[:, None, None] * normal[:, :, None] * normal[:, None, :])
+    S = (1 - beta) * S + beta * diag
     d = g_train.positions.mean(axis=0) - g_default.x_ref
-    ml = np.linalg.inv(2 * (S + d[:, :, None] * d[:, None, :]))
     inner = slice(50, 950)
-    ratio = np.log(np.linalg.eigvalsh(g_default.Q[inner]) / np.linalg.eigvalsh(ml[inner]))
-    assert np.median(np.abs(ratio)) < 0.3
+    for u, q in zip(g_default.principal_frames(), g_default.q_local.T):
+        ml = 1 / (2 * (np.einsum("ti,tij,tj->t", u, S, u) + np.sum(d * u, axis=1) ** 2))
+        assert np.median(np.abs(np.log(q[inner] / ml[inner]))) < 0.3
     # Leave-one-out on demo 6: x_ref stays on the mean (the likelihoods are the benchmark's).
     held_out = load_lasa("GShape").positions[6]
     rmse = lambda x: np.sqrt(np.mean(np.sum((x - held_out) ** 2, axis=1)))  # noqa: E731

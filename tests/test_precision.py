@@ -48,8 +48,8 @@ def test_the_cem_objective_is_the_brute_force_nll_of_the_demos(g_small, precisio
     """Oracle: sum over demos of the NLL under exp(-J) / Z with Q_t built from explicit rotation
     matrices R(theta_t + phi_t), theta_t = atan2 of x_ref's tangent, and log det by slogdet; with
     a regularised covariance S'_t, plus D sum_t tr(Q_t (S'_t - S_t)) (S'_t by scipy's filter)."""
-    cov = {"covariance_window": 5, "shrinkage": 0.3, "variance_inflation": 1.4} if regularised else \
-        {"covariance_window": 1, "shrinkage": 0.0, "variance_inflation": 1.0}
+    cov = {"covariance_window": 5, "shrinkage": 0.3, "diagonal_shrinkage": 0.6, "variance_inflation": 1.4} \
+        if regularised else {"covariance_window": 1, "shrinkage": 0.0, "diagonal_shrinkage": 0.0, "variance_inflation": 1.0}
     problem = EncodingProblem(g_small, EncodeSettings(precision=precision, **cov), rng)
     dev = g_small - g_small.mean(axis=0)
     S = np.einsum("dti,dtj->tij", dev, dev) / len(g_small)
@@ -64,14 +64,18 @@ def test_the_cem_objective_is_the_brute_force_nll_of_the_demos(g_small, precisio
         Q_loop = np.stack([_rotation(h + p) @ np.diag(q) @ _rotation(h + p).T for h, p, q in zip(heading, phi, q_local)])
         np.testing.assert_allclose(Q, Q_loop, rtol=1e-9, atol=1e-12 * np.abs(Q).max())
         brute = sum(heldout_nll(x_ref, Q_loop, demo) for demo in g_small)
-        brute += len(g_small) * np.einsum("tij,tji->", Q_loop, S_reg - S)
+        # Shrunk toward the diagonal in x_ref's frame (the tangent of x_ref, any units).
+        n_ = np.stack([-tangent[:, 1], tangent[:, 0]], axis=1)
+        D_reg = sum(np.einsum("ti,tij,tj->t", u, S_reg, u)[:, None, None] * u[:, :, None] * u[:, None, :] for u in (tangent, n_))
+        S_used = (1 - cov["diagonal_shrinkage"]) * S_reg + cov["diagonal_shrinkage"] * D_reg
+        brute += len(g_small) * np.einsum("tij,tji->", Q_loop, S_used - S)
         assert problem.to_units(problem.nll(theta[None])[0]) == pytest.approx(brute, rel=1e-10)
         assert (np.any(phi != 0) if precision == "local-full" else np.all(phi == 0))
 
 
 def test_local_full_at_zero_angle_is_exactly_the_paper_model(g_small, rng):
     diag = EncodingProblem(g_small, EncodeSettings(precision="local-diagonal"), rng)
-    paper_covariance = {"covariance_window": 1, "shrinkage": 0.0, "variance_inflation": 1.0}
+    paper_covariance = {"covariance_window": 1, "shrinkage": 0.0, "diagonal_shrinkage": 0.0, "variance_inflation": 1.0}
     full = EncodingProblem(g_small, EncodeSettings(precision="local-full", **paper_covariance), rng)
     assert full.n_params == diag.n_params + diag.settings.n_basis_weight
     theta = _random_theta(diag, rng)
@@ -97,7 +101,8 @@ def oblique_demos(rng, D=8, T=200):
 def test_local_full_learns_the_oblique_axis_and_does_not_bend_x_ref(rng):
     demos, angle = oblique_demos(rng)
     # The two models on the same likelihood (the demos' own covariance): only the angle differs.
-    s = EncodeSettings(iterations=150, seed=0, covariance_window=1, shrinkage=0.0, variance_inflation=1.0)
+    s = EncodeSettings(iterations=150, seed=0, covariance_window=1, shrinkage=0.0, diagonal_shrinkage=0.0,
+                       variance_inflation=1.0)
     full = encode(demos, replace(s, precision="local-full"))
     diag = encode(demos, replace(s, precision="local-diagonal"))
     assert full.precision_model == "local-full" and diag.precision_model == "local-diagonal"
@@ -210,7 +215,8 @@ def test_regularised_covariance_is_a_moving_average_shrunk_toward_isotropic(rng)
 def test_with_the_demos_mean_as_x_ref_the_nll_is_minimised_by_the_regularised_covariance(g_small, rng):
     """Closed form: at x_ref = the demos' mean the per-step NLL D [tr(Q S) + log pi - log det Q / 2]
     is minimised by Q = (2 S)^-1 with S the regularised covariance: perturbing Q raises it."""
-    s = EncodeSettings(precision="local-full", covariance_window=5, shrinkage=0.2, variance_inflation=1.4)
+    s = EncodeSettings(precision="local-full", covariance_window=5, shrinkage=0.2, diagonal_shrinkage=0.0,
+                       variance_inflation=1.4)
     problem = EncodingProblem(g_small, s, rng)
     S = problem.cov[10:90]
     D = problem.n_demos
@@ -238,7 +244,7 @@ def test_the_cli_flag_picks_the_model_and_refuses_another(tmp_path, capsys):
     assert "(local-diagonal)" in capsys.readouterr().out
     model = CostModel.load(out)
     assert model.precision_model == "local-diagonal" and np.all(model.phi_local == 0)
-    assert model.meta["covariance"] == {"window": 1, "shrinkage": 0.0, "inflation": 1.0}
+    assert model.meta["covariance"] == {"window": 1, "shrinkage": 0.0, "diagonal_shrinkage": 0.0, "inflation": 1.0}
     with pytest.raises(SystemExit) as e:
         main(["encode", "--shape", "GShape", "--precision", "full", "--out", str(tmp_path / "x.npz")])
     assert e.value.code == 2 and "local-full" in capsys.readouterr().err

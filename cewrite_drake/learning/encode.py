@@ -44,8 +44,8 @@ PARTITIONS = ("closed-form", "sampled")
 #: sees the demos' own per-step covariance; local-full's values were chosen by held-out
 #: likelihood on the LASA leave-one-out benchmark (reports/encode_results.md).
 PRECISION_DEFAULTS = {
-    "local-diagonal": {"covariance_window": 1, "shrinkage": 0.0, "variance_inflation": 1.0},
-    "local-full": {"covariance_window": 51, "shrinkage": 0.2, "variance_inflation": 1.4},
+    "local-diagonal": {"covariance_window": 1, "shrinkage": 0.0, "diagonal_shrinkage": 0.0, "variance_inflation": 1.0},
+    "local-full": {"covariance_window": 101, "shrinkage": 0.0, "diagonal_shrinkage": 0.7, "variance_inflation": 1.4},
 }
 OPTIMIZERS = ("cem", "cma")
 
@@ -75,6 +75,11 @@ class EncodeSettings:
             The smallest eigenvalue of a covariance from a few demos is biased low; a held-out
             demo off the training demos' line then pays for it.
             ``None`` (these three): the precision model's value in ``PRECISION_DEFAULTS``.
+        diagonal_shrinkage: beta in [0, 1]: the likelihood's covariance is further shrunk toward
+            its diagonal in x_ref's (tangent, normal) frame, i.e. toward the paper's model:
+            ``(1 - beta) S_t + beta D_t`` (no effect on local-diagonal; with beta = 1 the data
+            look diagonal in that frame and the ML angle is 0: the paper's model). Evaluated per
+            sample, as x_ref's frame moves.
         variance_inflation: c > 0 multiplying that covariance (1: the paper's ML of the
             training demos; (D + 1) / (D - 1) = 1.4 for six demos is the variance of a new demo
             about the sample mean, with the unbiased covariance estimate).
@@ -103,6 +108,7 @@ class EncodeSettings:
     initial_angle_std: float = 0.5
     covariance_window: int | None = None
     shrinkage: float | None = None
+    diagonal_shrinkage: float | None = None
     variance_inflation: float | None = None
     min_std_fraction: float = 1e-3
     max_std_fraction: float = 1.0
@@ -133,6 +139,7 @@ class EncodeSettings:
             (isinstance(c["window"], (int, np.integer)) and c["window"] >= 1 and c["window"] % 2 == 1,
              f"covariance_window must be an odd positive integer, got {c['window']}"),
             (0 <= c["shrinkage"] <= 1, f"shrinkage must lie in [0, 1], got {c['shrinkage']}"),
+            (0 <= c["diagonal_shrinkage"] <= 1, f"diagonal_shrinkage must lie in [0, 1], got {c['diagonal_shrinkage']}"),
             (c["inflation"] > 0, f"variance_inflation must be positive, got {c['inflation']}"),
             (0 < self.min_std_fraction < self.max_std_fraction, "need 0 < min_std_fraction < max_std_fraction"),
             (self.partition in PARTITIONS, f"partition must be one of {', '.join(PARTITIONS)}, got {self.partition!r}"),
@@ -148,11 +155,12 @@ class EncodeSettings:
 
     @property
     def covariance(self) -> dict:
-        """The covariance settings in effect: ``window``, ``shrinkage``, ``inflation`` (None -> the
-        precision model's ``PRECISION_DEFAULTS``)."""
+        """The covariance settings in effect: ``window``, ``shrinkage``, ``diagonal_shrinkage``,
+        ``inflation`` (None -> the precision model's ``PRECISION_DEFAULTS``)."""
         d = PRECISION_DEFAULTS[self.precision]
         pick = lambda name: d[name] if getattr(self, name) is None else getattr(self, name)  # noqa: E731
-        return {"window": pick("covariance_window"), "shrinkage": pick("shrinkage"), "inflation": pick("variance_inflation")}
+        return {"window": pick("covariance_window"), "shrinkage": pick("shrinkage"),
+                "diagonal_shrinkage": pick("diagonal_shrinkage"), "inflation": pick("variance_inflation")}
 
 
 def regularised_covariance(cov, *, window: int = 1, shrinkage: float = 0.0, inflation: float = 1.0) -> np.ndarray:
@@ -204,7 +212,9 @@ class EncodingProblem:
         dev = self.demos - self.mean
         self.demo_cov = np.einsum("dti,dtj->tij", dev, dev) / D  # (T, 2, 2) demos' covariance
         # The covariance the likelihood sees (the demos' own one on the paper's settings).
-        self.cov = regularised_covariance(self.demo_cov, **settings.covariance)
+        c = settings.covariance
+        self.cov = regularised_covariance(self.demo_cov, window=c["window"], shrinkage=c["shrinkage"],
+                                          inflation=c["inflation"])
         self._cxx, self._cxy, self._cyy = self.cov[:, 0, 0], self.cov[:, 0, 1], self.cov[:, 1, 1]
         self._trace = self._cxx + self._cyy
         self.basis_ref = RBFBasis(settings.n_basis_ref, settings.rbf_width)
@@ -290,16 +300,28 @@ class EncodingProblem:
 
     # ---------------------------------------------------------------------- likelihood
 
-    def _demo_costs(self, x_ref, q, frames):
+    def _along(self, u):
+        """u^T Sigma_t u (N, T) of unit vectors u (N, T, 2), Sigma the likelihood's covariance."""
+        ux, uy = u[..., 0], u[..., 1]
+        return self._cxx * ux * ux + 2.0 * self._cxy * ux * uy + self._cyy * uy * uy
+
+    def _demo_costs(self, x_ref, q, frames, *, local_frame=None, phi=None):
         """(N, T) sum over demos of C_t(x*_d), via the demos' mean and covariance; ``frames`` are
-        the axes (u1, u2) of q (N, T, 2 each)."""
+        the axes (u1, u2) of q (N, T, 2 each), turned by ``phi`` (N, T) from ``local_frame``, the
+        (tangent, normal) of x_ref (needed for ``diagonal_shrinkage``)."""
         tangent, normal = frames
         delta = self.mean - x_ref
         a = delta[..., 0] * tangent[..., 0] + delta[..., 1] * tangent[..., 1]
         b = delta[..., 0] * normal[..., 0] + delta[..., 1] * normal[..., 1]
-        # t^T Sigma t, and n^T Sigma n = trace(Sigma) - t^T Sigma t since (t, n) is orthonormal.
-        tx, ty = tangent[..., 0], tangent[..., 1]
-        tct = self._cxx * tx * tx + 2.0 * self._cxy * tx * ty + self._cyy * ty * ty
+        # u1^T Sigma u1, and u2^T Sigma u2 = trace(Sigma) - u1^T Sigma u1 since (u1, u2) is orthonormal.
+        tct = self._along(tangent)
+        beta = self.settings.covariance["diagonal_shrinkage"]
+        if beta > 0 and phi is not None:
+            # Sigma shrunk toward its diagonal in x_ref's frame, D = diag(t^T S t, n^T S n) there:
+            # u1^T D u1 = cos^2(phi) t^T S t + sin^2(phi) n^T S n. The trace is unchanged.
+            s_tan = self._along(local_frame[0])
+            c2 = np.cos(phi) ** 2
+            tct = (1.0 - beta) * tct + beta * (c2 * s_tan + (1.0 - c2) * (self._trace - s_tan))
         ncn = self._trace - tct
         return self.n_demos * (q[..., 0] * (tct + a * a) + q[..., 1] * (ncn + b * b))
 
@@ -307,8 +329,10 @@ class EncodingProblem:
         """(N, T) per-time NLL terms (normalised units); their sum over t is eq. (9)."""
         x_ref, log_q = self.unpack(theta)
         q = np.exp(log_q)
-        frames = self.axes(theta, x_ref)
-        data = self._demo_costs(x_ref, q, frames)
+        local_frame = tangent_normal(x_ref)
+        phi = self.angle(theta)
+        frames = principal_axes(*local_frame, phi)
+        data = self._demo_costs(x_ref, q, frames, local_frame=local_frame, phi=phi)
         if self.settings.partition == "closed-form":
             log_z = log_partition_closed_form(log_q)
         else:
