@@ -11,7 +11,9 @@ better) and RMSE of the model's mean to the held-out demo, for
 * ``mean``: the plain per-time mean and covariance;
 * ``tangent_normal``: the closed-form estimate of the paper's model family;
 
-all floored at the encoding's variance floor. Per shape the median over folds; the targets of
+all floored at the encoding's variance floor; with ``--peers results.csv`` (the ``cewrite sweep
+lasa_loo`` table) also its ``gmr`` and ``promp`` columns for the same shape and fold, after a check
+that its plain-mean scores are ours to 1e-9. Per shape the median over folds; the targets of
 the precision issue are counted on those medians. With ``--out`` it writes
 ``loo_results.{json,md}`` and ``loo_likelihood.png`` there. Encodings run in a pool of
 ``--workers`` spawned processes (one BLAS thread each).
@@ -20,6 +22,7 @@ the precision issue are counted on those medians. With ``--out`` it writes
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import os
 import sys
@@ -54,6 +57,21 @@ def one_fold(task):
     row["mean"] = mean_covariance_model(train).scores(held)
     row["tangent_normal"] = tangent_normal_model(train).scores(held)
     return row
+
+
+def add_peers(rows, path, peers=("gmr", "promp")) -> tuple:
+    """Copy the sweep's peer scores into ``rows`` (in place); returns the peers added."""
+    with open(path, newline="") as f:
+        table = {(r["shape"], int(r["heldout"])): r for r in csv.DictReader(f) if r.get("status", "ok") == "ok"}
+    for row in rows:
+        theirs = table.get((row["shape"], row["fold"]))
+        if theirs is None:
+            raise SystemExit(f"error: {path} has no row for {row['shape']} held-out demo {row['fold']}")
+        if abs(float(theirs["mean.loglik_per_step"]) - row["mean"]["loglik_per_step"]) > 1e-9:
+            raise SystemExit(f"error: {path}: the plain mean's score of {row['shape']} demo {row['fold']} differs from ours")
+        for peer in peers:
+            row[peer] = {k: float(theirs[f"{peer}.{k}"]) for k in ("loglik_per_step", "rmse")}
+    return tuple(peers)
 
 
 def summarise(rows, models=MODELS, encoded=tuple(SETTINGS)) -> dict:
@@ -129,6 +147,7 @@ def main(argv=None) -> int:
     ap.add_argument("--shapes", help="comma-separated LASA shapes (default: all 30)")
     ap.add_argument("--workers", type=int, default=2, help="spawned worker processes")
     ap.add_argument("--out", help="folder for loo_results.{json,md} and loo_likelihood.png")
+    ap.add_argument("--peers", help="a `cewrite sweep lasa_loo` results.csv whose gmr and promp columns to add")
     ap.add_argument("--extra", action="append", default=[], metavar="NAME=JSON",
                     help='another encoding to score, e.g. full_w1=\'{"covariance_window": 1}\' (EncodeSettings fields)')
     args = ap.parse_args(argv)
@@ -140,7 +159,9 @@ def main(argv=None) -> int:
     load0 = os.getloadavg()[0]
     with get_context("spawn").Pool(args.workers) as pool:
         rows = pool.map(one_fold, tasks, chunksize=1)
-    result = summarise(rows, MODELS + tuple(extra), tuple(SETTINGS) + tuple(extra))
+    peers = add_peers(rows, args.peers) if args.peers else ()
+    result = summarise(rows, MODELS + tuple(extra) + peers, tuple(SETTINGS) + tuple(extra))
+    result["peers_from"] = args.peers
     result["extra"] = extra
     result["machine"] = {"cpus": os.cpu_count(), "workers": args.workers, "wall_seconds": time.perf_counter() - t0,
                          "load_average_1min_at_start": load0}
