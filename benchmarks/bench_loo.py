@@ -112,7 +112,7 @@ def markdown(result) -> str:
         "log-likelihood per step (nats, higher is better) and of the RMSE of the model's mean over the plain mean's. "
         "`full`: default encoding (local-full); `paper`: `--precision local-diagonal`; `mean`: per-time mean and "
         "covariance; `tangent_normal`: closed-form estimate of the paper's model family; all at the encoding's "
-        "variance floor.",
+        f"variance floor. `full`'s covariance settings: {result.get('full_covariance')}.",
         "",
         "- median gain over the plain mean [nats/step]: "
         + ", ".join(f"{m} {v:+.2f}" for m, v in s["median_gain_over_mean"].items()),
@@ -147,6 +147,7 @@ def main(argv=None) -> int:
     ap.add_argument("--shapes", help="comma-separated LASA shapes (default: all 30)")
     ap.add_argument("--workers", type=int, default=2, help="spawned worker processes")
     ap.add_argument("--out", help="folder for loo_results.{json,md} and loo_likelihood.png")
+    ap.add_argument("--rows", help="re-summarise the rows (and extra encodings) of an earlier loo_results.json; no encoding")
     ap.add_argument("--peers", help="a `cewrite sweep lasa_loo` results.csv whose gmr and promp columns to add")
     ap.add_argument("--extra", action="append", default=[], metavar="NAME=JSON",
                     help='another encoding to score, e.g. full_w1=\'{"covariance_window": 1}\' (EncodeSettings fields)')
@@ -157,14 +158,28 @@ def main(argv=None) -> int:
     tasks = [(shape, int(k), extra) for shape in shapes for k in args.folds.split(",")]
     t0 = time.perf_counter()
     load0 = os.getloadavg()[0]
-    with get_context("spawn").Pool(args.workers) as pool:
-        rows = pool.map(one_fold, tasks, chunksize=1)
+    if args.rows:
+        with open(args.rows) as f:
+            earlier = json.load(f)
+        rows, extra = earlier["rows"], earlier.get("extra", {})
+        peers_before = {m for r in rows for m in r if isinstance(r[m], dict)} - set(MODELS) - set(extra)
+        for row in rows:  # peers are re-added from --peers, not kept
+            for m in peers_before:
+                row.pop(m, None)
+        machine = earlier["machine"]
+        full_covariance = earlier.get("full_covariance")
+    else:
+        with get_context("spawn").Pool(args.workers) as pool:
+            rows = pool.map(one_fold, tasks, chunksize=1)
+        machine = None
+        full_covariance = SETTINGS["full"].covariance
     peers = add_peers(rows, args.peers) if args.peers else ()
     result = summarise(rows, MODELS + tuple(extra) + peers, tuple(SETTINGS) + tuple(extra))
     result["peers_from"] = args.peers
+    result["full_covariance"] = full_covariance
     result["extra"] = extra
-    result["machine"] = {"cpus": os.cpu_count(), "workers": args.workers, "wall_seconds": time.perf_counter() - t0,
-                         "load_average_1min_at_start": load0}
+    result["machine"] = machine or {"cpus": os.cpu_count(), "workers": args.workers,
+                                    "wall_seconds": time.perf_counter() - t0, "load_average_1min_at_start": load0}
     result["rows"] = rows
     text = json.dumps(result, indent=1)
     print(text)
