@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cewrite_drake.artifacts import atomic_write_text
+from cewrite_drake.files import atomic_write_text
 from cewrite_drake.learning.data import lasa_shapes, load_lasa
 from cewrite_drake.learning.encode import EncodeSettings, encode
 from cewrite_drake.plots.encoding import loo_likelihood
