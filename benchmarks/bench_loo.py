@@ -25,6 +25,7 @@ import argparse
 import csv
 import json
 import os
+import shlex
 import sys
 import time
 from multiprocessing import get_context
@@ -107,8 +108,8 @@ def markdown(result) -> str:
     lines = [
         "# LASA leave-one-out: precision models against the per-time peers",
         "",
-        f"Produced by `python benchmarks/bench_loo.py --out reports` ({s['n_shapes']} shapes x folds "
-        f"{','.join(map(str, s['folds']))}, seed 0). Per shape: the median over folds of the held-out "
+        "Produced by " + "; then ".join(f"`{c}`" for c in result.get("commands", ["python benchmarks/bench_loo.py --out reports"]))
+        + f" ({s['n_shapes']} shapes x folds {','.join(map(str, s['folds']))}, seed 0). Per shape: the median over folds of the held-out "
         "log-likelihood per step (nats, higher is better) and of the RMSE of the model's mean over the plain mean's. "
         "`full`: default encoding (local-full); `paper`: `--precision local-diagonal`; `mean`: per-time mean and "
         "covariance; `tangent_normal`: closed-form estimate of the paper's model family; all at the encoding's "
@@ -177,6 +178,8 @@ def main(argv=None) -> int:
     result = summarise(rows, MODELS + tuple(extra) + peers, tuple(SETTINGS) + tuple(extra))
     result["peers_from"] = args.peers
     result["full_covariance"] = full_covariance
+    command = "python benchmarks/bench_loo.py " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
+    result["commands"] = (earlier.get("commands", []) if args.rows else []) + [command]
     result["extra"] = extra
     result["machine"] = machine or {"cpus": os.cpu_count(), "workers": args.workers,
                                     "wall_seconds": time.perf_counter() - t0, "load_average_1min_at_start": load0}
@@ -187,7 +190,8 @@ def main(argv=None) -> int:
         out = Path(args.out)
         atomic_write_text(out / "loo_results.json", text + "\n")
         atomic_write_text(out / "loo_results.md", markdown(result))
-        loo_likelihood(result["shapes"], out / "loo_likelihood.png")
+        shown = [m for m in ("full", "paper", "mean", "tangent_normal", "gmr", "promp") if m in next(iter(result["shapes"].values()))]
+        loo_likelihood({k: {m: v[m] for m in shown} for k, v in result["shapes"].items()}, out / "loo_likelihood.png")
     return 0
 
 

@@ -45,7 +45,7 @@ PARTITIONS = ("closed-form", "sampled")
 #: likelihood on the LASA leave-one-out benchmark (reports/encode_results.md).
 PRECISION_DEFAULTS = {
     "local-diagonal": {"covariance_window": 1, "shrinkage": 0.0, "diagonal_shrinkage": 0.0, "variance_inflation": 1.0},
-    "local-full": {"covariance_window": 101, "shrinkage": 0.0, "diagonal_shrinkage": 0.7, "variance_inflation": 1.4},
+    "local-full": {"covariance_window": 51, "shrinkage": 0.2, "diagonal_shrinkage": 0.0, "variance_inflation": 1.4},
 }
 OPTIMIZERS = ("cem", "cma")
 
