@@ -160,7 +160,7 @@ def test_kuka_gains_see_the_turned_weights_of_the_letter_and_of_a_transferred_mo
     another model are its q_local, phi_local along the letter's frame (Fig. 14)."""
     letter = lasa_mean_cost()
     full = turned_model(letter, np.linspace(0.2, 1.2, letter.n_steps))
-    robot = KukaRobot()
+    robot = KukaRobot(tool_model="point_mass")  # Q is what is checked; the mass model only shapes the gains
     plan = make_plan(robot, full, settle_s=0.1, writing_s=2.0)
     np.testing.assert_allclose(plan.Q, np.einsum("ij,tjk,lk->til", R_WL, full.Q, R_WL) / plan.scale**2,
                                rtol=1e-9, atol=1e-12 * np.abs(plan.Q).max())

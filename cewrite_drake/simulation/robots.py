@@ -19,7 +19,7 @@ from ..robots.kuka import checks as kuka_checks
 from ..robots.kuka import metrics as kuka_metrics
 from ..robots.kuka import station as kuka_station
 from ..robots.kuka.config import KukaRobot
-from ..robots.kuka.plan import plan_kuka
+from ..robots.kuka.design import plan_kuka
 
 
 @dataclass(frozen=True)
