@@ -1,6 +1,11 @@
 """Algorithm 1: learn the reference trajectory and the local-frame weights Q_t from demos.
 
-theta = (RBF weights of x_ref, RBF weights of log q_tan and log q_nor). The start and end of
+theta = (RBF weights of x_ref, RBF weights of log q_1 and log q_2 and, for the ``local-full``
+precision, of the angle phi of the principal axes from x_ref's tangent):
+``Q_t = R(theta_t + phi_t) diag(q_1, q_2) R(theta_t + phi_t)^T``. The paper's ``local-diagonal``
+model is phi = 0 (q_1, q_2 = q_tan, q_nor); an angle lets the precision follow demos that
+spread obliquely to the tangent at a fixed phase, instead of bending x_ref until its frame lines
+up with the spread. The start and end of
 x_ref are pinned to the demos' mean start and end by nullspace sampling; the log-weights are
 clipped per time step into a band (the demos' spread goes to zero where they all meet: the
 LASA demos all end at one point). The negative log-likelihood (eq. 9) of the demos under the
@@ -27,14 +32,21 @@ from tqdm import tqdm
 from .. import __version__
 from ..artifacts import CostModel
 from ..numerics.cem import minimize
-from ..numerics.cost import log_partition_closed_form
-from ..numerics.frames import local_to_global, tangent_normal
+from ..numerics.cost import PRECISION_MODELS, log_partition_closed_form
+from ..numerics.frames import local_to_global, principal_axes, tangent_normal
 from ..numerics.nullspace import LinearConstraints
 from ..numerics.rbf import RBFBasis
 from .data import Demos
 from ..errors import UserError
 
 PARTITIONS = ("closed-form", "sampled")
+#: What ``None`` in the covariance settings means for each precision model: the paper's model
+#: sees the demos' own per-step covariance; local-full's values were chosen by held-out
+#: likelihood on the LASA leave-one-out benchmark (reports/encode_results.md).
+PRECISION_DEFAULTS = {
+    "local-diagonal": {"covariance_window": 1, "shrinkage": 0.0, "diagonal_shrinkage": 0.0, "variance_inflation": 1.0},
+    "local-full": {"covariance_window": 51, "shrinkage": 0.2, "diagonal_shrinkage": 0.0, "variance_inflation": 1.4},
+}
 OPTIMIZERS = ("cem", "cma")
 
 
@@ -44,7 +56,9 @@ class EncodeSettings:
 
     Attributes:
         n_basis_ref: RBF features per coordinate of x_ref.
-        n_basis_weight: RBF features for each of log q_tan, log q_nor.
+        precision: ``"local-diagonal"`` (the paper: Q_t diagonal in x_ref's tangent/normal
+            frame) or ``"local-full"`` (principal axes at a learned angle phi_t from the tangent).
+        n_basis_weight: RBF features for each of log q_1, log q_2 (and phi for local-full).
         rbf_width: Gaussian width in units of the centre spacing (both bases).
         iterations: CEM iterations.
         samples: CEM samples per iteration (N).
@@ -52,6 +66,23 @@ class EncodeSettings:
         smoothing: update smoothing factor in (0, 1].
         initial_variance: initial CEM variance of the x_ref weights, normalised units (paper: 0.05).
         initial_log_weight_std: initial CEM standard deviation of the log-weight RBF weights.
+        initial_angle_std: initial CEM standard deviation of the angle's RBF weights (rad).
+        covariance_window: odd number of time steps whose demo deviations are pooled into the
+            covariance the likelihood sees at each step (1: the step alone, the paper). Six demos
+            give a noisy per-step covariance; neighbouring steps share most of their spread.
+        shrinkage: alpha in [0, 1]: that covariance is shrunk toward its isotropic part,
+            ``(1 - alpha) S_t + alpha tr(S_t) / 2 I`` (Ledoit-Wolf style; 0: none, the paper).
+            The smallest eigenvalue of a covariance from a few demos is biased low; a held-out
+            demo off the training demos' line then pays for it.
+            ``None`` (these three): the precision model's value in ``PRECISION_DEFAULTS``.
+        diagonal_shrinkage: beta in [0, 1]: the likelihood's covariance is further shrunk toward
+            its diagonal in x_ref's (tangent, normal) frame, i.e. toward the paper's model:
+            ``(1 - beta) S_t + beta D_t`` (no effect on local-diagonal; with beta = 1 the data
+            look diagonal in that frame and the ML angle is 0: the paper's model). Evaluated per
+            sample, as x_ref's frame moves.
+        variance_inflation: c > 0 multiplying that covariance (1: the paper's ML of the
+            training demos; (D + 1) / (D - 1) = 1.4 for six demos is the variance of a new demo
+            about the sample mean, with the unbiased covariance estimate).
         min_std_fraction: smallest standard deviation a weight may express, as a fraction of
             the letter's scale (bounds log q from above: q <= 1 / (2 (fraction s)^2)).
         max_std_fraction: largest one (bounds log q from below).
@@ -64,6 +95,7 @@ class EncodeSettings:
         seed: seed of every random draw (CEM samples, partition samples), a non-negative integer.
     """
 
+    precision: str = "local-full"
     n_basis_ref: int = 30
     n_basis_weight: int = 20
     rbf_width: float = 1.0
@@ -73,6 +105,11 @@ class EncodeSettings:
     smoothing: float = 0.5
     initial_variance: float = 0.05
     initial_log_weight_std: float = 1.0
+    initial_angle_std: float = 0.5
+    covariance_window: int | None = None
+    shrinkage: float | None = None
+    diagonal_shrinkage: float | None = None
+    variance_inflation: float | None = None
     min_std_fraction: float = 1e-3
     max_std_fraction: float = 1.0
     partition: str = "closed-form"
@@ -83,6 +120,11 @@ class EncodeSettings:
     seed: int = 0
 
     def __post_init__(self):
+        if self.precision not in PRECISION_MODELS:
+            raise UserError(f"precision must be one of {', '.join(PRECISION_MODELS)}, got {self.precision!r}")
+        # Kept as None (not resolved in place) so that replace(settings, precision=...) takes the
+        # other model's defaults.
+        c = self.covariance
         checks = [
             (self.n_basis_ref >= 3, "n_basis_ref must be at least 3"),
             (self.n_basis_weight >= 2, "n_basis_weight must be at least 2"),
@@ -93,6 +135,12 @@ class EncodeSettings:
             (0 < self.smoothing <= 1, "smoothing must lie in (0, 1]"),
             (self.initial_variance > 0, "initial_variance must be positive"),
             (self.initial_log_weight_std > 0, "initial_log_weight_std must be positive"),
+            (self.initial_angle_std > 0, "initial_angle_std must be positive"),
+            (isinstance(c["window"], (int, np.integer)) and c["window"] >= 1 and c["window"] % 2 == 1,
+             f"covariance_window must be an odd positive integer, got {c['window']}"),
+            (0 <= c["shrinkage"] <= 1, f"shrinkage must lie in [0, 1], got {c['shrinkage']}"),
+            (0 <= c["diagonal_shrinkage"] <= 1, f"diagonal_shrinkage must lie in [0, 1], got {c['diagonal_shrinkage']}"),
+            (c["inflation"] > 0, f"variance_inflation must be positive, got {c['inflation']}"),
             (0 < self.min_std_fraction < self.max_std_fraction, "need 0 < min_std_fraction < max_std_fraction"),
             (self.partition in PARTITIONS, f"partition must be one of {', '.join(PARTITIONS)}, got {self.partition!r}"),
             (self.partition_samples >= 1, f"partition_samples must be positive, got {self.partition_samples}"),
@@ -105,12 +153,42 @@ class EncodeSettings:
             if not ok:
                 raise UserError(message)
 
+    @property
+    def covariance(self) -> dict:
+        """The covariance settings in effect: ``window``, ``shrinkage``, ``diagonal_shrinkage``,
+        ``inflation`` (None -> the precision model's ``PRECISION_DEFAULTS``)."""
+        d = PRECISION_DEFAULTS[self.precision]
+        pick = lambda name: d[name] if getattr(self, name) is None else getattr(self, name)  # noqa: E731
+        return {"window": pick("covariance_window"), "shrinkage": pick("shrinkage"),
+                "diagonal_shrinkage": pick("diagonal_shrinkage"), "inflation": pick("variance_inflation")}
+
+
+def regularised_covariance(cov, *, window: int = 1, shrinkage: float = 0.0, inflation: float = 1.0) -> np.ndarray:
+    """(T, 2, 2) ``c ((1 - alpha) S_t + alpha tr(S_t) / 2 I)`` of per-step covariances ``cov`` (T, 2, 2).
+
+    ``S_t`` is the mean of ``cov`` over the ``window`` (odd) steps centred on t, the first and
+    last step repeated beyond the ends (so the spread at a converged end stays small, but not
+    smaller than its neighbours'). ``window=1, shrinkage=0, inflation=1`` returns ``cov`` itself.
+    """
+    cov = np.asarray(cov, dtype=float)
+    if window == 1 and shrinkage == 0.0 and inflation == 1.0:
+        return cov
+    h = window // 2
+    padded = np.concatenate([np.repeat(cov[:1], h, axis=0), cov, np.repeat(cov[-1:], h, axis=0)])
+    c = np.concatenate([np.zeros((1, 2, 2)), np.cumsum(padded, axis=0)])
+    pooled = (c[window:] - c[:-window]) / window
+    iso = 0.5 * np.trace(pooled, axis1=1, axis2=2)[:, None, None] * np.eye(2)
+    return inflation * ((1.0 - shrinkage) * pooled + shrinkage * iso)
+
 
 class EncodingProblem:
     """The NLL of eq. (9) as a vectorised function of theta, in normalised coordinates.
 
-    Parameter layout (P = 2 M_ref + 2 M_w): ``[w_x (M_ref), w_y (M_ref), w_tan (M_w), w_nor (M_w)]``
-    with ``x_ref(t) = Phi_ref(t) [w_x, w_y]`` and ``log q(t) = clip(Phi_w(t) [w_tan, w_nor])``.
+    Parameter layout (P = 2 M_ref + 2 M_w, + M_w for local-full):
+    ``[w_x (M_ref), w_y (M_ref), w_tan (M_w), w_nor (M_w), w_phi (M_w)]`` with
+    ``x_ref(t) = Phi_ref(t) [w_x, w_y]``, ``log q(t) = clip(Phi_w(t) [w_tan, w_nor])`` and
+    ``phi(t) = Phi_w(t) w_phi`` (rad; 0 for local-diagonal). "tan" and "nor" name q_1, q_2:
+    the weights along the tangent and the normal turned by phi.
 
     Args:
         demos: (D, T, 2) demonstrations in their own units.
@@ -132,7 +210,11 @@ class EncodingProblem:
         self.demos = (demos - self.center) / self.scale
         self.mean = self.demos.mean(axis=0)
         dev = self.demos - self.mean
-        self.cov = np.einsum("dti,dtj->tij", dev, dev) / D  # (T, 2, 2) demos' covariance
+        self.demo_cov = np.einsum("dti,dtj->tij", dev, dev) / D  # (T, 2, 2) demos' covariance
+        # The covariance the likelihood sees (the demos' own one on the paper's settings).
+        c = settings.covariance
+        self.cov = regularised_covariance(self.demo_cov, window=c["window"], shrinkage=c["shrinkage"],
+                                          inflation=c["inflation"])
         self._cxx, self._cxy, self._cyy = self.cov[:, 0, 0], self.cov[:, 0, 1], self.cov[:, 1, 1]
         self._trace = self._cxx + self._cyy
         self.basis_ref = RBFBasis(settings.n_basis_ref, settings.rbf_width)
@@ -140,11 +222,14 @@ class EncodingProblem:
         self.phi_ref = self.basis_ref.features(self.t)
         self.phi_w = self.basis_w.features(self.t)
         M, Mw = settings.n_basis_ref, settings.n_basis_weight
-        self.n_params = 2 * M + 2 * Mw
+        self.turns = settings.precision == "local-full"
+        self.n_params = 2 * M + (3 if self.turns else 2) * Mw
         self.slices = {
             "x": slice(0, M), "y": slice(M, 2 * M),
             "tan": slice(2 * M, 2 * M + Mw), "nor": slice(2 * M + Mw, 2 * M + 2 * Mw),
         }
+        if self.turns:
+            self.slices["phi"] = slice(2 * M + 2 * Mw, 2 * M + 3 * Mw)
         # log q bounds in normalised units: std between min_std_fraction and max_std_fraction.
         self.log_q_max = -math.log(2.0 * settings.min_std_fraction**2)
         self.log_q_min = -math.log(2.0 * settings.max_std_fraction**2)
@@ -153,7 +238,7 @@ class EncodingProblem:
         credit = np.zeros((T, self.n_params))
         for key in ("x", "y"):
             credit[:, self.slices[key]] = self.phi_ref
-        for key in ("tan", "nor"):
+        for key in ("tan", "nor", "phi")[: 3 if self.turns else 2]:
             credit[:, self.slices[key]] = self.phi_w
         self.credit = credit
         if settings.partition == "sampled":
@@ -191,6 +276,8 @@ class EncodingProblem:
         s = self.settings
         sigma = np.full(self.n_params, s.initial_log_weight_std)
         sigma[: 2 * s.n_basis_ref] = math.sqrt(s.initial_variance)
+        if self.turns:
+            sigma[self.slices["phi"]] = s.initial_angle_std
         return sigma
 
     def unpack(self, theta):
@@ -201,17 +288,40 @@ class EncodingProblem:
         log_q = np.stack([theta[:, sl["tan"]] @ self.phi_w.T, theta[:, sl["nor"]] @ self.phi_w.T], axis=-1)
         return x_ref, np.clip(log_q, self.log_q_min, self.log_q_max)
 
+    def angle(self, theta):
+        """phi (N, T) (rad) of parameters (N, P), or None for local-diagonal (phi = 0)."""
+        if not self.turns:
+            return None
+        return np.atleast_2d(theta)[:, self.slices["phi"]] @ self.phi_w.T
+
+    def axes(self, theta, x_ref):
+        """(u1, u2) (N, T, 2): the axes of q_1, q_2 (the tangent, normal of x_ref turned by phi)."""
+        return principal_axes(*tangent_normal(x_ref), self.angle(theta))
+
     # ---------------------------------------------------------------------- likelihood
 
-    def _demo_costs(self, x_ref, q, frames):
-        """(N, T) sum over demos of C_t(x*_d), via the demos' mean and covariance."""
+    def _along(self, u):
+        """u^T Sigma_t u (N, T) of unit vectors u (N, T, 2), Sigma the likelihood's covariance."""
+        ux, uy = u[..., 0], u[..., 1]
+        return self._cxx * ux * ux + 2.0 * self._cxy * ux * uy + self._cyy * uy * uy
+
+    def _demo_costs(self, x_ref, q, frames, *, local_frame=None, phi=None):
+        """(N, T) sum over demos of C_t(x*_d), via the demos' mean and covariance; ``frames`` are
+        the axes (u1, u2) of q (N, T, 2 each), turned by ``phi`` (N, T) from ``local_frame``, the
+        (tangent, normal) of x_ref (needed for ``diagonal_shrinkage``)."""
         tangent, normal = frames
         delta = self.mean - x_ref
         a = delta[..., 0] * tangent[..., 0] + delta[..., 1] * tangent[..., 1]
         b = delta[..., 0] * normal[..., 0] + delta[..., 1] * normal[..., 1]
-        # t^T Sigma t, and n^T Sigma n = trace(Sigma) - t^T Sigma t since (t, n) is orthonormal.
-        tx, ty = tangent[..., 0], tangent[..., 1]
-        tct = self._cxx * tx * tx + 2.0 * self._cxy * tx * ty + self._cyy * ty * ty
+        # u1^T Sigma u1, and u2^T Sigma u2 = trace(Sigma) - u1^T Sigma u1 since (u1, u2) is orthonormal.
+        tct = self._along(tangent)
+        beta = self.settings.covariance["diagonal_shrinkage"]
+        if beta > 0 and phi is not None:
+            # Sigma shrunk toward its diagonal in x_ref's frame, D = diag(t^T S t, n^T S n) there:
+            # u1^T D u1 = cos^2(phi) t^T S t + sin^2(phi) n^T S n. The trace is unchanged.
+            s_tan = self._along(local_frame[0])
+            c2 = np.cos(phi) ** 2
+            tct = (1.0 - beta) * tct + beta * (c2 * s_tan + (1.0 - c2) * (self._trace - s_tan))
         ncn = self._trace - tct
         return self.n_demos * (q[..., 0] * (tct + a * a) + q[..., 1] * (ncn + b * b))
 
@@ -219,8 +329,10 @@ class EncodingProblem:
         """(N, T) per-time NLL terms (normalised units); their sum over t is eq. (9)."""
         x_ref, log_q = self.unpack(theta)
         q = np.exp(log_q)
-        frames = tangent_normal(x_ref)
-        data = self._demo_costs(x_ref, q, frames)
+        local_frame = tangent_normal(x_ref)
+        phi = self.angle(theta)
+        frames = principal_axes(*local_frame, phi)
+        data = self._demo_costs(x_ref, q, frames, local_frame=local_frame, phi=phi)
         if self.settings.partition == "closed-form":
             log_z = log_partition_closed_form(log_q)
         else:
@@ -256,7 +368,7 @@ class EncodingProblem:
         s = self.settings
         K = s.partition_samples
         floor = (s.min_std_fraction * 10.0) ** 2
-        cov = s.proposal_scale**2 * (self.cov + floor * np.eye(2))
+        cov = s.proposal_scale**2 * (self.demo_cov + floor * np.eye(2))
         L = np.linalg.cholesky(cov)  # (T, 2, 2)
         phi = self.phi_ref / np.linalg.norm(self.phi_ref, axis=1, keepdims=True)
         eta = rng.standard_normal((K, s.n_basis_ref, 2))
@@ -303,13 +415,15 @@ class EncodingProblem:
     # ------------------------------------------------------------------- outputs
 
     def weights(self, theta):
-        """x_ref (T, 2), q_local (T, 2), Q (T, 2, 2) in the demos' units, for one theta (P,)."""
+        """x_ref (T, 2), q_local (T, 2), Q (T, 2, 2), phi_local (T,) in the demos' units, for
+        one theta (P,)."""
         x_ref, log_q = self.unpack(theta)
-        x_ref, log_q = x_ref[0], log_q[0]
-        tangent, normal = tangent_normal(x_ref)
-        q_local = np.exp(log_q) / self.scale**2
-        Q = local_to_global(q_local, tangent, normal)
-        return x_ref * self.scale + self.center, q_local, Q
+        u1, u2 = self.axes(theta, x_ref)
+        q_local = np.exp(log_q[0]) / self.scale**2
+        Q = local_to_global(q_local, u1[0], u2[0])
+        phi = self.angle(theta)
+        phi_local = np.zeros(self.n_steps) if phi is None else phi[0]
+        return x_ref[0] * self.scale + self.center, q_local, Q, phi_local
 
 
 def heldout_nll(x_ref, Q, demo) -> float:
@@ -377,7 +491,7 @@ def _encode(demos, settings, progress, snapshot_iterations, snapshot_samples) ->
         theta, history, evaluations = result.x, result.history, result.evaluations
     else:
         theta, history, evaluations = _minimize_cma(problem, theta0, sigma0, settings, cem_rng, progress, keep if wanted else None)
-    x_ref, q_local, Q = problem.weights(theta)
+    x_ref, q_local, Q, phi_local = problem.weights(theta)
     nll_history = problem.to_units(history)
     final_nll = float(problem.to_units(problem.nll(theta[None])[0]))
     elapsed = time.perf_counter() - start
@@ -387,7 +501,9 @@ def _encode(demos, settings, progress, snapshot_iterations, snapshot_samples) ->
         "demo_indices": list(demos.indices),
         "dt": None if math.isnan(demos.dt) else demos.dt,
         "seed": settings.seed,
+        "precision_model": settings.precision,
         "settings": asdict(settings),
+        "covariance": settings.covariance,
         "package_version": __version__,
         "elapsed_seconds": elapsed,
         "evaluations": evaluations,
@@ -401,7 +517,7 @@ def _encode(demos, settings, progress, snapshot_iterations, snapshot_samples) ->
         nll_history=np.asarray(nll_history, dtype=float), meta=meta,
         snapshot_iterations=np.asarray(snap_its, dtype=int),
         snapshots=np.asarray(snaps) if snaps else None,
-        snapshot_means=np.asarray(snap_means) if snap_means else None,
+        snapshot_means=np.asarray(snap_means) if snap_means else None, phi_local=phi_local,
     )
 
 

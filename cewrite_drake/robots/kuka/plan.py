@@ -19,7 +19,7 @@ import numpy as np
 from ...artifacts import CostModel
 from ...errors import UserError
 from ...learning.letters import LetterSource, load_cost
-from ...numerics.frames import WritingPlane, local_to_global, tangent_normal
+from ...numerics.frames import WritingPlane, local_to_global, principal_axes, tangent_normal
 from ...numerics.lqr import ImpedanceGains, clip_stiffness, constant_gains_like, impedance_gains
 from ..base import LetterPlan
 from .config import KukaRobot
@@ -48,7 +48,8 @@ class WritingPlan:
         p_ref: (T, 2) reference pen tip in the world's xy plane [m].
         v_ref: (T, 2) its velocity [m/s]; a_ref: (T, 2) its acceleration [m/s^2].
         tangent, normal: (T, 2) the local frame of p_ref in the world.
-        Q: (T, 2, 2) weights in the world frame [1/m^2]; q_local: (T, 2) along (tangent, normal), 1/m^2.
+        Q: (T, 2, 2) weights in the world frame [1/m^2]; q_local: (T, 2) principal weights, 1/m^2, along
+            (tangent, normal) turned by the cost model's phi_local (unturned for local-diagonal).
         gains: the LQR impedance gains (K [N/m], D [N s/m]) on the same time grid.
         tool_mass: (T, 2, 2) the mass matrix of the tool model at each sample [kg] (in W's xy).
         surface_z: writing-surface height [m].
@@ -161,8 +162,8 @@ def make_plan(scenario: KukaRobot, letter: CostModel, weights: CostModel | None 
     starts and ends at rest (zero velocity and acceleration at its first and last sample), as
     the pen does before and after writing.
 
-    ``weights`` (optional): a cost model whose local weights q_local are applied along the
-    letter's own frame (Fig. 14), scaled with that model's own letter height.
+    ``weights`` (optional): a cost model whose local weights q_local (and angles phi_local)
+    are applied along the letter's own frame (Fig. 14), scaled with that model's own letter height.
 
     ``mass_of(p_ref) -> (T, 2, 2)``: the tool model's mass matrix [kg] at the placed letter's
     samples p_ref (T, 2) [m] (needed with ``tool_model: apparent_mass``; see :mod:`.design`);
@@ -179,14 +180,16 @@ def make_plan(scenario: KukaRobot, letter: CostModel, weights: CostModel | None 
     tan_d, nor_d = tangent_normal(x)
     if weights is None:
         q_local = np.asarray(letter.q_local, dtype=float) / s**2
+        phi_local = np.asarray(letter.phi_local, dtype=float)
         source = letter.meta.get("source", "letter")
     else:
         s_w = scenario.letter_height_m / _height(np.asarray(weights.x_ref))
         q_local = _resample(weights.q_local, T) / s_w**2
+        phi_local = _resample(np.asarray(weights.phi_local)[:, None], T)[:, 0]
         source = f"{letter.meta.get('source', 'letter')} with the weights of {weights.meta.get('source', 'another letter')}"
     tangent = tan_d @ R_WL.T
     normal = nor_d @ R_WL.T
-    Q = local_to_global(q_local, tangent, normal)
+    Q = local_to_global(q_local, *principal_axes(tangent, normal, phi_local))
     if weights is not None and scenario.weights_frame == "global":
         # The weights' own Q_t as world matrices (their letter placed as this one is), in time.
         Q_w = R_WL @ np.asarray(weights.Q, dtype=float) @ R_WL.T / s_w**2
