@@ -191,11 +191,13 @@ def shared_monitors(scenario: WritingScenario, built: WritingDiagram, plan) -> l
     v_max = checks.velocity_limit_scale * plant.GetVelocitiesFromArray(model, plant.GetVelocityUpperLimits())
     n_q = len(lo)
     plane = plan.letter.plane
+    # The plane's normal is a cross product per access: take it once, not at every check.
+    origin, normal = plane.origin, plane.normal
     robot = built.driver.name
     state, pen = built.ports.state, built.ports.pen_tip
 
     def height(p_WP) -> float:
-        return float((np.asarray(p_WP) - plane.origin) @ plane.normal)
+        return float((np.asarray(p_WP) - origin) @ normal)
 
     def depth(t, p_WP):
         h = height(p_WP)
