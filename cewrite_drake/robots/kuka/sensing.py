@@ -21,11 +21,12 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.multibody.math import SpatialForce
+from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem, ValueProducer
 
 from ...numerics.estimation import joint_filter_model, measurement_variance, process_noise_for_bandwidth
 from ...numerics.lqr import kalman_update_covariance
-from .systems import PEN_TIP_FRAME, ArmModel, arm_model, joint_damping
+from .systems import PEN_TIP_FRAME, joint_damping
 
 #: Prior standard deviations of the Kalman filter's initial (v [rad/s], d [rad/s^2]): the arm
 #: starts at rest, the disturbance is unknown.
@@ -161,20 +162,15 @@ class KalmanEstimator(LeafSystem):
     :func:`~cewrite_drake.numerics.lqr.finite_horizon_kalman`.
 
     Input ports: ``q_measured`` (n) [rad], ``tau`` (n) the applied torque [N m], ``f_W`` (3) the
-    measured force on the pen [N]; ``model`` (optional, abstract :class:`~.systems.ArmModel`) the
-    model terms at this tick's posterior ``state_estimate`` if another system evaluates them
-    (the controller's ``model``: the dynamics are evaluated once per tick, shared), else the
-    filter evaluates them.
+    measured force on the pen [N].
     Output ports: ``state_estimate`` (2n) [q; v] [rad, rad/s] (this tick's posterior, for the
     controller); ``disturbance`` (n) d [rad/s^2]; ``covariance`` (9) the posterior covariance,
     row-major 3 x 3 (every joint's); ``last_estimate`` (2n) the stored posterior of the last
     tick (for logs: between ticks it is the estimate of the plant's current state, while
     ``state_estimate`` would predict once more with the torque computed since).
-    Discrete state: the last posterior estimate (3n, joint-major (q_i, v_i, d_i)), its
-    covariance (9), by default the start posture at rest with an uncertain disturbance, and the
-    model terms at it (M, C v, tau_g, J_P: n^2 + 5n), kept from the tick that evaluated them.
-    Cache entries: the new posterior; the model plant's Context at it; its model terms (when
-    ``model`` is unconnected).
+    Discrete state: the last posterior estimate (3n, joint-major (q_i, v_i, d_i)) and its
+    covariance (9), by default the start posture at rest with an uncertain disturbance.
+    Cache entries: the model plant's Context at the last posterior; the new posterior.
     """
 
     def __init__(self, controller_plant, *, period: float, q_initial, noise_std: float, step: float,
@@ -185,6 +181,7 @@ class KalmanEstimator(LeafSystem):
         self._n = n
         self._period = float(period)
         self._frame_P = controller_plant.GetFrameByName(PEN_TIP_FRAME)
+        self._W = controller_plant.world_frame()
         self._damping = joint_damping(controller_plant)
         A, B, C = joint_filter_model(self._period)
         self._A, self._B, self._C = A, B, C
@@ -194,24 +191,18 @@ class KalmanEstimator(LeafSystem):
         self._q_port = self.DeclareVectorInputPort("q_measured", n)
         self._tau_port = self.DeclareVectorInputPort("tau", n)
         self._f_port = self.DeclareVectorInputPort("f_W", 3)
-        # Optional: the model terms at this tick's posterior from the controller, which evaluates
-        # them to act on it (so the dynamics are evaluated once per tick); unconnected, the
-        # filter evaluates them itself.
-        self._model_port = self.DeclareAbstractInputPort("model", AbstractValue.Make(ArmModel(*[None] * 6)))
         x0 = np.zeros((n, 3))
         x0[:, 0] = np.asarray(q_initial, dtype=float)
         P0 = np.diag([self._r, PRIOR_V_STD**2, PRIOR_D_STD**2])
         self._x_state = self.DeclareDiscreteState(BasicVector(x0.ravel()))
         self._P_state = self.DeclareDiscreteState(BasicVector(P0.ravel()))
         context0 = controller_plant.CreateDefaultContext() if model_context is None else model_context
-        # The model terms the prediction needs, at the last posterior: M (n^2), C v (n), tau_g
-        # (n), J_P (3 n, translational rows), kept from the tick that evaluated them at that
-        # posterior (for the controller too), so the dynamics are evaluated once per tick.
-        # Its default: the model at the default estimate (the start posture at rest).
-        start = context0.Clone()
-        controller_plant.SetPositionsAndVelocities(start, np.concatenate([x0[:, 0], x0[:, 1]]))
-        self._model_state = self.DeclareDiscreteState(BasicVector(self._pack(arm_model(controller_plant, start,
-                                                                                      self._frame_P))))
+        self._plant_context = self.DeclareCacheEntry(
+            description="model plant context at the last posterior",
+            value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(context0.Clone()),
+                                         calc=self._CalcPlantContext),
+            prerequisites_of_calc={self.xd_ticket()},
+        )
         inputs = {self.xd_ticket()} | {self.input_port_ticket(p.get_index())
                                        for p in (self._q_port, self._tau_port, self._f_port)}
         self._posterior = self.DeclareCacheEntry(
@@ -219,18 +210,6 @@ class KalmanEstimator(LeafSystem):
             value_producer=ValueProducer(allocate=lambda: AbstractValue.Make((np.zeros((n, 3)), np.zeros((3, 3)))),
                                          calc=self._CalcPosterior),
             prerequisites_of_calc=inputs,
-        )
-        self._plant_context = self.DeclareCacheEntry(
-            description="model plant context at the new posterior",
-            value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(context0.Clone()),
-                                         calc=self._CalcPlantContext),
-            prerequisites_of_calc={self._posterior.ticket()},
-        )
-        self._model = self.DeclareCacheEntry(
-            description="model terms (ArmModel) at the new posterior",
-            value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(ArmModel(*[None] * 6)),
-                                         calc=self._CalcModel),
-            prerequisites_of_calc={self._plant_context.ticket()},
         )
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self.Update)
         self.DeclareVectorOutputPort("state_estimate", 2 * n, self.CalcEstimate, inputs)
@@ -253,28 +232,14 @@ class KalmanEstimator(LeafSystem):
         P = context.get_discrete_state(self._P_state).get_value().reshape(3, 3)
         return x, P
 
-    def _pack(self, model: ArmModel) -> np.ndarray:
-        """The model state's vector (n^2 + 5 n) from ``model``: M, C v, tau_g, J_P (translational rows)."""
-        # Column-major, as Drake returns them (so the products below round as on Drake's arrays).
-        return np.concatenate([model.M.ravel(order="F"), model.Cv, model.tau_g, model.J[3:].ravel(order="F")])
-
     def _CalcPlantContext(self, context, value):
-        x, _ = self._posterior.Eval(context)
+        x, _ = self._last(context)
         self._plant.SetPositionsAndVelocities(value.get_mutable_value(), np.concatenate([x[:, 0], x[:, 1]]))
-
-    def _CalcModel(self, context, value):
-        value.set_value(arm_model(self._plant, self._plant_context.Eval(context), self._frame_P))
 
     def _CalcPosterior(self, context, value):
         x, P = self._last(context)
-        n = self._n
-        m = context.get_discrete_state(self._model_state).get_value()
-        M = m[: n * n].reshape(n, n, order="F")
-        Cv, tau_g = m[n * n: n * n + n], m[n * n + n: n * n + 2 * n]
-        J_P = m[n * n + 2 * n:].reshape(3, n, order="F")
-        # M^-1 (tau - C v - b v + tau_g + J_P^T f_W) at the last posterior (the model state).
-        a = np.linalg.solve(M, self._tau_port.Eval(context) - Cv - self._damping * x[:, 1] + tau_g
-                            + J_P.T @ self._f_port.Eval(context))
+        a = self.model_acceleration(self._plant_context.Eval(context), x[:, 1], self._tau_port.Eval(context),
+                                    self._f_port.Eval(context))
         x_prior = x @ self._A.T + a[:, None] * self._B[None, :]
         P_prior = self._A @ P @ self._A.T + self._Wq  # the prediction step of finite_horizon_kalman
         G, P_post = kalman_update_covariance(P_prior, self._C, self._V)
@@ -295,12 +260,19 @@ class KalmanEstimator(LeafSystem):
     def CalcCovariance(self, context, output):
         output.SetFromVector(self._posterior.Eval(context)[1].ravel())
 
+    def model_acceleration(self, plant_context, v, tau, f_W) -> np.ndarray:
+        """(n,) ``M^-1 (tau - C v - b v + tau_g + J_P^T f_W)`` [rad/s^2] at the model context's state."""
+        plant = self._plant
+        M = plant.CalcMassMatrix(plant_context)
+        Cv = plant.CalcBiasTerm(plant_context)
+        tau_g = plant.CalcGravityGeneralizedForces(plant_context)
+        Jv = plant.CalcJacobianTranslationalVelocity(
+            plant_context, JacobianWrtVariable.kV, self._frame_P, np.zeros(3), self._W, self._W)
+        return np.linalg.solve(M, tau - Cv - self._damping * v + tau_g + Jv.T @ f_W)
+
     def Update(self, context, discrete_state):
         """Periodic update: keep this tick's posterior for the next."""
         x, P = self._posterior.Eval(context)
         discrete_state.set_value(self._x_state, x.ravel())
         discrete_state.set_value(self._P_state, P.ravel())
-        port = self._model_port
-        model = port.Eval(context) if port.HasValue(context) else self._model.Eval(context)
-        discrete_state.set_value(self._model_state, self._pack(model))
         return EventStatus.Succeeded()

@@ -241,8 +241,6 @@ def add_systems(builder, plant, scene_graph, models: KukaModels, plan: WritingPl
         builder.Connect(encoders.GetOutputPort("q_measured"), estimator.GetInputPort("q_measured"))
         builder.Connect(torque, estimator.GetInputPort("tau"))
         builder.Connect(f_W, estimator.GetInputPort("f_W"))
-        # The filter's next prediction uses the model terms the controller evaluates at the estimate.
-        builder.Connect(controller.GetOutputPort("model"), estimator.GetInputPort("model"))
         estimate = estimator.GetOutputPort("state_estimate")
     builder.Connect(estimate, controller.GetInputPort("iiwa.state"))
     logged_estimate = estimate if section.estimator == "perfect" else estimator.GetOutputPort("last_estimate")

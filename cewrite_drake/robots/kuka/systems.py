@@ -16,7 +16,6 @@ Notation: monogram (p_WP: position of the pen tip P in the world W; X_WE: pose o
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -79,37 +78,6 @@ def pen_contact(results, pen_index) -> tuple[np.ndarray, float, bool]:
     return f, f_n, touching
 
 
-class ArmModel(NamedTuple):
-    """The controller plant's terms at one state (what the impedance law and the Kalman
-    prediction use), evaluated once per tick and shared between them.
-
-    ``X_WP`` the pen tip pose; ``J`` (6, n) its spatial Jacobian [angular; translational] in W
-    (w.r.t. v); ``Jdot_v`` (6,) its bias acceleration; ``M`` (n, n) the mass matrix; ``Cv`` (n,)
-    the bias term; ``tau_g`` (n,) the gravity generalized forces [N m].
-    """
-
-    X_WP: RigidTransform
-    J: np.ndarray
-    Jdot_v: np.ndarray
-    M: np.ndarray
-    Cv: np.ndarray
-    tau_g: np.ndarray
-
-
-def arm_model(plant, plant_context, frame_P) -> ArmModel:
-    """The :class:`ArmModel` of ``plant`` at ``plant_context``'s state, for the pen tip frame ``frame_P``."""
-    W = plant.world_frame()
-    return ArmModel(
-        X_WP=frame_P.CalcPoseInWorld(plant_context),
-        J=plant.CalcJacobianSpatialVelocity(plant_context, JacobianWrtVariable.kV, frame_P, np.zeros(3), W, W),
-        Jdot_v=plant.CalcBiasSpatialAcceleration(
-            plant_context, JacobianWrtVariable.kV, frame_P, np.zeros(3), W, W).get_coeffs(),
-        M=plant.CalcMassMatrix(plant_context),
-        Cv=plant.CalcBiasTerm(plant_context),
-        tau_g=plant.CalcGravityGeneralizedForces(plant_context),
-    )
-
-
 def joint_damping(plant) -> np.ndarray:
     """(n_v,) the viscous damping of every joint [N m s/rad] (the model files' ``damping``), in velocity order."""
     b = np.zeros(plant.num_velocities())
@@ -151,12 +119,10 @@ class ImpedanceController(LeafSystem):
     Input ports: ``iiwa.state`` (14) the state estimate [rad, rad/s], ``x_ref`` (2), ``xdot_ref`` (2),
     ``xddot_ref`` (2), ``K`` (4), ``D`` (4), ``f_W`` (3) the wrist sensor's force on the pen [N].
     Output ports: ``iiwa.torque`` (7) [N m], held between updates (discrete state);
-    ``impedance_force`` (2) F_xy [N] of the same update (the LQR's input u); ``model`` (abstract
-    :class:`ArmModel`) the controller plant's terms at the state input (for the Kalman
-    estimator, whose next prediction needs them at this estimate: one evaluation per tick).
+    ``impedance_force`` (2) F_xy [N] of the same update (the LQR's input u).
     Discrete state: the torque (7) [N m], the force integral I (1) [N], F_xy (2) [N].
-    Cache entries: the controller plant's Context at the measured state (allocated in this
-    system's Context, so the system itself holds no mutable state) and its :class:`ArmModel`.
+    Cache entry: the controller plant's Context at the measured state (allocated in this
+    system's Context, so the system itself holds no mutable state).
     """
 
     def __init__(
@@ -167,6 +133,7 @@ class ImpedanceController(LeafSystem):
         super().__init__()
         self._plant = controller_plant
         self._frame_P = controller_plant.GetFrameByName(PEN_TIP_FRAME)
+        self._W = controller_plant.world_frame()
         n = controller_plant.num_positions()
         self._n = n
         self._period = float(period)
@@ -195,12 +162,6 @@ class ImpedanceController(LeafSystem):
             ),
             prerequisites_of_calc={self.input_port_ticket(self._state_port.get_index())},
         )
-        self._model_entry = self.DeclareCacheEntry(
-            description="controller plant's model terms at the measured state",
-            value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(ArmModel(*[None] * 6)),
-                                         calc=self._CalcModel),
-            prerequisites_of_calc={self._plant_context_entry.ticket()},
-        )
         self._torque_state = self.DeclareDiscreteState(n)
         self._integral_state = self.DeclareDiscreteState(1)
         self._force_state = self.DeclareDiscreteState(2)
@@ -209,15 +170,9 @@ class ImpedanceController(LeafSystem):
         self.DeclareInitializationDiscreteUpdateEvent(self.InitializeTorque)
         self._torque_port = self.DeclareStateOutputPort("iiwa.torque", self._torque_state)
         self.DeclareStateOutputPort("impedance_force", self._force_state)
-        self.DeclareAbstractOutputPort("model", lambda: AbstractValue.Make(ArmModel(*[None] * 6)),
-                                       lambda context, output: output.set_value(self._model_entry.Eval(context)),
-                                       {self._model_entry.ticket()})
 
     def _CalcPlantContext(self, context, value):
         self._plant.SetPositionsAndVelocities(value.get_mutable_value(), self._state_port.Eval(context))
-
-    def _CalcModel(self, context, value):
-        value.set_value(arm_model(self._plant, self._plant_context_entry.Eval(context), self._frame_P))
 
     def normal_force_command(self, f_meas: float, integral: float) -> tuple[float, float]:
         """One step of the PI force regulator: ``(f_cmd, integral')`` [N] (see the class doc).
@@ -232,13 +187,11 @@ class ImpedanceController(LeafSystem):
             integral = min(max(integral + ki * self._period * e, -i_max), i_max)
         return self._pen_force + kp * e + integral, integral
 
-    def torque(self, x, x_ref, xdot_ref, xddot_ref, K, D, f_cmd: float, *, plant_context=None,
-               model: ArmModel | None = None) -> np.ndarray:
+    def torque(self, x, x_ref, xdot_ref, xddot_ref, K, D, f_cmd: float, *, plant_context=None) -> np.ndarray:
         """The commanded torque (7,) [N m] (see the class doc); arguments as :meth:`command`."""
-        return self.command(x, x_ref, xdot_ref, xddot_ref, K, D, f_cmd, plant_context=plant_context, model=model)[0]
+        return self.command(x, x_ref, xdot_ref, xddot_ref, K, D, f_cmd, plant_context=plant_context)[0]
 
-    def command(self, x, x_ref, xdot_ref, xddot_ref, K, D, f_cmd: float, *, plant_context=None,
-                model: ArmModel | None = None):
+    def command(self, x, x_ref, xdot_ref, xddot_ref, K, D, f_cmd: float, *, plant_context=None):
         """``(tau (7,) [N m], F_xy (2,) [N])``: the commanded torque and its impedance force
         F_xy = K_t e + D_t edot (the LQR's u, see the class doc).
 
@@ -249,20 +202,23 @@ class ImpedanceController(LeafSystem):
             f_cmd: the normal force to press the pen down with [N] (:meth:`normal_force_command`).
             plant_context: a context of the controller plant whose positions and velocities are
                 already ``x`` (the system's cache entry), or None to make one here.
-            model: the :class:`ArmModel` at ``x`` if already evaluated (then ``plant_context``
-                is not used).
         """
         plant, g = self._plant, self._gains
         n = self._n
         x = np.asarray(x)
         q, v = x[:n], x[n:]
-        if model is None:
-            ctx = plant_context
-            if ctx is None:
-                ctx = plant.CreateDefaultContext()
-                plant.SetPositionsAndVelocities(ctx, x)
-            model = arm_model(plant, ctx, self._frame_P)
-        X_WP, J, Jdot_v, M, Cv, tau_g = model
+        ctx = plant_context
+        if ctx is None:
+            ctx = plant.CreateDefaultContext()
+            plant.SetPositionsAndVelocities(ctx, x)
+        X_WP = self._frame_P.CalcPoseInWorld(ctx)
+        J = plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, self._frame_P, np.zeros(3), self._W, self._W)
+        Jdot_v = plant.CalcBiasSpatialAcceleration(
+            ctx, JacobianWrtVariable.kV, self._frame_P, np.zeros(3), self._W, self._W
+        ).get_coeffs()
+        M = plant.CalcMassMatrix(ctx)
+        Cv = plant.CalcBiasTerm(ctx)
+        tau_g = plant.CalcGravityGeneralizedForces(ctx)
         Lambda = np.linalg.inv(J @ np.linalg.solve(M, J.T))
         V = J @ v
         p_WP = X_WP.translation()
@@ -286,7 +242,7 @@ class ImpedanceController(LeafSystem):
         return self.command(
             self._state_port.Eval(context), self._x_port.Eval(context), self._xdot_port.Eval(context),
             self._xddot_port.Eval(context), self._K_port.Eval(context), self._D_port.Eval(context), f_cmd,
-            model=self._model_entry.Eval(context),
+            plant_context=self._plant_context_entry.Eval(context),
         )
 
     def UpdateTorque(self, context, discrete_state):
