@@ -2,6 +2,11 @@
 
 * :class:`VirtualFramePen`: the pen tip (and the virtual frame's origin and the fingertip
   distances) from the plant's state, by the batched kinematics of :mod:`.kinematics`.
+* :class:`ObjectImpedanceController`: the physical pen's controller (virtual-frame impedance
+  with the letter's K_t, D_t, grasp-map force distribution, internal squeeze, null-space posture).
+* :class:`PenCamera`: a camera's noisy, low-rate reading of the pen's tip and axis.
+* :class:`PhysicalPen`: the pen body's tip and its pose in the virtual frame (slip).
+* :class:`GraspContacts`: the pads' and the paper's forces on the pen from the contact results.
 
 The decoded q(t) comes from Drake's ``TrajectorySource`` (see :mod:`.station`); the ink is the
 simulation layer's, shared with the other robot.
@@ -9,11 +14,18 @@ simulation layer's, shared with the other robot.
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import ContactResults
+from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem, ValueProducer
 
-from .kinematics import PenKappa, pen_from_components
+from .grasp import GRAVITY, friction_ratio, grasp_map, skew, squeeze_forces
+from .kinematics import PenKappa, pen_from_components, virtual_frame
 
 
 class VirtualFramePen(LeafSystem):
@@ -57,3 +69,412 @@ class VirtualFramePen(LeafSystem):
     def CalcGraspDistances(self, context, output: BasicVector):
         p = self._tips(context)[:, :, 0]
         output.SetFromVector([np.linalg.norm(p[a] - p[b]) for a, b in ((0, 1), (0, 2), (1, 2))])
+
+
+def _rotation_vector(R) -> np.ndarray:
+    """Axis-angle vector (3,) of a rotation matrix (3, 3) near the identity (the log map, angle < pi)."""
+    c = min(max(0.5 * (float(np.trace(R)) - 1.0), -1.0), 1.0)
+    angle = math.acos(c)
+    w = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    s = math.sin(angle)
+    return w * (angle / s) if s > 1e-9 else w
+
+
+@dataclass(frozen=True)
+class ObjectImpedanceGains:
+    """The constant part of the object-level impedance (the letter's K_t, D_t come on ports).
+
+    Attributes:
+        pen_force: the pen-tip force on the paper the grasp is balanced for [N].
+        squeeze: internal squeeze along each pad's inward normal [N].
+        friction: the friction coefficient every commanded pad force is kept inside.
+        k_rot, d_rot: orientation hold of the virtual frame [N m/rad, N m s/rad].
+        d_normal: damping along the paper's normal [N s/m].
+        k_posture, d_posture: decoded-joint tracking in each finger's null space [N m/rad, N m s/rad].
+        k_ring, d_ring: PD holding the unused ring finger [N m/rad, N m s/rad].
+    """
+
+    pen_force: float = 0.7
+    squeeze: float = 1.5
+    friction: float = 0.8
+    k_rot: float = 1.0
+    d_rot: float = 0.01
+    d_normal: float = 5.0
+    k_posture: float = 0.2
+    d_posture: float = 0.005
+    k_ring: float = 1.0
+    d_ring: float = 0.01
+
+
+def rolling_pen_twist(pads, w_pads, v_pads, p_WTip, axis, pad_radius: float):
+    """The pen's twist (v_Tip (3,) [m/s], w (3,) [rad/s]) that the pads' material at the contacts
+    imposes when nothing slips (least squares over the three contacts).
+
+    Each pad is a sphere (centre p_i, velocity v_i, angular velocity w_i) touching the barrel at
+    ``c_i = p_i - pad_radius n_i``, ``n_i`` the barrel's outward normal towards p_i (from the pen's
+    axis through ``p_WTip`` along ``axis``); the pen's material there moves with the pad's:
+    ``v_Tip + w x (c_i - p_WTip) = v_i + w_i x (c_i - p_i)``. Rolling moves a pad's centre over
+    the pen, so the pads' centres alone (the virtual frame) do not say where the pen is.
+
+    Returns (v_Tip, w, contacts (3, 3), normals (3, 3)).
+    """
+    pads = np.asarray(pads, dtype=float)
+    r = pads - p_WTip
+    radial = r - np.outer(r @ axis, axis)
+    normals = radial / np.linalg.norm(radial, axis=1, keepdims=True)
+    contacts = pads - pad_radius * normals
+    v_c = np.asarray(v_pads) + np.cross(np.asarray(w_pads), contacts - pads)
+    A = np.vstack([np.hstack([np.eye(3), -skew(c - p_WTip)]) for c in contacts])
+    x = np.linalg.lstsq(A, v_c.reshape(-1), rcond=None)[0]
+    return x[:3], x[3:], contacts, normals
+
+
+def squeeze_scale(external, internal, normals, friction: float, *, largest: float = 3.0, steps: int = 12) -> float:
+    """The smallest s in [1, ``largest``] with every pad force ``external + s internal`` (3, 3)
+    inside the cone ``friction`` (bisection; ``largest`` if even that is not enough). Continuous in
+    the forces, so the squeeze rises and falls smoothly (jumps of it made the pads slip)."""
+    def inside(s):
+        return bool(np.all(friction_ratio(external + s * internal, normals) <= friction))
+
+    if inside(1.0):
+        return 1.0
+    if not inside(largest):
+        return largest
+    lo, hi = 1.0, largest
+    for _ in range(steps):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if inside(mid) else (mid, hi)
+    return hi
+
+
+def _exp_so3(w) -> np.ndarray:
+    """exp([w]x) (3, 3), Rodrigues."""
+    angle = float(np.linalg.norm(w))
+    if angle < 1e-12:
+        return np.eye(3) + skew(w)
+    K = skew(np.asarray(w) / angle)
+    return np.eye(3) + math.sin(angle) * K + (1.0 - math.cos(angle)) * (K @ K)
+
+
+class ObjectImpedanceController(LeafSystem):
+    """Object-level impedance of the pen held by three pads (the paper's ref. [14] style).
+
+    The pen's pose is estimated from the joint encoders alone: from the known grasp at t = 0 it
+    moves with the pads' material at the contacts (:func:`rolling_pen_twist`: no slip, rolling
+    allowed), integrated at the controller's period (discrete state). With the estimated tip P
+    and orientation R, the pads' centres p_i, Jacobians J_i (6 x 16) at the measured q and the
+    estimate v of its rate, and the decoded pen at q_ref(t) (kappa: the virtual frame of the
+    reference pads with the grasp's p_VP; its orientation R_ref = R_Vref R_V0^T R_0):
+
+        F   = [K_t e_xy + D_t edot_xy ; d_n edot_z ; P_a (k_rot log(R_ref R^T) - d_rot w)]   (about the pads' centre)
+        f   = G^+ (F - w_ext) + (I - G^+ G) f_squeeze          (f: forces of the pads ON the pen)
+        tau = sum_i J_i^T f_i - tau_g(q) + N_i (k_p (q_ref - q) + d_p (qdot_ref - v)) + ring PD
+
+    with e = kappa(q_ref) - P, the letter's K_t, D_t (2 x 2, the Riccati of Q_t, in the paper's
+    x, y) on ports, P_a the projection across the pen's axis (no spin moment), G the grasp map of the estimated contacts about P, w_ext the pen's weight
+    plus the paper's reaction ``pen_force`` at the tip (the static balance: the pen-tip force is
+    regulated by feedforward, the hand has no force sensor there), f_squeeze an equal inward
+    squeeze, N_i the null-space projector of finger i. If a commanded pad force leaves the
+    friction cone ``friction``, the squeeze is scaled up by the least factor (up to 3) that puts
+    all inside (:func:`squeeze_scale`).
+
+    The rolling estimate drifts where the pads creep over the barrel (~1 mm/s of slip at the
+    contacts while writing, measured on Drake's contact; 5 mm over the "e"); with
+    ``camera_time_constant`` tau > 0 a ``pen_camera`` input (the pen's tip and axis from a
+    camera, :class:`PenCamera`) pulls the estimate towards it with that time constant.
+
+    Input ports: ``q`` (16) [rad], ``v`` (16) [rad/s], ``q_ref`` (16), ``v_ref`` (16), ``K`` (4),
+    ``D`` (4) row-major 2x2 [N/m, N s/m]; with a camera ``pen_camera`` (6) [m, unit].
+    Output ports: ``actuation`` (16) [N m] (before the torque limit), ``pad_forces`` (9) the
+    commanded f [N], ``pen_estimate`` (6) the estimated tip [m] and axis.
+    Discrete state: the pen estimate, p_WTip (3) [m] and R_WPn (9, row-major), updated every ``period``.
+    Cache entries: the controller plant's Contexts at q and at q_ref, the command.
+    """
+
+    def __init__(self, controller_plant, tips, *, X_WPen0, p_VTip, R_V0, pad_radius: float, pen_mass: float,
+                 com_s: float, q_ring, period: float, gains: ObjectImpedanceGains, camera_time_constant: float = 0.0):
+        super().__init__()
+        self._plant = controller_plant
+        self._frames = [controller_plant.GetFrameByName(t) for t in tips]
+        self._W = controller_plant.world_frame()
+        n = controller_plant.num_positions()
+        self._n = n
+        self._p_VTip = np.asarray(p_VTip, dtype=float)  # the grasp's pen tip in V (kappa's p_VP)
+        self._R_V0 = np.asarray(R_V0, dtype=float)  # V at the grasp
+        self._pad_radius = float(pad_radius)
+        self._pen_mass = float(pen_mass)
+        self._com_s = float(com_s)
+        self._ring = np.asarray(q_ring, dtype=int)
+        self._period = float(period)
+        self._g = gains
+        self._columns = []  # per finger: the joints that move its pad (from the model's Jacobian sparsity)
+        self._q_port = self.DeclareVectorInputPort("q", n)
+        self._v_port = self.DeclareVectorInputPort("v", n)
+        self._q_ref_port = self.DeclareVectorInputPort("q_ref", n)
+        self._v_ref_port = self.DeclareVectorInputPort("v_ref", n)
+        self._K_port = self.DeclareVectorInputPort("K", 4)
+        self._D_port = self.DeclareVectorInputPort("D", 4)
+        # The camera's correction: each step the estimate moves h / tau of the way to the last
+        # camera reading (a complementary filter: rolling kinematics at high, vision at low rates).
+        self._blend = self._period / camera_time_constant if camera_time_constant > 0 else 0.0
+        self._camera_port = self.DeclareVectorInputPort("pen_camera", 6) if self._blend > 0 else None
+        ctx = controller_plant.CreateDefaultContext()
+        for f in self._frames:
+            J = controller_plant.CalcJacobianTranslationalVelocity(ctx, JacobianWrtVariable.kV, f, np.zeros(3),
+                                                                   self._W, self._W)
+            self._columns.append(np.flatnonzero(np.abs(J).sum(axis=0) > 0))
+        X0 = X_WPen0
+        self._R_0 = X0.rotation().matrix()
+        self._estimate = self.DeclareDiscreteState(np.concatenate([X0.translation(), self._R_0.reshape(-1)]))
+        self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self.UpdateEstimate)
+        self._contexts_entry = self.DeclareCacheEntry(
+            description="controller plant contexts at q and at q_ref",
+            value_producer=ValueProducer(
+                allocate=lambda: AbstractValue.Make([controller_plant.CreateDefaultContext(),
+                                                     controller_plant.CreateDefaultContext()]),
+                calc=self._CalcContexts),
+            prerequisites_of_calc={self.input_port_ticket(self._q_port.get_index()),
+                                   self.input_port_ticket(self._q_ref_port.get_index())},
+        )
+        tickets = {self.input_port_ticket(p.get_index()) for p in
+                   (self._q_port, self._v_port, self._q_ref_port, self._v_ref_port, self._K_port, self._D_port)}
+        tickets.add(self.discrete_state_ticket(self._estimate))
+        self._command_entry = self.DeclareCacheEntry(
+            description="tau (16) [N m] and the commanded pad forces (9) [N]",
+            value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros(n + 9)), calc=self._CalcCommand),
+            prerequisites_of_calc=tickets,
+        )
+        self.actuation_port = self.DeclareVectorOutputPort("actuation", n, self.CalcActuation)
+        self.pad_forces_port = self.DeclareVectorOutputPort("pad_forces", 9, self.CalcPadForces)
+        self.pen_estimate_port = self.DeclareVectorOutputPort(
+            "pen_estimate", 6, self.CalcPenEstimate, prerequisites_of_calc={self.discrete_state_ticket(self._estimate)})
+
+    def _CalcContexts(self, context, value):
+        at_q, at_ref = value.get_mutable_value()
+        self._plant.SetPositions(at_q, self._q_port.Eval(context))
+        self._plant.SetPositions(at_ref, self._q_ref_port.Eval(context))
+
+    def _pads(self, ctx, v):
+        """Pad centres (3, 3) [m], spatial Jacobians [3 x (6, 16)], angular and linear velocities (3, 3)."""
+        plant = self._plant
+        p = np.array([plant.CalcPointsPositions(ctx, f, np.zeros(3), self._W)[:, 0] for f in self._frames])
+        J = [plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, f, np.zeros(3), self._W, self._W)
+             for f in self._frames]
+        V = np.array([Ji @ v for Ji in J])
+        return p, J, V[:, :3], V[:, 3:]
+
+    @staticmethod
+    def _unpack(x):
+        x = np.asarray(x, dtype=float)
+        return x[:3], x[3:].reshape(3, 3)
+
+    def estimate_step(self, x, q, v, contexts=None):
+        """The pen estimate (12,) one period later, from the estimate ``x`` (12,) and the measured q, v."""
+        if contexts is None:
+            contexts = [self._plant.CreateDefaultContext()]
+            self._plant.SetPositions(contexts[0], q)
+        tip, R = self._unpack(x)
+        p, _, w_p, v_p = self._pads(contexts[0], v)
+        v_tip, w, _, _ = rolling_pen_twist(p, w_p, v_p, tip, R[:, 2], self._pad_radius)
+        R = _exp_so3(w * self._period) @ R
+        U, _, Vt = np.linalg.svd(R)  # stay a rotation
+        return np.concatenate([tip + v_tip * self._period, (U @ Vt).reshape(-1)])
+
+    def corrected(self, x, reading) -> np.ndarray:
+        """The estimate ``x`` (12,) moved ``h / tau`` of the way towards a camera ``reading`` (6,):
+        the tip [m] and the axis (unit) of the pen (the axis by a rotation about their cross product)."""
+        tip, R = self._unpack(x)
+        a = self._blend
+        tip = tip + a * (np.asarray(reading[:3]) - tip)
+        z, z_m = R[:, 2], np.asarray(reading[3:]) / np.linalg.norm(reading[3:])
+        w = np.cross(z, z_m)  # |w| = sin(angle between them), about the axis that turns z to z_m
+        R = _exp_so3(a * w) @ R
+        return np.concatenate([tip, R.reshape(-1)])
+
+    def UpdateEstimate(self, context, discrete_state):
+        x = context.get_discrete_state(self._estimate).get_value()
+        x = self.estimate_step(x, self._q_port.Eval(context), self._v_port.Eval(context),
+                               contexts=self._contexts_entry.Eval(context))
+        if self._camera_port is not None:
+            x = self.corrected(x, self._camera_port.Eval(context))
+        discrete_state.set_value(self._estimate, x)
+        return EventStatus.Succeeded()
+
+    def command(self, x, q, v, q_ref, v_ref, K, D, contexts=None):
+        """(tau (16,) [N m], pad forces (3, 3) [N]) for the pen estimate ``x`` (12,) and the inputs
+        (see the class doc); ``contexts``: controller-plant Contexts already at q and at q_ref."""
+        g = self._g
+        if contexts is None:
+            contexts = [self._plant.CreateDefaultContext(), self._plant.CreateDefaultContext()]
+            self._plant.SetPositions(contexts[0], q)
+            self._plant.SetPositions(contexts[1], q_ref)
+        tip, R = self._unpack(x)
+        p, J, w_p, v_p = self._pads(contexts[0], v)
+        p_r, _, _, v_pr = self._pads(contexts[1], v_ref)
+        v_tip, w, contacts, normals = rolling_pen_twist(p, w_p, v_p, tip, R[:, 2], self._pad_radius)
+        p_Vr, R_Vr = virtual_frame(*p_r)
+        tip_ref = p_Vr + R_Vr @ self._p_VTip
+        v_tip_ref = v_pr.mean(axis=0)  # the reference frame's translation (its rotation is slow)
+        R_ref = R_Vr @ self._R_V0.T @ self._R_0
+        e, edot = tip_ref - tip, v_tip_ref - v_tip
+        K2, D2 = np.asarray(K).reshape(2, 2), np.asarray(D).reshape(2, 2)
+        force = np.concatenate([K2 @ e[:2] + D2 @ edot[:2], [g.d_normal * edot[2]]])
+        # No moment about the pen's own axis: spinning a 4 mm barrel takes tangential pad forces
+        # 1 / radius times the moment, and the spin does not move the tip.
+        across = np.eye(3) - np.outer(R[:, 2], R[:, 2])
+        moment = across @ (g.k_rot * _rotation_vector(R_ref @ R.T) - g.d_rot * w)
+        weight = np.array([0.0, 0.0, -self._pen_mass * GRAVITY])
+        paper = np.array([0.0, 0.0, g.pen_force])
+        com = tip + self._com_s * R[:, 2]
+        # The wrench acts about the pads' centre: a force at the tip would need pad forces ~2.5x
+        # larger (the tip is 35 mm from the contacts, which are 14 mm apart along the axis).
+        o = p.mean(axis=0)
+        w_ext = np.concatenate([weight + paper, np.cross(com - o, weight) + np.cross(tip - o, paper)])
+        G = grasp_map(contacts, o)
+        G_pinv = np.linalg.pinv(G)
+        external = (G_pinv @ (np.concatenate([force, moment]) - w_ext)).reshape(3, 3)
+        internal = ((np.eye(9) - G_pinv @ G) @ squeeze_forces(normals, g.squeeze).reshape(-1)).reshape(3, 3)
+        f = external + squeeze_scale(external, internal, normals, g.friction) * internal
+        plant, ctx = self._plant, contexts[0]
+        tau = -plant.CalcGravityGeneralizedForces(ctx)
+        posture = g.k_posture * (q_ref - q) + g.d_posture * (v_ref - v)
+        for Ji, fi, cols in zip(J, f, self._columns):
+            Jt = Ji[3:]
+            tau += Jt.T @ fi
+            Jc = Jt[:, cols]
+            tau[cols] += posture[cols] - np.linalg.pinv(Jc) @ (Jc @ posture[cols])
+        r = self._ring
+        tau[r] += g.k_ring * (q_ref[r] - q[r]) - g.d_ring * v[r]
+        return tau, f
+
+    def _CalcCommand(self, context, value):
+        tau, f = self.command(context.get_discrete_state(self._estimate).get_value(), self._q_port.Eval(context),
+                              self._v_port.Eval(context), self._q_ref_port.Eval(context),
+                              self._v_ref_port.Eval(context), self._K_port.Eval(context), self._D_port.Eval(context),
+                              contexts=self._contexts_entry.Eval(context))
+        value.set_value(np.concatenate([tau, f.reshape(-1)]))
+
+    def CalcActuation(self, context, output):
+        output.SetFromVector(self._command_entry.Eval(context)[: self._n])
+
+    def CalcPadForces(self, context, output):
+        output.SetFromVector(self._command_entry.Eval(context)[self._n:])
+
+    def CalcPenEstimate(self, context, output):
+        tip, R = self._unpack(context.get_discrete_state(self._estimate).get_value())
+        output.SetFromVector(np.concatenate([tip, R[:, 2]]))
+
+
+class PenCamera(LeafSystem):
+    """A camera tracking the pen: its tip and axis at ``rate`` frames per second with Gaussian
+    noise (``noise_m`` on each coordinate of the tip, ``noise_m / 0.07`` on the axis: a marker
+    70 mm up the pen), held between frames (the controller sees the last frame).
+
+    Input ports: ``body_poses`` (the plant's), ``noise`` (6) unit Gaussians (Drake's
+    ``RandomSource`` at the frame rate, seeded per Context).
+    Output port: ``reading`` (6): tip [m], unit axis. Discrete state: the last reading.
+    """
+
+    def __init__(self, pen_body_index, *, rate: float, noise_m: float, X_WPen0):
+        super().__init__()
+        self._pen = int(pen_body_index)
+        self._noise = np.concatenate([np.full(3, float(noise_m)), np.full(3, float(noise_m) / 0.07)])
+        self._poses_port = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+        self.noise_port = self.DeclareVectorInputPort("noise", 6)
+        x0 = np.concatenate([X_WPen0.translation(), X_WPen0.rotation().matrix()[:, 2]])
+        self._reading = self.DeclareDiscreteState(x0)
+        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / float(rate), 0.0, self.Capture)
+        self.reading_port = self.DeclareStateOutputPort("reading", self._reading)
+
+    def Capture(self, context, discrete_state):
+        X = self._poses_port.Eval(context)[self._pen]
+        x = np.concatenate([X.translation(), X.rotation().matrix()[:, 2]]) + self._noise * self.noise_port.Eval(context)
+        x[3:] /= np.linalg.norm(x[3:])
+        discrete_state.set_value(self._reading, x)
+        return EventStatus.Succeeded()
+
+
+class PhysicalPen(LeafSystem):
+    """The pen body's writing point and its pose in the fingertips' virtual frame (the simulated
+    truth, for logs, metrics and checks; no controller reads it).
+
+    Input ports: ``body_poses`` (the plant's), ``state`` (the hand's [q; v]).
+    Output ports: ``pen_tip`` (3) p_WTip [m]; ``pen_in_grasp`` (6) the pen tip and the pen's axis
+    in the virtual frame V of the pads (p_VTip [m], unit z_V), whose drift is the slip.
+    """
+
+    def __init__(self, pen_body_index, fk, n_q: int):
+        super().__init__()
+        self._pen = int(pen_body_index)
+        self._fk = fk
+        self._n_q = n_q
+        self._poses_port = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+        self.state_port = self.DeclareVectorInputPort("state", 2 * n_q)
+        self.pen_tip_port = self.DeclareVectorOutputPort("pen_tip", 3, self.CalcPenTip)
+        self.pen_in_grasp_port = self.DeclareVectorOutputPort("pen_in_grasp", 6, self.CalcPenInGrasp)
+
+    def _pose(self, context):
+        return self._poses_port.Eval(context)[self._pen]
+
+    def CalcPenTip(self, context, output):
+        output.SetFromVector(self._pose(context).translation())
+
+    def CalcPenInGrasp(self, context, output):
+        X = self._pose(context)
+        tips = self._fk.tip_positions(self.state_port.Eval(context)[: self._n_q])
+        p_V, R_V = virtual_frame(*tips)
+        output.SetFromVector(np.concatenate([R_V.T @ (X.translation() - p_V), R_V.T @ X.rotation().matrix()[:, 2]]))
+
+
+class GraspContacts(LeafSystem):
+    """The contact forces on the pen, by what touches it, from the plant's ``ContactResults``
+    (hydroelastic patches and point pairs alike; the simulated truth, for logs and metrics).
+
+    Args:
+        pen_geometries: GeometryIds of the pen's collision geometry; pen_body: its body index.
+        others: [(GeometryIds, body index)] of the thumb, index and middle pads and the paper.
+
+    Input port: ``contact_results``.
+    Output port: ``forces`` (4) [N]: the magnitude of each pad's force on the pen (thumb, index,
+    middle), and the paper's normal (+z) force on the pen.
+    """
+
+    def __init__(self, pen_geometries, pen_body, others):
+        super().__init__()
+        self._pen_geometries = set(pen_geometries)
+        self._pen_body = pen_body
+        self._slot_of_geometry = {g: k for k, (geometries, _) in enumerate(others) for g in geometries}
+        self._slot_of_body = {body: k for k, (_, body) in enumerate(others)}
+        self._contact_port = self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults()))
+        self.forces_port = self.DeclareVectorOutputPort("forces", 4, self.CalcForces)
+
+    def forces(self, results) -> np.ndarray:
+        """(4,) the output for one ``ContactResults``: per pad |f| [N], then the paper's f_z [N]."""
+        sums = np.zeros((4, 3))
+        for i in range(results.num_hydroelastic_contacts()):
+            info = results.hydroelastic_contact_info(i)
+            surface = info.contact_surface()
+            f_on_m = info.F_Ac_W().translational()  # on the body of geometry M
+            if surface.id_M() in self._pen_geometries:
+                k, f_pen = self._slot_of_geometry.get(surface.id_N()), f_on_m
+            elif surface.id_N() in self._pen_geometries:
+                k, f_pen = self._slot_of_geometry.get(surface.id_M()), -f_on_m
+            else:
+                continue
+            if k is not None:
+                sums[k] += f_pen
+        for i in range(results.num_point_pair_contacts()):
+            info = results.point_pair_contact_info(i)
+            f_on_b = info.contact_force()  # on body B
+            if info.bodyB_index() == self._pen_body:
+                k, f_pen = self._slot_of_body.get(info.bodyA_index()), f_on_b
+            elif info.bodyA_index() == self._pen_body:
+                k, f_pen = self._slot_of_body.get(info.bodyB_index()), -f_on_b
+            else:
+                continue
+            if k is not None:
+                sums[k] += f_pen
+        return np.concatenate([np.linalg.norm(sums[:3], axis=1), [sums[3, 2]]])
+
+    def CalcForces(self, context, output):
+        output.SetFromVector(self.forces(self._contact_port.Eval(context)))
