@@ -5,12 +5,14 @@ each test counts runs and processes independently of the sweep's own records.
 """
 
 import json
+import multiprocessing
 import os
 import shutil
 import signal
 import subprocess
 import sys
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import pytest
@@ -19,6 +21,7 @@ from cewrite_drake.errors import UserError
 from cewrite_drake.sweeps.engine import run_sweep
 from cewrite_drake.sweeps.spec import load_spec
 
+import sweep_helpers
 from sweep_helpers import runs
 
 TESTS = Path(__file__).resolve().parent
@@ -63,24 +66,35 @@ def busy_span(out):
     return max(b for _, b in intervals) - min(a for a, _ in intervals), peak
 
 
+def pool_span(tasks: list, workers: int) -> float:
+    """Wall seconds a plain process pool of ``workers`` takes for the ``burn`` tasks (started first)."""
+    with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        list(pool.map(sweep_helpers.burn, [{**tasks[0], "cpu_s": 0.0}] * workers))  # workers up
+        t0 = time.perf_counter()
+        list(pool.map(sweep_helpers.burn, tasks))
+        return time.perf_counter() - t0
+
+
 def test_two_workers_run_a_cpu_bound_sweep_about_twice_as_fast(tmp_path):
+    # The peer is a plain process pool on the same tasks, timed beside each sweep: what two
+    # processes can gain on this machine at this moment (about 2 x on an idle 2-core machine, less
+    # when other jobs hold a core). The sweep must reach 85 % of it, whatever the load (measured under a load of 4-5: sweep
+    # 1.49-2.05 x, pool 1.02-1.33 x; the two are timed in turn, so a change of load between them is noise).
     load = os.getloadavg()[0]
-    path, _ = spec_file(tmp_path, {"i": list(range(8)), "cpu_s": [0.4]})
-    spans = {}
+    path, marks = spec_file(tmp_path, {"i": list(range(8)), "cpu_s": [0.4]})
+    tasks = [{"dir": str(marks), "i": 100 + i, "cpu_s": 0.4} for i in range(8)]
+    spans, pool = {}, {}
     for n in (1, 2):
         s = run_sweep(load_spec(path), tmp_path / f"out{n}", workers=n, progress=False)
         assert (s.ok, s.workers) == (8, n)
         spans[n] = busy_span(tmp_path / f"out{n}")
+        pool[n] = pool_span(tasks, n)
     assert spans[1][1] == 1 and spans[2][1] == 2  # one at a time, then two at once
     # The embedded cluster unsets Dask's MALLOC_TRIM_THRESHOLD_=65536 (1.42 x slower encoding here).
     assert {r["metrics"]["malloc_trim_threshold"] for r in records(tmp_path / "out2").values()} == {None}
-    speedup = spans[1][0] / spans[2][0]
-    print(f"2 vs 1 worker: {speedup:.2f} x (1-min load average {load:.1f})")
-    # On an otherwise idle 2-core machine (CI) the 8 x 0.4 CPU-s run in half the time. When other
-    # jobs hold the cores (the load average says so) two workers cannot get two cores' worth: then
-    # only the concurrency above is asserted (measured here under a load of 14: 1.09 x).
-    if load < 0.5:
-        assert speedup >= 1.8
+    speedup, peer = spans[1][0] / spans[2][0], pool[1] / pool[2]
+    print(f"2 vs 1 worker: sweep {speedup:.2f} x, process pool {peer:.2f} x (1-min load average {load:.1f})")
+    assert speedup >= 0.85 * peer
 
 
 def test_an_external_scheduler_and_worker_run_the_same_sweep(tmp_path):
