@@ -6,7 +6,7 @@ Runs (no Meshcat): G unperturbed (with the PI pen-force regulator, and with the
 feedforward pen force alone for comparison), G with the two pushes (learned and constant
 gains), N and W with G's weights in the local frame (the paper) and in the global frame (the
 control of Fig. 14), the LQG scenario (kuka_write_G_lqg at 500 Hz, and at 1 kHz), a 1 s cProfile
-of the LQG loop, finite_horizon_lqr for T = 1000, n = 4. Each shape is encoded once (default settings, seed 0). With ``--reports`` it writes the
+of the LQG loop, finite_horizon_lqr for T = 1000, n = 4. Each shape is encoded once (seed 0; the paper's local-diagonal precision model unless --precision local-full, as the shipped KUKA scenarios). With ``--reports`` it writes the
 figures reports/kuka_*.png and reports/kuka_results.md from these numbers.
 """
 
@@ -45,13 +45,13 @@ def bench_lqr(repeats: int = 20) -> dict:
     return {"T": 1000, "n": 4, "best_ms": 1000 * min(times), "median_ms": 1000 * float(np.median(times)), "target_ms": 50}
 
 
-def encode_once(shape: str, folder: Path) -> str:
+def encode_once(shape: str, folder: Path, precision: str) -> str:
     from cewrite_drake.learning.data import load_lasa
     from cewrite_drake.learning.encode import EncodeSettings, encode
 
     path = folder / f"{shape}.npz"
     if not path.exists():
-        encode(load_lasa(shape), EncodeSettings(seed=0)).save(path)
+        encode(load_lasa(shape), EncodeSettings(seed=0, precision=precision)).save(path)
     return str(path)
 
 
@@ -109,14 +109,17 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--reports", help="folder for kuka_*.png and kuka_results.md")
     ap.add_argument("--quick", action="store_true", help="G only, 3 s of writing (smoke run)")
+    # The shipped KUKA scenarios reproduce the paper's Figs. 13-14 with the paper's model.
+    ap.add_argument("--precision", default="local-diagonal", help="precision model of the encodings (default: the paper's)")
     args = ap.parse_args(argv)
     result = {"machine": {"cpus": __import__("os").cpu_count(), "python": platform.python_version(),
                           "load_average_1min_at_start": __import__("os").getloadavg()[0]}}
+    result["precision"] = args.precision
     result["lqr"] = bench_lqr()
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         shapes = ["GShape"] if args.quick else ["GShape", "NShape", "WShape"]
-        artifacts = {s: encode_once(s, tmp) for s in shapes}
+        artifacts = {s: encode_once(s, tmp, args.precision) for s in shapes}
         short = {"writing_s": 3.0} if args.quick else {}
         runs = {}
         runs["G_unperturbed"] = run(scenario("kuka_write_G", artifacts, perturbations=[], **short))
@@ -236,7 +239,9 @@ def write_reports(folder: Path, runs: dict, result: dict) -> None:
         "# KUKA writing: measured targets",
         "",
         "Regenerate with `python benchmarks/bench_simulate.py --reports reports` "
-        f"(2-core machine shared with other jobs; 1-min load average at start {result['machine']['load_average_1min_at_start']:.1f}).",
+        f"(2-core machine shared with other jobs; 1-min load average at start {result['machine']['load_average_1min_at_start']:.1f}). "
+        f"Letters encoded with the {result['precision']} precision model (the paper's, as the shipped KUKA scenarios; "
+        "`--precision local-full` for the encoder's default).",
         "",
         "| quantity | value |",
         "|---|---|",

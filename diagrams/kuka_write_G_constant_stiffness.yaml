@@ -4,6 +4,7 @@
 #   cewrite simulate kuka_write_G_constant_stiffness --out runs/kuka_G_constant/
 letter:
   shape: GShape
+  precision: local-diagonal  # the paper's model: this scenario reproduces its Figs. 13-14
 timing: {settle_s: 0.5, writing_s: 10.0, hold_s: 0.5}
 random_seed: 0
 plant_config: {time_step: 0.001, contact_model: point, discrete_contact_approximation: lagged}

@@ -3,6 +3,7 @@
 #   cewrite simulate kuka_write_W_with_G_cost --out runs/kuka_W/
 letter:
   shape: WShape
+  precision: local-diagonal  # the paper's model: this scenario reproduces its Figs. 13-14
 timing: {settle_s: 0.5, writing_s: 10.0, hold_s: 0.5}
 random_seed: 0
 plant_config: {time_step: 0.001, contact_model: point, discrete_contact_approximation: lagged}
@@ -10,6 +11,7 @@ perturbations: []
 robot: !KukaRobot
   weights_from:
     shape: GShape
+    precision: local-diagonal  # the paper's model: this scenario reproduces its Figs. 13-14
   letter_height_m: 0.10
   center_xy: [0.6, 0.0]
   gains: learned

@@ -12,11 +12,13 @@ from cewrite_drake.cli import main
 from cewrite_drake.errors import UserError
 from cewrite_drake.learning.data import Demos, load_lasa
 from cewrite_drake.learning.decode import DecodeSettings, DecodingProblem
+from cewrite_drake.learning.letters import LetterSource, load_cost
 from cewrite_drake.learning.encode import EncodeSettings, EncodingProblem, encode, heldout_nll, regularised_covariance
 from cewrite_drake.numerics.cost import local_costs
 from cewrite_drake.numerics.frames import WritingPlane, local_to_global, principal_axes, tangent_normal
 from cewrite_drake.robots.kuka.config import KukaRobot
 from cewrite_drake.robots.kuka.plan import R_WL, _height, make_plan
+from cewrite_drake.simulation.scenario import load_scenario, shipped_scenarios
 
 
 def _rotation(angle):
@@ -249,3 +251,24 @@ def test_the_cli_flag_picks_the_model_and_refuses_another(tmp_path, capsys):
         main(["encode", "--shape", "GShape", "--precision", "full", "--out", str(tmp_path / "x.npz")])
     assert e.value.code == 2 and "local-full" in capsys.readouterr().err
     assert not (tmp_path / "x.npz").exists()
+
+
+@pytest.mark.parametrize("precision", ["", "local-diagonal", "local-full"])
+def test_a_scenario_letter_encodes_with_its_precision_model(precision):
+    # "" is the encoder's default; the shipped KUKA scenarios name the paper's model.
+    cost = load_cost(LetterSource(shape="GShape", encode_iterations=2, precision=precision), seed=0)
+    assert cost.precision_model == (precision or EncodeSettings().precision)
+    assert (cost.phi_local is not None and np.any(cost.phi_local != 0)) == (cost.precision_model == "local-full")
+
+
+def test_the_shipped_kuka_scenarios_reproduce_the_paper_with_its_model():
+    for name in shipped_scenarios():
+        s = load_scenario(name)
+        if isinstance(s.robot, KukaRobot):
+            assert s.letter.precision == "local-diagonal", name
+            assert not s.robot.weights_from.shape or s.robot.weights_from.precision == "local-diagonal", name
+
+
+def test_an_unknown_letter_precision_is_a_user_error():
+    with pytest.raises(UserError, match="letter.precision must be one of"):
+        LetterSource(shape="GShape", precision="full").validate("letter")

@@ -13,6 +13,8 @@ from pathlib import Path
 
 from ..artifacts import CostModel
 from ..errors import UserError
+from ..files import quote
+from ..numerics.cost import PRECISION_MODELS
 from .data import load_lasa
 from .encode import EncodeSettings, encode
 
@@ -25,11 +27,14 @@ class LetterSource:
         artifact: path of a ``cewrite encode`` .npz (relative to the scenario file), or "".
         shape: LASA shape name (e.g. ``GShape``) encoded with default settings when no artifact.
         encode_iterations: CEM iterations of the on-the-fly encoding (0: the encoder's default).
+        precision: precision model of the on-the-fly encoding: ``local-diagonal`` (the paper's),
+            ``local-full``, or "" for the encoder's default (``EncodeSettings.precision``).
     """
 
     artifact: str = ""
     shape: str = ""
     encode_iterations: int = 0
+    precision: str = ""
 
     @property
     def given(self) -> bool:
@@ -41,6 +46,8 @@ class LetterSource:
             raise UserError(f"{where}: give 'artifact' or 'shape', not both")
         if not isinstance(self.encode_iterations, int) or self.encode_iterations < 0:
             raise UserError(f"{where}.encode_iterations must be a non-negative integer")
+        if self.precision and self.precision not in PRECISION_MODELS:
+            raise UserError(f"{where}.precision must be one of {', '.join(PRECISION_MODELS)} (or empty), got {quote(self.precision)}")
 
     def resolved(self, base_dir) -> "LetterSource":
         """A copy whose relative artifact path is taken from ``base_dir``."""
@@ -58,4 +65,6 @@ def load_cost(src: LetterSource, seed: int, *, progress: bool = False) -> CostMo
     kwargs = {"seed": seed}
     if src.encode_iterations:
         kwargs["iterations"] = src.encode_iterations
+    if src.precision:
+        kwargs["precision"] = src.precision
     return encode(load_lasa(src.shape), EncodeSettings(**kwargs), progress=progress)
