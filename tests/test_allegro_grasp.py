@@ -17,7 +17,7 @@ from cewrite_drake.robots.allegro.config import AllegroRobot
 from cewrite_drake.robots.allegro.decoding import check_physical_grasp, decode_allegro, grasp_torques
 from cewrite_drake.robots.allegro.kinematics import TRIPOD_TIPS, writing_hand
 from cewrite_drake.robots.allegro.model import DEFAULT_GRASP, hand_plant
-from cewrite_drake.robots.allegro.systems import rolling_pen_twist, squeeze_scale
+from cewrite_drake.robots.allegro.systems import rolling_pen_twist, squeeze_scale, task_scale
 from cewrite_drake.simulation.runner import plan_scenario, run
 from cewrite_drake.simulation.scenario import Push, Recording, Timing, WritingScenario
 
@@ -154,9 +154,10 @@ def test_cli_refuses_a_pen_the_grasp_cannot_hold(tmp_path, capsys, loop_cost):
 
 
 def test_a_pen_knocked_out_of_the_grasp_stops_the_run_with_the_time(physical_files):
-    """A 5 N blow upwards on the pen's tip at 0.1 s: the pads lose it; the run stops, naming the check."""
+    """A 15 N blow upwards on the pen's tip at 0.1 s (5 N for 30 ms no longer knocks it out in 0.45 s: the
+    impedance saturates in the cone): the pads lose it; the run stops, naming the check."""
     scenario = physical_scenario(physical_files, [Push(window=[0.1, 0.13], direction="fixed", vector=[0.0, 0.0, 1.0],
-                                                       magnitude_N=5.0)])
+                                                       magnitude_N=15.0)])
     with pytest.raises(DivergenceError) as e:
         run(scenario, end_time=0.45)
     # The first check to see it: the pen out of the grasp, a pad off it, or the emptied finger racing off its path.
@@ -184,6 +185,26 @@ def test_rolling_estimate_is_exact_for_rigid_motion_and_squeeze_scale_is_least(r
         scan = [x for x in np.linspace(1.0, 3.0, 2001)
                 if np.all(grasp.friction_ratio(external + x * internal, g.normals) <= 0.5)]
         assert s == pytest.approx(scan[0] if scan else 3.0, abs=2e-3)
+
+
+def test_task_scale_is_the_largest_share_of_the_task_the_cone_holds(rng):
+    """task_scale: the largest a in [0, 1] with base + a task + 3 internal inside the cone,
+    found by bisection, checked against a fine scan; the result is inside the cone (the
+    commanded forces a push can demand stay transmittable by friction)."""
+    g = grasp.tripod_geometry()
+    internal = grasp.squeeze_forces(g.normals, 1.0)
+    saturated = 0
+    for _ in range(20):
+        base, task = rng.normal(size=(3, 3)) * 0.2, rng.normal(size=(3, 3)) * 3.0
+        a = task_scale(base, task, internal, g.normals, 0.8)
+        ok = [x for x in np.linspace(0.0, 1.0, 2001)
+              if np.all(grasp.friction_ratio(base + x * task + 3.0 * internal, g.normals) <= 0.8)]
+        # the feasible set is an interval from 0 (each cone is convex)
+        assert a == pytest.approx(ok[-1] if ok and ok[0] == 0.0 else 0.0, abs=1e-3)
+        if 0.0 < a < 1.0:
+            saturated += 1
+            assert np.all(grasp.friction_ratio(base + a * task + 3.0 * internal, g.normals) <= 0.8)
+    assert saturated >= 3  # the cases exercise the saturation, not only a = 1
 
 
 def test_a_letter_out_of_reach_is_refused_before_any_simulation(hand, loop_cost, tmp_path):

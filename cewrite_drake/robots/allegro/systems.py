@@ -88,6 +88,8 @@ class ObjectImpedanceGains:
         pen_force: the pen-tip force on the paper the grasp is balanced for [N].
         squeeze: internal squeeze along each pad's inward normal [N].
         friction: the friction coefficient every commanded pad force is kept inside.
+        largest_squeeze: the most the squeeze may be scaled up to keep the pads in the cone;
+            beyond it the impedance's task wrench is scaled down (:func:`task_scale`).
         k_rot, d_rot: orientation hold of the virtual frame [N m/rad, N m s/rad].
         d_normal: damping along the paper's normal [N s/m].
         k_posture, d_posture: decoded-joint tracking in each finger's null space [N m/rad, N m s/rad].
@@ -97,6 +99,7 @@ class ObjectImpedanceGains:
     pen_force: float = 0.7
     squeeze: float = 1.5
     friction: float = 0.8
+    largest_squeeze: float = 3.0
     k_rot: float = 1.0
     d_rot: float = 0.01
     d_normal: float = 5.0
@@ -147,6 +150,27 @@ def squeeze_scale(external, internal, normals, friction: float, *, largest: floa
     return hi
 
 
+def task_scale(base, task, internal, normals, friction: float, *, largest: float = 3.0, steps: int = 12) -> float:
+    """The largest a in [0, 1] with the pad forces ``base + a task + largest internal`` (3, 3) all
+    inside the cone ``friction`` (bisection; 0 if even a = 0 is outside): how much of the
+    impedance's task wrench the grasp can transmit at the most squeeze. Saturating the task
+    (instead of commanding forces no cone can hold) keeps a push from asking the pads for more
+    tangential force than friction gives them; measured: without it the squeeze pinned at 3x,
+    the index pad got 0.5 N of a commanded 4.7 N and the pen fell (seed 0 at 3.5 s)."""
+    def inside(a):
+        return bool(np.all(friction_ratio(base + a * task + largest * internal, normals) <= friction))
+
+    if inside(1.0):
+        return 1.0
+    if not inside(0.0):
+        return 0.0
+    lo, hi = 0.0, 1.0
+    for _ in range(steps):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if inside(mid) else (lo, mid)
+    return lo
+
+
 def _exp_so3(w) -> np.ndarray:
     """exp([w]x) (3, 3), Rodrigues."""
     angle = float(np.linalg.norm(w))
@@ -175,8 +199,10 @@ class ObjectImpedanceController(LeafSystem):
     plus the paper's reaction ``pen_force`` at the tip (the static balance: the pen-tip force is
     regulated by feedforward, the hand has no force sensor there), f_squeeze an equal inward
     squeeze, N_i the null-space projector of finger i. If a commanded pad force leaves the
-    friction cone ``friction``, the squeeze is scaled up by the least factor (up to 3) that puts
-    all inside (:func:`squeeze_scale`).
+    friction cone ``friction``, the squeeze is scaled up by the least factor (up to
+    ``largest_squeeze``) that puts all inside (:func:`squeeze_scale`); if even that is not enough,
+    the task wrench [F] is scaled down first to the largest share the cones hold at that squeeze
+    (:func:`task_scale`: the impedance saturates instead of commanding forces friction cannot give).
 
     The rolling estimate drifts where the pads creep over the barrel (~1 mm/s of slip at the
     contacts while writing, measured on Drake's contact; 5 mm over the "e"); with
@@ -332,9 +358,11 @@ class ObjectImpedanceController(LeafSystem):
         w_ext = np.concatenate([weight + paper, np.cross(com - o, weight) + np.cross(tip - o, paper)])
         G = grasp_map(contacts, o)
         G_pinv = np.linalg.pinv(G)
-        external = (G_pinv @ (np.concatenate([force, moment]) - w_ext)).reshape(3, 3)
+        base = -(G_pinv @ w_ext).reshape(3, 3)
+        task = (G_pinv @ np.concatenate([force, moment])).reshape(3, 3)
         internal = ((np.eye(9) - G_pinv @ G) @ squeeze_forces(normals, g.squeeze).reshape(-1)).reshape(3, 3)
-        f = external + squeeze_scale(external, internal, normals, g.friction) * internal
+        external = base + task_scale(base, task, internal, normals, g.friction, largest=g.largest_squeeze) * task
+        f = external + squeeze_scale(external, internal, normals, g.friction, largest=g.largest_squeeze) * internal
         plant, ctx = self._plant, contexts[0]
         tau = -plant.CalcGravityGeneralizedForces(ctx)
         posture = g.k_posture * (q_ref - q) + g.d_posture * (v_ref - v)
