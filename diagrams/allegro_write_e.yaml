@@ -6,6 +6,7 @@
 # file. Paths are relative to this file.
 letter:
   shape: heee
+  precision: local-diagonal  # the paper's model, as its Figs. 11-12 and reports/allegro_*.md
 # settle at the grasp, write in the demonstrations' own duration (999 x 5.1 ms), hold.
 timing: {settle_s: 0.2, writing_s: 5.096326215253539, hold_s: 0.2}
 random_seed: 0            # the encoding's and the decoding's seed

@@ -7,6 +7,7 @@
 # pushes (sigma 0.3 N) 5 of 10 seeds lose the pen at 2.7-3.5 s and stop with the simulated time.
 letter:
   shape: heee
+  precision: local-diagonal  # the paper's model, as its Figs. 11-12 and reports/allegro_*.md
 timing: {settle_s: 0.2, writing_s: 5.096326215253539, hold_s: 0.2}
 random_seed: 0
 plant_config: {time_step: 0.001, contact_model: hydroelastic_with_fallback, discrete_contact_approximation: lagged}

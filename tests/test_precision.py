@@ -261,11 +261,12 @@ def test_a_scenario_letter_encodes_with_its_precision_model(precision):
     assert (cost.phi_local is not None and np.any(cost.phi_local != 0)) == (cost.precision_model == "local-full")
 
 
-def test_the_shipped_kuka_scenarios_reproduce_the_paper_with_its_model():
+def test_the_shipped_scenarios_reproduce_the_paper_with_its_model():
+    # They reproduce the paper's Figs. 11-14 (and reports/kuka_*, allegro_*): the paper's model.
     for name in shipped_scenarios():
         s = load_scenario(name)
+        assert not s.letter.shape or s.letter.precision == "local-diagonal", name
         if isinstance(s.robot, KukaRobot):
-            assert s.letter.precision == "local-diagonal", name
             assert not s.robot.weights_from.shape or s.robot.weights_from.precision == "local-diagonal", name
 
 
