@@ -2,8 +2,8 @@
 
     python benchmarks/bench_allegro_physical.py --cost runs/e.npz --trajectory runs/e_allegro.npz [--seeds 10]
 
-Runs the shipped ``allegro_write_e_physical`` scenario with the given letter and decoded
-trajectory (no recording):
+Runs the shipped ``allegro_write_e`` scenario (the physical pen) with the given letter and
+decoded trajectory (no recording):
 
 * ``unpushed``: the whole "e" without pushes (the control of the push study);
 * ``pushed``: the scenario's two pushes (0.3 N along the letter's normal on the pen tip, in a
@@ -13,7 +13,7 @@ trajectory (no recording):
 * ``random``: ``--seeds`` runs with a seeded Gaussian push (sigma 0.3 N along the normal, held
   50 ms) over 1.0-4.5 s: how many finish (no pen drop, no lost pad, no divergence);
 * ``point``: the unpushed run with point contact (the quick-iteration option);
-* ``virtual``: the same decoded joints replayed with the virtual pen (``allegro_write_e``).
+* ``virtual``: the same decoded joints replayed with the virtual pen (``robot.pen=virtual``, no pushes).
 Whole-run wall and CPU times and the real-time factors are in each run's metrics.
 """
 
@@ -32,7 +32,8 @@ from cewrite_drake.simulation.metrics import RECOVERY_S, json_safe
 from cewrite_drake.simulation.runner import run
 from cewrite_drake.simulation.scenario import load_scenario
 
-KEYS = ("tracking_rmse_mm", "contour_rmse_mm", "plane_error_max_mm", "pen_slip_mm", "pen_tilt_in_grasp_deg",
+KEYS = ("tracking_rmse_mm", "contour_rmse_mm", "plane_error_max_mm", "pen_slip_mm", "pen_slip_per_pad_mm",
+        "pen_slip_path_mm", "pen_in_virtual_frame_mm", "pen_tilt_in_grasp_deg",
         "pen_estimate_error_max_mm", "pen_force_mean_N", "pen_force_std_N", "contact_fraction",
         "pen_force_in_band_fraction", "fingertip_contact_fraction", "fingertip_force_mean_N", "max_abs_actuation_Nm",
         "joint_limit_violations", "joint_tracking_rmse_rad", "decoded_tracking_rmse_mm", "tracking_rmse_ratio",
@@ -77,22 +78,23 @@ def main(argv=None) -> int:
             f"robot.trajectory={os.path.abspath(args.trajectory)}", "recording.enabled=false"]
     out = {"machine": {"python": platform.python_version(), "cpus": os.cpu_count(), "load": os.getloadavg()}}
     t0 = time.perf_counter()
-    unpushed, out["unpushed"] = _run("allegro_write_e_physical", base + ["perturbations=[]"])
-    pushed, out["pushed"] = _run("allegro_write_e_physical", base)
+    unpushed, out["unpushed"] = _run("allegro_write_e", base + ["perturbations=[]"])
+    pushed, out["pushed"] = _run("allegro_write_e", base)
     if pushed is not None and unpushed is not None:
         out["pushed"]["pushes"] = along_push(pushed, unpushed, pushed.scenario)
         dev = [p["deviation_along_push_mm"] for p in out["pushed"]["pushes"]]
         out["pushed"]["compliant_over_stiff_deviation"] = dev[1] / dev[0] if dev[0] > 0 else None
     finished = []
     for seed in range(args.seeds):
-        _, m = _run("allegro_write_e_physical", base + [
+        _, m = _run("allegro_write_e", base + [
             f"random_seed={seed}",
             "perturbations=[{window: [1.0, 4.5], direction: normal, magnitude_N: 0.3, profile: gaussian, hold_s: 0.05}]"])
         finished.append({"seed": seed, "error": m.get("error"), "contour_rmse_mm": m.get("contour_rmse_mm"),
-                         "pen_slip_mm": m.get("pen_slip_mm")})
+                         "pen_slip_mm": m.get("pen_slip_mm"), "pen_in_virtual_frame_mm": m.get("pen_in_virtual_frame_mm"),
+                         "realtime_factor_cpu": m.get("realtime_factor_cpu")})
     out["random"] = {"runs": finished, "finished": sum(r["error"] is None for r in finished)}
-    _, out["point"] = _run("allegro_write_e_physical", base + ["perturbations=[]", "plant_config.contact_model=point"])
-    _, out["virtual"] = _run("allegro_write_e", base[:-1] + ["recording.enabled=false"])
+    _, out["point"] = _run("allegro_write_e", base + ["perturbations=[]", "plant_config.contact_model=point"])
+    _, out["virtual"] = _run("allegro_write_e", base + ["perturbations=[]", "robot.pen=virtual"])
     out["bench_seconds"] = time.perf_counter() - t0
     print(json.dumps(json_safe(out), indent=1))
     return 0

@@ -9,8 +9,8 @@
 * decoding LASA heee on the defaults (N = 15, 1000 iterations): wall time, the decoded pen
   RMSE against the scaled reference, fingertip-distance error, joint-limit violations, and
   the sampled cost (median over the N samples) at the start, at iteration 400 and at the end.
-* the decoded motion executed by the shipped ``allegro_write_e`` scenario (its timing,
-  gains and plant; no recording) with this trajectory: executed tracking RMSE and its ratio
+* the decoded motion executed by the shipped ``allegro_write_e`` scenario as the virtual-pen
+  replay (``VIRTUAL_REPLAY``; its timing, gains and plant; no recording) with this trajectory: executed tracking RMSE and its ratio
   to the decoded one (the metrics of :data:`cewrite_drake.simulation.metrics.SCHEMA`).
 """
 
@@ -76,14 +76,15 @@ def kappa_throughput(hand, rng, n_batched=(15 + 1) * 1000, n_plant=1000, repeats
 
 
 def execute(traj, out_dir: Path) -> dict:
-    """Run ``traj`` in the shipped ``allegro_write_e`` scenario (written in its own duration, no
-    recording); the run's metrics."""
+    """Run ``traj`` in the shipped ``allegro_write_e`` scenario's virtual-pen replay (written in
+    its own duration, no recording); the run's metrics."""
+    from cewrite_drake.robots.allegro.config import VIRTUAL_REPLAY
     from cewrite_drake.simulation.runner import run
     from cewrite_drake.simulation.scenario import load_scenario
 
     path = traj.save(out_dir / "decoded.npz")
     scenario = load_scenario("allegro_write_e", [f"robot.trajectory={path}", f"timing.writing_s={traj.duration!r}",
-                                                 "recording.enabled=false"])
+                                                 "recording.enabled=false", *VIRTUAL_REPLAY])
     return run(scenario).metrics
 
 

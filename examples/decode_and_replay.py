@@ -5,8 +5,9 @@ index and middle finger holding a virtual pen) for a trajectory whose pen tip ka
 minimises the letter's learned cost, without leaving the paper or breaking the grasp. It only
 evaluates kappa, never simulates. The decoded trajectory is saved (the file ``cewrite decode``
 writes) and then replayed: the shipped scenario ``allegro_write_e`` is loaded with overrides
-that point ``robot.trajectory`` at the file and give the writing the trajectory's own duration,
-and the hand's inverse-dynamics PD tracks it in Drake. The tracking error of the decoded pen
+that point ``robot.trajectory`` at the file, give the writing the trajectory's own duration and
+choose its virtual pen (``VIRTUAL_REPLAY``: ``robot.pen=virtual``, no pushes; the shipped
+default is the physical pen), and the hand's inverse-dynamics PD tracks it in Drake. The tracking error of the decoded pen
 path (kinematics only) is compared with the executed one (dynamics, torque limits): their ratio
 is what the controller loses.
 
@@ -30,6 +31,7 @@ import sys
 from pathlib import Path
 
 import cewrite_drake.api as cw
+from cewrite_drake.robots.allegro.config import VIRTUAL_REPLAY
 
 #: --short: a 0.1 s settle, no hold and no Meshcat recording (the writing keeps its duration).
 SHORT_OVERRIDES = ["timing.settle_s=0.1", "timing.hold_s=0", "recording.enabled=false"]
@@ -57,6 +59,7 @@ def decode_and_replay(out_dir: Path, *, cost_path: Path | None = None, short: bo
     overrides = [
         f"robot.trajectory={json.dumps(str(trajectory_path.resolve()))}",
         f"timing.writing_s={trajectory.duration!r}",
+        *VIRTUAL_REPLAY,
     ]
     scenario = cw.load_scenario("allegro_write_e", overrides + (SHORT_OVERRIDES if short else []))
     # Its own subfolder: simulate_to_folder replaces the whole folder it is given.

@@ -7,6 +7,8 @@ results (through the diagram) for what holds the pen; the CLI for bad input.
 
 import numpy as np
 import pytest
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.math import SpatialVelocity
 
 from cewrite_drake.cli import main
 from cewrite_drake.errors import DivergenceError, UserError
@@ -17,7 +19,7 @@ from cewrite_drake.robots.allegro.config import AllegroRobot
 from cewrite_drake.robots.allegro.decoding import check_physical_grasp, decode_allegro, grasp_torques
 from cewrite_drake.robots.allegro.kinematics import TRIPOD_TIPS, writing_hand
 from cewrite_drake.robots.allegro.model import DEFAULT_GRASP, hand_plant
-from cewrite_drake.robots.allegro.systems import rolling_pen_twist, squeeze_scale, task_scale
+from cewrite_drake.robots.allegro.systems import pad_slip_velocity, rolling_pen_twist, squeeze_scale, task_scale
 from cewrite_drake.simulation.runner import plan_scenario, run
 from cewrite_drake.simulation.scenario import Push, Recording, Timing, WritingScenario
 
@@ -132,7 +134,11 @@ def test_the_free_pen_is_held_by_contact_alone(held):
     assert all(0.5 < f < 3.0 for f in m["fingertip_force_mean_N"])
     assert m["pen_force_in_band_fraction"] > 0.95
     # The pen stays in the grasp (pose in the pads' frame) and writes where the decoded pen does.
-    assert m["pen_slip_mm"] < 2.5  # measured 1.6 mm (the issue's target is 1 mm; the pen creeps in the grasp)
+    # Slip: how far the pen slid over a pad (rolling excluded); the pen's move in the pads'
+    # virtual frame includes the rolling and is larger.
+    assert m["pen_slip_mm"] < 1.0  # the issue's target
+    assert all(path >= net - 1e-9 for path, net in zip(m["pen_slip_path_mm"], m["pen_slip_per_pad_mm"]))
+    assert m["pen_in_virtual_frame_mm"] > m["pen_slip_mm"]
     assert np.linalg.norm(t["pen_tip"] - t["kappa_tip"], axis=1).max() < 2.5e-3
     assert m["max_abs_actuation_Nm"] <= 0.7 and m["joint_limit_violations"] == 0
     push = m["perturbations"][0]
@@ -188,23 +194,72 @@ def test_rolling_estimate_is_exact_for_rigid_motion_and_squeeze_scale_is_least(r
 
 
 def test_task_scale_is_the_largest_share_of_the_task_the_cone_holds(rng):
-    """task_scale: the largest a in [0, 1] with base + a task + 3 internal inside the cone,
-    found by bisection, checked against a fine scan; the result is inside the cone (the
-    commanded forces a push can demand stay transmittable by friction)."""
+    """task_scale: the largest a in [0, 1] with base + a task + s internal inside the cone at
+    s = 1 or 3, found by bisection, checked against a fine scan; the result is inside the cone
+    (the commanded forces a push can demand stay transmittable by friction)."""
     g = grasp.tripod_geometry()
     internal = grasp.squeeze_forces(g.normals, 1.0)
     saturated = 0
+
+    def inside(forces):
+        return np.all(grasp.friction_ratio(forces, g.normals) <= 0.8)
+
     for _ in range(20):
         base, task = rng.normal(size=(3, 3)) * 0.2, rng.normal(size=(3, 3)) * 3.0
         a = task_scale(base, task, internal, g.normals, 0.8)
         ok = [x for x in np.linspace(0.0, 1.0, 2001)
-              if np.all(grasp.friction_ratio(base + x * task + 3.0 * internal, g.normals) <= 0.8)]
-        # the feasible set is an interval from 0 (each cone is convex)
+              if inside(base + x * task + internal) or inside(base + x * task + 3.0 * internal)]
+        # each squeeze's feasible set is an interval (the cones are convex); from 0 where a = 0 is inside
         assert a == pytest.approx(ok[-1] if ok and ok[0] == 0.0 else 0.0, abs=1e-3)
         if 0.0 < a < 1.0:
             saturated += 1
-            assert np.all(grasp.friction_ratio(base + a * task + 3.0 * internal, g.normals) <= 0.8)
+            assert inside(base + a * task + internal) or inside(base + a * task + 3.0 * internal)
     assert saturated >= 3  # the cases exercise the saturation, not only a = 1
+
+
+def test_squeeze_scale_takes_the_nearer_end_when_no_squeeze_is_enough(rng):
+    """An internal force with tangential parts of its own (a rolled grasp): when no s in [1, 3]
+    puts all pads inside, squeeze_scale returns whichever of 1 and 3 leaves the worst pad nearer
+    its cone (a fine scan of the ratio at both ends is the oracle)."""
+    g = grasp.tripod_geometry()
+    tangent = np.cross(g.normals, g.axis)
+    checked = 0
+    for _ in range(30):
+        internal = grasp.squeeze_forces(g.normals, 1.0) + rng.uniform(0.5, 1.5) * tangent
+        external = rng.normal(size=(3, 3)) * 0.5
+        worst = [float(np.max(grasp.friction_ratio(external + x * internal, g.normals))) for x in (1.0, 3.0)]
+        if min(worst) <= 0.8:
+            continue
+        checked += 1
+        assert squeeze_scale(external, internal, g.normals, 0.8) == (3.0 if worst[1] <= worst[0] else 1.0)
+    assert checked >= 5
+
+
+def test_pad_slip_is_zero_for_rolling_and_rigid_motion_and_the_sliding_speed_otherwise(rng):
+    """pad_slip_velocity against motions whose slip is known: the pads carried rigidly with the
+    pen, and a pad spinning in place under a pen that rolls with it (no slip: zero); the pen
+    sliding along its axis through still pads (each slips at that speed along z of the pen)
+    and spinning about its axis (r w around it)."""
+    g = grasp.tripod_geometry()
+    X = RigidTransform(RotationMatrix(g.R_WPn), g.p_WTip)
+    r = grasp.PEN_RADIUS
+    for _ in range(5):
+        v, w = rng.normal(size=3) * 0.01, rng.normal(size=3)
+        pads = [(p, w, v + np.cross(w, p - g.p_WTip)) for p in g.pad_centres]
+        np.testing.assert_allclose(pad_slip_velocity(X, SpatialVelocity(w, v), pads, r), 0.0, atol=1e-12)
+        # one pad spinning about its centre; the pen translates with that pad's material at the contact
+        w_pad = rng.normal(size=3)
+        c = g.p_WTip + grasp.CONTACT_S[1] * g.axis + r * g.normals[1]
+        v_pen = np.cross(w_pad, c - g.pad_centres[1])
+        pads = [(g.pad_centres[1], w_pad, np.zeros(3))]
+        np.testing.assert_allclose(pad_slip_velocity(X, SpatialVelocity(np.zeros(3), v_pen), pads, r), 0.0, atol=1e-12)
+    still = [(p, np.zeros(3), np.zeros(3)) for p in g.pad_centres]
+    u = 0.003
+    np.testing.assert_allclose(pad_slip_velocity(X, SpatialVelocity(np.zeros(3), u * g.axis), still, r),
+                               np.tile([0.0, 0.0, u], (3, 1)), atol=1e-12)
+    spin = pad_slip_velocity(X, SpatialVelocity(2.0 * g.axis, np.zeros(3)), still, r)  # about the axis through the tip
+    np.testing.assert_allclose(np.linalg.norm(spin, axis=1), 2.0 * r, rtol=1e-12)
+    np.testing.assert_allclose(spin[:, 2], 0.0, atol=1e-12)
 
 
 def test_a_letter_out_of_reach_is_refused_before_any_simulation(hand, loop_cost, tmp_path):

@@ -20,7 +20,7 @@ from cewrite_drake.cli import main
 from cewrite_drake.errors import UserError
 from cewrite_drake.learning.decode import DecodeSettings
 from cewrite_drake.plots.allegro import write_report
-from cewrite_drake.robots.allegro.config import AllegroRobot
+from cewrite_drake.robots.allegro.config import VIRTUAL_REPLAY, AllegroRobot
 from cewrite_drake.robots.allegro.decoding import decode_allegro
 from cewrite_drake.robots.allegro.kinematics import TRIPOD_TIPS, PlantPenKinematics, writing_hand
 from cewrite_drake.robots.allegro.model import DEFAULT_GRASP, hand_plant
@@ -316,6 +316,7 @@ def test_the_shipped_scenario_runs_by_name_from_another_folder_with_a_tiny_decod
     argv = ["simulate", "allegro_write_e", "--out", "run", "--set", "robot.iterations=5",
             "--set", f"letter.artifact={cost}", "--set", 'letter.shape=""', "--set", "timing.writing_s=0.3",
             "--set", "recording.enabled=false", "--quiet"]
+    argv += [a for o in VIRTUAL_REPLAY for a in ("--set", o)]  # the fast replay (the shipped pen is physical)
     assert main(argv) == 0
     printed = json.loads(capsys.readouterr().out)
     out = elsewhere / "run"
@@ -338,6 +339,11 @@ def test_shipped_scenario_loads_by_name():
     assert isinstance(s.robot, AllegroRobot) and s.robot_name == "allegro"
     assert (s.robot.samples, s.robot.iterations, s.robot.letter_height_m) == (15, 1000, 0.02)
     assert s.letter.shape == "heee" and s.robot.trajectory == ""
+    # The shipped hand holds a real pen (issue 10, item 7); the virtual replay is an override away.
+    assert s.robot.pen == "physical" and s.plant_config.contact_model == "hydroelastic_with_fallback"
+    assert len(s.perturbations) == 2
+    replay = load_scenario("allegro_write_e", list(VIRTUAL_REPLAY))
+    assert replay.robot.pen == "virtual" and replay.perturbations == []
 
 
 ROBOT = "robot: !AllegroRobot {{trajectory: e.npz, {}}}\n"

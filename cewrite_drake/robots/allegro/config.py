@@ -10,6 +10,10 @@ from ...errors import UserError
 from ...learning.decode import DecodeSettings
 
 PENS = ("physical", "virtual")
+#: Overrides that turn the shipped ``allegro_write_e`` (the physical pen, pushed) into the
+#: virtual-pen replay: the decoded joints tracked by a PD loop, no pen body, no pushes, point
+#: contact (nothing touches: the fingertips are ~40 mm above the paper); ~15x faster.
+VIRTUAL_REPLAY = ("robot.pen=virtual", "perturbations=[]", "plant_config.contact_model=point")
 
 
 @dataclass
@@ -32,6 +36,8 @@ class AllegroRobot:
         squeeze_N: the internal squeeze along each pad's normal [N].
         friction_design: the friction coefficient the controller keeps every pad force inside
             (raising the squeeze if needed); the pads' own is 1.0.
+        friction_limit: the cone beyond which the impedance's task wrench is scaled down (it
+            saturates rather than command forces friction cannot give); >= friction_design.
         control_cost_R: R = control_cost_R * I of the Riccati on Q_t [1/N^2].
         rotation_stiffness, rotation_damping: the virtual frame's orientation hold [N m/rad, N m s/rad].
         normal_damping: damping of the virtual frame along the paper's normal [N s/m].
@@ -55,6 +61,7 @@ class AllegroRobot:
     pen_force_band_N: list[float] = field(default_factory=lambda: [0.35, 1.05])
     squeeze_N: float = 1.5
     friction_design: float = 0.8
+    friction_limit: float = 0.9
     control_cost_R: float = 1.0
     rotation_stiffness: float = 1.0
     rotation_damping: float = 0.01
@@ -70,10 +77,13 @@ class AllegroRobot:
         if self.pen not in PENS:
             raise UserError(f"{where}.pen must be one of {', '.join(PENS)}, got {self.pen!r}")
         for name in ("kp", "kd", "effort_limit", "letter_height_m", "pen_radius_m", "pen_force_N", "squeeze_N",
-                     "friction_design", "control_cost_R"):
+                     "friction_design", "friction_limit", "control_cost_R"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise UserError(f"{where}.{name} must be positive, got {v!r}")
+        if self.friction_limit < self.friction_design:
+            raise UserError(f"{where}.friction_limit must be at least friction_design ({self.friction_design:g}), "
+                            f"got {self.friction_limit!r}")
         if self.camera_rate_hz > 0 and not (self.camera_time_constant_s > 0 and self.camera_noise_m >= 0):
             raise UserError(f"{where}.camera_time_constant_s must be positive and camera_noise_m non-negative "
                             "with a camera (camera_rate_hz > 0)")

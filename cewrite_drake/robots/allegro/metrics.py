@@ -50,7 +50,9 @@ def allegro_metrics(plan: AllegroPlan, section: AllegroRobot, trace: dict, info:
         t_mid = 0.5 * (window["window"][0] + window["window"][1])
         window["stiffness_along_push"] = plan.stiffness_along(t_mid, u) if np.all(np.isfinite(u)) else float("nan")
     pig = trace["pen_in_grasp"]
-    slip = np.linalg.norm(pig[:, :3] - pig[0, :3], axis=1) * 1e3
+    in_v = np.linalg.norm(pig[:, :3] - pig[0, :3], axis=1) * 1e3
+    slid = trace["pad_slip"]  # per pad the net slid displacement over the pen (3 x 3), then the path (3) [m]
+    net = np.linalg.norm(slid[:, :9].reshape(-1, 3, 3), axis=2) * 1e3
     tilt = np.degrees(np.arccos(np.clip(np.einsum("nd,d->n", pig[:, 3:], pig[0, 3:]), -1.0, 1.0)))
     forces = trace["contact_forces"]
     f_paper = forces[:, 3]
@@ -60,7 +62,10 @@ def allegro_metrics(plan: AllegroPlan, section: AllegroRobot, trace: dict, info:
     kappa_error = np.linalg.norm(trace["kappa_tip"] - trace["pen_tip"], axis=1) * 1e3
     estimate_error = np.linalg.norm(trace["pen_estimate"][:, :3] - trace["pen_tip"], axis=1) * 1e3
     out.update({
-        "pen_slip_mm": float(slip.max()),
+        "pen_slip_mm": float(net.max()),
+        "pen_slip_per_pad_mm": [float(v) for v in net.max(axis=0)],
+        "pen_slip_path_mm": [float(v) for v in slid[-1, 9:] * 1e3],
+        "pen_in_virtual_frame_mm": float(in_v.max()),
         "pen_tilt_in_grasp_deg": float(tilt.max()),
         "kappa_pen_distance_max_mm": float(kappa_error.max()),
         "pen_estimate_error_max_mm": float(estimate_error.max()),

@@ -27,8 +27,8 @@ from .decoding import AllegroPlan
 from .grasp import PAD_RADIUS, PEN_COM_S, PEN_LENGTH, PEN_MASS, tripod_geometry
 from .kinematics import TRIPOD_TIPS, virtual_frame
 from .model import PEN_BODY, RING_JOINTS, add_hand, add_pen, add_table, hand_plant
-from .systems import (GraspContacts, ObjectImpedanceController, ObjectImpedanceGains, PenCamera, PhysicalPen,
-                      VirtualFramePen)
+from .systems import (GraspContacts, ObjectImpedanceController, ObjectImpedanceGains, PadSlip, PenCamera,
+                      PhysicalPen, VirtualFramePen)
 
 
 @dataclass
@@ -118,12 +118,13 @@ def add_physical_systems(builder, plant, scene_graph, models: AllegroModels, pla
     measured joint positions; the plant's velocities are not read), ``velocity_estimate`` (Drake's
     ``DiscreteDerivative`` of the positions at the plant's step), ``object_impedance``
     (:class:`~.systems.ObjectImpedanceController`), ``effort_limit``, ``pen`` (the pen body's tip and
-    its pose in the grasp), ``virtual_pen`` (kappa(q), the decoder's pen, for comparison) and
-    ``grasp_contacts`` (the pads' and the paper's forces on the pen).
+    its pose in the grasp), ``virtual_pen`` (kappa(q), the decoder's pen, for comparison),
+    ``grasp_contacts`` (the pads' and the paper's forces on the pen) and ``pad_slip`` (how far the
+    pen has slid over each pad).
 
     Returns ``(ports, info)``: logs ``desired_state`` (32) [q_ref; qdot_ref], ``actuation`` (16) [N m] after the limit,
     ``pad_forces`` (9) commanded [N], ``contact_forces`` (4) [N], ``pen_in_grasp`` (6),
-    ``kappa_tip`` (3) [m], ``grasp_distances`` (3) [m]; info: the pen's length, the tool mass.
+    ``kappa_tip`` (3) [m], ``grasp_distances`` (3) [m], ``pad_slip`` (12) [m]; info: the pen's length, the tool mass.
     """
     hand = plan.hand
     model = models.hand
@@ -148,6 +149,7 @@ def add_physical_systems(builder, plant, scene_graph, models: AllegroModels, pla
         camera_time_constant=section.camera_time_constant_s if section.camera_rate_hz > 0 else 0.0,
         gains=ObjectImpedanceGains(
             pen_force=section.pen_force_N, squeeze=section.squeeze_N, friction=section.friction_design,
+            friction_limit=section.friction_limit,
             k_rot=section.rotation_stiffness, d_rot=section.rotation_damping, d_normal=section.normal_damping,
             k_posture=section.posture_kp, d_posture=section.posture_kd),
     ))
@@ -179,6 +181,10 @@ def add_physical_systems(builder, plant, scene_graph, models: AllegroModels, pla
     contacts = builder.AddNamedSystem("grasp_contacts", GraspContacts(
         _geometries(plant, pen_body), pen_body.index(), [(_geometries(plant, b), b.index()) for b in pads + [paper]]))
     builder.Connect(plant.get_contact_results_output_port(), contacts.GetInputPort("contact_results"))
+    slip = builder.AddNamedSystem("pad_slip", PadSlip(pen_body.index(), [b.index() for b in pads],
+                                                      pen_radius=plan.pen_radius_m, period=plant.time_step()))
+    builder.Connect(plant.get_body_poses_output_port(), slip.GetInputPort("body_poses"))
+    builder.Connect(plant.get_body_spatial_velocities_output_port(), slip.GetInputPort("body_spatial_velocities"))
     desired = builder.AddNamedSystem("desired_state", Multiplexer(input_sizes=[n, n]))
     builder.Connect(q_ref, desired.get_input_port(0))
     builder.Connect(v_ref, desired.get_input_port(1))
@@ -188,6 +194,6 @@ def add_physical_systems(builder, plant, scene_graph, models: AllegroModels, pla
         logs={"desired_state": desired.get_output_port(), "actuation": limit.get_output_port(), "pad_forces": controller.pad_forces_port,
               "contact_forces": contacts.forces_port, "pen_in_grasp": pen.pen_in_grasp_port,
               "kappa_tip": virtual.pen_tip_port, "grasp_distances": virtual.grasp_port,
-              "pen_estimate": controller.pen_estimate_port},
+              "pen_estimate": controller.pen_estimate_port, "pad_slip": slip.slip_port},
     )
     return ports, {"pen_length_m": PEN_LENGTH, "tool_mass_kg": plan.tool_mass_kg}

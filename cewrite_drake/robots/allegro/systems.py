@@ -7,6 +7,7 @@
 * :class:`PenCamera`: a camera's noisy, low-rate reading of the pen's tip and axis.
 * :class:`PhysicalPen`: the pen body's tip and its pose in the virtual frame (slip).
 * :class:`GraspContacts`: the pads' and the paper's forces on the pen from the contact results.
+* :class:`PadSlip`: the sliding (not rolling) of the pen over each pad, integrated from the bodies' motion.
 
 The decoded q(t) comes from Drake's ``TrajectorySource`` (see :mod:`.station`); the ink is the
 simulation layer's, shared with the other robot.
@@ -20,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
+from pydrake.multibody.math import SpatialVelocity
 from pydrake.multibody.plant import ContactResults
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem, ValueProducer
@@ -87,9 +89,10 @@ class ObjectImpedanceGains:
     Attributes:
         pen_force: the pen-tip force on the paper the grasp is balanced for [N].
         squeeze: internal squeeze along each pad's inward normal [N].
-        friction: the friction coefficient every commanded pad force is kept inside.
-        largest_squeeze: the most the squeeze may be scaled up to keep the pads in the cone;
-            beyond it the impedance's task wrench is scaled down (:func:`task_scale`).
+        friction: the friction coefficient the squeeze keeps every commanded pad force inside.
+        friction_limit: the cone beyond which the impedance's task wrench is scaled down
+            (:func:`task_scale`), at least ``friction`` and at most the pads' own.
+        largest_squeeze: the most the squeeze may be scaled up to keep the pads in the cone.
         k_rot, d_rot: orientation hold of the virtual frame [N m/rad, N m s/rad].
         d_normal: damping along the paper's normal [N s/m].
         k_posture, d_posture: decoded-joint tracking in each finger's null space [N m/rad, N m s/rad].
@@ -99,6 +102,7 @@ class ObjectImpedanceGains:
     pen_force: float = 0.7
     squeeze: float = 1.5
     friction: float = 0.8
+    friction_limit: float = 0.9
     largest_squeeze: float = 3.0
     k_rot: float = 1.0
     d_rot: float = 0.01
@@ -134,31 +138,41 @@ def rolling_pen_twist(pads, w_pads, v_pads, p_WTip, axis, pad_radius: float):
 
 def squeeze_scale(external, internal, normals, friction: float, *, largest: float = 3.0, steps: int = 12) -> float:
     """The smallest s in [1, ``largest``] with every pad force ``external + s internal`` (3, 3)
-    inside the cone ``friction`` (bisection; ``largest`` if even that is not enough). Continuous in
-    the forces, so the squeeze rises and falls smoothly (jumps of it made the pads slip)."""
-    def inside(s):
-        return bool(np.all(friction_ratio(external + s * internal, normals) <= friction))
+    inside the cone ``friction`` (bisection). Continuous in the forces where such an s exists,
+    so the squeeze rises and falls smoothly (jumps of it made the pads slip). If none exists:
+    ``largest`` or 1, whichever leaves the worst pad nearer its cone (the internal force is the
+    equal squeeze projected into the grasp map's null space; once the pads have rolled round the
+    barrel it has tangential parts of its own, and then more of it can push a pad further out:
+    measured on the "e", the worst ratio 0.96 at 1x and 1.48 at 3x)."""
+    def worst(s):
+        return float(np.max(friction_ratio(external + s * internal, normals)))
 
-    if inside(1.0):
+    if worst(1.0) <= friction:
         return 1.0
-    if not inside(largest):
-        return largest
+    if worst(largest) > friction:
+        return largest if worst(largest) <= worst(1.0) else 1.0
     lo, hi = 1.0, largest
     for _ in range(steps):
         mid = 0.5 * (lo + hi)
-        lo, hi = (lo, mid) if inside(mid) else (mid, hi)
+        lo, hi = (lo, mid) if worst(mid) <= friction else (mid, hi)
     return hi
 
 
 def task_scale(base, task, internal, normals, friction: float, *, largest: float = 3.0, steps: int = 12) -> float:
-    """The largest a in [0, 1] with the pad forces ``base + a task + largest internal`` (3, 3) all
-    inside the cone ``friction`` (bisection; 0 if even a = 0 is outside): how much of the
-    impedance's task wrench the grasp can transmit at the most squeeze. Saturating the task
-    (instead of commanding forces no cone can hold) keeps a push from asking the pads for more
-    tangential force than friction gives them; measured: without it the squeeze pinned at 3x,
-    the index pad got 0.5 N of a commanded 4.7 N and the pen fell (seed 0 at 3.5 s)."""
+    """The largest a in [0, 1] with the pad forces ``base + a task + s internal`` (3, 3) all
+    inside the cone ``friction`` at s = 1 or s = ``largest`` (bisection; 0 if even a = 0 is
+    outside at both): how much of the impedance's task wrench the grasp can transmit.
+
+    Saturating the task (instead of commanding forces no cone can hold) keeps a push from asking
+    the pads for more tangential force than friction gives them (measured: without it the
+    squeeze pinned at 3x, the index pad got 0.5 N of a commanded 4.7 N and the pen fell, seed 0
+    at 3.5 s). Its cone is the controller's ``friction_limit`` (0.9, near the pads' 1.0), not the
+    squeeze's design cone 0.8: saturating at 0.8 and at 3x squeeze only scaled the task down 65 %
+    of the unpushed "e", the pen lagged its reference (tracking RMSE 9.1 mm against 1.0) and the
+    compliant/stiff push ratio fell to 1.6."""
     def inside(a):
-        return bool(np.all(friction_ratio(base + a * task + largest * internal, normals) <= friction))
+        forces = base + a * task
+        return any(bool(np.all(friction_ratio(forces + s * internal, normals) <= friction)) for s in (1.0, largest))
 
     if inside(1.0):
         return 1.0
@@ -200,9 +214,10 @@ class ObjectImpedanceController(LeafSystem):
     regulated by feedforward, the hand has no force sensor there), f_squeeze an equal inward
     squeeze, N_i the null-space projector of finger i. If a commanded pad force leaves the
     friction cone ``friction``, the squeeze is scaled up by the least factor (up to
-    ``largest_squeeze``) that puts all inside (:func:`squeeze_scale`); if even that is not enough,
-    the task wrench [F] is scaled down first to the largest share the cones hold at that squeeze
-    (:func:`task_scale`: the impedance saturates instead of commanding forces friction cannot give).
+    ``largest_squeeze``) that puts all inside (:func:`squeeze_scale`); if the task wrench [F] would
+    put a pad outside the wider cone ``friction_limit`` even so, it is scaled down first to the
+    largest share that cone holds (:func:`task_scale`: the impedance saturates instead of
+    commanding forces friction cannot give).
 
     The rolling estimate drifts where the pads creep over the barrel (~1 mm/s of slip at the
     contacts while writing, measured on Drake's contact; 5 mm over the "e"); with
@@ -214,7 +229,7 @@ class ObjectImpedanceController(LeafSystem):
     Output ports: ``actuation`` (16) [N m] (before the torque limit), ``pad_forces`` (9) the
     commanded f [N], ``pen_estimate`` (6) the estimated tip [m] and axis.
     Discrete state: the pen estimate, p_WTip (3) [m] and R_WPn (9, row-major), updated every ``period``.
-    Cache entries: the controller plant's Contexts at q and at q_ref, the command.
+    Cache entries: the controller plant's Contexts at q and at q_ref, the pads at q, v, the command.
     """
 
     def __init__(self, controller_plant, tips, *, X_WPen0, p_VTip, R_V0, pad_radius: float, pen_mass: float,
@@ -262,8 +277,15 @@ class ObjectImpedanceController(LeafSystem):
             prerequisites_of_calc={self.input_port_ticket(self._q_port.get_index()),
                                    self.input_port_ticket(self._q_ref_port.get_index())},
         )
+        # The pads at the measured q, v: read by the estimate's update and by the command alike.
+        self._pads_entry = self.DeclareCacheEntry(
+            description="pad centres, spatial Jacobians, angular and linear velocities at the measured q, v",
+            value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(()), calc=self._CalcPads),
+            prerequisites_of_calc={self._contexts_entry.ticket(), self.input_port_ticket(self._v_port.get_index())},
+        )
         tickets = {self.input_port_ticket(p.get_index()) for p in
                    (self._q_port, self._v_port, self._q_ref_port, self._v_ref_port, self._K_port, self._D_port)}
+        tickets.add(self._pads_entry.ticket())
         tickets.add(self.discrete_state_ticket(self._estimate))
         self._command_entry = self.DeclareCacheEntry(
             description="tau (16) [N m] and the commanded pad forces (9) [N]",
@@ -280,6 +302,17 @@ class ObjectImpedanceController(LeafSystem):
         self._plant.SetPositions(at_q, self._q_port.Eval(context))
         self._plant.SetPositions(at_ref, self._q_ref_port.Eval(context))
 
+    def _CalcPads(self, context, value):
+        value.set_value(self._pads(self._contexts_entry.Eval(context)[0], self._v_port.Eval(context)))
+
+    def _reference_pads(self, ctx, v):
+        """Pad centres (3, 3) [m] and their linear velocities (3, 3) [m/s] (the reference needs no rotation)."""
+        plant = self._plant
+        p = np.array([plant.CalcPointsPositions(ctx, f, np.zeros(3), self._W)[:, 0] for f in self._frames])
+        v_p = np.array([plant.CalcJacobianTranslationalVelocity(ctx, JacobianWrtVariable.kV, f, np.zeros(3), self._W,
+                                                                self._W) @ v for f in self._frames])
+        return p, v_p
+
     def _pads(self, ctx, v):
         """Pad centres (3, 3) [m], spatial Jacobians [3 x (6, 16)], angular and linear velocities (3, 3)."""
         plant = self._plant
@@ -294,13 +327,15 @@ class ObjectImpedanceController(LeafSystem):
         x = np.asarray(x, dtype=float)
         return x[:3], x[3:].reshape(3, 3)
 
-    def estimate_step(self, x, q, v, contexts=None):
-        """The pen estimate (12,) one period later, from the estimate ``x`` (12,) and the measured q, v."""
-        if contexts is None:
-            contexts = [self._plant.CreateDefaultContext()]
-            self._plant.SetPositions(contexts[0], q)
+    def estimate_step(self, x, q, v, pads=None):
+        """The pen estimate (12,) one period later, from the estimate ``x`` (12,) and the measured q, v
+        (``pads``: :meth:`_pads` at them if already computed)."""
+        if pads is None:
+            ctx = self._plant.CreateDefaultContext()
+            self._plant.SetPositions(ctx, q)
+            pads = self._pads(ctx, v)
         tip, R = self._unpack(x)
-        p, _, w_p, v_p = self._pads(contexts[0], v)
+        p, _, w_p, v_p = pads
         v_tip, w, _, _ = rolling_pen_twist(p, w_p, v_p, tip, R[:, 2], self._pad_radius)
         R = _exp_so3(w * self._period) @ R
         U, _, Vt = np.linalg.svd(R)  # stay a rotation
@@ -320,23 +355,24 @@ class ObjectImpedanceController(LeafSystem):
     def UpdateEstimate(self, context, discrete_state):
         x = context.get_discrete_state(self._estimate).get_value()
         x = self.estimate_step(x, self._q_port.Eval(context), self._v_port.Eval(context),
-                               contexts=self._contexts_entry.Eval(context))
+                               pads=self._pads_entry.Eval(context))
         if self._camera_port is not None:
             x = self.corrected(x, self._camera_port.Eval(context))
         discrete_state.set_value(self._estimate, x)
         return EventStatus.Succeeded()
 
-    def command(self, x, q, v, q_ref, v_ref, K, D, contexts=None):
+    def command(self, x, q, v, q_ref, v_ref, K, D, contexts=None, pads=None):
         """(tau (16,) [N m], pad forces (3, 3) [N]) for the pen estimate ``x`` (12,) and the inputs
-        (see the class doc); ``contexts``: controller-plant Contexts already at q and at q_ref."""
+        (see the class doc); ``contexts``: controller-plant Contexts already at q and at q_ref;
+        ``pads``: :meth:`_pads` at q, v if already computed."""
         g = self._g
         if contexts is None:
             contexts = [self._plant.CreateDefaultContext(), self._plant.CreateDefaultContext()]
             self._plant.SetPositions(contexts[0], q)
             self._plant.SetPositions(contexts[1], q_ref)
         tip, R = self._unpack(x)
-        p, J, w_p, v_p = self._pads(contexts[0], v)
-        p_r, _, _, v_pr = self._pads(contexts[1], v_ref)
+        p, J, w_p, v_p = self._pads(contexts[0], v) if pads is None else pads
+        p_r, v_pr = self._reference_pads(contexts[1], v_ref)
         v_tip, w, contacts, normals = rolling_pen_twist(p, w_p, v_p, tip, R[:, 2], self._pad_radius)
         p_Vr, R_Vr = virtual_frame(*p_r)
         tip_ref = p_Vr + R_Vr @ self._p_VTip
@@ -361,7 +397,7 @@ class ObjectImpedanceController(LeafSystem):
         base = -(G_pinv @ w_ext).reshape(3, 3)
         task = (G_pinv @ np.concatenate([force, moment])).reshape(3, 3)
         internal = ((np.eye(9) - G_pinv @ G) @ squeeze_forces(normals, g.squeeze).reshape(-1)).reshape(3, 3)
-        external = base + task_scale(base, task, internal, normals, g.friction, largest=g.largest_squeeze) * task
+        external = base + task_scale(base, task, internal, normals, g.friction_limit, largest=g.largest_squeeze) * task
         f = external + squeeze_scale(external, internal, normals, g.friction, largest=g.largest_squeeze) * internal
         plant, ctx = self._plant, contexts[0]
         tau = -plant.CalcGravityGeneralizedForces(ctx)
@@ -379,7 +415,7 @@ class ObjectImpedanceController(LeafSystem):
         tau, f = self.command(context.get_discrete_state(self._estimate).get_value(), self._q_port.Eval(context),
                               self._v_port.Eval(context), self._q_ref_port.Eval(context),
                               self._v_ref_port.Eval(context), self._K_port.Eval(context), self._D_port.Eval(context),
-                              contexts=self._contexts_entry.Eval(context))
+                              contexts=self._contexts_entry.Eval(context), pads=self._pads_entry.Eval(context))
         value.set_value(np.concatenate([tau, f.reshape(-1)]))
 
     def CalcActuation(self, context, output):
@@ -506,3 +542,68 @@ class GraspContacts(LeafSystem):
 
     def CalcForces(self, context, output):
         output.SetFromVector(self.forces(self._contact_port.Eval(context)))
+
+
+def pad_slip_velocity(X_WPen, V_WPen, pads, pen_radius: float):
+    """The sliding velocity at each pad's contact (3, 3) [m/s] in the pen's frame Pn: the pen's
+    material minus the pad's material at the contact point, tangential part (rolling moves the
+    contact over both surfaces with equal material velocities: zero sliding).
+
+    Args:
+        X_WPen: the pen's pose (RigidTransform); V_WPen: its spatial velocity (SpatialVelocity)
+            at the pen frame's origin.
+        pads: [(p_WPad (3,), w_WPad (3,), v_WPad (3,))] each pad body's origin (its sphere's
+            centre), angular and linear velocity in W.
+        pen_radius: the barrel's radius [m]; the contact is the barrel's point nearest the pad's centre.
+    """
+    R = X_WPen.rotation().matrix()
+    o, z = X_WPen.translation(), R[:, 2]
+    w_pen, v_pen = V_WPen.rotational(), V_WPen.translational()
+    out = np.zeros((3, 3))
+    for i, (p, w, v) in enumerate(pads):
+        r = np.asarray(p) - o
+        radial = r - (r @ z) * z
+        n = radial / np.linalg.norm(radial)
+        c = o + (r @ z) * z + pen_radius * n
+        relative = (v_pen + np.cross(w_pen, c - o)) - (np.asarray(v) + np.cross(np.asarray(w), c - np.asarray(p)))
+        out[i] = R.T @ (relative - (relative @ n) * n)
+    return out
+
+
+class PadSlip(LeafSystem):
+    """How far the pen has slid over each pad since the start: the time integral of
+    :func:`pad_slip_velocity` (the simulated truth, for metrics; no controller reads it).
+
+    Rolling pads move the pen through the fingertips' virtual frame without any slip (the
+    spheres turn with the finger links), so the pen's place in that frame is no measure of
+    slip; this one is zero for pure rolling and equals the slid distance for pure sliding.
+
+    Input ports: ``body_poses``, ``body_spatial_velocities`` (the plant's).
+    Output port: ``slip`` (12): per pad (thumb, index, middle) the net slid displacement in
+    the pen's frame (3) [m], then per pad the slid path length (1) [m].
+    Discrete state: the same 12 numbers, updated every ``period`` (forward Euler).
+    """
+
+    def __init__(self, pen_body_index, pad_body_indices, *, pen_radius: float, period: float):
+        super().__init__()
+        self._pen = int(pen_body_index)
+        self._pads = [int(b) for b in pad_body_indices]
+        self._radius = float(pen_radius)
+        self._period = float(period)
+        self._poses_port = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+        self._velocities_port = self.DeclareAbstractInputPort("body_spatial_velocities",
+                                                              AbstractValue.Make([SpatialVelocity()]))
+        self._slip = self.DeclareDiscreteState(12)
+        self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self.Integrate)
+        self.slip_port = self.DeclareStateOutputPort("slip", self._slip)
+
+    def Integrate(self, context, discrete_state):
+        X = self._poses_port.Eval(context)
+        V = self._velocities_port.Eval(context)
+        pads = [(X[b].translation(), V[b].rotational(), V[b].translational()) for b in self._pads]
+        u = pad_slip_velocity(X[self._pen], V[self._pen], pads, self._radius)
+        x = context.get_discrete_state(self._slip).get_value()
+        h = self._period
+        discrete_state.set_value(self._slip, np.concatenate([x[:9] + h * u.reshape(-1),
+                                                             x[9:] + h * np.linalg.norm(u, axis=1)]))
+        return EventStatus.Succeeded()
