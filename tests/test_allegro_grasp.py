@@ -273,3 +273,9 @@ def test_a_letter_out_of_reach_is_refused_before_any_simulation(hand, loop_cost,
     scenario = physical_scenario((cost.save(tmp_path / "c.npz"), traj.save(tmp_path / "t.npz")))
     with pytest.raises(UserError, match="out of the hand's reach"):
         plan_scenario(scenario)
+
+
+def test_cross_equals_numpy_for_vectors_stacks_and_broadcasts(rng):
+    for a_shape, b_shape in (((3,), (3,)), ((5, 3), (5, 3)), ((2, 4, 3), (2, 4, 3)), ((5, 3), (3,))):
+        a, b = rng.normal(size=a_shape), rng.normal(size=b_shape)
+        np.testing.assert_array_equal(grasp.cross(a, b), np.cross(a, b))

@@ -41,7 +41,7 @@ from pydrake.multibody.tree import JointIndex
 
 from ...numerics.frames import WritingPlane
 from . import model
-from .grasp import tripod_geometry
+from .grasp import cross, tripod_geometry
 
 # Fingertip frames of the tripod grip, in the order (thumb, index, middle).
 TRIPOD_TIPS = ("link_15_tip", "link_3_tip", "link_7_tip")
@@ -528,9 +528,9 @@ def virtual_frame(p_thumb, p_index, p_middle):
     a = p_index - p_thumb
     b = p_middle - p_thumb
     x = a / np.linalg.norm(a, axis=-1, keepdims=True)
-    n = np.cross(a, b)
+    n = cross(a, b)
     z = n / np.linalg.norm(n, axis=-1, keepdims=True)
-    y = np.cross(z, x)
+    y = cross(z, x)
     return origin, np.stack([x, y, z], axis=-1)
 
 

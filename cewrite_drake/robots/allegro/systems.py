@@ -26,7 +26,7 @@ from pydrake.multibody.plant import ContactResults
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem, ValueProducer
 
-from .grasp import GRAVITY, friction_ratio, grasp_map, skew, squeeze_forces
+from .grasp import GRAVITY, cross, friction_ratio, grasp_map, skew, squeeze_forces
 from .kinematics import PenKappa, pen_from_components, virtual_frame
 
 
@@ -130,7 +130,7 @@ def rolling_pen_twist(pads, w_pads, v_pads, p_WTip, axis, pad_radius: float):
     radial = r - np.outer(r @ axis, axis)
     normals = radial / np.linalg.norm(radial, axis=1, keepdims=True)
     contacts = pads - pad_radius * normals
-    v_c = np.asarray(v_pads) + np.cross(np.asarray(w_pads), contacts - pads)
+    v_c = np.asarray(v_pads) + cross(np.asarray(w_pads), contacts - pads)
     A = np.vstack([np.hstack([np.eye(3), -skew(c - p_WTip)]) for c in contacts])
     x = np.linalg.lstsq(A, v_c.reshape(-1), rcond=None)[0]
     return x[:3], x[3:], contacts, normals
@@ -283,9 +283,15 @@ class ObjectImpedanceController(LeafSystem):
             value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(()), calc=self._CalcPads),
             prerequisites_of_calc={self._contexts_entry.ticket(), self.input_port_ticket(self._v_port.get_index())},
         )
+        # The no-slip twist of the estimated pen: read by the estimate's update and by the command alike.
+        self._rolling_entry = self.DeclareCacheEntry(
+            description="rolling_pen_twist of the estimated pen at the measured pads",
+            value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(()), calc=self._CalcRolling),
+            prerequisites_of_calc={self._pads_entry.ticket(), self.discrete_state_ticket(self._estimate)},
+        )
         tickets = {self.input_port_ticket(p.get_index()) for p in
                    (self._q_port, self._v_port, self._q_ref_port, self._v_ref_port, self._K_port, self._D_port)}
-        tickets.add(self._pads_entry.ticket())
+        tickets.update({self._pads_entry.ticket(), self._rolling_entry.ticket()})
         tickets.add(self.discrete_state_ticket(self._estimate))
         self._command_entry = self.DeclareCacheEntry(
             description="tau (16) [N m] and the commanded pad forces (9) [N]",
@@ -304,6 +310,11 @@ class ObjectImpedanceController(LeafSystem):
 
     def _CalcPads(self, context, value):
         value.set_value(self._pads(self._contexts_entry.Eval(context)[0], self._v_port.Eval(context)))
+
+    def _CalcRolling(self, context, value):
+        tip, R = self._unpack(context.get_discrete_state(self._estimate).get_value())
+        p, _, w_p, v_p = self._pads_entry.Eval(context)
+        value.set_value(rolling_pen_twist(p, w_p, v_p, tip, R[:, 2], self._pad_radius))
 
     def _reference_pads(self, ctx, v):
         """Pad centres (3, 3) [m] and their linear velocities (3, 3) [m/s] (the reference needs no rotation)."""
@@ -327,16 +338,17 @@ class ObjectImpedanceController(LeafSystem):
         x = np.asarray(x, dtype=float)
         return x[:3], x[3:].reshape(3, 3)
 
-    def estimate_step(self, x, q, v, pads=None):
+    def estimate_step(self, x, q, v, pads=None, rolling=None):
         """The pen estimate (12,) one period later, from the estimate ``x`` (12,) and the measured q, v
-        (``pads``: :meth:`_pads` at them if already computed)."""
+        (``pads``: :meth:`_pads` at them, ``rolling``: :func:`rolling_pen_twist` of ``x`` there, if
+        already computed)."""
         if pads is None:
             ctx = self._plant.CreateDefaultContext()
             self._plant.SetPositions(ctx, q)
             pads = self._pads(ctx, v)
         tip, R = self._unpack(x)
         p, _, w_p, v_p = pads
-        v_tip, w, _, _ = rolling_pen_twist(p, w_p, v_p, tip, R[:, 2], self._pad_radius)
+        v_tip, w, _, _ = rolling_pen_twist(p, w_p, v_p, tip, R[:, 2], self._pad_radius) if rolling is None else rolling
         R = _exp_so3(w * self._period) @ R
         U, _, Vt = np.linalg.svd(R)  # stay a rotation
         return np.concatenate([tip + v_tip * self._period, (U @ Vt).reshape(-1)])
@@ -348,23 +360,24 @@ class ObjectImpedanceController(LeafSystem):
         a = self._blend
         tip = tip + a * (np.asarray(reading[:3]) - tip)
         z, z_m = R[:, 2], np.asarray(reading[3:]) / np.linalg.norm(reading[3:])
-        w = np.cross(z, z_m)  # |w| = sin(angle between them), about the axis that turns z to z_m
+        w = cross(z, z_m)  # |w| = sin(angle between them), about the axis that turns z to z_m
         R = _exp_so3(a * w) @ R
         return np.concatenate([tip, R.reshape(-1)])
 
     def UpdateEstimate(self, context, discrete_state):
         x = context.get_discrete_state(self._estimate).get_value()
         x = self.estimate_step(x, self._q_port.Eval(context), self._v_port.Eval(context),
-                               pads=self._pads_entry.Eval(context))
+                               pads=self._pads_entry.Eval(context), rolling=self._rolling_entry.Eval(context))
         if self._camera_port is not None:
             x = self.corrected(x, self._camera_port.Eval(context))
         discrete_state.set_value(self._estimate, x)
         return EventStatus.Succeeded()
 
-    def command(self, x, q, v, q_ref, v_ref, K, D, contexts=None, pads=None):
+    def command(self, x, q, v, q_ref, v_ref, K, D, contexts=None, pads=None, rolling=None):
         """(tau (16,) [N m], pad forces (3, 3) [N]) for the pen estimate ``x`` (12,) and the inputs
         (see the class doc); ``contexts``: controller-plant Contexts already at q and at q_ref;
-        ``pads``: :meth:`_pads` at q, v if already computed."""
+        ``pads``, ``rolling``: :meth:`_pads` at q, v and :func:`rolling_pen_twist` of ``x`` there if
+        already computed."""
         g = self._g
         if contexts is None:
             contexts = [self._plant.CreateDefaultContext(), self._plant.CreateDefaultContext()]
@@ -373,7 +386,8 @@ class ObjectImpedanceController(LeafSystem):
         tip, R = self._unpack(x)
         p, J, w_p, v_p = self._pads(contexts[0], v) if pads is None else pads
         p_r, v_pr = self._reference_pads(contexts[1], v_ref)
-        v_tip, w, contacts, normals = rolling_pen_twist(p, w_p, v_p, tip, R[:, 2], self._pad_radius)
+        v_tip, w, contacts, normals = (rolling_pen_twist(p, w_p, v_p, tip, R[:, 2], self._pad_radius)
+                                       if rolling is None else rolling)
         p_Vr, R_Vr = virtual_frame(*p_r)
         tip_ref = p_Vr + R_Vr @ self._p_VTip
         v_tip_ref = v_pr.mean(axis=0)  # the reference frame's translation (its rotation is slow)
@@ -391,7 +405,7 @@ class ObjectImpedanceController(LeafSystem):
         # The wrench acts about the pads' centre: a force at the tip would need pad forces ~2.5x
         # larger (the tip is 35 mm from the contacts, which are 14 mm apart along the axis).
         o = p.mean(axis=0)
-        w_ext = np.concatenate([weight + paper, np.cross(com - o, weight) + np.cross(tip - o, paper)])
+        w_ext = np.concatenate([weight + paper, cross(com - o, weight) + cross(tip - o, paper)])
         G = grasp_map(contacts, o)
         G_pinv = np.linalg.pinv(G)
         base = -(G_pinv @ w_ext).reshape(3, 3)
@@ -415,7 +429,8 @@ class ObjectImpedanceController(LeafSystem):
         tau, f = self.command(context.get_discrete_state(self._estimate).get_value(), self._q_port.Eval(context),
                               self._v_port.Eval(context), self._q_ref_port.Eval(context),
                               self._v_ref_port.Eval(context), self._K_port.Eval(context), self._D_port.Eval(context),
-                              contexts=self._contexts_entry.Eval(context), pads=self._pads_entry.Eval(context))
+                              contexts=self._contexts_entry.Eval(context), pads=self._pads_entry.Eval(context),
+                              rolling=self._rolling_entry.Eval(context))
         value.set_value(np.concatenate([tau, f.reshape(-1)]))
 
     def CalcActuation(self, context, output):
@@ -565,7 +580,7 @@ def pad_slip_velocity(X_WPen, V_WPen, pads, pen_radius: float):
         radial = r - (r @ z) * z
         n = radial / np.linalg.norm(radial)
         c = o + (r @ z) * z + pen_radius * n
-        relative = (v_pen + np.cross(w_pen, c - o)) - (np.asarray(v) + np.cross(np.asarray(w), c - np.asarray(p)))
+        relative = (v_pen + cross(w_pen, c - o)) - (np.asarray(v) + cross(np.asarray(w), c - np.asarray(p)))
         out[i] = R.T @ (relative - (relative @ n) * n)
     return out
 
