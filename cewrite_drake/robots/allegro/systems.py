@@ -132,7 +132,7 @@ def rolling_pen_twist(pads, w_pads, v_pads, p_WTip, axis, pad_radius: float):
     contacts = pads - pad_radius * normals
     v_c = np.asarray(v_pads) + cross(np.asarray(w_pads), contacts - pads)
     A = np.vstack([np.hstack([np.eye(3), -skew(c - p_WTip)]) for c in contacts])
-    x = np.linalg.lstsq(A, v_c.reshape(-1), rcond=None)[0]
+    x = np.linalg.solve(A.T @ A, A.T @ v_c.reshape(-1))  # least squares (A: 9 x 6, full rank for 3 contacts not on a line)
     return x[:3], x[3:], contacts, normals
 
 
@@ -407,7 +407,7 @@ class ObjectImpedanceController(LeafSystem):
         o = p.mean(axis=0)
         w_ext = np.concatenate([weight + paper, cross(com - o, weight) + cross(tip - o, paper)])
         G = grasp_map(contacts, o)
-        G_pinv = np.linalg.pinv(G)
+        G_pinv = np.linalg.solve(G @ G.T, G).T  # G^T (G G^T)^-1: G (6 x 9) has full row rank (contacts not on a line)
         base = -(G_pinv @ w_ext).reshape(3, 3)
         task = (G_pinv @ np.concatenate([force, moment])).reshape(3, 3)
         internal = ((np.eye(9) - G_pinv @ G) @ squeeze_forces(normals, g.squeeze).reshape(-1)).reshape(3, 3)
@@ -420,7 +420,8 @@ class ObjectImpedanceController(LeafSystem):
             Jt = Ji[3:]
             tau += Jt.T @ fi
             Jc = Jt[:, cols]
-            tau[cols] += posture[cols] - np.linalg.pinv(Jc) @ (Jc @ posture[cols])
+            # the posture minus its part that moves the pad: J^+ J with J^+ = J^T (J J^T)^-1 (a finger's 3 x 4 Jacobian, full row rank in the grasp)
+            tau[cols] += posture[cols] - Jc.T @ np.linalg.solve(Jc @ Jc.T, Jc @ posture[cols])
         r = self._ring
         tau[r] += g.k_ring * (q_ref[r] - q[r]) - g.d_ring * v[r]
         return tau, f
