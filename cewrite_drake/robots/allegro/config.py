@@ -12,7 +12,8 @@ from ...learning.decode import DecodeSettings
 PENS = ("physical", "virtual")
 #: Overrides that turn the shipped ``allegro_write_e`` (the physical pen, pushed) into the
 #: virtual-pen replay: the decoded joints tracked by a PD loop, no pen body, no pushes, point
-#: contact (nothing touches: the fingertips are ~40 mm above the paper); ~15x faster.
+#: contact (nothing touches: the fingertips are ~40 mm above the paper); CPU real-time factor
+#: ~2 against the physical pen's ~0.3.
 VIRTUAL_REPLAY = ("robot.pen=virtual", "perturbations=[]", "plant_config.contact_model=point")
 
 
