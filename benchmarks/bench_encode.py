@@ -6,7 +6,8 @@ Prints one JSON document and writes ``reports/encode_results.{json,md}``:
   ``timing_paper``: the same with the paper's precision model (``local-diagonal``).
 * ``optimizers``: our CEM vs pycma's CMA-ES (separable and full) with the same evaluation budget,
   and scipy's L-BFGS-B (central-difference gradients, one vectorised call per gradient) from the
-  same straight-line start on the closed-form NLL.
+  same straight-line start on the closed-form NLL (``start="line"``, the paper's; the default
+  local-full encoding starts at its closed-form optimum, which leaves an optimiser little to show).
 * ``partition``: closed-form vs sampled log Z: wall time and held-out NLL (demo 6 of G, N, W, heee).
 * ``leave_one_out``: for every LASA shape, train on demos 0-5 and compare x_ref's RMSE to demo 6
   with that of the plain mean of demos 0-5; Spearman of q_nor against 1 / var_nor; held-out NLL.
@@ -198,7 +199,8 @@ def markdown(results) -> str:
         "",
         f"Default precision model: `{results['settings']['precision']}`, covariance settings "
         f"{results['settings']['covariance']} (see `EncodeSettings`). The optimiser and partition tables "
-        "below use the default model.",
+        "below use the default model; the optimisers start from the paper's straight line (`start: line`, "
+        "x_ref's initial CEM variance 0.05).",
         "",
         "## Optimisers at equal budget (closed-form NLL, demo units; lower is better)",
         "",
@@ -263,7 +265,7 @@ def main(argv=None) -> int:
         "settings": {**settings.__dict__, "covariance": settings.covariance},
         "timing": bench_timing(settings),
         "timing_paper": bench_timing(paper),
-        "optimizers": bench_optimizers(settings, compare),
+        "optimizers": bench_optimizers(replace(settings, start="line"), compare),
         "partition": bench_partition(settings, compare),
         "leave_one_out": bench_loo(settings, compare if args.quick else lasa_shapes()),
         "leave_one_out_paper": bench_loo(paper, compare if args.quick else lasa_shapes()),

@@ -141,7 +141,8 @@ def test_cem_ends_no_worse_than_separable_cma_es_at_equal_evaluations():
     """The peer the issue names: pycma's separable CMA-ES on the same NLL and budget."""
     pytest.importorskip("cma")
     demos = load_lasa("NShape").select(range(6))
-    s = EncodeSettings(iterations=60, samples=16)
+    # From the paper's straight line: the default local-full start is already the closed-form optimum.
+    s = EncodeSettings(iterations=60, samples=16, start="line")
     cem, cma = encode(demos, s), encode(demos, replace(s, optimizer="cma"))
     assert cem.meta["evaluations"] == cma.meta["evaluations"] + 1 == 60 * 17 + 1
     assert cma.meta["final_nll"] < cma.meta["initial_nll"]
@@ -171,17 +172,14 @@ def test_bad_settings(kw, message):
 
 def test_default_model_weights_are_the_ml_of_the_regularised_covariance_and_meet_the_targets(g_default, g_train):
     """For a fixed reference and angle the ML weights are q_i = 1 / (2 (u_i^T S'_t u_i + (d_t . u_i)^2)),
-    S'_t the regularised covariance (EncodingProblem.cov shrunk toward its diagonal in x_ref's
-    frame by diagonal_shrinkage), u_i the model's principal axes, d_t the mean's offset from x_ref;
-    the CEM's RBF-smooth weights are within a factor e^0.3 of them (median over the inner steps)."""
+    S'_t the regularised covariance (EncodingProblem.cov, shrunk toward its diagonal in the demos'
+    mean's frame by the diagonal shrinkage chosen by leave-one-demo-out), u_i the model's principal
+    axes, d_t the mean's offset from x_ref; the CEM's RBF-smooth weights are within a factor e^0.3
+    of them (median over the inner steps)."""
     assert g_default.precision_model == "local-full" and np.any(g_default.phi_local != 0)
     problem = EncodingProblem(g_train.positions, EncodeSettings(), np.random.default_rng(0))
-    beta = EncodeSettings().covariance["diagonal_shrinkage"]
+    assert problem.covariance == g_default.meta["covariance"]
     S = problem.cov * problem.scale**2  # demos' units
-    tangent, normal = g_default.frames()
-    diag = (np.einsum("ti,tij,tj->t", tangent, S, tangent)[:, None, None] * tangent[:, :, None] * tangent[:, None, :]
-            + np.einsum("ti,tij,tj->t", normal, S, normal)[:, None, None] * normal[:, :, None] * normal[:, None, :])
-    S = (1 - beta) * S + beta * diag
     d = g_train.positions.mean(axis=0) - g_default.x_ref
     inner = slice(50, 950)
     for u, q in zip(g_default.principal_frames(), g_default.q_local.T):

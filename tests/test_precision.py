@@ -6,6 +6,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 from scipy.ndimage import uniform_filter1d
+from scipy.stats import multivariate_normal
 
 from cewrite_drake.artifacts import CostModel
 from cewrite_drake.cli import main
@@ -13,7 +14,9 @@ from cewrite_drake.errors import UserError
 from cewrite_drake.learning.data import Demos, load_lasa
 from cewrite_drake.learning.decode import DecodeSettings, DecodingProblem
 from cewrite_drake.learning.letters import LetterSource, load_cost
-from cewrite_drake.learning.encode import EncodeSettings, EncodingProblem, encode, heldout_nll, regularised_covariance
+from cewrite_drake.learning.encode import DIAGONAL_SHRINKAGE_CANDIDATES, EncodeSettings, EncodingProblem, encode, heldout_nll
+from cewrite_drake.learning.heldout import leave_one_out, local_full_model, tangent_normal_model, variance_floor
+from cewrite_drake.numerics.covariance import regularised_covariance, select_diagonal_shrinkage
 from cewrite_drake.numerics.cost import local_costs
 from cewrite_drake.numerics.frames import WritingPlane, local_to_global, principal_axes, tangent_normal
 from cewrite_drake.robots.kuka.config import KukaRobot
@@ -49,7 +52,8 @@ def _random_theta(problem, rng):
 def test_the_cem_objective_is_the_brute_force_nll_of_the_demos(g_small, precision, regularised, rng):
     """Oracle: sum over demos of the NLL under exp(-J) / Z with Q_t built from explicit rotation
     matrices R(theta_t + phi_t), theta_t = atan2 of x_ref's tangent, and log det by slogdet; with
-    a regularised covariance S'_t, plus D sum_t tr(Q_t (S'_t - S_t)) (S'_t by scipy's filter)."""
+    a regularised covariance S'_t, plus D sum_t tr(Q_t (S'_t - S_t)) (S'_t by scipy's filter, shrunk
+    toward its diagonal in the demos' mean's frame by explicit projections)."""
     cov = {"covariance_window": 5, "shrinkage": 0.3, "diagonal_shrinkage": 0.6, "variance_inflation": 1.4} \
         if regularised else {"covariance_window": 1, "shrinkage": 0.0, "diagonal_shrinkage": 0.0, "variance_inflation": 1.0}
     problem = EncodingProblem(g_small, EncodeSettings(precision=precision, **cov), rng)
@@ -66,9 +70,11 @@ def test_the_cem_objective_is_the_brute_force_nll_of_the_demos(g_small, precisio
         Q_loop = np.stack([_rotation(h + p) @ np.diag(q) @ _rotation(h + p).T for h, p, q in zip(heading, phi, q_local)])
         np.testing.assert_allclose(Q, Q_loop, rtol=1e-9, atol=1e-12 * np.abs(Q).max())
         brute = sum(heldout_nll(x_ref, Q_loop, demo) for demo in g_small)
-        # Shrunk toward the diagonal in x_ref's frame (the tangent of x_ref, any units).
-        n_ = np.stack([-tangent[:, 1], tangent[:, 0]], axis=1)
-        D_reg = sum(np.einsum("ti,tij,tj->t", u, S_reg, u)[:, None, None] * u[:, :, None] * u[:, None, :] for u in (tangent, n_))
+        # Shrunk toward the diagonal in the frame of the demos' mean (a fixed target, any units).
+        t_m = np.gradient(g_small.mean(axis=0), axis=0)
+        t_m /= np.linalg.norm(t_m, axis=1, keepdims=True)
+        n_m = np.stack([-t_m[:, 1], t_m[:, 0]], axis=1)
+        D_reg = sum(np.einsum("ti,tij,tj->t", u, S_reg, u)[:, None, None] * u[:, :, None] * u[:, None, :] for u in (t_m, n_m))
         S_used = (1 - cov["diagonal_shrinkage"]) * S_reg + cov["diagonal_shrinkage"] * D_reg
         brute += len(g_small) * np.einsum("tij,tji->", Q_loop, S_used - S)
         assert problem.to_units(problem.nll(theta[None])[0]) == pytest.approx(brute, rel=1e-10)
@@ -199,8 +205,8 @@ def test_the_decoding_cost_is_eq3_with_the_turned_weights(loop_cost, rng):
 
 
 def test_regularised_covariance_is_a_moving_average_shrunk_toward_isotropic(rng):
-    """Oracle: scipy's uniform filter with repeated ends, then the shrinkage formula; the paper's
-    settings return the demos' covariance itself."""
+    """Oracle: scipy's uniform filter with repeated ends, then the shrinkage formulas (the frame's
+    diagonal by explicit 2 x 2 rotations); the paper's settings return the demos' covariance itself."""
     A = rng.standard_normal((40, 2, 2))
     cov = A @ np.swapaxes(A, 1, 2)
     assert regularised_covariance(cov) is cov
@@ -212,12 +218,87 @@ def test_regularised_covariance_is_a_moving_average_shrunk_toward_isotropic(rng)
     shrunk = regularised_covariance(cov, shrinkage=0.5)
     np.testing.assert_allclose(np.trace(shrunk, axis1=1, axis2=2), np.trace(cov, axis1=1, axis2=2))
     assert np.all(np.linalg.eigvalsh(shrunk)[:, 0] >= np.linalg.eigvalsh(cov)[:, 0] - 1e-12)
+    # Toward the diagonal in a frame turned by psi_t: rotate into the frame, zero the off-diagonal.
+    psi = rng.uniform(-np.pi, np.pi, 40)
+    frame = (np.stack([np.cos(psi), np.sin(psi)], 1), np.stack([-np.sin(psi), np.cos(psi)], 1))
+    R = np.stack([_rotation(p) for p in psi])
+    local = np.swapaxes(R, 1, 2) @ pooled @ R
+    local[:, 0, 1] = local[:, 1, 0] = 0.0
+    np.testing.assert_allclose(regularised_covariance(cov, window=7, diagonal_shrinkage=0.4, frame=frame),
+                               0.6 * pooled + 0.4 * R @ local @ np.swapaxes(R, 1, 2), rtol=1e-12, atol=1e-12)
+    with pytest.raises(ValueError, match="frame"):
+        regularised_covariance(cov, diagonal_shrinkage=0.4)
+
+
+def test_the_diagonal_shrinkage_is_chosen_by_leave_one_demo_out_on_the_training_demos_only(rng):
+    """Oracle: a loop over the held-out demo, the candidate models built by local_full_model
+    (heldout's closed form with the shrinkage fixed) and scored by scipy's Gaussian; the encoder,
+    in its normalised units, records the same choice from the training demos."""
+    demos = load_lasa("Sine").positions[:, ::20]  # (7, 50, 2)
+    train, _ = leave_one_out(Demos(demos, float("nan"), "test"), 3)
+    x = train.positions
+    floor = variance_floor(x)
+    kw = {"window": 5, "shrinkage": 0.0, "inflation": 1.4}
+    chosen, scores = select_diagonal_shrinkage(x, DIAGONAL_SHRINKAGE_CANDIDATES, floor=floor, **kw)
+    expect = []
+    for beta in DIAGONAL_SHRINKAGE_CANDIDATES:
+        s = EncodeSettings(covariance_window=5, shrinkage=0.0, variance_inflation=1.4, diagonal_shrinkage=beta)
+        ll = []
+        for d in range(len(x)):
+            model = local_full_model(np.delete(x, d, axis=0), s)
+            ll.append(np.mean([multivariate_normal(model.mean[t], model.cov[t]).logpdf(x[d, t]) for t in range(x.shape[1])]))
+        expect.append(np.median(ll))
+    np.testing.assert_allclose(scores, expect, rtol=1e-9)
+    assert chosen == DIAGONAL_SHRINKAGE_CANDIDATES[int(np.argmax(expect))]
+    m = encode(train, EncodeSettings(covariance_window=5, iterations=2))
+    sel = m.meta["covariance_selection"]
+    assert m.meta["covariance"]["diagonal_shrinkage"] == sel["chosen"] == chosen
+    assert sel["candidates"] == list(DIAGONAL_SHRINKAGE_CANDIDATES)
+    np.testing.assert_allclose(sel["scores"], scores, rtol=1e-9)
+    with pytest.raises(ValueError, match="at least 3 demos"):
+        select_diagonal_shrinkage(x[:2], DIAGONAL_SHRINKAGE_CANDIDATES, floor=floor, **kw)
+    with pytest.raises(UserError, match="paper's model takes a number"):
+        EncodeSettings(precision="local-diagonal", diagonal_shrinkage="leave-one-out")
+
+
+def test_full_shrinkage_toward_the_frame_is_the_paper_family_estimator():
+    """With window 1, inflation 1 and beta = 1 the closed-form local-full model is exactly the
+    tangent/normal estimator of the paper's family (an independent implementation in heldout)."""
+    train = load_lasa("Angle").select(range(6))
+    s = EncodeSettings(covariance_window=1, shrinkage=0.0, variance_inflation=1.0, diagonal_shrinkage=1.0)
+    a, b = local_full_model(train, s), tangent_normal_model(train)
+    np.testing.assert_allclose(a.mean, b.mean)
+    np.testing.assert_allclose(a.cov, b.cov, rtol=1e-9, atol=1e-12 * np.abs(b.cov).max())
+
+
+def test_the_closed_form_start_is_the_fitted_optimum_and_the_cem_only_improves_it(g_small, rng):
+    """The local-full start: x_ref the RBF fit of the mean, and at every step the start's weights
+    within the RBF fit's error of the ML weights 1 / (2 lambda_i) of the regularised covariance;
+    the CEM's result has a lower NLL than its start; the paper's model keeps the straight line."""
+    s = EncodeSettings(covariance_window=5, diagonal_shrinkage=0.5, iterations=30)
+    problem = EncodingProblem(g_small, s, rng)
+    theta0 = problem.initial_theta()
+    x_ref, log_q = problem.unpack(theta0)
+    assert np.sqrt(np.mean(np.sum((x_ref[0] - problem.mean) ** 2, axis=1))) < 0.01 * np.abs(problem.mean).max()
+    lam = np.linalg.eigvalsh(problem.cov)[:, ::-1]  # major first
+    ml = -np.log(2 * np.maximum(lam, np.exp(-problem.log_q_max) / 2))
+    assert np.median(np.abs(log_q[0] - ml)) < 0.3
+    _, _, Q, _ = problem.weights(theta0)
+    u1 = np.linalg.eigh(problem.cov)[1][:, :, 1]
+    major = np.einsum("ti,tij,tj->t", u1, Q, u1) * problem.scale**2  # the weight along the major axis
+    assert np.median(np.abs(np.log(major / np.exp(ml[:, 0])))) < 0.3
+    model = encode(Demos(g_small, float("nan"), "test"), s)
+    assert model.meta["final_nll"] < model.meta["initial_nll"] and model.meta["start"] == "closed-form"
+    paper = EncodingProblem(g_small, EncodeSettings(precision="local-diagonal"), rng)
+    start = paper.unpack(paper.initial_theta())[0][0]
+    line = paper.mean[0] + paper.t[:, None] * (paper.mean[-1] - paper.mean[0])
+    assert np.sqrt(np.mean(np.sum((start - line) ** 2, axis=1))) < 0.01 * np.abs(line).max()
 
 
 def test_with_the_demos_mean_as_x_ref_the_nll_is_minimised_by_the_regularised_covariance(g_small, rng):
     """Closed form: at x_ref = the demos' mean the per-step NLL D [tr(Q S) + log pi - log det Q / 2]
     is minimised by Q = (2 S)^-1 with S the regularised covariance: perturbing Q raises it."""
-    s = EncodeSettings(precision="local-full", covariance_window=5, shrinkage=0.2, diagonal_shrinkage=0.0,
+    s = EncodeSettings(precision="local-full", covariance_window=5, shrinkage=0.2, diagonal_shrinkage=0.3,
                        variance_inflation=1.4)
     problem = EncodingProblem(g_small, s, rng)
     S = problem.cov[10:90]

@@ -33,6 +33,7 @@ from .. import __version__
 from ..artifacts import CostModel
 from ..numerics.cem import minimize
 from ..numerics.cost import PRECISION_MODELS, log_partition_closed_form
+from ..numerics.covariance import demo_covariance, regularised_covariance, select_diagonal_shrinkage
 from ..numerics.frames import local_to_global, principal_axes, tangent_normal
 from ..numerics.nullspace import LinearConstraints
 from ..numerics.rbf import RBFBasis
@@ -40,14 +41,28 @@ from .data import Demos
 from ..errors import UserError
 
 PARTITIONS = ("closed-form", "sampled")
+#: ``diagonal_shrinkage`` chosen per letter by leave-one-demo-out on the training demos
+#: (:func:`~cewrite_drake.numerics.covariance.select_diagonal_shrinkage`) among these candidates.
+#: 0 (a full covariance with no pull toward the frame) is not one: where six demos barely spread
+#: along one axis, the angle of their covariance is noise, and a precision turned by that angle
+#: puts the huge weight of the unsampled axis on directions a few degrees off it (the synthetic
+#: particle: n^T Q n in the noisy window 40 x the paper's; reports/method.md).
+SELECTED = "leave-one-out"
+DIAGONAL_SHRINKAGE_CANDIDATES = (0.25, 0.5, 0.75, 1.0)
+#: With fewer than three demos there is nothing to hold out: this value instead.
+DIAGONAL_SHRINKAGE_FEW_DEMOS = 0.5
 #: What ``None`` in the covariance settings means for each precision model: the paper's model
-#: sees the demos' own per-step covariance; local-full's values were chosen by held-out
-#: likelihood on the LASA leave-one-out benchmark (reports/encode_results.md).
+#: sees the demos' own per-step covariance; local-full's window and inflation were chosen by
+#: held-out likelihood on the LASA leave-one-out benchmark, its diagonal shrinkage is chosen per
+#: letter from the training demos alone (reports/loo_results.md, reports/method.md).
 PRECISION_DEFAULTS = {
     "local-diagonal": {"covariance_window": 1, "shrinkage": 0.0, "diagonal_shrinkage": 0.0, "variance_inflation": 1.0},
-    "local-full": {"covariance_window": 51, "shrinkage": 0.2, "diagonal_shrinkage": 0.0, "variance_inflation": 1.4},
+    "local-full": {"covariance_window": 51, "shrinkage": 0.0, "diagonal_shrinkage": SELECTED, "variance_inflation": 1.4},
 }
 OPTIMIZERS = ("cem", "cma")
+STARTS = ("line", "closed-form")
+START_DEFAULTS = {"local-diagonal": "line", "local-full": "closed-form"}
+INITIAL_VARIANCE = {"line": 0.05, "closed-form": 5e-4}
 
 
 @dataclass(frozen=True)
@@ -64,7 +79,15 @@ class EncodeSettings:
         samples: CEM samples per iteration (N).
         temperature: h of the soft weights (best/worst weight ratio e^h).
         smoothing: update smoothing factor in (0, 1].
-        initial_variance: initial CEM variance of the x_ref weights, normalised units (paper: 0.05).
+        start: the CEM's start: ``"line"`` (the paper's: x_ref a straight line from the mean start
+            to the mean end, constant weights) or ``"closed-form"`` (x_ref the demos' mean and the
+            weights and angle of the regularised covariance, fitted by the RBF bases: the
+            likelihood's optimum for x_ref = mean, which the CEM then refines). ``None``: the
+            precision model's (``START_DEFAULTS``: local-diagonal "line", local-full "closed-form").
+        initial_variance: initial CEM variance of the x_ref weights, normalised units (paper: 0.05
+            from the line). ``None``: 0.05 from the line, 5e-4 from the closed form (the CEM refines
+            x_ref around the demos' mean; with 0.05 there it settles on a worse NLL, measured on
+            Multi_Models_2: training NLL 33306 vs 30983, x_ref bent 1.09 x the mean's RMSE).
         initial_log_weight_std: initial CEM standard deviation of the log-weight RBF weights.
         initial_angle_std: initial CEM standard deviation of the angle's RBF weights (rad).
         covariance_window: odd number of time steps whose demo deviations are pooled into the
@@ -76,10 +99,13 @@ class EncodeSettings:
             demo off the training demos' line then pays for it.
             ``None`` (these three): the precision model's value in ``PRECISION_DEFAULTS``.
         diagonal_shrinkage: beta in [0, 1]: the likelihood's covariance is further shrunk toward
-            its diagonal in x_ref's (tangent, normal) frame, i.e. toward the paper's model:
-            ``(1 - beta) S_t + beta D_t`` (no effect on local-diagonal; with beta = 1 the data
-            look diagonal in that frame and the ML angle is 0: the paper's model). Evaluated per
-            sample, as x_ref's frame moves.
+            its diagonal in the (tangent, normal) frame of the demos' mean, i.e. toward the paper's
+            model family: ``(1 - beta) S_t + beta D_t``. A fixed target (not x_ref's frame, which
+            moves with each sample): x_ref gains nothing by bending. ``"leave-one-out"`` (the
+            local-full default): chosen per letter among ``DIAGONAL_SHRINKAGE_CANDIDATES`` by the
+            median held-out log-likelihood of each training demo under the closed-form local-full
+            estimate of the others (the window, shrinkage and inflation above, the variance floor
+            below); recorded in the artifact's ``meta["covariance_selection"]``.
         variance_inflation: c > 0 multiplying that covariance (1: the paper's ML of the
             training demos; (D + 1) / (D - 1) = 1.4 for six demos is the variance of a new demo
             about the sample mean, with the unbiased covariance estimate).
@@ -103,12 +129,13 @@ class EncodeSettings:
     samples: int = 32
     temperature: float = 10.0
     smoothing: float = 0.5
-    initial_variance: float = 0.05
+    start: str | None = None
+    initial_variance: float | None = None
     initial_log_weight_std: float = 1.0
     initial_angle_std: float = 0.5
     covariance_window: int | None = None
     shrinkage: float | None = None
-    diagonal_shrinkage: float | None = None
+    diagonal_shrinkage: float | str | None = None
     variance_inflation: float | None = None
     min_std_fraction: float = 1e-3
     max_std_fraction: float = 1.0
@@ -133,13 +160,17 @@ class EncodeSettings:
             (self.samples >= 2, f"samples must be at least 2, got {self.samples}"),
             (self.temperature >= 0, "temperature must be non-negative"),
             (0 < self.smoothing <= 1, "smoothing must lie in (0, 1]"),
-            (self.initial_variance > 0, "initial_variance must be positive"),
+            (self.start is None or self.start in STARTS, f"start must be one of {', '.join(STARTS)}, got {self.start!r}"),
+            (self.x_ref_initial_variance > 0, "initial_variance must be positive"),
             (self.initial_log_weight_std > 0, "initial_log_weight_std must be positive"),
             (self.initial_angle_std > 0, "initial_angle_std must be positive"),
             (isinstance(c["window"], (int, np.integer)) and c["window"] >= 1 and c["window"] % 2 == 1,
              f"covariance_window must be an odd positive integer, got {c['window']}"),
             (0 <= c["shrinkage"] <= 1, f"shrinkage must lie in [0, 1], got {c['shrinkage']}"),
-            (0 <= c["diagonal_shrinkage"] <= 1, f"diagonal_shrinkage must lie in [0, 1], got {c['diagonal_shrinkage']}"),
+            (c["diagonal_shrinkage"] == SELECTED if isinstance(c["diagonal_shrinkage"], str) else 0 <= c["diagonal_shrinkage"] <= 1,
+             f"diagonal_shrinkage must lie in [0, 1] or be {SELECTED!r}, got {c['diagonal_shrinkage']!r}"),
+            (not (c["diagonal_shrinkage"] == SELECTED and self.precision == "local-diagonal"),
+             f"diagonal_shrinkage {SELECTED!r} selects among local-full estimates; the paper's model takes a number"),
             (c["inflation"] > 0, f"variance_inflation must be positive, got {c['inflation']}"),
             (0 < self.min_std_fraction < self.max_std_fraction, "need 0 < min_std_fraction < max_std_fraction"),
             (self.partition in PARTITIONS, f"partition must be one of {', '.join(PARTITIONS)}, got {self.partition!r}"),
@@ -154,6 +185,17 @@ class EncodeSettings:
                 raise UserError(message)
 
     @property
+    def cem_start(self) -> str:
+        """The start in effect (``start``, or the precision model's in ``START_DEFAULTS``)."""
+        return START_DEFAULTS[self.precision] if self.start is None else self.start
+
+    @property
+    def x_ref_initial_variance(self) -> float:
+        """The initial CEM variance of x_ref's weights in effect (``initial_variance``, or the
+        start's in ``INITIAL_VARIANCE``)."""
+        return INITIAL_VARIANCE[self.cem_start] if self.initial_variance is None else self.initial_variance
+
+    @property
     def covariance(self) -> dict:
         """The covariance settings in effect: ``window``, ``shrinkage``, ``diagonal_shrinkage``,
         ``inflation`` (None -> the precision model's ``PRECISION_DEFAULTS``)."""
@@ -161,24 +203,6 @@ class EncodeSettings:
         pick = lambda name: d[name] if getattr(self, name) is None else getattr(self, name)  # noqa: E731
         return {"window": pick("covariance_window"), "shrinkage": pick("shrinkage"),
                 "diagonal_shrinkage": pick("diagonal_shrinkage"), "inflation": pick("variance_inflation")}
-
-
-def regularised_covariance(cov, *, window: int = 1, shrinkage: float = 0.0, inflation: float = 1.0) -> np.ndarray:
-    """(T, 2, 2) ``c ((1 - alpha) S_t + alpha tr(S_t) / 2 I)`` of per-step covariances ``cov`` (T, 2, 2).
-
-    ``S_t`` is the mean of ``cov`` over the ``window`` (odd) steps centred on t, the first and
-    last step repeated beyond the ends (so the spread at a converged end stays small, but not
-    smaller than its neighbours'). ``window=1, shrinkage=0, inflation=1`` returns ``cov`` itself.
-    """
-    cov = np.asarray(cov, dtype=float)
-    if window == 1 and shrinkage == 0.0 and inflation == 1.0:
-        return cov
-    h = window // 2
-    padded = np.concatenate([np.repeat(cov[:1], h, axis=0), cov, np.repeat(cov[-1:], h, axis=0)])
-    c = np.concatenate([np.zeros((1, 2, 2)), np.cumsum(padded, axis=0)])
-    pooled = (c[window:] - c[:-window]) / window
-    iso = 0.5 * np.trace(pooled, axis1=1, axis2=2)[:, None, None] * np.eye(2)
-    return inflation * ((1.0 - shrinkage) * pooled + shrinkage * iso)
 
 
 class EncodingProblem:
@@ -208,12 +232,29 @@ class EncodingProblem:
         self.center = 0.5 * (lo + hi)
         self.scale = float(0.5 * np.max(hi - lo)) or 1.0
         self.demos = (demos - self.center) / self.scale
-        self.mean = self.demos.mean(axis=0)
-        dev = self.demos - self.mean
-        self.demo_cov = np.einsum("dti,dtj->tij", dev, dev) / D  # (T, 2, 2) demos' covariance
+        self.mean, self.demo_cov = demo_covariance(self.demos)  # (T, 2), (T, 2, 2) normalised units
         # The covariance the likelihood sees (the demos' own one on the paper's settings).
-        c = settings.covariance
+        c = dict(settings.covariance)
+        self.covariance_selection = None
+        if c["diagonal_shrinkage"] == SELECTED:
+            c["diagonal_shrinkage"] = DIAGONAL_SHRINKAGE_FEW_DEMOS
+            if D >= 3:
+                # The variance floor of log q's upper bound, in normalised units (scale 1).
+                chosen, scores = select_diagonal_shrinkage(
+                    self.demos, DIAGONAL_SHRINKAGE_CANDIDATES, window=c["window"], shrinkage=c["shrinkage"],
+                    inflation=c["inflation"], floor=settings.min_std_fraction**2)
+                c["diagonal_shrinkage"] = chosen
+                self.covariance_selection = {
+                    "method": "leave-one-demo-out, median held-out log-likelihood per step",
+                    "candidates": list(DIAGONAL_SHRINKAGE_CANDIDATES),
+                    # nats per step in the demos' units: the density of x = s x_normalised + centre.
+                    "scores": (scores - 2.0 * math.log(self.scale)).tolist(),
+                    "chosen": chosen,
+                }
+        self.covariance = c
+        frame = tangent_normal(self.mean) if c["diagonal_shrinkage"] > 0 else None
         self.cov = regularised_covariance(self.demo_cov, window=c["window"], shrinkage=c["shrinkage"],
+                                          diagonal_shrinkage=c["diagonal_shrinkage"], frame=frame,
                                           inflation=c["inflation"])
         self._cxx, self._cxy, self._cyy = self.cov[:, 0, 0], self.cov[:, 0, 1], self.cov[:, 1, 1]
         self._trace = self._cxx + self._cyy
@@ -256,8 +297,19 @@ class EncodingProblem:
         return LinearConstraints(C, b)
 
     def initial_theta(self) -> np.ndarray:
-        """(P,) the paper's start: a straight line from the mean start to the mean end, and
-        constant weights that are the best constant fit to the demos around that line."""
+        """(P,) the CEM's start, projected onto the endpoint constraints.
+
+        ``"line"`` (the paper's start): a straight line from the mean start to the mean end,
+        and constant weights that are the best constant fit to the demos around that line.
+        ``"closed-form"``: the optimum for x_ref = the demos' mean (with a covariance that does
+        not move with x_ref, the ML reference), fitted by the RBF bases: x_ref the mean, log q_1,
+        log q_2 the weights of the covariance's principal axes and phi their angle from the
+        mean's tangent (local-diagonal: the weights along the tangent and the normal). From the
+        line, x_ref converges slowly where the demos spread widely (the pull toward the mean
+        scales with q), and a smooth phi cannot follow a frame that has not yet settled.
+        """
+        if self.settings.cem_start == "closed-form":
+            return self.constraints.project(self._closed_form_theta())
         line = self.mean[0] + self.t[:, None] * (self.mean[-1] - self.mean[0])
         theta = np.zeros(self.n_params)
         w_line = self.basis_ref.fit(self.t, line)
@@ -271,11 +323,35 @@ class EncodingProblem:
         theta[self.slices["nor"]] = log_q
         return self.constraints.project(theta)
 
+    def _closed_form_theta(self) -> np.ndarray:
+        """(P,) RBF fits of the mean, and of q_i = 1 / (2 lambda_i), phi of the likelihood's
+        covariance in the mean's (tangent, normal) frame (lambda_1 >= lambda_2, u_1 the major axis)."""
+        theta = np.zeros(self.n_params)
+        w = self.basis_ref.fit(self.t, self.mean)
+        theta[self.slices["x"]], theta[self.slices["y"]] = w[:, 0], w[:, 1]
+        tangent, normal = tangent_normal(self.mean)
+        s_tt, s_nn = self._along(tangent), self._along(normal)
+        s_tn = (self._cxx * tangent[:, 0] * normal[:, 0] + self._cyy * tangent[:, 1] * normal[:, 1]
+                + self._cxy * (tangent[:, 0] * normal[:, 1] + tangent[:, 1] * normal[:, 0]))
+        # The major axis at angle phi from the tangent: 2 phi = atan2(2 s_tn, s_tt - s_nn), unwrapped
+        # over time so that the fitted angle is continuous (phi is defined modulo pi).
+        if self.turns:
+            phi = 0.5 * np.unwrap(np.arctan2(2.0 * s_tn, s_tt - s_nn))
+            theta[self.slices["phi"]] = self.basis_w.fit(self.t, phi)
+            half = np.sqrt(0.25 * (s_tt - s_nn) ** 2 + s_tn**2)
+            lam = 0.5 * (s_tt + s_nn)[:, None] + np.stack([half, -half], axis=1)
+        else:
+            lam = np.stack([s_tt, s_nn], axis=1)
+        log_q = -np.log(2.0 * np.maximum(lam, np.exp(-self.log_q_max) / 2.0))
+        log_q = np.clip(log_q, self.log_q_min, self.log_q_max)
+        theta[self.slices["tan"]], theta[self.slices["nor"]] = self.basis_w.fit(self.t, log_q).T
+        return theta
+
     def initial_sigma(self) -> np.ndarray:
         """(P,) initial CEM standard deviations."""
         s = self.settings
         sigma = np.full(self.n_params, s.initial_log_weight_std)
-        sigma[: 2 * s.n_basis_ref] = math.sqrt(s.initial_variance)
+        sigma[: 2 * s.n_basis_ref] = math.sqrt(s.x_ref_initial_variance)
         if self.turns:
             sigma[self.slices["phi"]] = s.initial_angle_std
         return sigma
@@ -305,23 +381,15 @@ class EncodingProblem:
         ux, uy = u[..., 0], u[..., 1]
         return self._cxx * ux * ux + 2.0 * self._cxy * ux * uy + self._cyy * uy * uy
 
-    def _demo_costs(self, x_ref, q, frames, *, local_frame=None, phi=None):
+    def _demo_costs(self, x_ref, q, frames):
         """(N, T) sum over demos of C_t(x*_d), via the demos' mean and covariance; ``frames`` are
-        the axes (u1, u2) of q (N, T, 2 each), turned by ``phi`` (N, T) from ``local_frame``, the
-        (tangent, normal) of x_ref (needed for ``diagonal_shrinkage``)."""
+        the axes (u1, u2) of q (N, T, 2 each)."""
         tangent, normal = frames
         delta = self.mean - x_ref
         a = delta[..., 0] * tangent[..., 0] + delta[..., 1] * tangent[..., 1]
         b = delta[..., 0] * normal[..., 0] + delta[..., 1] * normal[..., 1]
         # u1^T Sigma u1, and u2^T Sigma u2 = trace(Sigma) - u1^T Sigma u1 since (u1, u2) is orthonormal.
         tct = self._along(tangent)
-        beta = self.settings.covariance["diagonal_shrinkage"]
-        if beta > 0 and phi is not None:
-            # Sigma shrunk toward its diagonal in x_ref's frame, D = diag(t^T S t, n^T S n) there:
-            # u1^T D u1 = cos^2(phi) t^T S t + sin^2(phi) n^T S n. The trace is unchanged.
-            s_tan = self._along(local_frame[0])
-            c2 = np.cos(phi) ** 2
-            tct = (1.0 - beta) * tct + beta * (c2 * s_tan + (1.0 - c2) * (self._trace - s_tan))
         ncn = self._trace - tct
         return self.n_demos * (q[..., 0] * (tct + a * a) + q[..., 1] * (ncn + b * b))
 
@@ -329,10 +397,8 @@ class EncodingProblem:
         """(N, T) per-time NLL terms (normalised units); their sum over t is eq. (9)."""
         x_ref, log_q = self.unpack(theta)
         q = np.exp(log_q)
-        local_frame = tangent_normal(x_ref)
-        phi = self.angle(theta)
-        frames = principal_axes(*local_frame, phi)
-        data = self._demo_costs(x_ref, q, frames, local_frame=local_frame, phi=phi)
+        frames = self.axes(theta, x_ref)
+        data = self._demo_costs(x_ref, q, frames)
         if self.settings.partition == "closed-form":
             log_z = log_partition_closed_form(log_q)
         else:
@@ -503,7 +569,10 @@ def _encode(demos, settings, progress, snapshot_iterations, snapshot_samples) ->
         "seed": settings.seed,
         "precision_model": settings.precision,
         "settings": asdict(settings),
-        "covariance": settings.covariance,
+        "start": settings.cem_start,
+        "x_ref_initial_variance": settings.x_ref_initial_variance,
+        "covariance": problem.covariance,
+        "covariance_selection": problem.covariance_selection,
         "package_version": __version__,
         "elapsed_seconds": elapsed,
         "evaluations": evaluations,

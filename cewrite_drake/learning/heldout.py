@@ -16,6 +16,8 @@ The models built here:
 * :func:`mean_covariance_model` - the plain per-time mean and (ML) covariance of the training demos;
 * :func:`tangent_normal_model` - the closed-form ML estimate of the paper's own model family: the
   per-time mean and variances diagonal in the mean's (tangent, normal) frame.
+* :func:`local_full_model` - the closed-form estimate of our default (local-full) encoding: the
+  per-time mean and the encoding's regularised covariance.
 
 The demos' spread goes to zero where they all meet (every LASA demo ends at the origin), where
 an ML variance is 0 and a held-out demo has log-likelihood minus infinity. The estimators
@@ -28,19 +30,17 @@ at the floor.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..artifacts import CostModel
 from ..errors import UserError
+from ..numerics.covariance import (demo_covariance, floor_eigenvalues, gaussian_log_density, local_full_estimate,
+                                   select_diagonal_shrinkage)
 from ..numerics.frames import tangent_normal
 from .data import Demos
-from .encode import EncodeSettings
-
-LOG_2PI = math.log(2.0 * math.pi)
-
+from .encode import DIAGONAL_SHRINKAGE_CANDIDATES, DIAGONAL_SHRINKAGE_FEW_DEMOS, SELECTED, EncodeSettings
 
 @dataclass(frozen=True)
 class PerTimeGaussian:
@@ -85,19 +85,6 @@ class PerTimeGaussian:
     def scores(self, x) -> dict[str, float]:
         """``{"loglik_per_step": ..., "rmse": ...}`` of the held-out trajectory x (T, 2)."""
         return {"loglik_per_step": self.loglik_per_step(x), "rmse": self.rmse(x)}
-
-
-def gaussian_log_density(x, mean, cov) -> np.ndarray:
-    """(..., T) log-density of 2-D points x (..., T, 2) under N(mean, cov), (T, 2) and (T, 2, 2).
-
-    Closed form for 2 x 2: ``-log 2 pi - log det S / 2 - e^T S^-1 e / 2``.
-    """
-    e = np.asarray(x, dtype=float) - mean
-    a, b, c = cov[:, 0, 0], cov[:, 0, 1], cov[:, 1, 1]
-    det = a * c - b * b
-    ex, ey = e[..., 0], e[..., 1]
-    maha = (c * ex * ex - 2.0 * b * ex * ey + a * ey * ey) / det
-    return -LOG_2PI - 0.5 * np.log(det) - 0.5 * maha
 
 
 def rmse(mean, x) -> float:
@@ -146,13 +133,29 @@ def mean_covariance_model(demos, floor: float | None = None) -> PerTimeGaussian:
     ML covariance among those whose eigenvalues are all >= floor.
     """
     x = _checked_demos(demos)
-    floor = _floor_of(x, floor)
-    mean = x.mean(axis=0)
-    dev = x - mean
-    cov = np.einsum("dti,dtj->tij", dev, dev) / x.shape[0]
-    w, V = np.linalg.eigh(cov)
-    cov = np.einsum("tik,tk,tjk->tij", V, np.maximum(w, floor), V)
-    return PerTimeGaussian(mean, cov)
+    mean, cov = demo_covariance(x)
+    return PerTimeGaussian(mean, floor_eigenvalues(cov, _floor_of(x, floor)))
+
+
+def local_full_model(demos, settings: EncodeSettings = EncodeSettings()) -> PerTimeGaussian:
+    """The closed-form estimate of the local-full encoding of training demos (D, T, 2): the
+    per-time mean and the regularised covariance of ``settings`` (``diagonal_shrinkage``
+    chosen by leave-one-demo-out as the encoder does), floored at :func:`variance_floor`.
+
+    What the encoding's likelihood is maximised by when x_ref is the mean and q, phi may vary
+    freely over time (the CEM's are RBF-smooth): the gap to the CEM's model is the optimiser's
+    and the basis's, not the model's.
+    """
+    x = _checked_demos(demos)
+    floor = variance_floor(x, settings.min_std_fraction)
+    c = settings.covariance
+    beta = c["diagonal_shrinkage"]
+    if beta == SELECTED:
+        beta = DIAGONAL_SHRINKAGE_FEW_DEMOS if len(x) < 3 else select_diagonal_shrinkage(
+            x, DIAGONAL_SHRINKAGE_CANDIDATES, window=c["window"], shrinkage=c["shrinkage"],
+            inflation=c["inflation"], floor=floor)[0]
+    return PerTimeGaussian(*local_full_estimate(x, window=c["window"], shrinkage=c["shrinkage"],
+                                                diagonal_shrinkage=beta, inflation=c["inflation"], floor=floor))
 
 
 def tangent_normal_model(demos, floor: float | None = None) -> PerTimeGaussian:
