@@ -46,7 +46,7 @@ PARTITIONS = ("closed-form", "sampled")
 #: 0 (a full covariance with no pull toward the frame) is not one: where six demos barely spread
 #: along one axis, the angle of their covariance is noise, and a precision turned by that angle
 #: puts the huge weight of the unsampled axis on directions a few degrees off it (the synthetic
-#: particle: n^T Q n in the noisy window 40 x the paper's; reports/method.md).
+#: particle: n^T Q n in its noisy window 15e6 with 0, 0.2e6 with 0.25; reports/method.md).
 SELECTED = "leave-one-out"
 DIAGONAL_SHRINKAGE_CANDIDATES = (0.25, 0.5, 0.75, 1.0)
 #: With fewer than three demos there is nothing to hold out: this value instead.
@@ -86,8 +86,9 @@ class EncodeSettings:
             precision model's (``START_DEFAULTS``: local-diagonal "line", local-full "closed-form").
         initial_variance: initial CEM variance of the x_ref weights, normalised units (paper: 0.05
             from the line). ``None``: 0.05 from the line, 5e-4 from the closed form (the CEM refines
-            x_ref around the demos' mean; with 0.05 there it settles on a worse NLL, measured on
-            Multi_Models_2: training NLL 33306 vs 30983, x_ref bent 1.09 x the mean's RMSE).
+            x_ref around the demos' mean; from the line with 0.05 it settles on a worse NLL, on
+            Multi_Models_2 without demo 0: 39266 vs 38965, x_ref 1.068 vs 1.009 x the mean's
+            RMSE to demo 0; reports/method.md).
         initial_log_weight_std: initial CEM standard deviation of the log-weight RBF weights.
         initial_angle_std: initial CEM standard deviation of the angle's RBF weights (rad).
         covariance_window: odd number of time steps whose demo deviations are pooled into the
