@@ -29,6 +29,8 @@ JOINT_TRAJECTORY_VERSION = 1
 #: Largest total of uncompressed arrays an artifact may hold [bytes] (the zip directory's sizes,
 #: checked before any array is read; the shipped artifacts hold 0.1-20 MB).
 MAX_ARTIFACT_BYTES = 1 << 30
+#: Largest |coordinate| of x_ref and the demos a cost file may hold (larger overflows the frames).
+MAX_COORDINATE = 1e100
 #: Keys of ``meta`` that are not written to an artifact: wall-clock timings differ from run to
 #: run, and the same inputs and seed must give the same bytes (sweeps and caches compare them).
 TIMING_META_KEYS = ("elapsed_seconds",)
@@ -251,6 +253,11 @@ class CostModel:
         for name in ("t", "x_ref", "Q", "q_local", "demos", "nll_history", "phi_local"):
             if not np.all(np.isfinite(np.asarray(getattr(self, name), dtype=float))):
                 raise UserError(f"{where}: '{name}' holds NaN or inf")
+        for name in ("x_ref", "demos"):
+            # Finite but astronomically large coordinates overflow the frames' squared speeds
+            # (1e155 squared is inf): no trajectory in any unit is that large.
+            if np.max(np.abs(np.asarray(getattr(self, name), dtype=float))) > MAX_COORDINATE:
+                raise UserError(f"{where}: '{name}' holds values beyond +-{MAX_COORDINATE:g}")
         t = np.asarray(self.t)
         if abs(t[0]) > 1e-9 or abs(t[-1] - 1.0) > 1e-9 or np.any(np.diff(t) <= 0):
             raise UserError(f"{where}: 't' must increase from 0 to 1")

@@ -51,8 +51,12 @@ def _rewrite(path, **changes):
         ({"snapshots": np.array("x")}, "numeric"),
         ({"format_version": np.array("1")}, "one integer"),
         ({"format_version": np.array([1, 2])}, "one integer"),
+        # Finite but astronomically large: refused before the frames square it into inf.
+        ({"x_ref": make_model().x_ref * 1e300}, "'x_ref' holds values beyond"),
+        ({"demos": make_model().demos * 1e300}, "'demos' holds values beyond"),
     ],
 )
+@pytest.mark.filterwarnings("error::RuntimeWarning")  # an overflow warning = a check that came too late
 def test_malformed_artifacts_are_refused(tmp_path, changes, message):
     path = tmp_path / "c.npz"
     make_model().save(path)
