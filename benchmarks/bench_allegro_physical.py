@@ -12,6 +12,10 @@ decoded trajectory (no recording):
   the measured stiffness F / deviation beside the design K_t along the push;
 * ``random``: ``--seeds`` runs with a seeded Gaussian push (sigma 0.3 N along the normal, held
   50 ms) over 1.0-4.5 s: how many finish (no pen drop, no lost pad, no divergence);
+* ``band``: ``--seeds`` runs with pushes inside the issue's 0.2-0.5 N: per seed six 0.1 s pushes,
+  one in each 0.58 s slot of 1.0-4.5 s (start jittered), magnitude uniform in 0.2-0.5 N, direction
+  uniform in the paper's plane (numpy ``default_rng(seed)``); the gaussian study's sigma 0.3 N puts
+  ~10 % of its 50 ms draws above 0.5 N (up to ~0.8 N) and steps of up to ~1.2 N between draws;
 * ``point``: the unpushed run with point contact (the quick-iteration option);
 * ``virtual``: the same decoded joints replayed with the virtual pen (``robot.pen=virtual``, no pushes).
 Whole-run wall and CPU times and the real-time factors are in each run's metrics.
@@ -68,33 +72,75 @@ def along_push(pushed, unpushed, scenario):
     return out
 
 
+def band_pushes(seed: int, *, count: int = 6, start: float = 1.0, end: float = 4.5, duration: float = 0.1,
+                band=(0.2, 0.5)) -> list[dict]:
+    """The band study's pushes for one seed: ``count`` pushes of ``duration`` [s], one per equal slot
+    of [start, end] (start uniform in the slot less the duration), magnitude uniform in ``band`` [N],
+    direction uniform in the paper's plane (a ``fixed`` world vector)."""
+    rng = np.random.default_rng(seed)
+    slot = (end - start) / count
+    pushes = []
+    for k in range(count):
+        t0 = start + k * slot + rng.uniform(0.0, slot - duration)
+        angle = rng.uniform(0.0, 2.0 * np.pi)
+        pushes.append({"window": [round(t0, 4), round(t0 + duration, 4)], "direction": "fixed",
+                       "vector": [float(np.cos(angle)), float(np.sin(angle)), 0.0],
+                       "magnitude_N": round(float(rng.uniform(*band)), 4)})
+    return pushes
+
+
+def _flow(pushes: list[dict]) -> str:
+    """A YAML flow sequence of push mappings (for a --set override)."""
+    def item(p):
+        return "{" + ", ".join(f"{k}: {json.dumps(v)}" for k, v in p.items()) + "}"
+    return "[" + ", ".join(item(p) for p in pushes) + "]"
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cost", required=True)
     parser.add_argument("--trajectory", required=True)
     parser.add_argument("--seeds", type=int, default=10)
+    parser.add_argument("--studies", default="unpushed,pushed,random,band,point,virtual",
+                        help="comma-separated subset of the studies to run (default: all)")
     args = parser.parse_args(argv)
     base = [f"letter.artifact={os.path.abspath(args.cost)}", 'letter.shape=""',
             f"robot.trajectory={os.path.abspath(args.trajectory)}", "recording.enabled=false"]
     out = {"machine": {"python": platform.python_version(), "cpus": os.cpu_count(), "load": os.getloadavg()}}
+    studies = set(args.studies.split(","))
     t0 = time.perf_counter()
-    unpushed, out["unpushed"] = _run("allegro_write_e", base + ["perturbations=[]"])
-    pushed, out["pushed"] = _run("allegro_write_e", base)
+    unpushed = pushed = None
+    if studies & {"unpushed", "pushed"}:
+        unpushed, out["unpushed"] = _run("allegro_write_e", base + ["perturbations=[]"])
+    if "pushed" in studies:
+        pushed, out["pushed"] = _run("allegro_write_e", base)
     if pushed is not None and unpushed is not None:
         out["pushed"]["pushes"] = along_push(pushed, unpushed, pushed.scenario)
         dev = [p["deviation_along_push_mm"] for p in out["pushed"]["pushes"]]
         out["pushed"]["compliant_over_stiff_deviation"] = dev[1] / dev[0] if dev[0] > 0 else None
-    finished = []
-    for seed in range(args.seeds):
-        _, m = _run("allegro_write_e", base + [
-            f"random_seed={seed}",
-            "perturbations=[{window: [1.0, 4.5], direction: normal, magnitude_N: 0.3, profile: gaussian, hold_s: 0.05}]"])
-        finished.append({"seed": seed, "error": m.get("error"), "contour_rmse_mm": m.get("contour_rmse_mm"),
-                         "pen_slip_mm": m.get("pen_slip_mm"), "pen_in_virtual_frame_mm": m.get("pen_in_virtual_frame_mm"),
-                         "realtime_factor_cpu": m.get("realtime_factor_cpu")})
-    out["random"] = {"runs": finished, "finished": sum(r["error"] is None for r in finished)}
-    _, out["point"] = _run("allegro_write_e", base + ["perturbations=[]", "plant_config.contact_model=point"])
-    _, out["virtual"] = _run("allegro_write_e", base + ["perturbations=[]", "robot.pen=virtual"])
+    for study in ("random", "band"):
+        if study not in studies:
+            continue
+        finished = []
+        for seed in range(args.seeds):
+            if study == "random":
+                pushes = ("[{window: [1.0, 4.5], direction: normal, magnitude_N: 0.3, profile: gaussian, "
+                          "hold_s: 0.05}]")
+            else:
+                pushes = _flow(band_pushes(seed))
+            _, m = _run("allegro_write_e", base + [f"random_seed={seed}", f"perturbations={pushes}"])
+            finished.append({"seed": seed, "error": m.get("error"), "contour_rmse_mm": m.get("contour_rmse_mm"),
+                             "pen_slip_mm": m.get("pen_slip_mm"),
+                             "pen_in_virtual_frame_mm": m.get("pen_in_virtual_frame_mm"),
+                             "realtime_factor_cpu": m.get("realtime_factor_cpu")})
+        slips = [r["pen_slip_mm"] for r in finished if r["error"] is None]
+        out[study] = {"runs": finished, "finished": sum(r["error"] is None for r in finished),
+                      "pen_slip_median_mm": float(np.median(slips)) if slips else None,
+                      "pen_slip_within_1mm": sum(x <= 1.0 for x in slips)}
+    if "point" in studies:
+        _, out["point"] = _run("allegro_write_e", base + ["perturbations=[]", "plant_config.contact_model=point"])
+    if "virtual" in studies:
+        _, out["virtual"] = _run("allegro_write_e", base + ["perturbations=[]", "robot.pen=virtual"])
     out["bench_seconds"] = time.perf_counter() - t0
     print(json.dumps(json_safe(out), indent=1))
     return 0

@@ -48,7 +48,7 @@ def plot_cost_history(trajectory, path) -> Path:
     return save_figure(fig, path, dpi=130)
 
 
-def plot_pen_path(trajectory, path, *, executed=None, executed_label="executed (PD, Drake)") -> Path:
+def plot_pen_path(trajectory, path, *, executed=None, executed_label="executed (PD replay, Drake)") -> Path:
     """Fig. 12 (left): the decoded and executed pen paths over the scaled reference, in mm."""
     plt = pyplot()
     origin = np.asarray(trajectory.meta["plane_origin"])
@@ -176,9 +176,12 @@ def write_report(run_dir, out_dir="reports", *, diagram_svg=None) -> list[Path]:
     trajectory = JointTrajectory.load(run_dir / "decoded.npz")
     with np.load(run_dir / "trace.npz", allow_pickle=False) as trace:
         executed = trace["pen_tip"][trace["writing"]]
+        physical = "contact_forces" in trace.files  # the physical pen's run logs the pads' forces
+    # The physical pen is run by the object-level impedance, the virtual one replayed by a joint PD.
+    label = "executed pen body (object impedance, Drake)" if physical else "executed (PD replay, Drake)"
     paths = [
         plot_cost_history(trajectory, out_dir / "allegro_fig11_cost.png"),
-        plot_pen_path(trajectory, out_dir / "allegro_fig12_pen_path.png", executed=executed),
+        plot_pen_path(trajectory, out_dir / "allegro_fig12_pen_path.png", executed=executed, executed_label=label),
         plot_snapshots(trajectory, out_dir / "allegro_fig12_snapshots.png"),
     ]
     if diagram_svg is not None:
