@@ -84,6 +84,33 @@ def test_grasp_map_and_static_balance_against_direct_sums(rng):
     assert np.all(-np.einsum("kd,kd->k", f, g.normals) > 0.5)
 
 
+def test_the_index_pads_grip_comes_from_the_paper_not_from_the_squeeze():
+    """The report's mechanism of the index pad's sliding under pushes, in the statics: the index pad
+    (on top, nearest the tip) gets almost nothing of the squeeze (the lines from it to the other two
+    contacts run mostly along the barrel), its normal force rises with the paper's reaction, and a push
+    across the pen at its tip loads it 2.3x the push tangentially (the lever: contacts 28 mm and 42 mm
+    up the barrel), so its cone is the first to go and a larger paper force keeps it further inside."""
+    g = grasp.tripod_geometry()
+    o = g.contacts.mean(axis=0)
+
+    def inward(f):
+        return -np.einsum("kd,kd->k", f, g.normals)
+
+    def balance(paper, squeeze, push=np.zeros(3)):
+        w = grasp.pen_wrench(g, o, paper_force_N=paper) + np.concatenate([push, np.cross(g.p_WTip - o, push)])
+        return grasp.static_forces(g.contacts, g.normals, o, w, squeeze)
+
+    per_squeeze = inward(balance(0.7, 2.5)) - inward(balance(0.7, 1.5))  # per N of squeeze
+    assert per_squeeze[1] < 0.15 * min(per_squeeze[0], per_squeeze[2])
+    index = [inward(balance(p, 1.5))[1] for p in (0.5, 0.7, 1.0)]
+    assert index[0] < index[1] < index[2]
+    across = 0.5 * g.R_WPn[:, 1]  # 0.5 N across the pen at its tip
+    tangential = np.linalg.norm(np.cross(balance(0.7, 1.5, across)[1] - balance(0.7, 1.5)[1], g.normals[1]))
+    assert 2.0 * 0.5 < tangential < 3.5 * 0.5
+    worst = [grasp.friction_ratio(balance(p, 1.5, across), g.normals).max() for p in (0.7, 1.0)]
+    assert worst[1] < worst[0]
+
+
 def test_bad_grasps_are_refused_before_any_simulation(hand):
     check_physical_grasp(hand, AllegroRobot(pen="physical"))
     tau, _ = grasp_torques(hand, pen_force_N=0.7, squeeze_N=1.5)
