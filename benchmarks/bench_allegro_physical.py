@@ -11,7 +11,8 @@ decoded trajectory (no recording):
   tip minus the unpushed run's at the same times (largest over the window and 0.3 s after), and
   the measured stiffness F / deviation beside the design K_t along the push;
 * ``random``: ``--seeds`` runs with a seeded Gaussian push (sigma 0.3 N along the normal, held
-  50 ms) over 1.0-4.5 s: how many finish (no pen drop, no lost pad, no divergence);
+  50 ms) over 1.0-4.5 s: how many finish (no pen drop, no lost pad, no divergence), and per draw
+  its magnitude and the path the worst pad slid during it, binned by magnitude;
 * ``band``: ``--seeds`` runs with pushes inside the issue's 0.2-0.5 N: per seed six 0.1 s pushes,
   one in each 0.58 s slot of 1.0-4.5 s (start jittered), magnitude uniform in 0.2-0.5 N, direction
   uniform in the paper's plane (numpy ``default_rng(seed)``); the gaussian study's sigma 0.3 N puts
@@ -72,6 +73,36 @@ def along_push(pushed, unpushed, scenario):
     return out
 
 
+BINS_N = (0.0, 0.2, 0.35, 0.5, 0.65, np.inf)
+
+
+def slid_per_draw(result, *, start: float = 1.0, end: float = 4.5, hold: float = 0.05) -> list[tuple[float, float]]:
+    """Per gaussian draw (each ``hold`` [s] of [start, end]): (|push| [N], the path the worst pad slid
+    over the pen during it [mm]) from the run's logged push and ``pad_slip`` path lengths."""
+    t, push, path = result.trace["time"], result.trace["push"], result.trace["pad_slip"][:, 9:12]
+    out = []
+    for w0 in np.arange(start, end - 1e-9, hold):
+        i, j = np.searchsorted(t, [w0, w0 + hold])
+        j = min(j, len(t) - 1)
+        if j <= i:
+            continue
+        out.append((float(np.linalg.norm(push[(i + j) // 2])), float((path[j] - path[i]).max()) * 1e3))
+    return out
+
+
+def per_magnitude(draws) -> list[dict]:
+    """The draws binned by |push| (:data:`BINS_N`): count and the worst pad's slid path per draw [mm]."""
+    d = np.asarray(draws, dtype=float).reshape(-1, 2)
+    rows = []
+    for lo, hi in zip(BINS_N[:-1], BINS_N[1:]):
+        s = d[(d[:, 0] >= lo) & (d[:, 0] < hi), 1]
+        if len(s):
+            rows.append({"push_N": [lo, hi if np.isfinite(hi) else None], "draws": int(len(s)),
+                         "slid_mean_mm": float(s.mean()), "slid_p90_mm": float(np.quantile(s, 0.9)),
+                         "slid_max_mm": float(s.max()), "slid_total_mm": float(s.sum())})
+    return rows
+
+
 def band_pushes(seed: int, *, count: int = 6, start: float = 1.0, end: float = 4.5, duration: float = 0.1,
                 band=(0.2, 0.5)) -> list[dict]:
     """The band study's pushes for one seed: ``count`` pushes of ``duration`` [s], one per equal slot
@@ -121,14 +152,16 @@ def main(argv=None) -> int:
     for study in ("random", "band"):
         if study not in studies:
             continue
-        finished = []
+        finished, draws = [], []
         for seed in range(args.seeds):
             if study == "random":
                 pushes = ("[{window: [1.0, 4.5], direction: normal, magnitude_N: 0.3, profile: gaussian, "
                           "hold_s: 0.05}]")
             else:
                 pushes = _flow(band_pushes(seed))
-            _, m = _run("allegro_write_e", base + [f"random_seed={seed}", f"perturbations={pushes}"])
+            result, m = _run("allegro_write_e", base + [f"random_seed={seed}", f"perturbations={pushes}"])
+            if study == "random" and result is not None:
+                draws.extend(slid_per_draw(result))
             finished.append({"seed": seed, "error": m.get("error"), "contour_rmse_mm": m.get("contour_rmse_mm"),
                              "pen_slip_mm": m.get("pen_slip_mm"),
                              "pen_in_virtual_frame_mm": m.get("pen_in_virtual_frame_mm"),
@@ -137,6 +170,12 @@ def main(argv=None) -> int:
         out[study] = {"runs": finished, "finished": sum(r["error"] is None for r in finished),
                       "pen_slip_median_mm": float(np.median(slips)) if slips else None,
                       "pen_slip_within_1mm": sum(x <= 1.0 for x in slips)}
+        if draws:
+            pushes_N = np.array([dr[0] for dr in draws])
+            out[study]["draws"] = {"count": len(draws), "median_N": float(np.median(pushes_N)),
+                                   "p90_N": float(np.quantile(pushes_N, 0.9)), "max_N": float(pushes_N.max()),
+                                   "above_0.5N_fraction": float(np.mean(pushes_N > 0.5)),
+                                   "slid_per_magnitude": per_magnitude(draws)}
     if "point" in studies:
         _, out["point"] = _run("allegro_write_e", base + ["perturbations=[]", "plant_config.contact_model=point"])
     if "virtual" in studies:
