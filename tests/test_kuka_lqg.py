@@ -11,16 +11,18 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, RandomSource
 
 from cewrite_drake.cli import main as cli_main
-from cewrite_drake.numerics.estimation import identify_second_order
+from cewrite_drake.numerics.estimation import identify_second_order, settled_kalman_gains
 from cewrite_drake.numerics.lqr import finite_horizon_kalman
 from cewrite_drake.numerics.signals import high_frequency_rms, pen_force_metrics, realised_cost
 from cewrite_drake.robots.kuka.config import KukaSensors
 from cewrite_drake.robots.kuka.design import apparent_mass
 from cewrite_drake.robots.kuka.plan import SURFACE_Z
-from cewrite_drake.robots.kuka.sensing import FiniteDifferenceEstimator, JointEncoders
+from cewrite_drake.numerics.lqr import kalman_update_covariance
+from cewrite_drake.robots.kuka.sensing import (
+    JointEncoders, finite_difference_estimator, joint_kalman_design, kalman_estimator,
+)
 from cewrite_drake.robots.kuka.station import make_controller_plant, solve_pen_pose
 from cewrite_drake.robots.kuka.systems import PEN_TIP_FRAME
-from cewrite_drake.simulation.diagram import build_writing_diagram
 from cewrite_drake.simulation.metrics import deviation_along_push
 from cewrite_drake.simulation.runner import run
 from cewrite_drake.simulation.scenario import Push
@@ -58,18 +60,74 @@ def test_encoders_are_seeded_noisy_and_quantised():
     assert abs(np.mean(err)) < 4 * SIGMA / np.sqrt(err.size)
 
 
+def _tick(system, context, k: int, period: float, **inputs):
+    """Tick k of a discrete estimator Diagram: fix its inputs, read ``state_estimate``, apply the update."""
+    context.SetTime(k * period)
+    for name, value in inputs.items():
+        system.GetInputPort(name).FixValue(context, value)
+    est = system.GetOutputPort("state_estimate").Eval(context).copy()
+    context.SetDiscreteState(system.EvalUniquePeriodicDiscreteUpdate(context))
+    return est
+
+
 def test_finite_difference_is_the_backward_difference_of_the_readings():
-    fd = FiniteDifferenceEstimator(7, period=0.002, q_initial=np.zeros(7))
+    fd = finite_difference_estimator(7, period=0.002, q_initial=np.zeros(7))
     ctx = fd.CreateDefaultContext()
     readings = np.random.default_rng(0).normal(size=(4, 7))
     prev = np.zeros(7)
-    for y in readings:
-        fd.GetInputPort("q_measured").FixValue(ctx, y)
-        est = fd.GetOutputPort("state_estimate").Eval(ctx)
+    for k, y in enumerate(readings):
+        est = _tick(fd, ctx, k, 0.002, q_measured=y)
         np.testing.assert_allclose(est, np.concatenate([y, (y - prev) / 0.002]), rtol=1e-12)
-        ctx.SetDiscreteState(fd.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector(0).CopyToVector())
         np.testing.assert_allclose(fd.GetOutputPort("last_estimate").Eval(ctx), est)
         prev = y
+
+
+def test_kalman_estimator_is_the_time_varying_filter_of_an_independent_loop():
+    # Oracle: the textbook per-joint loop (predict with the model acceleration, update the
+    # covariance, correct with the reading), written out here, against the C++ filter's output,
+    # over the ticks where the gain varies and after it has settled.
+    period = 0.002
+    design = joint_kalman_design(period, noise_std=2e-5, step=6e-6, bandwidth_hz=25.0)
+    q0 = np.linspace(-0.5, 0.5, 7)
+    est = kalman_estimator(7, design, q_initial=q0)
+    ctx = est.CreateDefaultContext()
+    rng = np.random.default_rng(2)
+    x = np.zeros((7, 3))
+    x[:, 0] = q0
+    P = design.P_prior0
+    A, B, C, W = design.A, design.B, design.C, design.W
+    for k in range(3 * len(design.G)):
+        a, y = rng.normal(size=7), q0 + 1e-4 * rng.normal(size=7)
+        out = _tick(est, ctx, k, period, model_acceleration=a, q_measured=y)
+        if k > 0:
+            P = A @ P @ A.T + W
+        x_prior = x @ A.T + np.outer(a, B)
+        G, P = kalman_update_covariance(P, C, [[design.r]])
+        x = x_prior + np.outer(y - x_prior[:, 0], G[:, 0])
+        ref = np.concatenate([x[:, 0], x[:, 1]])
+        # (after K ticks the filter holds the settled gain, within 1e-9 of the recursion's)
+        assert np.abs(out - ref).max() <= (1e-12 if k < len(design.G) else 1e-8) * np.abs(ref).max(), k
+        np.testing.assert_allclose(est.GetOutputPort("last_estimate").Eval(ctx), out)
+        if k < len(design.G):
+            np.testing.assert_allclose(P, design.P_post[k], rtol=1e-9)
+    assert design.P_post[-1][1, 1] < 0.5 * design.P_post[0][1, 1]  # the velocity uncertainty shrinks
+
+
+@pytest.mark.parametrize("bandwidth_hz", [5.0, 25.0, 100.0])
+def test_settled_gains_are_the_recursion_until_it_stops_moving(bandwidth_hz):
+    # Oracle: finite_horizon_kalman over a horizon much longer than the settling: its first K
+    # gains are the settled schedule's, every later gain is the schedule's last within rtol.
+    d = joint_kalman_design(0.001, noise_std=2e-5, step=6e-6, bandwidth_hz=bandwidth_hz)
+    G_long, _, P_long = finite_horizon_kalman(d.A, d.C, d.W, [[d.r]], d.P_prior0, steps=4000)
+    K = len(d.G)
+    assert 1 < K < 1000
+    np.testing.assert_allclose(d.G, G_long[:K, :, 0], rtol=1e-12)
+    np.testing.assert_allclose(d.P_post, P_long[:K], rtol=1e-12)
+    change = np.abs(G_long[:, :, 0] - G_long[-1, :, 0]).max(axis=1) / np.abs(G_long[-1]).max()
+    assert change[K - 1:].max() <= 1.001e-9 < change[K - 2] / 0.999  # settled from K - 1 on, not before
+    if K > 64:  # a horizon too short to see it settle is an error, not a truncated schedule
+        with pytest.raises(ValueError, match="settled"):
+            settled_kalman_gains(d.A, d.C, d.W, [[d.r]], d.P_prior0, max_steps=64)
 
 
 def test_apparent_mass_is_the_inverse_mobility_drake_computes():
@@ -170,25 +228,6 @@ def test_kalman_beats_the_encoders_and_finite_differences(lqg_runs):
     assert k["estimate_rmse_v_rad_per_s"] < 0.1 * fd["estimate_rmse_v_rad_per_s"]
     assert k["force_chatter_N"] < 0.1 * fd["force_chatter_N"]
     assert k["tracking_rmse_mm"] < 1.05 * perfect["tracking_rmse_mm"]
-
-
-def test_kalman_covariance_in_the_context_follows_finite_horizon_kalman(kuka_scenario):
-    # The estimator's covariance after k ticks is the posterior of finite_horizon_kalman on the
-    # same (A, C, W, V, P0) (the Context's covariance is the time-varying recursion, not a constant).
-    scenario, plan = kuka_scenario(settle_s=0.05, writing_s=0.1, hold_s=0.0, estimator="kalman")
-    built = build_writing_diagram(scenario, plan)
-    sim = Simulator(built.diagram)
-    ctx = sim.get_mutable_context()
-    built.plant.SetPositions(built.plant.GetMyMutableContextFromRoot(ctx), built.ports.model, built.ports.q_initial)
-    est = built.diagram.GetSubsystemByName("state_estimator")
-    ec = est.GetMyContextFromRoot(ctx)
-    P0 = ec.get_discrete_state(1).get_value().reshape(3, 3).copy()
-    sim.AdvanceTo(0.0105)  # ticks at 0, 1, ..., 10 ms done
-    A, _, C = est._A, est._B, est._C
-    G, P_prior, P_post = finite_horizon_kalman(A, C, est.process_noise, [[est.measurement_variance]],
-                                               A @ P0 @ A.T + est.process_noise, steps=11)
-    np.testing.assert_allclose(ec.get_discrete_state(1).get_value().reshape(3, 3), P_post[10], rtol=1e-9)
-    assert P_post[10][1, 1] < 0.5 * P_post[0][1, 1]  # the velocity uncertainty shrinks
 
 
 def test_push_identification_matches_the_design_loop(kuka_scenario):

@@ -14,7 +14,7 @@ from cewrite_drake.numerics.frames import WritingPlane
 from cewrite_drake.robots.kuka.plan import SURFACE_Z, TABLE_XY
 from cewrite_drake.robots.kuka.station import add_arm, make_controller_plant, solve_pen_pose
 from cewrite_drake.robots.kuka.systems import (
-    PEN_TIP_FRAME, ImpedanceController, PenTrace, _rotation_error, p_PenTip,
+    PEN_TIP_FRAME, ImpedanceController, PenTrace, p_PenTip,
 )
 from cewrite_drake.robots.kuka.config import KukaSensors
 from cewrite_drake.simulation.diagram import build_writing_diagram
@@ -68,24 +68,6 @@ def test_reference_trajectory_source_interpolates_and_holds(kuka_scenario):
     np.testing.assert_allclose((xp - xm) / (2 * h), at(t, "xdot_ref"), rtol=0.05, atol=1e-4)
 
 
-def test_rotation_error_is_drakes_axis_angle():
-    from pydrake.math import RollPitchYaw, RotationMatrix
-
-    rng = np.random.default_rng(3)
-    for _ in range(200):
-        R = RotationMatrix(RollPitchYaw(rng.uniform(-1.5, 1.5, 3)))
-        aa = R.ToAngleAxis()
-        np.testing.assert_allclose(_rotation_error(R.matrix()), aa.angle() * aa.axis(), atol=1e-9)
-    from pydrake.common.eigen_geometry import AngleAxis
-
-    for axis in ([1, 0, 0], [0, 1, 0], [1, 2, -2]):  # half turns: the axis is read off R + I
-        axis = np.asarray(axis, float) / np.linalg.norm(axis)
-        R = RotationMatrix(AngleAxis(np.pi, axis)).matrix()
-        e = _rotation_error(R)
-        assert np.linalg.norm(e) == pytest.approx(np.pi)
-        np.testing.assert_allclose(RotationMatrix(AngleAxis(np.pi, e / np.pi)).matrix(), R, atol=1e-9)
-
-
 def test_ik_puts_the_pen_where_asked():
     plant = make_controller_plant()
     target = np.array([0.55, 0.05, SURFACE_Z])
@@ -119,6 +101,34 @@ def test_controller_torque_at_rest_is_inverse_dynamics_of_the_pen_force():
     pen.AddInForce(ctx, np.zeros(3), F_Bo_W, plant.world_frame(), forces)
     expected = plant.CalcInverseDynamics(ctx, np.zeros(7), forces)
     np.testing.assert_allclose(tau, expected, atol=1e-8)
+
+
+def test_model_acceleration_is_drakes_forward_dynamics_under_the_torque_and_the_force():
+    # Oracle: Drake's continuous forward dynamics of the controller plant (gravity, Coriolis, joint
+    # damping) under the commanded torque and the measured force applied at the pen tip.
+    from pydrake.multibody.math import SpatialForce
+    from pydrake.multibody.plant import ExternallyAppliedSpatialForce
+
+    plant = make_controller_plant()
+    rng = np.random.default_rng(4)
+    q0 = solve_pen_pose(plant, [0.6, 0.0, SURFACE_Z])
+    ctl = ImpedanceController(plant, period=2e-3, pen_force=2.0, q_nominal=q0)
+    pen = plant.GetBodyByName("pen")
+    for _ in range(3):
+        x = np.concatenate([q0 + 0.05 * rng.normal(size=7), 0.2 * rng.normal(size=7)])
+        f_W = rng.normal(size=3)
+        tau, _, a = ctl.command(x, [0.6, 0.01], [0.02, 0.0], [0.1, -0.1], [900.0, 50, 50, 700], [40.0, 2, 2, 30],
+                                2.0, f_W=f_W)
+        ctx = plant.CreateDefaultContext()
+        plant.SetPositionsAndVelocities(ctx, x)
+        plant.get_actuation_input_port().FixValue(ctx, tau)
+        push = ExternallyAppliedSpatialForce()
+        push.body_index = pen.index()
+        push.p_BoBq_B = p_PenTip
+        push.F_Bq_W = SpatialForce(np.zeros(3), f_W)
+        plant.get_applied_spatial_force_input_port().FixValue(ctx, [push])
+        vdot = plant.EvalTimeDerivatives(ctx).get_generalized_velocity().CopyToVector()
+        np.testing.assert_allclose(a, vdot, rtol=1e-9, atol=1e-9 * np.abs(vdot).max())
 
 
 def _free_arm_loop(plan, K: float, push: Push | None, end: float):

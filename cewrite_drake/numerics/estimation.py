@@ -5,6 +5,9 @@
   (the arm's dynamics under the commanded torque) and white jerk on d.
 * :func:`white_jerk_covariance`, :func:`process_noise_for_bandwidth`: its process noise, set by
   the filter's bandwidth.
+* :func:`settled_kalman_gains`: the filter's time-varying gains from its prior until they settle
+  (:func:`~cewrite_drake.numerics.lqr.finite_horizon_kalman`), and :func:`posterior_matrices`,
+  the linear map (last posterior, known input, measurement) -> new posterior of each step.
 * :func:`identify_second_order`: natural frequency and damping ratio of a sampled response to a
   known force (least squares on a discrete second-order model).
 
@@ -15,6 +18,8 @@ The time-varying Kalman recursion itself is :func:`cewrite_drake.numerics.lqr.fi
 from __future__ import annotations
 
 import numpy as np
+
+from .lqr import finite_horizon_kalman
 
 
 def joint_filter_model(dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -58,6 +63,47 @@ def process_noise_for_bandwidth(dt: float, bandwidth_hz: float, r: float) -> np.
     """
     omega = 2.0 * np.pi * bandwidth_hz
     return white_jerk_covariance(dt, omega**6 * r * dt)
+
+
+def settled_kalman_gains(A, C, W, V, P_prior0, *, rtol: float = 1e-9, max_steps: int = 1 << 16):
+    """The time-varying gains of a constant model from the prior covariance ``P_prior0``
+    (P_{0|-1}) until they settle: ``(G (K, n, p), P_post (K, n, n))``, the first K steps of
+    :func:`~cewrite_drake.numerics.lqr.finite_horizon_kalman`, K the first step from which every
+    later gain is within ``rtol`` (relative, max norm) of the limit, so step k >= K uses G[-1].
+
+    The covariance of a Kalman filter depends on no measurement: for a model known in advance
+    the whole recursion can run before the filter does (as the LQR's Riccati recursion does).
+
+    Raises:
+        ValueError: if the gains have not settled after ``max_steps``.
+    """
+    steps = 64
+    while True:
+        G, _, P_post = finite_horizon_kalman(A, C, W, V, P_prior0, steps=steps)
+        change = np.abs(G - G[-1]).reshape(steps, -1).max(axis=1) / max(np.abs(G[-1]).max(), 1e-300)
+        moving = np.nonzero(change > rtol)[0]
+        K = int(moving[-1]) + 2 if moving.size else 1
+        if K <= steps // 2:
+            return G[:K], P_post[:K]
+        if steps >= max_steps:
+            raise ValueError(f"the Kalman gains have not settled after {steps} steps")
+        steps *= 2
+
+
+def posterior_matrices(A, B, C, G):
+    """The filter step as one linear map: ``x_{k|k} = F x_{k-1|k-1} + H_u u_k + H_y y_k``.
+
+    With the prediction ``x_{k|k-1} = A x + B u`` and the update with gain G (n, p):
+    ``F = (I - G C) A``, ``H_u = (I - G C) B``, ``H_y = G``. Batched over G's leading axes.
+
+    Args:
+        A: (n, n); B: (n, m); C: (p, n); G: (..., n, p).
+    Returns:
+        (F (..., n, n), H_u (..., n, m), H_y (..., n, p)).
+    """
+    A, B, C, G = (np.asarray(X, dtype=float) for X in (A, B, C, G))
+    IGC = np.eye(A.shape[0]) - G @ C
+    return IGC @ A, IGC @ B, G
 
 
 def identify_second_order(t, x, f) -> dict:

@@ -5,11 +5,15 @@
 - :class:`WristForceSensor`: a force/torque sensor at the pen mount, from the plant's reaction
   forces at the weld that holds the pen (seeded noise and a per-run bias, the pen's weight
   compensated); its 100 Hz low-pass is Drake's discrete ``LinearSystem`` (see :mod:`.station`).
-- :class:`FiniteDifferenceEstimator`: the encoders' positions and their backward difference.
-- :class:`KalmanEstimator`: a joint-space Kalman filter per joint, state ``(q, v, d)``, that
+- :func:`finite_difference_estimator`: the encoders' positions and their backward difference.
+- :func:`kalman_estimator`: a joint-space Kalman filter per joint, state ``(q, v, d)``, that
   predicts with the arm's dynamics under the applied torque and the measured contact force
-  (``M^-1 (tau - C v - b v + tau_g + J^T f)``) plus a disturbance acceleration d (friction,
-  pushes, model error) driven by white jerk; estimate and covariance live in the Context.
+  (the controller's ``model_acceleration``, ``M^-1 (tau - C v - b v + tau_g + J^T f)``) plus a
+  disturbance acceleration d (friction, pushes, model error) driven by white jerk.
+
+Both estimators are linear in their inputs, so they are Drake's C++ systems (a
+``TrajectoryLinearSystem`` with the time-varying Kalman gains, a ``LinearSystem`` for the
+difference) in a small Diagram with named ports: nothing of them runs in Python in the loop.
 
 Randomness comes from Drake's ``RandomSource`` systems wired into the noise inputs, seeded per
 Context by ``SetRandomContext``. Notation: monogram (f_W: a force expressed in the world W).
@@ -17,16 +21,19 @@ Context by ``SetRandomContext``. Notation: monogram (f_W: a force expressed in t
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.multibody.math import SpatialForce
-from pydrake.multibody.tree import JacobianWrtVariable
-from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem, ValueProducer
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import LinearSystem, Multiplexer, TrajectoryLinearSystem
+from pydrake.trajectories import PiecewisePolynomial
 
-from ...numerics.estimation import joint_filter_model, measurement_variance, process_noise_for_bandwidth
-from ...numerics.lqr import kalman_update_covariance
-from .systems import PEN_TIP_FRAME, joint_damping
+from ...numerics.estimation import (
+    joint_filter_model, measurement_variance, posterior_matrices, process_noise_for_bandwidth, settled_kalman_gains,
+)
 
 #: Prior standard deviations of the Kalman filter's initial (v [rad/s], d [rad/s^2]): the arm
 #: starts at rest, the disturbance is unknown.
@@ -103,176 +110,134 @@ class WristForceSensor(LeafSystem):
                              + self._bias_std * self._bias_port.Eval(context))
 
 
-class FiniteDifferenceEstimator(LeafSystem):
-    """The encoders' positions and their backward difference as the velocity.
+def _hold(n: int, period: float, x0) -> LinearSystem:
+    """Drake's discrete ``LinearSystem`` ``x_{k+1} = u_k``, ``y = x``: the input sampled at each tick
+    and held (a zero-order hold that starts at ``x0``, not at zero)."""
+    hold = LinearSystem(np.zeros((n, n)), np.eye(n), np.eye(n), np.zeros((n, n)), period)
+    hold.configure_default_state(np.asarray(x0, dtype=float))
+    return hold
 
-    ``v_k = (q_k - q_{k-1}) / period``; the last reading and its velocity are discrete state
-    (by default the start posture at rest, so the first velocity is not a jump from zero).
+
+def _estimator_diagram(name: str, builder: DiagramBuilder, estimate, size: int, period: float, x0):
+    """Export ``estimate`` as ``state_estimate`` and its value at the last tick as ``last_estimate``
+    (for the logs: between ticks ``state_estimate`` would use a newer reading), then build."""
+    hold = builder.AddNamedSystem("last_tick", _hold(size, period, x0))
+    builder.Connect(estimate, hold.get_input_port())
+    builder.ExportOutput(estimate, "state_estimate")
+    builder.ExportOutput(hold.get_output_port(), "last_estimate")
+    diagram = builder.Build()
+    diagram.set_name(name)
+    return diagram
+
+
+def finite_difference_estimator(n: int, *, period: float, q_initial, name: str = "state_estimator"):
+    """The encoders' positions and their backward difference as the velocity (a Diagram).
+
+    ``v_k = (q_k - q_{k-1}) / period``: Drake's discrete ``LinearSystem`` whose state is the last
+    reading (by default ``q_initial``, so the first velocity is not a jump from zero) and whose
+    output ``[q_k; (q_k - x) / period]`` feeds the reading through.
 
     Input port: ``q_measured`` (n) [rad].
     Output ports: ``state_estimate`` (2n) [rad, rad/s] from this tick's reading (for the
-    controller); ``last_estimate`` (2n) the one stored at the last tick (for logs, as
-    :class:`KalmanEstimator`'s).
+    controller); ``last_estimate`` (2n) the one of the last tick (for logs, as the Kalman filter's).
+    """
+    I, Z = np.eye(n), np.zeros((n, n))
+    diff = LinearSystem(Z, I, np.vstack([Z, -I / period]), np.vstack([I, I / period]), period)
+    diff.configure_default_state(np.asarray(q_initial, dtype=float))
+    builder = DiagramBuilder()
+    diff = builder.AddNamedSystem("difference", diff)
+    builder.ExportInput(diff.get_input_port(), "q_measured")
+    return _estimator_diagram(name, builder, diff.get_output_port(), 2 * n, period,
+                              np.concatenate([q_initial, np.zeros(n)]))
+
+
+@dataclass(frozen=True)
+class JointKalmanDesign:
+    """The per-joint Kalman filter, designed before the run (its covariance depends on no data).
+
+    Attributes:
+        period: the filter's step [s].
+        A (3, 3), B (3,), C (1, 3): :func:`~cewrite_drake.numerics.estimation.joint_filter_model`.
+        W: (3, 3) process noise of one step (from the bandwidth); r: the encoders' variance [rad^2].
+        P_prior0: (3, 3) the prior covariance at the first tick, P_{0|-1} = A P0 A^T + W, P0 the
+            start's (the arm at rest: v known to :data:`PRIOR_V_STD`, d unknown to :data:`PRIOR_D_STD`).
+        G: (K, 3) the gain of ticks 0..K-1; every later tick uses G[-1] (the gains have settled,
+            :func:`~cewrite_drake.numerics.estimation.settled_kalman_gains`).
+        P_post: (K, 3, 3) the posterior covariance of the same ticks (every joint's).
     """
 
-    def __init__(self, n: int, *, period: float, q_initial):
-        super().__init__()
-        self._n = int(n)
-        self._period = float(period)
-        self._q_port = self.DeclareVectorInputPort("q_measured", self._n)
-        self._last = self.DeclareDiscreteState(BasicVector(np.concatenate([np.asarray(q_initial, dtype=float),
-                                                                             np.zeros(self._n)])))
-        self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self.Update)
-        self.DeclareVectorOutputPort("state_estimate", 2 * self._n, self.CalcEstimate,
-                                     {self.xd_ticket(), self.input_port_ticket(self._q_port.get_index())})
-        self.DeclareStateOutputPort("last_estimate", self._last)
-
-    def _estimate(self, context) -> np.ndarray:
-        q = self._q_port.Eval(context)
-        q_prev = context.get_discrete_state(self._last).get_value()[: self._n]
-        return np.concatenate([q, (q - q_prev) / self._period])
-
-    def CalcEstimate(self, context, output):
-        output.SetFromVector(self._estimate(context))
-
-    def Update(self, context, discrete_state):
-        discrete_state.set_value(self._last, self._estimate(context))
-        return EventStatus.Succeeded()
+    period: float
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    W: np.ndarray
+    r: float
+    P_prior0: np.ndarray
+    G: np.ndarray
+    P_post: np.ndarray
 
 
-class KalmanEstimator(LeafSystem):
-    """A Kalman filter per joint on the arm's dynamics, at ``period`` seconds.
+def joint_kalman_design(period: float, *, noise_std: float, step: float, bandwidth_hz: float) -> JointKalmanDesign:
+    """The :class:`JointKalmanDesign` of encoders with white noise ``noise_std`` [rad] and
+    quantisation ``step`` [rad], for a disturbance bandwidth ``bandwidth_hz`` [Hz]."""
+    A, B, C = joint_filter_model(period)
+    r = measurement_variance(noise_std, step)
+    W = process_noise_for_bandwidth(period, bandwidth_hz, r)
+    P0 = np.diag([r, PRIOR_V_STD**2, PRIOR_D_STD**2])
+    P_prior0 = A @ P0 @ A.T + W
+    G, P_post = settled_kalman_gains(A, C, W, [[r]], P_prior0)
+    return JointKalmanDesign(period=float(period), A=A, B=B, C=C, W=W, r=r, P_prior0=P_prior0,
+                             G=G[:, :, 0], P_post=P_post)
 
-    Per joint i the state is ``(q_i, v_i, d_i)`` (:func:`~cewrite_drake.numerics.estimation.joint_filter_model`):
-    the model's joint acceleration ``a = M^-1 (tau - C v - b v + tau_g + J_P^T f_W)`` (the
-    controller's model at the estimate, the applied torque ``tau``, the joint damping b, the wrist
-    sensor's force f_W at the pen tip P) plus a disturbance acceleration d that a white jerk moves
-    (process noise from ``bandwidth_hz``, :func:`~cewrite_drake.numerics.estimation.process_noise_for_bandwidth`);
-    the measurement is the encoder's q_i with variance noise^2 + step^2 / 12. The joints share
-    the model only through a (the inertia couples them there, and a is known), and A, C, W, V are
-    the same for every joint, so they share one 3 x 3 covariance (a joint's covariance does not
-    depend on its data).
+
+def kalman_estimator(n: int, design: JointKalmanDesign, *, q_initial, name: str = "state_estimator"):
+    """A Kalman filter per joint on the arm's dynamics (a Diagram of Drake's C++ systems).
+
+    Per joint i the state is ``(q_i, v_i, d_i)``: the model's joint acceleration a_i (the
+    ``model_acceleration`` input, ``M^-1 (tau - C v - b v + tau_g + J_P^T f_W)`` from the
+    controller's model at the estimate, with the torque it applies and the wrist sensor's force)
+    plus a disturbance acceleration d that a white jerk moves; the measurement is the encoder's
+    q_i. A, B, C, W, V are the same for every joint and the covariance depends on no data, so the
+    gains are the time-varying recursion of
+    :func:`~cewrite_drake.numerics.lqr.finite_horizon_kalman` run before the simulation
+    (:func:`joint_kalman_design`), and the whole filter step is linear: at tick k
+
+        ``xhat_{k|k} = (I - G_k C) (A xhat_{k-1|k-1} + B a_k) + G_k y_k``
+
+    a ``TrajectoryLinearSystem`` (its matrices piecewise constant in time, one piece per tick
+    until the gains settle) whose state is the last posterior (quantity-major: q (n), v (n),
+    d (n); by default ``q_initial`` at rest, d = 0) and whose output is the new posterior's
+    [q; v] (fed through: the controller acts on it in the same tick).
 
     Timing: Drake's discrete plant steps before the discrete updates of the same tick, so a
-    reading at tick k sees the state the torque held since tick k - 1 produced. The Context
-    holds the posterior of the last tick; at tick k the estimate is that posterior predicted
-    with the torque applied since then (the ``tau`` input, the controller's held output), then
-    corrected with the reading y_k: ``xhat_{k|k}``, what the controller acts on in the same
-    tick. The periodic update stores it. The covariances follow the time-varying recursion of
-    :func:`~cewrite_drake.numerics.lqr.finite_horizon_kalman`.
+    reading at tick k sees the state the torque held since tick k - 1 produced, and
+    ``model_acceleration`` is the controller's output held since tick k - 1 (the acceleration
+    that torque gives).
 
-    Input ports: ``q_measured`` (n) [rad], ``tau`` (n) the applied torque [N m], ``f_W`` (3) the
-    measured force on the pen [N].
-    Output ports: ``state_estimate`` (2n) [q; v] [rad, rad/s] (this tick's posterior, for the
-    controller); ``disturbance`` (n) d [rad/s^2]; ``covariance`` (9) the posterior covariance,
-    row-major 3 x 3 (every joint's); ``last_estimate`` (2n) the stored posterior of the last
-    tick (for logs: between ticks it is the estimate of the plant's current state, while
-    ``state_estimate`` would predict once more with the torque computed since).
-    Discrete state: the last posterior estimate (3n, joint-major (q_i, v_i, d_i)) and its
-    covariance (9), by default the start posture at rest with an uncertain disturbance.
-    Cache entries: the model plant's Context at the last posterior; the new posterior.
+    Input ports: ``model_acceleration`` (n) [rad/s^2], ``q_measured`` (n) [rad].
+    Output ports: ``state_estimate`` (2n) [q; v] [rad, rad/s] (this tick's posterior);
+    ``last_estimate`` (2n) the posterior of the last tick (for logs).
     """
+    F, H_a, H_y = posterior_matrices(design.A, design.B[:, None], design.C, design.G[:, :, None])
+    K = len(design.G)
+    h = design.period
+    I = np.eye(n)
+    blocks = [(np.kron(F[k], I), np.kron(np.hstack([H_a[k], H_y[k]]), I)) for k in range(K)]
+    # Piece k holds on [(k - 1/2) h, (k + 1/2) h) (tick k inside it, never on a break); past the
+    # last break the trajectory holds its last value (the settled gain).
+    breaks = (np.arange(K + 1) - 0.5) * h
+    blocks.append(blocks[-1])
 
-    def __init__(self, controller_plant, *, period: float, q_initial, noise_std: float, step: float,
-                 bandwidth_hz: float, model_context=None):
-        super().__init__()
-        self._plant = controller_plant
-        n = controller_plant.num_positions()
-        self._n = n
-        self._period = float(period)
-        self._frame_P = controller_plant.GetFrameByName(PEN_TIP_FRAME)
-        self._W = controller_plant.world_frame()
-        self._damping = joint_damping(controller_plant)
-        A, B, C = joint_filter_model(self._period)
-        self._A, self._B, self._C = A, B, C
-        self._r = measurement_variance(noise_std, step)
-        self._V = np.array([[self._r]])
-        self._Wq = process_noise_for_bandwidth(self._period, bandwidth_hz, self._r)
-        self._q_port = self.DeclareVectorInputPort("q_measured", n)
-        self._tau_port = self.DeclareVectorInputPort("tau", n)
-        self._f_port = self.DeclareVectorInputPort("f_W", 3)
-        x0 = np.zeros((n, 3))
-        x0[:, 0] = np.asarray(q_initial, dtype=float)
-        P0 = np.diag([self._r, PRIOR_V_STD**2, PRIOR_D_STD**2])
-        self._x_state = self.DeclareDiscreteState(BasicVector(x0.ravel()))
-        self._P_state = self.DeclareDiscreteState(BasicVector(P0.ravel()))
-        context0 = controller_plant.CreateDefaultContext() if model_context is None else model_context
-        self._plant_context = self.DeclareCacheEntry(
-            description="model plant context at the last posterior",
-            value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(context0.Clone()),
-                                         calc=self._CalcPlantContext),
-            prerequisites_of_calc={self.xd_ticket()},
-        )
-        inputs = {self.xd_ticket()} | {self.input_port_ticket(p.get_index())
-                                       for p in (self._q_port, self._tau_port, self._f_port)}
-        self._posterior = self.DeclareCacheEntry(
-            description="new posterior estimate (n, 3) and covariance (3, 3)",
-            value_producer=ValueProducer(allocate=lambda: AbstractValue.Make((np.zeros((n, 3)), np.zeros((3, 3)))),
-                                         calc=self._CalcPosterior),
-            prerequisites_of_calc=inputs,
-        )
-        self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self.Update)
-        self.DeclareVectorOutputPort("state_estimate", 2 * n, self.CalcEstimate, inputs)
-        self.DeclareVectorOutputPort("disturbance", n, self.CalcDisturbance, inputs)
-        self.DeclareVectorOutputPort("covariance", 9, self.CalcCovariance, inputs)
-        self.DeclareVectorOutputPort("last_estimate", 2 * n, self.CalcLastEstimate, {self.xd_ticket()})
+    def pieces(select):
+        return PiecewisePolynomial.ZeroOrderHold(breaks, [select(b) for b in blocks])
 
-    @property
-    def process_noise(self) -> np.ndarray:
-        """(3, 3) the per-joint process noise of one step."""
-        return self._Wq.copy()
-
-    @property
-    def measurement_variance(self) -> float:
-        """The encoders' variance [rad^2] the filter assumes."""
-        return self._r
-
-    def _last(self, context):
-        x = context.get_discrete_state(self._x_state).get_value().reshape(self._n, 3)
-        P = context.get_discrete_state(self._P_state).get_value().reshape(3, 3)
-        return x, P
-
-    def _CalcPlantContext(self, context, value):
-        x, _ = self._last(context)
-        self._plant.SetPositionsAndVelocities(value.get_mutable_value(), np.concatenate([x[:, 0], x[:, 1]]))
-
-    def _CalcPosterior(self, context, value):
-        x, P = self._last(context)
-        a = self.model_acceleration(self._plant_context.Eval(context), x[:, 1], self._tau_port.Eval(context),
-                                    self._f_port.Eval(context))
-        x_prior = x @ self._A.T + a[:, None] * self._B[None, :]
-        P_prior = self._A @ P @ self._A.T + self._Wq  # the prediction step of finite_horizon_kalman
-        G, P_post = kalman_update_covariance(P_prior, self._C, self._V)
-        innovation = self._q_port.Eval(context) - x_prior[:, 0]
-        value.set_value((x_prior + innovation[:, None] * G[:, 0][None, :], P_post))
-
-    def CalcEstimate(self, context, output):
-        x, _ = self._posterior.Eval(context)
-        output.SetFromVector(np.concatenate([x[:, 0], x[:, 1]]))
-
-    def CalcLastEstimate(self, context, output):
-        x, _ = self._last(context)
-        output.SetFromVector(np.concatenate([x[:, 0], x[:, 1]]))
-
-    def CalcDisturbance(self, context, output):
-        output.SetFromVector(self._posterior.Eval(context)[0][:, 2])
-
-    def CalcCovariance(self, context, output):
-        output.SetFromVector(self._posterior.Eval(context)[1].ravel())
-
-    def model_acceleration(self, plant_context, v, tau, f_W) -> np.ndarray:
-        """(n,) ``M^-1 (tau - C v - b v + tau_g + J_P^T f_W)`` [rad/s^2] at the model context's state."""
-        plant = self._plant
-        M = plant.CalcMassMatrix(plant_context)
-        Cv = plant.CalcBiasTerm(plant_context)
-        tau_g = plant.CalcGravityGeneralizedForces(plant_context)
-        Jv = plant.CalcJacobianTranslationalVelocity(
-            plant_context, JacobianWrtVariable.kV, self._frame_P, np.zeros(3), self._W, self._W)
-        return np.linalg.solve(M, tau - Cv - self._damping * v + tau_g + Jv.T @ f_W)
-
-    def Update(self, context, discrete_state):
-        """Periodic update: keep this tick's posterior for the next."""
-        x, P = self._posterior.Eval(context)
-        discrete_state.set_value(self._x_state, x.ravel())
-        discrete_state.set_value(self._P_state, P.ravel())
-        return EventStatus.Succeeded()
+    filt = TrajectoryLinearSystem(pieces(lambda b: b[0]), pieces(lambda b: b[1]),
+                                  pieces(lambda b: b[0][: 2 * n]), pieces(lambda b: b[1][: 2 * n]), h)
+    filt.configure_default_state(np.concatenate([q_initial, np.zeros(2 * n)]))
+    builder = DiagramBuilder()
+    filt = builder.AddNamedSystem("filter", filt)
+    inputs = builder.AddNamedSystem("inputs", Multiplexer([n, n]))
+    builder.Connect(inputs.get_output_port(), filt.get_input_port())
+    builder.ExportInput(inputs.get_input_port(0), "model_acceleration")
+    builder.ExportInput(inputs.get_input_port(1), "q_measured")
+    return _estimator_diagram(name, builder, filt.get_output_port(), 2 * n, h, np.concatenate([q_initial, np.zeros(n)]))

@@ -26,7 +26,7 @@ from ..base import RobotPorts, add_trajectory_source
 from ..models import add_welded_model
 from .config import KukaRobot
 from .plan import SURFACE_Z, TABLE_XY, WritingPlan
-from .sensing import FiniteDifferenceEstimator, JointEncoders, KalmanEstimator, WristForceSensor
+from .sensing import JointEncoders, WristForceSensor, finite_difference_estimator, joint_kalman_design, kalman_estimator
 from .systems import PEN_BODY, PEN_TIP_FRAME, ImpedanceController, PenTrace, R_WPen_desired, p_PenTip
 
 ARM_URL = "package://cewrite_drake/kuka/iiwa14_pen.urdf"
@@ -146,8 +146,9 @@ def add_systems(builder, plant, scene_graph, models: KukaModels, plan: WritingPl
     Named systems: ``reference`` (Drake's ``TrajectorySource``), ``joint_encoders`` (with its
     ``encoder_noise`` ``RandomSource``), ``wrist_sensor`` (``ft_noise``, ``ft_bias`` sources) and
     its low-pass ``wrist_lowpass`` (Drake's discrete ``LinearSystem``), ``state_estimator``
-    (finite_difference / kalman; ``perfect`` wires the plant's state), ``impedance_controller``,
-    ``actuation_delay`` (Drake's ``DiscreteTimeDelay``, with a delay), ``pen_trace``.
+    (finite_difference / kalman, a Diagram of Drake's C++ systems; ``perfect`` wires the plant's
+    state), ``impedance_controller``, ``actuation_delay`` (Drake's ``DiscreteTimeDelay``, with a
+    delay; with the Kalman filter also ``model_acceleration_delay``), ``pen_trace``.
 
     Returns ``(ports, info)``: the :class:`~cewrite_drake.robots.base.RobotPorts` (logs:
     ``contact_force`` (3) [N], ``in_contact`` (1), ``f_W`` (3) the wrist sensor's reading [N],
@@ -199,7 +200,7 @@ def add_systems(builder, plant, scene_graph, models: KukaModels, plan: WritingPl
     ft_noise = builder.AddNamedSystem("ft_noise", RandomSource(RandomDistribution.kGaussian, 3, period))
     ft_bias = builder.AddNamedSystem("ft_bias", RandomSource(RandomDistribution.kGaussian, 3, BIAS_HOLD_S))
     a = float(np.exp(-2.0 * np.pi * sensors.ft_cutoff_hz * period))
-    lowpass = LinearSystem(a * np.eye(3), (1.0 - a) * np.eye(3), np.eye(3), np.zeros((3, 3)), period)
+    lowpass = LinearSystem(a * np.eye(3), (1.0 - a) * np.eye(3), a * np.eye(3), (1.0 - a) * np.eye(3), period)
     lowpass.configure_default_state([0.0, 0.0, section.pen_force_N])
     lowpass = builder.AddNamedSystem("wrist_lowpass", lowpass)
     builder.Connect(plant.get_reaction_forces_output_port(), wrist.GetInputPort("reaction_forces"))
@@ -210,8 +211,10 @@ def add_systems(builder, plant, scene_graph, models: KukaModels, plan: WritingPl
     f_W = lowpass.get_output_port()
     builder.Connect(f_W, controller.GetInputPort("f_W"))
 
-    # The applied torque: the controller's, after the actuation delay.
+    # The applied torque: the controller's, after the actuation delay (and the model acceleration
+    # the Kalman filter predicts with, after the same delay: the one of the torque applied).
     torque = controller.GetOutputPort("iiwa.torque")
+    accel = controller.GetOutputPort("model_acceleration")
     if section.actuation_delay_s > 0:
         h = plant.time_step()
         steps = int(round(section.actuation_delay_s / h))
@@ -224,23 +227,26 @@ def add_systems(builder, plant, scene_graph, models: KukaModels, plan: WritingPl
         delay = builder.AddNamedSystem("actuation_delay", DiscreteTimeDelay(h, steps, n))
         builder.Connect(torque, delay.get_input_port())
         torque = delay.get_output_port()
+        if section.estimator == "kalman":
+            accel_delay = builder.AddNamedSystem("model_acceleration_delay", DiscreteTimeDelay(h, steps, n))
+            builder.Connect(accel, accel_delay.get_input_port())
+            accel = accel_delay.get_output_port()
     builder.Connect(torque, plant.get_actuation_input_port(iiwa))
 
     # What the controller acts on.
     if section.estimator == "perfect":
         estimate = plant.get_state_output_port(iiwa)
-    elif section.estimator == "finite_difference":
-        estimator = builder.AddNamedSystem(
-            "state_estimator", FiniteDifferenceEstimator(n, period=period, q_initial=q_start))
-        builder.Connect(encoders.GetOutputPort("q_measured"), estimator.GetInputPort("q_measured"))
-        estimate = estimator.GetOutputPort("state_estimate")
     else:
-        estimator = builder.AddNamedSystem("state_estimator", KalmanEstimator(
-            controller_plant, period=period, q_initial=q_start, noise_std=sensors.encoder_noise_rad,
-            step=sensors.encoder_step_rad, bandwidth_hz=section.estimator_bandwidth_hz, model_context=context_model))
+        if section.estimator == "finite_difference":
+            estimator = finite_difference_estimator(n, period=period, q_initial=q_start)
+        else:
+            design = joint_kalman_design(period, noise_std=sensors.encoder_noise_rad, step=sensors.encoder_step_rad,
+                                         bandwidth_hz=section.estimator_bandwidth_hz)
+            estimator = kalman_estimator(n, design, q_initial=q_start)
+        estimator = builder.AddSystem(estimator)
         builder.Connect(encoders.GetOutputPort("q_measured"), estimator.GetInputPort("q_measured"))
-        builder.Connect(torque, estimator.GetInputPort("tau"))
-        builder.Connect(f_W, estimator.GetInputPort("f_W"))
+        if section.estimator == "kalman":
+            builder.Connect(accel, estimator.GetInputPort("model_acceleration"))
         estimate = estimator.GetOutputPort("state_estimate")
     builder.Connect(estimate, controller.GetInputPort("iiwa.state"))
     logged_estimate = estimate if section.estimator == "perfect" else estimator.GetOutputPort("last_estimate")

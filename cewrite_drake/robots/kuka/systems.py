@@ -15,8 +15,6 @@ Notation: monogram (p_WP: position of the pen tip P in the world W; X_WE: pose o
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
@@ -31,25 +29,6 @@ PEN_BODY = "pen"
 p_PenTip = np.array([0.0, 0.0, 0.123])
 #: Desired pen orientation: pen z axis pointing down (world -z), pen x along world x.
 R_WPen_desired = RotationMatrix.MakeXRotation(np.pi)
-
-
-def _rotation_error(R):
-    """Axis-angle vector (3,) of the rotation matrix ``R`` (3, 3) (the log map), angle in [0, pi].
-
-    Plain floats (``math``): this runs every controller step and numpy scalars are slow.
-    """
-    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
-    c = min(max(0.5 * (r00 + r11 + r22 - 1.0), -1.0), 1.0)
-    angle = math.acos(c)
-    s = math.sin(angle)
-    if s > 1e-6:
-        k = 0.5 * angle / s
-        return np.array([k * (r21 - r12), k * (r02 - r20), k * (r10 - r01)])
-    if c > 0:
-        return 0.5 * np.array([r21 - r12, r02 - r20, r10 - r01])  # angle ~ 0: vee((R - R^T) / 2)
-    B = 0.5 * (np.asarray(R) + np.eye(3))  # angle ~ pi: B = a a^T
-    i = int(np.argmax(np.diag(B)))
-    return angle * B[:, i] / math.sqrt(B[i, i])
 
 
 def pen_contact(results, pen_index) -> tuple[np.ndarray, float, bool]:
@@ -116,11 +95,17 @@ class ImpedanceController(LeafSystem):
     ``model_context`` (optional) is a context of it whose parameters (e.g. link masses with an
     error) the controller's model uses.
 
+    Its model also predicts the joint acceleration the torque gives (for the Kalman filter,
+    :func:`.sensing.kalman_estimator`): ``a = M^-1 (tau - C v - b v + tau_g + J_P^T f_W) =
+    M^-1 J^T (F + [0; f_W]) + a_null`` (the terms of tau cancel), one product with the
+    ``M^-1 J^T`` that Lambda needs: the filter evaluates no dynamics of its own.
+
     Input ports: ``iiwa.state`` (14) the state estimate [rad, rad/s], ``x_ref`` (2), ``xdot_ref`` (2),
     ``xddot_ref`` (2), ``K`` (4), ``D`` (4), ``f_W`` (3) the wrist sensor's force on the pen [N].
     Output ports: ``iiwa.torque`` (7) [N m], held between updates (discrete state);
-    ``impedance_force`` (2) F_xy [N] of the same update (the LQR's input u).
-    Discrete state: the torque (7) [N m], the force integral I (1) [N], F_xy (2) [N].
+    ``impedance_force`` (2) F_xy [N] of the same update (the LQR's input u);
+    ``model_acceleration`` (7) a [rad/s^2] of the same update.
+    Discrete state: the torque (7) [N m], the force integral I (1) [N], F_xy (2) [N], a (7) [rad/s^2].
     Cache entry: the controller plant's Context at the measured state (allocated in this
     system's Context, so the system itself holds no mutable state).
     """
@@ -139,7 +124,8 @@ class ImpedanceController(LeafSystem):
         self._period = float(period)
         self._pen_force = float(pen_force)
         self._q0 = np.asarray(q_nominal, dtype=float)
-        self._R_des = R_WPen_desired.matrix()
+        self._R_des = R_WPen_desired
+        self._origin = np.zeros(3)
         self._gains = dict(k_rot=k_rot, d_rot=d_rot, d_z=d_z, k_null=k_null, d_null=d_null)
         self._force_gains = (float(force_kp), float(force_ki), float(force_i_max))
         self._state_port = self.DeclareVectorInputPort("iiwa.state", 2 * n)
@@ -165,11 +151,13 @@ class ImpedanceController(LeafSystem):
         self._torque_state = self.DeclareDiscreteState(n)
         self._integral_state = self.DeclareDiscreteState(1)
         self._force_state = self.DeclareDiscreteState(2)
+        self._accel_state = self.DeclareDiscreteState(n)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self.UpdateTorque)
         # No zero-torque first step: the initial torque is the feedforward (no measurement yet).
         self.DeclareInitializationDiscreteUpdateEvent(self.InitializeTorque)
         self._torque_port = self.DeclareStateOutputPort("iiwa.torque", self._torque_state)
         self.DeclareStateOutputPort("impedance_force", self._force_state)
+        self.DeclareStateOutputPort("model_acceleration", self._accel_state)
 
     def _CalcPlantContext(self, context, value):
         self._plant.SetPositionsAndVelocities(value.get_mutable_value(), self._state_port.Eval(context))
@@ -191,15 +179,17 @@ class ImpedanceController(LeafSystem):
         """The commanded torque (7,) [N m] (see the class doc); arguments as :meth:`command`."""
         return self.command(x, x_ref, xdot_ref, xddot_ref, K, D, f_cmd, plant_context=plant_context)[0]
 
-    def command(self, x, x_ref, xdot_ref, xddot_ref, K, D, f_cmd: float, *, plant_context=None):
-        """``(tau (7,) [N m], F_xy (2,) [N])``: the commanded torque and its impedance force
-        F_xy = K_t e + D_t edot (the LQR's u, see the class doc).
+    def command(self, x, x_ref, xdot_ref, xddot_ref, K, D, f_cmd: float, *, f_W=None, plant_context=None):
+        """``(tau (7,) [N m], F_xy (2,) [N], a (7,) [rad/s^2])``: the commanded torque, its impedance
+        force F_xy = K_t e + D_t edot (the LQR's u) and the joint acceleration the model predicts
+        under tau and the force ``f_W`` (see the class doc).
 
         Args:
             x: (14,) arm state q [rad], v [rad/s].
             x_ref, xdot_ref, xddot_ref: (2,) reference pen tip in the world xy plane [m, m/s, m/s^2].
             K, D: (4,) row-major 2x2 stiffness [N/m] and damping [N s/m].
             f_cmd: the normal force to press the pen down with [N] (:meth:`normal_force_command`).
+            f_W: (3,) the measured force of the environment on the pen [N] (None: zero), for a only.
             plant_context: a context of the controller plant whose positions and velocities are
                 already ``x`` (the system's cache entry), or None to make one here.
         """
@@ -211,56 +201,58 @@ class ImpedanceController(LeafSystem):
         if ctx is None:
             ctx = plant.CreateDefaultContext()
             plant.SetPositionsAndVelocities(ctx, x)
-        X_WP = self._frame_P.CalcPoseInWorld(ctx)
-        J = plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, self._frame_P, np.zeros(3), self._W, self._W)
-        Jdot_v = plant.CalcBiasSpatialAcceleration(
-            ctx, JacobianWrtVariable.kV, self._frame_P, np.zeros(3), self._W, self._W
-        ).get_coeffs()
+        frame, W, o = self._frame_P, self._W, self._origin
+        X_WP = frame.CalcPoseInWorld(ctx)
+        J = plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, frame, o, W, W)
+        Jdot_v = plant.CalcBiasSpatialAcceleration(ctx, JacobianWrtVariable.kV, frame, o, W, W).get_coeffs()
         M = plant.CalcMassMatrix(ctx)
-        Cv = plant.CalcBiasTerm(ctx)
-        tau_g = plant.CalcGravityGeneralizedForces(ctx)
-        Lambda = np.linalg.inv(J @ np.linalg.solve(M, J.T))
+        Minv_Jt = np.linalg.solve(M, J.T)
+        Lambda = np.linalg.inv(J @ Minv_Jt)
         V = J @ v
         p_WP = X_WP.translation()
 
-        e_x = x_ref[0] - p_WP[0], x_ref[1] - p_WP[1]
-        e_v = xdot_ref[0] - V[3], xdot_ref[1] - V[4]
-        F_x = K[0] * e_x[0] + K[1] * e_x[1] + D[0] * e_v[0] + D[1] * e_v[1]
-        F_y = K[2] * e_x[0] + K[3] * e_x[1] + D[2] * e_v[0] + D[3] * e_v[1]
-        F_z = -f_cmd - g["d_z"] * V[5]
-        R_err = self._R_des @ X_WP.rotation().matrix().T
-        a_rot = g["k_rot"] * _rotation_error(R_err) - g["d_rot"] * V[:3]
+        F_xy = (np.reshape(K, (2, 2)) @ (x_ref - p_WP[:2])) + (np.reshape(D, (2, 2)) @ (xdot_ref - V[3:5]))
+        # Orientation error: Drake's axis-angle of R_des R_WP^T (quaternion-based, exact near 0 and pi).
+        aa = self._R_des.multiply(X_WP.rotation().inverse()).ToAngleAxis()
+        a_rot = (g["k_rot"] * aa.angle()) * aa.axis() - g["d_rot"] * V[:3]
         # Null-space posture as an acceleration a_null, projected dynamically consistently:
         # (I - J^T Lambda J M^-1) M a_null = M a_null - J^T Lambda J a_null.
         a_null = g["k_null"] * (self._q0 - q) - g["d_null"] * v
-        a_task = np.array([a_rot[0], a_rot[1], a_rot[2], xddot_ref[0], xddot_ref[1], 0.0]) - Jdot_v - J @ a_null
+        a_task = np.concatenate([a_rot, xddot_ref, (0.0,)]) - Jdot_v - J @ a_null
         F = Lambda @ a_task
-        F[3:] += (F_x, F_y, F_z)
-        return J.T @ F + M @ a_null + Cv + self._damping * v - tau_g, np.array([F_x, F_y])
+        F[3:5] += F_xy
+        F[5] += -f_cmd - g["d_z"] * V[5]
+        tau = J.T @ F + M @ a_null + plant.CalcBiasTerm(ctx) + self._damping * v - plant.CalcGravityGeneralizedForces(ctx)
+        if f_W is not None:
+            F[3:] += f_W
+        return tau, F_xy, Minv_Jt @ F + a_null
 
-    def _command_now(self, context, f_cmd: float):
+    def _command_now(self, context, f_cmd: float, f_W):
         return self.command(
             self._state_port.Eval(context), self._x_port.Eval(context), self._xdot_port.Eval(context),
             self._xddot_port.Eval(context), self._K_port.Eval(context), self._D_port.Eval(context), f_cmd,
-            plant_context=self._plant_context_entry.Eval(context),
+            f_W=f_W, plant_context=self._plant_context_entry.Eval(context),
         )
 
     def UpdateTorque(self, context, discrete_state):
         """Periodic update: one PI step on the measured normal force, then the torque."""
         integral = context.get_discrete_state(self._integral_state).GetAtIndex(0)
-        f_cmd, integral = self.normal_force_command(float(self._f_port.Eval(context)[2]), integral)
-        tau, F_xy = self._command_now(context, f_cmd)
+        f_W = self._f_port.Eval(context)
+        f_cmd, integral = self.normal_force_command(float(f_W[2]), integral)
+        tau, F_xy, a = self._command_now(context, f_cmd, f_W)
         discrete_state.set_value(self._torque_state, tau)
         discrete_state.set_value(self._force_state, F_xy)
+        discrete_state.set_value(self._accel_state, a)
         discrete_state.get_mutable_vector(self._integral_state).SetAtIndex(0, integral)
         return EventStatus.Succeeded()
 
     def InitializeTorque(self, context, discrete_state):
         """Initialization: the feedforward torque with the integral as it is (no force reading yet)."""
         integral = context.get_discrete_state(self._integral_state).GetAtIndex(0)
-        tau, F_xy = self._command_now(context, self._pen_force + integral)
+        tau, F_xy, a = self._command_now(context, self._pen_force + integral, self._f_port.Eval(context))
         discrete_state.set_value(self._torque_state, tau)
         discrete_state.set_value(self._force_state, F_xy)
+        discrete_state.set_value(self._accel_state, a)
         return EventStatus.Succeeded()
 
 
