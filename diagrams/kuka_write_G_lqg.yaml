@@ -3,15 +3,18 @@
 # sensor at the pen mount (0.05 N noise, a per-run bias of 0.05 N per axis, 100 Hz low-pass);
 # the impedance acts on a joint-space Kalman filter (state q, v and a disturbance acceleration,
 # predicting with the arm's dynamics, 25 Hz) and the pen-force regulator on the wrist sensor.
-# Controller, sensors and filter at 500 Hz (the plant steps at 1 kHz): the same tracking as
-# 1 kHz (reports/kuka_lqg.md) at less CPU.
+# Controller, sensors, filter and plant at 500 Hz: the same tracking as a 1 kHz controller, and
+# the same tracking, contact and push response as a 1 kHz plant (reports/kuka_lqg.md, "Plant time
+# step"), at less CPU. Set plant_config.time_step=0.001 for a 1 ms actuation delay.
 #   cewrite simulate kuka_write_G_lqg --out runs/kuka_G_lqg/
 letter:
   shape: GShape
   precision: local-diagonal  # the paper's model: this scenario reproduces its Figs. 13-14
 timing: {settle_s: 0.5, writing_s: 10.0, hold_s: 0.5}
 random_seed: 0
-plant_config: {time_step: 0.001, contact_model: point, discrete_contact_approximation: lagged}
+plant_config: {time_step: 0.002, contact_model: point, discrete_contact_approximation: lagged}
+# Logs on the plant's steps: a log sample at t shows the plant's state as of its last step.
+log_period_s: 0.004
 perturbations:
   - window: [7.4, 7.6]
     direction: normal
