@@ -145,13 +145,14 @@ def add_systems(builder, plant, scene_graph, models: KukaModels, plan: WritingPl
 
     Named systems: ``reference`` (Drake's ``TrajectorySource``), ``joint_encoders`` (with its
     ``encoder_noise`` ``RandomSource``), ``wrist_sensor`` (``ft_noise``, ``ft_bias`` sources) and
-    its low-pass ``wrist_lowpass`` (Drake's discrete ``LinearSystem``), ``state_estimator``
+    its low-pass ``wrist_lowpass`` (Drake's discrete ``LinearSystem``; ``wrist_last_reading`` its
+    last tick's output, for the logs), ``state_estimator``
     (finite_difference / kalman, a Diagram of Drake's C++ systems; ``perfect`` wires the plant's
     state), ``impedance_controller``, ``actuation_delay`` (Drake's ``DiscreteTimeDelay``, with a
     delay; with the Kalman filter also ``model_acceleration_delay``), ``pen_trace``.
 
     Returns ``(ports, info)``: the :class:`~cewrite_drake.robots.base.RobotPorts` (logs:
-    ``contact_force`` (3) [N], ``in_contact`` (1), ``f_W`` (3) the wrist sensor's reading [N],
+    ``contact_force`` (3) [N], ``in_contact`` (1), ``f_W`` (3) the wrist sensor's reading of the last tick [N],
     ``torque`` (7) [N m], ``impedance_force`` (2) [N], ``state_estimate`` (14)) and a dict of facts
     for the metrics (``friction_coefficient``, ``controller_period``, ``plant_time_step``).
     The logged ``state_estimate`` is the estimator's ``last_estimate`` (the one of its last tick).
@@ -191,7 +192,9 @@ def add_systems(builder, plant, scene_graph, models: KukaModels, plan: WritingPl
     builder.Connect(encoder_noise.get_output_port(), encoders.GetInputPort("noise"))
 
     # Wrist F/T sensor: the weld's reaction force, noise, a per-run bias, a first-order low-pass
-    # (its state starts at the set force: the pen starts pressed on the paper).
+    # y_k = a y_{k-1} + (1 - a) u_k that includes this tick's sample (its state y_{k-1} starts at
+    # the set force: the pen starts pressed on the paper). The logs read its twin without the
+    # feedthrough, whose output is the reading of the last tick (the sensor runs at ticks only).
     weld = pen_weld(plant, pen_body)
     wrist = builder.AddNamedSystem("wrist_sensor", WristForceSensor(
         weld.index(), pen, weld.frame_on_child().GetFixedPoseInBodyFrame(),
@@ -200,14 +203,19 @@ def add_systems(builder, plant, scene_graph, models: KukaModels, plan: WritingPl
     ft_noise = builder.AddNamedSystem("ft_noise", RandomSource(RandomDistribution.kGaussian, 3, period))
     ft_bias = builder.AddNamedSystem("ft_bias", RandomSource(RandomDistribution.kGaussian, 3, BIAS_HOLD_S))
     a = float(np.exp(-2.0 * np.pi * sensors.ft_cutoff_hz * period))
-    lowpass = LinearSystem(a * np.eye(3), (1.0 - a) * np.eye(3), a * np.eye(3), (1.0 - a) * np.eye(3), period)
-    lowpass.configure_default_state([0.0, 0.0, section.pen_force_N])
+    lowpass, last_reading = (
+        LinearSystem(a * np.eye(3), (1.0 - a) * np.eye(3), C * np.eye(3), D * np.eye(3), period)
+        for C, D in ((a, 1.0 - a), (1.0, 0.0)))
+    for system in (lowpass, last_reading):
+        system.configure_default_state([0.0, 0.0, section.pen_force_N])
     lowpass = builder.AddNamedSystem("wrist_lowpass", lowpass)
+    last_reading = builder.AddNamedSystem("wrist_last_reading", last_reading)
     builder.Connect(plant.get_reaction_forces_output_port(), wrist.GetInputPort("reaction_forces"))
     builder.Connect(plant.get_body_poses_output_port(), wrist.GetInputPort("body_poses"))
     builder.Connect(ft_noise.get_output_port(), wrist.GetInputPort("noise"))
     builder.Connect(ft_bias.get_output_port(), wrist.GetInputPort("bias"))
     builder.Connect(wrist.GetOutputPort("f_W"), lowpass.get_input_port())
+    builder.Connect(wrist.GetOutputPort("f_W"), last_reading.get_input_port())
     f_W = lowpass.get_output_port()
     builder.Connect(f_W, controller.GetInputPort("f_W"))
 
@@ -258,7 +266,7 @@ def add_systems(builder, plant, scene_graph, models: KukaModels, plan: WritingPl
         model=iiwa, state=plant.get_state_output_port(iiwa), pen_tip=trace.pen_tip_port, q_initial=q_start,
         push_points=[(pen, p_PenTip)],
         logs={"contact_force": trace.contact_force_port, "in_contact": trace.in_contact_port,
-              "f_W": f_W, "torque": controller.GetOutputPort("iiwa.torque"),
+              "f_W": last_reading.get_output_port(), "torque": controller.GetOutputPort("iiwa.torque"),
               "impedance_force": controller.GetOutputPort("impedance_force"), "state_estimate": logged_estimate},
         log_periods={"impedance_force": period},
     )

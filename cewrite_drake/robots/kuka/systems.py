@@ -31,6 +31,11 @@ p_PenTip = np.array([0.0, 0.0, 0.123])
 R_WPen_desired = RotationMatrix.MakeXRotation(np.pi)
 
 
+def _floats(a) -> list:
+    """The entries of a small vector (array or sequence) as Python floats."""
+    return a.tolist() if isinstance(a, np.ndarray) else [float(v) for v in a]
+
+
 def pen_contact(results, pen_index) -> tuple[np.ndarray, float, bool]:
     """The table's push on the pen from Drake's ``ContactResults`` (point contact).
 
@@ -208,24 +213,33 @@ class ImpedanceController(LeafSystem):
         M = plant.CalcMassMatrix(ctx)
         Minv_Jt = np.linalg.solve(M, J.T)
         Lambda = np.linalg.inv(J @ Minv_Jt)
-        V = J @ v
-        p_WP = X_WP.translation()
-
-        F_xy = (np.reshape(K, (2, 2)) @ (x_ref - p_WP[:2])) + (np.reshape(D, (2, 2)) @ (xdot_ref - V[3:5]))
+        # The planar error terms in Python floats: a dozen 2-vector numpy operations cost more
+        # than the arithmetic (this runs every controller tick).
+        V = (J @ v).tolist()
+        px, py, _ = X_WP.translation().tolist()
+        xr, yr = _floats(x_ref)
+        vxr, vyr = _floats(xdot_ref)
+        k0, k1, k2, k3 = _floats(K)
+        d0, d1, d2, d3 = _floats(D)
+        ex, ey, evx, evy = xr - px, yr - py, vxr - V[3], vyr - V[4]
+        F_x = k0 * ex + k1 * ey + d0 * evx + d1 * evy
+        F_y = k2 * ex + k3 * ey + d2 * evx + d3 * evy
         # Orientation error: Drake's axis-angle of R_des R_WP^T (quaternion-based, exact near 0 and pi).
         aa = self._R_des.multiply(X_WP.rotation().inverse()).ToAngleAxis()
-        a_rot = (g["k_rot"] * aa.angle()) * aa.axis() - g["d_rot"] * V[:3]
+        k_rot = g["k_rot"] * aa.angle()
+        ux, uy, uz = aa.axis().tolist()
+        d_rot = g["d_rot"]
+        axx, ayy = _floats(xddot_ref)
         # Null-space posture as an acceleration a_null, projected dynamically consistently:
         # (I - J^T Lambda J M^-1) M a_null = M a_null - J^T Lambda J a_null.
         a_null = g["k_null"] * (self._q0 - q) - g["d_null"] * v
-        a_task = np.concatenate([a_rot, xddot_ref, (0.0,)]) - Jdot_v - J @ a_null
-        F = Lambda @ a_task
-        F[3:5] += F_xy
-        F[5] += -f_cmd - g["d_z"] * V[5]
+        a_task = np.array([k_rot * ux - d_rot * V[0], k_rot * uy - d_rot * V[1], k_rot * uz - d_rot * V[2], axx, ayy, 0.0])
+        F = Lambda @ (a_task - Jdot_v - J @ a_null)
+        F += (0.0, 0.0, 0.0, F_x, F_y, -f_cmd - g["d_z"] * V[5])
         tau = J.T @ F + M @ a_null + plant.CalcBiasTerm(ctx) + self._damping * v - plant.CalcGravityGeneralizedForces(ctx)
         if f_W is not None:
             F[3:] += f_W
-        return tau, F_xy, Minv_Jt @ F + a_null
+        return tau, np.array([F_x, F_y]), Minv_Jt @ F + a_null
 
     def _command_now(self, context, f_cmd: float, f_W):
         return self.command(
