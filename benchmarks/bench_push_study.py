@@ -12,6 +12,13 @@ reference of the identification. Per push: the deviation along the push (metrics
 pushed-minus-unpushed displacement along the push (natural frequency, damping ratio, static
 compliance) against the design loop (``WritingPlan.design_response``).
 
+The fit's input is the external in-plane force on the pen that the wrist F/T sensor measures
+(pushed minus unpushed, along the push; its known 100 Hz low-pass undone): the push plus the
+change of the paper's friction. The push alone is not the force the loop answers: the pen slides
+(mu N = 0.6 N), and a push that turns or slows the sliding velocity turns the Coulomb friction,
+a force against the perturbation that the push-only fit reads as extra damping. The push-only
+fit is reported beside it (``*_push_only``).
+
 Baselines: constant isotropic gains matched on the median stiffness of the learned K_t, and on
 equal control effort (the realised u^T R u of the learned gains under the same pushes, matched by
 log-log interpolation between two constant stiffnesses). The criterion that is not circular:
@@ -33,13 +40,13 @@ from scipy.stats import spearmanr
 from _study import encode_once, load_now, random_pushes, run_all, scratch, table
 from cewrite_drake.files import atomic_write_text
 from cewrite_drake.artifacts import CostModel
-from cewrite_drake.numerics.estimation import identify_second_order
+from cewrite_drake.numerics.estimation import identify_second_order, undo_lowpass
 from cewrite_drake.robots.kuka.plan import letter_to_world
 from cewrite_drake.simulation.runner import plan_scenario
 from cewrite_drake.simulation.scenario import load_scenario
 
 SCENARIO = "kuka_write_G_lqg"
-KEEP = ("time", "pen_tip", "push")
+KEEP = ("time", "pen_tip", "push", "f_W")
 
 
 def push_times(n: int, seed: int) -> np.ndarray:
@@ -64,7 +71,10 @@ def tube_fraction(trace: dict, plan, demos_W: np.ndarray) -> float:
     return float(np.mean(m2 <= 4.0))
 
 
-def identify(pushed: dict, free: dict, t0: float) -> dict:
+def identify(pushed: dict, free: dict, t0: float, lowpass_a: float) -> dict:
+    """Second-order fits of the displacement along the push (pushed minus unpushed, 0.5 s from
+    t0): to the external force the wrist sensor measures (the logged reading of every tick,
+    its low-pass with coefficient ``lowpass_a`` undone) and, ``*_push_only``, to the push alone."""
     t = pushed["time"]
     f = pushed["push"][:, :2]
     during = (t >= t0) & (t < t0 + 0.2)
@@ -72,7 +82,10 @@ def identify(pushed: dict, free: dict, t0: float) -> dict:
     u /= np.linalg.norm(u)
     sel = (t >= t0 - 0.02) & (t <= t0 + 0.5)
     x = (pushed["pen_tip"][sel, :2] - free["pen_tip"][sel, :2]) @ u
-    return identify_second_order(t[sel], x, f[sel] @ u) | {"u": u}
+    # Same seed, same sensor noise and bias: they cancel in the difference.
+    f_ext = (undo_lowpass(pushed["f_W"][:, :2], lowpass_a) - undo_lowpass(free["f_W"][:, :2], lowpass_a))[sel] @ u
+    push_only = identify_second_order(t[sel], x, f[sel] @ u)
+    return identify_second_order(t[sel], x, f_ext) | {f"{k}_push_only": v for k, v in push_only.items()} | {"u": u}
 
 
 def main(argv=None) -> int:
@@ -89,7 +102,11 @@ def main(argv=None) -> int:
         return 2
     t_start, load0 = time.time(), load_now()
     g = encode_once("GShape", scratch())
-    base = ["letter.shape=''", f"letter.artifact={g}", "log_period_s=0.002"]
+    shipped = load_scenario(SCENARIO)
+    period = shipped.robot.controller_period
+    # Logs at every tick: the wrist reading of each tick (for the identification's force).
+    base = ["letter.shape=''", f"letter.artifact={g}", f"log_period_s={period}"]
+    lowpass_a = float(np.exp(-2.0 * np.pi * shipped.robot.sensors.ft_cutoff_hz * period))
     learned_plan = plan_scenario(load_scenario(SCENARIO, base))
     K = learned_plan.gains.K
     k_median = float(np.median(np.trace(K, axis1=1, axis2=2) / 2))
@@ -154,11 +171,13 @@ def main(argv=None) -> int:
                    "deviation_along_push_mm": p["deviation_along_push_mm"],
                    "stiffness_along_push_N_per_m": p["stiffness_along_push"]}
             if name == "learned" and free is not None:
-                ident = identify(r["trace"], free, float(t0))
+                ident = identify(r["trace"], free, float(t0), lowpass_a)
                 design = learned_plan.design_response(float(t0) + 0.1, ident["u"])
                 row.update({"identified_omega_rad_per_s": ident["omega_rad_per_s"],
                             "identified_damping_ratio": ident["damping_ratio"],
                             "identified_stiffness_N_per_m": 1.0 / ident["static_gain"],
+                            "identified_omega_rad_per_s_push_only": ident["omega_rad_per_s_push_only"],
+                            "identified_damping_ratio_push_only": ident["damping_ratio_push_only"],
                             "design_omega_rad_per_s": design["omega_rad_per_s"],
                             "design_damping_ratio": design["damping_ratio"],
                             "design_mass_kg": design["mass_kg"]})
@@ -179,6 +198,10 @@ def main(argv=None) -> int:
         [rel(r["identified_damping_ratio"], r["design_damping_ratio"]) for r in ident_rows]))
     summary["identified_vs_design_omega_median_rel_error"] = float(np.median(
         [rel(r["identified_omega_rad_per_s"], r["design_omega_rad_per_s"]) for r in ident_rows]))
+    summary["identified_vs_design_damping_ratio_median_rel_error_push_only"] = float(np.median(
+        [rel(r["identified_damping_ratio_push_only"], r["design_damping_ratio"]) for r in ident_rows]))
+    summary["identified_vs_design_omega_median_rel_error_push_only"] = float(np.median(
+        [rel(r["identified_omega_rad_per_s_push_only"], r["design_omega_rad_per_s"]) for r in ident_rows]))
     summary["identified_vs_learned_stiffness_median_rel_error"] = float(np.median(
         [rel(r["identified_stiffness_N_per_m"], r["stiffness_along_push_N_per_m"]) for r in ident_rows]))
     for direction in ("normal", "tangent"):
@@ -187,6 +210,8 @@ def main(argv=None) -> int:
         summary[f"design_damping_ratio_median_{direction}"] = float(np.median([r["design_damping_ratio"] for r in sel]))
         summary[f"damping_ratio_median_rel_error_{direction}"] = float(np.median(
             [rel(r["identified_damping_ratio"], r["design_damping_ratio"]) for r in sel]))
+        summary[f"damping_ratio_median_rel_error_{direction}_push_only"] = float(np.median(
+            [rel(r["identified_damping_ratio_push_only"], r["design_damping_ratio"]) for r in sel]))
         summary[f"omega_median_rel_error_{direction}"] = float(np.median(
             [rel(r["identified_omega_rad_per_s"], r["design_omega_rad_per_s"]) for r in sel]))
     # Tangent / normal stiffness ratio: measured (identified static stiffness) vs learned, per (seed, time).
@@ -232,7 +257,9 @@ def write_report(args, out) -> None:
              f"`python benchmarks/bench_push_study.py --pushes {args.pushes} --seeds {args.seeds} --magnitude "
              f"{args.magnitude:g} --tube-pushes {args.tube_pushes}` on `kuka_write_G_lqg` (encoders, wrist F/T, "
              f"Kalman filter, apparent-mass LQR at 500 Hz): {args.pushes} push times x (normal, tangent) x {args.seeds} "
-             f"seeds, {args.magnitude:g} N for 0.2 s.", ""]
+             f"seeds, {args.magnitude:g} N for 0.2 s. The identification's input is the external in-plane force "
+             "the wrist sensor measures (push + the change of the paper's friction; its low-pass undone); "
+             "`*_push_only` fits the same displacement to the push alone (friction unmodelled).", ""]
     keys = [k for k in s if k != "tube"]
     lines += [table([[k, v if not isinstance(v, list) else ", ".join(f"{x:.4g}" for x in v)] for k, v in
                      ((k, s[k]) for k in keys)], ["quantity", "value"]), ""]
@@ -243,7 +270,7 @@ def write_report(args, out) -> None:
     lines += ["## Per push (learned gains)", ""]
     cols = ["seed", "direction", "t0", "deviation_along_push_mm", "stiffness_along_push_N_per_m",
             "identified_stiffness_N_per_m", "identified_omega_rad_per_s", "design_omega_rad_per_s",
-            "identified_damping_ratio", "design_damping_ratio"]
+            "identified_damping_ratio", "identified_damping_ratio_push_only", "design_damping_ratio"]
     lines += [table([[r.get(c) for c in cols] for r in out["pushes"] if r["gains"] == "learned"], cols), ""]
     if out["errors"]:
         lines += ["Diverged runs:", ""] + [f"- {e['case']}: {e['error']}" for e in out["errors"]] + [""]

@@ -11,7 +11,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, RandomSource
 
 from cewrite_drake.cli import main as cli_main
-from cewrite_drake.numerics.estimation import identify_second_order, settled_kalman_gains
+from cewrite_drake.numerics.estimation import identify_second_order, settled_kalman_gains, undo_lowpass
 from cewrite_drake.numerics.lqr import finite_horizon_kalman
 from cewrite_drake.numerics.signals import high_frequency_rms, pen_force_metrics, realised_cost
 from cewrite_drake.robots.kuka.config import KukaSensors
@@ -177,6 +177,47 @@ def test_identify_second_order_recovers_a_known_system():
         assert r["omega_rad_per_s"] == pytest.approx(omega, rel=1e-4)
         assert r["damping_ratio"] == pytest.approx(zeta, rel=1e-4)
         assert r["static_gain"] == pytest.approx(1 / k, rel=1e-3)
+
+
+def test_friction_biases_the_push_only_fit_and_the_measured_force_removes_it():
+    # Closed form: a pen sliding along x at v0 under the loop m e'' + c e' + k e = f_push + f_fric,
+    # pushed along y; Coulomb friction mu N against the total sliding velocity has the y part
+    # -mu N e' / |(v0, e')|, a damping the loop does not have. Fitted to the push alone the
+    # damping ratio comes out high; fitted to the net external force (push + friction, what a
+    # wrist F/T sensor measures) it is the loop's own.
+    m, zeta, omega, muN, v0 = 0.4, 0.7, 60.0, 0.6, 0.04
+    k, c = m * omega**2, 2 * zeta * omega * m
+    dt, sub = 1e-3, 20
+    t = np.arange(0, 0.5, dt)
+    push = np.where((t >= 0.02) & (t < 0.22), 6.0, 0.0)
+    e = de = 0.0
+    xs, fr = [], []
+    for f in push:
+        xs.append(e)
+        f_fric = 0.0
+        for _ in range(sub):  # fine semi-implicit Euler within the sample
+            f_fric = -muN * de / np.hypot(v0, de)
+            de += (f + f_fric - c * de - k * e) / m * (dt / sub)
+            e += de * (dt / sub)
+        fr.append(f_fric)
+    xs, fr = np.array(xs), np.array(fr)
+    push_only = identify_second_order(t, xs, push)
+    net = identify_second_order(t, xs, push + fr)
+    assert push_only["damping_ratio"] > 1.15 * zeta
+    assert net["damping_ratio"] == pytest.approx(zeta, rel=0.03)
+    assert net["omega_rad_per_s"] == pytest.approx(omega, rel=0.03)
+
+
+def test_undo_lowpass_recovers_the_filtered_signal():
+    u = np.random.default_rng(5).normal(size=(200, 3))
+    a = np.exp(-2 * np.pi * 100 * 0.002)
+    y = np.empty_like(u)
+    y[0] = u[0]
+    for i in range(1, len(u)):
+        y[i] = a * y[i - 1] + (1 - a) * u[i]
+    np.testing.assert_allclose(undo_lowpass(y, a), u, rtol=1e-9, atol=1e-9)
+    with pytest.raises(ValueError):
+        undo_lowpass(y, 1.0)
 
 
 def test_shared_signal_metrics_against_closed_forms():

@@ -9,7 +9,8 @@
   (:func:`~cewrite_drake.numerics.lqr.finite_horizon_kalman`), and :func:`posterior_matrices`,
   the linear map (last posterior, known input, measurement) -> new posterior of each step.
 * :func:`identify_second_order`: natural frequency and damping ratio of a sampled response to a
-  known force (least squares on a discrete second-order model).
+  known force (least squares on a discrete second-order model); :func:`undo_lowpass`: the input
+  of a first-order low-pass from its output (a sensor's raw reading from its filtered one).
 
 The time-varying Kalman recursion itself is :func:`cewrite_drake.numerics.lqr.finite_horizon_kalman`
 (beside the Riccati recursion it is the dual of).
@@ -140,3 +141,14 @@ def identify_second_order(t, x, f) -> dict:
     scale = float(np.sqrt(np.mean(x**2)))
     return {"omega_rad_per_s": omega, "damping_ratio": zeta, "static_gain": gain,
             "fit_rms": float(np.sqrt(np.mean(residual**2)) / scale) if scale > 0 else float("nan")}
+
+
+def undo_lowpass(y, a: float) -> np.ndarray:
+    """The input u (N, ...) of the discrete low-pass ``y_k = a y_{k-1} + (1 - a) u_k`` from its
+    output ``y`` (N, ...) sampled at every step: ``u_k = (y_k - a y_{k-1}) / (1 - a)`` (u_0 = y_0)."""
+    y = np.asarray(y, dtype=float)
+    if not 0.0 <= a < 1.0:
+        raise ValueError(f"the low-pass coefficient must be in [0, 1), got {a}")
+    u = y.copy()
+    u[1:] = (y[1:] - a * y[:-1]) / (1.0 - a)
+    return u
