@@ -121,6 +121,8 @@ def main(argv=None) -> int:
             "cost_kalman_over_perfect": ratio_table(by_seed, "kalman", "perfect", "realised_cost_per_s"),
             "cost_kalman_over_finite_difference": ratio_table(by_seed, "kalman", "finite_difference", "realised_cost_per_s"),
             "cost_finite_difference_over_perfect": ratio_table(by_seed, "finite_difference", "perfect", "realised_cost_per_s"),
+            # The floor of kalman / finite_difference: no estimator beats the exact state.
+            "cost_perfect_over_finite_difference": ratio_table(by_seed, "perfect", "finite_difference", "realised_cost_per_s"),
             "chatter_finite_difference_over_kalman": ratio_table(by_seed, "finite_difference", "kalman", "force_chatter_N"),
             "tracking_kalman_over_perfect": ratio_table(by_seed, "kalman", "perfect", "tracking_rmse_mm"),
             "contour_kalman_over_perfect": ratio_table(by_seed, "kalman", "perfect", "contour_rmse_mm"),
@@ -170,6 +172,11 @@ def write_report(args, out) -> None:
         rows = [[est] + [level["medians"][est][k] for k in KEYS] for est in ESTIMATORS]
         lines += [table(rows, ["estimator"] + list(KEYS)), ""]
         lines += [table([[k, v] for k, v in level["ratios"].items()], ["ratio (median over seeds)", "value"]), ""]
+        r = level["ratios"]
+        lines += [f"No estimator costs less than the exact state, so kalman / finite_difference cannot go below "
+                  f"perfect / finite_difference = {r['cost_perfect_over_finite_difference']:.3g} here; the filter sits "
+                  f"at {r['cost_kalman_over_perfect']:.3g} x perfect, {r['cost_kalman_over_finite_difference']:.3g} x "
+                  "finite differences.", ""]
     lines += ["## Filter bandwidth (encoder noise %g rad, %d seeds)" % (args.noise[0], args.sweep_seeds), ""]
     rows = [[float(bw)] + list(v.values()) for bw, v in out["bandwidth_sweep"].items()]
     if rows:

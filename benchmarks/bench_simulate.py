@@ -13,6 +13,7 @@ figures reports/kuka_*.png and reports/kuka_results.md from these numbers.
 from __future__ import annotations
 
 import argparse
+import copy
 import cProfile
 import dataclasses
 import io
@@ -57,8 +58,14 @@ def encode_once(shape: str, folder: Path, precision: str) -> str:
 
 def scenario(name: str, artifacts: dict, *, writing_s: float | None = None, perturbations=None, **robot):
     """The shipped scenario ``name`` on the encoded ``artifacts`` (shape -> path), no recording;
-    optionally its writing time, its pushes and ``robot`` fields changed."""
+    optionally its writing time, its pushes and ``robot`` fields changed (a controller faster
+    than the plant's step steps the plant at the controller's period)."""
     s = load_scenario(name)
+    period = robot.get("controller_period")
+    if period is not None and period < s.plant_config.time_step:
+        plant_config = copy.copy(s.plant_config)
+        plant_config.time_step = period
+        s = dataclasses.replace(s, plant_config=plant_config)
     weights = s.robot.weights_from
     if weights.shape:
         weights = LetterSource(artifact=artifacts[weights.shape])

@@ -89,7 +89,7 @@ class KukaRobot:
             the LQR is designed at this step.
         estimator: what the controller acts on: ``perfect`` (the plant's exact q, v),
             ``finite_difference`` (encoder positions, velocity by backward difference) or
-            ``kalman`` (the joint Kalman filter on the encoders, :class:`KalmanEstimator`).
+            ``kalman`` (the joint Kalman filter on the encoders, :func:`~.sensing.kalman_estimator`).
         estimator_bandwidth_hz: bandwidth of the Kalman filter's disturbance model [Hz].
         sensors: encoder and force/torque sensor levels.
         model_mass_error: relative error of every link mass in the controller's model (0.1:
