@@ -20,14 +20,15 @@ from cewrite_drake.simulation.runner import run
 from cewrite_drake.simulation.scenario import Push, load_scenario
 
 
-def encode_once(shape: str, folder: Path) -> str:
-    """The cost model of a LASA shape (default settings, seed 0), encoded once into ``folder``."""
+def encode_once(shape: str, folder: Path, precision: str = "local-diagonal") -> str:
+    """The cost model of a LASA shape (seed 0, the ``precision`` model: by default the paper's,
+    which the shipped KUKA scenarios name), encoded once into ``folder``."""
     from cewrite_drake.learning.data import load_lasa
     from cewrite_drake.learning.encode import EncodeSettings, encode
 
-    path = Path(folder) / f"{shape}.npz"
+    path = Path(folder) / f"{shape}_{precision}.npz"
     if not path.exists():
-        encode(load_lasa(shape), EncodeSettings(seed=0)).save(path)
+        encode(load_lasa(shape), EncodeSettings(seed=0, precision=precision)).save(path)
     return str(path)
 
 

@@ -75,7 +75,7 @@ def main(argv=None) -> int:
               "non-negative noise", file=sys.stderr)
         return 2
     t0, load0 = time.time(), load_now()
-    g = encode_once("GShape", scratch())
+    g = encode_once("GShape", scratch(), load_scenario("kuka_write_G_lqg").letter.precision)
     step = args.plant_step
     if step is None:
         step = min(load_scenario("kuka_write_G_lqg").plant_config.time_step, args.period)

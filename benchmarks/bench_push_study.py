@@ -13,8 +13,8 @@ pushed-minus-unpushed displacement along the push (natural frequency, damping ra
 compliance) against the design loop (``WritingPlan.design_response``).
 
 The fit's input is the external in-plane force on the pen that the wrist F/T sensor measures
-(pushed minus unpushed, along the push; its known 100 Hz low-pass undone): the push plus the
-change of the paper's friction. The push alone is not the force the loop answers: the pen slides
+(pushed minus unpushed, along the push; its known 100 Hz low-pass undone, the pen's own
+inertia m_pen x'' added): the push plus the change of the paper's friction. The push alone is not the force the loop answers: the pen slides
 (mu N = 0.6 N), and a push that turns or slows the sliding velocity turns the Coulomb friction,
 a force against the perturbation that the push-only fit reads as extra damping. The push-only
 fit is reported beside it (``*_push_only``).
@@ -42,6 +42,8 @@ from cewrite_drake.files import atomic_write_text
 from cewrite_drake.artifacts import CostModel
 from cewrite_drake.numerics.estimation import identify_second_order, undo_lowpass
 from cewrite_drake.robots.kuka.plan import letter_to_world
+from cewrite_drake.robots.kuka.station import make_controller_plant
+from cewrite_drake.robots.kuka.systems import PEN_BODY
 from cewrite_drake.simulation.runner import plan_scenario
 from cewrite_drake.simulation.scenario import load_scenario
 
@@ -71,10 +73,12 @@ def tube_fraction(trace: dict, plan, demos_W: np.ndarray) -> float:
     return float(np.mean(m2 <= 4.0))
 
 
-def identify(pushed: dict, free: dict, t0: float, lowpass_a: float) -> dict:
+def identify(pushed: dict, free: dict, t0: float, lowpass_a: float, pen_mass: float) -> dict:
     """Second-order fits of the displacement along the push (pushed minus unpushed, 0.5 s from
     t0): to the external force the wrist sensor measures (the logged reading of every tick,
-    its low-pass with coefficient ``lowpass_a`` undone) and, ``*_push_only``, to the push alone."""
+    its low-pass with coefficient ``lowpass_a`` undone, plus the pen's own inertial force
+    ``pen_mass`` x'' that a sensor between wrist and pen does not see: the pen is part of the
+    tool whose mass the design has) and, ``*_push_only``, to the push alone."""
     t = pushed["time"]
     f = pushed["push"][:, :2]
     during = (t >= t0) & (t < t0 + 0.2)
@@ -84,6 +88,7 @@ def identify(pushed: dict, free: dict, t0: float, lowpass_a: float) -> dict:
     x = (pushed["pen_tip"][sel, :2] - free["pen_tip"][sel, :2]) @ u
     # Same seed, same sensor noise and bias: they cancel in the difference.
     f_ext = (undo_lowpass(pushed["f_W"][:, :2], lowpass_a) - undo_lowpass(free["f_W"][:, :2], lowpass_a))[sel] @ u
+    f_ext = f_ext + pen_mass * np.gradient(np.gradient(x, t[sel]), t[sel])
     push_only = identify_second_order(t[sel], x, f[sel] @ u)
     return identify_second_order(t[sel], x, f_ext) | {f"{k}_push_only": v for k, v in push_only.items()} | {"u": u}
 
@@ -101,12 +106,13 @@ def main(argv=None) -> int:
         print("error: need --pushes >= 2, --seeds >= 1, --workers >= 1, --magnitude > 0, --tube-pushes >= 0", file=sys.stderr)
         return 2
     t_start, load0 = time.time(), load_now()
-    g = encode_once("GShape", scratch())
+    g = encode_once("GShape", scratch(), load_scenario(SCENARIO).letter.precision)
     shipped = load_scenario(SCENARIO)
     period = shipped.robot.controller_period
     # Logs at every tick: the wrist reading of each tick (for the identification's force).
     base = ["letter.shape=''", f"letter.artifact={g}", f"log_period_s={period}"]
     lowpass_a = float(np.exp(-2.0 * np.pi * shipped.robot.sensors.ft_cutoff_hz * period))
+    pen_mass = make_controller_plant().GetBodyByName(PEN_BODY).default_mass()
     learned_plan = plan_scenario(load_scenario(SCENARIO, base))
     K = learned_plan.gains.K
     k_median = float(np.median(np.trace(K, axis1=1, axis2=2) / 2))
@@ -171,7 +177,7 @@ def main(argv=None) -> int:
                    "deviation_along_push_mm": p["deviation_along_push_mm"],
                    "stiffness_along_push_N_per_m": p["stiffness_along_push"]}
             if name == "learned" and free is not None:
-                ident = identify(r["trace"], free, float(t0), lowpass_a)
+                ident = identify(r["trace"], free, float(t0), lowpass_a, pen_mass)
                 design = learned_plan.design_response(float(t0) + 0.1, ident["u"])
                 row.update({"identified_omega_rad_per_s": ident["omega_rad_per_s"],
                             "identified_damping_ratio": ident["damping_ratio"],
