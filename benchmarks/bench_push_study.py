@@ -40,7 +40,7 @@ from scipy.stats import spearmanr
 from _study import encode_once, load_now, random_pushes, run_all, scratch, table
 from cewrite_drake.files import atomic_write_text
 from cewrite_drake.artifacts import CostModel
-from cewrite_drake.numerics.estimation import identify_second_order, undo_lowpass
+from cewrite_drake.robots.kuka.metrics import push_response_fit
 from cewrite_drake.robots.kuka.plan import letter_to_world
 from cewrite_drake.robots.kuka.station import make_controller_plant
 from cewrite_drake.robots.kuka.systems import PEN_BODY
@@ -71,26 +71,6 @@ def tube_fraction(trace: dict, plan, demos_W: np.ndarray) -> float:
     e = trace["pen_tip"][w, :2] - mu[idx]
     m2 = np.einsum("ni,nij,nj->n", e, np.linalg.inv(cov[idx]), e)
     return float(np.mean(m2 <= 4.0))
-
-
-def identify(pushed: dict, free: dict, t0: float, lowpass_a: float, pen_mass: float) -> dict:
-    """Second-order fits of the displacement along the push (pushed minus unpushed, 0.5 s from
-    t0): to the external force the wrist sensor measures (the logged reading of every tick,
-    its low-pass with coefficient ``lowpass_a`` undone, plus the pen's own inertial force
-    ``pen_mass`` x'' that a sensor between wrist and pen does not see: the pen is part of the
-    tool whose mass the design has) and, ``*_push_only``, to the push alone."""
-    t = pushed["time"]
-    f = pushed["push"][:, :2]
-    during = (t >= t0) & (t < t0 + 0.2)
-    u = f[during].mean(axis=0)
-    u /= np.linalg.norm(u)
-    sel = (t >= t0 - 0.02) & (t <= t0 + 0.5)
-    x = (pushed["pen_tip"][sel, :2] - free["pen_tip"][sel, :2]) @ u
-    # Same seed, same sensor noise and bias: they cancel in the difference.
-    f_ext = (undo_lowpass(pushed["f_W"][:, :2], lowpass_a) - undo_lowpass(free["f_W"][:, :2], lowpass_a))[sel] @ u
-    f_ext = f_ext + pen_mass * np.gradient(np.gradient(x, t[sel]), t[sel])
-    push_only = identify_second_order(t[sel], x, f[sel] @ u)
-    return identify_second_order(t[sel], x, f_ext) | {f"{k}_push_only": v for k, v in push_only.items()} | {"u": u}
 
 
 def main(argv=None) -> int:
@@ -177,7 +157,7 @@ def main(argv=None) -> int:
                    "deviation_along_push_mm": p["deviation_along_push_mm"],
                    "stiffness_along_push_N_per_m": p["stiffness_along_push"]}
             if name == "learned" and free is not None:
-                ident = identify(r["trace"], free, float(t0), lowpass_a, pen_mass)
+                ident = push_response_fit(r["trace"], free, float(t0), lowpass_a=lowpass_a, pen_mass=pen_mass)
                 design = learned_plan.design_response(float(t0) + 0.1, ident["u"])
                 row.update({"identified_omega_rad_per_s": ident["omega_rad_per_s"],
                             "identified_damping_ratio": ident["damping_ratio"],

@@ -16,13 +16,14 @@ from cewrite_drake.numerics.lqr import finite_horizon_kalman
 from cewrite_drake.numerics.signals import high_frequency_rms, pen_force_metrics, realised_cost
 from cewrite_drake.robots.kuka.config import KukaSensors
 from cewrite_drake.robots.kuka.design import apparent_mass
+from cewrite_drake.robots.kuka.metrics import push_response_fit
 from cewrite_drake.robots.kuka.plan import SURFACE_Z
 from cewrite_drake.numerics.lqr import kalman_update_covariance
 from cewrite_drake.robots.kuka.sensing import (
     JointEncoders, finite_difference_estimator, joint_kalman_design, kalman_estimator,
 )
 from cewrite_drake.robots.kuka.station import make_controller_plant, solve_pen_pose
-from cewrite_drake.robots.kuka.systems import PEN_TIP_FRAME
+from cewrite_drake.robots.kuka.systems import PEN_BODY, PEN_TIP_FRAME
 from cewrite_drake.simulation.metrics import deviation_along_push
 from cewrite_drake.simulation.runner import run
 from cewrite_drake.simulation.scenario import Push
@@ -273,24 +274,24 @@ def test_kalman_beats_the_encoders_and_finite_differences(lqg_runs):
 
 def test_push_identification_matches_the_design_loop(kuka_scenario):
     # Item 1 on a short horizon: an 8 N normal push at one point of G; the identified natural
-    # frequency and damping ratio of the deviation along the push (pushed minus unpushed run)
-    # against the apparent-mass design (the full study is benchmarks/bench_push_study.py).
+    # frequency and damping ratio of the deviation along the push (pushed minus unpushed run,
+    # against the external force the wrist sensor measures) against the apparent-mass design
+    # (the full study is benchmarks/bench_push_study.py); fitted to the push alone the
+    # paper's friction reads as extra damping.
     push = Push(window=[1.0, 1.2], direction="normal", magnitude_N=8.0)
     scenario, plan = kuka_scenario(settle_s=0.3, writing_s=1.5, hold_s=0.0)
-    scenario = dataclasses.replace(scenario, log_period_s=0.001)
+    period = scenario.robot.controller_period
+    scenario = dataclasses.replace(scenario, log_period_s=period)
     free = run(scenario, plan=plan)
     pushed = run(dataclasses.replace(scenario, perturbations=[push]), plan=plan)
-    t = pushed.trace["time"]
-    f = pushed.trace["push"][:, :2]
-    u = f[(t >= 1.0) & (t < 1.2)].mean(axis=0)
-    u /= np.linalg.norm(u)
-    sel = (t >= 0.98) & (t <= 1.5)
-    x = (pushed.trace["pen_tip"][:, :2] - free.trace["pen_tip"][:, :2])[sel] @ u
-    ident = identify_second_order(t[sel], x, f[sel] @ u)
-    design = plan.design_response(1.1, u)
-    assert ident["omega_rad_per_s"] == pytest.approx(design["omega_rad_per_s"], rel=0.15)
-    assert ident["damping_ratio"] == pytest.approx(design["damping_ratio"], rel=0.25)
-    assert ident["static_gain"] == pytest.approx(1 / design["stiffness_N_per_m"], rel=0.1)
+    a = np.exp(-2 * np.pi * scenario.robot.sensors.ft_cutoff_hz * period)
+    pen_mass = make_controller_plant().GetBodyByName(PEN_BODY).default_mass()
+    ident = push_response_fit(pushed.trace, free.trace, 1.0, lowpass_a=a, pen_mass=pen_mass)
+    design = plan.design_response(1.1, ident["u"])
+    assert ident["omega_rad_per_s"] == pytest.approx(design["omega_rad_per_s"], rel=0.1)
+    assert ident["damping_ratio"] == pytest.approx(design["damping_ratio"], rel=0.1)
+    assert ident["static_gain"] == pytest.approx(1 / design["stiffness_N_per_m"], rel=0.05)
+    assert ident["damping_ratio_push_only"] > ident["damping_ratio"]
 
 
 BAD = {
