@@ -90,20 +90,15 @@ def main(argv=None) -> int:
                                                           f"robot.sensors.encoder_noise_rad={noise}"],
                               random_pushes(seed, args.pushes), ()))
                 keys.append(("levels", noise, seed, est))
-    for bw in args.bandwidths:
-        for seed in range(args.sweep_seeds):
-            cases.append(("kuka_write_G_lqg", base + [f"random_seed={seed}", "robot.estimator=kalman",
-                                                      f"robot.estimator_bandwidth_hz={bw}",
+    # The Kalman variants at the first noise level: the bandwidth sweep and the plant-step control.
+    variants = [("sweep", bw, args.sweep_seeds, f"robot.estimator_bandwidth_hz={bw}") for bw in args.bandwidths]
+    variants += [("steps", h, args.step_seeds, f"plant_config.time_step={h}") for h in args.plant_steps]
+    for kind, x, n_seeds, override in variants:
+        for seed in range(n_seeds):
+            cases.append(("kuka_write_G_lqg", base + [f"random_seed={seed}", "robot.estimator=kalman", override,
                                                       f"robot.sensors.encoder_noise_rad={args.noise[0]}"],
                           random_pushes(seed, args.pushes), ()))
-            keys.append(("sweep", bw, seed, "kalman"))
-    for h in args.plant_steps:
-        for seed in range(args.step_seeds):
-            cases.append(("kuka_write_G_lqg", base + [f"random_seed={seed}", "robot.estimator=kalman",
-                                                      f"plant_config.time_step={h}",
-                                                      f"robot.sensors.encoder_noise_rad={args.noise[0]}"],
-                          random_pushes(seed, args.pushes), ()))
-            keys.append(("steps", h, seed, "kalman"))
+            keys.append((kind, x, seed, "kalman"))
     results = run_all(cases, args.workers)
     levels, sweep, steps, errors = {}, {}, {}, []
     for key, res in zip(keys, results):
