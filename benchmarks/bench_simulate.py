@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from _study import encode_once
 from cewrite_drake.files import atomic_write_text
 from cewrite_drake.learning.letters import LetterSource
 from cewrite_drake.numerics.lqr import double_integrator, finite_horizon_lqr, tool_cost
@@ -44,16 +45,6 @@ def bench_lqr(repeats: int = 20) -> dict:
         finite_horizon_lqr(A, B, Q, 1e-2 * np.eye(2), Q[-1])
         times.append(time.perf_counter() - t0)
     return {"T": 1000, "n": 4, "best_ms": 1000 * min(times), "median_ms": 1000 * float(np.median(times)), "target_ms": 50}
-
-
-def encode_once(shape: str, folder: Path, precision: str) -> str:
-    from cewrite_drake.learning.data import load_lasa
-    from cewrite_drake.learning.encode import EncodeSettings, encode
-
-    path = folder / f"{shape}.npz"
-    if not path.exists():
-        encode(load_lasa(shape), EncodeSettings(seed=0, precision=precision)).save(path)
-    return str(path)
 
 
 def scenario(name: str, artifacts: dict, *, writing_s: float | None = None, perturbations=None, **robot):
