@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from cewrite_drake.files import atomic_write_text
 from cewrite_drake.simulation.metrics import json_safe
 from cewrite_drake.simulation.runner import run
 from cewrite_drake.simulation.scenario import Push, load_scenario
@@ -92,3 +93,13 @@ def scratch() -> Path:
 
 def load_now() -> float:
     return os.getloadavg()[0]
+
+
+def finish_report(path, lines: list[str], out: dict) -> None:
+    """Write a study's markdown ``lines`` to ``path`` (atomically), ending with the runs that
+    diverged (``out["errors"]``) and the machine's load at the start and the wall time."""
+    if out["errors"]:
+        lines = lines + ["Diverged runs:", ""] + [f"- {e['case']}: {e['error']}" for e in out["errors"]] + [""]
+    lines = lines + [f"Load average at start {out['machine']['load_average_1min_at_start']:.2f}; "
+                     f"wall {out['wall_seconds']:.0f} s.", ""]
+    atomic_write_text(path, "\n".join(lines))

@@ -26,8 +26,7 @@ import time
 
 import numpy as np
 
-from _study import encode_once, load_now, random_pushes, run_all, scratch, table
-from cewrite_drake.files import atomic_write_text
+from _study import encode_once, load_now, random_pushes, run_all, scratch, table, finish_report
 from cewrite_drake.simulation.scenario import load_scenario
 
 ESTIMATORS = ("perfect", "finite_difference", "kalman")
@@ -186,10 +185,7 @@ def write_report(args, out) -> None:
             if float(h) != h0:
                 rows.append([f"{float(h):g} / {h0:g}"] + [v["ratios_to_first"][k] for k in STEP_KEYS])
         lines += [table(rows, ["plant step"] + list(STEP_KEYS)), ""]
-    if out["errors"]:
-        lines += ["Diverged runs:", ""] + [f"- {e['case']}: {e['error']}" for e in out["errors"]] + [""]
-    lines += [f"Load average at start {out['machine']['load_average_1min_at_start']:.2f}; wall {out['wall_seconds']:.0f} s.", ""]
-    atomic_write_text(args.report, "\n".join(lines))
+    finish_report(args.report, lines, out)
 
 
 if __name__ == "__main__":

@@ -37,8 +37,7 @@ import time
 import numpy as np
 from scipy.stats import spearmanr
 
-from _study import encode_once, load_now, random_pushes, run_all, scratch, table
-from cewrite_drake.files import atomic_write_text
+from _study import encode_once, load_now, random_pushes, run_all, scratch, table, finish_report
 from cewrite_drake.artifacts import CostModel
 from cewrite_drake.robots.kuka.metrics import push_response_fit
 from cewrite_drake.robots.kuka.plan import letter_to_world
@@ -258,10 +257,7 @@ def write_report(args, out) -> None:
             "identified_stiffness_N_per_m", "identified_omega_rad_per_s", "design_omega_rad_per_s",
             "identified_damping_ratio", "identified_damping_ratio_push_only", "design_damping_ratio"]
     lines += [table([[r.get(c) for c in cols] for r in out["pushes"] if r["gains"] == "learned"], cols), ""]
-    if out["errors"]:
-        lines += ["Diverged runs:", ""] + [f"- {e['case']}: {e['error']}" for e in out["errors"]] + [""]
-    lines += [f"Load average at start {out['machine']['load_average_1min_at_start']:.2f}; wall {out['wall_seconds']:.0f} s.", ""]
-    atomic_write_text(args.report, "\n".join(lines))
+    finish_report(args.report, lines, out)
 
 
 if __name__ == "__main__":
