@@ -206,6 +206,27 @@ class EncodeSettings:
                 "diagonal_shrinkage": pick("diagonal_shrinkage"), "inflation": pick("variance_inflation")}
 
 
+
+def chosen_diagonal_shrinkage(demos, covariance: dict, floor: float) -> tuple[float, np.ndarray | None]:
+    """``(beta, scores)``: the ``diagonal_shrinkage`` in effect for demos (D, T, 2) under the
+    covariance settings ``covariance`` (:attr:`EncodeSettings.covariance`) and a variance
+    ``floor`` in the demos' units squared.
+
+    A number is returned as it is (scores None). ``SELECTED``: the leave-one-demo-out choice
+    among ``DIAGONAL_SHRINKAGE_CANDIDATES`` with its scores (nats per step in the demos' units),
+    or ``DIAGONAL_SHRINKAGE_FEW_DEMOS`` (scores None) when fewer than three demos leave nothing
+    to hold out. The encoder and the closed-form estimator both take beta from here.
+    """
+    beta = covariance["diagonal_shrinkage"]
+    if beta != SELECTED:
+        return beta, None
+    if len(demos) < 3:
+        return DIAGONAL_SHRINKAGE_FEW_DEMOS, None
+    return select_diagonal_shrinkage(demos, DIAGONAL_SHRINKAGE_CANDIDATES, window=covariance["window"],
+                                     shrinkage=covariance["shrinkage"], inflation=covariance["inflation"],
+                                     floor=floor)
+
+
 class EncodingProblem:
     """The NLL of eq. (9) as a vectorised function of theta, in normalised coordinates.
 
@@ -236,22 +257,15 @@ class EncodingProblem:
         self.mean, self.demo_cov = demo_covariance(self.demos)  # (T, 2), (T, 2, 2) normalised units
         # The covariance the likelihood sees (the demos' own one on the paper's settings).
         c = dict(settings.covariance)
-        self.covariance_selection = None
-        if c["diagonal_shrinkage"] == SELECTED:
-            c["diagonal_shrinkage"] = DIAGONAL_SHRINKAGE_FEW_DEMOS
-            if D >= 3:
-                # The variance floor of log q's upper bound, in normalised units (scale 1).
-                chosen, scores = select_diagonal_shrinkage(
-                    self.demos, DIAGONAL_SHRINKAGE_CANDIDATES, window=c["window"], shrinkage=c["shrinkage"],
-                    inflation=c["inflation"], floor=settings.min_std_fraction**2)
-                c["diagonal_shrinkage"] = chosen
-                self.covariance_selection = {
-                    "method": "leave-one-demo-out, median held-out log-likelihood per step",
-                    "candidates": list(DIAGONAL_SHRINKAGE_CANDIDATES),
-                    # nats per step in the demos' units: the density of x = s x_normalised + centre.
-                    "scores": (scores - 2.0 * math.log(self.scale)).tolist(),
-                    "chosen": chosen,
-                }
+        # The variance floor of log q's upper bound, in normalised units (scale 1).
+        c["diagonal_shrinkage"], scores = chosen_diagonal_shrinkage(self.demos, c, settings.min_std_fraction**2)
+        self.covariance_selection = None if scores is None else {
+            "method": "leave-one-demo-out, median held-out log-likelihood per step",
+            "candidates": list(DIAGONAL_SHRINKAGE_CANDIDATES),
+            # nats per step in the demos' units: the density of x = s x_normalised + centre.
+            "scores": (scores - 2.0 * math.log(self.scale)).tolist(),
+            "chosen": c["diagonal_shrinkage"],
+        }
         self.covariance = c
         frame = tangent_normal(self.mean) if c["diagonal_shrinkage"] > 0 else None
         self.cov = regularised_covariance(self.demo_cov, window=c["window"], shrinkage=c["shrinkage"],

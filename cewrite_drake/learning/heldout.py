@@ -36,11 +36,10 @@ import numpy as np
 
 from ..artifacts import CostModel
 from ..errors import UserError
-from ..numerics.covariance import (demo_covariance, floor_eigenvalues, gaussian_log_density, local_full_estimate,
-                                   select_diagonal_shrinkage)
+from ..numerics.covariance import demo_covariance, floor_eigenvalues, gaussian_log_density, local_full_estimate
 from ..numerics.frames import tangent_normal
 from .data import Demos
-from .encode import DIAGONAL_SHRINKAGE_CANDIDATES, DIAGONAL_SHRINKAGE_FEW_DEMOS, SELECTED, EncodeSettings
+from .encode import EncodeSettings, chosen_diagonal_shrinkage
 
 @dataclass(frozen=True)
 class PerTimeGaussian:
@@ -149,11 +148,7 @@ def local_full_model(demos, settings: EncodeSettings = EncodeSettings()) -> PerT
     x = _checked_demos(demos)
     floor = variance_floor(x, settings.min_std_fraction)
     c = settings.covariance
-    beta = c["diagonal_shrinkage"]
-    if beta == SELECTED:
-        beta = DIAGONAL_SHRINKAGE_FEW_DEMOS if len(x) < 3 else select_diagonal_shrinkage(
-            x, DIAGONAL_SHRINKAGE_CANDIDATES, window=c["window"], shrinkage=c["shrinkage"],
-            inflation=c["inflation"], floor=floor)[0]
+    beta, _ = chosen_diagonal_shrinkage(x, c, floor)
     return PerTimeGaussian(*local_full_estimate(x, window=c["window"], shrinkage=c["shrinkage"],
                                                 diagonal_shrinkage=beta, inflation=c["inflation"], floor=floor))
 
