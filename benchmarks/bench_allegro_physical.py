@@ -132,12 +132,17 @@ def main(argv=None) -> int:
     parser.add_argument("--cost", required=True)
     parser.add_argument("--trajectory", required=True)
     parser.add_argument("--seeds", type=int, default=10)
+    parser.add_argument("--first-seed", type=int, default=0,
+                        help="the push studies run seeds first-seed .. first-seed + seeds - 1 (a held-out set: 10)")
     parser.add_argument("--studies", default="unpushed,pushed,random,band,point,virtual",
                         help="comma-separated subset of the studies to run (default: all)")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="a scenario override for every run (as 'cewrite simulate --set'), e.g. plant_config.time_step=0.002")
     args = parser.parse_args(argv)
     base = [f"letter.artifact={os.path.abspath(args.cost)}", 'letter.shape=""',
-            f"robot.trajectory={os.path.abspath(args.trajectory)}", "recording.enabled=false"]
-    out = {"machine": {"python": platform.python_version(), "cpus": os.cpu_count(), "load": os.getloadavg()}}
+            f"robot.trajectory={os.path.abspath(args.trajectory)}", "recording.enabled=false", *args.set]
+    out = {"machine": {"python": platform.python_version(), "cpus": os.cpu_count(), "load": os.getloadavg()},
+           "overrides": args.set}
     studies = set(args.studies.split(","))
     t0 = time.perf_counter()
     unpushed = pushed = None
@@ -153,7 +158,7 @@ def main(argv=None) -> int:
         if study not in studies:
             continue
         finished, draws = [], []
-        for seed in range(args.seeds):
+        for seed in range(args.first_seed, args.first_seed + args.seeds):
             if study == "random":
                 pushes = ("[{window: [1.0, 4.5], direction: normal, magnitude_N: 0.3, profile: gaussian, "
                           "hold_s: 0.05}]")

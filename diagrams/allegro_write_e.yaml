@@ -15,7 +15,10 @@ letter:
 # settle at the grasp, write in the demonstrations' own duration (999 x 5.1 ms), hold.
 timing: {settle_s: 0.2, writing_s: 5.096326215253539, hold_s: 0.2}
 random_seed: 0            # the encoding's and the decoding's seed
-plant_config: {time_step: 0.001, contact_model: hydroelastic_with_fallback, discrete_contact_approximation: lagged}
+# 2 ms steps (the controller runs at the plant's step): the same slip, contour and forces as 1 ms
+# over the in-band push study at twice the speed (reports/allegro_physical.md, "Plant step").
+plant_config: {time_step: 0.002, contact_model: hydroelastic_with_fallback, discrete_contact_approximation: lagged}
+log_period_s: 0.004       # a multiple of the plant's step
 recording: {enabled: true, publish_period_s: 0.02}
 # The same 0.3 N push along the letter's normal on the pen's tip in a stiff (K_n ~ 1400 N/m,
 # t = 2.0 s) and a compliant (K_n ~ 210 N/m, t = 3.0 s) section.
@@ -35,6 +38,7 @@ robot: !AllegroRobot
   pen_force_band_N: [0.35, 1.05]
   squeeze_N: 1.5          # N, internal squeeze per pad
   friction_design: 0.8    # the squeeze keeps the commanded pad forces inside this cone (the pads' mu is 1.0)
+  friction_target: 0.5    # where the equal squeeze's pad forces leave this cone, the internal force is re-chosen (an SOCP)
   friction_limit: 0.9     # beyond this cone the impedance's task wrench is scaled down (saturates)
   control_cost_R: 1.0     # 1/N^2, Riccati on Q_t: K_t 127-6766 N/m (median 474)
   # virtual pen

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.math import SpatialVelocity
+from scipy.optimize import minimize
 
 from cewrite_drake.cli import main
 from cewrite_drake.errors import DivergenceError, UserError
@@ -19,7 +20,8 @@ from cewrite_drake.robots.allegro.config import AllegroRobot
 from cewrite_drake.robots.allegro.decoding import check_physical_grasp, decode_allegro, grasp_torques
 from cewrite_drake.robots.allegro.kinematics import TRIPOD_TIPS, writing_hand
 from cewrite_drake.robots.allegro.model import DEFAULT_GRASP, hand_plant
-from cewrite_drake.robots.allegro.systems import pad_slip_velocity, rolling_pen_twist, squeeze_scale, task_scale
+from cewrite_drake.robots.allegro.systems import (ObjectImpedanceGains, distribute, pad_slip_velocity, rolling_pen_twist,
+                                                squeeze_scale, task_scale)
 from cewrite_drake.simulation.runner import plan_scenario, run
 from cewrite_drake.simulation.scenario import Push, Recording, Timing, WritingScenario
 
@@ -306,3 +308,125 @@ def test_cross_equals_numpy_for_vectors_stacks_and_broadcasts(rng):
     for a_shape, b_shape in (((3,), (3,)), ((5, 3), (5, 3)), ((2, 4, 3), (2, 4, 3)), ((5, 3), (3,))):
         a, b = rng.normal(size=a_shape), rng.normal(size=b_shape)
         np.testing.assert_array_equal(grasp.cross(a, b), np.cross(a, b))
+
+
+def _random_grasp(rng):
+    """Three contacts on a 4 mm barrel at random heights and angles, their normals, G, its null space."""
+    s = rng.uniform(0.02, 0.05, size=3)
+    phi = np.sort(rng.uniform(0.0, 2.0 * np.pi, size=3)) + rng.uniform(0.0, 0.2, size=3)
+    normals = np.column_stack([np.cos(phi), np.sin(phi), np.zeros(3)])
+    contacts = np.column_stack([0.004 * np.cos(phi), 0.004 * np.sin(phi), s])
+    G = grasp.grasp_map(contacts, contacts.mean(axis=0))
+    return contacts, normals, G, grasp.null_space(G)
+
+
+def test_forces_in_cones_is_the_nearest_feasible_split_by_an_independent_solver(rng):
+    """forces_in_cones against scipy's SLSQP on the same problem posed in all 9 pad-force
+    coordinates (the wrench G f fixed by equality constraints, the cones as |f_t| <= mu f_n):
+    the same nearest forces; the wrench kept; every pad inside its cone and below the normal bound;
+    forces already inside the cone come back unchanged."""
+    solved = 0
+    for _ in range(40):
+        _, normals, G, N = _random_grasp(rng)
+        assert N.shape == (9, 3) and np.abs(G @ N).max() < 1e-12
+        f0 = (-1.5 * normals + rng.normal(size=(3, 3)) * 0.8)
+        mu, top = 0.6, 6.0
+        got = grasp.forces_in_cones(f0, normals, N, mu, top)
+
+        def cone(x):
+            f = x.reshape(3, 3)
+            fn = -np.einsum("kd,kd->k", f, normals)
+            ft = np.linalg.norm(f + fn[:, None] * normals, axis=1)
+            return np.concatenate([mu * fn - ft, top - fn])
+
+        ref = minimize(lambda x: np.sum((x - f0.reshape(-1)) ** 2), f0.reshape(-1), method="SLSQP",
+                       constraints=[{"type": "eq", "fun": lambda x: G @ (x - f0.reshape(-1))},
+                                    {"type": "ineq", "fun": cone}], options={"ftol": 1e-12, "maxiter": 500})
+        if got is None:
+            assert not (ref.success and np.all(cone(ref.x) >= -1e-6))
+            continue
+        f, shares = got
+        solved += 1
+        assert shares.size == 0
+        np.testing.assert_allclose(G @ f.reshape(-1), G @ f0.reshape(-1), atol=1e-9)
+        assert np.all(grasp.friction_ratio(f, normals) <= mu + 1e-5)
+        assert np.all(-np.einsum("kd,kd->k", f, normals) <= top + 1e-5)
+        if ref.success:
+            np.testing.assert_allclose(f.reshape(-1), ref.x, atol=2e-4)
+        if np.all(grasp.friction_ratio(f0, normals) <= mu):
+            np.testing.assert_allclose(f, f0, atol=1e-6)
+    assert solved >= 20
+
+
+def test_forces_in_cones_finds_the_largest_share_of_a_task(rng):
+    """With a task, the share a is the largest the cones allow: the plain problem (no task
+    variable) is feasible at a and not at a + 0.02 (a fine check by the same solver)."""
+    saturated = 0
+    for _ in range(20):
+        _, normals, _, N = _random_grasp(rng)
+        base = -1.5 * normals
+        task = rng.normal(size=(3, 3)) * 4.0
+        got = grasp.forces_in_cones(base, normals, N, 0.8, 5.0, tasks=[task], share_weights=[1e3])
+        assert got is not None  # a = 0: the equal squeeze, inside any cone
+        f, (a,) = got
+        assert 0.0 <= a <= 1.0 and np.all(grasp.friction_ratio(f, normals) <= 0.8 + 1e-5)
+        assert grasp.forces_in_cones(base + (a - 1e-4) * task, normals, N, 0.8, 5.0 + 1e-4) is not None
+        if a < 0.98:
+            saturated += 1
+            assert grasp.forces_in_cones(base + (a + 0.02) * task, normals, N, 0.8, 5.0) is None
+    assert saturated >= 5
+
+
+def test_a_chosen_internal_force_takes_the_cross_push_off_the_index_pad():
+    """The grasp's statics under 0.5 N across the pen at its tip: the equal squeeze leaves the
+    worst pad at |f_t| / f_n ~0.79 (the index pad and thumb, next to the pads' 1.0); the nearest
+    internal force keeping all inside 0.5 exists, carries the same wrench and presses the thumb and
+    middle pads harder instead (the index pad's normal force cannot be raised by a squeeze)."""
+    g = grasp.tripod_geometry()
+    o = g.contacts.mean(axis=0)
+    across = 0.5 * g.R_WPn[:, 1]
+    w = grasp.pen_wrench(g, o, paper_force_N=0.7) + np.concatenate([across, np.cross(g.p_WTip - o, across)])
+    f0 = grasp.static_forces(g.contacts, g.normals, o, w, 1.5)
+    G = grasp.grasp_map(g.contacts, o)
+    f, _ = grasp.forces_in_cones(f0, g.normals, grasp.null_space(G), 0.5, 5.0)
+    assert grasp.friction_ratio(f0, g.normals).max() > 0.75
+    assert grasp.friction_ratio(f, g.normals).max() <= 0.5 + 1e-6
+    np.testing.assert_allclose(G @ f.reshape(-1), G @ f0.reshape(-1), atol=1e-9)
+    fn0, fn = (-np.einsum("kd,kd->k", x, g.normals) for x in (f0, f))
+    assert fn[1] == pytest.approx(fn0[1], abs=0.1) and fn[0] > fn0[0] + 1.0 and fn[2] > fn0[2] + 1.0
+
+
+def test_distribute_keeps_the_pads_in_the_target_cone_saturates_otherwise_and_is_the_old_split_at_target_0(rng):
+    """The controller's force split over generated pushes on the grasp (0-1.5 N across the pen,
+    at its tip): the same wrench as G^+ (F - w_ext) wherever it keeps the pads inside a cone
+    (the chosen internal force is in null(G)); inside friction_target where the equal squeeze
+    was not and the SOCP can, else inside `friction`, else a share of the task inside `friction`;
+    with friction_target 0 exactly the squeeze_scale / task_scale split."""
+    g = grasp.tripod_geometry()
+    o = g.contacts.mean(axis=0)
+    G = grasp.grasp_map(g.contacts, o)
+    G_pinv = np.linalg.pinv(G)
+    internal = ((np.eye(9) - G_pinv @ G) @ grasp.squeeze_forces(g.normals, 1.5).reshape(-1)).reshape(3, 3)
+    base = -(G_pinv @ grasp.pen_wrench(g, o, paper_force_N=0.7)).reshape(3, 3)
+    gains, old = ObjectImpedanceGains(friction_target=0.5), ObjectImpedanceGains(friction_target=0.0)
+    kinds = {"target": 0, "friction": 0, "share": 0}
+    for _ in range(40):
+        push = rng.uniform(0.0, 1.5) * np.append(rng.normal(size=2), 0.0) / np.sqrt(2.0)
+        task = -(G_pinv @ np.concatenate([push, np.cross(g.p_WTip - o, push)])).reshape(3, 3)
+        f = distribute(base, task, internal, g.normals, G, gains)
+        ratio = grasp.friction_ratio(f, g.normals).max()
+        whole = np.allclose(G @ f.reshape(-1), G @ (base + task).reshape(-1), atol=1e-7)
+        if whole and ratio <= 0.5 + 1e-5:
+            kinds["target"] += 1
+        elif whole:
+            assert ratio <= 0.8 + 1e-5 and grasp.forces_in_cones(base + task + internal, g.normals,
+                                                                 grasp.null_space(G), 0.5, 5.0) is None
+            kinds["friction"] += 1
+        else:
+            assert ratio <= 0.8 + 1e-5 and grasp.forces_in_cones(base + task + internal, g.normals,
+                                                                 grasp.null_space(G), 0.8, 5.0) is None
+            kinds["share"] += 1
+        external = base + task_scale(base, task, internal, g.normals, 0.9) * task
+        np.testing.assert_array_equal(distribute(base, task, internal, g.normals, G, old),
+                                      external + squeeze_scale(external, internal, g.normals, 0.8) * internal)
+    assert min(kinds.values()) >= 2, kinds  # the cases reach all three branches

@@ -342,6 +342,8 @@ def test_shipped_scenario_loads_by_name():
     # The shipped hand holds a real pen (issue 10, item 7); the virtual replay is an override away.
     assert s.robot.pen == "physical" and s.plant_config.contact_model == "hydroelastic_with_fallback"
     assert len(s.perturbations) == 2
+    # 2 ms steps (the plant's and the controller's), logs on a multiple of them; the SOCP force split on.
+    assert (s.plant_config.time_step, s.log_period_s, s.robot.friction_target) == (0.002, 0.004, 0.5)
     replay = load_scenario("allegro_write_e", list(VIRTUAL_REPLAY))
     assert replay.robot.pen == "virtual" and replay.perturbations == []
 
@@ -356,6 +358,8 @@ BAD = {
     "zero letter height": (ROBOT.format("letter_height_m: 0"), "robot.letter_height_m"),
     "nan letter height": (ROBOT.format("letter_height_m: .nan"), "robot.letter_height_m"),
     "wrong type": (ROBOT.format("kp: strong"), "'strong'"),
+    "target cone wider than the design cone": (ROBOT.format("friction_target: 0.9"), "robot.friction_target"),
+    "zero pad force bound": (ROBOT.format("max_pad_force_N: 0"), "robot.max_pad_force_N must be positive"),
     "unknown robot key": (ROBOT.format("no_such_key: 1"), "no_such_key"),
     "old ink_period key": (ROBOT.format("ink_period: 0.02"), "ink_period"),
     "unknown tag": ("robot: !Allegro {trajectory: e.npz}\n", "Allegro"),

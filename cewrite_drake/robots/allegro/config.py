@@ -39,6 +39,10 @@ class AllegroRobot:
             (raising the squeeze if needed); the pads' own is 1.0.
         friction_limit: the cone beyond which the impedance's task wrench is scaled down (it
             saturates rather than command forces friction cannot give); >= friction_design.
+        friction_target: where the pad forces of the equal squeeze leave this cone, the internal
+            force is re-chosen, the nearest that keeps every pad inside it (a second-order cone
+            program, :func:`~.grasp.forces_in_cones`); <= friction_design; 0: the equal squeeze only.
+        max_pad_force_N: the largest normal force that re-chosen internal force may give a pad [N].
         control_cost_R: R = control_cost_R * I of the Riccati on Q_t [1/N^2].
         rotation_stiffness, rotation_damping: the virtual frame's orientation hold [N m/rad, N m s/rad].
         normal_damping: damping of the virtual frame along the paper's normal [N s/m].
@@ -63,6 +67,8 @@ class AllegroRobot:
     squeeze_N: float = 1.5
     friction_design: float = 0.8
     friction_limit: float = 0.9
+    friction_target: float = 0.5
+    max_pad_force_N: float = 5.0
     control_cost_R: float = 1.0
     rotation_stiffness: float = 1.0
     rotation_damping: float = 0.01
@@ -78,13 +84,16 @@ class AllegroRobot:
         if self.pen not in PENS:
             raise UserError(f"{where}.pen must be one of {', '.join(PENS)}, got {self.pen!r}")
         for name in ("kp", "kd", "effort_limit", "letter_height_m", "pen_radius_m", "pen_force_N", "squeeze_N",
-                     "friction_design", "friction_limit", "control_cost_R"):
+                     "friction_design", "friction_limit", "max_pad_force_N", "control_cost_R"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise UserError(f"{where}.{name} must be positive, got {v!r}")
         if self.friction_limit < self.friction_design:
             raise UserError(f"{where}.friction_limit must be at least friction_design ({self.friction_design:g}), "
                             f"got {self.friction_limit!r}")
+        if not (isinstance(self.friction_target, (int, float)) and 0 <= self.friction_target <= self.friction_design):
+            raise UserError(f"{where}.friction_target must be in [0, friction_design ({self.friction_design:g})], "
+                            f"got {self.friction_target!r}")
         if self.camera_rate_hz > 0 and not (self.camera_time_constant_s > 0 and self.camera_noise_m >= 0):
             raise UserError(f"{where}.camera_time_constant_s must be positive and camera_noise_m non-negative "
                             "with a camera (camera_rate_hz > 0)")

@@ -14,7 +14,10 @@ Statics (all in the world frame W, forces the fingers apply ON the pen, N):
 * :func:`static_forces`: the contact forces that balance the pen's weight and the paper's
   reaction at the tip exactly (``G f = -w_ext``) and are nearest (least squares) to an equal
   squeeze along the inward normals: ``f = G^+ (-w_ext) + (I - G^+ G) f_squeeze``, the grasp-map
-  pseudo-inverse plus an internal force in the null space of G.
+  pseudo-inverse plus an internal force in the null space of G;
+* :func:`forces_in_cones`: the forces nearest to given ones with the same wrench ``G f`` and every
+  pad inside a friction cone (a small second-order cone program in the null space of G, solved by
+  Drake's Clarabel): the internal force a grasp needs, chosen rather than fixed.
 
 Monogram notation: p_WC position of contact C in W [m]; R_WPn the pen's orientation in W.
 """
@@ -24,6 +27,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from pydrake.solvers import ClarabelSolver, MathematicalProgram
 
 PEN_RADIUS = 0.004  # m
 PEN_LENGTH = 0.14  # m, tip to back end
@@ -159,3 +163,67 @@ def friction_ratio(forces, normals) -> np.ndarray:
     fn = -np.einsum("kd,kd->k", f, n)
     ft = np.linalg.norm(f + fn[:, None] * n, axis=1)
     return np.where(fn > 0, ft / np.maximum(fn, 1e-300), np.inf)
+
+
+def null_space(G) -> np.ndarray:
+    """(n, n - rank) an orthonormal basis of the null space of ``G`` (m, n) (from its SVD)."""
+    G = np.asarray(G, dtype=float)
+    _, s, Vt = np.linalg.svd(G)
+    rank = int(np.sum(s > s[0] * 1e-10)) if s.size else 0
+    return Vt[rank:].T
+
+
+def _tangent_basis(n) -> np.ndarray:
+    """(2, 3) two unit vectors orthogonal to the unit ``n`` (3,) and to each other."""
+    a = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    t1 = a - (a @ n) * n
+    t1 /= np.linalg.norm(t1)
+    return np.vstack([t1, cross(n, t1)])
+
+
+_SOLVER = ClarabelSolver()
+
+
+def forces_in_cones(forces, normals, basis, friction: float, max_normal: float, *,
+                    tasks=(), share_weights=()) -> tuple[np.ndarray, np.ndarray] | None:
+    """The pad forces (k, 3) [N] nearest (Euclidean) to ``forces`` (k, 3) among ``forces + basis z``
+    with every pad inside the cone ``friction`` (``|f_t| <= friction f_n``, f_n the inward normal
+    force) and no normal force above ``max_normal`` [N]; None if no such z exists.
+
+    ``basis`` (3 k, d) spans the internal forces (the null space of the grasp map, :func:`null_space`),
+    so the result transmits the same wrench as ``forces``. With ``tasks`` (m, k, 3) the forces are
+    ``forces + sum_j a_j tasks[j] + basis z`` with shares a_j in [0, 1] as large as the cones allow,
+    first by ``share_weights`` (m,) (the cost ``-sum_j w_j a_j + |basis z|^2``; weights >> the
+    forces squared): how much of each part of a wrench the grasp can transmit.
+    The set is an intersection of second-order cones with an affine space, so this is one convex
+    program (Drake's Clarabel, ~0.5 ms for d = 3); the nearest point moves continuously with
+    ``forces``, unlike a squeeze scaled in steps.
+
+    Returns ``(forces (k, 3), shares (m,))``, or None.
+    """
+    f = np.asarray(forces, dtype=float)
+    n = np.asarray(normals, dtype=float)
+    B = np.asarray(basis, dtype=float)
+    d = B.shape[1]
+    tasks = np.asarray(tasks, dtype=float).reshape(-1, f.size)
+    B = np.hstack([B, tasks.T])  # each share is one more variable, its column a task's forces
+    prog = MathematicalProgram()
+    z = prog.NewContinuousVariables(B.shape[1], "z")
+    for i in range(len(f)):
+        Bi, T = B[3 * i:3 * i + 3], _tangent_basis(n[i])
+        # [friction f_n; T f] in the Lorentz cone, f_n = -n . f (inward), f = f_i + B_i z
+        prog.AddLorentzConeConstraint(np.vstack([-friction * n[i] @ Bi, T @ Bi]),
+                                      np.concatenate([[-friction * n[i] @ f[i]], T @ f[i]]), z)
+        prog.AddLinearConstraint((-n[i] @ Bi).reshape(1, -1), [-np.inf], [max_normal + n[i] @ f[i]], z)
+    Q = np.zeros((B.shape[1], B.shape[1]))
+    Q[:d, :d] = 2.0 * B[:, :d].T @ B[:, :d]
+    b = np.zeros(B.shape[1])
+    if len(tasks):
+        prog.AddBoundingBoxConstraint(0.0, 1.0, z[d:])
+        b[d:] = -np.asarray(share_weights, dtype=float)
+    prog.AddQuadraticCost(Q, b, z, is_convex=True)
+    result = _SOLVER.Solve(prog)
+    if not result.is_success():
+        return None
+    x = result.GetSolution(z)
+    return f + (B @ x).reshape(f.shape), x[d:]

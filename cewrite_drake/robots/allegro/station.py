@@ -149,7 +149,8 @@ def add_physical_systems(builder, plant, scene_graph, models: AllegroModels, pla
         camera_time_constant=section.camera_time_constant_s if section.camera_rate_hz > 0 else 0.0,
         gains=ObjectImpedanceGains(
             pen_force=section.pen_force_N, squeeze=section.squeeze_N, friction=section.friction_design,
-            friction_limit=section.friction_limit,
+            friction_limit=section.friction_limit, friction_target=section.friction_target,
+            max_pad_force=section.max_pad_force_N,
             k_rot=section.rotation_stiffness, d_rot=section.rotation_damping, d_normal=section.normal_damping,
             k_posture=section.posture_kp, d_posture=section.posture_kd),
     ))

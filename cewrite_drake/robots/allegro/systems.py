@@ -26,7 +26,7 @@ from pydrake.multibody.plant import ContactResults
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem, ValueProducer
 
-from .grasp import GRAVITY, cross, friction_ratio, grasp_map, skew, squeeze_forces
+from .grasp import GRAVITY, cross, forces_in_cones, friction_ratio, grasp_map, null_space, skew, squeeze_forces
 from .kinematics import PenKappa, pen_from_components, virtual_frame
 
 
@@ -93,6 +93,9 @@ class ObjectImpedanceGains:
         friction_limit: the cone beyond which the impedance's task wrench is scaled down
             (:func:`task_scale`), at least ``friction`` and at most the pads' own.
         largest_squeeze: the most the squeeze may be scaled up to keep the pads in the cone.
+        friction_target: the cone the internal force is re-chosen for where the equal squeeze's
+            forces leave it (:func:`~.grasp.forces_in_cones`), at most ``friction``; 0: never.
+        max_pad_force: the largest normal force [N] a re-chosen internal force gives a pad.
         k_rot, d_rot: orientation hold of the virtual frame [N m/rad, N m s/rad].
         d_normal: damping along the paper's normal [N s/m].
         k_posture, d_posture: decoded-joint tracking in each finger's null space [N m/rad, N m s/rad].
@@ -104,6 +107,8 @@ class ObjectImpedanceGains:
     friction: float = 0.8
     friction_limit: float = 0.9
     largest_squeeze: float = 3.0
+    friction_target: float = 0.5
+    max_pad_force: float = 5.0
     k_rot: float = 1.0
     d_rot: float = 0.01
     d_normal: float = 5.0
@@ -185,6 +190,36 @@ def task_scale(base, task, internal, normals, friction: float, *, largest: float
     return lo
 
 
+def distribute(base, task, internal, normals, G, gains: ObjectImpedanceGains) -> np.ndarray:
+    """The pad forces (3, 3) [N] from the balance ``base``, the impedance's task ``task`` and the
+    equal squeeze's ``internal`` part (each (3, 3), the last in the null space of the grasp map
+    ``G`` (6, 9)), for the cones of ``gains``.
+
+    The equal squeeze ``base + task + internal`` where it keeps every pad inside the cone
+    ``friction_target``; else the internal force nearest it that does, or that keeps them inside
+    ``friction`` (:func:`~.grasp.forces_in_cones`): a push across the pen loads the index pad's
+    tangent 2.3x the push, and the equal squeeze can barely press that pad (report: "Slip under
+    random pushes"), while a chosen internal force moves the tangential load to the thumb and
+    middle pads. Where no internal force keeps the whole task inside ``friction``, the largest
+    share of the task one can (the impedance saturates). With ``friction_target`` 0, or if even
+    the balance alone cannot be held, the squeeze and task scalings of :func:`squeeze_scale` and
+    :func:`task_scale`."""
+    g = gains
+    if g.friction_target > 0:
+        f = base + task + internal
+        if float(np.max(friction_ratio(f, normals))) <= g.friction_target:
+            return f
+        basis = null_space(G)
+        for cone in (g.friction_target, g.friction):
+            if (chosen := forces_in_cones(f, normals, basis, cone, g.max_pad_force)) is not None:
+                return chosen[0]
+        if (chosen := forces_in_cones(base + internal, normals, basis, g.friction, g.max_pad_force,
+                                      tasks=[task], share_weights=[1e3])) is not None:
+            return chosen[0]
+    external = base + task_scale(base, task, internal, normals, g.friction_limit, largest=g.largest_squeeze) * task
+    return external + squeeze_scale(external, internal, normals, g.friction, largest=g.largest_squeeze) * internal
+
+
 def _exp_so3(w) -> np.ndarray:
     """exp([w]x) (3, 3), Rodrigues."""
     angle = float(np.linalg.norm(w))
@@ -205,19 +240,19 @@ class ObjectImpedanceController(LeafSystem):
     reference pads with the grasp's p_VP; its orientation R_ref = R_Vref R_V0^T R_0):
 
         F   = [K_t e_xy + D_t edot_xy ; d_n edot_z ; P_a (k_rot log(R_ref R^T) - d_rot w)]   (about the pads' centre)
-        f   = G^+ (F - w_ext) + (I - G^+ G) f_squeeze          (f: forces of the pads ON the pen)
+        f   = G^+ (F - w_ext) + (I - G^+ G) f_squeeze + N z     (f: forces of the pads ON the pen)
         tau = sum_i J_i^T f_i - tau_g(q) + N_i (k_p (q_ref - q) + d_p (qdot_ref - v)) + ring PD
 
     with e = kappa(q_ref) - P, the letter's K_t, D_t (2 x 2, the Riccati of Q_t, in the paper's
     x, y) on ports, P_a the projection across the pen's axis (no spin moment), G the grasp map of the estimated contacts about P, w_ext the pen's weight
     plus the paper's reaction ``pen_force`` at the tip (the static balance: the pen-tip force is
     regulated by feedforward, the hand has no force sensor there), f_squeeze an equal inward
-    squeeze, N_i the null-space projector of finger i. If a commanded pad force leaves the
-    friction cone ``friction``, the squeeze is scaled up by the least factor (up to
-    ``largest_squeeze``) that puts all inside (:func:`squeeze_scale`); if the task wrench [F] would
-    put a pad outside the wider cone ``friction_limit`` even so, it is scaled down first to the
-    largest share that cone holds (:func:`task_scale`: the impedance saturates instead of
-    commanding forces friction cannot give).
+    squeeze, N z a further internal force (N: a basis of null(G)), N_i the null-space projector
+    of finger i. z = 0 while every pad force is inside the cone ``friction_target``; else z is
+    the least that puts them inside it (or inside ``friction``), and if none does the task [F]
+    is scaled to the largest share the cone ``friction`` holds (:func:`distribute`, one small
+    second-order cone program: the impedance saturates instead of commanding forces friction
+    cannot give).
 
     The rolling estimate drifts where the pads creep over the barrel (~1 mm/s of slip at the
     contacts while writing, measured on Drake's contact; 5 mm over the "e"); with
@@ -411,8 +446,7 @@ class ObjectImpedanceController(LeafSystem):
         base = -(G_pinv @ w_ext).reshape(3, 3)
         task = (G_pinv @ np.concatenate([force, moment])).reshape(3, 3)
         internal = ((np.eye(9) - G_pinv @ G) @ squeeze_forces(normals, g.squeeze).reshape(-1)).reshape(3, 3)
-        external = base + task_scale(base, task, internal, normals, g.friction_limit, largest=g.largest_squeeze) * task
-        f = external + squeeze_scale(external, internal, normals, g.friction, largest=g.largest_squeeze) * internal
+        f = distribute(base, task, internal, normals, G, g)
         plant, ctx = self._plant, contexts[0]
         tau = -plant.CalcGravityGeneralizedForces(ctx)
         posture = g.k_posture * (q_ref - q) + g.d_posture * (v_ref - v)
