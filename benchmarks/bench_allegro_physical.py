@@ -18,7 +18,10 @@ decoded trajectory (no recording):
   uniform in the paper's plane (numpy ``default_rng(seed)``); the gaussian study's sigma 0.3 N puts
   ~10 % of its 50 ms draws above 0.5 N (up to ~0.8 N) and steps of up to ~1.2 N between draws;
 * ``point``: the unpushed run with point contact (the quick-iteration option);
-* ``virtual``: the same decoded joints replayed with the virtual pen (``robot.pen=virtual``, no pushes).
+* ``virtual``: the same decoded joints replayed with the virtual pen (``robot.pen=virtual``, no pushes);
+* ``capacity``: the largest push on the pen's tip the grasp can hold at all (``grasp.push_capacity``:
+  the pads' mu 1.0, normal forces <= the scenario's max_pad_force_N) over 36 directions in the
+  paper's plane, a static bound no controller can beat.
 Whole-run wall and CPU times and the real-time factors are in each run's metrics.
 """
 
@@ -33,6 +36,7 @@ import time
 import numpy as np
 
 from cewrite_drake.errors import UserError
+from cewrite_drake.robots.allegro.grasp import push_capacity, tripod_geometry
 from cewrite_drake.simulation.metrics import RECOVERY_S, json_safe
 from cewrite_drake.simulation.runner import run
 from cewrite_drake.simulation.scenario import load_scenario
@@ -134,7 +138,7 @@ def main(argv=None) -> int:
     parser.add_argument("--seeds", type=int, default=10)
     parser.add_argument("--first-seed", type=int, default=0,
                         help="the push studies run seeds first-seed .. first-seed + seeds - 1 (a held-out set: 10)")
-    parser.add_argument("--studies", default="unpushed,pushed,random,band,point,virtual",
+    parser.add_argument("--studies", default="unpushed,pushed,random,band,point,virtual,capacity",
                         help="comma-separated subset of the studies to run (default: all)")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="a scenario override for every run (as 'cewrite simulate --set'), e.g. plant_config.time_step=0.002")
@@ -185,6 +189,14 @@ def main(argv=None) -> int:
         _, out["point"] = _run("allegro_write_e", base + ["perturbations=[]", "plant_config.contact_model=point"])
     if "virtual" in studies:
         _, out["virtual"] = _run("allegro_write_e", base + ["perturbations=[]", "robot.pen=virtual"])
+    if "capacity" in studies:
+        section = load_scenario("allegro_write_e", base).robot
+        angles = np.linspace(0.0, 2.0 * np.pi, 36, endpoint=False)
+        caps = np.array([push_capacity(tripod_geometry(), [np.cos(a), np.sin(a), 0.0], paper_force_N=section.pen_force_N,
+                                       friction=1.0, max_normal=section.max_pad_force_N) for a in angles])
+        out["capacity"] = {"min_N": float(caps.min()), "median_N": float(np.median(caps)), "max_N": float(caps.max()),
+                           "weakest_direction_deg": float(np.rad2deg(angles[caps.argmin()])),
+                           "friction": 1.0, "max_pad_force_N": section.max_pad_force_N}
     out["bench_seconds"] = time.perf_counter() - t0
     print(json.dumps(json_safe(out), indent=1))
     return 0

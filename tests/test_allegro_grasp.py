@@ -430,3 +430,37 @@ def test_distribute_keeps_the_pads_in_the_target_cone_saturates_otherwise_and_is
         np.testing.assert_array_equal(distribute(base, task, internal, g.normals, G, old),
                                       external + squeeze_scale(external, internal, g.normals, 0.8) * internal)
     assert min(kinds.values()) >= 2, kinds  # the cases reach all three branches
+
+
+def test_push_capacity_is_where_no_pad_forces_balance_the_push_by_a_direct_search():
+    """push_capacity in the grasp's weakest direction (back along the paper's x, the way the pen
+    leans) against a direct search: the best friction margin min_i (mu f_n - |f_t|) over the
+    internal forces (Nelder-Mead from several starts, no bound on the normal forces) is positive
+    a little below the capacity and negative a little above it; and the capacity exceeds the
+    issue's 0.5 N pushes in every direction of the paper's plane."""
+    g = grasp.tripod_geometry()
+    o = g.contacts.mean(axis=0)
+    G = grasp.grasp_map(g.contacts, o)
+    N, G_pinv = grasp.null_space(G), np.linalg.pinv(G)
+    back = np.array([-1.0, 0.0, 0.0])
+    cap = grasp.push_capacity(g, back, paper_force_N=0.7, friction=1.0, max_normal=50.0)
+
+    def best_margin(magnitude):
+        push = magnitude * back
+        f0 = -(G_pinv @ (grasp.pen_wrench(g, o, paper_force_N=0.7)
+                         + np.concatenate([push, np.cross(g.p_WTip - o, push)]))).reshape(-1)
+
+        def margin(z):
+            f = (f0 + N @ z).reshape(3, 3)
+            fn = -np.einsum("kd,kd->k", f, g.normals)
+            return np.min(fn - np.linalg.norm(f + fn[:, None] * g.normals, axis=1))
+
+        starts = np.random.default_rng(0).normal(size=(6, 3)) * 2.0
+        return max(-minimize(lambda z: -margin(z), x0, method="Nelder-Mead",
+                             options={"maxiter": 4000, "xatol": 1e-10, "fatol": 1e-12}).fun for x0 in starts)
+
+    assert 0.5 < cap < 1.0
+    assert best_margin(cap - 0.02) > 0 > best_margin(cap + 0.02)
+    for angle in np.linspace(0.0, 2.0 * np.pi, 8, endpoint=False):
+        d = np.array([np.cos(angle), np.sin(angle), 0.0])
+        assert grasp.push_capacity(g, d, paper_force_N=0.7, friction=1.0, max_normal=5.0) > 0.5
