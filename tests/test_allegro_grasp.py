@@ -15,7 +15,7 @@ from cewrite_drake.cli import main
 from cewrite_drake.errors import DivergenceError, UserError
 from cewrite_drake.learning.decode import DecodeSettings
 from cewrite_drake.learning.letters import LetterSource
-from cewrite_drake.robots.allegro import grasp
+from cewrite_drake.robots.allegro import grasp, systems
 from cewrite_drake.robots.allegro.config import AllegroRobot
 from cewrite_drake.robots.allegro.decoding import check_physical_grasp, decode_allegro, grasp_torques
 from cewrite_drake.robots.allegro.kinematics import TRIPOD_TIPS, writing_hand
@@ -464,3 +464,18 @@ def test_push_capacity_is_where_no_pad_forces_balance_the_push_by_a_direct_searc
     for angle in np.linspace(0.0, 2.0 * np.pi, 8, endpoint=False):
         d = np.array([np.cos(angle), np.sin(angle), 0.0])
         assert grasp.push_capacity(g, d, paper_force_N=0.7, friction=1.0, max_normal=5.0) > 0.5
+
+
+def test_a_push_that_engages_the_cone_program_gives_the_same_bytes_twice(physical_files, monkeypatch):
+    """Reproducible with the cone program in the loop: a 0.5 N push across the letter at 0.2 s
+    makes the controller choose internal forces (forces_in_cones is called), and two runs give
+    identical trace bytes."""
+    calls = []
+    real = systems.forces_in_cones
+    monkeypatch.setattr(systems, "forces_in_cones", lambda *a, **k: calls.append(1) or real(*a, **k))
+    scenario = physical_scenario(physical_files, [Push(window=[0.2, 0.3], direction="fixed", vector=[0.0, 1.0, 0.0],
+                                                       magnitude_N=0.5)])
+    traces = [run(scenario, end_time=0.3).trace for _ in range(2)]
+    assert len(calls) > 0
+    for key in traces[0]:
+        assert np.asarray(traces[0][key]).tobytes() == np.asarray(traces[1][key]).tobytes(), key
