@@ -4,7 +4,7 @@
 # (robots/allegro/systems.ObjectImpedanceController), pushed in a stiff and a compliant section:
 #   cewrite simulate allegro_write_e --out runs/allegro_e/
 # The virtual-pen replay (the pen a point of the fingertips' frame, the decoded joints replayed
-# by a PD loop, no contact; CPU real-time factor ~2-3 against ~0.3) is the same scenario with
+# by a PD loop, no contact; CPU real-time factor ~2-4 against ~0.5) is the same scenario with
 # --set robot.pen=virtual (VIRTUAL_REPLAY in robots/allegro/config.py also drops the pushes).
 # The heee cost is encoded now (about 1-2 s) unless 'letter: {artifact: ...}' names a file, and
 # decoded now by Algorithm 2 (about 7 s) unless 'robot.trajectory' names a 'cewrite decode'
