@@ -345,9 +345,9 @@ def test_forces_in_cones_is_the_nearest_feasible_split_by_an_independent_solver(
         if got is None:
             assert not (ref.success and np.all(cone(ref.x) >= -1e-6))
             continue
-        f, shares = got
+        f, share = got
         solved += 1
-        assert shares.size == 0
+        assert share == 1.0
         np.testing.assert_allclose(G @ f.reshape(-1), G @ f0.reshape(-1), atol=1e-9)
         assert np.all(grasp.friction_ratio(f, normals) <= mu + 1e-5)
         assert np.all(-np.einsum("kd,kd->k", f, normals) <= top + 1e-5)
@@ -366,9 +366,9 @@ def test_forces_in_cones_finds_the_largest_share_of_a_task(rng):
         _, normals, _, N = _random_grasp(rng)
         base = -1.5 * normals
         task = rng.normal(size=(3, 3)) * 4.0
-        got = grasp.forces_in_cones(base, normals, N, 0.8, 5.0, tasks=[task], share_weights=[1e3])
+        got = grasp.forces_in_cones(base, normals, N, 0.8, 5.0, task=task)
         assert got is not None  # a = 0: the equal squeeze, inside any cone
-        f, (a,) = got
+        f, a = got
         assert 0.0 <= a <= 1.0 and np.all(grasp.friction_ratio(f, normals) <= 0.8 + 1e-5)
         assert grasp.forces_in_cones(base + (a - 1e-4) * task, normals, N, 0.8, 5.0 + 1e-4) is not None
         if a < 0.98:

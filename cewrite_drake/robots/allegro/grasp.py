@@ -184,29 +184,29 @@ def _tangent_basis(n) -> np.ndarray:
 _SOLVER = ClarabelSolver()
 
 
-def forces_in_cones(forces, normals, basis, friction: float, max_normal: float, *,
-                    tasks=(), share_weights=()) -> tuple[np.ndarray, np.ndarray] | None:
+def forces_in_cones(forces, normals, basis, friction: float, max_normal: float, *, task=None,
+                    share_weight: float = 1e3) -> tuple[np.ndarray, float] | None:
     """The pad forces (k, 3) [N] nearest (Euclidean) to ``forces`` (k, 3) among ``forces + basis z``
     with every pad inside the cone ``friction`` (``|f_t| <= friction f_n``, f_n the inward normal
     force) and no normal force above ``max_normal`` [N]; None if no such z exists.
 
     ``basis`` (3 k, d) spans the internal forces (the null space of the grasp map, :func:`null_space`),
-    so the result transmits the same wrench as ``forces``. With ``tasks`` (m, k, 3) the forces are
-    ``forces + sum_j a_j tasks[j] + basis z`` with shares a_j in [0, 1] as large as the cones allow,
-    first by ``share_weights`` (m,) (the cost ``-sum_j w_j a_j + |basis z|^2``; weights >> the
-    forces squared): how much of each part of a wrench the grasp can transmit.
+    so the result transmits the same wrench as ``forces``. With ``task`` (k, 3) the forces are
+    ``forces + a task + basis z`` with the share a in [0, 1] as large as the cones allow first (the
+    cost ``-share_weight a + |basis z|^2``, the weight >> the forces squared): how much of a wrench
+    the grasp can transmit.
     The set is an intersection of second-order cones with an affine space, so this is one convex
     program (Drake's Clarabel, ~0.5 ms for d = 3); the nearest point moves continuously with
     ``forces``, unlike a squeeze scaled in steps.
 
-    Returns ``(forces (k, 3), shares (m,))``, or None.
+    Returns ``(forces (k, 3), a)`` (a = 1 without a task), or None.
     """
     f = np.asarray(forces, dtype=float)
     n = np.asarray(normals, dtype=float)
     B = np.asarray(basis, dtype=float)
     d = B.shape[1]
-    tasks = np.asarray(tasks, dtype=float).reshape(-1, f.size)
-    B = np.hstack([B, tasks.T])  # each share is one more variable, its column a task's forces
+    if task is not None:  # the share is one more variable, its column the task's forces
+        B = np.hstack([B, np.asarray(task, dtype=float).reshape(-1, 1)])
     prog = MathematicalProgram()
     z = prog.NewContinuousVariables(B.shape[1], "z")
     for i in range(len(f)):
@@ -218,15 +218,15 @@ def forces_in_cones(forces, normals, basis, friction: float, max_normal: float, 
     Q = np.zeros((B.shape[1], B.shape[1]))
     Q[:d, :d] = 2.0 * B[:, :d].T @ B[:, :d]
     b = np.zeros(B.shape[1])
-    if len(tasks):
-        prog.AddBoundingBoxConstraint(0.0, 1.0, z[d:])
-        b[d:] = -np.asarray(share_weights, dtype=float)
+    if task is not None:
+        prog.AddBoundingBoxConstraint(0.0, 1.0, z[d])
+        b[d] = -share_weight
     prog.AddQuadraticCost(Q, b, z, is_convex=True)
     result = _SOLVER.Solve(prog)
     if not result.is_success():
         return None
     x = result.GetSolution(z)
-    return f + (B @ x).reshape(f.shape), x[d:]
+    return f + (B @ x).reshape(f.shape), (float(x[d]) if task is not None else 1.0)
 
 
 def push_capacity(geometry: TripodGeometry, direction, *, paper_force_N: float, friction: float,

@@ -214,7 +214,7 @@ def distribute(base, task, internal, normals, G, gains: ObjectImpedanceGains) ->
             if (chosen := forces_in_cones(f, normals, basis, cone, g.max_pad_force)) is not None:
                 return chosen[0]
         if (chosen := forces_in_cones(base + internal, normals, basis, g.friction, g.max_pad_force,
-                                      tasks=[task], share_weights=[1e3])) is not None:
+                                      task=task)) is not None:
             return chosen[0]
     external = base + task_scale(base, task, internal, normals, g.friction_limit, largest=g.largest_squeeze) * task
     return external + squeeze_scale(external, internal, normals, g.friction, largest=g.largest_squeeze) * internal
