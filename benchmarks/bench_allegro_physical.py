@@ -31,6 +31,7 @@ import argparse
 import json
 import os
 import platform
+import sys
 import time
 
 import numpy as np
@@ -148,6 +149,17 @@ def main(argv=None) -> int:
     out = {"machine": {"python": platform.python_version(), "cpus": os.cpu_count(), "load": os.getloadavg()},
            "overrides": args.set}
     studies = set(args.studies.split(","))
+    known = {"unpushed", "pushed", "random", "band", "point", "virtual", "capacity"}
+    try:  # the files and every --set are checked once, before any run (one error line, exit 2)
+        if studies - known or args.seeds < 1 or args.first_seed < 0:
+            raise UserError(f"--studies takes {', '.join(sorted(known))}; --seeds >= 1, --first-seed >= 0")
+        for name in (args.cost, args.trajectory):
+            if not os.path.isfile(name):
+                raise UserError(f"no such file: {name}")
+        load_scenario("allegro_write_e", base).validate()
+    except UserError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     t0 = time.perf_counter()
     unpushed = pushed = None
     if studies & {"unpushed", "pushed"}:
