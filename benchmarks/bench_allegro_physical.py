@@ -156,7 +156,7 @@ def main(argv=None) -> int:
         for name in (args.cost, args.trajectory):
             if not os.path.isfile(name):
                 raise UserError(f"no such file: {name}")
-        load_scenario("allegro_write_e", base).validate()
+        section = load_scenario("allegro_write_e", base).robot  # validated as loaded
     except UserError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -202,7 +202,6 @@ def main(argv=None) -> int:
     if "virtual" in studies:
         _, out["virtual"] = _run("allegro_write_e", base + ["perturbations=[]", "robot.pen=virtual"])
     if "capacity" in studies:
-        section = load_scenario("allegro_write_e", base).robot
         angles = np.linspace(0.0, 2.0 * np.pi, 36, endpoint=False)
         caps = np.array([push_capacity(tripod_geometry(), [np.cos(a), np.sin(a), 0.0], paper_force_N=section.pen_force_N,
                                        friction=1.0, max_normal=section.max_pad_force_N) for a in angles])

@@ -99,7 +99,7 @@ def test_the_index_pads_grip_comes_from_the_paper_not_from_the_squeeze():
         return -np.einsum("kd,kd->k", f, g.normals)
 
     def balance(paper, squeeze, push=np.zeros(3)):
-        w = grasp.pen_wrench(g, o, paper_force_N=paper) + np.concatenate([push, np.cross(g.p_WTip - o, push)])
+        w = grasp.pen_wrench(g, o, paper_force_N=paper) + grasp.tip_push_wrench(g, o, push)
         return grasp.static_forces(g.contacts, g.normals, o, w, squeeze)
 
     per_squeeze = inward(balance(0.7, 2.5)) - inward(balance(0.7, 1.5))  # per N of squeeze
@@ -385,7 +385,7 @@ def test_a_chosen_internal_force_takes_the_cross_push_off_the_index_pad():
     g = grasp.tripod_geometry()
     o = g.contacts.mean(axis=0)
     across = 0.5 * g.R_WPn[:, 1]
-    w = grasp.pen_wrench(g, o, paper_force_N=0.7) + np.concatenate([across, np.cross(g.p_WTip - o, across)])
+    w = grasp.pen_wrench(g, o, paper_force_N=0.7) + grasp.tip_push_wrench(g, o, across)
     f0 = grasp.static_forces(g.contacts, g.normals, o, w, 1.5)
     G = grasp.grasp_map(g.contacts, o)
     f, _ = grasp.forces_in_cones(f0, g.normals, grasp.null_space(G), 0.5, 5.0)
@@ -412,7 +412,7 @@ def test_distribute_keeps_the_pads_in_the_target_cone_saturates_otherwise_and_is
     kinds = {"target": 0, "friction": 0, "share": 0}
     for _ in range(40):
         push = rng.uniform(0.0, 1.5) * np.append(rng.normal(size=2), 0.0) / np.sqrt(2.0)
-        task = -(G_pinv @ np.concatenate([push, np.cross(g.p_WTip - o, push)])).reshape(3, 3)
+        task = -(G_pinv @ grasp.tip_push_wrench(g, o, push)).reshape(3, 3)
         f = distribute(base, task, internal, g.normals, G, gains)
         ratio = grasp.friction_ratio(f, g.normals).max()
         whole = np.allclose(G @ f.reshape(-1), G @ (base + task).reshape(-1), atol=1e-7)
@@ -447,8 +447,7 @@ def test_push_capacity_is_where_no_pad_forces_balance_the_push_by_a_direct_searc
 
     def best_margin(magnitude):
         push = magnitude * back
-        f0 = -(G_pinv @ (grasp.pen_wrench(g, o, paper_force_N=0.7)
-                         + np.concatenate([push, np.cross(g.p_WTip - o, push)]))).reshape(-1)
+        f0 = -(G_pinv @ (grasp.pen_wrench(g, o, paper_force_N=0.7) + grasp.tip_push_wrench(g, o, push))).reshape(-1)
 
         def margin(z):
             f = (f0 + N @ z).reshape(3, 3)

@@ -155,6 +155,12 @@ def pen_wrench(geometry: TripodGeometry, origin, *, paper_force_N: float, mass: 
     return np.concatenate([weight + paper, cross(geometry.p_WCom - o, weight) + cross(geometry.p_WTip - o, paper)])
 
 
+def tip_push_wrench(geometry: TripodGeometry, origin, push) -> np.ndarray:
+    """(6,) the wrench of a force ``push`` (3,) [N] on the pen's tip, about ``origin`` (3,) [m]."""
+    push = np.asarray(push, dtype=float)
+    return np.concatenate([push, cross(geometry.p_WTip - np.asarray(origin, dtype=float), push)])
+
+
 def friction_ratio(forces, normals) -> np.ndarray:
     """(k,) |tangential| / normal of each force (k, 3) the fingers apply (inward = positive normal);
     inf where the force pulls."""
@@ -243,8 +249,7 @@ def push_capacity(geometry: TripodGeometry, direction, *, paper_force_N: float, 
     weight_paper = pen_wrench(geometry, o, paper_force_N=paper_force_N)
 
     def holds(magnitude):
-        push = magnitude * d
-        w = weight_paper + np.concatenate([push, cross(geometry.p_WTip - o, push)])
+        w = weight_paper + tip_push_wrench(geometry, o, magnitude * d)
         return forces_in_cones(-(G_pinv @ w).reshape(-1, 3), geometry.normals, basis, friction, max_normal) is not None
 
     lo, hi = 0.0, float(largest)
