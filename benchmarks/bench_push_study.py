@@ -41,7 +41,7 @@ from _study import encode_once, load_now, random_pushes, run_all, scratch, table
 from cewrite_drake.artifacts import CostModel
 from cewrite_drake.robots.kuka.metrics import push_response_fit
 from cewrite_drake.robots.kuka.plan import letter_to_world
-from cewrite_drake.robots.kuka.station import make_controller_plant
+from cewrite_drake.robots.kuka.model import make_controller_plant
 from cewrite_drake.robots.kuka.systems import PEN_BODY
 from cewrite_drake.simulation.runner import plan_scenario
 from cewrite_drake.simulation.scenario import load_scenario

@@ -20,8 +20,10 @@ from cewrite_drake.robots.allegro.config import AllegroRobot
 from cewrite_drake.robots.allegro.decoding import check_physical_grasp, decode_allegro, grasp_torques
 from cewrite_drake.robots.allegro.kinematics import TRIPOD_TIPS, writing_hand
 from cewrite_drake.robots.allegro.model import DEFAULT_GRASP, hand_plant
-from cewrite_drake.robots.allegro.systems import (ObjectImpedanceGains, distribute, pad_slip_velocity, rolling_pen_twist,
+from cewrite_drake.robots.allegro.systems import (distribute, pad_slip_velocity, rolling_pen_twist,
                                                 squeeze_scale, task_scale)
+from cewrite_drake.robots.base import truth_paths
+from cewrite_drake.simulation.diagram import build_writing_diagram
 from cewrite_drake.simulation.runner import plan_scenario, run
 from cewrite_drake.simulation.scenario import Push, Recording, Timing, WritingScenario
 
@@ -153,6 +155,19 @@ def held(physical_files):
     hydroelastic contact."""
     scenario = physical_scenario(physical_files, [Push(window=[0.25, 0.35], direction="normal", magnitude_N=0.3)])
     return run(scenario, end_time=0.45)
+
+
+def test_the_physical_pen_controller_reads_status_and_tracker_ports_only(physical_files):
+    # The port contract (docs/ports.md): encoders, the driver's velocity and the pen tracker; the
+    # pen's pose, contacts and slip reach the logs only, under truth.
+    built = build_writing_diagram(physical_scenario(physical_files), plan_scenario(physical_scenario(physical_files)))
+    station, controller = built.station.diagram, built.controller
+    assert {controller.get_input_port(i).get_name() for i in range(controller.num_input_ports())} == {
+        "allegro.position_measured", "allegro.velocity_estimated", "pen_tracker.pose"}
+    assert station.GetOutputPort("pen_tracker.pose").size() == 6
+    assert truth_paths(built.diagram, controller, station) == []
+    assert {"truth.pen_in_grasp", "truth.contact_forces", "truth.pad_slip"} <= {
+        station.get_output_port(i).get_name() for i in range(station.num_output_ports())}
 
 
 def test_the_free_pen_is_held_by_contact_alone(held):
@@ -408,7 +423,7 @@ def test_distribute_keeps_the_pads_in_the_target_cone_saturates_otherwise_and_is
     G_pinv = np.linalg.pinv(G)
     internal = ((np.eye(9) - G_pinv @ G) @ grasp.squeeze_forces(g.normals, 1.5).reshape(-1)).reshape(3, 3)
     base = -(G_pinv @ grasp.pen_wrench(g, o, paper_force_N=0.7)).reshape(3, 3)
-    gains, old = ObjectImpedanceGains(friction_target=0.5), ObjectImpedanceGains(friction_target=0.0)
+    gains, old = AllegroRobot(friction_target=0.5), AllegroRobot(friction_target=0.0)
     kinds = {"target": 0, "friction": 0, "share": 0}
     for _ in range(40):
         push = rng.uniform(0.0, 1.5) * np.append(rng.normal(size=2), 0.0) / np.sqrt(2.0)

@@ -24,6 +24,7 @@ from cewrite_drake.robots.allegro.config import VIRTUAL_REPLAY, AllegroRobot
 from cewrite_drake.robots.allegro.decoding import decode_allegro
 from cewrite_drake.robots.allegro.kinematics import TRIPOD_TIPS, PlantPenKinematics, writing_hand
 from cewrite_drake.robots.allegro.model import DEFAULT_GRASP, hand_plant
+from cewrite_drake.robots.base import find_subsystem, truth_paths
 from cewrite_drake.simulation.diagram import build_writing_diagram
 from cewrite_drake.simulation.metrics import SCHEMA
 from cewrite_drake.simulation.runner import check_robot_state, plan_scenario, run
@@ -119,7 +120,7 @@ def test_trajectory_source_interpolates_and_holds(scenario, short_trajectory):
     plan = plan_scenario(s)
     diagram = build_writing_diagram(s, plan).diagram
     context = diagram.CreateDefaultContext()
-    split = diagram.GetSubsystemByName("trajectory_split")
+    split = find_subsystem(diagram, "trajectory_split")
     sub = split.GetMyContextFromRoot(context)
 
     def at(t):
@@ -147,8 +148,15 @@ def test_diagram_names_ports_and_the_pen_against_drake(scenario, hand, rng):
     outputs = {diagram.get_output_port(i).get_name() for i in range(diagram.num_output_ports())}
     assert outputs == {"robot.state", "pen.tip", "pen.push"}
     names = {system.get_name() for system in diagram.GetSystems()}
-    assert {"plant", "scene_graph", "trajectory", "trajectory_split", "pd_control", "effort_limit", "pen",
-            "perturbations"} <= names
+    assert {"station", "controller", "perturbations"} <= names
+    station, controller = built.station.diagram, built.controller
+    assert {"plant", "scene_graph", "effort_limit", "encoders", "velocity_estimate", "pen"} <= {
+        system.get_name() for system in station.GetSystems()}
+    assert {"trajectory", "trajectory_split", "pd_control"} <= {system.get_name() for system in controller.GetSystems()}
+    # The controller reads the hand's status ports only (the port contract; docs/ports.md).
+    assert {controller.get_input_port(i).get_name() for i in range(controller.num_input_ports())} == {
+        "allegro.position_measured", "allegro.velocity_estimated"}
+    assert truth_paths(diagram, controller, station) == []
     assert set(built.loggers) == TRACE_KEYS - {"time", "reference", "writing"}
     assert {f"{name}_log" for name in built.loggers} <= names
     # Pushes on the virtual pen act on the three fingertips that hold it.
@@ -156,7 +164,7 @@ def test_diagram_names_ports_and_the_pen_against_drake(scenario, hand, rng):
 
     context = diagram.CreateDefaultContext()
     plant_context = plant.GetMyMutableContextFromRoot(context)
-    pen = diagram.GetSubsystemByName("pen")
+    pen = find_subsystem(diagram, "pen")
     pen_context = pen.GetMyContextFromRoot(context)
     plant.SetPositions(plant_context, np.asarray(DEFAULT_GRASP))
     np.testing.assert_allclose(diagram.GetOutputPort("pen.tip").Eval(context), hand.pen_tip0, atol=1e-12)

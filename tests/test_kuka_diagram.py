@@ -7,6 +7,7 @@ from pydrake.systems.analysis import Simulator
 
 from cewrite_drake.robots.kuka.design import apparent_mass_along
 from cewrite_drake.robots.kuka.plan import make_plan
+from cewrite_drake.robots.base import find_subsystem
 from cewrite_drake.simulation.diagram import build_writing_diagram
 from cewrite_drake.simulation.scenario import Push
 
@@ -20,16 +21,18 @@ def test_diagram_names_ports_and_short_run(kuka_scenario):
     built = build_writing_diagram(scenario, plan, meshcat=meshcat)
     d = built.diagram
     names = {s.get_name() for s in d.GetSystems()}
-    assert {"plant", "scene_graph", "reference", "reference_split", "impedance_controller", "wrist_sensor",
-            "wrist_lowpass", "ft_noise", "ft_bias", "joint_encoders", "encoder_noise",
-            "perturbations", "pen_trace", "state_log", "pen_tip_log", "push_log", "contact_force_log",
+    assert {"station", "controller", "perturbations", "state_log", "pen_tip_log", "push_log", "contact_force_log",
             "in_contact_log", "f_W_log", "torque_log", "impedance_force_fast_log", "ink", "meshcat_visualizer"} <= names
-    assert "state_estimator" not in names  # perfect: the plant's state
+    station_names = {s.get_name() for s in built.station.diagram.GetSystems()}
+    assert {"plant", "scene_graph", "command", "gravity_compensation", "actuation", "ideal_encoders", "wrist_sensor",
+            "wrist_lowpass", "ft_noise", "ft_bias", "external_torques", "pen_trace"} <= station_names
+    assert {"reference", "reference_split", "impedance_controller", "state_estimator"} == {
+        s.get_name() for s in built.controller.GetSystems()}  # perfect: the status ports multiplexed
     outputs = {d.get_output_port(i).get_name(): d.get_output_port(i).size() for i in range(d.num_output_ports())}
     assert outputs == {"robot.state": 14, "pen.tip": 3, "pen.push": 3}
     assert d.num_input_ports() == 0
     assert built.info["friction_coefficient"] == 0.3  # pen/paper friction read from the model files
-    ctl = d.GetSubsystemByName("impedance_controller")
+    ctl = find_subsystem(d, "impedance_controller")
     assert [ctl.get_input_port(i).get_name() for i in range(ctl.num_input_ports())] == [
         "iiwa.state", "x_ref", "xdot_ref", "xddot_ref", "K", "D", "f_W"]
     sim = Simulator(d)
@@ -37,10 +40,10 @@ def test_diagram_names_ports_and_short_run(kuka_scenario):
     built.plant.SetPositions(built.plant.GetMyMutableContextFromRoot(ctx), built.ports.model, built.ports.q_initial)
     sim.AdvanceTo(0.1)
     # The regulator's measurement is the wrist sensor's low-passed reading.
-    lowpass = d.GetSubsystemByName("wrist_lowpass")
+    lowpass = find_subsystem(d, "wrist_lowpass")
     f_W = lowpass.get_output_port().Eval(lowpass.GetMyContextFromRoot(ctx))
     assert f_W[2] > 0 and np.array_equal(ctl.GetInputPort("f_W").Eval(ctl.GetMyContextFromRoot(ctx)), f_W)
-    trace = d.GetSubsystemByName("pen_trace")
+    trace = find_subsystem(d, "pen_trace")
     assert np.all(np.isfinite(d.GetOutputPort("pen.tip").Eval(ctx)))
     assert trace.GetOutputPort("in_contact").Eval(trace.GetMyContextFromRoot(ctx))[0] == 1.0
     log = built.loggers["push"].FindLog(ctx)
@@ -59,5 +62,5 @@ def test_plan_of_the_scenario_and_its_set_force(kuka_scenario, lasa_mean_cost):
     expected = make_plan(scenario.robot, lasa_mean_cost(), settle_s=0.2, writing_s=1.5, mass_of=apparent_mass_along)
     np.testing.assert_allclose(plan.p_ref, expected.p_ref)
     np.testing.assert_allclose(plan.gains.K, expected.gains.K)
-    ctl = build_writing_diagram(scenario, plan).diagram.GetSubsystemByName("impedance_controller")
+    ctl = find_subsystem(build_writing_diagram(scenario, plan).diagram, "impedance_controller")
     assert ctl.normal_force_command(1.5, 0.0) == (1.5, 0.0)  # the scenario's pen force is the set point

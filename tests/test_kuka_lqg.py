@@ -22,7 +22,7 @@ from cewrite_drake.numerics.lqr import kalman_update_covariance
 from cewrite_drake.robots.kuka.sensing import (
     JointEncoders, finite_difference_estimator, joint_kalman_design, kalman_estimator,
 )
-from cewrite_drake.robots.kuka.station import make_controller_plant, solve_pen_pose
+from cewrite_drake.robots.kuka.model import make_controller_plant, solve_pen_pose
 from cewrite_drake.robots.kuka.systems import PEN_BODY, PEN_TIP_FRAME
 from cewrite_drake.simulation.metrics import deviation_along_push
 from cewrite_drake.simulation.runner import run

@@ -13,7 +13,7 @@ from pydrake.systems.analysis import Simulator
 from cewrite_drake.cli import main
 from cewrite_drake.errors import UserError
 from cewrite_drake.robots.kuka.config import KukaRobot
-from cewrite_drake.robots.kuka.station import make_controller_plant
+from cewrite_drake.robots.kuka.model import make_controller_plant
 from cewrite_drake.simulation.diagram import build_writing_diagram
 from cewrite_drake.simulation.runner import check_robot_state, run
 from cewrite_drake.simulation.scenario import Checks, Push, load_scenario, shipped_scenarios

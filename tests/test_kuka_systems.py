@@ -12,11 +12,13 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from cewrite_drake.numerics.frames import WritingPlane
 from cewrite_drake.robots.kuka.plan import SURFACE_Z, TABLE_XY
-from cewrite_drake.robots.kuka.station import add_arm, make_controller_plant, solve_pen_pose
+from cewrite_drake.robots.kuka.model import add_arm, make_controller_plant, solve_pen_pose
 from cewrite_drake.robots.kuka.systems import (
     PEN_TIP_FRAME, ImpedanceController, PenTrace, p_PenTip,
 )
 from cewrite_drake.robots.kuka.config import KukaSensors
+from cewrite_drake.robots.base import find_subsystem
+from cewrite_drake.robots.kuka.station import add_torque_only_driver
 from cewrite_drake.simulation.diagram import build_writing_diagram
 from cewrite_drake.simulation.runner import run
 from cewrite_drake.simulation.scenario import Push
@@ -25,13 +27,13 @@ from cewrite_drake.simulation.systems import InkTrace, PerturbationInjector
 
 def _eval(diagram, context, system_name, port_name):
     """The value of output port ``port_name`` of the subsystem ``system_name`` in the diagram's ``context``."""
-    system = diagram.GetSubsystemByName(system_name)
+    system = find_subsystem(diagram, system_name)
     return system.GetOutputPort(port_name).Eval(system.GetMyContextFromRoot(context)).copy()
 
 
 def _input(diagram, context, system_name, port_name):
     """The value the subsystem ``system_name`` sees at its input port ``port_name``."""
-    system = diagram.GetSubsystemByName(system_name)
+    system = find_subsystem(diagram, system_name)
     return system.GetInputPort(port_name).Eval(system.GetMyContextFromRoot(context)).copy()
 
 
@@ -89,7 +91,8 @@ def test_controller_torque_at_rest_is_inverse_dynamics_of_the_pen_force():
     tau = ctl.torque(np.concatenate([q, np.zeros(7)]), X.translation()[:2], np.zeros(2), np.zeros(2),
                      np.array([800.0, 0, 0, 800]), np.array([50.0, 0, 0, 50]), 2.0)
     # Oracle: inverse dynamics with zero acceleration and the table's reaction (+2 N up at the tip):
-    # the motors must hold gravity and press the tip down with 2 N.
+    # the motors must hold gravity and press the tip down with 2 N. The command is the torque
+    # beyond gravity: the driver adds its compensation -tau_g (torque-only mode).
     forces = MultibodyForces(plant)
     plant.CalcForceElementsContribution(ctx, forces)  # gravity (a force element), damping (v = 0)
     pen = plant.GetBodyByName("pen")
@@ -100,12 +103,13 @@ def test_controller_torque_at_rest_is_inverse_dynamics_of_the_pen_force():
     F_Bo_W = SpatialForce(np.zeros(3), [0, 0, 2.0]).Shift(-p_BoP_W)
     pen.AddInForce(ctx, np.zeros(3), F_Bo_W, plant.world_frame(), forces)
     expected = plant.CalcInverseDynamics(ctx, np.zeros(7), forces)
-    np.testing.assert_allclose(tau, expected, atol=1e-8)
+    np.testing.assert_allclose(tau - plant.CalcGravityGeneralizedForces(ctx), expected, atol=1e-8)
 
 
 def test_model_acceleration_is_drakes_forward_dynamics_under_the_torque_and_the_force():
     # Oracle: Drake's continuous forward dynamics of the controller plant (gravity, Coriolis, joint
-    # damping) under the commanded torque and the measured force applied at the pen tip.
+    # damping) under the commanded torque with the driver's gravity compensation and the measured
+    # force applied at the pen tip.
     from pydrake.multibody.math import SpatialForce
     from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 
@@ -121,7 +125,7 @@ def test_model_acceleration_is_drakes_forward_dynamics_under_the_torque_and_the_
                                 2.0, f_W=f_W)
         ctx = plant.CreateDefaultContext()
         plant.SetPositionsAndVelocities(ctx, x)
-        plant.get_actuation_input_port().FixValue(ctx, tau)
+        plant.get_actuation_input_port().FixValue(ctx, tau - plant.CalcGravityGeneralizedForces(ctx))
         push = ExternallyAppliedSpatialForce()
         push.body_index = pen.index()
         push.p_BoBq_B = p_PenTip
@@ -150,7 +154,8 @@ def _free_arm_loop(plan, K: float, push: Push | None, end: float):
         src = builder.AddNamedSystem(name, ConstantVectorSource(value))
         builder.Connect(src.get_output_port(), ctl.GetInputPort(name))
     builder.Connect(plant.get_state_output_port(iiwa), ctl.GetInputPort("iiwa.state"))
-    builder.Connect(ctl.GetOutputPort("iiwa.torque"), plant.get_actuation_input_port(iiwa))
+    command, _ = add_torque_only_driver(builder, plant, iiwa, cplant)  # the driver adds -tau_g
+    builder.Connect(ctl.GetOutputPort("iiwa.torque"), command.get_input_port())
     pen = plant.GetBodyByName("pen").index()
     no_force = builder.AddNamedSystem("wrist_force", ConstantVectorSource(np.zeros(3)))  # no table
     builder.Connect(no_force.get_output_port(), ctl.GetInputPort("f_W"))

@@ -149,7 +149,7 @@ def test_an_installed_copy_runs_from_elsewhere_with_its_own_models_and_scenarios
     code = (
         "import cewrite_drake, json\n"
         "from cewrite_drake.robots.models import models_dir\n"
-        "from cewrite_drake.robots.kuka.station import make_controller_plant\n"
+        "from cewrite_drake.robots.kuka.model import make_controller_plant\n"
         "from cewrite_drake.robots.allegro.model import hand_plant\n"
         "from cewrite_drake.simulation.scenario import load_scenario, shipped_scenarios\n"
         "names = sorted(shipped_scenarios())\n"

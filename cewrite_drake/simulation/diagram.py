@@ -1,8 +1,11 @@
 """The one builder of the writing diagram, for either robot.
 
-:func:`build_writing_diagram` makes the MultibodyPlant from the scenario's
-``MultibodyPlantConfig``, lets the robot package add its models and systems (dispatched on the
-type of ``scenario.robot``), then adds what both robots share: the ``perturbations`` injector
+:func:`build_writing_diagram` asks the robot package (dispatched on the type of
+``scenario.robot``) for its station (the plant from the scenario's ``MultibodyPlantConfig``,
+the models, the driver and sensors) and its controller, wires them port to port by name
+(:func:`~cewrite_drake.robots.base.connect_by_name`, as they would meet on a real robot's
+bus), then adds what both robots share, reading only the station's ``truth.`` ports and the
+controller's outputs: the ``perturbations`` injector
 (with a ``RandomSource`` per gaussian push), the loggers (``<name>_log``, Drake's
 ``VectorLogSink``), and with a Meshcat its visualizer and the ``ink``. Builders build: the plan
 (encoding, decoding, gains) is made before, by :func:`cewrite_drake.simulation.runner.plan_scenario`.
@@ -14,11 +17,10 @@ from dataclasses import dataclass
 
 from pydrake.common import RandomDistribution
 from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
-from pydrake.multibody.plant import AddMultibodyPlant
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import RandomSource, VectorLogSink
 
-from ..robots.base import RobotPorts
+from ..robots.base import RobotPorts, Station, connect_by_name
 from .robots import RobotDriver, driver_for
 from .scenario import WritingScenario
 from .systems import InkTrace, PerturbationInjector
@@ -33,7 +35,9 @@ class WritingDiagram:
 
     Attributes:
         diagram: the Diagram; exported outputs ``robot.state``, ``pen.tip`` (3) [m], ``pen.push`` (3) [N].
-        plant, scene_graph: the MultibodyPlant (named ``plant``) and its SceneGraph.
+        station: the robot's :class:`~cewrite_drake.robots.base.Station` (its Diagram is the
+            subsystem ``station``); controller: the controller Diagram (subsystem ``controller``).
+        plant, scene_graph: the station's MultibodyPlant (named ``plant``) and its SceneGraph.
         ports: the robot's :class:`~cewrite_drake.robots.base.RobotPorts`.
         loggers: name -> VectorLogSink (``state``, ``pen_tip``, ``push`` and the robot's logs;
             ``<name>_fast`` for the robot's ``log_periods``).
@@ -43,6 +47,8 @@ class WritingDiagram:
     """
 
     diagram: object
+    station: Station
+    controller: object
     plant: object
     scene_graph: object
     ports: RobotPorts
@@ -59,26 +65,28 @@ def build_writing_diagram(scenario: WritingScenario, plan, *, meshcat=None, exte
         scenario: the run.
         plan: the robot's plan for it (``plan_scenario(scenario)``).
         meshcat: a ``Meshcat`` to visualise in (and draw the ink), or None.
-        extend: optional ``extend(builder, plant, ports)`` called just before ``Build``, to add
-            your own systems (e.g. a disturbance on the plant's still free
-            ``applied_generalized_force`` input); ``ports`` is the robot's :class:`RobotPorts`.
+        extend: optional ``extend(builder, station, ports)`` called just before ``Build``, to add
+            your own systems (e.g. a disturbance on the station's still free
+            ``sim.applied_generalized_force`` input); ``station`` is the station Diagram,
+            ``ports`` the robot's :class:`RobotPorts`.
     """
     driver = driver_for(scenario.robot)
     letter = plan.letter
     builder = DiagramBuilder()
-    plant, scene_graph = AddMultibodyPlant(scenario.plant_config, builder)
-    plant.set_name("plant")
-    scene_graph.set_name("scene_graph")
-    models = driver.add_models(plant, plan)
-    plant.Finalize()
-    ports, info = driver.add_systems(builder, plant, scene_graph, models, plan, scenario.robot)
+    station = driver.make_station(scenario.plant_config, plan, scenario.robot)
+    builder.AddSystem(station.diagram)
+    controller = builder.AddSystem(
+        driver.make_controller(plan, scenario.robot, delay_step_s=scenario.plant_config.time_step))
+    connect_by_name(builder, station.diagram, controller)
+    plant, scene_graph, info = station.plant, station.scene_graph, station.info
+    ports = driver.ports(station, controller)
 
     pushes = builder.AddNamedSystem(
         "perturbations",
         PerturbationInjector(scenario.perturbations, t=letter.t, tangent=letter.tangent, normal=letter.normal,
                              points=ports.push_points),
     )
-    builder.Connect(pushes.GetOutputPort("spatial_forces"), plant.get_applied_spatial_force_input_port())
+    builder.Connect(pushes.GetOutputPort("spatial_forces"), station.diagram.GetInputPort("sim.applied_spatial_force"))
     gaussian = [p for p in scenario.perturbations if p.profile == "gaussian"]
     for i, (p, port) in enumerate(zip(gaussian, pushes.noise_ports())):
         noise = builder.AddNamedSystem(f"push_noise_{i}", RandomSource(RandomDistribution.kGaussian, 1, p.hold_s))
@@ -99,7 +107,8 @@ def build_writing_diagram(scenario: WritingScenario, plan, *, meshcat=None, exte
     if meshcat is not None:
         period = scenario.recording.publish_period_s
         visualizer = MeshcatVisualizer.AddToBuilder(
-            builder, scene_graph, meshcat, MeshcatVisualizerParams(publish_period=period)
+            builder, station.diagram.GetOutputPort("truth.query_object"), meshcat,
+            MeshcatVisualizerParams(publish_period=period)
         )
         visualizer.set_name("meshcat_visualizer")
         ink = builder.AddNamedSystem(
@@ -112,11 +121,12 @@ def build_writing_diagram(scenario: WritingScenario, plan, *, meshcat=None, exte
             builder.Connect(ports.pen_base, ink.pen_base_port)
 
     if extend is not None:
-        extend(builder, plant, ports)
+        extend(builder, station.diagram, ports)
     builder.ExportOutput(ports.state, "robot.state")
     builder.ExportOutput(ports.pen_tip, "pen.tip")
     builder.ExportOutput(pushes.GetOutputPort("force"), "pen.push")
     diagram = builder.Build()
     diagram.set_name(f"{driver.name}_writing")
-    return WritingDiagram(diagram=diagram, plant=plant, scene_graph=scene_graph, ports=ports, loggers=loggers,
-                          visualizer=visualizer, info=info, driver=driver)
+    return WritingDiagram(diagram=diagram, station=station, controller=controller, plant=plant,
+                          scene_graph=scene_graph, ports=ports, loggers=loggers, visualizer=visualizer, info=info,
+                          driver=driver)

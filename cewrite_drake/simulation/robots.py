@@ -11,15 +11,19 @@ from typing import Callable
 
 from ..robots.allegro import checks as allegro_checks
 from ..robots.allegro import metrics as allegro_metrics
-from ..robots.allegro import station as allegro_station
 from ..robots.allegro.config import AllegroRobot
+from ..robots.allegro.controller import make_controller as make_allegro_controller
 from ..robots.allegro.decoding import decode_allegro, plan_allegro
+from ..robots.allegro.station import make_station as make_allegro_station
+from ..robots.allegro.wiring import writing_ports as allegro_ports
 from ..robots.base import no_monitors
 from ..robots.kuka import checks as kuka_checks
 from ..robots.kuka import metrics as kuka_metrics
-from ..robots.kuka import station as kuka_station
 from ..robots.kuka.config import KukaRobot
+from ..robots.kuka.controller import make_controller as make_kuka_controller
 from ..robots.kuka.design import plan_kuka
+from ..robots.kuka.station import make_station as make_kuka_station
+from ..robots.kuka.wiring import writing_ports as kuka_ports
 
 
 @dataclass(frozen=True)
@@ -31,8 +35,11 @@ class RobotDriver:
         section: its scenario section type (the YAML tag ``!<type name>``).
         plan: ``plan(section, letter, *, seed, settle_s, writing_s, progress) -> plan`` (the plan
             has a ``letter`` :class:`~cewrite_drake.robots.base.LetterPlan`).
-        add_models: ``add_models(plant, plan) -> models`` before ``Finalize``.
-        add_systems: ``add_systems(builder, plant, scene_graph, models, plan, section) -> (RobotPorts, info)``.
+        make_station: ``make_station(plant_config, plan, section) -> Station`` (the simulated
+            robot with its driver's ports, :class:`~cewrite_drake.robots.base.Station`).
+        make_controller: ``make_controller(plan, section, *, delay_step_s) -> Diagram`` whose
+            inputs are station ports of the same names (``delay_step_s``: the plant's step).
+        ports: ``ports(station, controller) -> RobotPorts``: what the simulation layer logs.
         metrics: ``metrics(plan, section, trace, info) -> dict`` of the robot's own metrics.
         window_metrics: ``window_metrics(plan, t_mid) -> dict`` added to each push's metrics.
         decode: Algorithm 2 for this robot, ``decode(cost, settings, progress=...)``, or None.
@@ -45,8 +52,9 @@ class RobotDriver:
     name: str
     section: type
     plan: Callable
-    add_models: Callable
-    add_systems: Callable
+    make_station: Callable
+    make_controller: Callable
+    ports: Callable
     metrics: Callable
     window_metrics: Callable
     decode: Callable | None = None
@@ -54,9 +62,9 @@ class RobotDriver:
 
 
 DRIVERS = (
-    RobotDriver("kuka", KukaRobot, plan_kuka, kuka_station.add_models, kuka_station.add_systems,
+    RobotDriver("kuka", KukaRobot, plan_kuka, make_kuka_station, make_kuka_controller, kuka_ports,
                 kuka_metrics.kuka_metrics, kuka_metrics.window_metrics, monitors=kuka_checks.kuka_monitors),
-    RobotDriver("allegro", AllegroRobot, plan_allegro, allegro_station.add_models, allegro_station.add_systems,
+    RobotDriver("allegro", AllegroRobot, plan_allegro, make_allegro_station, make_allegro_controller, allegro_ports,
                 allegro_metrics.allegro_metrics, allegro_metrics.window_metrics, decode=decode_allegro,
                 monitors=allegro_checks.allegro_monitors),
 )

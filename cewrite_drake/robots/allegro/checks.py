@@ -30,7 +30,7 @@ TRACKING_WINDOW_S = 0.05
 
 def allegro_monitors(ports: RobotPorts, plan, section: AllegroRobot, checks) -> list[Monitor]:
     """The ``joint_tracking`` monitor (see the module doc) on the plant state and ``ports.logs["desired_state"]``."""
-    plant = ports.state.get_system()
+    plant = ports.plant
     v_max = plant.GetVelocitiesFromArray(ports.model, plant.GetVelocityUpperLimits())
     n = len(v_max)
 

@@ -16,7 +16,6 @@ simulation layer's, shared with the other robot.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -26,6 +25,7 @@ from pydrake.multibody.plant import ContactResults
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem, ValueProducer
 
+from .config import AllegroRobot
 from .grasp import GRAVITY, cross, forces_in_cones, friction_ratio, grasp_map, null_space, skew, squeeze_forces
 from .kinematics import PenKappa, pen_from_components, virtual_frame
 
@@ -82,40 +82,10 @@ def _rotation_vector(R) -> np.ndarray:
     return w * (angle / s) if s > 1e-9 else w
 
 
-@dataclass(frozen=True)
-class ObjectImpedanceGains:
-    """The constant part of the object-level impedance (the letter's K_t, D_t come on ports).
-
-    Attributes:
-        pen_force: the pen-tip force on the paper the grasp is balanced for [N].
-        squeeze: internal squeeze along each pad's inward normal [N].
-        friction: the friction coefficient the squeeze keeps every commanded pad force inside.
-        friction_limit: the cone beyond which the impedance's task wrench is scaled down
-            (:func:`task_scale`), at least ``friction`` and at most the pads' own.
-        largest_squeeze: the most the squeeze may be scaled up to keep the pads in the cone.
-        friction_target: the cone the internal force is re-chosen for where the equal squeeze's
-            forces leave it (:func:`~.grasp.forces_in_cones`), at most ``friction``; 0: never.
-        max_pad_force: the largest normal force [N] a re-chosen internal force gives a pad.
-        k_rot, d_rot: orientation hold of the virtual frame [N m/rad, N m s/rad].
-        d_normal: damping along the paper's normal [N s/m].
-        k_posture, d_posture: decoded-joint tracking in each finger's null space [N m/rad, N m s/rad].
-        k_ring, d_ring: PD holding the unused ring finger [N m/rad, N m s/rad].
-    """
-
-    pen_force: float = 0.7
-    squeeze: float = 1.5
-    friction: float = 0.8
-    friction_limit: float = 0.9
-    largest_squeeze: float = 3.0
-    friction_target: float = 0.5
-    max_pad_force: float = 5.0
-    k_rot: float = 1.0
-    d_rot: float = 0.01
-    d_normal: float = 5.0
-    k_posture: float = 0.2
-    d_posture: float = 0.005
-    k_ring: float = 1.0
-    d_ring: float = 0.01
+#: The most the squeeze may be scaled up to keep the pads in the cone (:func:`squeeze_scale`).
+LARGEST_SQUEEZE = 3.0
+#: PD holding the unused ring finger [N m/rad, N m s/rad].
+K_RING, D_RING = 1.0, 0.01
 
 
 def rolling_pen_twist(pads, w_pads, v_pads, p_WTip, axis, pad_radius: float):
@@ -190,34 +160,35 @@ def task_scale(base, task, internal, normals, friction: float, *, largest: float
     return lo
 
 
-def distribute(base, task, internal, normals, G, gains: ObjectImpedanceGains) -> np.ndarray:
+def distribute(base, task, internal, normals, G, section: AllegroRobot) -> np.ndarray:
     """The pad forces (3, 3) [N] from the balance ``base``, the impedance's task ``task`` and the
     equal squeeze's ``internal`` part (each (3, 3), the last in the null space of the grasp map
-    ``G`` (6, 9)), for the cones of ``gains``.
+    ``G`` (6, 9)), for the cones of the robot ``section`` (``friction_target``, ``friction_design``,
+    ``friction_limit``, ``max_pad_force_N``).
 
     The equal squeeze ``base + task + internal`` where it keeps every pad inside the cone
     ``friction_target``; else the internal force nearest it that does, or that keeps them inside
-    ``friction`` (:func:`~.grasp.forces_in_cones`): a push across the pen loads the index pad's
+    ``friction_design`` (:func:`~.grasp.forces_in_cones`): a push across the pen loads the index pad's
     tangent 2.3x the push, and the equal squeeze can barely press that pad (report: "Slip under
     random pushes"), while a chosen internal force moves the tangential load to the thumb and
     middle pads. Where no internal force keeps the whole task inside ``friction``, the largest
     share of the task one can (the impedance saturates). With ``friction_target`` 0, or if even
     the balance alone cannot be held, the squeeze and task scalings of :func:`squeeze_scale` and
     :func:`task_scale`."""
-    g = gains
+    g = section
     if g.friction_target > 0:
         f = base + task + internal
         if float(np.max(friction_ratio(f, normals))) <= g.friction_target:
             return f
         basis = null_space(G)
-        for cone in (g.friction_target, g.friction):
-            if (chosen := forces_in_cones(f, normals, basis, cone, g.max_pad_force)) is not None:
+        for cone in (g.friction_target, g.friction_design):
+            if (chosen := forces_in_cones(f, normals, basis, cone, g.max_pad_force_N)) is not None:
                 return chosen[0]
-        if (chosen := forces_in_cones(base + internal, normals, basis, g.friction, g.max_pad_force,
+        if (chosen := forces_in_cones(base + internal, normals, basis, g.friction_design, g.max_pad_force_N,
                                       task=task)) is not None:
             return chosen[0]
-    external = base + task_scale(base, task, internal, normals, g.friction_limit, largest=g.largest_squeeze) * task
-    return external + squeeze_scale(external, internal, normals, g.friction, largest=g.largest_squeeze) * internal
+    external = base + task_scale(base, task, internal, normals, g.friction_limit, largest=LARGEST_SQUEEZE) * task
+    return external + squeeze_scale(external, internal, normals, g.friction_design, largest=LARGEST_SQUEEZE) * internal
 
 
 def _exp_so3(w) -> np.ndarray:
@@ -256,8 +227,10 @@ class ObjectImpedanceController(LeafSystem):
 
     The rolling estimate drifts where the pads creep over the barrel (~1 mm/s of slip at the
     contacts while writing, measured on Drake's contact; 5 mm over the "e"); with
-    ``camera_time_constant`` tau > 0 a ``pen_camera`` input (the pen's tip and axis from a
-    camera, :class:`PenCamera`) pulls the estimate towards it with that time constant.
+    a camera (``section.camera_rate_hz`` > 0) a ``pen_camera`` input (the pen's tip and axis from a
+    camera, :class:`PenCamera`) pulls the estimate towards it with the time constant
+    ``section.camera_time_constant_s``. Its gains are the robot section's
+    (:class:`~.config.AllegroRobot`: one configuration, passed as it is).
 
     Input ports: ``q`` (16) [rad], ``v`` (16) [rad/s], ``q_ref`` (16), ``v_ref`` (16), ``K`` (4),
     ``D`` (4) row-major 2x2 [N/m, N s/m]; with a camera ``pen_camera`` (6) [m, unit].
@@ -268,7 +241,7 @@ class ObjectImpedanceController(LeafSystem):
     """
 
     def __init__(self, controller_plant, tips, *, X_WPen0, p_VTip, R_V0, pad_radius: float, pen_mass: float,
-                 com_s: float, q_ring, period: float, gains: ObjectImpedanceGains, camera_time_constant: float = 0.0):
+                 com_s: float, q_ring, period: float, section: AllegroRobot):
         super().__init__()
         self._plant = controller_plant
         self._frames = [controller_plant.GetFrameByName(t) for t in tips]
@@ -282,7 +255,7 @@ class ObjectImpedanceController(LeafSystem):
         self._com_s = float(com_s)
         self._ring = np.asarray(q_ring, dtype=int)
         self._period = float(period)
-        self._g = gains
+        self._g = section
         self._columns = []  # per finger: the joints that move its pad (from the model's Jacobian sparsity)
         self._q_port = self.DeclareVectorInputPort("q", n)
         self._v_port = self.DeclareVectorInputPort("v", n)
@@ -292,7 +265,8 @@ class ObjectImpedanceController(LeafSystem):
         self._D_port = self.DeclareVectorInputPort("D", 4)
         # The camera's correction: each step the estimate moves h / tau of the way to the last
         # camera reading (a complementary filter: rolling kinematics at high, vision at low rates).
-        self._blend = self._period / camera_time_constant if camera_time_constant > 0 else 0.0
+        tau = section.camera_time_constant_s if section.camera_rate_hz > 0 else 0.0
+        self._blend = self._period / tau if tau > 0 else 0.0
         self._camera_port = self.DeclareVectorInputPort("pen_camera", 6) if self._blend > 0 else None
         ctx = controller_plant.CreateDefaultContext()
         for f in self._frames:
@@ -429,13 +403,13 @@ class ObjectImpedanceController(LeafSystem):
         R_ref = R_Vr @ self._R_V0.T @ self._R_0
         e, edot = tip_ref - tip, v_tip_ref - v_tip
         K2, D2 = np.asarray(K).reshape(2, 2), np.asarray(D).reshape(2, 2)
-        force = np.concatenate([K2 @ e[:2] + D2 @ edot[:2], [g.d_normal * edot[2]]])
+        force = np.concatenate([K2 @ e[:2] + D2 @ edot[:2], [g.normal_damping * edot[2]]])
         # No moment about the pen's own axis: spinning a 4 mm barrel takes tangential pad forces
         # 1 / radius times the moment, and the spin does not move the tip.
         across = np.eye(3) - np.outer(R[:, 2], R[:, 2])
-        moment = across @ (g.k_rot * _rotation_vector(R_ref @ R.T) - g.d_rot * w)
+        moment = across @ (g.rotation_stiffness * _rotation_vector(R_ref @ R.T) - g.rotation_damping * w)
         weight = np.array([0.0, 0.0, -self._pen_mass * GRAVITY])
-        paper = np.array([0.0, 0.0, g.pen_force])
+        paper = np.array([0.0, 0.0, g.pen_force_N])
         com = tip + self._com_s * R[:, 2]
         # The wrench acts about the pads' centre: a force at the tip would need pad forces ~2.5x
         # larger (the tip is 35 mm from the contacts, which are 14 mm apart along the axis).
@@ -445,11 +419,11 @@ class ObjectImpedanceController(LeafSystem):
         G_pinv = np.linalg.solve(G @ G.T, G).T  # G^T (G G^T)^-1: G (6 x 9) has full row rank (contacts not on a line)
         base = -(G_pinv @ w_ext).reshape(3, 3)
         task = (G_pinv @ np.concatenate([force, moment])).reshape(3, 3)
-        internal = ((np.eye(9) - G_pinv @ G) @ squeeze_forces(normals, g.squeeze).reshape(-1)).reshape(3, 3)
+        internal = ((np.eye(9) - G_pinv @ G) @ squeeze_forces(normals, g.squeeze_N).reshape(-1)).reshape(3, 3)
         f = distribute(base, task, internal, normals, G, g)
         plant, ctx = self._plant, contexts[0]
         tau = -plant.CalcGravityGeneralizedForces(ctx)
-        posture = g.k_posture * (q_ref - q) + g.d_posture * (v_ref - v)
+        posture = g.posture_kp * (q_ref - q) + g.posture_kd * (v_ref - v)
         for Ji, fi, cols in zip(J, f, self._columns):
             Jt = Ji[3:]
             tau += Jt.T @ fi
@@ -457,7 +431,7 @@ class ObjectImpedanceController(LeafSystem):
             # the posture minus its part that moves the pad: J^+ J with J^+ = J^T (J J^T)^-1 (a finger's 3 x 4 Jacobian, full row rank in the grasp)
             tau[cols] += posture[cols] - Jc.T @ np.linalg.solve(Jc @ Jc.T, Jc @ posture[cols])
         r = self._ring
-        tau[r] += g.k_ring * (q_ref[r] - q[r]) - g.d_ring * v[r]
+        tau[r] += K_RING * (q_ref[r] - q[r]) - D_RING * v[r]
         return tau, f
 
     def _CalcCommand(self, context, value):

@@ -18,8 +18,7 @@ from pydrake.multibody.tree import JacobianWrtVariable
 from ...learning.letters import LetterSource
 from .config import KukaRobot
 from .plan import SURFACE_Z, WritingPlan, load_costs, make_plan
-from .station import START_PENETRATION, make_controller_plant, solve_pen_pose
-from .systems import PEN_TIP_FRAME
+from .model import PEN_TIP_FRAME, START_PENETRATION, make_controller_plant, solve_pen_pose
 
 #: The apparent mass is computed at every this many letter samples and interpolated between
 #: (it changes over centimetres of the letter, not over samples).

@@ -1,12 +1,42 @@
-"""The KUKA in the writing diagram: its models, its controller and its pen, added to a plant.
+"""The KUKA station: the simulated iiwa14 with its pen on a table, as its driver presents it.
 
-Models: our iiwa14 with a pen (``models/kuka/iiwa14_pen.urdf``) and a table
-(``models/kuka/table.sdf``); the pen tip and the writing surface have collision geometry
-(friction from the model files). :func:`add_models` adds them before the plant is finalized;
-:func:`add_systems` adds, after it, the named systems ``reference`` (Drake's
-``TrajectorySource`` of x_ref, xdot_ref, xddot_ref, K_t, D_t), ``impedance_controller``,
-the sensors (joint encoders, a wrist force/torque sensor), the state estimator and ``pen_trace``,
-and returns their ports for the simulation layer.
+:func:`make_station` builds a Diagram (named ``station``) that holds the plant, the scene graph,
+our models (``models/kuka``), the robot's driver and its sensors, and exports exactly what a
+real iiwa's driver gives (``lcmt_iiwa_status``, Drake's ``IiwaStatusReceiver`` names), plus the
+simulator's truth under ``truth.`` (the port contract, ``docs/ports.md``):
+
+========================== ===== ==============================================================
+port                        size  meaning
+========================== ===== ==============================================================
+``iiwa.torque`` (input)       7   the command [N m] beyond gravity (torque-only mode)
+``iiwa.position_commanded``   7   in torque-only mode the measured position [rad], as the driver
+``iiwa.position_measured``    7   the joint encoders [rad] (noise, quantisation)
+``iiwa.velocity_estimated``   7   the driver's backward difference of the encoders [rad/s]
+``iiwa.torque_commanded``     7   the command as received [N m]
+``iiwa.torque_measured``      7   the joint torque the motors apply, gravity compensation included [N m]
+``iiwa.torque_external``      7   joint torques of the contact and the pushes on the arm [N m]
+``wrist_ft.force``            3   the wrist force/torque sensor (an add-on, not stock on an iiwa):
+                                  the environment's force on the pen in W [N], low-passed
+``wrist_ft.force_last_tick``  3   its reading of the last tick (for logs)
+``sim.applied_spatial_force``     the plant's input: pushes (simulation only)
+``sim.applied_generalized_force`` 7   the plant's input: your disturbances (simulation only)
+``truth.state``              14   the plant's [q; v]
+``truth.pen_tip``             3   p_WP [m]
+``truth.contact_force``       3   the table's force on the pen [N]
+``truth.in_contact``          1   1 while the pen touches anything
+``truth.body_poses``, ``truth.contact_results``, ``truth.query_object``: the plant's and scene graph's
+========================== ===== ==============================================================
+
+The driver is in torque-only mode, as a real iiwa under FRI with ``drake-iiwa-driver
+--torque_only`` and Drake's ``SimIiwaDriver``: the applied torque is the command plus the
+driver's gravity compensation ``-tau_g(q)`` from its own model of the arm and pen (Drake's
+``InverseDynamics`` in gravity-compensation mode), after the actuation delay if one is set.
+The status is valid at the driver's period (``robot.controller_period``); a controller reads it
+at its ticks.
+
+With ``estimator: perfect`` (the control of the estimator studies) the station's encoders are
+ideal: ``position_measured`` and ``velocity_estimated`` are the plant's exact state, a
+simulator idealisation that says so in the scenario, not a controller reading truth.
 """
 
 from __future__ import annotations
@@ -15,80 +45,27 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common import RandomDistribution
+from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
-from pydrake.multibody.plant import CalcContactFrictionFromSurfaceProperties, MultibodyPlant
-from pydrake.multibody.tree import BodyIndex, JacobianWrtVariable
-from pydrake.systems.primitives import DiscreteTimeDelay, LinearSystem, RandomSource
-from pydrake.trajectories import PiecewisePolynomial
+from pydrake.multibody.plant import AddMultibodyPlant, ExternallyAppliedSpatialForce
+from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.systems.controllers import InverseDynamics
+from pydrake.systems.framework import DiagramBuilder, LeafSystem, ValueProducer
+from pydrake.systems.primitives import Adder, Demultiplexer, DiscreteTimeDelay, LinearSystem, PassThrough, RandomSource
 
 from ...errors import UserError
-from ..base import RobotPorts, add_trajectory_source
+from ..base import Station
 from ..models import add_welded_model
 from .config import KukaRobot
-from .plan import SURFACE_Z, TABLE_XY, WritingPlan
-from .sensing import JointEncoders, WristForceSensor, finite_difference_estimator, joint_kalman_design, kalman_estimator
-from .systems import PEN_BODY, PEN_TIP_FRAME, ImpedanceController, PenTrace, R_WPen_desired, p_PenTip
+from .model import PEN_BODY, TABLE_URL, add_arm, make_controller_plant, pen_paper_friction, start_posture
+from .plan import TABLE_XY, WritingPlan
+from .sensing import JointEncoders, WristForceSensor
+from .systems import PenTrace, p_PenTip
 
-ARM_URL = "package://cewrite_drake/kuka/iiwa14_pen.urdf"
-TABLE_URL = "package://cewrite_drake/kuka/table.sdf"
-#: A seed posture with the pen pointing down in front of the robot [rad].
-Q_SEED = np.array([0.0, 0.55, 0.0, -1.45, 0.0, 1.15, 0.0])
-#: How deep the pen tip starts below the surface [m] (the contact is already made at t = 0).
-START_PENETRATION = 1e-4
-
-
-def add_arm(plant) -> object:
-    """Add our iiwa14 + pen to ``plant`` with its base welded at the world origin; returns the model instance."""
-    return add_welded_model(plant, ARM_URL, "iiwa_link_0")
-
-
-def make_controller_plant() -> MultibodyPlant:
-    """The arm with its pen and nothing else (no table, no contact), finalized: the controller's model."""
-    plant = MultibodyPlant(time_step=0.0)
-    add_arm(plant)
-    plant.Finalize()
-    return plant
-
-
-def solve_pen_pose(plant, p_WP, q_seed=Q_SEED, *, iterations: int = 200, tol: float = 1e-10) -> np.ndarray:
-    """Joint positions (7,) putting the pen tip at ``p_WP`` (3,) [m] with the pen pointing down.
-
-    Damped least squares on the 6-D error (orientation axis-angle, position) of the pen tip frame,
-    from ``q_seed``, respecting the joint limits. Raises :class:`UserError` if it does not converge.
-    """
-    ctx = plant.CreateDefaultContext()
-    frame = plant.GetFrameByName(PEN_TIP_FRAME)
-    lo, hi = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
-    q = np.array(q_seed, dtype=float)
-    err = np.inf
-    for _ in range(iterations):
-        plant.SetPositions(ctx, q)
-        X_WP = frame.CalcPoseInWorld(ctx)
-        aa = R_WPen_desired.multiply(X_WP.rotation().inverse()).ToAngleAxis()
-        e = np.concatenate([aa.angle() * aa.axis(), np.asarray(p_WP) - X_WP.translation()])
-        err = float(np.linalg.norm(e))
-        if err < tol:
-            break
-        J = plant.CalcJacobianSpatialVelocity(
-            ctx, JacobianWrtVariable.kQDot, frame, np.zeros(3), plant.world_frame(), plant.world_frame()
-        )
-        dq = J.T @ np.linalg.solve(J @ J.T + 1e-6 * np.eye(6), e)
-        dq += 0.05 * (np.eye(7) - np.linalg.pinv(J) @ J) @ (q_seed - q)
-        q = np.clip(q + dq, lo + 1e-3, hi - 1e-3)
-    if err > 1e-6:
-        raise UserError(f"no arm configuration puts the pen at {np.round(p_WP, 3).tolist()} (error {err:.2e})")
-    return q
-
-
-def pen_paper_friction(plant, scene_graph, pen_body, table_body) -> float:
-    """Dynamic friction coefficient Drake uses between the pen tip and the table (from the model files)."""
-    inspector = scene_graph.model_inspector()
-
-    def surface(body):
-        (geometry,) = plant.GetCollisionGeometriesForBody(body)
-        return inspector.GetProximityProperties(geometry).GetProperty("material", "coulomb_friction")
-
-    return float(CalcContactFrictionFromSurfaceProperties(surface(pen_body), surface(table_body)).dynamic_friction())
+#: Sampling interval of the F/T bias source [s]: longer than any run, so one draw per run.
+BIAS_HOLD_S = 1e9
+#: The joints of the arm (Drake's ``lcmt_iiwa_status`` carries this many).
+NUM_JOINTS = 7
 
 
 @dataclass
@@ -99,24 +76,11 @@ class KukaModels:
     table: object
 
 
-def add_models(plant, plan: WritingPlan | None = None) -> KukaModels:
-    """Add the arm with its pen and the table (its frame at ``TABLE_XY``) to an unfinalized ``plant``
-    (the same for every plan)."""
+def add_models(plant) -> KukaModels:
+    """Add the arm with its pen and the table (its frame at ``TABLE_XY``) to an unfinalized ``plant``."""
     iiwa = add_arm(plant)
     table = add_welded_model(plant, TABLE_URL, "__model__", RigidTransform([TABLE_XY[0], TABLE_XY[1], 0.0]))
     return KukaModels(iiwa=iiwa, table=table)
-
-
-def reference_trajectory(plan: WritingPlan) -> PiecewisePolynomial:
-    """x_ref (2) [m], xdot_ref (2) [m/s], xddot_ref (2) [m/s^2], K (4), D (4) (row-major 2x2,
-    N/m and N s/m) stacked (14 rows), linear between the plan's samples and held outside them."""
-    T = len(plan.t)
-    rows = np.hstack([plan.p_ref, plan.v_ref, plan.a_ref, plan.gains.K.reshape(T, 4), plan.gains.D.reshape(T, 4)])
-    return PiecewisePolynomial.FirstOrderHold(plan.t, rows.T)
-
-
-#: Sampling interval of the F/T bias source [s]: longer than any run, so one draw per run.
-BIAS_HOLD_S = 1e9
 
 
 def pen_weld(plant, pen_body):
@@ -128,68 +92,163 @@ def pen_weld(plant, pen_body):
     raise ValueError("the pen is held by no joint")
 
 
-def model_context(controller_plant, mass_error: float):
-    """A context of the controller plant whose link masses are (1 + ``mass_error``) times the model's."""
-    context = controller_plant.CreateDefaultContext()
-    if mass_error:
-        for i in range(1, controller_plant.num_bodies()):  # every body but the world
-            body = controller_plant.get_body(BodyIndex(i))
-            if body.default_mass() > 0:
-                body.SetMass(context, body.default_mass() * (1.0 + mass_error))
-    return context
-
-
-def add_systems(builder, plant, scene_graph, models: KukaModels, plan: WritingPlan, section: KukaRobot):
-    """Add the reference, the sensors, the estimator, the impedance controller and the pen trace
-    to a diagram whose ``plant`` (finalized) holds :func:`add_models`' models.
-
-    Named systems: ``reference`` (Drake's ``TrajectorySource``), ``joint_encoders`` (with its
-    ``encoder_noise`` ``RandomSource``), ``wrist_sensor`` (``ft_noise``, ``ft_bias`` sources) and
-    its low-pass ``wrist_lowpass`` (Drake's discrete ``LinearSystem``; ``wrist_last_reading`` its
-    last tick's output, for the logs), ``state_estimator``
-    (finite_difference / kalman, a Diagram of Drake's C++ systems; ``perfect`` wires the plant's
-    state), ``impedance_controller``, ``actuation_delay`` (Drake's ``DiscreteTimeDelay``, with a
-    delay; with the Kalman filter also ``model_acceleration_delay``), ``pen_trace``.
-
-    Returns ``(ports, info)``: the :class:`~cewrite_drake.robots.base.RobotPorts` (logs:
-    ``contact_force`` (3) [N], ``in_contact`` (1), ``f_W`` (3) the wrist sensor's reading of the last tick [N],
-    ``torque`` (7) [N m], ``impedance_force`` (2) [N], ``state_estimate`` (14)) and a dict of facts
-    for the metrics (``friction_coefficient``, ``controller_period``, ``plant_time_step``).
-    The logged ``state_estimate`` is the estimator's ``last_estimate`` (the one of its last tick).
+def delay_steps(delay_s: float, time_step: float, until_s: float) -> int:
+    """The actuation delay ``delay_s`` [s] in plant steps of ``time_step`` [s] (0: none).
 
     Raises:
-        UserError: an actuation delay that is not a multiple of the plant's step.
+        UserError: a delay longer than the run until ``until_s`` [s], or not a multiple of the step.
     """
-    iiwa = models.iiwa
-    n = plant.num_positions(iiwa)
+    if delay_s <= 0:
+        return 0
+    if delay_s >= until_s:
+        raise UserError(f"robot.actuation_delay_s ({delay_s:g} s) is longer than the run "
+                        f"until the end of the writing ({until_s:g} s)")
+    steps = int(round(delay_s / time_step))
+    if steps < 1 or abs(steps * time_step - delay_s) > 1e-9:
+        raise UserError(f"robot.actuation_delay_s ({delay_s:g} s) must be a multiple of "
+                        f"the plant's time step ({time_step:g} s)")
+    return steps
+
+
+class ExternalTorques(LeafSystem):
+    """The joint torques [N m] the environment applies on the arm: the plant's generalized contact
+    forces plus ``J_Bq^T f`` of every applied spatial force (the pushes), at the plant's state.
+
+    A real iiwa estimates this from its joint torque sensors and its model; here it is the
+    simulator's exact value (noise-free), what a perfect joint-torque sensing would give.
+
+    Input ports: ``state`` (14) [q; v]; ``contact`` (7) [N m] the plant's generalized contact
+    forces on the arm; ``applied_spatial_force`` (abstract, optional) the pushes.
+    Output port: ``torque_external`` (7) [N m].
+    Cache entry: a context of the arm model at the state's positions.
+    """
+
+    def __init__(self, arm_model, body_of):
+        super().__init__()
+        self._plant = arm_model
+        self._body_of = dict(body_of)  # station plant BodyIndex -> the arm model's body
+        self._W = arm_model.world_frame()
+        n = arm_model.num_positions()
+        self._state_port = self.DeclareVectorInputPort("state", 2 * n)
+        self._contact_port = self.DeclareVectorInputPort("contact", n)
+        self._forces_port = self.DeclareAbstractInputPort(
+            "applied_spatial_force", AbstractValue.Make([ExternallyAppliedSpatialForce()]))
+        self._context_entry = self.DeclareCacheEntry(
+            description="arm model context at the state",
+            value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(arm_model.CreateDefaultContext()),
+                                         calc=self._CalcContext),
+            prerequisites_of_calc={self.input_port_ticket(self._state_port.get_index())},
+        )
+        self.DeclareVectorOutputPort("torque_external", n, self.CalcTorque)
+
+    def _CalcContext(self, context, value):
+        self._plant.SetPositions(value.get_mutable_value(), self._state_port.Eval(context)[: self._plant.num_positions()])
+
+    def CalcTorque(self, context, output):
+        tau = np.array(self._contact_port.Eval(context))
+        if self._forces_port.HasValue(context):
+            forces = self._forces_port.Eval(context)
+            if forces:
+                ctx = self._context_entry.Eval(context)
+                for f in forces:
+                    body = self._body_of.get(f.body_index)
+                    if body is None:
+                        continue
+                    J = self._plant.CalcJacobianSpatialVelocity(
+                        ctx, JacobianWrtVariable.kV, body.body_frame(), f.p_BoBq_B, self._W, self._W)
+                    tau += J.T @ f.F_Bq_W.get_coeffs()
+        output.SetFromVector(tau)
+
+
+def add_torque_only_driver(builder, plant, iiwa, arm_model, *, delay_steps: int = 0):
+    """The driver's actuation in torque-only mode: ``command`` (a ``PassThrough`` whose input is the
+    command beyond gravity), after ``delay_steps`` plant steps if any, plus the gravity
+    compensation ``-tau_g(q)`` of ``arm_model`` (Drake's ``InverseDynamics`` in
+    gravity-compensation mode, at the plant's state), into the plant's actuation input.
+
+    Returns ``(command, actuation)``: the ``PassThrough`` system and the ``Adder`` whose output is
+    the torque applied [N m].
+    """
+    n = plant.num_actuated_dofs(iiwa)
+    command = builder.AddNamedSystem("command", PassThrough(n))
+    applied = command.get_output_port()
+    if delay_steps:
+        delay = builder.AddNamedSystem("actuation_delay", DiscreteTimeDelay(plant.time_step(), delay_steps, n))
+        builder.Connect(applied, delay.get_input_port())
+        applied = delay.get_output_port()
+    gravity = builder.AddNamedSystem(
+        "gravity_compensation", InverseDynamics(arm_model, InverseDynamics.InverseDynamicsMode.kGravityCompensation))
+    builder.Connect(plant.get_state_output_port(iiwa), gravity.get_input_port_estimated_state())
+    actuation = builder.AddNamedSystem("actuation", Adder(2, n))
+    builder.Connect(applied, actuation.get_input_port(0))
+    builder.Connect(gravity.get_output_port_generalized_force(), actuation.get_input_port(1))
+    builder.Connect(actuation.get_output_port(), plant.get_actuation_input_port(iiwa))
+    return command, actuation
+
+
+def make_station(plant_config, plan: WritingPlan, section: KukaRobot) -> Station:
+    """The KUKA station of a scenario (its ``plant_config``, the plan's start, the robot section's
+    driver period, delay and sensors); see the module doc for its ports.
+
+    Raises:
+        UserError: an actuation delay that is not a multiple of the plant's step, or longer than the run.
+    """
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlant(plant_config, builder)
+    plant.set_name("plant")
+    scene_graph.set_name("scene_graph")
+    models = add_models(plant)
+    plant.Finalize()
+    iiwa, n = models.iiwa, NUM_JOINTS
     pen_body = plant.GetBodyByName(PEN_BODY, iiwa)
     pen = pen_body.index()
     friction = pen_paper_friction(plant, scene_graph, pen_body, plant.GetBodyByName("table_top", models.table))
-    controller_plant = make_controller_plant()
-    context_model = model_context(controller_plant, section.model_mass_error)
-    p_start = np.array([plan.p_ref[0, 0], plan.p_ref[0, 1], SURFACE_Z - START_PENETRATION])
-    q_start = solve_pen_pose(controller_plant, p_start)
+    # The driver's own model of the arm and its tool (the load data a KUKA cabinet is given).
+    arm_model = make_controller_plant()
+    q_start = start_posture(arm_model, plan.p_ref[0])
     period = section.controller_period
     sensors = section.sensors
+    state = plant.get_state_output_port(iiwa)
 
-    reference = add_trajectory_source(builder, "reference", reference_trajectory(plan), (2, 2, 2, 4, 4))
-    controller = builder.AddNamedSystem(
-        "impedance_controller",
-        ImpedanceController(
-            controller_plant, period=period, pen_force=section.pen_force_N, q_nominal=q_start,
-            force_kp=section.pen_force_kp, force_ki=section.pen_force_ki, force_i_max=section.pen_force_i_max_N,
-            model_context=context_model,
-        ),
-    )
-    for name, port in zip(("x_ref", "xdot_ref", "xddot_ref", "K", "D"), reference):
-        builder.Connect(port, controller.GetInputPort(name))
+    # The driver, torque-only: the command, after the actuation delay, plus gravity compensation.
+    command, actuation = add_torque_only_driver(
+        builder, plant, iiwa, arm_model, delay_steps=delay_steps(section.actuation_delay_s, plant.time_step(), plan.t[-1]))
+    builder.ExportInput(command.get_input_port(), "iiwa.torque")
 
-    # Encoders: positions only, seeded noise (Drake's RandomSource), quantised.
-    encoders = builder.AddNamedSystem(
-        "joint_encoders", JointEncoders(n, noise_std=sensors.encoder_noise_rad, step=sensors.encoder_step_rad))
-    encoder_noise = builder.AddNamedSystem("encoder_noise", RandomSource(RandomDistribution.kGaussian, n, period))
-    builder.Connect(plant.get_state_output_port(iiwa), encoders.GetInputPort("state"))
-    builder.Connect(encoder_noise.get_output_port(), encoders.GetInputPort("noise"))
+    # Encoders and the driver's velocity (ideal for the perfect-state control).
+    if section.estimator == "perfect":
+        split = builder.AddNamedSystem("ideal_encoders", Demultiplexer(output_ports_sizes=[n, n]))
+        builder.Connect(state, split.get_input_port())
+        q_meas, v_est = split.get_output_port(0), split.get_output_port(1)
+    else:
+        encoders = builder.AddNamedSystem(
+            "joint_encoders", JointEncoders(n, noise_std=sensors.encoder_noise_rad, step=sensors.encoder_step_rad))
+        encoder_noise = builder.AddNamedSystem("encoder_noise", RandomSource(RandomDistribution.kGaussian, n, period))
+        builder.Connect(state, encoders.GetInputPort("state"))
+        builder.Connect(encoder_noise.get_output_port(), encoders.GetInputPort("noise"))
+        q_meas = encoders.GetOutputPort("q_measured")
+        # v_k = (q_k - q_{k-1}) / period: Drake's discrete LinearSystem whose state is the last
+        # reading (from q_start, so the first velocity is no jump), the reading fed through.
+        I, Z = np.eye(n), np.zeros((n, n))
+        difference = LinearSystem(Z, I, -I / period, I / period, period)
+        difference.configure_default_state(q_start)
+        difference = builder.AddNamedSystem("velocity_difference", difference)
+        builder.Connect(q_meas, difference.get_input_port())
+        v_est = difference.get_output_port()
+    builder.ExportOutput(q_meas, "iiwa.position_commanded")
+    builder.ExportOutput(q_meas, "iiwa.position_measured")
+    builder.ExportOutput(v_est, "iiwa.velocity_estimated")
+    builder.ExportOutput(command.get_output_port(), "iiwa.torque_commanded")
+    builder.ExportOutput(actuation.get_output_port(), "iiwa.torque_measured")
+    external = builder.AddNamedSystem("external_torques", ExternalTorques(
+        arm_model, {plant.GetBodyByName(arm_model.get_body(b).name(), iiwa).index(): arm_model.get_body(b)
+                    for b in arm_model.GetBodyIndices(arm_model.GetModelInstanceByName("iiwa14"))}))
+    builder.Connect(state, external.GetInputPort("state"))
+    builder.Connect(plant.get_generalized_contact_forces_output_port(iiwa), external.GetInputPort("contact"))
+    builder.ExportInput(plant.get_applied_spatial_force_input_port(), "sim.applied_spatial_force")
+    builder.ConnectInput("sim.applied_spatial_force", external.GetInputPort("applied_spatial_force"))
+    builder.ExportInput(plant.get_applied_generalized_force_input_port(), "sim.applied_generalized_force")
+    builder.ExportOutput(external.get_output_port(), "iiwa.torque_external")
 
     # Wrist F/T sensor: the weld's reaction force, noise, a per-run bias, a first-order low-pass
     # y_k = a y_{k-1} + (1 - a) u_k that includes this tick's sample (its state y_{k-1} starts at
@@ -216,59 +275,23 @@ def add_systems(builder, plant, scene_graph, models: KukaModels, plan: WritingPl
     builder.Connect(ft_bias.get_output_port(), wrist.GetInputPort("bias"))
     builder.Connect(wrist.GetOutputPort("f_W"), lowpass.get_input_port())
     builder.Connect(wrist.GetOutputPort("f_W"), last_reading.get_input_port())
-    f_W = lowpass.get_output_port()
-    builder.Connect(f_W, controller.GetInputPort("f_W"))
+    builder.ExportOutput(lowpass.get_output_port(), "wrist_ft.force")
+    builder.ExportOutput(last_reading.get_output_port(), "wrist_ft.force_last_tick")
 
-    # The applied torque: the controller's, after the actuation delay (and the model acceleration
-    # the Kalman filter predicts with, after the same delay: the one of the torque applied).
-    torque = controller.GetOutputPort("iiwa.torque")
-    accel = controller.GetOutputPort("model_acceleration")
-    if section.actuation_delay_s > 0:
-        h = plant.time_step()
-        steps = int(round(section.actuation_delay_s / h))
-        if section.actuation_delay_s >= plan.t[-1]:
-            raise UserError(f"robot.actuation_delay_s ({section.actuation_delay_s:g} s) is longer than the run "
-                            f"until the end of the writing ({plan.t[-1]:g} s)")
-        if steps < 1 or abs(steps * h - section.actuation_delay_s) > 1e-9:
-            raise UserError(f"robot.actuation_delay_s ({section.actuation_delay_s:g} s) must be a multiple of "
-                            f"the plant's time step ({h:g} s)")
-        delay = builder.AddNamedSystem("actuation_delay", DiscreteTimeDelay(h, steps, n))
-        builder.Connect(torque, delay.get_input_port())
-        torque = delay.get_output_port()
-        if section.estimator == "kalman":
-            accel_delay = builder.AddNamedSystem("model_acceleration_delay", DiscreteTimeDelay(h, steps, n))
-            builder.Connect(accel, accel_delay.get_input_port())
-            accel = accel_delay.get_output_port()
-    builder.Connect(torque, plant.get_actuation_input_port(iiwa))
-
-    # What the controller acts on.
-    if section.estimator == "perfect":
-        estimate = plant.get_state_output_port(iiwa)
-    else:
-        if section.estimator == "finite_difference":
-            estimator = finite_difference_estimator(n, period=period, q_initial=q_start)
-        else:
-            design = joint_kalman_design(period, noise_std=sensors.encoder_noise_rad, step=sensors.encoder_step_rad,
-                                         bandwidth_hz=section.estimator_bandwidth_hz)
-            estimator = kalman_estimator(n, design, q_initial=q_start)
-        estimator = builder.AddSystem(estimator)
-        builder.Connect(encoders.GetOutputPort("q_measured"), estimator.GetInputPort("q_measured"))
-        if section.estimator == "kalman":
-            builder.Connect(accel, estimator.GetInputPort("model_acceleration"))
-        estimate = estimator.GetOutputPort("state_estimate")
-    builder.Connect(estimate, controller.GetInputPort("iiwa.state"))
-    logged_estimate = estimate if section.estimator == "perfect" else estimator.GetOutputPort("last_estimate")
-
+    # The simulator's truth: for logs, metrics, checks, ink and the visualizer only.
     trace = builder.AddNamedSystem("pen_trace", PenTrace(pen))
     builder.Connect(plant.get_body_poses_output_port(), trace.GetInputPort("body_poses"))
     builder.Connect(plant.get_contact_results_output_port(), trace.GetInputPort("contact_results"))
-    ports = RobotPorts(
-        model=iiwa, state=plant.get_state_output_port(iiwa), pen_tip=trace.pen_tip_port, q_initial=q_start,
-        push_points=[(pen, p_PenTip)],
-        logs={"contact_force": trace.contact_force_port, "in_contact": trace.in_contact_port,
-              "f_W": last_reading.get_output_port(), "torque": controller.GetOutputPort("iiwa.torque"),
-              "impedance_force": controller.GetOutputPort("impedance_force"), "state_estimate": logged_estimate},
-        log_periods={"impedance_force": period},
-    )
-    info = {"friction_coefficient": friction, "controller_period": period, "plant_time_step": plant.time_step()}
-    return ports, info
+    builder.ExportOutput(state, "truth.state")
+    builder.ExportOutput(trace.pen_tip_port, "truth.pen_tip")
+    builder.ExportOutput(trace.contact_force_port, "truth.contact_force")
+    builder.ExportOutput(trace.in_contact_port, "truth.in_contact")
+    builder.ExportOutput(plant.get_body_poses_output_port(), "truth.body_poses")
+    builder.ExportOutput(plant.get_contact_results_output_port(), "truth.contact_results")
+    builder.ExportOutput(scene_graph.get_query_output_port(), "truth.query_object")
+    diagram = builder.Build()
+    diagram.set_name("station")
+    info = {"friction_coefficient": friction, "controller_period": period, "plant_time_step": plant.time_step(),
+            "arm_model": arm_model}
+    return Station(diagram=diagram, plant=plant, scene_graph=scene_graph, model=iiwa, q_initial=q_start,
+                   push_points=[(pen, p_PenTip)], info=info)

@@ -17,19 +17,12 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.math import RigidTransform
 from pydrake.multibody.plant import ContactResults
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import EventStatus, LeafSystem, ValueProducer
 
-#: The pen tip frame and the pen body of the model (models/kuka/iiwa14_pen.urdf).
-PEN_TIP_FRAME = "pen_tip"
-PEN_BODY = "pen"
-#: Pen tip offset in the pen body frame [m].
-p_PenTip = np.array([0.0, 0.0, 0.123])
-#: Desired pen orientation: pen z axis pointing down (world -z), pen x along world x.
-R_WPen_desired = RotationMatrix.MakeXRotation(np.pi)
-
+from .model import PEN_BODY, PEN_TIP_FRAME, R_WPen_desired, joint_damping, p_PenTip  # noqa: F401 (PEN_BODY: the pen's name)
 
 def _floats(a) -> list:
     """The entries of a small vector (array or sequence) as Python floats."""
@@ -62,16 +55,6 @@ def pen_contact(results, pen_index) -> tuple[np.ndarray, float, bool]:
     return f, f_n, touching
 
 
-def joint_damping(plant) -> np.ndarray:
-    """(n_v,) the viscous damping of every joint [N m s/rad] (the model files' ``damping``), in velocity order."""
-    b = np.zeros(plant.num_velocities())
-    for j in plant.GetJointIndices():
-        joint = plant.get_joint(j)
-        if joint.num_velocities():
-            b[joint.velocity_start():joint.velocity_start() + joint.num_velocities()] = joint.default_damping_vector()
-    return b
-
-
 class ImpedanceController(LeafSystem):
     """LQG Cartesian impedance of the pen tip, a discrete controller at ``period`` seconds.
 
@@ -80,9 +63,11 @@ class ImpedanceController(LeafSystem):
     Lambda = (J M^-1 J^T)^-1, the torque is
 
         F = Lambda (a_ff + [a_rot; 0] - Jdot v) + [0; F_xy; F_z]
-        tau = J^T F + C v + b v - tau_g + (I - J^T Lambda J M^-1) M a_null,  a_null = k_null (q0 - q) - d_null v
+        tau = J^T F + C v + b v + (I - J^T Lambda J M^-1) M a_null,  a_null = k_null (q0 - q) - d_null v
 
-    (b the joints' viscous damping of the model) with F_xy = K_t (x_ref - p_xy) + D_t (xdot_ref - v_xy) (the LQR gains), a_ff = (0, xddot_ref, 0),
+    (b the joints' viscous damping of the model; no gravity term: the robot's driver adds its
+    gravity compensation -tau_g to the command, as a real iiwa in torque mode does and Drake's
+    ``SimIiwaDriver`` does in ``torque_only`` mode, so the command is the torque *beyond* gravity) with F_xy = K_t (x_ref - p_xy) + D_t (xdot_ref - v_xy) (the LQR gains), a_ff = (0, xddot_ref, 0),
     a_rot = k_rot * axis_angle(R_des R_WP^T) - d_rot w (orientation hold and posture are set in
     acceleration units [1/s^2, 1/s], so the light wrist stays stable at 1 kHz), and the normal
     force regulator
@@ -101,13 +86,14 @@ class ImpedanceController(LeafSystem):
     error) the controller's model uses.
 
     Its model also predicts the joint acceleration the torque gives (for the Kalman filter,
-    :func:`.sensing.kalman_estimator`): ``a = M^-1 (tau - C v - b v + tau_g + J_P^T f_W) =
-    M^-1 J^T (F + [0; f_W]) + a_null`` (the terms of tau cancel), one product with the
+    :func:`.sensing.kalman_estimator`): with the driver's gravity compensation applied too,
+    ``a = M^-1 (tau - C v - b v + J_P^T f_W) = M^-1 J^T (F + [0; f_W]) + a_null`` (the terms of
+    tau cancel), one product with the
     ``M^-1 J^T`` that Lambda needs: the filter evaluates no dynamics of its own.
 
     Input ports: ``iiwa.state`` (14) the state estimate [rad, rad/s], ``x_ref`` (2), ``xdot_ref`` (2),
     ``xddot_ref`` (2), ``K`` (4), ``D`` (4), ``f_W`` (3) the wrist sensor's force on the pen [N].
-    Output ports: ``iiwa.torque`` (7) [N m], held between updates (discrete state);
+    Output ports: ``iiwa.torque`` (7) [N m] the command beyond gravity, held between updates (discrete state);
     ``impedance_force`` (2) F_xy [N] of the same update (the LQR's input u);
     ``model_acceleration`` (7) a [rad/s^2] of the same update.
     Discrete state: the torque (7) [N m], the force integral I (1) [N], F_xy (2) [N], a (7) [rad/s^2].
@@ -236,7 +222,7 @@ class ImpedanceController(LeafSystem):
         a_task = np.array([k_rot * ux - d_rot * V[0], k_rot * uy - d_rot * V[1], k_rot * uz - d_rot * V[2], axx, ayy, 0.0])
         F = Lambda @ (a_task - Jdot_v - J @ a_null)
         F += (0.0, 0.0, 0.0, F_x, F_y, -f_cmd - g["d_z"] * V[5])
-        tau = J.T @ F + M @ a_null + plant.CalcBiasTerm(ctx) + self._damping * v - plant.CalcGravityGeneralizedForces(ctx)
+        tau = J.T @ F + M @ a_null + plant.CalcBiasTerm(ctx) + self._damping * v
         if f_W is not None:
             F[3:] += f_W
         return tau, np.array([F_x, F_y]), Minv_Jt @ F + a_null

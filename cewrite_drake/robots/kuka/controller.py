@@ -1,0 +1,110 @@
+"""The KUKA's writing controller: a Diagram that reads only what an iiwa's driver (and its wrist
+force/torque sensor) gives, and commands the joint torque beyond gravity.
+
+:func:`make_controller` builds the Diagram (named ``controller``):
+
+* ``reference``: Drake's ``TrajectorySource`` of x_ref, xdot_ref, xddot_ref, K_t, D_t (the plan);
+* ``state_estimator``: what the impedance acts on, from the status ports:
+  ``perfect`` and ``finite_difference`` take ``iiwa.position_measured`` and the driver's
+  ``iiwa.velocity_estimated`` as they are (the station makes them ideal for ``perfect``);
+  ``kalman`` filters the positions with the arm's dynamics (:func:`.sensing.kalman_estimator`);
+* ``impedance_controller``: :class:`.systems.ImpedanceController` on its own contact-free model
+  of the arm, with the pen-force regulator on ``wrist_ft.force``.
+
+Input ports (station ports of the same names): ``iiwa.position_measured`` (7) [rad],
+``iiwa.velocity_estimated`` (7) [rad/s], ``wrist_ft.force`` (3) [N].
+Output ports: ``iiwa.torque`` (7) [N m] (the station's command input), and for the logs
+``impedance_force`` (2) [N] (the LQR's u), ``state_estimate`` (14) (the estimate of the last tick;
+for ``perfect`` the status itself).
+
+The controller knows the plan, its own model of the arm and the scenario's settings; it is
+never given the plant, its state or its contact results (``tests/test_stations.py`` walks the
+diagram to check it).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import DiscreteTimeDelay, Multiplexer
+from pydrake.trajectories import PiecewisePolynomial
+
+from ..base import add_trajectory_source
+from .config import KukaRobot
+from .model import make_controller_plant, model_context, start_posture
+from .plan import WritingPlan
+from .sensing import _hold, joint_kalman_design, kalman_estimator
+from .systems import ImpedanceController
+
+#: The status ports the controller reads (named as the station exports them).
+STATUS_INPUTS = ("iiwa.position_measured", "iiwa.velocity_estimated")
+#: The optional sensor it reads for the pen-force regulator.
+WRIST_INPUT = "wrist_ft.force"
+#: The command it outputs.
+COMMAND_OUTPUT = "iiwa.torque"
+
+
+def reference_trajectory(plan: WritingPlan) -> PiecewisePolynomial:
+    """x_ref (2) [m], xdot_ref (2) [m/s], xddot_ref (2) [m/s^2], K (4), D (4) (row-major 2x2,
+    N/m and N s/m) stacked (14 rows), linear between the plan's samples and held outside them."""
+    T = len(plan.t)
+    rows = np.hstack([plan.p_ref, plan.v_ref, plan.a_ref, plan.gains.K.reshape(T, 4), plan.gains.D.reshape(T, 4)])
+    return PiecewisePolynomial.FirstOrderHold(plan.t, rows.T)
+
+
+def make_controller(plan: WritingPlan, section: KukaRobot, *, delay_step_s: float = 0.0) -> object:
+    """The controller Diagram of a KUKA scenario (see the module doc).
+
+    Args:
+        plan: the letter and its gains.
+        section: the robot section (period, force regulator, estimator, sensor levels its filter
+            is designed for, the model's mass error).
+        delay_step_s: the step [s] of the actuation delay the Kalman filter's prediction is given
+            (``section.actuation_delay_s`` in steps of it; 0: no delay modelled).
+    """
+    n = 7
+    period = section.controller_period
+    arm = make_controller_plant()
+    q_start = start_posture(arm, plan.p_ref[0])
+    builder = DiagramBuilder()
+    reference = add_trajectory_source(builder, "reference", reference_trajectory(plan), (2, 2, 2, 4, 4))
+    controller = builder.AddNamedSystem("impedance_controller", ImpedanceController(
+        arm, period=period, pen_force=section.pen_force_N, q_nominal=q_start,
+        force_kp=section.pen_force_kp, force_ki=section.pen_force_ki, force_i_max=section.pen_force_i_max_N,
+        model_context=model_context(arm, section.model_mass_error)))
+    for name, port in zip(("x_ref", "xdot_ref", "xddot_ref", "K", "D"), reference):
+        builder.Connect(port, controller.GetInputPort(name))
+    builder.ExportInput(controller.GetInputPort("f_W"), WRIST_INPUT)
+
+    sensors = section.sensors
+    if section.estimator == "kalman":
+        design = joint_kalman_design(period, noise_std=sensors.encoder_noise_rad, step=sensors.encoder_step_rad,
+                                     bandwidth_hz=section.estimator_bandwidth_hz)
+        estimator = builder.AddSystem(kalman_estimator(n, design, q_initial=q_start))
+        builder.ExportInput(estimator.GetInputPort("q_measured"), STATUS_INPUTS[0])
+        # The filter predicts with the acceleration of the torque applied now: the command of
+        # ``actuation_delay_s`` ago when the plant has that delay.
+        accel = controller.GetOutputPort("model_acceleration")
+        steps = int(round(section.actuation_delay_s / delay_step_s)) if delay_step_s > 0 else 0
+        if steps:
+            accel_delay = builder.AddNamedSystem("model_acceleration_delay", DiscreteTimeDelay(delay_step_s, steps, n))
+            builder.Connect(accel, accel_delay.get_input_port())
+            accel = accel_delay.get_output_port()
+        builder.Connect(accel, estimator.GetInputPort("model_acceleration"))
+        estimate, logged = estimator.GetOutputPort("state_estimate"), estimator.GetOutputPort("last_estimate")
+    else:
+        status = builder.AddNamedSystem("state_estimator", Multiplexer([n, n]))
+        for i, name in enumerate(STATUS_INPUTS):
+            builder.ExportInput(status.get_input_port(i), name)
+        estimate = logged = status.get_output_port()
+        if section.estimator == "finite_difference":  # the logs: the estimate of the last tick
+            hold = builder.AddNamedSystem("last_tick", _hold(2 * n, period, np.concatenate([q_start, np.zeros(n)])))
+            builder.Connect(estimate, hold.get_input_port())
+            logged = hold.get_output_port()
+    builder.Connect(estimate, controller.GetInputPort("iiwa.state"))
+    builder.ExportOutput(controller.GetOutputPort("iiwa.torque"), COMMAND_OUTPUT)
+    builder.ExportOutput(controller.GetOutputPort("impedance_force"), "impedance_force")
+    builder.ExportOutput(logged, "state_estimate")
+    diagram = builder.Build()
+    diagram.set_name("controller")
+    return diagram
