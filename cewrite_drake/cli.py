@@ -31,6 +31,7 @@ from .learning.decode import DecodeSettings
 from .learning.encode import OPTIMIZERS, PARTITIONS, PRECISION_MODELS, EncodeSettings, encode
 from .plots.encoding import FIG7_ITERATIONS, write_encoding_report
 from .simulation.demo import run_demo
+from .simulation.bus import DEFAULT_START_TIMEOUT_S
 from .simulation.outputs import simulate_to_folder
 from .simulation.robots import DRIVERS, driver_named
 from .simulation.runner import DEFAULT_MAX_STEPS
@@ -65,6 +66,15 @@ def load_training_demos(args):
     if args.demos is not None:
         demos = demos.select(_parse_indices(args.demos))
     return demos
+
+
+def _add_bus_options(p) -> None:
+    p.add_argument("--allow-network", action="store_true",
+                   help="allow an LCM bus that may leave this machine (ttl > 0): a real robot's network")
+    p.add_argument("--wait-s", type=float, default=DEFAULT_START_TIMEOUT_S,
+                   help="over LCM: how long to wait for the other side (default %(default)s s)")
+    p.add_argument("--end-s", type=float, default=None,
+                   help="stop at this simulated time [s] (default: the scenario's end); metrics cover the run so far")
 
 
 def _add_demo_source(p) -> None:
@@ -149,13 +159,23 @@ def _cmd_scenarios(args) -> int:
     return 0
 
 
-def _cmd_simulate(args) -> int:
+def _cmd_simulate(args, *, station: bool = False) -> int:
     scenario = load_scenario(args.scenario, args.set or ())
     source = Path(args.scenario)
-    metrics = simulate_to_folder(scenario, args.out, live=args.live, progress=not args.quiet, force=args.force,
-                                 inputs=[source] if source.is_file() else [], max_steps=args.max_steps)
+    if not (args.wait_s > 0 and np.isfinite(args.wait_s)):
+        raise UserError(f"--wait-s must be a positive number of seconds, got {args.wait_s}")
+    if args.end_s is not None and not (args.end_s > 0 and np.isfinite(args.end_s)):
+        raise UserError(f"--end-s must be a positive number of simulated seconds, got {args.end_s}")
+    metrics = simulate_to_folder(scenario, args.out, live=getattr(args, "live", False), progress=not args.quiet,
+                                 force=args.force, inputs=[source] if source.is_file() else [],
+                                 max_steps=args.max_steps, station=station, allow_network=args.allow_network,
+                                 wait_s=args.wait_s, end_time=args.end_s)
     print(json.dumps(metrics, indent=1))
     return 0
+
+
+def _cmd_station(args) -> int:
+    return _cmd_simulate(args, station=True)
 
 
 def _cmd_decode(args) -> int:
@@ -238,7 +258,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true", help="replace an existing --out folder that is not a cewrite output")
     p.add_argument("--max-steps", type=int, default=DEFAULT_MAX_STEPS,
                    help="most plant steps, log samples, checks or frames a run may take (default %(default)s)")
+    _add_bus_options(p)
     p.set_defaults(func=_cmd_simulate)
+
+    p = sub.add_parser("station", help="run only a scenario's simulated robot (its station) at real-time pace, "
+                                       "talking to a controller over LCM (what Drake's hardware_sim does)")
+    p.add_argument("scenario", help="a shipped scenario's name (see 'cewrite scenarios') or a YAML file")
+    p.add_argument("--out", required=True, help="output folder (the run's truth: metrics.json, trace.npz, ...)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a field (YAML values)")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument("--force", action="store_true", help="replace an existing --out folder that is not a cewrite output")
+    p.add_argument("--max-steps", type=int, default=DEFAULT_MAX_STEPS,
+                   help="most plant steps, log samples, checks or frames a run may take (default %(default)s)")
+    _add_bus_options(p)
+    p.set_defaults(func=_cmd_station)
 
     d = DecodeSettings()
     decoders = [drv.name for drv in DRIVERS if drv.decode is not None]

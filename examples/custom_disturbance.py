@@ -1,10 +1,12 @@
 """Add your own LeafSystem to the writing diagram: a joint tremor on the KUKA.
 
 The package builds the writing diagram (plant, controller, reference, pushes, loggers) for you;
-``run(scenario, extend=f)`` calls ``f(builder, plant, ports)`` just before ``Build``, so that you
-can add systems of your own and wire them to the plant or the robot's ports. Here ``f`` adds a
+``run(scenario, extend=f)`` calls ``f(builder, station, ports)`` just before ``Build``, so that you
+can add systems of your own and wire them to the station (the simulated robot: its ``sim.``
+inputs are the simulator's own, free for you) or the robot's logged ports. Here ``f`` adds a
 ``Tremor``: a sinusoidal torque on every joint (physiological tremor is 8-12 Hz), connected to
-the plant's applied generalized force input, which the package leaves free for this.
+the station's ``sim.applied_generalized_force`` input (the plant's applied generalized force),
+which the package leaves free for this.
 
 The same plan (letter, LQR gains) is run twice, without and with the tremor, and the tracking
 errors are compared: the impedance controller rejects the tremor only as far as its stiffness
@@ -76,14 +78,15 @@ class Tremor(LeafSystem):
         output.SetFromVector(np.full(output.size(), tau))
 
 
-def add_tremor(builder: DiagramBuilder, plant, ports, *, amplitude_Nm: float, frequency_Hz: float) -> None:
+def add_tremor(builder: DiagramBuilder, station, ports, *, amplitude_Nm: float, frequency_Hz: float) -> None:
     """``extend`` hook of :func:`cewrite_drake.api.run`: a :class:`Tremor` on the robot's joints."""
+    plant = ports.plant
     n_v = plant.num_velocities(ports.model)
     # The plant's input spans every model's velocities; the table is welded, so they are the robot's.
     if n_v != plant.num_velocities():
         raise cw.UserError(f"the tremor drives the robot's {n_v} joints, the plant has {plant.num_velocities()}")
     tremor = builder.AddNamedSystem("tremor", Tremor(n_v, amplitude_Nm, frequency_Hz))
-    builder.Connect(tremor.get_output_port(), plant.get_applied_generalized_force_input_port())
+    builder.Connect(tremor.get_output_port(), station.GetInputPort("sim.applied_generalized_force"))
 
 
 def compare_tremor(out_dir: Path, *, short: bool = False, amplitude_Nm: float = 1.0,

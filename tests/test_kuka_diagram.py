@@ -43,6 +43,8 @@ def test_diagram_names_ports_and_short_run(kuka_scenario):
     lowpass = find_subsystem(d, "wrist_lowpass")
     f_W = lowpass.get_output_port().Eval(lowpass.GetMyContextFromRoot(ctx))
     assert f_W[2] > 0 and np.array_equal(ctl.GetInputPort("f_W").Eval(ctl.GetMyContextFromRoot(ctx)), f_W)
+    # The reading is the sensor's state (its last tick's): no feedthrough from this instant's command.
+    assert not lowpass.HasAnyDirectFeedthrough()
     trace = find_subsystem(d, "pen_trace")
     assert np.all(np.isfinite(d.GetOutputPort("pen.tip").Eval(ctx)))
     assert trace.GetOutputPort("in_contact").Eval(trace.GetMyContextFromRoot(ctx))[0] == 1.0

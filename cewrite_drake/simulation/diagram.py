@@ -20,7 +20,7 @@ from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import RandomSource, VectorLogSink
 
-from ..robots.base import RobotPorts, Station, connect_by_name
+from ..robots.base import SIM, RobotPorts, Station, connect_by_name
 from .robots import RobotDriver, driver_for
 from .scenario import WritingScenario
 from .systems import InkTrace, PerturbationInjector
@@ -36,7 +36,8 @@ class WritingDiagram:
     Attributes:
         diagram: the Diagram; exported outputs ``robot.state``, ``pen.tip`` (3) [m], ``pen.push`` (3) [N].
         station: the robot's :class:`~cewrite_drake.robots.base.Station` (its Diagram is the
-            subsystem ``station``); controller: the controller Diagram (subsystem ``controller``).
+            subsystem ``station``); controller: the controller Diagram (subsystem ``controller``),
+            or None for the station alone.
         plant, scene_graph: the station's MultibodyPlant (named ``plant``) and its SceneGraph.
         ports: the robot's :class:`~cewrite_drake.robots.base.RobotPorts`.
         loggers: name -> VectorLogSink (``state``, ``pen_tip``, ``push`` and the robot's logs;
@@ -58,7 +59,8 @@ class WritingDiagram:
     driver: RobotDriver
 
 
-def build_writing_diagram(scenario: WritingScenario, plan, *, meshcat=None, extend=None) -> WritingDiagram:
+def build_writing_diagram(scenario: WritingScenario, plan, *, meshcat=None, extend=None,
+                          with_controller: bool = True) -> WritingDiagram:
     """Build the writing diagram of a (validated, resolved) ``scenario`` for its ``plan``.
 
     Args:
@@ -69,15 +71,25 @@ def build_writing_diagram(scenario: WritingScenario, plan, *, meshcat=None, exte
             your own systems (e.g. a disturbance on the station's still free
             ``sim.applied_generalized_force`` input); ``station`` is the station Diagram,
             ``ports`` the robot's :class:`RobotPorts`.
+        with_controller: False: the station alone (for ``cewrite station``), its command inputs
+            (e.g. ``iiwa.torque``) exported as the diagram's inputs of the same names, for the
+            bus to fill; the controller's logs are then absent.
     """
     driver = driver_for(scenario.robot)
     letter = plan.letter
     builder = DiagramBuilder()
     station = driver.make_station(scenario.plant_config, plan, scenario.robot)
     builder.AddSystem(station.diagram)
-    controller = builder.AddSystem(
-        driver.make_controller(plan, scenario.robot, delay_step_s=scenario.plant_config.time_step))
-    connect_by_name(builder, station.diagram, controller)
+    controller = None
+    if with_controller:
+        controller = builder.AddSystem(
+            driver.make_controller(plan, scenario.robot, delay_step_s=scenario.plant_config.time_step))
+        connect_by_name(builder, station.diagram, controller)
+    else:
+        for i in range(station.diagram.num_input_ports()):
+            port = station.diagram.get_input_port(i)
+            if not port.get_name().startswith(SIM):
+                builder.ExportInput(port, port.get_name())
     plant, scene_graph, info = station.plant, station.scene_graph, station.info
     ports = driver.ports(station, controller)
 

@@ -30,6 +30,7 @@ from pydrake.geometry import Meshcat
 from ..artifacts import atomic_savez
 from ..files import atomic_write_text, staged_output_dir
 from ..plots.writing import trace_figure
+from .bus import DEFAULT_START_TIMEOUT_S, run_controller, serve_station
 from .metrics import json_safe
 from .runner import DEFAULT_MAX_STEPS, SimulationResult, check_bounds, plan_scenario, run
 from .scenario import WritingScenario
@@ -73,8 +74,9 @@ def write_outputs(result: SimulationResult, out_dir, *, html: str | None = None)
         atomic_savez(out_dir / "trace.npz", **result.trace),
         atomic_write_text(out_dir / "scenario.yaml", yaml_dump_typed(result.scenario)),
         atomic_write_text(out_dir / "diagram.dot", result.diagram_dot),
-        trace_figure(result.trace, result.plan.letter, metrics, out_dir / "trace.png"),
     ]
+    if "pen_tip" in result.trace:  # (a controller over a bus knows no pen tip: the station does)
+        paths.append(trace_figure(result.trace, result.plan.letter, metrics, out_dir / "trace.png"))
     trajectory = getattr(result.plan, "trajectory", None)
     if trajectory is not None:
         paths.append(trajectory.save(out_dir / "decoded.npz"))
@@ -93,17 +95,32 @@ def scenario_inputs(scenario: WritingScenario) -> list[str]:
 
 def simulate_to_folder(scenario: WritingScenario, out_dir, *, live: bool = False, end_time: float | None = None,
                        progress: bool = False, on_url=None, inputs=(), force: bool = False,
-                       max_steps: int = DEFAULT_MAX_STEPS) -> dict:
+                       max_steps: int = DEFAULT_MAX_STEPS, station: bool = False, allow_network: bool = False,
+                       wait_s: float = DEFAULT_START_TIMEOUT_S) -> dict:
     """Plan, simulate (recorded, or ``live`` at real-time pace) and write ``scenario``'s outputs
     into ``out_dir`` (staged); returns the JSON-able metrics. ``live`` reports Meshcat's URL
     through ``on_url(text)`` (default: a line on stderr, so stdout stays the metrics).
 
     ``inputs`` (e.g. the scenario file) and the scenario's own files may not lie inside
     ``out_dir``; ``force`` replaces an existing folder that is not a cewrite output; the run's
-    size is checked against ``max_steps`` (:func:`~.runner.check_bounds`) before any work."""
+    size is checked against ``max_steps`` (:func:`~.runner.check_bounds`) before any work.
+
+    With ``robot.interface: lcm`` the controller runs alone against the bus
+    (:func:`~.bus.run_controller`: no recording, its own signals and the bus's timing); with
+    ``station`` the station runs alone at real-time pace (:func:`~.bus.serve_station`, ``cewrite
+    station``), recorded as a run is. ``allow_network`` permits a bus that may leave the machine;
+    ``wait_s`` is how long either waits for the other."""
     check_bounds(scenario, max_steps=max_steps)
+    over_bus = scenario.robot.interface == "lcm" and not station
+    if station or over_bus:
+        scenario.lcm_params(allow_network=allow_network)  # a refused bus: before any work
     with staged_output_dir(out_dir, inputs=[*inputs, *scenario_inputs(scenario)], force=force) as tmp:
         plan = plan_scenario(scenario, progress=progress)
+        if over_bus:
+            result = run_controller(scenario, plan, allow_network=allow_network, start_timeout_s=wait_s,
+                                    end_time=end_time)
+            write_outputs(result, tmp)
+            return json_safe(result.metrics)
         record = scenario.recording.enabled
         meshcat = None
         if live:
@@ -121,7 +138,11 @@ def simulate_to_folder(scenario: WritingScenario, out_dir, *, live: bool = False
             if record and built.visualizer is not None:
                 built.visualizer.StartRecording(set_transforms_while_recording=not live)
 
-        result = run(scenario, plan=plan, meshcat=meshcat, end_time=end_time, on_built=start, max_steps=max_steps)
+        if station:
+            result = serve_station(scenario, plan, meshcat=meshcat, on_built=start, allow_network=allow_network,
+                                   start_timeout_s=wait_s, end_time=end_time)
+        else:
+            result = run(scenario, plan=plan, meshcat=meshcat, end_time=end_time, on_built=start, max_steps=max_steps)
         html = None
         if record and meshcat is not None:
             meshcat.StopRecording()

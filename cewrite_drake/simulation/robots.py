@@ -11,6 +11,7 @@ from typing import Callable
 
 from ..robots.allegro import checks as allegro_checks
 from ..robots.allegro import metrics as allegro_metrics
+from ..robots.allegro.bus import bus_spec as allegro_bus
 from ..robots.allegro.config import AllegroRobot
 from ..robots.allegro.controller import make_controller as make_allegro_controller
 from ..robots.allegro.decoding import decode_allegro, plan_allegro
@@ -18,6 +19,7 @@ from ..robots.allegro.station import make_station as make_allegro_station
 from ..robots.allegro.wiring import writing_ports as allegro_ports
 from ..robots.base import no_monitors
 from ..robots.kuka import checks as kuka_checks
+from ..robots.kuka.bus import bus_spec as kuka_bus
 from ..robots.kuka import metrics as kuka_metrics
 from ..robots.kuka.config import KukaRobot
 from ..robots.kuka.controller import make_controller as make_kuka_controller
@@ -42,6 +44,8 @@ class RobotDriver:
         ports: ``ports(station, controller) -> RobotPorts``: what the simulation layer logs.
         metrics: ``metrics(plan, section, trace, info) -> dict`` of the robot's own metrics.
         window_metrics: ``window_metrics(plan, t_mid) -> dict`` added to each push's metrics.
+        bus: ``bus(section, time_step) -> BusSpec``: its driver's LCM channels
+            (:class:`~cewrite_drake.robots.bus.BusSpec`; ``time_step`` the plant's step).
         decode: Algorithm 2 for this robot, ``decode(cost, settings, progress=...)``, or None.
         monitors: ``monitors(ports, plan, section, checks) -> list[Monitor]``: the robot's own
             physical checks (:class:`~cewrite_drake.robots.base.Monitor`), with ``ports`` its
@@ -57,15 +61,16 @@ class RobotDriver:
     ports: Callable
     metrics: Callable
     window_metrics: Callable
+    bus: Callable
     decode: Callable | None = None
     monitors: Callable = no_monitors
 
 
 DRIVERS = (
     RobotDriver("kuka", KukaRobot, plan_kuka, make_kuka_station, make_kuka_controller, kuka_ports,
-                kuka_metrics.kuka_metrics, kuka_metrics.window_metrics, monitors=kuka_checks.kuka_monitors),
+                kuka_metrics.kuka_metrics, kuka_metrics.window_metrics, kuka_bus, monitors=kuka_checks.kuka_monitors),
     RobotDriver("allegro", AllegroRobot, plan_allegro, make_allegro_station, make_allegro_controller, allegro_ports,
-                allegro_metrics.allegro_metrics, allegro_metrics.window_metrics, decode=decode_allegro,
+                allegro_metrics.allegro_metrics, allegro_metrics.window_metrics, allegro_bus, decode=decode_allegro,
                 monitors=allegro_checks.allegro_monitors),
 )
 

@@ -129,7 +129,7 @@ def _too_fast(x, n_q: int, v_max) -> str | None:
     return f"joint {j + 1} moves at {v[j]:.3g} rad/s, past its velocity limit ({v_max[j]:.3g} rad/s)"
 
 
-def _first_sentence(e: Exception) -> str:
+def first_sentence(e: Exception) -> str:
     """The first sentence of an exception's first line (Drake's solver messages run on for a paragraph)."""
     line = (str(e).strip().splitlines() or [type(e).__name__])[0]
     head, dot, _ = line.partition(". ")
@@ -147,7 +147,7 @@ def advance_checked(simulator, t_final: float, *, period: float, check) -> None:
         try:
             simulator.AdvanceTo(t)
         except RuntimeError as e:
-            raise DivergenceError(context.get_time(), "drake", f"Drake stopped: {_first_sentence(e)}") from None
+            raise DivergenceError(context.get_time(), "drake", f"Drake stopped: {first_sentence(e)}") from None
         check(context.get_time(), context)
 
 
@@ -238,7 +238,7 @@ def run(scenario: WritingScenario, *, plan=None, meshcat=None, end_time: float |
         meshcat: a ``Meshcat`` to draw in, or None.
         end_time: stop early at this simulated time [s] (default: the scenario's end).
         on_built: optional ``f(built)`` called with the :class:`WritingDiagram` before simulating.
-        extend: optional ``extend(builder, plant, ports)`` to add your own systems
+        extend: optional ``extend(builder, station, ports)`` to add your own systems
             (see :func:`~.diagram.build_writing_diagram`).
         progress: progress bars while encoding or decoding.
         max_steps: the most events of one kind the run may take (:func:`check_bounds`, checked first).
@@ -248,24 +248,17 @@ def run(scenario: WritingScenario, *, plan=None, meshcat=None, end_time: float |
         DivergenceError: if a check fires or Drake stops (with the check and the simulated time).
     """
     check_bounds(scenario, max_steps=max_steps)
+    if scenario.robot.interface != "in_process":
+        raise UserError(f"robot.interface={scenario.robot.interface}: the controller runs against a station over "
+                        "the bus (cewrite_drake.simulation.bus.run_controller; 'cewrite simulate' does so)")
     if plan is None:
         plan = plan_scenario(scenario, progress=progress)
-    t = scenario.timing
-    if not (abs(plan.letter.t_start - t.settle_s) < 1e-9 and abs(plan.letter.t_end - t.settle_s - t.writing_s) < 1e-9):
-        raise ValueError(
-            f"the plan (writing {plan.letter.t_start:g}-{plan.letter.t_end:g} s) is not the scenario's "
-            f"(settle {t.settle_s:g} s, writing {t.writing_s:g} s)"
-        )
+    check_plan(scenario, plan)
     built = build_writing_diagram(scenario, plan, meshcat=meshcat, extend=extend)
     if on_built is not None:
         on_built(built)
-    diagram, plant = built.diagram, built.plant
-    simulator = Simulator(diagram)
-    ApplySimulatorConfig(scenario.simulator_config, simulator)
+    simulator = start_simulator(built, scenario)
     context = simulator.get_mutable_context()
-    diagram.SetRandomContext(context, RandomGenerator(scenario.random_seed))
-    plant.SetPositions(plant.GetMyMutableContextFromRoot(context), built.ports.model, built.ports.q_initial)
-    simulator.Initialize()
     t_final = scenario.end_time if end_time is None else min(float(end_time), scenario.end_time)
     check = divergence_check(scenario, built, plan)
     wall0, cpu0 = time.perf_counter(), time.process_time()
@@ -273,9 +266,37 @@ def run(scenario: WritingScenario, *, plan=None, meshcat=None, end_time: float |
     # on a loaded machine.
     with threadpool_limits(limits=1, user_api="blas"):
         advance_checked(simulator, t_final, period=scenario.checks.period_s, check=check)
-    wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
+    return measure(built, scenario, plan, context, wall=time.perf_counter() - wall0, cpu=time.process_time() - cpu0)
+
+
+def check_plan(scenario: WritingScenario, plan) -> None:
+    """Raise ``ValueError`` unless ``plan`` is ``scenario``'s (the same writing times)."""
+    t = scenario.timing
+    if not (abs(plan.letter.t_start - t.settle_s) < 1e-9 and abs(plan.letter.t_end - t.settle_s - t.writing_s) < 1e-9):
+        raise ValueError(
+            f"the plan (writing {plan.letter.t_start:g}-{plan.letter.t_end:g} s) is not the scenario's "
+            f"(settle {t.settle_s:g} s, writing {t.writing_s:g} s)"
+        )
+
+
+def start_simulator(built: WritingDiagram, scenario: WritingScenario) -> Simulator:
+    """A Simulator of ``built`` with the scenario's ``simulator_config``, its Context seeded from
+    ``random_seed`` (Drake's ``SetRandomContext``), the robot at its initial positions, initialized."""
+    simulator = Simulator(built.diagram)
+    ApplySimulatorConfig(scenario.simulator_config, simulator)
+    context = simulator.get_mutable_context()
+    built.diagram.SetRandomContext(context, RandomGenerator(scenario.random_seed))
+    built.plant.SetPositions(built.plant.GetMyMutableContextFromRoot(context), built.ports.model, built.ports.q_initial)
+    simulator.Initialize()
+    return simulator
+
+
+def measure(built: WritingDiagram, scenario: WritingScenario, plan, context, *, wall: float, cpu: float,
+            extra: dict | None = None) -> SimulationResult:
+    """The :class:`SimulationResult` of a finished run: its logs and metrics (``extra`` merged
+    into the metrics, e.g. the bus's counts), ``wall`` and ``cpu`` the seconds it took."""
     trace = collect_trace(built, context, plan)
-    lower, upper = _limits(plant, built.ports.model)
+    lower, upper = _limits(built.plant, built.ports.model)
     metrics = {"robot": built.driver.name}
     metrics.update(shared_metrics(
         trace, plan.letter, scenario.perturbations, lower=lower, upper=upper, sim_seconds=context.get_time(),
@@ -284,8 +305,9 @@ def run(scenario: WritingScenario, *, plan=None, meshcat=None, end_time: float |
     for window, p in zip(metrics["perturbations"], scenario.perturbations):
         window.update(built.driver.window_metrics(plan, 0.5 * (p.window[0] + p.window[1])))
     metrics.update(built.driver.metrics(plan, scenario.robot, trace, {**built.info, **metrics}))
+    metrics.update(extra or {})
     return SimulationResult(scenario=scenario, plan=plan, trace=trace, metrics=metrics,
-                            diagram_dot=diagram.GetGraphvizString(max_depth=1))
+                            diagram_dot=built.diagram.GetGraphvizString(max_depth=1))
 
 
 def _limits(plant, model):

@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Union
 
 from pydrake.common.yaml import yaml_dump, yaml_dump_typed, yaml_load, yaml_load_typed
+from pydrake.lcm import DrakeLcmParams
 from pydrake.multibody.plant import MultibodyPlantConfig
 from pydrake.systems.analysis import SimulatorConfig
 
@@ -29,6 +30,7 @@ from ..errors import UserError
 from ..files import quote
 from ..learning.letters import LetterSource
 from ..robots.allegro.config import AllegroRobot
+from ..robots.interface import LOOPBACK_URL, check_bus
 from ..robots.kuka.config import KukaRobot
 
 DIRECTIONS = ("normal", "tangent", "fixed")
@@ -148,6 +150,9 @@ class WritingScenario:
         perturbations: pushes on the pen.
         checks: divergence checks.
         recording: the Meshcat recording.
+        lcm_buses: the LCM buses by name (Drake's ``DrakeLcmParams``: ``lcm_url``,
+            ``channel_suffix``); ``default`` is loopback multicast with ``ttl=0``. A robot with
+            ``interface: lcm`` talks on its ``lcm_bus``.
         robot: the robot and its own settings (``!KukaRobot`` or ``!AllegroRobot``).
     """
 
@@ -164,6 +169,8 @@ class WritingScenario:
     perturbations: list[Push] = field(default_factory=list)
     checks: Checks = field(default_factory=Checks)
     recording: Recording = field(default_factory=Recording)
+    lcm_buses: typing.Mapping[str, DrakeLcmParams] = field(
+        default_factory=lambda: {"default": DrakeLcmParams(lcm_url=LOOPBACK_URL)})
     robot: Union[KukaRobot, AllegroRobot] = field(default_factory=KukaRobot)
 
     @property
@@ -232,6 +239,18 @@ class WritingScenario:
             if p.magnitude_N < 0 or p.hold_s <= 0:
                 raise UserError(f"{tag}: need magnitude_N >= 0 and hold_s > 0")
         self.robot.validate(f"{where}: robot")
+        for name, params in self.lcm_buses.items():
+            check_bus(name, params, allow_network=True, where=where)  # the network: by the command line's flag
+        if self.robot.lcm_bus not in self.lcm_buses:
+            raise UserError(f"{where}: robot.lcm_bus {self.robot.lcm_bus!r} is none of the lcm_buses "
+                            f"({', '.join(self.lcm_buses) or 'none'})")
+
+    def lcm_params(self, *, allow_network: bool = False) -> DrakeLcmParams:
+        """The robot's bus (raises :class:`UserError` for one that may leave the machine without
+        ``allow_network``)."""
+        params = self.lcm_buses[self.robot.lcm_bus]
+        check_bus(self.robot.lcm_bus, params, allow_network=allow_network)
+        return params
 
     def resolved(self, base_dir) -> "WritingScenario":
         """A copy whose relative paths (artifacts, trajectory) are taken from ``base_dir``."""

@@ -42,7 +42,9 @@ def allegro_monitors(ports: RobotPorts, plan, section: AllegroRobot, checks) -> 
         return (f"joint {j + 1} moves {error[j]:.3g} rad/s off its trajectory (more than its {v_max[j]:.3g} rad/s "
                 f"velocity limit) for more than {TRACKING_WINDOW_S:g} s")
 
-    monitors = [Monitor("joint_tracking", (ports.state, ports.logs["desired_state"]), violation, window_s=TRACKING_WINDOW_S)]
+    # (A station over a bus has no desired state: the controller's, in the other process.)
+    monitors = ([Monitor("joint_tracking", (ports.state, ports.logs["desired_state"]), violation,
+                         window_s=TRACKING_WINDOW_S)] if "desired_state" in ports.logs else [])
     if section.pen != "physical":
         return monitors
     start = {}  # the pen's place in the grasp at the first check (the run's initial state)

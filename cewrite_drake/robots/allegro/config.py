@@ -8,6 +8,7 @@ from pathlib import Path
 
 from ...errors import UserError
 from ...learning.decode import DecodeSettings
+from ..interface import check_interface
 
 PENS = ("physical", "virtual")
 #: Overrides that turn the shipped ``allegro_write_e`` (the physical pen, pushed) into the
@@ -51,6 +52,10 @@ class AllegroRobot:
             rolling estimate of the pen with that time constant [s]; rate 0: no camera.
         posture_kp, posture_kd: tracking of the decoded joints within each finger's null space
             (the joint motion that leaves the fingertip in place) [N m/rad, N m s/rad].
+        interface: how the controller reaches the station: ``in_process`` (one diagram) or
+            ``lcm`` (``lcmt_allegro_status`` / ``lcmt_allegro_command`` and the pen tracker's
+            messages on ``lcm_bus``); the status period is the plant's step.
+        lcm_bus: the name of the scenario's ``lcm_buses`` entry the messages travel on.
     """
 
     trajectory: str = ""
@@ -78,6 +83,8 @@ class AllegroRobot:
     camera_time_constant_s: float = 0.1
     posture_kp: float = 0.2
     posture_kd: float = 0.005
+    interface: str = "in_process"
+    lcm_bus: str = "default"
 
     def validate(self, where: str = "robot") -> None:
         """Raise :class:`UserError` naming the first bad value."""
@@ -106,6 +113,7 @@ class AllegroRobot:
         band = self.pen_force_band_N
         if not (len(band) == 2 and all(math.isfinite(b) for b in band) and 0 <= band[0] < self.pen_force_N < band[1]):
             raise UserError(f"{where}.pen_force_band_N must be [low, high] around pen_force_N, got {band}")
+        check_interface(self, where)
         try:
             self.decode_settings(seed=0)  # samples, iterations (named alike here and there)
         except UserError as e:  # with the scenario and the section, as the other keys' errors

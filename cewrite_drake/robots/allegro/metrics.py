@@ -16,7 +16,8 @@ def allegro_metrics(plan: AllegroPlan, section: AllegroRobot, trace: dict, info:
     """Decoded vs executed pen path, grasp, joint tracking and torque, from a run's ``trace`` and
     its shared metrics in ``info``; for the physical pen also the pen's slip in the grasp, the
     paper's and the pads' contact and the gains, and the stiffness K_t along each push (added to
-    ``info["perturbations"]``, the shared windows, in place)."""
+    ``info["perturbations"]``, the shared windows, in place). The keys that need the controller's
+    own logs (``desired_state``, ``pen_estimate``) are absent from a station's run over a bus."""
     traj, hand = plan.trajectory, plan.hand
     n = len(hand.joint_names)
     # The decoded path as this hand writes it: kappa of the trajectory's joints, not the pen
@@ -29,7 +30,6 @@ def allegro_metrics(plan: AllegroPlan, section: AllegroRobot, trace: dict, info:
                                  letter_height=plan.letter.letter_height_m, pairs=pairs, distances0=distances0)
     distances = trace["grasp_distances"]
     executed = info.get("tracking_rmse_mm", float("nan"))
-    q_des = trace["desired_state"][:, :n]
     out = {
         "pen": plan.pen,
         "decoded_tracking_rmse_mm": decoded["pen_rmse_mm"],
@@ -37,11 +37,13 @@ def allegro_metrics(plan: AllegroPlan, section: AllegroRobot, trace: dict, info:
         "grasp_distance_error_mm": float(np.max(np.abs(distances - distances[0]))) * 1e3,
         "decoded_grasp_distance_error_mm": decoded["grasp_distance_error_mm"],
         "decoded_joint_limit_violations": decoded["joint_limit_violations"],
-        "joint_tracking_rmse_rad": float(np.sqrt(np.mean((trace["state"][:, :n] - q_des) ** 2))),
         "max_abs_actuation_Nm": float(np.max(np.abs(trace["actuation"]))),
         "effort_limit_Nm": section.effort_limit,
         "decode_seconds": plan.decode_seconds,
     }
+    if "desired_state" in trace:
+        q_des = trace["desired_state"][:, :n]
+        out["joint_tracking_rmse_rad"] = float(np.sqrt(np.mean((trace["state"][:, :n] - q_des) ** 2)))
     if plan.pen != "physical":
         return out
     w = trace["writing"]
@@ -60,7 +62,10 @@ def allegro_metrics(plan: AllegroPlan, section: AllegroRobot, trace: dict, info:
     K = plan.gains.K
     eig = np.linalg.eigvalsh(0.5 * (K + np.swapaxes(K, 1, 2)))
     kappa_error = np.linalg.norm(trace["kappa_tip"] - trace["pen_tip"], axis=1) * 1e3
-    estimate_error = np.linalg.norm(trace["pen_estimate"][:, :3] - trace["pen_tip"], axis=1) * 1e3
+    if "pen_estimate" in trace:
+        estimate_error = np.linalg.norm(trace["pen_estimate"][:, :3] - trace["pen_tip"], axis=1) * 1e3
+        out["pen_estimate_error_max_mm"] = float(estimate_error.max())
+        out["pen_estimate_error_final_mm"] = float(estimate_error[-1])
     out.update({
         "pen_slip_mm": float(net.max()),
         "pen_slip_per_pad_mm": [float(v) for v in net.max(axis=0)],
@@ -68,8 +73,6 @@ def allegro_metrics(plan: AllegroPlan, section: AllegroRobot, trace: dict, info:
         "pen_in_virtual_frame_mm": float(in_v.max()),
         "pen_tilt_in_grasp_deg": float(tilt.max()),
         "kappa_pen_distance_max_mm": float(kappa_error.max()),
-        "pen_estimate_error_max_mm": float(estimate_error.max()),
-        "pen_estimate_error_final_mm": float(estimate_error[-1]),
         "pen_force_command_N": section.pen_force_N,
         "pen_force_band_N": [float(lo), float(hi)],
         "pen_force_mean_N": float(f_paper[w].mean()) if w.any() else float("nan"),

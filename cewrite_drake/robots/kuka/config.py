@@ -7,6 +7,7 @@ from dataclasses import dataclass, field, fields, replace
 
 from ...errors import UserError
 from ...learning.letters import LetterSource
+from ..interface import check_interface
 
 GAINS = ("learned", "constant")
 WEIGHT_FRAMES = ("local", "global")
@@ -85,8 +86,9 @@ class KukaRobot:
         pen_force_kp: proportional gain of the force regulator on the measured normal force [N/N].
         pen_force_ki: its integral gain [1/s] (0 and 0: feedforward only, no force feedback).
         pen_force_i_max_N: anti-windup clamp of the integral [N].
-        controller_period: period of the impedance controller, its sensors and estimator [s];
-            the LQR is designed at this step.
+        controller_period: the driver's status (and command) period, at which the impedance
+            controller, its sensors and estimator tick [s] (an iiwa under FRI: 1 ms; Drake's
+            ``IiwaDriver`` default: 5 ms); the LQR and the filter are designed at this step.
         estimator: what the controller acts on: ``perfect`` (the plant's exact q, v),
             ``finite_difference`` (encoder positions, velocity by backward difference) or
             ``kalman`` (the joint Kalman filter on the encoders, :func:`~.sensing.kalman_estimator`).
@@ -96,6 +98,10 @@ class KukaRobot:
             the controller believes the links 10 % heavier than they are).
         actuation_delay_s: delay between the commanded and the applied torque [s] (a multiple
             of the plant's time step; 0: none).
+        interface: how the controller reaches the station: ``in_process`` (one diagram) or
+            ``lcm`` (the driver's ``lcmt_iiwa_status`` / ``lcmt_iiwa_command`` messages on
+            ``lcm_bus``, to ``cewrite station`` or a real iiwa behind ``drake-iiwa-driver``).
+        lcm_bus: the name of the scenario's ``lcm_buses`` entry the messages travel on.
     """
 
     weights_from: LetterSource = field(default_factory=LetterSource)
@@ -119,6 +125,8 @@ class KukaRobot:
     sensors: KukaSensors = field(default_factory=KukaSensors)
     model_mass_error: float = 0.0
     actuation_delay_s: float = 0.0
+    interface: str = "in_process"
+    lcm_bus: str = "default"
 
     def validate(self, where: str = "robot") -> None:
         """Raise :class:`UserError` naming the first bad value."""
@@ -159,6 +167,7 @@ class KukaRobot:
         if not -0.5 <= self.model_mass_error <= 1.0:
             raise UserError(f"{where}.model_mass_error must be in [-0.5, 1], got {self.model_mass_error:g}")
         self.sensors.validate(f"{where}.sensors", self.controller_period)
+        check_interface(self, where)
 
     def resolved(self, base_dir) -> "KukaRobot":
         """A copy whose relative artifact paths are taken from ``base_dir``."""

@@ -57,17 +57,15 @@ def estimated_truth(trace: dict, section: KukaRobot, info: dict) -> np.ndarray:
 def kuka_metrics(plan: WritingPlan, section: KukaRobot, trace: dict, info: dict) -> dict:
     """Stiffness, estimator and sensor facts of a run from its ``trace`` (``state``,
     ``state_estimate``, ``f_W``, ``writing``); adds the stiffness along each push to
-    ``info["perturbations"]`` (the shared windows) in place."""
+    ``info["perturbations"]`` (the shared windows) in place. The estimator's and the LQR cost's
+    keys need the controller's logs: a station's run over a bus has them not."""
     w = trace["writing"]
     K = plan.gains.K
     eig = np.linalg.eigvalsh(0.5 * (K + np.swapaxes(K, 1, 2)))
-    err = trace["state_estimate"] - estimated_truth(trace, section, info)
-    n = err.shape[1] // 2
     for window in info.get("perturbations", []):
         u = np.asarray(window.get("push_vector", [np.nan] * 3), dtype=float)
         t_mid = 0.5 * (window["window"][0] + window["window"][1])
         window["stiffness_along_push"] = plan.stiffness_along(t_mid, u) if np.all(np.isfinite(u)) else float("nan")
-    (w_log, xbar, Qbar), (t_fast, w_fast, u) = lqr_signals(plan, section, trace)
     out = {
         "gains": section.gains,
         "tool_model": section.tool_model,
@@ -75,13 +73,18 @@ def kuka_metrics(plan: WritingPlan, section: KukaRobot, trace: dict, info: dict)
         "friction_coefficient": info.get("friction_coefficient", float("nan")),
         "pen_force_command_N": section.pen_force_N,
         "pen_force_sensor_mean_N": float(trace["f_W"][w, 2].mean()) if w.any() else float("nan"),
-        "estimate_rmse_q_rad": float(np.sqrt(np.mean(err[w, :n] ** 2))) if w.any() else float("nan"),
-        "estimate_rmse_v_rad_per_s": float(np.sqrt(np.mean(err[w, n:] ** 2))) if w.any() else float("nan"),
         "stiffness_range_N_per_m": [float(eig.min()), float(eig.max())],
         "stiffness_mean_N_per_m": float(np.mean(np.trace(K, axis1=1, axis2=2)) / 2),
     }
     # The normal force of the paper on the pen: Drake's contact force (the truth), z in W.
     out.update(pen_force_metrics(trace["contact_force"][:, 2], w, section.pen_force_N))
+    if "state_estimate" not in trace:  # a station over a bus: the controller's logs are in its process
+        return out
+    err = trace["state_estimate"] - estimated_truth(trace, section, info)
+    n = err.shape[1] // 2
+    out["estimate_rmse_q_rad"] = float(np.sqrt(np.mean(err[w, :n] ** 2))) if w.any() else float("nan")
+    out["estimate_rmse_v_rad_per_s"] = float(np.sqrt(np.mean(err[w, n:] ** 2))) if w.any() else float("nan")
+    (w_log, xbar, Qbar), (t_fast, w_fast, u) = lqr_signals(plan, section, trace)
     out.update(realised_cost(xbar, Qbar, w_log, u, section.control_cost_R * np.eye(2), w_fast))
     out["force_chatter_N"] = high_frequency_rms(t_fast, u, w_fast)
     return out

@@ -16,8 +16,8 @@ port                        size  meaning
 ``iiwa.torque_measured``      7   the joint torque the motors apply, gravity compensation included [N m]
 ``iiwa.torque_external``      7   joint torques of the contact and the pushes on the arm [N m]
 ``wrist_ft.force``            3   the wrist force/torque sensor (an add-on, not stock on an iiwa):
-                                  the environment's force on the pen in W [N], low-passed
-``wrist_ft.force_last_tick``  3   its reading of the last tick (for logs)
+                                  the environment's force on the pen in W [N], low-passed, the
+                                  reading of its last tick
 ``sim.applied_spatial_force``     the plant's input: pushes (simulation only)
 ``sim.applied_generalized_force`` 7   the plant's input: your disturbances (simulation only)
 ``truth.state``              14   the plant's [q; v]
@@ -251,9 +251,11 @@ def make_station(plant_config, plan: WritingPlan, section: KukaRobot) -> Station
     builder.ExportOutput(external.get_output_port(), "iiwa.torque_external")
 
     # Wrist F/T sensor: the weld's reaction force, noise, a per-run bias, a first-order low-pass
-    # y_k = a y_{k-1} + (1 - a) u_k that includes this tick's sample (its state y_{k-1} starts at
-    # the set force: the pen starts pressed on the paper). The logs read its twin without the
-    # feedthrough, whose output is the reading of the last tick (the sensor runs at ticks only).
+    # y_k = a y_{k-1} + (1 - a) u_k sampled at each tick (Drake's discrete LinearSystem; its state
+    # starts at the set force: the pen starts pressed on the paper). The sensor delivers the
+    # reading of its last tick (one period of latency, as a sampled sensor does): the reading is
+    # state, so it depends on no command of the same instant (the reaction force does), and the
+    # controller sees the same reading in one process or over the bus.
     weld = pen_weld(plant, pen_body)
     wrist = builder.AddNamedSystem("wrist_sensor", WristForceSensor(
         weld.index(), pen, weld.frame_on_child().GetFixedPoseInBodyFrame(),
@@ -262,21 +264,15 @@ def make_station(plant_config, plan: WritingPlan, section: KukaRobot) -> Station
     ft_noise = builder.AddNamedSystem("ft_noise", RandomSource(RandomDistribution.kGaussian, 3, period))
     ft_bias = builder.AddNamedSystem("ft_bias", RandomSource(RandomDistribution.kGaussian, 3, BIAS_HOLD_S))
     a = float(np.exp(-2.0 * np.pi * sensors.ft_cutoff_hz * period))
-    lowpass, last_reading = (
-        LinearSystem(a * np.eye(3), (1.0 - a) * np.eye(3), C * np.eye(3), D * np.eye(3), period)
-        for C, D in ((a, 1.0 - a), (1.0, 0.0)))
-    for system in (lowpass, last_reading):
-        system.configure_default_state([0.0, 0.0, section.pen_force_N])
+    lowpass = LinearSystem(a * np.eye(3), (1.0 - a) * np.eye(3), np.eye(3), np.zeros((3, 3)), period)
+    lowpass.configure_default_state([0.0, 0.0, section.pen_force_N])
     lowpass = builder.AddNamedSystem("wrist_lowpass", lowpass)
-    last_reading = builder.AddNamedSystem("wrist_last_reading", last_reading)
     builder.Connect(plant.get_reaction_forces_output_port(), wrist.GetInputPort("reaction_forces"))
     builder.Connect(plant.get_body_poses_output_port(), wrist.GetInputPort("body_poses"))
     builder.Connect(ft_noise.get_output_port(), wrist.GetInputPort("noise"))
     builder.Connect(ft_bias.get_output_port(), wrist.GetInputPort("bias"))
     builder.Connect(wrist.GetOutputPort("f_W"), lowpass.get_input_port())
-    builder.Connect(wrist.GetOutputPort("f_W"), last_reading.get_input_port())
     builder.ExportOutput(lowpass.get_output_port(), "wrist_ft.force")
-    builder.ExportOutput(last_reading.get_output_port(), "wrist_ft.force_last_tick")
 
     # The simulator's truth: for logs, metrics, checks, ink and the visualizer only.
     trace = builder.AddNamedSystem("pen_trace", PenTrace(pen))
@@ -291,7 +287,7 @@ def make_station(plant_config, plan: WritingPlan, section: KukaRobot) -> Station
     builder.ExportOutput(scene_graph.get_query_output_port(), "truth.query_object")
     diagram = builder.Build()
     diagram.set_name("station")
-    info = {"friction_coefficient": friction, "controller_period": period, "plant_time_step": plant.time_step(),
-            "arm_model": arm_model}
+    # (arm_model stays alive with the systems that use it: pydrake keeps a system's plant.)
+    info = {"friction_coefficient": friction, "controller_period": period, "plant_time_step": plant.time_step()}
     return Station(diagram=diagram, plant=plant, scene_graph=scene_graph, model=iiwa, q_initial=q_start,
                    push_points=[(pen, p_PenTip)], info=info)
