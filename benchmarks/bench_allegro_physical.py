@@ -19,7 +19,7 @@ decoded trajectory (no recording):
   ~10 % of its 50 ms draws above 0.5 N (up to ~0.8 N) and steps of up to ~1.2 N between draws;
 * ``point``: the unpushed run with point contact (the quick-iteration option);
 * ``virtual``: the same decoded joints replayed with the virtual pen (``robot.pen=virtual``, no pushes);
-* ``capacity``: the largest push on the pen's tip the grasp can hold at all (``grasp.push_capacity``:
+* ``capacity``: the largest push on the pen's tip the grasp can hold at all (``studies.push_capacity``:
   the pads' mu 1.0, normal forces <= the scenario's max_pad_force_N) over 36 directions in the
   paper's plane, a static bound no controller can beat.
 Whole-run wall and CPU times and the real-time factors are in each run's metrics.
@@ -37,7 +37,8 @@ import time
 import numpy as np
 
 from cewrite_drake.errors import UserError
-from cewrite_drake.robots.allegro.grasp import push_capacity, tripod_geometry
+from cewrite_drake.robots.allegro.grasp import tripod_geometry
+from cewrite_drake.studies import push_capacity
 from cewrite_drake.simulation.metrics import RECOVERY_S, json_safe
 from cewrite_drake.simulation.runner import run
 from cewrite_drake.simulation.scenario import load_scenario

@@ -34,7 +34,7 @@ def kappa_throughput(hand, rng, n_batched=(15 + 1) * 1000, n_plant=1000, repeats
     Also the fingertips alone, and the per-repeat ratios (their median is reported too)."""
     from threadpoolctl import threadpool_limits
 
-    from cewrite_drake.robots.allegro.kinematics import PlantPenKinematics
+    from cewrite_drake.studies import PlantPenKinematics
     from cewrite_drake.robots.allegro.model import hand_plant
 
     reference = PlantPenKinematics(hand_plant(), hand.p_VP)

@@ -10,7 +10,7 @@ one run, so that a push has recovered before the next); one unpushed run per see
 reference of the identification. Per push: the deviation along the push (metrics'
 ``deviation_along_push_mm``), the learned stiffness along it, and the second-order fit of the
 pushed-minus-unpushed displacement along the push (natural frequency, damping ratio, static
-compliance) against the design loop (``WritingPlan.design_response``).
+compliance) against the design loop (``studies.design_response``).
 
 The fit's input is the external in-plane force on the pen that the wrist F/T sensor measures
 (pushed minus unpushed, along the push; its known 100 Hz low-pass undone, the pen's own
@@ -39,12 +39,11 @@ from scipy.stats import spearmanr
 
 from _study import encode_once, load_now, random_pushes, run_all, scratch, table, finish_report
 from cewrite_drake.artifacts import CostModel
-from cewrite_drake.robots.kuka.metrics import push_response_fit
+from cewrite_drake.robots.kuka.model import PEN_BODY, make_controller_plant
 from cewrite_drake.robots.kuka.plan import letter_to_world
-from cewrite_drake.robots.kuka.model import make_controller_plant
-from cewrite_drake.robots.kuka.systems import PEN_BODY
 from cewrite_drake.simulation.runner import plan_scenario
 from cewrite_drake.simulation.scenario import load_scenario
+from cewrite_drake.studies import design_response, push_response_fit
 
 SCENARIO = "kuka_write_G_lqg"
 KEEP = ("time", "pen_tip", "push", "f_W")
@@ -157,7 +156,7 @@ def main(argv=None) -> int:
                    "stiffness_along_push_N_per_m": p["stiffness_along_push"]}
             if name == "learned" and free is not None:
                 ident = push_response_fit(r["trace"], free, float(t0), lowpass_a=lowpass_a, pen_mass=pen_mass)
-                design = learned_plan.design_response(float(t0) + 0.1, ident["u"])
+                design = design_response(learned_plan, float(t0) + 0.1, ident["u"])
                 row.update({"identified_omega_rad_per_s": ident["omega_rad_per_s"],
                             "identified_damping_ratio": ident["damping_ratio"],
                             "identified_stiffness_N_per_m": 1.0 / ident["static_gain"],

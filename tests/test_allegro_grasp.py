@@ -25,6 +25,7 @@ from cewrite_drake.robots.allegro.systems import (distribute, pad_slip_velocity,
 from cewrite_drake.robots.base import truth_paths
 from cewrite_drake.simulation.diagram import build_writing_diagram
 from cewrite_drake.simulation.runner import plan_scenario, run
+from cewrite_drake.studies import push_capacity
 from cewrite_drake.simulation.scenario import Push, Recording, Timing, WritingScenario
 
 
@@ -458,7 +459,7 @@ def test_push_capacity_is_where_no_pad_forces_balance_the_push_by_a_direct_searc
     G = grasp.grasp_map(g.contacts, o)
     N, G_pinv = grasp.null_space(G), np.linalg.pinv(G)
     back = np.array([-1.0, 0.0, 0.0])
-    cap = grasp.push_capacity(g, back, paper_force_N=0.7, friction=1.0, max_normal=50.0)
+    cap = push_capacity(g, back, paper_force_N=0.7, friction=1.0, max_normal=50.0)
 
     def best_margin(magnitude):
         push = magnitude * back
@@ -477,7 +478,7 @@ def test_push_capacity_is_where_no_pad_forces_balance_the_push_by_a_direct_searc
     assert best_margin(cap - 0.02) > 0 > best_margin(cap + 0.02)
     for angle in np.linspace(0.0, 2.0 * np.pi, 8, endpoint=False):
         d = np.array([np.cos(angle), np.sin(angle), 0.0])
-        assert grasp.push_capacity(g, d, paper_force_N=0.7, friction=1.0, max_normal=5.0) > 0.5
+        assert push_capacity(g, d, paper_force_N=0.7, friction=1.0, max_normal=5.0) > 0.5
 
 
 def test_a_push_that_engages_the_cone_program_gives_the_same_bytes_twice(physical_files, monkeypatch):

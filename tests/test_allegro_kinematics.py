@@ -8,13 +8,13 @@ from cewrite_drake.robots.allegro.kinematics import (
     TRIPOD_TIPS,
     BatchedTipKinematics,
     PenKappa,
-    PlantPenKinematics,
     cos_sin,
     pen_from_tips,
     pen_offset,
     virtual_frame,
     writing_hand,
 )
+from cewrite_drake.studies import PlantPenKinematics
 from cewrite_drake.robots.allegro.grasp import PAD_RADIUS, tripod_geometry
 from cewrite_drake.robots.allegro.model import DEFAULT_GRASP, WRITING_JOINTS, hand_plant
 

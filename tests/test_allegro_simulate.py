@@ -22,12 +22,13 @@ from cewrite_drake.learning.decode import DecodeSettings
 from cewrite_drake.plots.allegro import write_report
 from cewrite_drake.robots.allegro.config import VIRTUAL_REPLAY, AllegroRobot
 from cewrite_drake.robots.allegro.decoding import decode_allegro
-from cewrite_drake.robots.allegro.kinematics import TRIPOD_TIPS, PlantPenKinematics, writing_hand
+from cewrite_drake.robots.allegro.kinematics import TRIPOD_TIPS, writing_hand
 from cewrite_drake.robots.allegro.model import DEFAULT_GRASP, hand_plant
 from cewrite_drake.robots.base import find_subsystem, truth_paths
 from cewrite_drake.simulation.diagram import build_writing_diagram
 from cewrite_drake.simulation.metrics import SCHEMA
 from cewrite_drake.simulation.runner import check_robot_state, plan_scenario, run
+from cewrite_drake.studies import PlantPenKinematics
 from cewrite_drake.simulation.scenario import (
     Checks, Push, Recording, Timing, WritingScenario, load_scenario, shipped_scenarios,
 )

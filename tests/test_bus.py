@@ -203,23 +203,27 @@ def test_a_peer_stopped_by_a_signal_leaves_the_other_to_its_own_timeout(tmp_path
         assert not (tmp_path / name).exists()  # nothing half-written
 
 
-def _fake_controller(url, *, age_s: float, garbage_every: int, seconds: float):
-    """Answer every IIWA_STATUS with a zero-torque command stamped ``age_s`` older than the
-    status, and send garbage on IIWA_COMMAND every ``garbage_every`` statuses, for ``seconds``."""
+def _fake_controller(url, station, *, age_s: float, garbage_every: int, timeout_s: float = 120.0):
+    """While ``station`` runs: answer every IIWA_STATUS with a zero-torque command stamped ``age_s``
+    older than the status, or with garbage instead on every ``garbage_every``-th (a DrakeLcm
+    subscription holds one unhandled message: a second one right behind it would be dropped
+    unseen). Returns (answers, garbage messages) sent."""
     lcm = DrakeLcm(url)
     seen = []
     lcm.Subscribe(kuka_bus.STATUS, lambda data: seen.append(kuka_bus.decode_status(data)[0]))
-    end = time.perf_counter() + seconds
-    answered = 0
-    while time.perf_counter() < end:
-        lcm.HandleSubscriptions(5)
+    answered = garbage = 0
+    end = time.perf_counter() + timeout_s
+    while station.poll() is None and time.perf_counter() < end:
+        lcm.HandleSubscriptions(2)
         while seen:
             stamp = max(0, seen.pop(0) - int(1e6 * age_s))
-            lcm.Publish(kuka_bus.COMMAND, kuka_bus.encode_command(stamp, {"iiwa.torque": np.zeros(7)}))
             answered += 1
-            if answered % garbage_every == 0:
-                lcm.Publish(kuka_bus.COMMAND, os.urandom(40))
-    return answered
+            if answered % garbage_every == 0 and answered > 1:
+                lcm.Publish(kuka_bus.COMMAND, b"\x00not an lcm message" + os.urandom(24))
+                garbage += 1
+            else:
+                lcm.Publish(kuka_bus.COMMAND, kuka_bus.encode_command(stamp, {"iiwa.torque": np.zeros(7)}))
+    return answered, garbage
 
 
 @pytest.mark.slow
@@ -230,14 +234,14 @@ def test_the_station_drops_stale_commands_and_ignores_malformed_ones(tmp_path, g
     assert COMMAND_EXPIRY_S == 0.05
     station = _start(["station", "kuka_write_G", "--out", str(tmp_path / "station"),
                       *_kuka_args(g_cost_file, bus_url, "--end-s", "0.6")])
-    answered, deadline = 0, time.perf_counter() + 90
-    while station.poll() is None and time.perf_counter() < deadline:
-        answered += _fake_controller(bus_url, age_s=0.06, garbage_every=10, seconds=0.5)
-    assert answered > 0
+    answered, garbage = _fake_controller(bus_url, station, age_s=0.06, garbage_every=10)
     rc, _, err = _finish(station)
     assert rc == 0, err
     bus = json.loads((tmp_path / "station" / "metrics.json").read_text())["bus"]
-    assert bus["malformed_messages"] >= 10 and bus["commands_received"] >= 100
+    assert garbage >= 10 and bus["commands_received"] >= 100, (answered, garbage, bus)
+    # The garbage the station received was counted: nearly all it was sent (one may arrive after
+    # its end, a few behind a command it had not yet handled).
+    assert 0.8 * garbage - 1 <= bus["malformed_messages"] <= garbage, (garbage, bus)
     # Every tick but the first few (a command can only age after the clock has run 60 ms) expired.
     ticks = 600
     assert bus["ticks_with_expired_command"] >= ticks - 70, bus

@@ -10,7 +10,7 @@ from cewrite_drake.cli import main
 from cewrite_drake.errors import UserError
 from cewrite_drake.learning.decode import DecodeSettings, DecodingProblem, decode, trajectory_metrics
 from cewrite_drake.numerics.frames import WritingPlane
-from cewrite_drake.robots.allegro.kinematics import PlantPenKinematics
+from cewrite_drake.studies import PlantPenKinematics
 from cewrite_drake.robots.allegro.model import WRITING_JOINTS, hand_plant
 
 

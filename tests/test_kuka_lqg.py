@@ -16,7 +16,7 @@ from cewrite_drake.numerics.lqr import finite_horizon_kalman
 from cewrite_drake.numerics.signals import high_frequency_rms, pen_force_metrics, realised_cost
 from cewrite_drake.robots.kuka.config import KukaSensors
 from cewrite_drake.robots.kuka.design import apparent_mass
-from cewrite_drake.robots.kuka.metrics import push_response_fit
+from cewrite_drake.studies import design_response, push_response_fit
 from cewrite_drake.robots.kuka.plan import SURFACE_Z
 from cewrite_drake.numerics.lqr import kalman_update_covariance
 from cewrite_drake.robots.kuka.sensing import (
@@ -287,7 +287,7 @@ def test_push_identification_matches_the_design_loop(kuka_scenario):
     a = np.exp(-2 * np.pi * scenario.robot.sensors.ft_cutoff_hz * period)
     pen_mass = make_controller_plant().GetBodyByName(PEN_BODY).default_mass()
     ident = push_response_fit(pushed.trace, free.trace, 1.0, lowpass_a=a, pen_mass=pen_mass)
-    design = plan.design_response(1.1, ident["u"])
+    design = design_response(plan, 1.1, ident["u"])
     assert ident["omega_rad_per_s"] == pytest.approx(design["omega_rad_per_s"], rel=0.1)
     assert ident["damping_ratio"] == pytest.approx(design["damping_ratio"], rel=0.1)
     assert ident["static_gain"] == pytest.approx(1 / design["stiffness_N_per_m"], rel=0.05)

@@ -21,6 +21,7 @@ LAYERS = [
     ("cewrite_drake.simulation",),
     ("cewrite_drake.sweeps",),
     ("cewrite_drake.api", "cewrite_drake.cli"),
+    ("cewrite_drake.studies",),  # for studies, benchmarks and tests: nothing of the product imports it
 ]
 #: The layers that must not import pydrake (nor anything above them).
 PURE = ("cewrite_drake.numerics", "cewrite_drake.files", "cewrite_drake.artifacts", "cewrite_drake.learning")
@@ -109,6 +110,12 @@ def test_imports_point_downward_and_form_no_cycle():
     for m in graph:
         if m not in state:
             visit(m, [m])
+
+
+def test_no_module_of_the_product_imports_the_studies():
+    mods = _modules()
+    importers = [m for m, f in mods.items() if "cewrite_drake.studies" in _imports(m, f, mods)]
+    assert importers == []
 
 
 @pytest.mark.parametrize("layer", PURE)

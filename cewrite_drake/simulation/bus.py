@@ -20,6 +20,10 @@ a run does (metrics, checks, trace) is the in-process runner's: the station's pr
 the truth, the controller's process its own signals and the bus (ticks, missed statuses, late
 answers, jitter).
 
+A ``DrakeLcm`` subscription holds one unhandled message: one that arrives while another waits
+is dropped unseen, so each loop handles the bus at every plant step (the station) or as soon as
+it has answered (the controller), and counts what it missed.
+
 The two loops own their LCM inbox (:class:`Inbox`), the one mutable object outside a Context:
 it is the bus's mailbox, filled by ``DrakeLcm`` callbacks as Drake's own ``LcmSubscriberSystem``
 keeps its received message; each loop copies the newest message into the Diagram's inputs at a

@@ -233,29 +233,3 @@ def forces_in_cones(forces, normals, basis, friction: float, max_normal: float, 
         return None
     x = result.GetSolution(z)
     return f + (B @ x).reshape(f.shape), (float(x[d]) if task is not None else 1.0)
-
-
-def push_capacity(geometry: TripodGeometry, direction, *, paper_force_N: float, friction: float,
-                  max_normal: float, largest: float = 5.0, steps: int = 30) -> float:
-    """The largest push [N] along ``direction`` (3,) on the pen's tip that pad forces can balance
-    at the grasp (with the pen's weight and the paper's reaction ``paper_force_N``), every pad
-    inside the cone ``friction`` and pressing at most ``max_normal`` [N]: bisection on the
-    feasibility of :func:`forces_in_cones` over [0, ``largest``]. A push beyond it cannot be held
-    by any choice of the pad forces, whatever the controller does."""
-    d = np.asarray(direction, dtype=float) / np.linalg.norm(direction)
-    o = geometry.contacts.mean(axis=0)
-    G = grasp_map(geometry.contacts, o)
-    G_pinv, basis = np.linalg.pinv(G), null_space(G)
-    weight_paper = pen_wrench(geometry, o, paper_force_N=paper_force_N)
-
-    def holds(magnitude):
-        w = weight_paper + tip_push_wrench(geometry, o, magnitude * d)
-        return forces_in_cones(-(G_pinv @ w).reshape(-1, 3), geometry.normals, basis, friction, max_normal) is not None
-
-    lo, hi = 0.0, float(largest)
-    if holds(hi):
-        return hi
-    for _ in range(steps):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if holds(mid) else (lo, mid)
-    return lo

@@ -6,7 +6,7 @@ Two implementations of the same function, which agree to rounding:
   configurations (..., n_q) in one call. Its tables (each joint's fixed frames and axis) are
   read from a finalised :class:`~pydrake.multibody.plant.MultibodyPlant` once, at start-up, so
   the model file stays the single source of the kinematics; evaluation never touches pydrake.
-* :class:`PlantPenKinematics`: the same pen tip from Drake's ``CalcPointsPositions``, one
+* (:class:`cewrite_drake.studies.PlantPenKinematics`: the same pen tip from Drake's ``CalcPointsPositions``, one
   configuration at a time (the oracle of the tests and the baseline of the benchmark).
 
 Kinematic chain of a point on a tip frame, from the base frame B (the world, by default):
@@ -33,7 +33,6 @@ Monogram notation: ``p_WT`` is the position of point T measured and expressed in
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -640,52 +639,6 @@ class PenKappa:
     def pen(self, q) -> np.ndarray:
         """(..., 3) the pen tips alone (m)."""
         return self(q)[0]
-
-
-class PlantPenKinematics:
-    """The same pen tip from a MultibodyPlant, one configuration at a time (oracle/baseline)."""
-
-    def __init__(self, plant, p_VP, tips=TRIPOD_TIPS, context=None):
-        self.plant = plant
-        self.context = plant.CreateDefaultContext() if context is None else context
-        self.frames = [plant.GetFrameByName(t) for t in tips]
-        self.world = plant.world_frame()
-        self.p_VP = np.asarray(p_VP, dtype=float).reshape(3)
-        self._p_VP = tuple(float(c) for c in self.p_VP)
-
-    def tip_positions(self, q) -> np.ndarray:
-        """(3, 3) fingertips (thumb, index, middle) in the world (m) for one configuration (n_q,)."""
-        self.plant.SetPositions(self.context, q)
-        zero = np.zeros(3)
-        return np.array([self.plant.CalcPointsPositions(self.context, f, zero, self.world)[:, 0] for f in self.frames])
-
-    def pen(self, q) -> np.ndarray:
-        """(3,) pen tip in the world (m): the virtual frame of Fig. 10 on plain floats.
-
-        Scalar Python arithmetic (not numpy on 3-vectors, which costs more per call than
-        Drake's kinematics itself), so the baseline is not slowed down by its own glue.
-        """
-        (tx, ty, tz), (ix, iy, iz), (mx, my, mz) = self.tip_positions(q).tolist()
-        ax, ay, az = ix - tx, iy - ty, iz - tz
-        bx, by, bz = mx - tx, my - ty, mz - tz
-        nx, ny, nz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
-        la = math.sqrt(ax * ax + ay * ay + az * az)
-        ln = math.sqrt(nx * nx + ny * ny + nz * nz)
-        xx, xy, xz = ax / la, ay / la, az / la
-        zx, zy, zz = nx / ln, ny / ln, nz / ln
-        yx, yy, yz = zy * xz - zz * xy, zz * xx - zx * xz, zx * xy - zy * xx
-        u, v, w = self._p_VP
-        return np.array([
-            (tx + ix + mx) / 3.0 + u * xx + v * yx + w * zx,
-            (ty + iy + my) / 3.0 + u * xy + v * yy + w * zy,
-            (tz + iz + mz) / 3.0 + u * xz + v * yz + w * zz,
-        ])
-
-    def pen_batch(self, q) -> np.ndarray:
-        """(..., 3) by a Python loop over configurations (..., n_q)."""
-        q = np.asarray(q, dtype=float)
-        flat = q.reshape(-1, q.shape[-1])
-        return np.array([self.pen(x) for x in flat]).reshape(q.shape[:-1] + (3,))
 
 
 # ------------------------------------------------------------------ the writing hand

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from ...numerics.estimation import identify_second_order, undo_lowpass
 from ...numerics.lqr import tool_cost
 from ...numerics.signals import high_frequency_rms, pen_force_metrics, realised_cost
 from .config import KukaRobot
@@ -93,38 +92,3 @@ def kuka_metrics(plan: WritingPlan, section: KukaRobot, trace: dict, info: dict)
 def window_metrics(plan: WritingPlan, t_mid: float) -> dict:
     """The local stiffness [N/m] along the reference's normal and tangent at a push's middle."""
     return {"stiffness_normal": plan.stiffness_normal(t_mid), "stiffness_tangent": plan.stiffness_tangent(t_mid)}
-
-
-def push_response_fit(pushed: dict, free: dict, t0: float, *, lowpass_a: float, pen_mass: float,
-                      duration: float = 0.2, window: float = 0.5) -> dict:
-    """Second-order fits of a push response: the pen tip's displacement along the push (``pushed``
-    minus ``free`` traces of the same seed, from ``t0 - 0.02`` to ``t0 + window`` [s]; the push
-    acts on [t0, t0 + duration)) against the external in-plane force on the tool, and against
-    the push alone (keys with ``_push_only``).
-
-    The external force is what the wrist F/T sensor measures, pushed minus free (the same seed
-    gives the same sensor noise and bias: they cancel), with its first-order low-pass of
-    coefficient ``lowpass_a`` undone (the ``f_W`` log must hold every tick's reading) and the
-    pen's own inertial force ``pen_mass x''`` added (the sensor sits between wrist and pen; the
-    pen is part of the tool the design's mass includes): the push plus the change of the paper's
-    friction. Fitted to the push alone, friction that turns with the sliding velocity reads as
-    damping the loop does not have.
-
-    Args:
-        pushed, free: traces with ``time`` (N,), ``pen_tip`` (N, 3) [m], ``push`` (N, 3) [N] and
-            ``f_W`` (N, 3) [N] on the same samples.
-    Returns:
-        :func:`~cewrite_drake.numerics.estimation.identify_second_order`'s keys, the same with
-        ``_push_only``, and ``u`` (2,) the push's unit direction.
-    """
-    t = pushed["time"]
-    f = pushed["push"][:, :2]
-    u = f[(t >= t0) & (t < t0 + duration)].mean(axis=0)
-    u = u / np.linalg.norm(u)
-    sel = (t >= t0 - 0.02) & (t <= t0 + window)
-    ts = t[sel]
-    x = (pushed["pen_tip"][sel, :2] - free["pen_tip"][sel, :2]) @ u
-    f_ext = (undo_lowpass(pushed["f_W"][:, :2], lowpass_a) - undo_lowpass(free["f_W"][:, :2], lowpass_a))[sel] @ u
-    f_ext = f_ext + pen_mass * np.gradient(np.gradient(x, ts), ts)
-    push_only = identify_second_order(ts, x, f[sel] @ u)
-    return identify_second_order(ts, x, f_ext) | {f"{k}_push_only": v for k, v in push_only.items()} | {"u": u}

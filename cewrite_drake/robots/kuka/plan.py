@@ -82,19 +82,6 @@ class WritingPlan:
         u = u / np.linalg.norm(u)
         return float(u @ self.gains.K[self._index(t)] @ u)
 
-    def design_response(self, t: float, direction) -> dict:
-        """The design model's closed loop along ``direction`` at time ``t``: the tool mass
-        m = (u^T M^-1 u)^-1 [kg], stiffness k = u^T K u [N/m] and damping c = u^T D u [N s/m]
-        seen along u, its natural frequency sqrt(k / m) [rad/s] and damping ratio c / (2 sqrt(k m))."""
-        i = self._index(t)
-        u = np.asarray(direction, dtype=float)[:2]
-        u = u / np.linalg.norm(u)
-        m = 1.0 / float(u @ np.linalg.solve(self.tool_mass[i], u))
-        k = float(u @ self.gains.K[i] @ u)
-        c = float(u @ self.gains.D[i] @ u)
-        return {"mass_kg": m, "stiffness_N_per_m": k, "damping_N_s_per_m": c,
-                "omega_rad_per_s": float(np.sqrt(k / m)), "damping_ratio": float(c / (2.0 * np.sqrt(k * m)))}
-
     def stiffness_normal(self, t: float) -> float:
         """n^T K n [N/m] at time ``t`` (nearest sample), n the local normal of the reference."""
         return self.stiffness_along(t, self.normal[self._index(t)])
