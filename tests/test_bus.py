@@ -245,3 +245,26 @@ def test_the_station_drops_stale_commands_and_ignores_malformed_ones(tmp_path, g
     # Every tick but the first few (a command can only age after the clock has run 60 ms) expired.
     ticks = 600
     assert bus["ticks_with_expired_command"] >= ticks - 70, bus
+
+
+@pytest.mark.slow
+def test_the_allegro_writes_over_lcm_as_in_one_process(tmp_path, bus_url):
+    # The virtual-pen replay (PD on the decoded joints, a quick decode), 0.5 s over the
+    # Allegro's bus (lcmt_allegro_status / lcmt_allegro_command) against one process.
+    args = ["--set", "robot.pen=virtual", "--set", "robot.iterations=20", "--set", "perturbations=[]",
+            "--set", "plant_config.contact_model=point", "--set", "recording.enabled=false",
+            "--set", f"lcm_buses.default.lcm_url={bus_url}", "--end-s", "0.7", "--quiet"]
+    station = _start(["station", "allegro_write_e", "--out", str(tmp_path / "station"), *args])
+    controller = _start(["simulate", "allegro_write_e", "--out", str(tmp_path / "controller"),
+                         "--set", "robot.interface=lcm", *args])
+    (rc_c, _, err_c), (rc_s, _, err_s) = _finish(controller), _finish(station)
+    assert rc_c == 0 and rc_s == 0, err_c + err_s
+    r = subprocess.run(CEWRITE + ["simulate", "allegro_write_e", "--out", str(tmp_path / "one"), *args],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    over = json.loads((tmp_path / "station" / "metrics.json").read_text())
+    one = json.loads((tmp_path / "one" / "metrics.json").read_text())
+    ctl = json.loads((tmp_path / "controller" / "metrics.json").read_text())
+    assert ctl["bus"]["statuses"] >= 300 and over["robot"] == "allegro"
+    for key in ("tracking_rmse_mm", "grasp_distance_error_mm"):
+        assert over[key] == pytest.approx(one[key], rel=0.10, abs=0.02), (key, over[key], one[key], ctl["bus"])

@@ -190,12 +190,12 @@ def serve_station(scenario: WritingScenario, plan, *, meshcat=None, on_built=Non
     built = build_writing_diagram(scenario, plan, meshcat=meshcat, with_controller=False)
     if on_built is not None:
         on_built(built)
-    simulator = start_simulator(built, scenario)
+    commands = {name: built.diagram.GetInputPort(name) for name in spec.command.ports}
+    zero = {name: np.zeros(port.size()) for name, port in commands.items()}
+    simulator = start_simulator(built, scenario, inputs=zero)
     context = simulator.get_mutable_context()
     station = built.station.diagram
     station_context = station.GetMyContextFromRoot(context)
-    commands = {name: built.diagram.GetInputPort(name) for name in spec.command.ports}
-    zero = {name: np.zeros(port.size()) for name, port in commands.items()}
     status_ports = {p: station.GetOutputPort(p) for channel in spec.status for p in channel.ports}
     inbox = Inbox()
     inbox.subscribe(lcm, [spec.command])

@@ -279,12 +279,15 @@ def check_plan(scenario: WritingScenario, plan) -> None:
         )
 
 
-def start_simulator(built: WritingDiagram, scenario: WritingScenario) -> Simulator:
+def start_simulator(built: WritingDiagram, scenario: WritingScenario, inputs=None) -> Simulator:
     """A Simulator of ``built`` with the scenario's ``simulator_config``, its Context seeded from
-    ``random_seed`` (Drake's ``SetRandomContext``), the robot at its initial positions, initialized."""
+    ``random_seed`` (Drake's ``SetRandomContext``), the robot at its initial positions, the
+    diagram's input ports named in ``inputs`` (name -> value) fixed, initialized."""
     simulator = Simulator(built.diagram)
     ApplySimulatorConfig(scenario.simulator_config, simulator)
     context = simulator.get_mutable_context()
+    for name, value in (inputs or {}).items():
+        built.diagram.GetInputPort(name).FixValue(context, value)
     built.diagram.SetRandomContext(context, RandomGenerator(scenario.random_seed))
     built.plant.SetPositions(built.plant.GetMyMutableContextFromRoot(context), built.ports.model, built.ports.q_initial)
     simulator.Initialize()
