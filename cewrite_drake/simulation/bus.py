@@ -57,6 +57,8 @@ STATUS_SILENCE_S = 0.05
 DEFAULT_START_TIMEOUT_S = 30.0
 #: How long the station runs on without any command before it stops [s].
 DEFAULT_COMMAND_TIMEOUT_S = 1.0
+#: How long the station repeats its last status after its end [s].
+LINGER_S = 0.1
 #: The longest a loop sleeps at once [s]: it stays responsive to the bus and to signals.
 SLICE_S = 0.002
 
@@ -276,6 +278,12 @@ def serve_station(scenario: WritingScenario, plan, *, meshcat=None, on_built=Non
             if round((t - t0) / period, 6).is_integer():
                 publish(t)
             pace(wall0, t - t0, rate, lcm)
+    # The last status again for a while: a controller that lost it (a DrakeLcm subscription keeps
+    # one unhandled message) still reaches the end instead of waiting into its silence.
+    linger_end = time.perf_counter() + LINGER_S
+    while time.perf_counter() < linger_end:
+        publish(t)
+        lcm.HandleSubscriptions(max(1, int(1e3 * min(period, SLICE_S))))
     stats.commands, stats.malformed = inbox.count, inbox.malformed
     return measure(built, scenario, plan, context, wall=time.perf_counter() - wall0, cpu=time.process_time() - cpu0,
                    extra={"bus": stats.as_dict(spec)})
