@@ -5,6 +5,13 @@ status 2, never a traceback; running out of memory or an OS error (a full disk, 
 a closed pipe) is one ``error:`` line and status 1; SIGINT and SIGTERM are one line and 130 or
 143. Every command writes through the output contract of :mod:`cewrite_drake.files`. The robots
 come from the registry :data:`cewrite_drake.simulation.robots.DRIVERS`.
+
+Start-up: importing this module loads the standard library, :mod:`cewrite_drake.errors` and
+:mod:`cewrite_drake.files` only. Each command is a row of :data:`COMMANDS` and two functions,
+``_args_<name>(parser)`` (its options) and ``_cmd_<name>(args)`` (what it does), and each imports
+what it uses when it runs: ``cewrite --help`` and ``cewrite shapes`` load neither Drake nor Dask
+nor matplotlib, ``cewrite encode`` no Drake and no Dask. Only the chosen command's options are
+built, so a command's option defaults may come from the heavy module that owns them.
 """
 
 from __future__ import annotations
@@ -18,25 +25,24 @@ import sys
 import threading
 from pathlib import Path
 
-import numpy as np
-
-from .artifacts import CostModel
 from .errors import UserError
-from .files import check_not_input, quote, staged_files
-from .learning.budget import (
-    DECODE_BYTES_PER_SAMPLE_STEP, DEFAULT_MAX_MEMORY_GB, ENCODE_BYTES_PER_SAMPLE_STEP, check_memory,
+from .files import quote
+
+#: ``(name, one-line help)`` of every subcommand, in the order ``--help`` lists them; the
+#: functions ``_args_<name>`` and ``_cmd_<name>`` of this module make each one.
+COMMANDS = (
+    ("shapes", "list the 30 LASA shapes"),
+    ("encode", "learn x_ref and Q_t from demonstrations (Algorithm 1)"),
+    ("report", "write the encoding figures (Figs. 6-8, NLL curve) into a folder"),
+    ("scenarios", "list the scenarios that ship with the package"),
+    ("simulate", "run a writing scenario (shipped name or YAML file) and record it"),
+    ("decode", "derive joint motion that writes a learned letter (Algorithm 2)"),
+    ("sweep", "run a sweep (grid / random draws of encode, decode or simulate tasks) on Dask"),
+    ("demo", "the main job: encode G, write it with the KUKA arm (pushed), record it for Meshcat"),
 )
-from .learning.data import lasa_shapes, load_demo_file, load_lasa, particle_demos
-from .learning.decode import DecodeSettings
-from .learning.encode import OPTIMIZERS, PARTITIONS, PRECISION_MODELS, EncodeSettings, encode
-from .plots.encoding import FIG7_ITERATIONS, write_encoding_report
-from .simulation.demo import run_demo
-from .simulation.outputs import simulate_to_folder
-from .simulation.robots import DRIVERS, driver_named
-from .simulation.runner import DEFAULT_MAX_STEPS
-from .simulation.scenario import load_scenario, shipped_scenarios
-from .sweeps.engine import run_sweep
-from .sweeps.spec import load_spec, shipped_sweeps
+
+
+# ------------------------------------------------------------------------- shared options
 
 
 def _parse_indices(text: str) -> list[int]:
@@ -48,6 +54,10 @@ def _parse_indices(text: str) -> list[int]:
 
 def load_training_demos(args):
     """The demonstrations that ``--shape``, ``--demo-file`` or ``--synthetic`` name, selected by ``--demos``."""
+    import numpy as np
+
+    from .learning.data import load_demo_file, load_lasa, particle_demos
+
     given = [name for name in ("shape", "demo_file", "synthetic") if getattr(args, name) is not None]
     if len(given) > 1:
         flags = " and ".join("--" + g.replace("_", "-") for g in given)
@@ -74,32 +84,35 @@ def _add_demo_source(p) -> None:
     p.add_argument("--demos", help="comma-separated demo indices to train on, e.g. 0,1,2,3,4,5")
 
 
-def _add_encode_options(p) -> None:
-    d = EncodeSettings()
-    p.add_argument("--seed", type=int, default=d.seed, help="random seed (default %(default)s)")
-    p.add_argument("--iterations", type=int, default=d.iterations, help="CEM iterations (default %(default)s)")
-    p.add_argument("--samples", type=int, default=d.samples, help="CEM samples per iteration (default %(default)s)")
-    p.add_argument("--precision", choices=PRECISION_MODELS, default=d.precision,
-                   help="Q_t's form: local-diagonal (the paper) or local-full (axes at a learned angle; default %(default)s)")
-    p.add_argument("--partition", choices=PARTITIONS, default=d.partition, help="log Z estimator (default %(default)s)")
-    p.add_argument("--partition-samples", type=int, default=d.partition_samples, help="K for --partition sampled (default %(default)s)")
-    p.add_argument("--optimizer", choices=OPTIMIZERS, default=d.optimizer, help="cem (default) or cma (needs the bench extra)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+def _add_budget_options(p) -> None:
+    from .learning.budget import DEFAULT_MAX_EVALUATIONS, DEFAULT_MAX_MEMORY_GB
 
-
-def _add_memory_option(p) -> None:
     p.add_argument("--max-memory-gb", type=float, default=DEFAULT_MAX_MEMORY_GB,
                    help="refuse a search estimated to need more memory (default %(default)s GB)")
+    p.add_argument("--max-evaluations", type=int, default=DEFAULT_MAX_EVALUATIONS,
+                   help="refuse a search of more than this many trajectory evaluations, iterations x samples "
+                        "(default %(default)s)")
 
 
 def encode_settings(args):
+    from .learning.encode import EncodeSettings
+
     return EncodeSettings(
         seed=args.seed, iterations=args.iterations, samples=args.samples, precision=args.precision, partition=args.partition,
         partition_samples=args.partition_samples, optimizer=args.optimizer,
     )
 
 
+# ------------------------------------------------------------------------------ commands
+
+
+def _args_shapes(p) -> None:
+    pass
+
+
 def _cmd_shapes(args) -> int:
+    from .learning.data import lasa_shapes, load_lasa
+
     print(f"{'shape':<18} {'demos':>5} {'samples':>7} {'dt [s]':>9}")
     for name in lasa_shapes():
         d = load_lasa(name)
@@ -107,11 +120,39 @@ def _cmd_shapes(args) -> int:
     return 0
 
 
+def _args_encode(p) -> None:
+    from .learning.encode import OPTIMIZERS, PARTITIONS, PRECISION_MODELS, EncodeSettings
+
+    d = EncodeSettings()
+    _add_demo_source(p)
+    p.add_argument("--seed", type=int, default=d.seed, help="random seed (default %(default)s)")
+    p.add_argument("--iterations", type=int, default=d.iterations, help="CEM iterations (default %(default)s)")
+    p.add_argument("--samples", type=int, default=d.samples, help="CEM samples per iteration (default %(default)s)")
+    p.add_argument("--precision", choices=PRECISION_MODELS, default=d.precision,
+                   help="Q_t's form: local-diagonal (the paper) or local-full (axes at a learned angle; default %(default)s)")
+    p.add_argument("--partition", choices=PARTITIONS, default=d.partition, help="log Z estimator (default %(default)s)")
+    p.add_argument("--partition-samples", type=int, default=d.partition_samples, help="K for --partition sampled (default %(default)s)")
+    p.add_argument("--optimizer", choices=OPTIMIZERS, default=d.optimizer, help="cem (default) or cma (pycma, in the bench and test extras)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--out", required=True, help="output .npz cost model")
+    _add_budget_options(p)
+
+
+#: What ``cewrite encode`` prints for the CEM's start (``meta["start"]``).
+_START_LABELS = {"line": "straight line", "closed-form": "closed form"}
+
+
 def _cmd_encode(args) -> int:
+    from .files import check_not_input
+    from .learning.budget import ENCODE_BYTES_PER_SAMPLE_STEP, check_evaluations, check_memory
+    from .learning.encode import encode
+    from .learning.report_models import FIG7_ITERATIONS
+
     out = Path(args.out)
     if out.suffix != ".npz":
         raise UserError(f"--out must end in .npz, got {quote(out)}")
     settings = encode_settings(args)  # first: a bad option is refused before any file is read
+    check_evaluations("encoding", settings.iterations, settings.samples, args.max_evaluations)
     check_not_input(out, [args.demo_file])
     demos = load_training_demos(args)
     samples = settings.samples + (settings.partition_samples if settings.partition == "sampled" else 0)
@@ -119,37 +160,81 @@ def _cmd_encode(args) -> int:
     model = encode(demos, settings, progress=not args.quiet, snapshot_iterations=FIG7_ITERATIONS)
     model.save(out)
     m = model.meta
+    start = _START_LABELS.get(m["start"], m["start"])
     print(
         f"encoded {m['source']} demos {','.join(map(str, m['demo_indices']))} ({m['precision_model']}): "
-        f"NLL {m['initial_nll']:.1f} (straight line) -> {m['final_nll']:.1f} in {settings.iterations} iterations, "
+        f"NLL {m['initial_nll']:.1f} ({start}) -> {m['final_nll']:.1f} in {settings.iterations} iterations, "
         f"{m['elapsed_seconds']:.1f} s; wrote {out}"
     )
     return 0
 
 
+def _args_report(p) -> None:
+    p.add_argument("--out", default="reports", help="folder (default %(default)s)")
+    p.add_argument("--cost", help="a GShape cost model to plot (default: encode GShape now)")
+    p.add_argument("--particle", help="a particle cost model to plot (default: encode it now)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--quiet", action="store_true")
+
+
 def _cmd_report(args) -> int:
+    from .files import staged_files
+    from .learning.report_models import report_models
+    from .plots.encoding import draw_encoding_figures
+
     out = Path(args.out)
+    models = report_models(cost=args.cost, particle=args.particle, seed=args.seed, progress=not args.quiet)
     with staged_files(out) as tmp:  # the figure set as a whole: an interrupt leaves the old one
-        paths = write_encoding_report(out_dir=tmp, cost=args.cost, particle=args.particle, seed=args.seed,
-                                      progress=not args.quiet)
+        paths = draw_encoding_figures(tmp, models.gshape, models.particle)
     for p in paths:
         print(out / Path(p).name)
     return 0
 
 
+def _args_demo(p) -> None:
+    p.add_argument("--out", default="runs/demo", help="folder (default %(default)s)")
+    p.add_argument("--cost", help="a GShape cost model to use (default: encode GShape now)")
+    p.add_argument("--force", action="store_true", help="replace an existing --out folder that is not a cewrite output")
+
+
 def _cmd_demo(args) -> int:
+    from .simulation.demo import run_demo
+
     print(run_demo(Path(args.out), cost=args.cost, progress=True, force=args.force))
     return 0
 
 
+def _args_scenarios(p) -> None:
+    pass
+
+
 def _cmd_scenarios(args) -> int:
+    from .simulation.scenario import load_scenario, shipped_scenarios
+
     for name, path in shipped_scenarios().items():
         scenario = load_scenario(path)
         print(f"{name:<34} {scenario.robot_name:<8} {scenario.end_time:>6.2f} s  {path}")
     return 0
 
 
+def _args_simulate(p) -> None:
+    from .simulation.runner import DEFAULT_MAX_STEPS
+
+    p.add_argument("scenario", help="a shipped scenario's name (see 'cewrite scenarios') or a YAML file")
+    p.add_argument("--out", required=True, help="output folder (metrics.json, trace.npz, recording.html, ...)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a field, e.g. --set timing.writing_s=5 --set robot.pen_force_N=3 (YAML values)")
+    p.add_argument("--live", action="store_true", help="serve Meshcat (URL printed) and simulate at real-time pace")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument("--force", action="store_true", help="replace an existing --out folder that is not a cewrite output")
+    p.add_argument("--max-steps", type=int, default=DEFAULT_MAX_STEPS,
+                   help="most plant steps, log samples, checks or frames a run may take (default %(default)s)")
+
+
 def _cmd_simulate(args) -> int:
+    from .simulation.outputs import simulate_to_folder
+    from .simulation.scenario import load_scenario
+
     scenario = load_scenario(args.scenario, args.set or ())
     source = Path(args.scenario)
     metrics = simulate_to_folder(scenario, args.out, live=args.live, progress=not args.quiet, force=args.force,
@@ -158,7 +243,30 @@ def _cmd_simulate(args) -> int:
     return 0
 
 
+def _args_decode(p) -> None:
+    from .learning.decode import DecodeSettings
+    from .simulation.robots import DRIVERS
+
+    d = DecodeSettings()
+    decoders = [drv.name for drv in DRIVERS if drv.decode is not None]
+    p.add_argument("--cost", required=True, help="cost model .npz (from 'cewrite encode')")
+    p.add_argument("--robot", default=decoders[0], help=f"robot ({', '.join(decoders)}; default %(default)s)")
+    p.add_argument("--seed", type=int, default=d.seed, help="random seed (default %(default)s)")
+    p.add_argument("--iterations", type=int, default=d.iterations, help="CEM iterations (default %(default)s)")
+    p.add_argument("--samples", type=int, default=d.samples, help="CEM samples per iteration (default %(default)s)")
+    p.add_argument("--letter-height", type=float, default=d.letter_height, help="letter height in m (default %(default)s)")
+    p.add_argument("--out", required=True, help="output .npz joint trajectory")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_budget_options(p)
+
+
 def _cmd_decode(args) -> int:
+    from .artifacts import CostModel
+    from .files import check_not_input
+    from .learning.budget import DECODE_BYTES_PER_SAMPLE_STEP, check_evaluations, check_memory
+    from .learning.decode import DecodeSettings
+    from .simulation.robots import DRIVERS, driver_named
+
     driver = driver_named(args.robot)
     if driver is None or driver.decode is None:
         valid = ", ".join(d.name for d in DRIVERS if d.decode is not None)
@@ -168,6 +276,7 @@ def _cmd_decode(args) -> int:
         raise UserError(f"--out must end in .npz, got {quote(out)}")
     settings = DecodeSettings(seed=args.seed, iterations=args.iterations, samples=args.samples,
                               letter_height=args.letter_height)
+    check_evaluations("decoding", settings.iterations, settings.samples, args.max_evaluations)
     check_not_input(out, [args.cost])
     cost = CostModel.load(args.cost)
     check_memory("decoding", settings.samples, cost.n_steps, DECODE_BYTES_PER_SAMPLE_STEP, args.max_memory_gb)
@@ -184,77 +293,9 @@ def _cmd_decode(args) -> int:
     return 0
 
 
-def _cmd_sweep(args) -> int:
-    """Run a sweep spec; exit 0 if every task is ok, 1 if some ended error or crashed (see DIR/results.csv)."""
-    summary = run_sweep(load_spec(args.spec), Path(args.out), workers=args.workers, address=args.address,
-                        resume=args.resume, retries=args.retries, max_tasks=args.max_tasks, limit=args.limit,
-                        progress=not args.quiet)
-    print(summary.line())
-    return 0 if summary.error == 0 and summary.crashed == 0 else 1
+def _args_sweep(p) -> None:
+    from .sweeps.spec import shipped_sweeps
 
-
-class _Parser(argparse.ArgumentParser):
-    """An ArgumentParser whose usage errors are one line, like every other user error."""
-
-    def error(self, message):
-        self.exit(2, f"error: {message} (see '{self.prog} --help')\n")
-
-
-def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(
-        prog="cewrite",
-        description="Learn the cost of handwriting from demonstrations and write with Drake robots.",
-    )
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-
-    p = sub.add_parser("shapes", help="list the 30 LASA shapes")
-    p.set_defaults(func=_cmd_shapes)
-
-    p = sub.add_parser("encode", help="learn x_ref and Q_t from demonstrations (Algorithm 1)")
-    _add_demo_source(p)
-    _add_encode_options(p)
-    p.add_argument("--out", required=True, help="output .npz cost model")
-    _add_memory_option(p)
-    p.set_defaults(func=_cmd_encode)
-
-    p = sub.add_parser("report", help="write the encoding figures (Figs. 6-8, NLL curve) into a folder")
-    p.add_argument("--out", default="reports", help="folder (default %(default)s)")
-    p.add_argument("--cost", help="a GShape cost model to plot (default: encode GShape now)")
-    p.add_argument("--particle", help="a particle cost model to plot (default: encode it now)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--quiet", action="store_true")
-    p.set_defaults(func=_cmd_report)
-
-    p = sub.add_parser("scenarios", help="list the scenarios that ship with the package")
-    p.set_defaults(func=_cmd_scenarios)
-
-    p = sub.add_parser("simulate", help="run a writing scenario (shipped name or YAML file) and record it")
-    p.add_argument("scenario", help="a shipped scenario's name (see 'cewrite scenarios') or a YAML file")
-    p.add_argument("--out", required=True, help="output folder (metrics.json, trace.npz, recording.html, ...)")
-    p.add_argument("--set", action="append", metavar="KEY=VALUE",
-                   help="override a field, e.g. --set timing.writing_s=5 --set robot.pen_force_N=3 (YAML values)")
-    p.add_argument("--live", action="store_true", help="serve Meshcat (URL printed) and simulate at real-time pace")
-    p.add_argument("--quiet", action="store_true", help="no progress bars")
-    p.add_argument("--force", action="store_true", help="replace an existing --out folder that is not a cewrite output")
-    p.add_argument("--max-steps", type=int, default=DEFAULT_MAX_STEPS,
-                   help="most plant steps, log samples, checks or frames a run may take (default %(default)s)")
-    p.set_defaults(func=_cmd_simulate)
-
-    d = DecodeSettings()
-    decoders = [drv.name for drv in DRIVERS if drv.decode is not None]
-    p = sub.add_parser("decode", help="derive joint motion that writes a learned letter (Algorithm 2)")
-    p.add_argument("--cost", required=True, help="cost model .npz (from 'cewrite encode')")
-    p.add_argument("--robot", default=decoders[0], help=f"robot ({', '.join(decoders)}; default %(default)s)")
-    p.add_argument("--seed", type=int, default=d.seed, help="random seed (default %(default)s)")
-    p.add_argument("--iterations", type=int, default=d.iterations, help="CEM iterations (default %(default)s)")
-    p.add_argument("--samples", type=int, default=d.samples, help="CEM samples per iteration (default %(default)s)")
-    p.add_argument("--letter-height", type=float, default=d.letter_height, help="letter height in m (default %(default)s)")
-    p.add_argument("--out", required=True, help="output .npz joint trajectory")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    _add_memory_option(p)
-    p.set_defaults(func=_cmd_decode)
-
-    p = sub.add_parser("sweep", help="run a sweep (grid / random draws of encode, decode or simulate tasks) on Dask")
     p.add_argument("spec", help=f"a sweep YAML file or a shipped sweep's name ({', '.join(shipped_sweeps())})")
     p.add_argument("--out", required=True, help="output folder (results.csv, runs/<id>/...)")
     p.add_argument("--workers", type=int, help="worker processes of the embedded cluster (default: as many as cores)")
@@ -264,14 +305,53 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-tasks", type=int, help="allow more tasks than the default limit of 5000")
     p.add_argument("--limit", type=int, help="run only the first N unfinished tasks (the rest later with --resume)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=_cmd_sweep)
 
-    p = sub.add_parser("demo", help="the main job: encode G, write it with the KUKA arm (pushed), record it for Meshcat")
-    p.add_argument("--out", default="runs/demo", help="folder (default %(default)s)")
-    p.add_argument("--cost", help="a GShape cost model to use (default: encode GShape now)")
-    p.add_argument("--force", action="store_true", help="replace an existing --out folder that is not a cewrite output")
-    p.set_defaults(func=_cmd_demo)
+
+def _cmd_sweep(args) -> int:
+    """Run a sweep spec; exit 0 if every task is ok, 1 if some ended error or crashed (see DIR/results.csv)."""
+    from .sweeps.engine import run_sweep
+    from .sweeps.spec import load_spec
+
+    summary = run_sweep(load_spec(args.spec), Path(args.out), workers=args.workers, address=args.address,
+                        resume=args.resume, retries=args.retries, max_tasks=args.max_tasks, limit=args.limit,
+                        progress=not args.quiet)
+    print(summary.line())
+    return 0 if summary.error == 0 and summary.crashed == 0 else 1
+
+
+# ------------------------------------------------------------------------------ the parser
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose usage errors are one line, like every other user error."""
+
+    def error(self, message):
+        self.exit(2, f"error: {message} (see '{self.prog} --help')\n")
+
+
+_ALL = object()
+
+
+def build_parser(command=_ALL) -> argparse.ArgumentParser:
+    """The parser of every command (the default), or with only ``command``'s options built
+    (``None``: none; what :func:`main` does, so that it imports only what that command needs)."""
+    parser = _Parser(
+        prog="cewrite",
+        description="Learn the cost of handwriting from demonstrations and write with Drake robots.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    this = sys.modules[__name__]
+    for name, help_text in COMMANDS:
+        p = sub.add_parser(name, help=help_text)
+        if command is _ALL or command == name:
+            getattr(this, f"_args_{name}")(p)
     return parser
+
+
+def _chosen_command(argv) -> str | None:
+    """The subcommand ``argv`` names (its first word that is not an option), or None."""
+    first = next((a for a in argv if not a.startswith("-")), None)
+    return first if first in {name for name, _ in COMMANDS} else None
 
 
 class _Terminated(KeyboardInterrupt):
@@ -293,12 +373,13 @@ def _quiet_stdout() -> None:
 
 
 def main(argv=None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
     handle = _in_main_thread()
     previous = signal.signal(signal.SIGTERM, _terminate) if handle else None
     try:
-        code = int(args.func(args) or 0)
+        args = build_parser(_chosen_command(argv)).parse_args(argv)
+        # Looked up when it runs (not when the parser is built), so that a test can replace it.
+        code = int(getattr(sys.modules[__name__], f"_cmd_{args.command}")(args) or 0)
         sys.stdout.flush()
         return code
     except UserError as e:

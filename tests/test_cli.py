@@ -131,3 +131,38 @@ def test_live_serves_meshcat_and_paces_the_run_to_real_time(tmp_path, g_cost_fil
     metrics = json.loads(r.stdout)
     assert metrics["sim_seconds"] == pytest.approx(0.7) and metrics["wall_seconds"] >= 0.7 * 0.95
     assert wall > 0.7 and (tmp_path / "live" / "recording.html").is_file()
+
+
+#: What the CLI must not load before a command needs it (each is most of a second of start-up).
+HEAVY = ("pydrake", "distributed", "dask", "matplotlib", "scipy.spatial")
+
+
+def _loaded_heavy(code: str) -> list[str]:
+    """The modules of HEAVY that ``code`` leaves loaded, in a fresh interpreter."""
+    code += f"\nimport sys\nprint(sorted(m for m in {HEAVY!r} if m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    return eval(out.strip().splitlines()[-1])
+
+
+def test_importing_the_cli_loads_no_drake_dask_matplotlib_or_scipy_spatial():
+    assert _loaded_heavy("import cewrite_drake.cli") == []
+
+
+def test_encode_loads_no_drake_dask_or_matplotlib(tmp_path):
+    """Encoding needs none of them; drawing (``report``) is what loads matplotlib."""
+    out = tmp_path / "G.npz"
+    loaded = _loaded_heavy(f"from cewrite_drake.cli import main\nassert main(['encode', '--shape', 'GShape', "
+                           f"'--iterations', '1', '--quiet', '--out', {str(out)!r}]) == 0")
+    assert loaded == [] and out.is_file()
+
+
+def test_help_lists_every_command_and_each_command_builds_its_options(capsys):
+    from cewrite_drake.cli import COMMANDS, build_parser
+
+    code, out, _ = run(capsys, "--help")
+    assert code == 0 and all(f"\n    {name}" in out for name, _ in COMMANDS)
+    parser = build_parser()  # every command's options: each _args_<name> runs
+    for name, _ in COMMANDS:
+        with pytest.raises(SystemExit) as e:
+            parser.parse_args([name, "--help"])
+        assert e.value.code == 0 and f"usage: cewrite {name}" in capsys.readouterr().out

@@ -257,11 +257,26 @@ def test_impossible_runs_are_refused_before_any_work(workdir, capsys, override, 
 
 
 def test_a_search_too_large_for_memory_is_refused_naming_the_flag(workdir, capsys):
-    assert main(["encode", "--shape", "GShape", "--samples", "200000", "--out", "g.npz"]) == 2
+    assert main(["encode", "--shape", "GShape", "--samples", "200000", "--iterations", "1", "--out", "g.npz"]) == 2
     err = one_error_line(capsys)
     assert "200000 samples x 1000 time steps needs about 32 GB" in err and "--max-memory-gb" in err
-    assert main(["decode", "--cost", "cost.npz", "--samples", "100000", "--out", "d.npz"]) == 2
+    assert main(["decode", "--cost", "cost.npz", "--samples", "100000", "--iterations", "1", "--out", "d.npz"]) == 2
     assert "--max-memory-gb" in one_error_line(capsys)
+    assert not Path("g.npz").exists() and not Path("d.npz").exists()
+
+
+def test_a_search_of_too_many_evaluations_is_refused_before_any_file_is_read(workdir, capsys):
+    """iterations x samples over ``--max-evaluations`` is refused at once, naming the count and
+    the flag; the input need not even exist (it is not read). The flag raises the limit."""
+    assert main(["decode", "--cost", "missing.npz", "--iterations", "100000000", "--out", "d.npz"]) == 2
+    err = one_error_line(capsys)
+    assert "100000000 iterations x 15 samples is 1.5e+09 trajectory evaluations" in err and "--max-evaluations" in err
+    assert main(["encode", "--demo-file", "missing.npy", "--iterations", "40000", "--out", "g.npz"]) == 2
+    assert "1.28e+06 trajectory evaluations" in one_error_line(capsys)
+    # Raised, the same command goes on to the input (and stops there: the file is missing).
+    assert main(["encode", "--demo-file", "missing.npy", "--iterations", "40000", "--max-evaluations", "2000000",
+                 "--out", "g.npz"]) == 2
+    assert "not found" in one_error_line(capsys)
     assert not Path("g.npz").exists() and not Path("d.npz").exists()
 
 

@@ -1,4 +1,8 @@
-"""Figures of the encoding: Figs. 6-8 of the paper and the NLL curve (PNG files)."""
+"""Figures of the encoding: Figs. 6-8 of the paper and the NLL curve (PNG files).
+
+Every figure draws cost models it is given; none runs an algorithm (the models come from
+:func:`cewrite_drake.learning.report_models.report_models` or from files).
+"""
 
 from __future__ import annotations
 
@@ -10,12 +14,13 @@ from scipy.spatial import cKDTree
 from matplotlib.patches import Ellipse
 
 from ..artifacts import CostModel
-from ..learning.data import ParticleSettings, load_lasa, particle_demos
-from ..learning.encode import EncodeSettings, encode
+from ..learning.data import ParticleSettings
+from ..learning.report_models import FIG7_ITERATIONS, report_models
 from ..numerics.frames import normal_variance, weights_along
 from .common import pyplot, save_figure
 
-FIG7_ITERATIONS = tuple(range(1, 11))
+__all__ = ["FIG7_ITERATIONS", "cost_heat_map", "draw_encoding_figures", "fig6_particle", "fig7_iterations",
+           "fig8_ellipses", "loo_likelihood", "nll_curve", "std_ellipses", "write_encoding_report"]
 
 
 def std_ellipses(model: CostModel, every: int):
@@ -198,37 +203,26 @@ def loo_likelihood(per_shape: dict, path: Path, reference: str = "mean") -> Path
     return save_figure(fig, path)
 
 
+def draw_encoding_figures(out_dir, gshape: CostModel, particle: CostModel) -> list[Path]:
+    """Write Fig. 6 (``particle``), Fig. 7 (when ``gshape`` holds snapshots), Fig. 8 (``gshape``)
+    and the NLL curve of both into the folder ``out_dir`` (created); returns the written paths."""
+    out_dir = Path(out_dir)
+    written = [fig6_particle(particle, out_dir / "fig6_particle.png")]
+    if len(gshape.snapshot_iterations):
+        written.append(fig7_iterations(gshape, out_dir / "fig7_G_iterations.png"))
+    written.append(fig8_ellipses(gshape, out_dir / "fig8_G_ellipses.png"))
+    written.append(nll_curve({"GShape": gshape, "particle": particle}, out_dir / "nll_curve.png"))
+    return written
+
+
 def write_encoding_report(*, out_dir, cost=None, particle=None, seed=0, progress=False, save_costs=False):
-    """Write Figs. 6-8 and the NLL curve into ``out_dir``; encode G and the particle if not given.
+    """:func:`~cewrite_drake.learning.report_models.report_models` then :func:`draw_encoding_figures`
+    into ``out_dir``; with ``save_costs`` also the models encoded there (``G.npz``,
+    ``particle.npz``). Returns the written paths.
 
-    Args:
-        out_dir: folder for the PNG files (created).
-        cost: optional path of a GShape cost model (with snapshots for Fig. 7).
-        particle: optional path of a particle cost model.
-        seed: seed of the encodings made here.
-        save_costs: also write the encodings made here as ``G.npz`` and ``particle.npz``.
-
-    Returns:
-        the list of written paths.
+    The one caller left is ``simulation/demo.py``; once it calls the two parts itself, this goes.
     """
     out_dir = Path(out_dir)
-    settings = EncodeSettings(seed=seed)
-    written = []
-    if cost is None:
-        g = encode(load_lasa("GShape"), settings, progress=progress, snapshot_iterations=FIG7_ITERATIONS)
-        if save_costs:
-            written.append(g.save(out_dir / "G.npz"))
-    else:
-        g = CostModel.load(cost)
-    if particle is None:
-        p = encode(particle_demos(np.random.default_rng(seed)), settings, progress=progress)
-        if save_costs:
-            written.append(p.save(out_dir / "particle.npz"))
-    else:
-        p = CostModel.load(particle)
-    written.append(fig6_particle(p, out_dir / "fig6_particle.png"))
-    if len(g.snapshot_iterations):
-        written.append(fig7_iterations(g, out_dir / "fig7_G_iterations.png"))
-    written.append(fig8_ellipses(g, out_dir / "fig8_G_ellipses.png"))
-    written.append(nll_curve({"GShape": g, "particle": p}, out_dir / "nll_curve.png"))
-    return written
+    models = report_models(cost=cost, particle=particle, seed=seed, progress=progress)
+    written = [m.save(out_dir / name) for name, m in models.encoded.items()] if save_costs else []
+    return written + draw_encoding_figures(out_dir, models.gshape, models.particle)
