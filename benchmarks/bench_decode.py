@@ -32,8 +32,7 @@ def kappa_throughput(hand, rng, n_batched=(15 + 1) * 1000, n_plant=1000, repeats
     the first ``n_plant`` of the same configurations, interleaved (batched, plant, batched, ...)
     ``repeats`` times so that both see the same load; each side's best time per configuration.
     Also the fingertips alone, and the per-repeat ratios (their median is reported too)."""
-    from threadpoolctl import threadpool_limits
-
+    from cewrite_drake.numerics.threads import one_blas_thread
     from cewrite_drake.robots.allegro.kinematics import PlantPenKinematics
     from cewrite_drake.robots.allegro.model import hand_plant
 
@@ -49,7 +48,7 @@ def kappa_throughput(hand, rng, n_batched=(15 + 1) * 1000, n_plant=1000, repeats
         fn()
         return time.perf_counter() - t
 
-    with threadpool_limits(limits=1, user_api="blas"):  # both sides single-threaded, as in decode
+    with one_blas_thread():  # both sides single-threaded, as in decode
         for _ in range(repeats):
             per["kappa"].append(clock(lambda: hand.kappa(Qb)) / n_batched)
             per["plant_kappa"].append(clock(lambda: [reference.pen(q) for q in sub]) / n_plant)

@@ -317,7 +317,10 @@ def test_the_shipped_scenario_runs_by_name_from_another_folder_with_a_tiny_decod
             "--set", f"letter.artifact={cost}", "--set", 'letter.shape=""', "--set", "timing.writing_s=0.3",
             "--set", "recording.enabled=false", "--quiet"]
     argv += [a for o in VIRTUAL_REPLAY for a in ("--set", o)]  # the fast replay (the shipped pen is physical)
-    assert main(argv) == 0
+    from clocks import check_run_clocks, timed
+
+    code, wall, cpu = timed(main, argv)
+    assert code == 0
     printed = json.loads(capsys.readouterr().out)
     out = elsewhere / "run"
     metrics = json.loads((out / "metrics.json").read_text())
@@ -325,7 +328,7 @@ def test_the_shipped_scenario_runs_by_name_from_another_folder_with_a_tiny_decod
     assert all(k in metrics for k in SHARED_KEYS) and metrics["robot"] == "allegro"
     assert metrics["perturbations"] == [] and metrics["source"] == "synthetic"
     assert metrics["sim_seconds"] == pytest.approx(0.2 + 0.3 + 0.2)
-    assert metrics["realtime_factor"] == pytest.approx(metrics["sim_seconds"] / metrics["wall_seconds"])
+    check_run_clocks(metrics, wall, cpu)
     assert metrics["decode_seconds"] > 0  # decoded now, with the overridden settings
     decoded = JointTrajectory.load(out / "decoded.npz")
     assert decoded.cost_history.shape == (5, 15) and decoded.meta["cost_source"] == "synthetic"

@@ -81,7 +81,11 @@ def test_g_encoding_beats_the_straight_line_and_meets_the_targets(g_model, g_tra
     mean = g_train.positions.mean(axis=0)
     # Far below the straight-line start.
     assert g_model.meta["final_nll"] < 0.6 * g_model.meta["initial_nll"]
-    assert g_model.nll_history[-1] == pytest.approx(g_model.meta["final_nll"])
+    # The reported final NLL is eq. (9) of the returned x_ref and Q on the training demos, with
+    # the closed-form log Z_t = log(pi) - log(det Q_t) / 2 (recomputed here from the artifact).
+    e = g_train.positions - g_model.x_ref
+    nll = np.einsum("dti,tij,dtj->", e, g_model.Q, e) + len(e) * np.sum(np.log(np.pi) - 0.5 * np.log(np.linalg.det(g_model.Q)))
+    assert g_model.meta["final_nll"] == pytest.approx(nll, rel=1e-9)
     rmse = lambda x: np.sqrt(np.mean(np.sum((x - held_out) ** 2, axis=1)))  # noqa: E731
     line = mean[0] + g_model.t[:, None] * (mean[-1] - mean[0])
     assert rmse(g_model.x_ref) <= 1.05 * rmse(mean) < 0.5 * rmse(line)
@@ -138,8 +142,8 @@ def test_sampled_partition_runs_end_to_end(g_train):
 
 
 def test_cem_ends_no_worse_than_separable_cma_es_at_equal_evaluations():
-    """The peer the issue names: pycma's separable CMA-ES on the same NLL and budget."""
-    pytest.importorskip("cma")
+    """The peer the issue names: pycma's separable CMA-ES on the same NLL and budget (pycma is
+    in the test extra: this runs, it is not skipped)."""
     demos = load_lasa("NShape").select(range(6))
     # From the paper's straight line: the default local-full start is already the closed-form optimum.
     s = EncodeSettings(iterations=60, samples=16, start="line")

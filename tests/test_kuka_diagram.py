@@ -5,8 +5,6 @@ import pytest
 from pydrake.geometry import Meshcat
 from pydrake.systems.analysis import Simulator
 
-from cewrite_drake.robots.kuka.design import apparent_mass_along
-from cewrite_drake.robots.kuka.plan import make_plan
 from cewrite_drake.simulation.diagram import build_writing_diagram
 from cewrite_drake.simulation.scenario import Push
 
@@ -56,8 +54,14 @@ def test_plan_of_the_scenario_and_its_set_force(kuka_scenario, lasa_mean_cost):
     # force as the regulator's set point.
     scenario, plan = kuka_scenario(settle_s=0.2, writing_s=1.5, pen_force_N=1.5)
     assert plan.letter.t_start == 0.2 and plan.letter.t_end == pytest.approx(1.7)
-    expected = make_plan(scenario.robot, lasa_mean_cost(), settle_s=0.2, writing_s=1.5, mass_of=apparent_mass_along)
-    np.testing.assert_allclose(plan.p_ref, expected.p_ref)
-    np.testing.assert_allclose(plan.gains.K, expected.gains.K)
+    # Placed by the rule written out here (not make_plan again): scaled to the letter height, centred
+    # on center_xy, the letter's up along the world's x, its right along the world's -y.
+    x = lasa_mean_cost().x_ref
+    s, c = scenario.robot.letter_height_m / np.ptp(x[:, 1]), 0.5 * (x.min(axis=0) + x.max(axis=0))
+    expected = np.asarray(scenario.robot.center_xy) + s * np.stack([x[:, 1] - c[1], c[0] - x[:, 0]], axis=1)
+    np.testing.assert_allclose(plan.p_ref, expected, atol=1e-12)
+    # A stiffness in every direction (u^T K_t u > 0), on the plan's time grid.
+    K = plan.gains.K
+    assert np.linalg.eigvalsh(0.5 * (K + np.swapaxes(K, 1, 2))).min() > 0 and len(K) == len(plan.p_ref)
     ctl = build_writing_diagram(scenario, plan).diagram.GetSubsystemByName("impedance_controller")
     assert ctl.normal_force_command(1.5, 0.0) == (1.5, 0.0)  # the scenario's pen force is the set point

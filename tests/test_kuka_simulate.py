@@ -77,7 +77,10 @@ def test_cli_simulates_a_shipped_scenario_by_name_with_overrides(g_cost_file, tm
             "--set", "timing.writing_s=0.3", "--set", "timing.settle_s=0.1", "--set", "timing.hold_s=0.0",
             "--set", "perturbations=[]", "--set", "recording.enabled=false",
             "--set", f"letter.artifact={g_cost_file}", "--set", 'letter.shape=""', "--quiet"]
-    assert main(argv) == 0
+    from clocks import check_run_clocks, timed
+
+    code, wall, cpu = timed(main, argv)
+    assert code == 0
     printed = json.loads(capsys.readouterr().out)
     m = json.loads((out / "metrics.json").read_text())
     assert printed == m
@@ -85,7 +88,7 @@ def test_cli_simulates_a_shipped_scenario_by_name_with_overrides(g_cost_file, tm
         assert key in m, key
     assert m["sim_seconds"] == pytest.approx(0.4) and m["perturbations"] == []
     assert 0 < m["tracking_rmse_mm"] < 5 and 0 < m["contour_rmse_mm"] <= m["tracking_rmse_mm"] + 1e-9
-    assert m["wall_seconds"] > 0 and m["realtime_factor"] == pytest.approx(m["sim_seconds"] / m["wall_seconds"])
+    check_run_clocks(m, wall, cpu)
     assert sorted(p.name for p in out.iterdir()) == [".cewrite-output", "diagram.dot", "metrics.json", "scenario.yaml",
                                                       "trace.npz", "trace.png"]  # no recording
     assert load_scenario(out / "scenario.yaml").letter.artifact == str(g_cost_file)

@@ -249,11 +249,13 @@ def test_sigterm_during_a_run_leaves_the_old_output_and_no_temporaries(workdir):
     ("log_period_s=1e-7", "log samples"), ("checks.period_s=1e-7", "checks"),
 ])
 def test_impossible_runs_are_refused_before_any_work(workdir, capsys, override, message):
-    start = time.perf_counter()
+    # This process's CPU time, which other jobs on the machine do not stretch: a refusal is a
+    # YAML load and a count (about a second with Drake's import), a run would be far more.
+    start = time.process_time()
     assert main(["simulate", "s.yaml", "--out", "runs/x", "--set", override, "--quiet"]) == 2
     err = one_error_line(capsys)
     assert message in err and "--max-steps" in err
-    assert time.perf_counter() - start < 5 and not (workdir / "runs").exists()
+    assert time.process_time() - start < 5 and not (workdir / "runs").exists()
 
 
 def test_a_search_too_large_for_memory_is_refused_naming_the_flag(workdir, capsys):

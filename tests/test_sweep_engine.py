@@ -96,9 +96,11 @@ def test_two_workers_run_a_cpu_bound_sweep_in_parallel(tmp_path):
         pool[n] = pool_span(tasks, n)
     assert spans[1][1] == 1 and spans[2][1] == 2  # one at a time, then two at once
     # 8 equal tasks on 2 workers: two run at once except in the scheduling gaps between tasks and
-    # at the end if the last pair finishes unevenly (measured 71-83 % at a load of 1.8; one worker
-    # idle while the other runs would give 0 %).
-    assert spans[2][2] >= 0.5, f"two tasks ran at once for only {spans[2][2]:.0%} of the sweep"
+    # at the end if the last pair finishes unevenly (one worker idle while the other runs would give
+    # 0 %). The baseline is the plain pool at the same moment: its speed-up s means two at once for
+    # about s - 1 of its span; Dask must reach half of that, whatever the machine's load.
+    pool_overlap = min(1.0, pool[1] / pool[2] - 1.0)
+    assert spans[2][2] >= 0.5 * pool_overlap, f"two tasks ran at once for {spans[2][2]:.0%} of the sweep, a pool {pool_overlap:.0%}"
     assert len({r["metrics"]["pid"] for r in records(tmp_path / "out2").values()}) == 2
     # The embedded cluster unsets Dask's MALLOC_TRIM_THRESHOLD_=65536 (1.42 x slower encoding here).
     assert {r["metrics"]["malloc_trim_threshold"] for r in records(tmp_path / "out2").values()} == {None}

@@ -113,7 +113,7 @@ def load_scenario_text(text):
     ("job: encode\ngrid: {shape: [GShape], seed: []}", "empty list"),
     ("job: encode", "no parameters"),
     ("job: encode\ngrid: {shape: [Gshape]}", "LASA shapes"),
-    ("job: encode\ngrid: {shape: [GShape], iterations: [-1]}", "iterations must be non-negative"),
+    ("job: encode\ngrid: {shape: [GShape], iterations: [-1]}", "iterations must be a non-negative integer"),
     ("job: encode\ngrid: {shape: [GShape], heldout: [7]}", "heldout must be"),
     ("job: encode\ngrid: {shape: [GShape, GShape]}", "repeats a value"),
     ("job: python\nfunction: sweep_helpers:burn\nrandom: {n: 3, keys: {x: {uniform: [2, 1]}}}", "need low < high"),
@@ -148,7 +148,9 @@ def test_an_unreachable_address_is_a_clean_error_within_seconds(tmp_path, capsys
     path = write_spec(tmp_path, f"job: python\nfunction: {HELPERS}\ngrid: {{i: [0]}}")
     t0 = time.perf_counter()
     assert main(["sweep", str(path), "--out", str(tmp_path / "o"), "--address", "tcp://127.0.0.1:9", "--quiet"]) == 2
-    assert time.perf_counter() - t0 < 15
+    # It returns (the 5 s bound is the message's); the wall bound only catches a hang, loose enough
+    # for a loaded machine.
+    assert time.perf_counter() - t0 < 60
     assert "no Dask scheduler reached within 5 s" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
 

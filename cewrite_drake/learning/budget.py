@@ -5,25 +5,25 @@ Two limits, each raised by a flag: the work, counted in trajectory evaluations
 (:func:`check_memory`, ``--max-memory-gb``). A search that would break one is refused with one
 line that says how much it asked for and how to proceed, as ``simulate --max-steps`` does.
 
-The CEM holds every sample's trajectory over every time step; the peaks below are whole-process
-figures for GShape (T = 1000 time steps) at 2 iterations and 32-4000 samples
-(``/usr/bin/time -f %M cewrite encode|decode --samples N``): encoding grows by 151 kB per
-sample, decoding (12 joints, the hand's kappa, three fingertips) by 949 kB, above a start of
-about 0.2 GB. The estimates round those up.
+The CEM holds every sample's trajectory over every time step, so its memory grows with
+samples x time steps; the bytes per sample-step below round up the growth of the whole
+process's peak measured over 32-4000 samples (docs/method.md, "Memory of the searches").
 """
 
 from __future__ import annotations
 
 from ..errors import UserError
 
-#: Bytes per CEM sample per time step of the letter [B] (measured 151 and 949, see the module doc).
+#: Bytes per CEM sample per time step of the letter [B]: encoding, decoding (12 joints, the hand's
+#: kappa, three fingertips).
 ENCODE_BYTES_PER_SAMPLE_STEP = 160
 DECODE_BYTES_PER_SAMPLE_STEP = 1000
 #: The default limit of :func:`check_memory` [GB]; ``--max-memory-gb`` raises it.
 DEFAULT_MAX_MEMORY_GB = 4.0
 #: The default limit of :func:`check_evaluations` [trajectory evaluations]; ``--max-evaluations``
 #: raises it. 156 x encode's default budget (200 x 32) and 67 x decode's (1000 x 15): minutes, not
-#: days, at the rates in ``reports/encode_results.md`` and ``reports/allegro_results.md``.
+#: days, for a LASA letter (the time of the defaults: ``reports/encode_results.md``,
+#: ``reports/allegro_results.md``).
 DEFAULT_MAX_EVALUATIONS = 1_000_000
 
 

@@ -1,7 +1,7 @@
 """Algorithm 2: decode a learned cost into joint trajectories through a black-box kappa.
 
 The joint trajectories of the active joints are RBF expansions ``q_j(t) = Phi(t) beta_j``
-(eq. 6); the cross-entropy method of :mod:`cewrite_drake.core.cem` searches the weights beta
+(eq. 6); the cross-entropy method of :mod:`cewrite_drake.numerics.cem` searches the weights beta
 with nullspace sampling (eqs. 7-8) that pins ``q(0)`` to the initial grasp for every sample.
 The optimiser only sees costs: ``kappa`` is any callable that maps configurations
 (N, T, n_q) to pen-tip positions (N, T, 3), optionally also returning contact points
@@ -43,14 +43,15 @@ from dataclasses import asdict, dataclass
 from typing import Callable
 
 import numpy as np
-from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
 from .. import __version__
 from ..artifacts import JOINT_TRAJECTORY_KIND, CostModel, JointTrajectory
 from ..numerics.cem import minimize
+from ..numerics.fields import check_fields, integer, non_negative, one_of, positive, real
 from ..numerics.frames import WritingPlane
 from ..numerics.nullspace import LinearConstraints
+from ..numerics.threads import one_blas_thread
 from ..numerics.rbf import RBFBasis
 from ..errors import UserError
 
@@ -105,35 +106,30 @@ class DecodeSettings:
     seed: int = 0
 
     def __post_init__(self):
-        checks = [
-            (_is_int(self.samples) and self.samples >= 2, f"samples must be an integer >= 2, got {self.samples}"),
-            (_is_int(self.iterations) and self.iterations >= 1, f"iterations must be a positive integer, got {self.iterations}"),
-            (_is_int(self.n_basis) and self.n_basis >= 2, f"n_basis must be an integer >= 2, got {self.n_basis}"),
-            (_finite_pos(self.rbf_width), "rbf_width must be positive"),
-            (_finite_pos(self.initial_std), "initial_std must be positive"),
-            (math.isfinite(self.sigma_floor) and self.sigma_floor >= 0, "sigma_floor must be non-negative"),
-            (math.isfinite(self.temperature) and self.temperature >= 0, "temperature must be non-negative"),
-            (0 < self.smoothing <= 1, "smoothing must lie in (0, 1]"),
-            (_finite_pos(self.letter_height), f"letter_height must be positive (m), got {self.letter_height}"),
-            (all(math.isfinite(w) and w >= 0 for w in (self.plane_weight, self.grasp_weight, self.limit_weight)),
-             "the penalty weights must be non-negative"),
-            (math.isfinite(self.limit_margin) and self.limit_margin >= 0, "limit_margin must be non-negative"),
-            (_is_int(self.stage_iterations) and self.stage_iterations >= 0, "stage_iterations must be a non-negative integer"),
-            (_finite_pos(self.constraint_std_ratio), "constraint_std_ratio must be positive"),
-            (_finite_pos(self.redundant_std_ratio), "redundant_std_ratio must be positive"),
-            (_is_int(self.seed) and self.seed >= 0, f"seed must be a non-negative integer, got {self.seed}"),
-        ]
-        for ok, message in checks:
-            if not ok:
-                raise UserError(message)
+        check_fields(self, _DECODE_RULES)
 
 
-def _is_int(x) -> bool:
-    return isinstance(x, (int, np.integer)) and not isinstance(x, bool)
-
-
-def _finite_pos(x) -> bool:
-    return isinstance(x, (int, float, np.floating)) and math.isfinite(x) and x > 0
+#: The rule of every field of :class:`DecodeSettings`.
+_DECODE_RULES = {
+    "samples": integer(2),
+    "iterations": integer(1),
+    "n_basis": integer(2),
+    "rbf_width": positive(),
+    "initial_std": positive(),
+    "sigma_floor": non_negative(),
+    "temperature": non_negative(),
+    "smoothing": real(0, 1, low_open=True),
+    "letter_height": positive(),
+    "plane_weight": non_negative(),
+    "grasp_weight": non_negative(),
+    "limit_weight": non_negative(),
+    "limit_margin": non_negative(),
+    "local_credit": one_of(True, False),
+    "stage_iterations": integer(0),
+    "constraint_std_ratio": positive(),
+    "redundant_std_ratio": positive(),
+    "seed": integer(0),  # numpy's generators take non-negative integers only
+}
 
 
 class DecodingProblem:
@@ -496,7 +492,7 @@ def decode(
     problem = DecodingProblem(cost, kappa, q0=q0, active=active, lower=lower, upper=upper, plane=plane, settings=settings)
     rng = np.random.default_rng(settings.seed)
     # One BLAS thread: the products here are small, and threads only contend on a shared machine.
-    with threadpool_limits(limits=1, user_api="blas"):
+    with one_blas_thread():
         beta, history, mean_history, evaluations = _search(problem, rng, progress)
     terms = problem.terms(beta[None])
     q = terms["q"][0]

@@ -26,16 +26,17 @@ from types import SimpleNamespace
 from dataclasses import asdict, dataclass
 
 import numpy as np
-from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
 from .. import __version__
 from ..artifacts import CostModel
 from ..numerics.cem import minimize
 from ..numerics.cost import PRECISION_MODELS, log_partition_closed_form
+from ..numerics.fields import check_fields, integer, non_negative, one_of, positive, real
 from ..numerics.covariance import demo_covariance, regularised_covariance, select_diagonal_shrinkage
 from ..numerics.frames import local_to_global, principal_axes, tangent_normal
 from ..numerics.nullspace import LinearConstraints
+from ..numerics.threads import one_blas_thread
 from ..numerics.rbf import RBFBasis
 from .data import Demos
 from ..errors import UserError
@@ -46,7 +47,7 @@ PARTITIONS = ("closed-form", "sampled")
 #: 0 (a full covariance with no pull toward the frame) is not one: where six demos barely spread
 #: along one axis, the angle of their covariance is noise, and a precision turned by that angle
 #: puts the huge weight of the unsampled axis on directions a few degrees off it (the synthetic
-#: particle: n^T Q n in its noisy window 15e6 with 0, 0.2e6 with 0.25; reports/method.md).
+#: particle's noisy window; docs/method.md).
 SELECTED = "leave-one-out"
 DIAGONAL_SHRINKAGE_CANDIDATES = (0.25, 0.5, 0.75, 1.0)
 #: With fewer than three demos there is nothing to hold out: this value instead.
@@ -54,7 +55,7 @@ DIAGONAL_SHRINKAGE_FEW_DEMOS = 0.5
 #: What ``None`` in the covariance settings means for each precision model: the paper's model
 #: sees the demos' own per-step covariance; local-full's window and inflation were chosen by
 #: held-out likelihood on the LASA leave-one-out benchmark, its diagonal shrinkage is chosen per
-#: letter from the training demos alone (reports/loo_results.md, reports/method.md).
+#: letter from the training demos alone (reports/loo_results.md, docs/method.md).
 PRECISION_DEFAULTS = {
     "local-diagonal": {"covariance_window": 1, "shrinkage": 0.0, "diagonal_shrinkage": 0.0, "variance_inflation": 1.0},
     "local-full": {"covariance_window": 51, "shrinkage": 0.0, "diagonal_shrinkage": SELECTED, "variance_inflation": 1.4},
@@ -86,9 +87,8 @@ class EncodeSettings:
             precision model's (``START_DEFAULTS``: local-diagonal "line", local-full "closed-form").
         initial_variance: initial CEM variance of the x_ref weights, normalised units (paper: 0.05
             from the line). ``None``: 0.05 from the line, 5e-4 from the closed form (the CEM refines
-            x_ref around the demos' mean; from the line with 0.05 it settles on a worse NLL, on
-            Multi_Models_2 without demo 0: 39266 vs 38965, x_ref 1.068 vs 1.009 x the mean's
-            RMSE to demo 0; reports/method.md).
+            x_ref around the demos' mean; from the line with 0.05 it settles on a worse NLL and an
+            x_ref further from a held-out demo than the mean is; docs/method.md).
         initial_log_weight_std: initial CEM standard deviation of the log-weight RBF weights.
         initial_angle_std: initial CEM standard deviation of the angle's RBF weights (rad).
         covariance_window: odd number of time steps whose demo deviations are pooled into the
@@ -148,42 +148,20 @@ class EncodeSettings:
     seed: int = 0
 
     def __post_init__(self):
-        if self.precision not in PRECISION_MODELS:
-            raise UserError(f"precision must be one of {', '.join(PRECISION_MODELS)}, got {self.precision!r}")
-        # Kept as None (not resolved in place) so that replace(settings, precision=...) takes the
-        # other model's defaults.
+        check_fields(self, {"precision": one_of(*PRECISION_MODELS)})
+        # The covariance settings are kept as None (not resolved in place) so that
+        # replace(settings, precision=...) takes the other model's defaults; checked as resolved.
         c = self.covariance
-        checks = [
-            (self.n_basis_ref >= 3, "n_basis_ref must be at least 3"),
-            (self.n_basis_weight >= 2, "n_basis_weight must be at least 2"),
-            (self.rbf_width > 0, "rbf_width must be positive"),
-            (self.iterations >= 0, f"iterations must be non-negative, got {self.iterations}"),
-            (self.samples >= 2, f"samples must be at least 2, got {self.samples}"),
-            (self.temperature >= 0, "temperature must be non-negative"),
-            (0 < self.smoothing <= 1, "smoothing must lie in (0, 1]"),
-            (self.start is None or self.start in STARTS, f"start must be one of {', '.join(STARTS)}, got {self.start!r}"),
-            (self.x_ref_initial_variance > 0, "initial_variance must be positive"),
-            (self.initial_log_weight_std > 0, "initial_log_weight_std must be positive"),
-            (self.initial_angle_std > 0, "initial_angle_std must be positive"),
-            (isinstance(c["window"], (int, np.integer)) and c["window"] >= 1 and c["window"] % 2 == 1,
-             f"covariance_window must be an odd positive integer, got {c['window']}"),
-            (0 <= c["shrinkage"] <= 1, f"shrinkage must lie in [0, 1], got {c['shrinkage']}"),
-            (c["diagonal_shrinkage"] == SELECTED if isinstance(c["diagonal_shrinkage"], str) else 0 <= c["diagonal_shrinkage"] <= 1,
-             f"diagonal_shrinkage must lie in [0, 1] or be {SELECTED!r}, got {c['diagonal_shrinkage']!r}"),
-            (not (c["diagonal_shrinkage"] == SELECTED and self.precision == "local-diagonal"),
-             f"diagonal_shrinkage {SELECTED!r} selects among local-full estimates; the paper's model takes a number"),
-            (c["inflation"] > 0, f"variance_inflation must be positive, got {c['inflation']}"),
-            (0 < self.min_std_fraction < self.max_std_fraction, "need 0 < min_std_fraction < max_std_fraction"),
-            (self.partition in PARTITIONS, f"partition must be one of {', '.join(PARTITIONS)}, got {self.partition!r}"),
-            (self.partition_samples >= 1, f"partition_samples must be positive, got {self.partition_samples}"),
-            (self.proposal_scale > 0, "proposal_scale must be positive"),
-            (self.optimizer in OPTIMIZERS, f"optimizer must be one of {', '.join(OPTIMIZERS)}, got {self.optimizer!r}"),
-            # numpy's generators take non-negative integers only.
-            (isinstance(self.seed, (int, np.integer)) and self.seed >= 0, f"seed must be a non-negative integer, got {self.seed}"),
-        ]
-        for ok, message in checks:
-            if not ok:
-                raise UserError(message)
+        beta = c["diagonal_shrinkage"]
+        check_fields(self, _ENCODE_RULES, values={
+            "initial_variance": self.x_ref_initial_variance, "covariance_window": c["window"],
+            "shrinkage": c["shrinkage"], "variance_inflation": c["inflation"],
+            "diagonal_shrinkage": 0.0 if beta == SELECTED else beta,
+        })
+        if not self.min_std_fraction < self.max_std_fraction:
+            raise UserError("need 0 < min_std_fraction < max_std_fraction")
+        if beta == SELECTED and self.precision == "local-diagonal":
+            raise UserError(f"diagonal_shrinkage {SELECTED!r} selects among local-full estimates; the paper's model takes a number")
 
     @property
     def cem_start(self) -> str:
@@ -205,6 +183,35 @@ class EncodeSettings:
         return {"window": pick("covariance_window"), "shrinkage": pick("shrinkage"),
                 "diagonal_shrinkage": pick("diagonal_shrinkage"), "inflation": pick("variance_inflation")}
 
+
+
+#: The rule of every field of :class:`EncodeSettings` (``precision`` first, on its own: the
+#: others' defaults depend on it). ``diagonal_shrinkage`` takes ``SELECTED`` too.
+_ENCODE_RULES = {
+    "n_basis_ref": integer(3),
+    "n_basis_weight": integer(2),
+    "rbf_width": positive(),
+    "iterations": integer(0),
+    "samples": integer(2),
+    "temperature": non_negative(),
+    "smoothing": real(0, 1, low_open=True),
+    "start": one_of(*STARTS, optional=True),
+    "initial_variance": positive(),
+    "initial_log_weight_std": positive(),
+    "initial_angle_std": positive(),
+    "covariance_window": integer(1, odd=True),
+    "shrinkage": real(0, 1),
+    "diagonal_shrinkage": real(0, 1),
+    "variance_inflation": positive(),
+    "min_std_fraction": positive(),
+    "max_std_fraction": positive(),
+    "partition": one_of(*PARTITIONS),
+    "partition_samples": integer(1),
+    "proposal_scale": positive(),
+    "local_credit": one_of(True, False),
+    "optimizer": one_of(*OPTIMIZERS),
+    "seed": integer(0),  # numpy's generators take non-negative integers only
+}
 
 
 def chosen_diagonal_shrinkage(demos, covariance: dict, floor: float) -> tuple[float, np.ndarray | None]:
@@ -537,9 +544,8 @@ def encode(
     Returns:
         the learned :class:`~cewrite_drake.artifacts.CostModel`, in the demos' units.
     """
-    # The population's matrix products are small; OpenBLAS threads only add synchronisation
-    # (40x slower per product measured here when another process holds the second core).
-    with threadpool_limits(limits=1, user_api="blas"):
+    # The population's matrix products are small: BLAS threads only add synchronisation.
+    with one_blas_thread():
         return _encode(demos, settings, progress, snapshot_iterations, snapshot_samples)
 
 

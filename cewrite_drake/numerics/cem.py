@@ -28,6 +28,8 @@ from typing import Callable
 import numpy as np
 from tqdm import tqdm
 
+from .fields import check_fields, integer, non_negative, one_of, real
+
 
 def soft_weights(costs, temperature: float) -> np.ndarray:
     """Normalised exponential weights of costs, along axis 0.
@@ -96,16 +98,10 @@ class CrossEntropyMethod:
         self.mean = np.array(self.mean, dtype=float).reshape(-1)
         P = self.mean.size
         sigma = np.broadcast_to(np.asarray(self.sigma, dtype=float), (P,)).copy()
-        if self.n_samples < 2:
-            raise ValueError(f"CEM needs at least 2 samples per iteration, got {self.n_samples}")
-        if not 0.0 < self.smoothing <= 1.0:
-            raise ValueError(f"smoothing must lie in (0, 1], got {self.smoothing}")
-        if not self.temperature >= 0.0:
-            raise ValueError(f"temperature must be non-negative, got {self.temperature}")
+        check_fields(self, {"n_samples": integer(2), "smoothing": real(0, 1, low_open=True),
+                            "temperature": non_negative(), "covariance": one_of("diagonal", "full")}, error=ValueError)
         if np.any(sigma <= 0) or not np.all(np.isfinite(sigma)):
             raise ValueError("the initial standard deviations must be positive and finite")
-        if self.covariance not in ("diagonal", "full"):
-            raise ValueError(f"covariance must be 'diagonal' or 'full', got {self.covariance!r}")
         self.sigma_floor = np.broadcast_to(np.asarray(self.sigma_floor, dtype=float), (P,)).copy()
         self.cov = np.diag(sigma**2) if self.covariance == "full" else sigma**2
         if self.projector is not None:

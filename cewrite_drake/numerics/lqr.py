@@ -6,7 +6,7 @@ on the writing plane is a discrete double integrator (eq. 10), the cost is
 recursion (eqs. 11-13) gives ``u_t = L_t xbar_t``.
 
 Eq. (14) of the paper drops a factor A_t; the gain used here is the standard one
-``L_t = -(R + B_t^T S_{t+1} B_t)^{-1} B_t^T S_{t+1} A_t`` (eq. 14 as printed drops A_t; see reports/method.md).
+``L_t = -(R + B_t^T S_{t+1} B_t)^{-1} B_t^T S_{t+1} A_t`` (eq. 14 as printed drops A_t; see docs/method.md).
 """
 
 from __future__ import annotations

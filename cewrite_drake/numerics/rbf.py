@@ -6,6 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .fields import check_fields, integer, positive
+
 
 @dataclass(frozen=True)
 class RBFBasis:
@@ -20,10 +22,7 @@ class RBFBasis:
     width: float = 1.0
 
     def __post_init__(self):
-        if self.n_basis < 2:
-            raise ValueError(f"an RBF basis needs at least 2 features, got {self.n_basis}")
-        if not self.width > 0:
-            raise ValueError(f"the RBF width must be positive, got {self.width}")
+        check_fields(self, {"n_basis": integer(2), "width": positive()}, error=ValueError)
 
     @property
     def centers(self) -> np.ndarray:
