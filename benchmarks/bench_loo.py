@@ -145,7 +145,7 @@ def markdown(result) -> str:
         "covariance; `tangent_normal`: closed-form estimate of the paper's model family; `full_closed_form`: "
         "closed-form estimate of `full` (the per-time mean and the same regularised covariance); all at the encoding's "
         f"variance floor. `full`'s covariance settings: {result.get('full_covariance')} ('leave-one-out': chosen per "
-        "letter and fold among 0.25, 0.5, 0.75, 1 from the six training demos alone, see reports/method.md)."
+        "letter and fold among 0.25, 0.5, 0.75, 1 from the six training demos alone, see docs/method.md)."
         + (" Where a run encoded `full` only (`--encode full --merge`), its `paper` column is the earlier run's rows, "
            "whose closed-form columns equal this run's to 1e-9." if any("--merge" in c for c in result.get("commands", [])) else ""),
         "",

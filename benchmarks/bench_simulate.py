@@ -177,7 +177,7 @@ def main(argv=None) -> int:
 
 
 def write_reports(folder: Path, runs: dict, result: dict) -> None:
-    from cewrite_drake.plots import kuka as report
+    import _kuka_figures as report
 
     folder.mkdir(parents=True, exist_ok=True)
     report.fig13(runs["G_pushed"], runs["G_constant_pushed"], folder / "kuka_fig13_G_pushed.png")

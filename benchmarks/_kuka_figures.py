@@ -1,5 +1,8 @@
 """Figures of the KUKA writing runs: Fig. 13 (pushes, learned vs constant), Fig. 14, stiffness ellipses.
 
+Drawn by ``benchmarks/bench_simulate.py --reports reports`` only (so kept beside it, not in the
+package).
+
 The runs are :class:`~cewrite_drake.simulation.runner.SimulationResult` s of KUKA scenarios:
 their ``trace`` arrays, their ``metrics`` and their ``plan``
 (:class:`~cewrite_drake.robots.kuka.plan.WritingPlan`). The table is seen from above with the
@@ -12,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .common import pyplot, save_figure
+from cewrite_drake.plots.common import pyplot, save_figure
 
 
 def _save(fig, path) -> Path:
