@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from _provenance import stamped
 from cewrite_drake.files import atomic_write_text
 from cewrite_drake.simulation.metrics import json_safe
 from cewrite_drake.simulation.runner import run
@@ -102,4 +103,4 @@ def finish_report(path, lines: list[str], out: dict) -> None:
         lines = lines + ["Diverged runs:", ""] + [f"- {e['case']}: {e['error']}" for e in out["errors"]] + [""]
     lines = lines + [f"Load average at start {out['machine']['load_average_1min_at_start']:.2f}; "
                      f"wall {out['wall_seconds']:.0f} s.", ""]
-    atomic_write_text(path, "\n".join(lines))
+    atomic_write_text(path, stamped("\n".join(lines)))

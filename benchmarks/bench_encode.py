@@ -32,6 +32,7 @@ import numpy as np
 from scipy.optimize import minimize as scipy_minimize
 from scipy.stats import spearmanr
 
+from _provenance import stamped
 from cewrite_drake.artifacts import atomic_write_text
 from cewrite_drake.numerics.frames import normal_variance, tangent_normal, weights_along
 from cewrite_drake.learning.data import lasa_shapes, load_lasa, particle_demos
@@ -276,7 +277,7 @@ def main(argv=None) -> int:
     print(text)
     out = Path(args.out)
     atomic_write_text(out / "encode_results.json", text + "\n")
-    atomic_write_text(out / "encode_results.md", markdown(results))
+    atomic_write_text(out / "encode_results.md", stamped(markdown(results)))
     return 0
 
 

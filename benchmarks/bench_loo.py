@@ -39,6 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
+from _provenance import stamped
 from cewrite_drake.files import atomic_write_text
 from cewrite_drake.learning.data import lasa_shapes, load_lasa
 from cewrite_drake.learning.encode import EncodeSettings, encode
@@ -241,7 +242,7 @@ def main(argv=None) -> int:
     if args.out:
         out = Path(args.out)
         atomic_write_text(out / "loo_results.json", text + "\n")
-        atomic_write_text(out / "loo_results.md", markdown(result))
+        atomic_write_text(out / "loo_results.md", stamped(markdown(result)))
         shown = [m for m in ("full", "paper", "mean", "tangent_normal", "gmr", "promp") if m in next(iter(result["shapes"].values()))]
         loo_likelihood({k: {m: v[m] for m in shown} for k, v in result["shapes"].items()}, out / "loo_likelihood.png")
     return 0

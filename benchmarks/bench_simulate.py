@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from _study import encode_once
+from _provenance import stamped
 from cewrite_drake.files import atomic_write_text
 from cewrite_drake.learning.letters import LetterSource
 from cewrite_drake.numerics.lqr import double_integrator, finite_horizon_lqr, tool_cost
@@ -274,7 +275,7 @@ def write_reports(folder: Path, runs: dict, result: dict) -> None:
         "joint Kalman filter over noisy encoders (reports/kuka_lqg.md compares the estimators).",
         "",
     ]
-    atomic_write_text(folder / "kuka_results.md", "\n".join(lines))
+    atomic_write_text(folder / "kuka_results.md", stamped("\n".join(lines)))
 
 
 if __name__ == "__main__":

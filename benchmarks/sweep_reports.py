@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 from scipy.stats import spearmanr
 
+from _provenance import stamped
 from cewrite_drake.files import atomic_write_text
 from cewrite_drake.plots.common import pyplot, save_figure
 
@@ -136,7 +137,7 @@ def lasa_loo(rows, sweep, out: Path):
         r = np.median([num(x, "rmse_ratio") for x in ok if x["shape"] == s])
         lines.append(f"| {s} | " + " | ".join(f"{per_shape[m][s]:.2f}" for m in models) + f" | {best} | {r:.3f} |")
     lines.append("")
-    atomic_write_text(out / "lasa_loo.md", "\n".join(lines))
+    atomic_write_text(out / "lasa_loo.md", stamped("\n".join(lines)))
     atomic_write_text(out / "lasa_loo.json", json.dumps({"summary": summary, "per_shape": per_shape}, indent=1) + "\n")
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(11, 4.5))
@@ -199,7 +200,7 @@ def kuka_push_monte_carlo(rows, sweep, out: Path):
     for p in sorted(pushes, key=lambda p: p["t"]):
         lines.append(f"| {p['t']:.2f} | {p['direction']} | {p['F']:.2f} | {p['k']:.0f} | {p['dev']:.2f} | {p['static_mm']:.2f} |")
     lines.append("")
-    atomic_write_text(out / "sweep_kuka_push_monte_carlo.md", "\n".join(lines))
+    atomic_write_text(out / "sweep_kuka_push_monte_carlo.md", stamped("\n".join(lines)))
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(5, 4))
     for direction, marker in (("normal", "o"), ("tangent", "s")):
@@ -239,7 +240,7 @@ def kuka_R_tool_grid(rows, sweep, out: Path):
             lines.append(f"| {m:g} | {R:g} | {c['push1_mm']:.2f} | {c['k_n_push1']:.0f} | {c['push2_mm']:.2f} | "
                          f"{c['k_n_push2']:.0f} | {c['tracking_rmse_mm']:.3f} | {c['contour_rmse_mm']:.3f} |")
     lines += [""] + [f"- {r['id']}: {r['status']} {r['error']}" for r in rows if r["status"] != "ok"]
-    atomic_write_text(out / "sweep_kuka_R_tool_grid.md", "\n".join(lines) + "\n")
+    atomic_write_text(out / "sweep_kuka_R_tool_grid.md", stamped("\n".join(lines) + "\n"))
     plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.6))
     for m in sorted(table):

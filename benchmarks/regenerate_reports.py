@@ -1,0 +1,164 @@
+"""Regenerate every file of ``reports/``: the commands that make them, in order, one after another.
+
+    python benchmarks/regenerate_reports.py            # all of them (estimated 1-1.5 h on 2 cores)
+    python benchmarks/regenerate_reports.py --list     # the plan: each step's commands, outputs, time
+    python benchmarks/regenerate_reports.py --only encoding,kuka
+
+Each step's time is an estimate from the step's own last run (the wall time its report records,
+or the per-task time times the tasks, as ``source`` says), on the project's 2-core machine; the
+whole has not been timed end to end. Scratch files (cost models, sweep folders) go to ``--runs``
+(default ``runs/regenerate``). The first failing command stops it (exit 1); every report is
+written atomically, so a stopped run leaves each report either old or new.
+
+Not made here: ``reports/allegro_results.md`` and ``reports/allegro_physical.md`` are tables
+written from the JSON that the ``allegro`` steps print (kept beside them as
+``allegro_decode.json`` and ``allegro_physical.json``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+PY = sys.executable
+CEWRITE = [PY, "-m", "cewrite_drake.cli"]
+
+
+@dataclass(frozen=True)
+class Step:
+    """One report (or a few) and the commands that make it.
+
+    Attributes:
+        name: for ``--only``.
+        commands: argv lists, run in ``ROOT``; ``{runs}`` and ``{reports}`` are replaced. A
+            command whose last word is ``> FILE`` has its stdout written to FILE.
+        outputs: what it writes into ``reports/``.
+        seconds: the estimated wall time on 2 cores, and where the estimate comes from.
+    """
+
+    name: str
+    commands: tuple
+    outputs: tuple
+    seconds: tuple[float, str]
+
+
+def _steps() -> list[Step]:
+    py, cw = [PY], CEWRITE
+    return [
+        Step("encoding", (cw + ["report", "--out", "{reports}", "--quiet"],),
+             ("fig6_particle.png", "fig7_G_iterations.png", "fig8_G_ellipses.png", "nll_curve.png"),
+             (15, "two default encodings of about 1 s each (encode_results.md) and four figures")),
+        Step("encode", (py + ["benchmarks/bench_encode.py", "--out", "{reports}"],),
+             ("encode_results.md", "encode_results.json"), (None, "see the run of this step")),
+        Step("lasa_loo", (cw + ["sweep", "lasa_loo", "--out", "{runs}/lasa_loo", "--workers", "2", "--quiet"],
+                          py + ["benchmarks/sweep_reports.py", "lasa_loo", "{runs}/lasa_loo", "--out", "{reports}"],
+                          ["copy", "{runs}/lasa_loo/results.csv", "{reports}/lasa_loo_results.csv"]),
+             ("lasa_loo.md", "lasa_loo.json", "lasa_loo.png", "lasa_loo_results.csv"),
+             (450, "210 encodings of about 3.3 s (loo_results.md's per-fold time) on 2 workers, and the peers")),
+        Step("loo", (py + ["benchmarks/bench_loo.py", "--peers", "{reports}/lasa_loo_results.csv", "--out", "{reports}"],),
+             ("loo_results.md", "loo_results.json", "loo_likelihood.png"),
+             (700, "210 folds x (3.2 + 3.3) s per fold's two encodings (loo_results.md) on 2 workers")),
+        Step("kuka", (py + ["benchmarks/bench_simulate.py", "--reports", "{reports}"],),
+             ("kuka_results.md", "kuka_fig13_G_pushed.png", "kuka_fig14_N_W_with_G_cost.png",
+              "kuka_stiffness_ellipses_G.png", "kuka_learned_vs_constant.png"),
+             (150, "12 KUKA runs of 2-12 s simulated at the 1.1-2.5 x real time kuka_results.md records")),
+        Step("kuka_lqg", (py + ["benchmarks/bench_lqg.py", "--seeds", "10", "4", "--pushes", "4", "--bandwidths", "12", "25",
+                                "50", "--sweep-seeds", "2", "--period", "0.001", "--report", "{reports}/kuka_lqg_1kHz.md"],
+                          py + ["benchmarks/bench_lqg.py", "--seeds", "10", "4", "--pushes", "4", "--bandwidths", "12", "25",
+                                "50", "--sweep-seeds", "2", "--period", "0.002", "--plant-steps", "0.001", "0.002",
+                                "--step-seeds", "6", "--report", "{reports}/kuka_lqg.md"]),
+             ("kuka_lqg_1kHz.md", "kuka_lqg.md"), (690, "331 s + 358 s, the walls the two reports record")),
+        Step("kuka_push_study", (py + ["benchmarks/bench_push_study.py", "--pushes", "30", "--seeds", "3", "--magnitude", "6",
+                                       "--tube-pushes", "8", "--report", "{reports}/kuka_push_study.md"],),
+             ("kuka_push_study.md",), (436, "the wall the report records")),
+        Step("kuka_sweeps", (cw + ["sweep", "kuka_push_monte_carlo", "--out", "{runs}/mc", "--workers", "2", "--limit", "12",
+                                   "--quiet"],
+                             py + ["benchmarks/sweep_reports.py", "kuka_push_monte_carlo", "{runs}/mc", "--out", "{reports}"],
+                             ["copy", "{runs}/mc/results.csv", "{reports}/sweep_kuka_push_monte_carlo_results.csv"],
+                             cw + ["sweep", "kuka_R_tool_grid", "--out", "{runs}/grid", "--workers", "2", "--quiet"],
+                             py + ["benchmarks/sweep_reports.py", "kuka_R_tool_grid", "{runs}/grid", "--out", "{reports}"],
+                             ["copy", "{runs}/grid/results.csv", "{reports}/sweep_kuka_R_tool_grid_results.csv"]),
+             ("sweep_kuka_push_monte_carlo.md", "sweep_kuka_push_monte_carlo.png", "sweep_kuka_push_monte_carlo_results.csv",
+              "sweep_kuka_R_tool_grid.md", "sweep_kuka_R_tool_grid.png", "sweep_kuka_R_tool_grid_results.csv"),
+             (150, "18 KUKA runs of about 12 s simulated at about 2 x real time, on 2 workers")),
+        Step("sweep_bench", (py + ["benchmarks/bench_sweep.py", "--out", "{reports}"],), ("sweep_bench.json",),
+             (40, "three sweeps of 5-9 s (sweep_bench.json) and their clusters' start")),
+        Step("allegro", (cw + ["encode", "--shape", "heee", "--precision", "local-diagonal", "--quiet", "--out", "{runs}/e.npz"],
+                         cw + ["decode", "--cost", "{runs}/e.npz", "--quiet", "--out", "{runs}/e_allegro.npz"],
+                         py + ["benchmarks/bench_decode.py", "--cost", "{runs}/e.npz", "> {reports}/allegro_decode.json"],
+                         cw + ["simulate", "allegro_write_e", "--out", "{runs}/allegro_e", "--quiet", "--force",
+                               "--set", "letter.artifact={runs}/e.npz", "--set", 'letter.shape=""', "--set", "robot.pen=virtual",
+                               "--set", "perturbations=[]", "--set", "plant_config.contact_model=point"],
+                         py + ["-m", "cewrite_drake.plots.allegro", "{runs}/allegro_e", "--out", "{reports}"],
+                         py + ["benchmarks/bench_allegro_physical.py", "--cost", "{runs}/e.npz", "--trajectory",
+                               "{runs}/e_allegro.npz", "--seeds", "10", "> {reports}/allegro_physical.json"]),
+             ("allegro_fig11_cost.png", "allegro_fig12_pen_path.png", "allegro_fig12_snapshots.png",
+              "allegro_decode.json", "allegro_physical.json"),
+             (None, "not measured as a whole; the physical pen runs at about 0.5 x real time (allegro_physical.md)")),
+    ]
+
+
+def _expand(word: str, runs: Path, reports: Path) -> str:
+    return word.replace("{runs}", str(runs)).replace("{reports}", str(reports))
+
+
+def _run(command, runs: Path, reports: Path) -> int:
+    argv = [_expand(w, runs, reports) for w in command]
+    if argv[0] == "copy":
+        shutil.copyfile(argv[1], argv[2])
+        return 0
+    out = None
+    if argv[-1].startswith("> "):
+        out, argv = Path(argv[-1][2:]), argv[:-1]
+    print("$ " + " ".join(argv), flush=True)
+    if out is None:
+        return subprocess.run(argv, cwd=ROOT).returncode
+    result = subprocess.run(argv, cwd=ROOT, stdout=subprocess.PIPE)
+    if result.returncode == 0:
+        tmp = out.with_name(f".{out.name}.tmp")
+        tmp.write_bytes(result.stdout)
+        tmp.replace(out)
+    return result.returncode
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--list", action="store_true", help="print the steps and their estimated times; run nothing")
+    parser.add_argument("--only", help="comma-separated step names (default: all)")
+    parser.add_argument("--runs", default="runs/regenerate", help="folder for scratch files (default %(default)s)")
+    parser.add_argument("--reports", default="reports", help="the reports folder (default %(default)s)")
+    args = parser.parse_args(argv)
+    steps = _steps()
+    if args.only:
+        wanted = args.only.split(",")
+        unknown = [w for w in wanted if w not in {s.name for s in steps}]
+        if unknown:
+            parser.error(f"unknown step {unknown[0]!r}; steps: {', '.join(s.name for s in steps)}")
+        steps = [s for s in steps if s.name in wanted]
+    runs, reports = (ROOT / args.runs).resolve(), (ROOT / args.reports).resolve()
+    if args.list:
+        known = sum(s.seconds[0] for s in steps if s.seconds[0] is not None)
+        for s in steps:
+            est = "?" if s.seconds[0] is None else f"~{s.seconds[0] / 60:.0f} min"
+            print(f"{s.name:<16} {est:>8}  {', '.join(s.outputs)}\n{'':<26}({s.seconds[1]})")
+        print(f"estimated: {known / 60:.0f} min for the steps with an estimate, plus the ones marked ?")
+        return 0
+    runs.mkdir(parents=True, exist_ok=True)
+    for s in steps:
+        t0 = time.perf_counter()
+        for command in s.commands:
+            if _run(command, runs, reports) != 0:
+                print(f"error: step {s.name} failed", file=sys.stderr)
+                return 1
+        print(f"{s.name}: {time.perf_counter() - t0:.0f} s", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
