@@ -43,9 +43,16 @@ def test_readme_starts_with_the_two_commands_and_ci_runs_the_test_one():
 
 
 def test_every_file_the_readme_names_exists():
+    """In backticks, or as a Markdown link (in the README and the documents of docs/)."""
+    import re
+
     text = (ROOT / "README.md").read_text()
+    for page in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]:
+        for target in re.findall(r"\]\(([^)#\s]+)", page.read_text()):
+            if not target.startswith("http"):
+                assert (page.parent / target).exists(), f"{page.name}: {target}"
     for token in text.split("`"):
-        if token.startswith(("reports/", "examples/", "benchmarks/")) and " " not in token:
+        if token.startswith(("reports/", "docs/", "examples/", "benchmarks/")) and " " not in token:
             assert (ROOT / token.split("#")[0]).exists(), token
 
 
