@@ -55,7 +55,7 @@ def _steps() -> list[Step]:
              ("fig6_particle.png", "fig7_G_iterations.png", "fig8_G_ellipses.png", "nll_curve.png"),
              (15, "two default encodings of about 1 s each (encode_results.md) and four figures")),
         Step("encode", (py + ["benchmarks/bench_encode.py", "--out", "{reports}"],),
-             ("encode_results.md", "encode_results.json"), (None, "see the run of this step")),
+             ("encode_results.md", "encode_results.json"), (780, "777 s at a load of 3-4, beside a test run")),
         Step("lasa_loo", (cw + ["sweep", "lasa_loo", "--out", "{runs}/lasa_loo", "--workers", "2", "--quiet"],
                           py + ["benchmarks/sweep_reports.py", "lasa_loo", "{runs}/lasa_loo", "--out", "{reports}"],
                           ["copy", "{runs}/lasa_loo/results.csv", "{reports}/lasa_loo_results.csv"]),

@@ -166,3 +166,12 @@ def test_help_lists_every_command_and_each_command_builds_its_options(capsys):
         with pytest.raises(SystemExit) as e:
             parser.parse_args([name, "--help"])
         assert e.value.code == 0 and f"usage: cewrite {name}" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("precision, start", [("local-full", "closed form"), ("local-diagonal", "straight line")])
+def test_encode_names_the_start_its_initial_nll_came_from(tmp_path, capsys, precision, start):
+    out = tmp_path / "G.npz"
+    code, stdout, _ = run(capsys, "encode", "--shape", "GShape", "--iterations", "1", "--precision", precision,
+                          "--quiet", "--out", str(out))
+    assert code == 0 and f"({start}) ->" in stdout
+    assert CostModel.load(out).meta["start"] == start.replace("straight line", "line").replace(" ", "-")
