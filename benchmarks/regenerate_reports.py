@@ -54,6 +54,8 @@ def _steps() -> list[Step]:
         Step("encoding", (cw + ["report", "--out", "{reports}", "--quiet"],),
              ("fig6_particle.png", "fig7_G_iterations.png", "fig8_G_ellipses.png", "nll_curve.png"),
              (15, "two default encodings of about 1 s each (encode_results.md) and four figures")),
+        Step("startup", (py + ["benchmarks/bench_startup.py", "--out", "{reports}"],), ("cli_startup.json",),
+             (20, "three commands of 0.1-2 s, 6 runs each")),
         Step("encode", (py + ["benchmarks/bench_encode.py", "--out", "{reports}"],),
              ("encode_results.md", "encode_results.json"), (780, "777 s at a load of 3-4, beside a test run")),
         Step("lasa_loo", (cw + ["sweep", "lasa_loo", "--out", "{runs}/lasa_loo", "--workers", "2", "--quiet"],
@@ -104,8 +106,16 @@ def _steps() -> list[Step]:
     ]
 
 
+def _shown(path: Path) -> str:
+    """``path`` relative to the repository when inside it (what the reports then quote)."""
+    try:
+        return str(path.relative_to(ROOT))
+    except ValueError:
+        return str(path)
+
+
 def _expand(word: str, runs: Path, reports: Path) -> str:
-    return word.replace("{runs}", str(runs)).replace("{reports}", str(reports))
+    return word.replace("{runs}", _shown(runs)).replace("{reports}", _shown(reports))
 
 
 def _run(command, runs: Path, reports: Path) -> int:

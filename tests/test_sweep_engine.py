@@ -83,8 +83,8 @@ def test_two_workers_run_a_cpu_bound_sweep_in_parallel(tmp_path):
     # What Dask owes us is concurrency: with two workers, two tasks run at once for nearly the whole
     # sweep. That holds whatever else the machine runs (tasks get slower, they still overlap), so it
     # is asserted; the speed-up itself depends on the load and is measured where speed belongs, in
-    # benchmarks/bench_sweep.py (1.98-2.05 x on an idle machine, reports/sweep_bench.json). The
-    # plain process pool beside it is printed as the same moment's peer, not asserted on.
+    # benchmarks/bench_sweep.py (reports/sweep_bench.json). The plain process pool beside it is the
+    # same moment's peer: the baseline of the overlap below.
     load = os.getloadavg()[0]
     path, marks = spec_file(tmp_path, {"i": list(range(8)), "cpu_s": [0.4]})
     tasks = [{"dir": str(marks), "i": 100 + i, "cpu_s": 0.4} for i in range(8)]
