@@ -40,3 +40,17 @@ def stamped(markdown: str) -> str:
     """``markdown`` with :func:`provenance` as the paragraph after its first line (the title)."""
     title, _, rest = markdown.partition("\n")
     return f"{title}\n\n{provenance()}\n{rest}"
+
+
+def emit_json(result: dict, out_folder, name: str) -> None:
+    """Print ``result`` as JSON with :func:`provenance` first (``made_by``) and, when
+    ``out_folder`` is given, write it there as ``name`` (atomically)."""
+    import json
+    from pathlib import Path
+
+    from cewrite_drake.files import atomic_write_text
+
+    text = json.dumps({"made_by": provenance(), **result}, indent=1)
+    print(text)
+    if out_folder:
+        atomic_write_text(Path(out_folder) / name, text + "\n")

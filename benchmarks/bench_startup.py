@@ -11,7 +11,6 @@ With ``--out`` it writes ``cli_startup.json`` there, with the date, machine and 
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
 import subprocess
@@ -20,9 +19,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from _provenance import provenance
-
-from cewrite_drake.files import atomic_write_text
+from _provenance import emit_json
 
 CEWRITE = [sys.executable, "-m", "cewrite_drake.cli"]
 
@@ -57,11 +54,7 @@ def main(argv=None) -> int:
         }
         result = {"runs": args.runs, "target_wall_s": {"cewrite --help": 0.5, "cewrite shapes": 0.5},
                   "commands": {name: _time(c, args.runs) for name, c in commands.items()}}
-    result = {"made_by": provenance(), **result}
-    text = json.dumps(result, indent=1)
-    print(text)
-    if args.out:
-        atomic_write_text(Path(args.out) / "cli_startup.json", text + "\n")
+    emit_json(result, args.out, "cli_startup.json")
     return 0
 
 

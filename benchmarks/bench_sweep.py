@@ -21,9 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from _provenance import provenance
+from _provenance import emit_json
 
-from cewrite_drake.files import atomic_write_text
 from cewrite_drake.sweeps.engine import run_sweep
 from cewrite_drake.sweeps.spec import load_spec
 
@@ -61,10 +60,7 @@ def main(argv=None) -> int:
     results["speedup_whole_sweep"] = one_w["sweep_wall_s"] / two_w["sweep_wall_s"]
     results["malloc_trim_task_cpu_ratio"] = trim["task_cpu_s_median"] / two_w["task_cpu_s_median"]
     results["load_average_1min_end"] = os.getloadavg()[0]
-    text = json.dumps({"made_by": provenance(), **results}, indent=1)
-    print(text)
-    if args.out:
-        atomic_write_text(Path(args.out) / "sweep_bench.json", text + "\n")
+    emit_json(results, args.out, "sweep_bench.json")
     return 0
 
 
