@@ -39,6 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
+from _provenance import stamped
 from cewrite_drake.files import atomic_write_text
 from cewrite_drake.learning.data import lasa_shapes, load_lasa
 from cewrite_drake.learning.encode import EncodeSettings, encode
@@ -145,7 +146,7 @@ def markdown(result) -> str:
         "covariance; `tangent_normal`: closed-form estimate of the paper's model family; `full_closed_form`: "
         "closed-form estimate of `full` (the per-time mean and the same regularised covariance); all at the encoding's "
         f"variance floor. `full`'s covariance settings: {result.get('full_covariance')} ('leave-one-out': chosen per "
-        "letter and fold among 0.25, 0.5, 0.75, 1 from the six training demos alone, see reports/method.md)."
+        "letter and fold among 0.25, 0.5, 0.75, 1 from the six training demos alone, see docs/method.md)."
         + (" Where a run encoded `full` only (`--encode full --merge`), its `paper` column is the earlier run's rows, "
            "whose closed-form columns equal this run's to 1e-9." if any("--merge" in c for c in result.get("commands", [])) else ""),
         "",
@@ -241,7 +242,7 @@ def main(argv=None) -> int:
     if args.out:
         out = Path(args.out)
         atomic_write_text(out / "loo_results.json", text + "\n")
-        atomic_write_text(out / "loo_results.md", markdown(result))
+        atomic_write_text(out / "loo_results.md", stamped(markdown(result)))
         shown = [m for m in ("full", "paper", "mean", "tangent_normal", "gmr", "promp") if m in next(iter(result["shapes"].values()))]
         loo_likelihood({k: {m: v[m] for m in shown} for k, v in result["shapes"].items()}, out / "loo_likelihood.png")
     return 0

@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from _study import encode_once
+from _provenance import stamped
 from cewrite_drake.files import atomic_write_text
 from cewrite_drake.learning.letters import LetterSource
 from cewrite_drake.numerics.lqr import double_integrator, finite_horizon_lqr, tool_cost
@@ -177,7 +178,7 @@ def main(argv=None) -> int:
 
 
 def write_reports(folder: Path, runs: dict, result: dict) -> None:
-    from cewrite_drake.plots import kuka as report
+    import _kuka_figures as report
 
     folder.mkdir(parents=True, exist_ok=True)
     report.fig13(runs["G_pushed"], runs["G_constant_pushed"], folder / "kuka_fig13_G_pushed.png")
@@ -274,7 +275,7 @@ def write_reports(folder: Path, runs: dict, result: dict) -> None:
         "joint Kalman filter over noisy encoders (reports/kuka_lqg.md compares the estimators).",
         "",
     ]
-    atomic_write_text(folder / "kuka_results.md", "\n".join(lines))
+    atomic_write_text(folder / "kuka_results.md", stamped("\n".join(lines)))
 
 
 if __name__ == "__main__":

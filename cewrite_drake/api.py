@@ -12,8 +12,10 @@
     cw.cost_model_gaussian(cost).scores(held_out_demo)    # held-out log-likelihood per step, RMSE
 
 To add your own LeafSystem to the writing diagram (a disturbance, a sensor, a logger), pass
-``extend=f`` to :func:`run` (or :func:`build_writing_diagram`): ``f(builder, plant, ports)`` is
-called just before the diagram is built (``examples/custom_disturbance.py``). A robot's own
+``extend=f`` to :func:`run` (or :func:`build_writing_diagram`): ``f(builder, station, ports)`` is
+called just before the diagram is built (``examples/custom_disturbance.py``). Each robot is a
+station and a controller apart (``docs/ports.md``): :func:`serve_station` runs the station alone
+over LCM, :func:`run_controller` the controller alone against whatever answers on the bus. A robot's own
 physical check is a :class:`Monitor` returned by its driver's ``monitors``; a run that one stops
 raises :class:`DivergenceError` (``.check``, ``.t``).
 """
@@ -29,8 +31,9 @@ from .learning.heldout import (
 from .learning.letters import LetterSource, load_cost
 from .robots.allegro.config import AllegroRobot
 from .robots.allegro.decoding import decode_allegro
-from .robots.base import Monitor
+from .robots.base import Monitor, Station, find_subsystem, truth_paths
 from .robots.kuka.config import KukaRobot
+from .simulation.bus import run_controller, serve_station
 from .simulation.diagram import WritingDiagram, build_writing_diagram
 from .simulation.outputs import simulate_to_folder, write_outputs
 from .simulation.runner import SimulationResult, plan_scenario, run
@@ -45,5 +48,6 @@ __all__ = [
     "mean_covariance_model", "run_sweep", "shipped_sweeps", "tangent_normal_model",
     "build_writing_diagram", "decode", "decode_allegro", "encode", "lasa_shapes", "load_cost", "load_demo_file",
     "load_lasa", "load_scenario", "particle_demos", "plan_scenario", "run", "shipped_scenarios",
-    "simulate_to_folder", "write_outputs",
+    "simulate_to_folder", "write_outputs", "Station", "find_subsystem", "truth_paths", "run_controller",
+    "serve_station",
 ]

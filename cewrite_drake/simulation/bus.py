@@ -40,13 +40,21 @@ from pydrake.lcm import DrakeLcm
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import VectorLogSink
-from threadpoolctl import threadpool_limits
 
 from ..errors import DivergenceError, UserError
+from ..numerics.threads import one_blas_thread
 from ..robots.bus import BusSpec, utime
 from .diagram import build_writing_diagram
 from .robots import driver_for
-from .runner import SimulationResult, check_bounds, check_plan, divergence_check, first_sentence, measure, start_simulator
+from .runner import (
+    SimulationResult,
+    check_bounds,
+    check_plan,
+    divergence_check,
+    first_sentence,
+    measure,
+    start_simulator,
+)
 from .scenario import WritingScenario
 
 #: A command older than this (its time stamp against the station's clock) is dropped [s].
@@ -231,7 +239,7 @@ def serve_station(scenario: WritingScenario, plan, *, meshcat=None, on_built=Non
     wall0, cpu0 = time.perf_counter(), time.process_time()
     heard, seen = wall0, inbox.count
     h = scenario.plant_config.time_step
-    with threadpool_limits(limits=1, user_api="blas"):
+    with one_blas_thread():
         while t < t_final - 1e-12:
             # The command for the plant's step [t, t + h) is the answer to the newest status sent
             # at or before t - h (at the first step, the one at t): the controller has the plant
@@ -384,7 +392,7 @@ def run_controller(scenario: WritingScenario, plan, *, allow_network: bool = Fal
     wall0, cpu0 = time.perf_counter(), time.process_time()
     heard = sent = wall0
     t = 0.0
-    with threadpool_limits(limits=1, user_api="blas"):
+    with one_blas_thread():
         while True:
             stamp = inbox.latest[main][0]
             now = time.perf_counter()

@@ -14,11 +14,20 @@ from pydrake.common.yaml import yaml_dump_typed
 
 from ..files import atomic_write_text, staged_output_dir
 from ..learning.letters import LetterSource
-from ..plots.encoding import write_encoding_report
+from ..learning.report_models import report_models
+from ..plots.encoding import draw_encoding_figures
 from .outputs import simulate_to_folder
 from .scenario import load_scenario
 
 DEMO_SCENARIO = "kuka_write_G"
+
+
+def write_encoding(*, out_dir, cost=None, progress: bool = False) -> list[Path]:
+    """The demo's ``encoding/``: the models it encodes (``G.npz`` unless ``cost`` is given, and
+    the particle's) and the encoding figures drawn from them; returns the written paths."""
+    models = report_models(cost=cost, particle=None, seed=0, progress=progress)
+    written = [model.save(Path(out_dir) / name) for name, model in models.encoded.items()]
+    return written + draw_encoding_figures(out_dir, models.gshape, models.particle)
 
 
 def run_demo(out_dir, *, cost=None, progress: bool = False, force: bool = False) -> Path:
@@ -33,8 +42,7 @@ def run_demo(out_dir, *, cost=None, progress: bool = False, force: bool = False)
     out_dir = Path(out_dir)
     scenario = load_scenario(DEMO_SCENARIO)
     with staged_output_dir(out_dir, inputs=[cost] if cost else [], force=force) as tmp:
-        write_encoding_report(out_dir=tmp / "encoding", cost=cost, particle=None, seed=0, progress=progress,
-                              save_costs=True)
+        write_encoding(out_dir=tmp / "encoding", cost=cost, progress=progress)
         artifact = str(Path(cost).resolve()) if cost else "encoding/G.npz"  # relative: resolves next to the copy
         scenario = dataclasses.replace(scenario, letter=LetterSource(artifact=artifact))
         path = atomic_write_text(tmp / f"{DEMO_SCENARIO}.yaml", yaml_dump_typed(scenario))

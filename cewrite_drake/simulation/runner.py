@@ -15,9 +15,9 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.common import RandomGenerator
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
-from threadpoolctl import threadpool_limits
 
 from ..errors import DivergenceError, UserError
+from ..numerics.threads import one_blas_thread
 from ..robots.base import Monitor
 from .diagram import WritingDiagram, build_writing_diagram
 from .metrics import reference_at, shared_metrics
@@ -264,7 +264,7 @@ def run(scenario: WritingScenario, *, plan=None, meshcat=None, end_time: float |
     wall0, cpu0 = time.perf_counter(), time.process_time()
     # One BLAS thread: the controllers' small products are slower with a thread pool, more so
     # on a loaded machine.
-    with threadpool_limits(limits=1, user_api="blas"):
+    with one_blas_thread():
         advance_checked(simulator, t_final, period=scenario.checks.period_s, check=check)
     return measure(built, scenario, plan, context, wall=time.perf_counter() - wall0, cpu=time.process_time() - cpu0)
 

@@ -21,10 +21,10 @@ import importlib
 import importlib.util
 
 import numpy as np
-from threadpoolctl import threadpool_limits
 
 from ..errors import UserError
 from ..learning.heldout import PerTimeGaussian, letter_scale, variance_floor
+from ..numerics.threads import one_blas_thread
 
 #: Each peer's (module, class), from the bench extra. They are imported when a peer is first
 #: fitted, not with this module: gmr pulls in scipy.stats, ~1 s that every cewrite command (the
@@ -93,7 +93,7 @@ def gmr_model(demos, *, seed: int, n_components: int = GMR_COMPONENTS, floor: fl
     X = np.column_stack([np.tile(s, D), demos.reshape(-1, 2)])
     gmm = GMM(n_components=n_components, random_state=int(seed))
     # EM's small products: a BLAS thread pool made it 10-30x slower on this loaded 2-core machine.
-    with threadpool_limits(limits=1, user_api="blas"):
+    with one_blas_thread():
         gmm.from_samples(X, n_iter=200)
     mean, cov = gmr_condition(gmm.priors, gmm.means, gmm.covariances, s)
     return floored(mean, cov, variance_floor(demos) if floor is None else floor)
@@ -106,7 +106,7 @@ def promp_model(demos, *, n_weights: int = PROMP_WEIGHTS, floor: float | None = 
     D, T, _ = demos.shape
     t = np.linspace(0.0, 1.0, T)
     promp = ProMP(n_dims=2, n_weights_per_dim=n_weights)
-    with threadpool_limits(limits=1, user_api="blas"):
+    with one_blas_thread():
         promp.imitate(np.tile(t, (D, 1)), demos)
     mean = promp.mean_trajectory(t)
     full = promp.cov_trajectory(t)  # (2T, 2T), index d * T + step

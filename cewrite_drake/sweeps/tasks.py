@@ -28,7 +28,6 @@ from pathlib import Path
 
 from distributed import get_worker
 from pydrake.common.yaml import yaml_dump_typed, yaml_load, yaml_load_typed
-from threadpoolctl import threadpool_limits
 
 from ..artifacts import CostModel
 from ..errors import UserError
@@ -37,6 +36,7 @@ from ..learning.decode import DecodeSettings
 from ..learning.encode import EncodeSettings, encode
 from ..learning.heldout import cost_model_gaussian, leave_one_out, mean_covariance_model, tangent_normal_model
 from ..learning.letters import LetterSource, load_cost
+from ..numerics.threads import one_blas_thread
 from ..simulation.metrics import json_safe
 from ..simulation.outputs import simulate_to_folder
 from ..simulation.robots import DRIVERS, driver_named
@@ -415,7 +415,7 @@ def execute(task: dict) -> dict:
     metrics, files, status, error = {}, {}, "ok", ""
     try:
         # One BLAS thread per worker: the jobs' products are small (see encode.py).
-        with threadpool_limits(limits=1, user_api="blas"):
+        with one_blas_thread():
             metrics, files = JOB_TYPES[task["job"]].run(task["params"], task["base"], task["options"])
     except UserError as e:
         status, error = "error", _first_line(e)
