@@ -156,22 +156,25 @@ def test_a_controller_with_no_station_stops_after_its_wait(tmp_path, g_cost_file
 # ----------------------------------------------------------------------------- two processes
 
 
+def _both_ways(tmp_path, scenario: str, args):
+    """``scenario`` with ``args`` as a station and a controller over the bus, then in one process;
+    returns the metrics ``(station, one process, controller)``."""
+    station = _start(["station", scenario, "--out", str(tmp_path / "station"), *args])
+    controller = _start(["simulate", scenario, "--out", str(tmp_path / "controller"),
+                         "--set", "robot.interface=lcm", *args])
+    (rc_c, _, err_c), (rc_s, _, err_s) = _finish(controller), _finish(station)
+    assert rc_c == 0 and rc_s == 0, err_c + err_s
+    r = subprocess.run(CEWRITE + ["simulate", scenario, "--out", str(tmp_path / "one"), *args],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    return tuple(json.loads((tmp_path / name / "metrics.json").read_text()) for name in ("station", "one", "controller"))
+
+
 @pytest.mark.slow
 def test_over_lcm_the_writing_matches_one_process(tmp_path, g_cost_file, bus_url):
     # 2 s of writing G (from 0.5 s: settle, then the first 2 s of the letter), the station and
     # the controller in two processes at real-time pace, against the same run in one process.
-    args = _kuka_args(g_cost_file, bus_url, "--end-s", "2.5")
-    station = _start(["station", "kuka_write_G", "--out", str(tmp_path / "station"), *args])
-    controller = _start(["simulate", "kuka_write_G", "--out", str(tmp_path / "controller"),
-                         "--set", "robot.interface=lcm", *args])
-    (rc_c, _, err_c), (rc_s, _, err_s) = _finish(controller), _finish(station)
-    assert rc_c == 0 and rc_s == 0, err_c + err_s
-    r = subprocess.run(CEWRITE + ["simulate", "kuka_write_G", "--out", str(tmp_path / "one"), *args],
-                       capture_output=True, text=True, timeout=300)
-    assert r.returncode == 0, r.stderr
-    over = json.loads((tmp_path / "station" / "metrics.json").read_text())
-    one = json.loads((tmp_path / "one" / "metrics.json").read_text())
-    ctl = json.loads((tmp_path / "controller" / "metrics.json").read_text())
+    over, one, ctl = _both_ways(tmp_path, "kuka_write_G", _kuka_args(g_cost_file, bus_url, "--end-s", "2.5"))
     for key in ("tracking_rmse_mm", "contour_rmse_mm", "pen_force_mean_N"):
         assert over[key] == pytest.approx(one[key], rel=0.10), (key, over[key], one[key], over["bus"], ctl["bus"])
     assert over["sim_seconds"] == pytest.approx(2.5) and ctl["bus"]["statuses"] > 1000
@@ -254,17 +257,7 @@ def test_the_allegro_writes_over_lcm_as_in_one_process(tmp_path, bus_url):
     args = ["--set", "robot.pen=virtual", "--set", "robot.iterations=20", "--set", "perturbations=[]",
             "--set", "plant_config.contact_model=point", "--set", "recording.enabled=false",
             "--set", f"lcm_buses.default.lcm_url={bus_url}", "--end-s", "0.7", "--quiet"]
-    station = _start(["station", "allegro_write_e", "--out", str(tmp_path / "station"), *args])
-    controller = _start(["simulate", "allegro_write_e", "--out", str(tmp_path / "controller"),
-                         "--set", "robot.interface=lcm", *args])
-    (rc_c, _, err_c), (rc_s, _, err_s) = _finish(controller), _finish(station)
-    assert rc_c == 0 and rc_s == 0, err_c + err_s
-    r = subprocess.run(CEWRITE + ["simulate", "allegro_write_e", "--out", str(tmp_path / "one"), *args],
-                       capture_output=True, text=True, timeout=300)
-    assert r.returncode == 0, r.stderr
-    over = json.loads((tmp_path / "station" / "metrics.json").read_text())
-    one = json.loads((tmp_path / "one" / "metrics.json").read_text())
-    ctl = json.loads((tmp_path / "controller" / "metrics.json").read_text())
+    over, one, ctl = _both_ways(tmp_path, "allegro_write_e", args)
     assert ctl["bus"]["statuses"] >= 300 and over["robot"] == "allegro"
     for key in ("tracking_rmse_mm", "grasp_distance_error_mm"):
         assert over[key] == pytest.approx(one[key], rel=0.10, abs=0.02), (key, over[key], one[key], ctl["bus"])

@@ -75,3 +75,47 @@ def stamp(message) -> int:
     if not (isinstance(t, int) and 0 <= t < 2**62 and math.isfinite(t)):
         raise ValueError(f"bad time stamp {t!r}")
     return t
+
+
+def encode_joints(message_type, t_us: int, n: int, fields: dict, values, *, copies=()) -> bytes:
+    """A joint status message (``lcmt_iiwa_status``, ``lcmt_allegro_status``): ``utime``,
+    ``num_joints`` = n, each message field of ``fields`` (field -> station port) from ``values``,
+    and each ``(field, source)`` of ``copies`` set to the field ``source`` (e.g. a position
+    command that is the measured position in torque mode)."""
+    m = message_type()
+    m.utime = int(t_us)
+    m.num_joints = n
+    for name, port in fields.items():
+        setattr(m, name, [float(v) for v in values[port]])
+    for name, source in copies:
+        setattr(m, name, list(getattr(m, source)))
+    return m.encode()
+
+
+def decode_joints(message_type, data: bytes, n: int, fields: dict):
+    """``(utime, values)`` of a joint status message of ``n`` joints (``ValueError`` otherwise)."""
+    m = decoded(message_type, data)
+    if m.num_joints != n:
+        raise ValueError(f"{message_type.__name__} with {m.num_joints} joints, expected {n}")
+    return stamp(m), {port: vector(getattr(m, name), n, name) for name, port in fields.items()}
+
+
+def encode_torques(message_type, t_us: int, n: int, port: str, values) -> bytes:
+    """A torque-only command (``lcmt_iiwa_command``, ``lcmt_allegro_command``): ``num_joints`` 0
+    (no positions), the ``n`` torques of ``values[port]``; ``utime`` the status it answers."""
+    m = message_type()
+    m.utime = int(t_us)
+    m.num_joints = 0
+    m.joint_position = []
+    m.num_torques = n
+    m.joint_torque = [float(v) for v in values[port]]
+    return m.encode()
+
+
+def decode_torques(message_type, data: bytes, n: int, port: str):
+    """``(utime, {port: torques})`` of a command of ``n`` torques (positions 0 or n), else ``ValueError``."""
+    m = decoded(message_type, data)
+    if m.num_torques != n or m.num_joints not in (0, n):
+        raise ValueError(f"{message_type.__name__} with {m.num_joints} joints and {m.num_torques} torques, "
+                         f"expected {n} torques")
+    return stamp(m), {port: vector(m.joint_torque, n, "joint_torque")}

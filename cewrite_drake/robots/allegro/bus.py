@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from drake import lcmt_allegro_command, lcmt_allegro_status, lcmt_scope
 
-from ..bus import BusSpec, Channel, decoded, stamp, vector
+from ..bus import BusSpec, Channel, decode_joints, decode_torques, decoded, encode_joints, encode_torques, stamp, vector
 
 N = 16
 STATUS = "ALLEGRO_STATUS"
@@ -28,20 +28,13 @@ STATUS_FIELDS = {"joint_position_measured": "allegro.position_measured",
 
 
 def encode_status(t_us: int, values) -> bytes:
-    m = lcmt_allegro_status()
-    m.utime = int(t_us)
-    m.num_joints = N
-    for field, port in STATUS_FIELDS.items():
-        setattr(m, field, [float(v) for v in values[port]])
-    m.joint_position_commanded = list(m.joint_position_measured)  # torque mode: no position command
-    return m.encode()
+    # Torque mode: no position command, the "commanded" position is the measured one.
+    return encode_joints(lcmt_allegro_status, t_us, N, STATUS_FIELDS, values,
+                         copies=(("joint_position_commanded", "joint_position_measured"),))
 
 
 def decode_status(data: bytes):
-    m = decoded(lcmt_allegro_status, data)
-    if m.num_joints != N:
-        raise ValueError(f"lcmt_allegro_status with {m.num_joints} joints, expected {N}")
-    return stamp(m), {port: vector(getattr(m, field), N, field) for field, port in STATUS_FIELDS.items()}
+    return decode_joints(lcmt_allegro_status, data, N, STATUS_FIELDS)
 
 
 def encode_tracker(t_us: int, values) -> bytes:
@@ -58,20 +51,11 @@ def decode_tracker(data: bytes):
 
 
 def encode_command(t_us: int, values) -> bytes:
-    m = lcmt_allegro_command()
-    m.utime = int(t_us)
-    m.num_joints = 0
-    m.joint_position = []
-    m.num_torques = N
-    m.joint_torque = [float(v) for v in values["allegro.torque"]]
-    return m.encode()
+    return encode_torques(lcmt_allegro_command, t_us, N, "allegro.torque", values)
 
 
 def decode_command(data: bytes):
-    m = decoded(lcmt_allegro_command, data)
-    if m.num_torques != N or m.num_joints not in (0, N):
-        raise ValueError(f"lcmt_allegro_command with {m.num_torques} torques, expected {N}")
-    return stamp(m), {"allegro.torque": vector(m.joint_torque, N, "joint_torque")}
+    return decode_torques(lcmt_allegro_command, data, N, "allegro.torque")
 
 
 def bus_spec(section, time_step: float) -> BusSpec:

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from drake import lcmt_force_torque, lcmt_iiwa_command, lcmt_iiwa_status
 
-from ..bus import BusSpec, Channel, decoded, stamp, vector
+from ..bus import BusSpec, Channel, decode_joints, decode_torques, decoded, encode_joints, encode_torques, stamp, vector
 from .config import KukaRobot
 
 N = 7
@@ -33,20 +33,13 @@ STATUS_FIELDS = {
 
 
 def encode_status(t_us: int, values) -> bytes:
-    m = lcmt_iiwa_status()
-    m.utime = int(t_us)
-    m.num_joints = N
-    for field, port in STATUS_FIELDS.items():
-        setattr(m, field, [float(v) for v in values[port]])
-    m.joint_position_ipo = list(m.joint_position_commanded)  # torque-only: no interpolator
-    return m.encode()
+    # Torque-only: no interpolator, the "commanded" position is the measured one.
+    return encode_joints(lcmt_iiwa_status, t_us, N, STATUS_FIELDS, values,
+                         copies=(("joint_position_ipo", "joint_position_commanded"),))
 
 
 def decode_status(data: bytes):
-    m = decoded(lcmt_iiwa_status, data)
-    if m.num_joints != N:
-        raise ValueError(f"lcmt_iiwa_status with {m.num_joints} joints, expected {N}")
-    return stamp(m), {port: vector(getattr(m, field), N, field) for field, port in STATUS_FIELDS.items()}
+    return decode_joints(lcmt_iiwa_status, data, N, STATUS_FIELDS)
 
 
 def encode_wrist(t_us: int, values) -> bytes:
@@ -63,21 +56,11 @@ def decode_wrist(data: bytes):
 
 
 def encode_command(t_us: int, values) -> bytes:
-    m = lcmt_iiwa_command()
-    m.utime = int(t_us)
-    m.num_joints = 0  # torque-only: no positions
-    m.joint_position = []
-    m.num_torques = N
-    m.joint_torque = [float(v) for v in values["iiwa.torque"]]
-    return m.encode()
+    return encode_torques(lcmt_iiwa_command, t_us, N, "iiwa.torque", values)
 
 
 def decode_command(data: bytes):
-    m = decoded(lcmt_iiwa_command, data)
-    if m.num_torques != N or m.num_joints not in (0, N):
-        raise ValueError(f"lcmt_iiwa_command with {m.num_joints} joints and {m.num_torques} torques, "
-                         f"expected {N} torques")
-    return stamp(m), {"iiwa.torque": vector(m.joint_torque, N, "joint_torque")}
+    return decode_torques(lcmt_iiwa_command, data, N, "iiwa.torque")
 
 
 def bus_spec(section: KukaRobot, time_step: float = 0.0) -> BusSpec:
