@@ -206,7 +206,7 @@ def test_short_run_tracks_the_decoded_pen(scenario, short_trajectory, hand):
     assert m["tracking_rmse_mm"] < 0.25 * 10.0
     assert m["tracking_rmse_mm"] <= m["decoded_tracking_rmse_mm"] + 0.2
     assert abs(m["tracking_rmse_ratio"] - 1) < 0.1
-    assert m["contour_rmse_mm"] <= m["tracking_rmse_mm"]  # the nearest point is never farther than the timed one
+    assert m["contour_ink_to_reference_rmse_mm"] <= m["tracking_rmse_mm"]  # the nearest point is never farther than the timed one
     assert m["grasp_distance_error_mm"] < decoded["grasp_distance_error_mm"] + 0.2
     # The documented arrays, on one clock.
     assert set(trace) == TRACE_KEYS
@@ -324,7 +324,8 @@ def test_the_shipped_scenario_runs_by_name_from_another_folder_with_a_tiny_decod
     monkeypatch.chdir(elsewhere)
     argv = ["simulate", "allegro_write_e", "--out", "run", "--set", "robot.iterations=5",
             "--set", f"letter.artifact={cost}", "--set", 'letter.shape=""', "--set", "timing.writing_s=0.3",
-            "--set", "recording.enabled=false", "--quiet"]
+            "--set", "recording.enabled=false", "--quiet",
+            "--set", "checks.min_coverage=0"]  # 5 iterations decode no letter (coverage 25 %): the folders are tested
     argv += [a for o in VIRTUAL_REPLAY for a in ("--set", o)]  # the fast replay (the shipped pen is physical)
     from clocks import check_run_clocks, timed
 

@@ -57,7 +57,7 @@ def test_encode_and_write(tmp_path, capsys):
     m = read_metrics(out / "run")
     assert m["robot"] == "kuka" and str(out / "demos.csv") in m["source"]
     assert finite(m["tracking_rmse_mm"], m["contour_rmse_mm"])
-    assert 0 < m["contour_rmse_mm"] <= m["tracking_rmse_mm"] < 10.0
+    assert 0 < m["contour_ink_to_reference_rmse_mm"] <= m["tracking_rmse_mm"] < 10.0 and m["coverage"] > 0.8
     assert m["sim_seconds"] == pytest.approx(0.6)
     for name in ("trace.npz", "trace.png", "scenario.yaml", "diagram.dot"):
         assert (out / "run" / name).is_file(), name

@@ -87,7 +87,7 @@ def test_cli_simulates_a_shipped_scenario_by_name_with_overrides(g_cost_file, tm
     for key in SHARED_KEYS:
         assert key in m, key
     assert m["sim_seconds"] == pytest.approx(0.4) and m["perturbations"] == []
-    assert 0 < m["tracking_rmse_mm"] < 5 and 0 < m["contour_rmse_mm"] <= m["tracking_rmse_mm"] + 1e-9
+    assert 0 < m["tracking_rmse_mm"] < 5 and 0 < m["contour_ink_to_reference_rmse_mm"] <= m["tracking_rmse_mm"] + 1e-9
     check_run_clocks(m, wall, cpu)
     assert sorted(p.name for p in out.iterdir()) == [".cewrite-output", "diagram.dot", "metrics.json", "scenario.yaml",
                                                       "trace.npz", "trace.png"]  # no recording

@@ -241,10 +241,12 @@ def test_a_missing_spec_and_a_bad_yaml_are_one_line(tmp_path, capsys):
 def test_simulate_tasks_run_the_scenario_with_the_swept_push_and_report_divergence():
     """Short KUKA runs through the simulate job: the metrics report the push window that was
     swept; G written in 0.5 s lifts the pen, an error row naming the simulated time (in 1 s the
-    default local-full cost of 3 CEM iterations keeps it on the paper; the paper's model did not)."""
+    default local-full cost of 3 CEM iterations keeps it on the paper; the paper's model did not).
+    That cost is so compliant at R = 0.02 that the ink covers only 19 % of the letter within 2 mm:
+    ``checks.min_coverage`` is lowered to 10 % for this test of the job's plumbing."""
     spec = load_spec("kuka_R_tool_grid")
     spec.grid = {"timing.writing_s": [4.0, 0.5], "letter.encode_iterations": [3], "robot.control_cost_R": [0.02],
-                 "perturbations[0].window": [[0.8, 1.0]], "perturbations[1].window": [[1.4, 1.5]]}
+                 "checks.min_coverage": [0.1], "perturbations[0].window": [[0.8, 1.0]], "perturbations[1].window": [[1.4, 1.5]]}
     ok, fast = expand(spec)
     result = execute(ok)
     assert result["status"] == "ok", result["error"]

@@ -2,7 +2,10 @@
 
 Every key is listed in :data:`SCHEMA` with its unit and definition; a quantity both robots have
 has one key. Robot-only quantities are added by the robot package (its ``metrics`` function)
-and listed here too. Undefined values (e.g. no writing time in a short run) are ``null``.
+and listed here too. A metric that cannot be computed for a finished run (no log sample in the
+writing time) is an error (:class:`MetricError`), never a ``null``; ``null`` marks only what is
+undefined by definition (a push of zero force has no direction; a run stopped with ``--end-s``
+before the writing began has no writing-time metrics).
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ from ..numerics.signals import (  # noqa: F401 - the shared metric functions, re
     pen_force_metrics,
     realised_cost,
 )
+from ..errors import UserError
 from ..robots.base import LetterPlan
 
 #: Seconds after a push window in which its deviation still counts (the recovery).
@@ -31,7 +35,11 @@ SCHEMA = {
     "tracking_rmse_mm": "mm: RMS over the writing time of the in-plane distance from the pen tip to the reference at the same time",
     "tracking_rmse_unperturbed_mm": "mm: the same without the push windows and their recovery (0.3 s)",
     "tracking_max_error_mm": "mm: the largest of those distances",
-    "contour_rmse_mm": "mm: RMS over the writing time of the in-plane distance from the pen tip to the nearest point of the reference curve (the shape, whatever the timing)",
+    "contour_rmse_mm": "mm: two-sided contour error (the shape, whatever the timing): sqrt((a^2 + b^2) / 2) of a = contour_ink_to_reference_rmse_mm and b = contour_reference_to_ink_rmse_mm; a pen that writes a small part of the letter well has a small a and a large b",
+    "contour_ink_to_reference_rmse_mm": "mm: RMS over the writing-time log samples of the in-plane distance from the pen tip to the nearest point of the reference curve (the part of the reference up to the time the run reached); never more than tracking_rmse_mm",
+    "contour_reference_to_ink_rmse_mm": "mm: RMS over the reference curve (the part up to the time the run reached), uniformly in arc length, of the in-plane distance from the reference to the nearest point of the ink (the pen tip's polyline over the writing-time log samples)",
+    "coverage": "-: fraction of the reference curve's arc length (the part up to the time the run reached) within coverage_tolerance_mm of the ink, in the plane; a run that ends below checks.min_coverage stops with the check 'coverage'",
+    "coverage_tolerance_mm": "mm: the in-plane distance within which a point of the reference counts as written (checks.coverage_tolerance_m)",
     "plane_error_max_mm": "mm: largest distance of the pen tip from the paper's plane over the writing time (either side)",
     "joint_limit_violations": "count: logged samples x joints outside the model's position limits",
     "perturbations": "list: per push, window [s], direction, magnitude_N, profile, max_deviation_mm (largest tracking error from t0 to t1 + 0.3 s), push_deviation_mm (that minus the median error in the 0.3 s before t0), push_vector (the mean unit direction of the push force over the window, in W), deviation_along_push_mm (largest displacement of the pen along push_vector from t0 to t1 + 0.3 s, relative to the median error vector of the 0.3 s before t0), and the robot's local stiffness where it has one (KUKA and the Allegro's physical pen: stiffness_normal, stiffness_tangent and stiffness_along_push [N/m], u^T K u at the window's middle)",
@@ -116,6 +124,70 @@ def _rms(e, mask) -> float:
     return float(np.sqrt(np.mean(e[mask] ** 2))) if mask.any() else float("nan")
 
 
+class MetricError(UserError):
+    """A metric of a finished run that cannot be computed (e.g. no log sample in the writing
+    time): one line naming the metric, why, and the setting to change."""
+
+
+def polyline_length(curve) -> float:
+    """Arc length [units of ``curve``] of the polyline ``curve`` (M, d)."""
+    curve = np.asarray(curve, dtype=float)
+    return float(np.sum(np.linalg.norm(np.diff(curve, axis=0), axis=1))) if len(curve) > 1 else 0.0
+
+
+def resample_by_arc_length(curve, n: int) -> np.ndarray:
+    """(n, d) points uniformly spaced in arc length along the polyline ``curve`` (M, d): the
+    midpoints of n equal pieces (so that each stands for 1/n of the length). A curve of zero
+    length gives n copies of its first point."""
+    curve = np.asarray(curve, dtype=float)
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(curve, axis=0), axis=1))])
+    if s[-1] <= 0:
+        return np.repeat(curve[:1], n, axis=0)
+    targets = (np.arange(n) + 0.5) * (s[-1] / n)
+    return np.stack([np.interp(targets, s, curve[:, j]) for j in range(curve.shape[1])], axis=1)
+
+
+#: Points of the reference per coverage tolerance of its length (``coverage``), and their bounds.
+ARC_SAMPLES_PER_TOLERANCE = 10
+ARC_SAMPLES_MIN, ARC_SAMPLES_MAX = 1000, 20000
+
+
+def contour_metrics(ink, reference, tolerance_m: float) -> dict:
+    """The two-sided contour error and the coverage (see :data:`SCHEMA`) of the ink ``ink``
+    (N, 2) in-plane pen-tip positions at the log samples [m] (N >= 1) against the reference
+    polyline ``reference`` (M, 2) [m] (M >= 1), ``tolerance_m`` the coverage tolerance [m].
+
+    Ink to reference: each log sample's distance to the reference polyline (time-weighted, as
+    tracking is). Reference to ink: the reference resampled uniformly in arc length
+    (:data:`ARC_SAMPLES_PER_TOLERANCE` points per tolerance, within the bounds), each point's
+    distance to the ink polyline (a pen that stands still is a point)."""
+    ink = np.asarray(ink, dtype=float)
+    reference = np.asarray(reference, dtype=float)
+    ink_curve = ink if len(ink) > 1 else np.repeat(ink, 2, axis=0)
+    ref_curve = reference if len(reference) > 1 else np.repeat(reference, 2, axis=0)
+    a = distance_to_curve(ink, ref_curve)
+    length = polyline_length(ref_curve)
+    n = int(np.clip(np.ceil(ARC_SAMPLES_PER_TOLERANCE * length / tolerance_m), ARC_SAMPLES_MIN, ARC_SAMPLES_MAX))
+    b = distance_to_curve(resample_by_arc_length(ref_curve, n), ink_curve)
+    rms_a, rms_b = float(np.sqrt(np.mean(a**2))), float(np.sqrt(np.mean(b**2)))
+    return {
+        "contour_rmse_mm": float(np.sqrt(0.5 * (rms_a**2 + rms_b**2))) * 1e3,
+        "contour_ink_to_reference_rmse_mm": rms_a * 1e3,
+        "contour_reference_to_ink_rmse_mm": rms_b * 1e3,
+        "coverage": float(np.mean(b <= tolerance_m)),
+        "coverage_tolerance_mm": float(tolerance_m) * 1e3,
+    }
+
+
+def reference_reached(letter: LetterPlan, t_reached: float) -> np.ndarray:
+    """(K, 3) the reference's samples up to the simulated time ``t_reached`` [s], with the
+    reference at ``t_reached`` as the last point (K >= 1 once the writing began)."""
+    keep = letter.t < t_reached
+    points = letter.reference[keep]
+    end = reference_at(letter, [min(t_reached, letter.t_end)])
+    return np.concatenate([points, end]) if t_reached >= letter.t_start else points[:0]
+
+
 def deviation_along_push(t, e_vec_mm, push_xy, t0: float, t1: float, axes) -> dict:
     """The pen's displacement along a push: ``push_vector`` (3,) the unit mean direction in W of the
     in-plane push force ``push_xy`` (N, 2) [N] over [t0, t1), and ``deviation_along_push_mm``, the
@@ -137,11 +209,22 @@ def deviation_along_push(t, e_vec_mm, push_xy, t0: float, t1: float, axes) -> di
 
 
 def shared_metrics(trace: dict, letter: LetterPlan, pushes, *, lower, upper, sim_seconds: float,
-                   wall_seconds: float, cpu_seconds: float) -> dict:
+                   wall_seconds: float, cpu_seconds: float, coverage_tolerance_m: float) -> dict:
     """The metrics both robots have (see :data:`SCHEMA`) from the logged ``trace`` arrays
-    (``time``, ``pen_tip``, ``state``; ``writing`` mask)."""
+    (``time``, ``pen_tip``, ``state``; ``writing`` mask), ``coverage_tolerance_m`` [m] the
+    ``coverage`` tolerance.
+
+    Raises:
+        MetricError: if the run reached the end of the writing and no log sample lies in the
+            writing time (``log_period_s`` too long).
+    """
     t = trace["time"]
     w = trace["writing"]
+    if not w.any() and sim_seconds >= letter.t_end - 1e-9:
+        raise MetricError(
+            f"no log sample lies in the writing time [{letter.t_start:g}, {letter.t_end:g}] s: "
+            f"the writing-time metrics (tracking_rmse_mm, contour_rmse_mm, coverage, ...) cannot be computed; "
+            f"give a shorter log_period_s")
     e_vec = (in_plane(letter, trace["pen_tip"]) - in_plane(letter, trace["reference"])) * 1e3
     e = np.linalg.norm(e_vec, axis=1)
     push_xy = in_plane(letter, trace["push"] + letter.plane.origin) if "push" in trace else np.zeros((len(t), 2))
@@ -160,8 +243,13 @@ def shared_metrics(trace: dict, letter: LetterPlan, pushes, *, lower, upper, sim
         }
         window.update(deviation_along_push(t, e_vec, push_xy, t0, t1, letter.plane.axes))
         windows.append(window)
-    contour = distance_to_curve(in_plane(letter, trace["pen_tip"][w]), in_plane(letter, letter.reference)) * 1e3 \
-        if w.any() else np.zeros(0)
+    if w.any():
+        contour = contour_metrics(in_plane(letter, trace["pen_tip"][w]),
+                                  in_plane(letter, reference_reached(letter, float(sim_seconds))), coverage_tolerance_m)
+    else:  # stopped before the writing began: undefined by definition
+        contour = dict.fromkeys(("contour_rmse_mm", "contour_ink_to_reference_rmse_mm",
+                                 "contour_reference_to_ink_rmse_mm", "coverage"), float("nan"))
+        contour["coverage_tolerance_mm"] = float(coverage_tolerance_m) * 1e3
     height = (trace["pen_tip"] - letter.plane.origin) @ letter.plane.normal
     n_q = len(lower)
     q = trace["state"][:, :n_q]
@@ -171,7 +259,7 @@ def shared_metrics(trace: dict, letter: LetterPlan, pushes, *, lower, upper, sim
         "tracking_rmse_mm": _rms(e, w),
         "tracking_rmse_unperturbed_mm": _rms(e, quiet),
         "tracking_max_error_mm": float(e[w].max()) if w.any() else float("nan"),
-        "contour_rmse_mm": float(np.sqrt(np.mean(contour**2))) if contour.size else float("nan"),
+        **contour,
         "plane_error_max_mm": float(np.max(np.abs(height[w]))) * 1e3 if w.any() else float("nan"),
         "joint_limit_violations": int(np.sum((q < np.asarray(lower) - 1e-9) | (q > np.asarray(upper) + 1e-9))),
         "perturbations": windows,

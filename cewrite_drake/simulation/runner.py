@@ -303,14 +303,29 @@ def measure(built: WritingDiagram, scenario: WritingScenario, plan, context, *, 
     metrics = {"robot": built.driver.name}
     metrics.update(shared_metrics(
         trace, plan.letter, scenario.perturbations, lower=lower, upper=upper, sim_seconds=context.get_time(),
-        wall_seconds=wall, cpu_seconds=cpu,
+        wall_seconds=wall, cpu_seconds=cpu, coverage_tolerance_m=scenario.checks.coverage_tolerance_m,
     ))
+    check_coverage(metrics, plan.letter, scenario.checks, context.get_time())
     for window, p in zip(metrics["perturbations"], scenario.perturbations):
         window.update(built.driver.window_metrics(plan, 0.5 * (p.window[0] + p.window[1])))
     metrics.update(built.driver.metrics(plan, scenario.robot, trace, {**built.info, **metrics}))
     metrics.update(extra or {})
     return SimulationResult(scenario=scenario, plan=plan, trace=trace, metrics=metrics,
                             diagram_dot=built.diagram.GetGraphvizString(max_depth=1))
+
+
+def check_coverage(metrics: dict, letter, checks, t: float) -> None:
+    """Raise :class:`DivergenceError` (check ``coverage``) at the simulated time ``t`` [s] if the
+    run reached the end of the writing and its ink covers less than ``checks.min_coverage`` of
+    the reference (``metrics["coverage"]``, within ``checks.coverage_tolerance_m``): a pen that
+    stood still or wrote a part of the letter, however well, did not write it."""
+    coverage = metrics.get("coverage")
+    if t < letter.t_end - 1e-9 or coverage is None or not coverage < checks.min_coverage:
+        return
+    raise DivergenceError(t, "coverage", (
+        f"the ink covers {100 * coverage:.1f} % of the letter within {1e3 * checks.coverage_tolerance_m:g} mm, "
+        f"below checks.min_coverage {100 * checks.min_coverage:g} % (tracking RMSE "
+        f"{metrics['tracking_rmse_mm']:.3g} mm, contour RMSE {metrics['contour_rmse_mm']:.3g} mm)"))
 
 
 def _limits(plant, model):

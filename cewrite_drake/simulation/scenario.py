@@ -80,7 +80,7 @@ class Checks:
     """When a run counts as diverged (it then stops with the simulated time).
 
     Every check has a name (in the error message): ``finite_state``, ``joint_limits``,
-    ``joint_velocity``, ``pen_depth``, ``pen_lift`` for both robots, and the robot's own
+    ``joint_velocity``, ``pen_depth``, ``pen_lift``, ``coverage`` (at the end) for both robots, and the robot's own
     (KUKA: ``pen_force``; Allegro: ``joint_tracking``, and with the physical pen
     ``pen_dropped``, ``fingertip_contact``); see :func:`cewrite_drake.simulation.runner.divergence_check`.
 
@@ -106,6 +106,12 @@ class Checks:
             to ~10 mm over the shipped "e").
         contact_loss_s: how long a pad of the Allegro's physical grasp may lose the pen [s]
             (``fingertip_contact``).
+        coverage_tolerance_m: in-plane distance within which a point of the reference counts as
+            written [m] (the ``coverage`` metric).
+        min_coverage: the least ``coverage`` a run that reached the end of the writing may have
+            (``coverage``, checked once at the end: a pen that stood still or wrote less than this
+            part of the letter stops the run there; the shipped G, pushed, covers 98 % within
+            2 mm, the e 100 %; a 10 mm letter under a 0.2 N gaussian push 71 %); 0 switches it off.
     """
 
     period_s: float = 0.01
@@ -118,6 +124,8 @@ class Checks:
     pen_force_window_s: float = 0.1
     pen_drop_m: float = 0.02
     contact_loss_s: float = 0.1
+    coverage_tolerance_m: float = 0.002
+    min_coverage: float = 0.5
 
 
 @dataclass
@@ -200,6 +208,8 @@ class WritingScenario:
             "checks.pen_force_band_N": (self.checks.pen_force_band_N, True),
             "checks.pen_force_window_s": (self.checks.pen_force_window_s, False),
             "checks.pen_drop_m": (self.checks.pen_drop_m, True), "checks.contact_loss_s": (self.checks.contact_loss_s, False),
+            "checks.coverage_tolerance_m": (self.checks.coverage_tolerance_m, True),
+            "checks.min_coverage": (self.checks.min_coverage, False),
             "recording.publish_period_s": (self.recording.publish_period_s, True),
             "recording.camera_distance_m": (self.recording.camera_distance_m, False),
         }
@@ -207,6 +217,8 @@ class WritingScenario:
             if not (isinstance(value, (int, float)) and math.isfinite(value) and (value > 0 if strict else value >= 0)):
                 kind = "positive" if strict else "non-negative"
                 raise UserError(f"{where}: {name} must be a finite {kind} number, got {value}")
+        if self.checks.min_coverage > 1:
+            raise UserError(f"{where}: checks.min_coverage is a fraction in [0, 1], got {self.checks.min_coverage}")
         if self.recording.publish_period_s < self.plant_config.time_step:
             raise UserError(
                 f"{where}: recording.publish_period_s ({self.recording.publish_period_s:g} s) must be at least "
