@@ -32,10 +32,27 @@ def bus_url():
     return f"udpm://239.241.129.92:{next(_PORTS)}?ttl=0"
 
 
+#: How long a test's processes wait for their peer (start-up on a loaded machine can take long).
+WAIT = ["--wait-s", "120"]
+
+
 def _kuka_args(cost_file, url, *extra):
     """``--set`` overrides: the test G (no encoding), the bus, no recording, no pushes."""
     return ["--set", f"letter={{artifact: {cost_file}}}", "--set", "recording.enabled=false",
-            "--set", "perturbations=[]", "--set", f"lcm_buses.default.lcm_url={url}", "--quiet", *extra]
+            "--set", "perturbations=[]", "--set", f"lcm_buses.default.lcm_url={url}", "--quiet", *WAIT, *extra]
+
+
+def _wait_until_running(url, t_s: float, timeout_s: float = 180.0) -> None:
+    """Listen on the bus until the station reports a status at or after ``t_s`` [s] of its run."""
+    lcm = DrakeLcm(url)
+    latest = []
+    lcm.Subscribe(kuka_bus.STATUS, lambda data: latest.append(kuka_bus.decode_status(data)[0]))
+    end = time.perf_counter() + timeout_s
+    while time.perf_counter() < end:
+        lcm.HandleSubscriptions(10)
+        if latest and latest[-1] >= 1e6 * t_s:
+            return
+    raise AssertionError(f"the station never reached t = {t_s} s")
 
 
 def _start(args):
@@ -146,8 +163,8 @@ def test_bad_bus_settings_are_one_error_line_before_anything_starts(extra, words
 
 
 def test_a_controller_with_no_station_stops_after_its_wait(tmp_path, g_cost_file, bus_url):
-    r = subprocess.run(CEWRITE + ["simulate", "kuka_write_G", "--out", str(tmp_path / "o"), "--wait-s", "0.5",
-                                  *_kuka_args(g_cost_file, bus_url, "--set", "robot.interface=lcm")],
+    r = subprocess.run(CEWRITE + ["simulate", "kuka_write_G", "--out", str(tmp_path / "o"),
+                                  *_kuka_args(g_cost_file, bus_url, "--set", "robot.interface=lcm", "--wait-s", "0.5")],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and r.stderr.startswith("error: no status on IIWA_STATUS, IIWA_WRIST_FT within 0.5 s"), r.stderr
     assert not (tmp_path / "o").exists()
@@ -175,8 +192,11 @@ def test_over_lcm_the_writing_matches_one_process(tmp_path, g_cost_file, bus_url
     # 2 s of writing G (from 0.5 s: settle, then the first 2 s of the letter), the station and
     # the controller in two processes at real-time pace, against the same run in one process.
     over, one, ctl = _both_ways(tmp_path, "kuka_write_G", _kuka_args(g_cost_file, bus_url, "--end-s", "2.5"))
-    for key in ("tracking_rmse_mm", "contour_rmse_mm", "pen_force_mean_N"):
-        assert over[key] == pytest.approx(one[key], rel=0.10), (key, over[key], one[key], over["bus"], ctl["bus"])
+    # Within 10 %; the two-sided contour of this G is a few hundredths of a mm, so 10 % of it is
+    # 3 um: 10 um more is allowed for it (one plant step of loop delay over the bus, docs/ports.md).
+    for key, atol in (("tracking_rmse_mm", 0.0), ("contour_rmse_mm", 0.01), ("pen_force_mean_N", 0.0)):
+        assert over[key] == pytest.approx(one[key], rel=0.10, abs=atol), (key, over[key], one[key], over["bus"],
+                                                                          ctl["bus"])
     assert over["sim_seconds"] == pytest.approx(2.5) and ctl["bus"]["statuses"] > 1000
     assert over["bus"]["malformed_messages"] == 0 and ctl["bus"]["malformed_messages"] == 0
 
@@ -189,7 +209,7 @@ def test_a_peer_stopped_by_a_signal_leaves_the_other_to_its_own_timeout(tmp_path
     controller = _start(["simulate", "kuka_write_G", "--out", str(tmp_path / "controller"),
                          "--set", "robot.interface=lcm", *args])
     peers = {"station": station, "controller": controller}
-    time.sleep(6.0)  # both started (imports, plan) and writing
+    _wait_until_running(bus_url, 1.0)  # both started (imports, plan) and writing
     peers[stopped].send_signal(signal.SIGTERM)
     other = "controller" if stopped == "station" else "station"
     rc_stopped, _, err_stopped = _finish(peers[stopped])
@@ -256,8 +276,9 @@ def test_the_allegro_writes_over_lcm_as_in_one_process(tmp_path, bus_url):
     # Allegro's bus (lcmt_allegro_status / lcmt_allegro_command) against one process.
     args = ["--set", "robot.pen=virtual", "--set", "robot.iterations=20", "--set", "perturbations=[]",
             "--set", "plant_config.contact_model=point", "--set", "recording.enabled=false",
-            "--set", f"lcm_buses.default.lcm_url={bus_url}", "--end-s", "0.7", "--quiet"]
+            "--set", f"lcm_buses.default.lcm_url={bus_url}", "--end-s", "0.7", "--quiet", *WAIT]
     over, one, ctl = _both_ways(tmp_path, "allegro_write_e", args)
-    assert ctl["bus"]["statuses"] >= 300 and over["robot"] == "allegro"
+    # 0.7 s at the 2 ms status period: 350 statuses (a loaded machine misses some: bus.missed_statuses).
+    assert ctl["bus"]["statuses"] + ctl["bus"]["missed_statuses"] >= 340 and over["robot"] == "allegro"
     for key in ("tracking_rmse_mm", "grasp_distance_error_mm"):
         assert over[key] == pytest.approx(one[key], rel=0.10, abs=0.02), (key, over[key], one[key], ctl["bus"])
