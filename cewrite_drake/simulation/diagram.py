@@ -29,6 +29,12 @@ from .systems import InkTrace, PerturbationInjector
 INK_DOT_FRACTION = 0.03
 
 
+def simulation_seed(scenario: WritingScenario) -> int:
+    """The seed of a run's simulated world: the station's per-run draws (a hand that is not its
+    model) and, through ``SetRandomContext``, its in-diagram noise (today the scenario's ``random_seed``)."""
+    return int(scenario.random_seed)
+
+
 @dataclass
 class WritingDiagram:
     """The built diagram and the handles the runner needs.
@@ -78,7 +84,7 @@ def build_writing_diagram(scenario: WritingScenario, plan, *, meshcat=None, exte
     driver = driver_for(scenario.robot)
     letter = plan.letter
     builder = DiagramBuilder()
-    station = driver.make_station(scenario.plant_config, plan, scenario.robot)
+    station = driver.make_station(scenario.plant_config, plan, scenario.robot, seed=simulation_seed(scenario))
     builder.AddSystem(station.diagram)
     controller = None
     if with_controller:

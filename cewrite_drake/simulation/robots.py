@@ -37,8 +37,9 @@ class RobotDriver:
         section: its scenario section type (the YAML tag ``!<type name>``).
         plan: ``plan(section, letter, *, seed, settle_s, writing_s, progress) -> plan`` (the plan
             has a ``letter`` :class:`~cewrite_drake.robots.base.LetterPlan`).
-        make_station: ``make_station(plant_config, plan, section) -> Station`` (the simulated
-            robot with its driver's ports, :class:`~cewrite_drake.robots.base.Station`).
+        make_station: ``make_station(plant_config, plan, section, *, seed) -> Station`` (the simulated
+            robot with its driver's ports, :class:`~cewrite_drake.robots.base.Station`; ``seed``
+            the run's simulation seed, for the station's own draws).
         make_controller: ``make_controller(plan, section, *, delay_step_s) -> Diagram`` whose
             inputs are station ports of the same names (``delay_step_s``: the plant's step).
         ports: ``ports(station, controller) -> RobotPorts``: what the simulation layer logs.
@@ -66,8 +67,13 @@ class RobotDriver:
     monitors: Callable = no_monitors
 
 
+def _kuka_station(plant_config, plan, section, *, seed: int = 0):
+    """The KUKA's station (it draws nothing per run yet: ``seed`` unused)."""
+    return make_kuka_station(plant_config, plan, section)
+
+
 DRIVERS = (
-    RobotDriver("kuka", KukaRobot, plan_kuka, make_kuka_station, make_kuka_controller, kuka_ports,
+    RobotDriver("kuka", KukaRobot, plan_kuka, _kuka_station, make_kuka_controller, kuka_ports,
                 kuka_metrics.kuka_metrics, kuka_metrics.window_metrics, kuka_bus, monitors=kuka_checks.kuka_monitors),
     RobotDriver("allegro", AllegroRobot, plan_allegro, make_allegro_station, make_allegro_controller, allegro_ports,
                 allegro_metrics.allegro_metrics, allegro_metrics.window_metrics, allegro_bus, decode=decode_allegro,

@@ -239,6 +239,8 @@ class WritingScenario:
             if p.magnitude_N < 0 or p.hold_s <= 0:
                 raise UserError(f"{tag}: need magnitude_N >= 0 and hold_s > 0")
         self.robot.validate(f"{where}: robot")
+        if isinstance(self.robot, AllegroRobot):  # its sensing against the run's step and length
+            self.robot.check_run(time_step=self.plant_config.time_step, end_time=self.end_time, where=f"{where}: robot")
         for name, params in self.lcm_buses.items():
             check_bus(name, params, allow_network=True, where=where)  # the network: by the command line's flag
         if self.robot.lcm_bus not in self.lcm_buses:

@@ -1,5 +1,5 @@
 """The Allegro's bus: ``lcmt_allegro_status`` / ``lcmt_allegro_command`` (Drake's Allegro messages),
-and the pen tracker's reading as an ``lcmt_scope`` (tip [m] and unit axis, 6 values).
+and the pen tracker's reading as an ``lcmt_scope`` (capture time [s], tip [m] and unit axis, 7 values).
 
 ===================== ====================== ==================================================
 channel                message                station ports
@@ -17,6 +17,7 @@ from __future__ import annotations
 from drake import lcmt_allegro_command, lcmt_allegro_status, lcmt_scope
 
 from ..bus import BusSpec, Channel, decoded, stamp, vector
+from .hand_errors import TRACKER_SIZE
 
 N = 16
 STATUS = "ALLEGRO_STATUS"
@@ -54,7 +55,7 @@ def encode_tracker(t_us: int, values) -> bytes:
 
 def decode_tracker(data: bytes):
     m = decoded(lcmt_scope, data)
-    return stamp(m), {"pen_tracker.pose": vector(m.value, 6, "pen tracker")}
+    return stamp(m), {"pen_tracker.pose": vector(m.value, TRACKER_SIZE, "pen tracker")}
 
 
 def encode_command(t_us: int, values) -> bytes:

@@ -50,6 +50,29 @@ class AllegroRobot:
         camera_rate_hz, camera_noise_m, camera_time_constant_s: a camera tracking the pen (frames
             per second, noise of the tip's coordinates [m]) whose reading corrects the controller's
             rolling estimate of the pen with that time constant [s]; rate 0: no camera.
+        camera_latency_s: [low, high] each frame's latency from capture to delivery [s], uniform
+            per frame; the controller fuses a frame at its capture time (its own estimate then,
+            from a history it keeps) ([0, 0]: delivered at capture).
+        camera_dropout: the probability a frame is lost (occlusion, a missed marker) [0, 1).
+        encoder_noise_rad, encoder_resolution_rad: the joint encoders' white noise (standard
+            deviation) and their step [rad] (0: none; the real Allegro's 333.3 deg over 65536
+            counts: 8.9e-5 rad), sampled at the status period (the plant's step).
+        velocity_filter_hz: > 0: the controller estimates the joint velocities itself, a
+            first-order low-pass of the encoders' backward difference with this cut-off [Hz] (as
+            a real Allegro's host driver does: the hand reports positions only); 0: it reads
+            the station's ``allegro.velocity_estimated`` (the plant's exact difference).
+        torque_gain_error: each joint's motor gives ``1 + e`` times the commanded torque, ``e``
+            uniform in [-torque_gain_error, +torque_gain_error], drawn per run from the seed.
+        joint_friction_Nm: [low, high] each joint's Coulomb friction [N m] (smoothed, plus no
+            viscous part beyond the model's damping), uniform per joint and run.
+        pad_friction: [low, high] the friction coefficient of each pad on the barrel, uniform
+            per pad and run (the controller is told the nominal 1.0 through its cones only).
+        pad_modulus_factor: [low, high] each pad's hydroelastic modulus over the nominal 1e6 Pa,
+            log-uniform per pad and run.
+        pen_mass_kg, pen_radius_error_m: [low, high] the true pen's mass [kg] (uniform) and its
+            barrel radius minus ``pen_radius_m`` [m] (uniform), per run.
+        pen_spawn_offset_m: [low, high] how far up its axis the pen starts from where the
+            controller believes it is [m] (uniform per run): its estimate never starts at the truth.
         posture_kp, posture_kd: tracking of the decoded joints within each finger's null space
             (the joint motion that leaves the fingertip in place) [N m/rad, N m s/rad].
         interface: how the controller reaches the station: ``in_process`` (one diagram) or
@@ -81,6 +104,18 @@ class AllegroRobot:
     camera_rate_hz: float = 30.0
     camera_noise_m: float = 1e-4
     camera_time_constant_s: float = 0.1
+    camera_latency_s: list[float] = field(default_factory=lambda: [0.0, 0.0])
+    camera_dropout: float = 0.0
+    encoder_noise_rad: float = 0.0
+    encoder_resolution_rad: float = 0.0
+    velocity_filter_hz: float = 0.0
+    torque_gain_error: float = 0.0
+    joint_friction_Nm: list[float] = field(default_factory=lambda: [0.0, 0.0])
+    pad_friction: list[float] = field(default_factory=lambda: [1.0, 1.0])
+    pad_modulus_factor: list[float] = field(default_factory=lambda: [1.0, 1.0])
+    pen_mass_kg: list[float] = field(default_factory=lambda: [0.015, 0.015])
+    pen_radius_error_m: list[float] = field(default_factory=lambda: [0.0, 0.0])
+    pen_spawn_offset_m: list[float] = field(default_factory=lambda: [0.0, 0.0])
     posture_kp: float = 0.2
     posture_kd: float = 0.005
     interface: str = "in_process"
@@ -110,6 +145,7 @@ class AllegroRobot:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise UserError(f"{where}.{name} must be non-negative, got {v!r}")
+        self._validate_real(where)
         band = self.pen_force_band_N
         if not (len(band) == 2 and all(math.isfinite(b) for b in band) and 0 <= band[0] < self.pen_force_N < band[1]):
             raise UserError(f"{where}.pen_force_band_N must be [low, high] around pen_force_N, got {band}")
@@ -118,6 +154,47 @@ class AllegroRobot:
             self.decode_settings(seed=0)  # samples, iterations (named alike here and there)
         except UserError as e:  # with the scenario and the section, as the other keys' errors
             raise UserError(f"{where}.{e}") from None
+
+    def _validate_real(self, where: str) -> None:
+        """The sensing and randomisation keys (see the class doc): sensible levels, ranges [low, high]."""
+        ranges = {"camera_latency_s": (0.0, 1.0), "joint_friction_Nm": (0.0, self.effort_limit),
+                  "pad_friction": (0.05, 2.0), "pad_modulus_factor": (0.01, 100.0), "pen_mass_kg": (0.001, 0.2),
+                  "pen_radius_error_m": (-0.002, 0.002), "pen_spawn_offset_m": (0.0, 0.005)}
+        for name, (low, high) in ranges.items():
+            r = getattr(self, name)
+            if not (isinstance(r, (list, tuple)) and len(r) == 2
+                    and all(isinstance(v, (int, float)) and math.isfinite(v) for v in r)):
+                raise UserError(f"{where}.{name} must be a range [low, high], got {r!r}")
+            if r[0] > r[1]:
+                raise UserError(f"{where}.{name} is reversed: [{r[0]:g}, {r[1]:g}] (low above high)")
+            if r[0] < low or r[1] > high:
+                raise UserError(f"{where}.{name} must lie within [{low:g}, {high:g}], got [{r[0]:g}, {r[1]:g}]")
+        if not (isinstance(self.camera_dropout, (int, float)) and 0 <= self.camera_dropout < 1):
+            raise UserError(f"{where}.camera_dropout must be a probability in [0, 1), got {self.camera_dropout!r}")
+        if not (isinstance(self.torque_gain_error, (int, float)) and 0 <= self.torque_gain_error < 0.5):
+            raise UserError(f"{where}.torque_gain_error must be in [0, 0.5), got {self.torque_gain_error!r}")
+        for name in ("encoder_noise_rad", "encoder_resolution_rad", "velocity_filter_hz"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise UserError(f"{where}.{name} must be non-negative, got {v!r}")
+        if self.encoder_noise_rad > 0.01 or self.encoder_resolution_rad > 0.01:
+            raise UserError(f"{where}.encoder_noise_rad and encoder_resolution_rad must be at most 0.01 rad, got "
+                            f"{self.encoder_noise_rad!r}, {self.encoder_resolution_rad!r}")
+
+    def check_run(self, *, time_step: float, end_time: float, where: str = "robot") -> None:
+        """Raise :class:`UserError` for sensing the run cannot have: a camera latency longer than
+        the run, a camera faster than the status period or a velocity filter above its Nyquist rate."""
+        if self.pen != "physical" or self.camera_rate_hz <= 0:
+            return
+        if self.camera_latency_s[1] >= end_time:
+            raise UserError(f"{where}.camera_latency_s ({self.camera_latency_s[1]:g} s) is longer than the run "
+                            f"({end_time:g} s)")
+        if self.camera_rate_hz * time_step > 1.0 + 1e-9:
+            raise UserError(f"{where}.camera_rate_hz ({self.camera_rate_hz:g}) is faster than the status period "
+                            f"({time_step:g} s)")
+        if self.velocity_filter_hz * 2.0 * time_step > 1.0:
+            raise UserError(f"{where}.velocity_filter_hz ({self.velocity_filter_hz:g}) is above the status rate's "
+                            f"Nyquist frequency ({0.5 / time_step:g} Hz)")
 
     def decode_settings(self, *, seed: int) -> DecodeSettings:
         """The decode settings of this section (raises :class:`UserError` for bad ones)."""

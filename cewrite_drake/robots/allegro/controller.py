@@ -12,8 +12,9 @@ tracker give, and commands the joint torques.
   kd [1/s], mass-matrix scaled, gravity compensated, the spline's acceleration as feedforward).
 
 Input ports (station ports of the same names): ``allegro.position_measured`` (16) [rad],
-``allegro.velocity_estimated`` (16) [rad/s], and with the physical pen and a camera
-``pen_tracker.pose`` (6).
+``allegro.velocity_estimated`` (16) [rad/s] (not with the physical pen's ``velocity_filter_hz``
+> 0: it then differentiates and filters the encoders itself), and with the physical pen and a
+camera ``pen_tracker.pose`` (7: the newest frame's capture time [s], tip [m], unit axis).
 Output ports: ``allegro.torque`` (16) [N m] (the station's command input); ``desired_state``
 (32) [q_ref; qdot_ref]; physical pen: ``pad_forces`` (9) [N], ``pen_estimate`` (6).
 """
@@ -92,7 +93,8 @@ def _physical(builder, model, n, plan, section, *, period):
         p_VTip=hand.p_VP, R_V0=R_V0, pad_radius=PAD_RADIUS, pen_mass=PEN_MASS, com_s=PEN_COM_S, q_ring=RING_JOINTS,
         period=period, section=section))
     builder.ExportInput(controller.GetInputPort("q"), STATUS_INPUTS[0])
-    builder.ExportInput(controller.GetInputPort("v"), STATUS_INPUTS[1])
+    if controller.HasInputPort("v"):  # else it estimates the velocities itself (velocity_filter_hz)
+        builder.ExportInput(controller.GetInputPort("v"), STATUS_INPUTS[1])
     for name, port in (("q_ref", q_ref), ("v_ref", v_ref), ("K", K), ("D", D)):
         builder.Connect(port, controller.GetInputPort(name))
     if controller.HasInputPort("pen_camera"):

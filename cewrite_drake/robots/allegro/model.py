@@ -10,12 +10,13 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.math import RigidTransform, RollPitchYaw
-from pydrake.multibody.plant import MultibodyPlant
+from pydrake.geometry import ProximityProperties, RoleAssign
+from pydrake.multibody.plant import CoulombFriction, MultibodyPlant
 
 from pydrake.multibody.parsing import Parser
 
 from ..models import add_package, add_welded_model, models_dir
-from .grasp import PEN_RADIUS
+from .grasp import PEN_MASS, PEN_RADIUS
 
 HAND_URL = "package://cewrite_drake/allegro/allegro_hand_right.urdf"
 TABLE_URL = "package://cewrite_drake/allegro/writing_table.sdf"
@@ -52,6 +53,23 @@ def add_hand(plant, *, X_WH=None):
     return model
 
 
+def set_contact(scene_graph, plant, body, *, friction: float | None = None, modulus_Pa: float | None = None,
+                named: str = ""):
+    """Replace the friction coefficient (static = dynamic) and/or the hydroelastic modulus [Pa]
+    of the collision geometries of ``body`` (those whose name ends with ``named``) in
+    ``scene_graph`` (before the diagram is built)."""
+    inspector = scene_graph.model_inspector()
+    for geometry in plant.GetCollisionGeometriesForBody(body):
+        if not inspector.GetName(geometry).endswith(named):
+            continue
+        props = ProximityProperties(inspector.GetProximityProperties(geometry))
+        if friction is not None:
+            props.UpdateProperty("material", "coulomb_friction", CoulombFriction(friction, friction))
+        if modulus_Pa is not None:
+            props.UpdateProperty("hydroelastic", "hydroelastic_modulus", float(modulus_Pa))
+        scene_graph.AssignRole(plant.get_source_id(), geometry, props, RoleAssign.kReplace)
+
+
 def hand_plant(*, X_WH=None):
     """A finalised continuous MultibodyPlant of the hand alone (kinematics, figures, tests)."""
     plant = MultibodyPlant(0.0)
@@ -65,16 +83,25 @@ def add_table(plant, *, X_WT):
     return add_welded_model(plant, TABLE_URL, "table_top", X_WT)
 
 
-def add_pen(plant, *, radius: float = PEN_RADIUS, X_WPen=None):
+def add_pen(plant, *, radius: float = PEN_RADIUS, X_WPen=None, mass: float = PEN_MASS):
     """Parse the pen into ``plant`` as a free body (no weld, no joint), its barrel ``radius`` [m]
-    (the file's 4 mm replaced), its default pose X_WPen; returns its model instance."""
+    (the file's 4 mm replaced), its ``mass`` [kg] (the file's 15 g and its inertia scaled alike),
+    its default pose X_WPen; returns its model instance."""
     parser = Parser(plant)
     add_package(parser)
     text = (models_dir() / "allegro" / "pen.sdf").read_text()
     barrel = f"<radius>{PEN_RADIUS:g}</radius>"
     if text.count(barrel) != 2:
         raise ValueError("pen.sdf: expected the barrel radius in its visual and its collision")
-    (pen,) = parser.AddModelsFromString(text.replace(barrel, f"<radius>{float(radius)!r}</radius>"), "sdf")
+    text = text.replace(barrel, f"<radius>{float(radius)!r}</radius>")
+    if mass != PEN_MASS:
+        s = float(mass) / PEN_MASS
+        inertia = "<ixx>2.456e-5</ixx><iyy>2.456e-5</iyy><izz>1.2e-7</izz>"
+        if text.count(inertia) != 1 or text.count(f"<mass>{PEN_MASS:g}</mass>") != 1:
+            raise ValueError("pen.sdf: expected its mass and inertia as written")
+        text = text.replace(inertia, f"<ixx>{2.456e-5 * s!r}</ixx><iyy>{2.456e-5 * s!r}</iyy><izz>{1.2e-7 * s!r}</izz>")
+        text = text.replace(f"<mass>{PEN_MASS:g}</mass>", f"<mass>{float(mass)!r}</mass>")
+    (pen,) = parser.AddModelsFromString(text, "sdf")
     if X_WPen is not None:
         plant.SetDefaultFloatingBaseBodyPose(plant.GetBodyByName(PEN_BODY, pen), X_WPen)
     return pen

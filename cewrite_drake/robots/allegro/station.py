@@ -10,10 +10,10 @@ under ``truth.`` (the port contract, ``docs/ports.md``):
 port                            size  meaning
 ============================== ===== ==========================================================
 ``allegro.torque`` (input)       16   the joint torque command [N m]
-``allegro.position_measured``    16   the joint encoders [rad]
+``allegro.position_measured``    16   the joint encoders [rad] (with ``encoder_noise_rad`` / ``encoder_resolution_rad``: noisy, in steps)
 ``allegro.velocity_estimated``   16   the driver's difference of the encoders at the plant's step [rad/s]
 ``allegro.torque_commanded``     16   the command after the hand's torque limit [N m]
-``pen_tracker.pose``              6   (physical pen, camera on) the tracked tip [m] and unit axis
+``pen_tracker.pose``              7   (physical pen, camera on) the newest delivered frame: its capture time [s] (-1: none yet), the tracked tip [m] and unit axis
 ``sim.applied_spatial_force``         the plant's input: pushes (simulation only)
 ``sim.applied_generalized_force`` 16  the plant's input: your disturbances (simulation only)
 ``truth.state``                  32   the plant's [q; v] of the hand
@@ -41,15 +41,18 @@ from pydrake.common import RandomDistribution
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import AddMultibodyPlant
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import Demultiplexer, DiscreteDerivative, RandomSource, Saturation
+from pydrake.systems.primitives import (Adder, Demultiplexer, DiscreteDerivative, Gain, Multiplexer, RandomSource,
+                                        Saturation)
 
 from ..base import Station
+from ..plant_errors import JointFriction, stable_smoothing_velocity
 from .config import AllegroRobot
 from .decoding import AllegroPlan
 from .grasp import PEN_LENGTH, tripod_geometry
 from .kinematics import TRIPOD_TIPS
-from .model import PEN_BODY, add_hand, add_pen, add_table
-from .systems import GraspContacts, PadSlip, PenCamera, PhysicalPen, VirtualFramePen
+from .hand_errors import HandErrors, JointEncoders, PenTracker, draw_hand_errors
+from .model import PEN_BODY, add_hand, add_pen, add_table, set_contact
+from .systems import GraspContacts, PadSlip, PhysicalPen, VirtualFramePen
 
 
 @dataclass
@@ -61,20 +64,26 @@ class AllegroModels:
     pen: object | None = None
 
 
-def pen_spawn_pose(plan: AllegroPlan) -> RigidTransform:
-    """X_WPen of the grasp the plan is made for (the pen's tip at the grasp's tip, its axis tilted)."""
+def pen_spawn_pose(plan: AllegroPlan, offset_m: float = 0.0) -> RigidTransform:
+    """X_WPen of the grasp the plan is made for (the pen's tip at the grasp's tip, its axis
+    tilted), moved ``offset_m`` [m] up its axis."""
     geometry = tripod_geometry(plan.hand.pen_tip0, radius=plan.pen_radius_m)
-    return RigidTransform(RotationMatrix(geometry.R_WPn), geometry.p_WTip)
+    return RigidTransform(RotationMatrix(geometry.R_WPn), geometry.p_WTip + offset_m * geometry.axis)
 
 
-def add_models(plant, plan: AllegroPlan) -> AllegroModels:
+def add_models(plant, plan: AllegroPlan, errors: HandErrors | None = None) -> AllegroModels:
     """Add the hand and the table (paper at the grasp's pen tip) to an unfinalized ``plant``, and
-    for the physical pen the pen, a free body resting in the grasp; returns the model instances."""
+    for the physical pen the pen, a free body resting in the grasp (the true pen of ``errors``:
+    its radius, mass and place up its axis; None: the nominal one); returns the model instances."""
     hand = plan.hand
     models = AllegroModels(hand=add_hand(plant),
                            table=add_table(plant, X_WT=RigidTransform([*hand.pen_tip0[:2], hand.table_height])))
     if plan.pen == "physical":
-        models.pen = add_pen(plant, radius=plan.pen_radius_m, X_WPen=pen_spawn_pose(plan))
+        if errors is None:
+            models.pen = add_pen(plant, radius=plan.pen_radius_m, X_WPen=pen_spawn_pose(plan))
+        else:
+            models.pen = add_pen(plant, radius=errors.pen_radius_m, mass=errors.pen_mass_kg,
+                                 X_WPen=pen_spawn_pose(plan, errors.pen_spawn_offset_m))
     return models
 
 
@@ -82,26 +91,60 @@ def _geometries(plant, body):
     return plant.GetCollisionGeometriesForBody(body)
 
 
-def make_station(plant_config, plan: AllegroPlan, section: AllegroRobot) -> Station:
-    """The Allegro station of a scenario (see the module doc for its ports)."""
+def make_station(plant_config, plan: AllegroPlan, section: AllegroRobot, *, seed: int = 0) -> Station:
+    """The Allegro station of a scenario (see the module doc for its ports); ``seed``: the
+    scenario's simulation seed, from which the true hand is drawn (:func:`~.hand_errors.draw_hand_errors`)."""
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(plant_config, builder)
     plant.set_name("plant")
     scene_graph.set_name("scene_graph")
-    models = add_models(plant, plan)
-    plant.Finalize()
+    errors = draw_hand_errors(section, seed, len(plan.hand.joint_names))
+    models = add_models(plant, plan, errors)
     hand, model = plan.hand, models.hand
+    if plan.pen == "physical":
+        pen_body = plant.GetBodyByName(PEN_BODY, models.pen)
+        # Drake combines two friction coefficients as 2 a b / (a + b): the barrel gets the largest
+        # drawn, b, and each pad a = m b / (2 b - m), so that each pad-barrel pair has its drawn m.
+        b = max(errors.pad_friction)
+        for tip, m, modulus in zip(TRIPOD_TIPS, errors.pad_friction, errors.pad_modulus_Pa):
+            set_contact(scene_graph, plant, plant.GetBodyByName(tip, model), friction=m * b / (2.0 * b - m),
+                        modulus_Pa=modulus)
+        set_contact(scene_graph, plant, pen_body, friction=b, named="barrel")
+    plant.Finalize()
     n = plant.num_positions(model)
     state = plant.get_state_output_port(model)
 
-    # The driver: the torque bound, the encoders and their difference (the hand reports no velocity sensor).
+    # The driver: the torque bound, the motors (gain error, joint friction), the encoders.
     limit = builder.AddNamedSystem(
         "effort_limit", Saturation(np.full(n, -section.effort_limit), np.full(n, section.effort_limit)))
     builder.ExportInput(limit.get_input_port(), "allegro.torque")
-    builder.Connect(limit.get_output_port(), plant.get_actuation_input_port(model))
-    encoders = builder.AddNamedSystem("encoders", Demultiplexer(output_ports_sizes=[n, n]))
-    builder.Connect(state, encoders.get_input_port())
-    q_meas = encoders.get_output_port(0)
+    motors = builder.AddNamedSystem("motor_gain", Gain(np.asarray(errors.torque_gain)))
+    builder.Connect(limit.get_output_port(), motors.get_input_port())
+    if max(errors.joint_coulomb_Nm) > 0:
+        M = plant.CalcMassMatrix(plant.CreateDefaultContext())
+        M_jj = plant.GetVelocitiesFromArray(model, np.diag(M))
+        coulomb = np.asarray(errors.joint_coulomb_Nm)
+        friction = builder.AddNamedSystem("joint_friction", JointFriction(
+            coulomb, stable_smoothing_velocity(coulomb, M_jj, plant.time_step())))
+        builder.Connect(state, friction.GetInputPort("state"))
+        applied = builder.AddNamedSystem("applied_torque", Adder(2, n))
+        builder.Connect(motors.get_output_port(), applied.get_input_port(0))
+        builder.Connect(friction.GetOutputPort("friction_torque"), applied.get_input_port(1))
+        builder.Connect(applied.get_output_port(), plant.get_actuation_input_port(model))
+    else:
+        builder.Connect(motors.get_output_port(), plant.get_actuation_input_port(model))
+    if section.encoder_noise_rad > 0 or section.encoder_resolution_rad > 0:
+        encoders = builder.AddNamedSystem("encoders", JointEncoders(
+            n, noise_rad=section.encoder_noise_rad, resolution_rad=section.encoder_resolution_rad))
+        builder.Connect(state, encoders.state_port)
+        noise = builder.AddNamedSystem("encoder_noise", RandomSource(RandomDistribution.kGaussian, n, plant.time_step()))
+        builder.Connect(noise.get_output_port(), encoders.noise_port)
+        q_meas = encoders.position_port
+    else:
+        encoders = builder.AddNamedSystem("encoders", Demultiplexer(output_ports_sizes=[n, n]))
+        builder.Connect(state, encoders.get_input_port())
+        q_meas = encoders.get_output_port(0)
+    # The driver's difference of the encoders (the hand reports no velocity sensor).
     velocity = builder.AddNamedSystem("velocity_estimate", DiscreteDerivative(n, plant.time_step(), True))
     builder.Connect(q_meas, velocity.get_input_port())
     builder.ExportOutput(q_meas, "allegro.position_measured")
@@ -111,16 +154,20 @@ def make_station(plant_config, plan: AllegroPlan, section: AllegroRobot) -> Stat
     builder.ExportInput(plant.get_applied_generalized_force_input_port(), "sim.applied_generalized_force")
 
     if plan.pen == "physical":
-        pen_body = plant.GetBodyByName(PEN_BODY, models.pen)
         if section.camera_rate_hz > 0:
-            camera = builder.AddNamedSystem("pen_camera", PenCamera(
+            camera = builder.AddNamedSystem("pen_tracker", PenTracker(
                 pen_body.index(), rate=section.camera_rate_hz, noise_m=section.camera_noise_m,
-                X_WPen0=pen_spawn_pose(plan)))
-            noise = builder.AddNamedSystem("pen_camera_noise", RandomSource(RandomDistribution.kGaussian, 6,
-                                                                            1.0 / section.camera_rate_hz))
-            builder.Connect(noise.get_output_port(), camera.noise_port)
+                latency=section.camera_latency_s, dropout=section.camera_dropout, period=plant.time_step()))
+            gaussian = builder.AddNamedSystem("pen_tracker_noise", RandomSource(RandomDistribution.kGaussian, 6,
+                                                                                plant.time_step()))
+            uniform = builder.AddNamedSystem("pen_tracker_draws", RandomSource(RandomDistribution.kUniform, 2,
+                                                                               plant.time_step()))
+            draws = builder.AddNamedSystem("pen_tracker_noise_mux", Multiplexer([6, 2]))
+            builder.Connect(gaussian.get_output_port(), draws.get_input_port(0))
+            builder.Connect(uniform.get_output_port(), draws.get_input_port(1))
+            builder.Connect(draws.get_output_port(), camera.noise_port)
             builder.Connect(plant.get_body_poses_output_port(), camera.GetInputPort("body_poses"))
-            builder.ExportOutput(camera.reading_port, "pen_tracker.pose")
+            builder.ExportOutput(camera.frame_port, "pen_tracker.pose")
         pen = builder.AddNamedSystem("pen", PhysicalPen(pen_body.index(), hand.fk, n))
         builder.Connect(plant.get_body_poses_output_port(), pen.GetInputPort("body_poses"))
         builder.Connect(state, pen.state_port)
@@ -142,7 +189,7 @@ def make_station(plant_config, plan: AllegroPlan, section: AllegroRobot) -> Stat
         builder.ExportOutput(contacts.forces_port, "truth.contact_forces")
         builder.ExportOutput(slip.slip_port, "truth.pad_slip")
         push_points = [(pen_body.index(), np.zeros(3))]  # at the writing point, as the KUKA's
-        info = {"pen_length_m": PEN_LENGTH, "tool_mass_kg": plan.tool_mass_kg}
+        info = {"pen_length_m": PEN_LENGTH, "tool_mass_kg": plan.tool_mass_kg, "hand_errors": errors.as_dict()}
     else:
         pen = builder.AddNamedSystem("pen", VirtualFramePen(hand.kappa))
         builder.Connect(state, pen.state_port)

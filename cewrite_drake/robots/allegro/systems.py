@@ -4,7 +4,6 @@
   distances) from the plant's state, by the batched kinematics of :mod:`.kinematics`.
 * :class:`ObjectImpedanceController`: the physical pen's controller (virtual-frame impedance
   with the letter's K_t, D_t, grasp-map force distribution, internal squeeze, null-space posture).
-* :class:`PenCamera`: a camera's noisy, low-rate reading of the pen's tip and axis.
 * :class:`PhysicalPen`: the pen body's tip and its pose in the virtual frame (slip).
 * :class:`GraspContacts`: the pads' and the paper's forces on the pen from the contact results.
 * :class:`PadSlip`: the sliding (not rolling) of the pen over each pad, integrated from the bodies' motion.
@@ -252,22 +251,34 @@ class ObjectImpedanceController(LeafSystem):
         self._R_V0 = np.asarray(R_V0, dtype=float)  # V at the grasp
         self._pad_radius = float(pad_radius)
         self._pen_mass = float(pen_mass)
+        self._period = float(period)
         self._com_s = float(com_s)
         self._ring = np.asarray(q_ring, dtype=int)
-        self._period = float(period)
         self._g = section
         self._columns = []  # per finger: the joints that move its pad (from the model's Jacobian sparsity)
         self._q_port = self.DeclareVectorInputPort("q", n)
-        self._v_port = self.DeclareVectorInputPort("v", n)
+        # The joint velocities: the station's (``v``), or the controller's own low-pass of the
+        # encoders' backward difference (a real Allegro reports positions only).
+        fc = section.velocity_filter_hz
+        self._v_alpha = 1.0 - math.exp(-2.0 * math.pi * fc * self._period) if fc > 0 else 0.0
+        self._v_port = self.DeclareVectorInputPort("v", n) if fc <= 0 else None
         self._q_ref_port = self.DeclareVectorInputPort("q_ref", n)
         self._v_ref_port = self.DeclareVectorInputPort("v_ref", n)
         self._K_port = self.DeclareVectorInputPort("K", 4)
         self._D_port = self.DeclareVectorInputPort("D", 4)
-        # The camera's correction: each step the estimate moves h / tau of the way to the last
-        # camera reading (a complementary filter: rolling kinematics at high, vision at low rates).
+        # The tracker's correction: each new frame moves the estimate the share 1 - exp(-1 / (rate
+        # tau)) of the way from what it was at the frame's capture time to the frame (a
+        # complementary filter: rolling kinematics at high, vision at low rates; the latency is
+        # undone from a history of the estimate, the correction applied to the whole history).
         tau = section.camera_time_constant_s if section.camera_rate_hz > 0 else 0.0
-        self._blend = self._period / tau if tau > 0 else 0.0
-        self._camera_port = self.DeclareVectorInputPort("pen_camera", 6) if self._blend > 0 else None
+        self._blend = 1.0 - math.exp(-1.0 / (section.camera_rate_hz * tau)) if tau > 0 else 0.0
+        self._camera_port = self.DeclareVectorInputPort("pen_camera", 7) if self._blend > 0 else None
+        latest = section.camera_latency_s[1] if self._blend > 0 else 0.0
+        self._L = int(math.ceil(latest / self._period)) + 3  # estimates kept: the longest latency and a tick
+        # [the last fused frame's capture time; L x (tip (3), axis (3)), newest first]
+        self._history = self.DeclareDiscreteState(np.concatenate(
+            [[-1.0], np.tile(np.concatenate([X_WPen0.translation(), X_WPen0.rotation().matrix()[:, 2]]), self._L)]))
+        self._velocity = self.DeclareDiscreteState(2 * n)  # [v_hat (n); q at the last tick (n)]
         ctx = controller_plant.CreateDefaultContext()
         for f in self._frames:
             J = controller_plant.CalcJacobianTranslationalVelocity(ctx, JacobianWrtVariable.kV, f, np.zeros(3),
@@ -290,7 +301,7 @@ class ObjectImpedanceController(LeafSystem):
         self._pads_entry = self.DeclareCacheEntry(
             description="pad centres, spatial Jacobians, angular and linear velocities at the measured q, v",
             value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(()), calc=self._CalcPads),
-            prerequisites_of_calc={self._contexts_entry.ticket(), self.input_port_ticket(self._v_port.get_index())},
+            prerequisites_of_calc={self._contexts_entry.ticket(), self._velocity_ticket()},
         )
         # The no-slip twist of the estimated pen: read by the estimate's update and by the command alike.
         self._rolling_entry = self.DeclareCacheEntry(
@@ -299,7 +310,8 @@ class ObjectImpedanceController(LeafSystem):
             prerequisites_of_calc={self._pads_entry.ticket(), self.discrete_state_ticket(self._estimate)},
         )
         tickets = {self.input_port_ticket(p.get_index()) for p in
-                   (self._q_port, self._v_port, self._q_ref_port, self._v_ref_port, self._K_port, self._D_port)}
+                   (self._q_port, self._q_ref_port, self._v_ref_port, self._K_port, self._D_port)}
+        tickets.add(self._velocity_ticket())
         tickets.update({self._pads_entry.ticket(), self._rolling_entry.ticket()})
         tickets.add(self.discrete_state_ticket(self._estimate))
         self._command_entry = self.DeclareCacheEntry(
@@ -312,13 +324,34 @@ class ObjectImpedanceController(LeafSystem):
         self.pen_estimate_port = self.DeclareVectorOutputPort(
             "pen_estimate", 6, self.CalcPenEstimate, prerequisites_of_calc={self.discrete_state_ticket(self._estimate)})
 
+    def _velocity_ticket(self):
+        if self._v_port is not None:
+            return self.input_port_ticket(self._v_port.get_index())
+        return self.discrete_state_ticket(self._velocity)
+
+    def velocity(self, context) -> np.ndarray:
+        """(n,) the joint velocities the controller uses [rad/s]: the ``v`` input, or its own
+        filter's value at this tick, ``v_hat + alpha ((q - q_last) / h - v_hat)``."""
+        if self._v_port is not None:
+            return self._v_port.Eval(context)
+        x = context.get_discrete_state(self._velocity).get_value()
+        n = self._n
+        if not self._started(context):
+            return np.zeros(n)
+        v_hat, q_last = x[:n], x[n:]
+        return v_hat + self._v_alpha * ((self._q_port.Eval(context) - q_last) / self._period - v_hat)
+
+    def _started(self, context) -> bool:
+        """Has the controller ticked before (its last q known)?"""
+        return context.get_time() > 0.5 * self._period
+
     def _CalcContexts(self, context, value):
         at_q, at_ref = value.get_mutable_value()
         self._plant.SetPositions(at_q, self._q_port.Eval(context))
         self._plant.SetPositions(at_ref, self._q_ref_port.Eval(context))
 
     def _CalcPads(self, context, value):
-        value.set_value(self._pads(self._contexts_entry.Eval(context)[0], self._v_port.Eval(context)))
+        value.set_value(self._pads(self._contexts_entry.Eval(context)[0], self.velocity(context)))
 
     def _CalcRolling(self, context, value):
         tip, R = self._unpack(context.get_discrete_state(self._estimate).get_value())
@@ -362,25 +395,48 @@ class ObjectImpedanceController(LeafSystem):
         U, _, Vt = np.linalg.svd(R)  # stay a rotation
         return np.concatenate([tip + v_tip * self._period, (U @ Vt).reshape(-1)])
 
-    def corrected(self, x, reading) -> np.ndarray:
-        """The estimate ``x`` (12,) moved ``h / tau`` of the way towards a camera ``reading`` (6,):
-        the tip [m] and the axis (unit) of the pen (the axis by a rotation about their cross product)."""
-        tip, R = self._unpack(x)
-        a = self._blend
-        tip = tip + a * (np.asarray(reading[:3]) - tip)
-        z, z_m = R[:, 2], np.asarray(reading[3:]) / np.linalg.norm(reading[3:])
-        w = cross(z, z_m)  # |w| = sin(angle between them), about the axis that turns z to z_m
-        R = _exp_so3(a * w) @ R
-        return np.concatenate([tip, R.reshape(-1)])
-
     def UpdateEstimate(self, context, discrete_state):
         x = context.get_discrete_state(self._estimate).get_value()
-        x = self.estimate_step(x, self._q_port.Eval(context), self._v_port.Eval(context),
-                               pads=self._pads_entry.Eval(context), rolling=self._rolling_entry.Eval(context))
+        q, v = self._q_port.Eval(context), self.velocity(context)
+        x = self.estimate_step(x, q, v, pads=self._pads_entry.Eval(context), rolling=self._rolling_entry.Eval(context))
+        history = context.get_discrete_state(self._history).get_value().copy()
+        # newest first: the estimate at this tick's end (the time t + h)
+        history[7:] = history[1:-6]
+        history[1:4], history[4:7] = x[:3], x[3:].reshape(3, 3)[:, 2]
         if self._camera_port is not None:
-            x = self.corrected(x, self._camera_port.Eval(context))
+            x, history = self.fused(x, history, self._camera_port.Eval(context), context.get_time() + self._period)
         discrete_state.set_value(self._estimate, x)
+        discrete_state.set_value(self._history, history)
+        discrete_state.set_value(self._velocity, np.concatenate([v, q]))
         return EventStatus.Succeeded()
+
+    def fused(self, x, history, frame, t_next: float):
+        """The estimate ``x`` (12,) and its ``history`` (1 + 6 L) with a tracker ``frame`` (7,)
+        fused if it is new: the frame's capture time s picks the estimate of that time (the
+        history's entry ``round((t_next - s) / h)``, t_next the time the newest entry is for);
+        the tip moves the share :attr:`_blend` of the way from it to the frame's tip, the axis
+        turns that share of the way towards the frame's, and the whole history with them (a
+        later frame then sees the corrected past, not the same error again). A frame older than
+        the history is dropped."""
+        s = float(frame[0])
+        if s <= history[0]:
+            return x, history
+        history = history.copy()
+        history[0] = s
+        j = int(round((t_next - s) / self._period))
+        if j >= self._L:
+            return x, history
+        past = history[1 + 6 * j:7 + 6 * j]
+        a = self._blend
+        d_tip = a * (np.asarray(frame[1:4]) - past[:3])
+        z_m = np.asarray(frame[4:7]) / np.linalg.norm(frame[4:7])
+        R_c = _exp_so3(a * cross(past[3:], z_m))
+        tip, R = self._unpack(x)
+        x = np.concatenate([tip + d_tip, (R_c @ R).reshape(-1)])
+        entries = history[1:].reshape(self._L, 6)
+        entries[:, :3] += d_tip
+        entries[:, 3:] = entries[:, 3:] @ R_c.T
+        return x, history
 
     def command(self, x, q, v, q_ref, v_ref, K, D, contexts=None, pads=None, rolling=None):
         """(tau (16,) [N m], pad forces (3, 3) [N]) for the pen estimate ``x`` (12,) and the inputs
@@ -436,7 +492,7 @@ class ObjectImpedanceController(LeafSystem):
 
     def _CalcCommand(self, context, value):
         tau, f = self.command(context.get_discrete_state(self._estimate).get_value(), self._q_port.Eval(context),
-                              self._v_port.Eval(context), self._q_ref_port.Eval(context),
+                              self.velocity(context), self._q_ref_port.Eval(context),
                               self._v_ref_port.Eval(context), self._K_port.Eval(context), self._D_port.Eval(context),
                               contexts=self._contexts_entry.Eval(context), pads=self._pads_entry.Eval(context),
                               rolling=self._rolling_entry.Eval(context))
@@ -451,35 +507,6 @@ class ObjectImpedanceController(LeafSystem):
     def CalcPenEstimate(self, context, output):
         tip, R = self._unpack(context.get_discrete_state(self._estimate).get_value())
         output.SetFromVector(np.concatenate([tip, R[:, 2]]))
-
-
-class PenCamera(LeafSystem):
-    """A camera tracking the pen: its tip and axis at ``rate`` frames per second with Gaussian
-    noise (``noise_m`` on each coordinate of the tip, ``noise_m / 0.07`` on the axis: a marker
-    70 mm up the pen), held between frames (the controller sees the last frame).
-
-    Input ports: ``body_poses`` (the plant's), ``noise`` (6) unit Gaussians (Drake's
-    ``RandomSource`` at the frame rate, seeded per Context).
-    Output port: ``reading`` (6): tip [m], unit axis. Discrete state: the last reading.
-    """
-
-    def __init__(self, pen_body_index, *, rate: float, noise_m: float, X_WPen0):
-        super().__init__()
-        self._pen = int(pen_body_index)
-        self._noise = np.concatenate([np.full(3, float(noise_m)), np.full(3, float(noise_m) / 0.07)])
-        self._poses_port = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
-        self.noise_port = self.DeclareVectorInputPort("noise", 6)
-        x0 = np.concatenate([X_WPen0.translation(), X_WPen0.rotation().matrix()[:, 2]])
-        self._reading = self.DeclareDiscreteState(x0)
-        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / float(rate), 0.0, self.Capture)
-        self.reading_port = self.DeclareStateOutputPort("reading", self._reading)
-
-    def Capture(self, context, discrete_state):
-        X = self._poses_port.Eval(context)[self._pen]
-        x = np.concatenate([X.translation(), X.rotation().matrix()[:, 2]]) + self._noise * self.noise_port.Eval(context)
-        x[3:] /= np.linalg.norm(x[3:])
-        discrete_state.set_value(self._reading, x)
-        return EventStatus.Succeeded()
 
 
 class PhysicalPen(LeafSystem):
