@@ -165,7 +165,7 @@ def test_the_physical_pen_controller_reads_status_and_tracker_ports_only(physica
     station, controller = built.station.diagram, built.controller
     assert {controller.get_input_port(i).get_name() for i in range(controller.num_input_ports())} == {
         "allegro.position_measured", "allegro.velocity_estimated", "pen_tracker.pose"}
-    assert station.GetOutputPort("pen_tracker.pose").size() == 6
+    assert station.GetOutputPort("pen_tracker.pose").size() == 7
     assert truth_paths(built.diagram, controller, station) == []
     assert {"truth.pen_in_grasp", "truth.contact_forces", "truth.pad_slip"} <= {
         station.get_output_port(i).get_name() for i in range(station.num_output_ports())}
@@ -374,6 +374,23 @@ def test_forces_in_cones_is_the_nearest_feasible_split_by_an_independent_solver(
     assert solved >= 20
 
 
+def test_one_cone_program_reused_gives_what_a_fresh_one_gives(rng):
+    """The controller's preallocated ConeProgram, re-used over random grasps, cones and tasks in
+    any order, returns what a program built for each call returns (no call leaks into the next)."""
+    program = grasp.ConeProgram(3, 3)
+    for _ in range(30):
+        _, normals, G, N = _random_grasp(rng)
+        f0 = -1.5 * normals + rng.normal(size=(3, 3)) * 0.8
+        task = rng.normal(size=(3, 3)) * 0.5 if rng.uniform() < 0.5 else None
+        mu = rng.uniform(0.3, 1.0)
+        got, fresh = program.solve(f0, normals, N, mu, 5.0, task=task), grasp.ConeProgram(3, 3).solve(
+            f0, normals, N, mu, 5.0, task=task)
+        assert (got is None) == (fresh is None)
+        if got is not None:
+            np.testing.assert_allclose(got[0], fresh[0], atol=1e-7)
+            assert abs(got[1] - fresh[1]) < 1e-7
+
+
 def test_forces_in_cones_finds_the_largest_share_of_a_task(rng):
     """With a task, the share a is the largest the cones allow: the plain problem (no task
     variable) is feasible at a and not at a + 0.02 (a fine check by the same solver)."""
@@ -486,8 +503,8 @@ def test_a_push_that_engages_the_cone_program_gives_the_same_bytes_twice(physica
     makes the controller choose internal forces (forces_in_cones is called), and two runs give
     identical trace bytes."""
     calls = []
-    real = systems.forces_in_cones
-    monkeypatch.setattr(systems, "forces_in_cones", lambda *a, **k: calls.append(1) or real(*a, **k))
+    real = grasp.ConeProgram.solve
+    monkeypatch.setattr(grasp.ConeProgram, "solve", lambda *a, **k: calls.append(1) or real(*a, **k))
     scenario = physical_scenario(physical_files, [Push(window=[0.2, 0.3], direction="fixed", vector=[0.0, 1.0, 0.0],
                                                        magnitude_N=0.5)])
     traces = [run(scenario, end_time=0.3).trace for _ in range(2)]

@@ -187,7 +187,56 @@ def _tangent_basis(n) -> np.ndarray:
     return np.vstack([t1, cross(n, t1)])
 
 
-_SOLVER = ClarabelSolver()
+class ConeProgram:
+    """The program of :func:`forces_in_cones`, built once for ``k`` pads and a ``d``-dimensional
+    internal-force basis and re-used: each call writes the new coefficients into its bindings
+    (``UpdateCoefficients``) and solves it with Drake's Clarabel (no program is built in the
+    controller's loop). A workspace, not state: the result depends only on the call's arguments.
+    """
+
+    def __init__(self, k: int = 3, d: int = 3):
+        self.k, self.d = int(k), int(d)
+        prog = MathematicalProgram()
+        self._z = prog.NewContinuousVariables(self.d + 1, "z")  # z, then the task's share
+        zero = np.zeros((3, self.d + 1))
+        self._cones = [prog.AddLorentzConeConstraint(zero, np.array([1.0, 0.0, 0.0]), self._z) for _ in range(self.k)]
+        self._caps = [prog.AddLinearConstraint(np.zeros((1, self.d + 1)), [-np.inf], [1.0], self._z)
+                      for _ in range(self.k)]
+        self._share = prog.AddBoundingBoxConstraint(0.0, 0.0, self._z[self.d])
+        self._cost = prog.AddQuadraticCost(np.eye(self.d + 1), np.zeros(self.d + 1), self._z, is_convex=True)
+        self._prog = prog
+        self._solver = ClarabelSolver()
+
+    def solve(self, forces, normals, basis, friction: float, max_normal: float, *, task=None,
+              share_weight: float = 1e3) -> tuple[np.ndarray, float] | None:
+        """:func:`forces_in_cones` on this program (same arguments, same result)."""
+        f = np.asarray(forces, dtype=float)
+        n = np.asarray(normals, dtype=float)
+        B = np.asarray(basis, dtype=float)
+        d = self.d
+        if B.shape != (3 * self.k, d) or f.shape != (self.k, 3):
+            raise ValueError(f"expected forces ({self.k}, 3) and a basis ({3 * self.k}, {d}), got {f.shape}, {B.shape}")
+        column = np.zeros((3 * self.k, 1)) if task is None else np.asarray(task, dtype=float).reshape(-1, 1)
+        B = np.hstack([B, column])
+        for i in range(self.k):
+            Bi, T = B[3 * i:3 * i + 3], _tangent_basis(n[i])
+            self._cones[i].evaluator().UpdateCoefficients(
+                np.vstack([-friction * n[i] @ Bi, T @ Bi]), np.concatenate([[-friction * n[i] @ f[i]], T @ f[i]]))
+            self._caps[i].evaluator().UpdateCoefficients((-n[i] @ Bi).reshape(1, -1), [-np.inf],
+                                                          [max_normal + n[i] @ f[i]])
+        Q = np.zeros((d + 1, d + 1))
+        Q[:d, :d] = 2.0 * B[:, :d].T @ B[:, :d]
+        Q[d, d] = 1e-9  # (strictly convex in the share too; it is bounded)
+        b = np.zeros(d + 1)
+        if task is not None:
+            b[d] = -share_weight
+        self._share.evaluator().set_bounds([0.0], [1.0 if task is not None else 0.0])
+        self._cost.evaluator().UpdateCoefficients(Q, b)
+        result = self._solver.Solve(self._prog)
+        if not result.is_success():
+            return None
+        x = result.GetSolution(self._z)
+        return f + (B @ x).reshape(f.shape), (float(x[d]) if task is not None else 1.0)
 
 
 def forces_in_cones(forces, normals, basis, friction: float, max_normal: float, *, task=None,
@@ -202,34 +251,11 @@ def forces_in_cones(forces, normals, basis, friction: float, max_normal: float, 
     cost ``-share_weight a + |basis z|^2``, the weight >> the forces squared): how much of a wrench
     the grasp can transmit.
     The set is an intersection of second-order cones with an affine space, so this is one convex
-    program (Drake's Clarabel, ~0.5 ms for d = 3); the nearest point moves continuously with
+    program (Drake's Clarabel; this builds one :class:`ConeProgram`, the controller re-uses its own); the nearest point moves continuously with
     ``forces``, unlike a squeeze scaled in steps.
 
     Returns ``(forces (k, 3), a)`` (a = 1 without a task), or None.
     """
     f = np.asarray(forces, dtype=float)
-    n = np.asarray(normals, dtype=float)
-    B = np.asarray(basis, dtype=float)
-    d = B.shape[1]
-    if task is not None:  # the share is one more variable, its column the task's forces
-        B = np.hstack([B, np.asarray(task, dtype=float).reshape(-1, 1)])
-    prog = MathematicalProgram()
-    z = prog.NewContinuousVariables(B.shape[1], "z")
-    for i in range(len(f)):
-        Bi, T = B[3 * i:3 * i + 3], _tangent_basis(n[i])
-        # [friction f_n; T f] in the Lorentz cone, f_n = -n . f (inward), f = f_i + B_i z
-        prog.AddLorentzConeConstraint(np.vstack([-friction * n[i] @ Bi, T @ Bi]),
-                                      np.concatenate([[-friction * n[i] @ f[i]], T @ f[i]]), z)
-        prog.AddLinearConstraint((-n[i] @ Bi).reshape(1, -1), [-np.inf], [max_normal + n[i] @ f[i]], z)
-    Q = np.zeros((B.shape[1], B.shape[1]))
-    Q[:d, :d] = 2.0 * B[:, :d].T @ B[:, :d]
-    b = np.zeros(B.shape[1])
-    if task is not None:
-        prog.AddBoundingBoxConstraint(0.0, 1.0, z[d])
-        b[d] = -share_weight
-    prog.AddQuadraticCost(Q, b, z, is_convex=True)
-    result = _SOLVER.Solve(prog)
-    if not result.is_success():
-        return None
-    x = result.GetSolution(z)
-    return f + (B @ x).reshape(f.shape), (float(x[d]) if task is not None else 1.0)
+    return ConeProgram(len(f), np.asarray(basis).shape[1]).solve(f, normals, basis, friction, max_normal, task=task,
+                                                                 share_weight=share_weight)

@@ -25,7 +25,7 @@ from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem, ValueProducer
 
 from .config import AllegroRobot
-from .grasp import GRAVITY, cross, forces_in_cones, friction_ratio, grasp_map, null_space, skew, squeeze_forces
+from .grasp import GRAVITY, ConeProgram, cross, forces_in_cones, friction_ratio, grasp_map, null_space, skew, squeeze_forces
 from .kinematics import PenKappa, pen_from_components, virtual_frame
 
 
@@ -159,7 +159,7 @@ def task_scale(base, task, internal, normals, friction: float, *, largest: float
     return lo
 
 
-def distribute(base, task, internal, normals, G, section: AllegroRobot) -> np.ndarray:
+def distribute(base, task, internal, normals, G, section: AllegroRobot, program: ConeProgram | None = None) -> np.ndarray:
     """The pad forces (3, 3) [N] from the balance ``base``, the impedance's task ``task`` and the
     equal squeeze's ``internal`` part (each (3, 3), the last in the null space of the grasp map
     ``G`` (6, 9)), for the cones of the robot ``section`` (``friction_target``, ``friction_design``,
@@ -173,18 +173,23 @@ def distribute(base, task, internal, normals, G, section: AllegroRobot) -> np.nd
     middle pads. Where no internal force keeps the whole task inside ``friction``, the largest
     share of the task one can (the impedance saturates). With ``friction_target`` 0, or if even
     the balance alone cannot be held, the squeeze and task scalings of :func:`squeeze_scale` and
-    :func:`task_scale`."""
+    :func:`task_scale`.
+
+    At most two cone programs a call (``program``: a :class:`~.grasp.ConeProgram` to re-use, else
+    one is built): the nearest internal force inside ``friction_target``, else one program at
+    ``friction_design`` with the task's share as a variable (share 1 where that cone holds the
+    whole task: then it is the nearest internal force there)."""
     g = section
     if g.friction_target > 0:
         f = base + task + internal
         if float(np.max(friction_ratio(f, normals))) <= g.friction_target:
             return f
         basis = null_space(G)
-        for cone in (g.friction_target, g.friction_design):
-            if (chosen := forces_in_cones(f, normals, basis, cone, g.max_pad_force_N)) is not None:
-                return chosen[0]
-        if (chosen := forces_in_cones(base + internal, normals, basis, g.friction_design, g.max_pad_force_N,
-                                      task=task)) is not None:
+        solve = forces_in_cones if program is None else program.solve
+        if (chosen := solve(f, normals, basis, g.friction_target, g.max_pad_force_N)) is not None:
+            return chosen[0]
+        if (chosen := solve(base + internal, normals, basis, g.friction_design, g.max_pad_force_N,
+                            task=task)) is not None:
             return chosen[0]
     external = base + task_scale(base, task, internal, normals, g.friction_limit, largest=LARGEST_SQUEEZE) * task
     return external + squeeze_scale(external, internal, normals, g.friction_design, largest=LARGEST_SQUEEZE) * internal
@@ -255,6 +260,7 @@ class ObjectImpedanceController(LeafSystem):
         self._com_s = float(com_s)
         self._ring = np.asarray(q_ring, dtype=int)
         self._g = section
+        self._program = ConeProgram(3, 3)  # the force distribution's workspace (re-used every tick)
         self._columns = []  # per finger: the joints that move its pad (from the model's Jacobian sparsity)
         self._q_port = self.DeclareVectorInputPort("q", n)
         # The joint velocities: the station's (``v``), or the controller's own low-pass of the
@@ -476,7 +482,7 @@ class ObjectImpedanceController(LeafSystem):
         base = -(G_pinv @ w_ext).reshape(3, 3)
         task = (G_pinv @ np.concatenate([force, moment])).reshape(3, 3)
         internal = ((np.eye(9) - G_pinv @ G) @ squeeze_forces(normals, g.squeeze_N).reshape(-1)).reshape(3, 3)
-        f = distribute(base, task, internal, normals, G, g)
+        f = distribute(base, task, internal, normals, G, g, self._program)
         plant, ctx = self._plant, contexts[0]
         tau = -plant.CalcGravityGeneralizedForces(ctx)
         posture = g.posture_kp * (q_ref - q) + g.posture_kd * (v_ref - v)
