@@ -92,9 +92,9 @@ def short_yaml(trajectory, extra=""):
 
 
 def recorded_ink(html: str) -> set:
-    """(names of the ink dots, whether the pen is drawn) in a Meshcat recording (its commands are base64 msgpack)."""
+    """(names of the ink's ribbons, whether the pen is drawn) in a Meshcat recording (its commands are base64 msgpack)."""
     commands = b"".join(base64.b64decode(m) for m in re.findall(r"base64,([A-Za-z0-9+/=]+)", html))
-    return set(re.findall(rb"/drake/ink/dots/\d{6}", commands)), b"/drake/ink/pen" in commands
+    return set(re.findall(rb"/drake/ink/ribbons/\d{5}_\d+", commands)), b"/drake/ink/pen" in commands
 
 
 # ----------------------------------------------------------------------------- plan and diagram
@@ -305,8 +305,9 @@ def test_cli_run_writes_metrics_trace_recording_and_the_report_draws_from_them(s
     again = load_scenario(out / "scenario.yaml")  # the scenario as run, its path resolved
     assert again.robot.trajectory == str(tmp_path / "scenarios" / "e.npz")
     # The recording draws the pen and drops ink at (nearly) every publish time of the run.
-    dots, pen = recorded_ink((out / "recording.html").read_text())
-    assert pen and len(dots) >= 0.8 * metrics["sim_seconds"] / again.recording.publish_period_s
+    ribbons, pen = recorded_ink((out / "recording.html").read_text())
+    # one ribbon per 0.1 s of ink (not an object per dot): the pen is on the paper all along
+    assert pen and 0.8 * metrics["sim_seconds"] / 0.1 - 1 <= len(ribbons) <= metrics["sim_seconds"] / 0.1 + 1
     # The report (Figs. 11 and 12) draws from exactly these outputs.
     paths = write_report(out, tmp_path / "figures")
     assert [p.name for p in paths] == ["allegro_fig11_cost.png", "allegro_fig12_pen_path.png",

@@ -50,7 +50,8 @@ def test_diagram_names_ports_and_short_run(kuka_scenario):
     pushed = np.linalg.norm(log.data(), axis=0)
     t = log.sample_times()
     assert np.allclose(pushed[(t >= 0.025) & (t < 0.075)], 1.0) and np.all(pushed[t > 0.085] == 0)
-    assert meshcat.HasPath("/drake/ink/dots/000004")  # the pen drew on the table (a dot every 0.02 s)
+    sim.AdvanceTo(0.125)  # the ink's first piece (0.1 s of it, one ribbon) is drawn at 0.1 s
+    assert meshcat.HasPath("/drake/ink/ribbons/00001_0") and not meshcat.HasPath("/drake/ink/ribbons/00002_0")
 
 
 def test_plan_of_the_scenario_and_its_set_force(kuka_scenario, lasa_mean_cost):

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.geometry import Cylinder, Rgba, Sphere
+from pydrake.geometry import Cylinder, Rgba
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce
@@ -98,47 +98,71 @@ class PerturbationInjector(LeafSystem):
 
 
 class InkTrace(LeafSystem):
-    """Draws the ink in Meshcat: a dot at the pen tip every ``period`` seconds while the tip is
-    within ``tolerance`` of the paper; with ``pen_length`` it also draws the pen (a cylinder from
-    the ``pen_base`` input to the tip), for a pen that has no geometry of its own.
+    """Draws the ink in Meshcat as a few flat ribbons on the paper (not an object per dot); with
+    ``pen_length`` it also draws the pen (a cylinder from the ``pen_base`` input to the tip), for
+    a pen that has no geometry of its own.
 
-    Dots are named by their publish index (a function of time, not of state), and in a Meshcat
-    recording each is hidden until the moment it is drawn, so the replay draws the ink as the
-    pen goes. The system keeps no state.
+    Every ``period`` seconds the tip is sampled (a discrete update; the samples are the system's
+    abstract state) while it is within ``tolerance`` of the paper; every ``piece_s`` seconds the
+    samples since the last piece become one ribbon (a triangle mesh of ``2 dot_radius`` width,
+    the piece's first point repeating the last one's end so the ink is continuous), hidden until
+    that time in a Meshcat recording: the replay draws the ink as the pen goes, one piece at a
+    time, with ``end / piece_s`` objects in all (a gap in the ink starts a new strip).
 
     Args:
         meshcat: the Meshcat instance.
         plane: the paper.
-        period: publish period [s].
+        period: sampling period [s].
         tolerance: largest tip height over the paper that still inks [m].
-        dot_radius: ink dot radius [m].
+        dot_radius: half the ink's width [m].
         pen_length: length of the drawn pen [m], or None for no pen (and no ``pen_base`` port).
         prefix: Meshcat path of the ink.
+        piece_s: how much time one ribbon covers [s].
 
     Input ports: ``pen_tip`` (3) p_WP [m]; with ``pen_length``: ``pen_base`` (3) [m].
+    Abstract state: the samples of the current piece, a list of (p_WP (3,) or None for a gap).
     """
 
     def __init__(self, meshcat, *, plane: WritingPlane, period: float, tolerance: float = 0.002,
-                 dot_radius: float = 0.0006, pen_length: float | None = None, prefix: str = "ink"):
+                 dot_radius: float = 0.0006, pen_length: float | None = None, prefix: str = "ink",
+                 piece_s: float = 0.1):
         super().__init__()
         self._meshcat = meshcat
         self._plane = plane
         self._period = float(period)
+        self._every = max(1, int(round(float(piece_s) / self._period)))
         self._tolerance = float(tolerance)
         self._prefix = prefix
-        self._dot = Sphere(dot_radius)
+        self._half_width = float(dot_radius)
         self._ink = Rgba(0.05, 0.1, 0.6, 1.0)
         self.pen_tip_port = self.DeclareVectorInputPort("pen_tip", 3)
         self.pen_base_port = None
+        self._samples = self.DeclareAbstractState(AbstractValue.Make([]))
         meshcat.Delete(prefix)
         if pen_length is not None:
             self.pen_base_port = self.DeclareVectorInputPort("pen_base", 3)
             meshcat.SetObject(f"{prefix}/pen", Cylinder(0.004, float(pen_length)), Rgba(0.8, 0.1, 0.1, 1.0))
-        self.DeclarePeriodicPublishEvent(self._period, 0.0, self.Draw)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, 0.0, self.Sample)
 
-    def Draw(self, context):
+    def ribbon(self, points) -> tuple[np.ndarray, np.ndarray]:
+        """(vertices (3, 2 m), faces (3, 2 (m - 1))) of a flat strip of the ink's width on the
+        paper along ``points`` (m, 3) [m], lifted 0.05 mm off it (drawn above the paper's face)."""
+        p = np.asarray(points, dtype=float)
+        n = self._plane.normal
+        d = np.gradient(p, axis=0) if len(p) > 1 else np.zeros_like(p)
+        side = np.cross(n, d)
+        length = np.linalg.norm(side, axis=1, keepdims=True)
+        side = np.where(length > 1e-12, side / np.maximum(length, 1e-12), 0.0)
+        p = p + 5e-5 * n
+        vertices = np.empty((2 * len(p), 3))
+        vertices[0::2], vertices[1::2] = p - self._half_width * side, p + self._half_width * side
+        k = np.arange(len(p) - 1)
+        faces = np.vstack([np.column_stack([2 * k, 2 * k + 1, 2 * k + 2]), np.column_stack([2 * k + 1, 2 * k + 3, 2 * k + 2])])
+        return vertices.T, faces.T
+
+    def Sample(self, context, state):
         t = context.get_time()
-        tip = self.pen_tip_port.Eval(context)
+        tip = np.array(self.pen_tip_port.Eval(context))
         if self.pen_base_port is not None:
             base = self.pen_base_port.Eval(context)
             axis = tip - base
@@ -146,10 +170,26 @@ class InkTrace(LeafSystem):
             if length > 0:
                 R = RotationMatrix.MakeFromOneVector(axis / length, 2)
                 self._meshcat.SetTransform(f"{self._prefix}/pen", RigidTransform(R, 0.5 * (tip + base)), t)
-        if (tip - self._plane.origin) @ self._plane.normal <= self._tolerance:
-            k = int(round(t / self._period))
-            path = f"{self._prefix}/dots/{k:06d}"
-            self._meshcat.SetObject(path, self._dot, self._ink)
-            self._meshcat.SetTransform(path, RigidTransform(tip), t)
+        samples = list(context.get_abstract_state(self._samples).get_value())
+        samples.append(tip if (tip - self._plane.origin) @ self._plane.normal <= self._tolerance else None)
+        k = int(round(t / self._period))
+        if k % self._every == 0 and len(samples) > 1:
+            self._draw(samples, k // self._every, t)
+            samples = samples[-1:]  # the next piece starts where this one ends
+        state.get_mutable_abstract_state(int(self._samples)).set_value(samples)
+
+    def _draw(self, samples, piece: int, t: float) -> None:
+        strips, current = [], []
+        for p in samples + [None]:
+            if p is None:
+                if len(current) > 1:
+                    strips.append(current)
+                current = []
+            else:
+                current.append(p)
+        for j, strip in enumerate(strips):
+            path = f"{self._prefix}/ribbons/{piece:05d}_{j}"
+            vertices, faces = self.ribbon(strip)
+            self._meshcat.SetTriangleMesh(path, vertices, faces, self._ink)
             self._meshcat.SetProperty(path, "visible", False, 0.0)
             self._meshcat.SetProperty(path, "visible", True, t)

@@ -1,0 +1,125 @@
+"""The Allegro controller's per-tick time (issue 20, item 4); prints one JSON object.
+
+    python benchmarks/bench_allegro_tick.py --cost runs/e.npz --trajectory runs/e_allegro.npz [--ticks 100000]
+
+One run of a scenario (default ``allegro_write_e_real``, its pushes kept) records the inputs of
+``object_impedance`` at every controller tick; the ticks are then replayed, cycling through the
+record, into the controller alone (its own Context): each timed tick is what the controller does
+once per status period on a real hand, the discrete update (the pen estimate, the tracker's
+fusion, the velocity filter) and the command (the distribution's cone programs included). The
+inputs are fixed into the Context outside the timed part. Beside it, in the same loop, a peer: a
+fixed numpy workload of about the same median, whose tail is the machine's (load, scheduling),
+not the controller's. Prints the histogram, median, p99, p99.9, max and how many ticks took
+over 1 and 2 ms, for both; and the recorded run's whole CPU real-time factor.
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import json
+import os
+import sys
+import time
+
+import numpy as np
+
+from _provenance import provenance
+from cewrite_drake.errors import UserError
+from cewrite_drake.robots.allegro.systems import ObjectImpedanceController
+from cewrite_drake.robots.base import find_subsystem
+from cewrite_drake.simulation.diagram import build_writing_diagram
+from cewrite_drake.simulation.runner import run
+from cewrite_drake.simulation.scenario import load_scenario
+
+EDGES_MS = (0.0, 0.1, 0.2, 0.3, 0.5, 0.75, 1.0, 1.5, 2.0, 5.0, np.inf)
+
+
+def stats(ms) -> dict:
+    ms = np.asarray(ms)
+    counts, _ = np.histogram(ms, bins=np.array(EDGES_MS))
+    return {"median_ms": float(np.median(ms)), "p99_ms": float(np.quantile(ms, 0.99)),
+            "p999_ms": float(np.quantile(ms, 0.999)), "max_ms": float(ms.max()),
+            "over_1ms": int(np.sum(ms > 1.0)), "over_2ms": int(np.sum(ms > 2.0)),
+            "histogram_ms": [{"from": lo, "to": (hi if np.isfinite(hi) else None), "ticks": int(c)}
+                             for lo, hi, c in zip(EDGES_MS[:-1], EDGES_MS[1:], counts)]}
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--cost", required=True)
+    parser.add_argument("--trajectory", required=True)
+    parser.add_argument("--scenario", default="allegro_write_e_real")
+    parser.add_argument("--ticks", type=int, default=100_000)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args(argv)
+    try:
+        if args.ticks < 1:
+            raise UserError("--ticks must be at least 1")
+        for name in (args.cost, args.trajectory):
+            if not os.path.isfile(name):
+                raise UserError(f"no such file: {name}")
+        scenario = load_scenario(args.scenario, [f"letter.artifact={os.path.abspath(args.cost)}", 'letter.shape=""',
+                                                 f"robot.trajectory={os.path.abspath(args.trajectory)}",
+                                                 "recording.enabled=false", f"random_seed={args.seed}"])
+    except UserError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+
+    record = []
+    original = ObjectImpedanceController.UpdateEstimate
+
+    def recording(self, context, discrete_state):
+        record.append([self.get_input_port(i).Eval(context).copy() for i in range(self.num_input_ports())])
+        return original(self, context, discrete_state)
+
+    ObjectImpedanceController.UpdateEstimate = recording
+    try:
+        result = run(scenario)
+    finally:
+        ObjectImpedanceController.UpdateEstimate = original
+    controller = find_subsystem(result_diagram_controller(scenario, result), "object_impedance")
+    context = controller.CreateDefaultContext()
+    update = controller.AllocateDiscreteVariables()
+    actuation = controller.GetOutputPort("actuation")
+    fixed = [controller.get_input_port(i).FixValue(context, record[0][i]) for i in range(controller.num_input_ports())]
+    h = scenario.plant_config.time_step
+    rng = np.random.default_rng(0)
+    A, b = rng.normal(size=(40, 40)), rng.normal(size=40)
+    tick_ms, peer_ms = np.empty(args.ticks), np.empty(args.ticks)
+    gc.disable()  # (a real-time loop does not collect mid-tick; collected between ticks below)
+    try:
+        for k in range(args.ticks):
+            values = record[k % len(record)]
+            for port_value, value in zip(fixed, values):
+                port_value.GetMutableData().get_mutable_value().SetFromVector(value)
+            context.SetTime(k * h)
+            t0 = time.perf_counter()
+            controller.CalcForcedDiscreteVariableUpdate(context, update)
+            context.SetDiscreteState(update)
+            actuation.Eval(context)
+            t1 = time.perf_counter()
+            for _ in range(12):
+                np.linalg.solve(A, b)
+            t2 = time.perf_counter()
+            tick_ms[k], peer_ms[k] = (t1 - t0) * 1e3, (t2 - t1) * 1e3
+            if k % 100 == 99:
+                gc.collect(0)
+    finally:
+        gc.enable()
+    out = {"provenance": provenance(), "scenario": args.scenario, "seed": args.seed, "ticks": args.ticks,
+           "recorded_ticks": len(record), "status_period_ms": h * 1e3,
+           "controller": stats(tick_ms), "peer_numpy": stats(peer_ms),
+           "run_realtime_factor_cpu": result.metrics["realtime_factor_cpu"], "run_cpu_seconds": result.metrics["cpu_seconds"],
+           "run_sim_seconds": result.metrics["sim_seconds"]}
+    print(json.dumps(out, indent=1))
+    return 0
+
+
+def result_diagram_controller(scenario, result):
+    """The controller Diagram of a finished run's scenario, built again (the run's own is gone)."""
+    return build_writing_diagram(scenario, result.plan).controller
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
