@@ -15,7 +15,7 @@ from cewrite_drake.cli import main
 from cewrite_drake.errors import DivergenceError, UserError
 from cewrite_drake.learning.decode import DecodeSettings
 from cewrite_drake.learning.letters import LetterSource
-from cewrite_drake.robots.allegro import grasp, systems
+from cewrite_drake.robots.allegro import grasp
 from cewrite_drake.robots.allegro.config import AllegroRobot
 from cewrite_drake.robots.allegro.decoding import check_physical_grasp, decode_allegro, grasp_torques
 from cewrite_drake.robots.allegro.kinematics import TRIPOD_TIPS, writing_hand
