@@ -25,11 +25,11 @@ import time
 import numpy as np
 
 from _provenance import provenance
-from cewrite_drake.errors import UserError
+from cewrite_drake.errors import DivergenceError, UserError
 from cewrite_drake.robots.allegro.systems import ObjectImpedanceController
 from cewrite_drake.robots.base import find_subsystem
 from cewrite_drake.simulation.diagram import build_writing_diagram
-from cewrite_drake.simulation.runner import run
+from cewrite_drake.simulation.runner import plan_scenario, run
 from cewrite_drake.simulation.scenario import load_scenario
 
 EDGES_MS = (0.0, 0.1, 0.2, 0.3, 0.5, 0.75, 1.0, 1.5, 2.0, 5.0, np.inf)
@@ -74,11 +74,14 @@ def main(argv=None) -> int:
         return original(self, context, discrete_state)
 
     ObjectImpedanceController.UpdateEstimate = recording
+    diverged = None
     try:
         result = run(scenario)
+    except DivergenceError as e:  # the ticks recorded until then still replay
+        result, diverged = None, str(e)
     finally:
         ObjectImpedanceController.UpdateEstimate = original
-    controller = find_subsystem(result_diagram_controller(scenario, result), "object_impedance")
+    controller = find_subsystem(build_writing_diagram(scenario, plan_scenario(scenario)).controller, "object_impedance")
     context = controller.CreateDefaultContext()
     update = controller.AllocateDiscreteVariables()
     actuation = controller.GetOutputPort("actuation")
@@ -110,15 +113,11 @@ def main(argv=None) -> int:
     out = {"provenance": provenance(), "scenario": args.scenario, "seed": args.seed, "ticks": args.ticks,
            "recorded_ticks": len(record), "status_period_ms": h * 1e3,
            "controller": stats(tick_ms), "peer_numpy": stats(peer_ms),
-           "run_realtime_factor_cpu": result.metrics["realtime_factor_cpu"], "run_cpu_seconds": result.metrics["cpu_seconds"],
-           "run_sim_seconds": result.metrics["sim_seconds"]}
+           "run_diverged": diverged}
+    if result is not None:
+        out.update({k: result.metrics[k] for k in ("realtime_factor_cpu", "cpu_seconds", "sim_seconds")})
     print(json.dumps(out, indent=1))
     return 0
-
-
-def result_diagram_controller(scenario, result):
-    """The controller Diagram of a finished run's scenario, built again (the run's own is gone)."""
-    return build_writing_diagram(scenario, result.plan).controller
 
 
 if __name__ == "__main__":

@@ -76,6 +76,7 @@ SCHEMA = {
     "pen_in_virtual_frame_mm": "mm: Allegro physical: largest change over the run of the pen tip's position in the fingertips' virtual frame (rolling pads move it without slip)",
     "pen_tilt_in_grasp_deg": "deg: Allegro physical: largest change of the pen axis' direction in the virtual frame",
     "kappa_pen_distance_max_mm": "mm: Allegro physical: largest distance between the pen body's tip and kappa(q), the decoder's pen",
+    "hand_errors": "dict: Allegro physical: the run's true hand, drawn from its seed (the controller keeps the nominal): pad_friction (3, thumb/index/middle pad on the barrel), pad_modulus_Pa (3) [Pa], pen_mass_kg [kg], pen_radius_m [m], pen_spawn_offset_m [m] up the pen's axis from the believed start, joint_coulomb_Nm (16) [N m], torque_gain (16) applied over commanded torque",
     "pen_estimate_error_max_mm": "mm: Allegro physical: largest distance between the controller's pen-tip estimate (rolling contacts from the encoders) and the pen body's tip",
     "pen_estimate_error_final_mm": "mm: Allegro physical: that distance at the last logged sample",
     "pen_force_band_N": "N: Allegro physical: [low, high] band of the paper's normal force on the pen",

@@ -82,6 +82,7 @@ def allegro_metrics(plan: AllegroPlan, section: AllegroRobot, trace: dict, info:
         "fingertip_contact_fraction": [float(np.mean(forces[w, k] > TOUCH_N)) if w.any() else float("nan") for k in range(3)],
         "fingertip_force_mean_N": [float(forces[:, k].mean()) for k in range(3)],
         "tool_mass_kg": plan.tool_mass_kg,
+        "hand_errors": info.get("hand_errors"),
         "stiffness_range_N_per_m": [float(eig.min()), float(eig.max())],
         "stiffness_mean_N_per_m": float(np.mean(np.trace(K, axis1=1, axis2=2)) / 2),
     })
