@@ -70,7 +70,7 @@ def test_iiwa_status_and_command_round_trip_and_malformed_ones_are_value_errors(
     for data in (b"", b"\x00" * 10, os.urandom(64), wrong_size, bad.encode()):
         with pytest.raises(ValueError):
             kuka_bus.decode_command(data)
-    tracker = rng.normal(size=6)
+    tracker = rng.normal(size=7)  # capture time, tip, axis
     _, read = allegro_bus.decode_tracker(allegro_bus.encode_tracker(9, {"pen_tracker.pose": tracker}))
     np.testing.assert_array_equal(read["pen_tracker.pose"], tracker)
 

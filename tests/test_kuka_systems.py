@@ -386,10 +386,14 @@ def test_ink_trace_draws_only_while_the_pen_is_on_the_paper():
     builder.Connect(src.get_output_port(), ink.pen_tip_port)
     assert ink.pen_base_port is None and ink.num_input_ports() == 1  # no pen_length: no pen drawn
     diagram = builder.Build()
-    assert diagram.CreateDefaultContext().num_total_states() == 0  # stateless
+    assert diagram.CreateDefaultContext().num_abstract_states() == 1  # the current piece's samples
     sim = Simulator(diagram)
     sim.AdvanceTo(0.4)
-    drawn = [k for k in range(0, 9) if meshcat.HasPath(f"/drake/ink/dots/{k:06d}")]
-    # One dot per publish (every 0.05 s, named by its index) while the tip is within the tolerance.
-    assert drawn == [0, 1, 2, 3, 4, 5]
+    # A sample every 0.05 s, a ribbon of the samples on the paper every 0.1 s (pieces 1, 2, 3 at
+    # 0.1, 0.2, 0.3 s; the last with the two samples of 0.2 and 0.25 s before the lift); none after.
+    drawn = [k for k in range(0, 6) if meshcat.HasPath(f"/drake/ink/ribbons/{k:05d}_0")]
+    assert drawn == [1, 2, 3]
+    vertices, faces = ink.ribbon(np.array([[0.0, 0.0, SURFACE_Z], [0.01, 0.0, SURFACE_Z], [0.02, 0.0, SURFACE_Z]]))
+    assert vertices.shape == (3, 6) and faces.shape == (3, 4)
+    np.testing.assert_allclose(np.abs(vertices[1]), 0.0006)  # half the ink's width across the path, on the paper
     assert not meshcat.HasPath("/drake/ink/pen")
