@@ -280,5 +280,7 @@ def test_the_allegro_writes_over_lcm_as_in_one_process(tmp_path, bus_url):
     over, one, ctl = _both_ways(tmp_path, "allegro_write_e", args)
     # 0.7 s at the 2 ms status period: 350 statuses (a loaded machine misses some: bus.missed_statuses).
     assert ctl["bus"]["statuses"] + ctl["bus"]["missed_statuses"] >= 340 and over["robot"] == "allegro"
+    # Within 10 % or 0.05 mm: over the bus the loop has one more plant step (2 ms here) of delay
+    # (docs/ports.md), about 0.02-0.04 mm of lag at the letter's 10 mm/s on a 0.3 mm tracking error.
     for key in ("tracking_rmse_mm", "grasp_distance_error_mm"):
-        assert over[key] == pytest.approx(one[key], rel=0.10, abs=0.02), (key, over[key], one[key], ctl["bus"])
+        assert over[key] == pytest.approx(one[key], rel=0.10, abs=0.05), (key, over[key], one[key], ctl["bus"])
