@@ -147,6 +147,8 @@ class Station:
         q_initial: (n_q,) positions the simulation starts from [rad].
         push_points: where a push on the pen is applied: (body index, p_BQ (3,) [m]) pairs.
         info: facts for the metrics (e.g. ``friction_coefficient``, ``plant_time_step``).
+        set_parameters: ``set_parameters(root_context)`` writes the station's drawn parameters
+            (e.g. a plant that is not its model) into a seeded root Context; None: nothing to write.
     """
 
     diagram: Diagram
@@ -156,6 +158,7 @@ class Station:
     q_initial: np.ndarray
     push_points: list
     info: dict = field(default_factory=dict)
+    set_parameters: Callable | None = None
 
 
 def connect_by_name(builder: DiagramBuilder, station: Diagram, controller: Diagram) -> None:

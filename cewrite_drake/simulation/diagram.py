@@ -59,6 +59,11 @@ class WritingDiagram:
     driver: RobotDriver
 
 
+def simulation_seed(scenario: WritingScenario) -> int:
+    """The seed of a run's simulation draws (the plant errors, Drake's ``SetRandomContext``)."""
+    return scenario.random_seed
+
+
 def build_writing_diagram(scenario: WritingScenario, plan, *, meshcat=None, extend=None,
                           with_controller: bool = True) -> WritingDiagram:
     """Build the writing diagram of a (validated, resolved) ``scenario`` for its ``plan``.
@@ -78,7 +83,7 @@ def build_writing_diagram(scenario: WritingScenario, plan, *, meshcat=None, exte
     driver = driver_for(scenario.robot)
     letter = plan.letter
     builder = DiagramBuilder()
-    station = driver.make_station(scenario.plant_config, plan, scenario.robot)
+    station = driver.make_station(scenario.plant_config, plan, scenario.robot, seed=simulation_seed(scenario))
     builder.AddSystem(station.diagram)
     controller = None
     if with_controller:

@@ -37,7 +37,7 @@ class RobotDriver:
         section: its scenario section type (the YAML tag ``!<type name>``).
         plan: ``plan(section, letter, *, seed, settle_s, writing_s, progress) -> plan`` (the plan
             has a ``letter`` :class:`~cewrite_drake.robots.base.LetterPlan`).
-        make_station: ``make_station(plant_config, plan, section) -> Station`` (the simulated
+        make_station: ``make_station(plant_config, plan, section, *, seed) -> Station`` (the simulated
             robot with its driver's ports, :class:`~cewrite_drake.robots.base.Station`).
         make_controller: ``make_controller(plan, section, *, delay_step_s) -> Diagram`` whose
             inputs are station ports of the same names (``delay_step_s``: the plant's step).

@@ -19,7 +19,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from ..errors import DivergenceError, UserError
 from ..numerics.threads import one_blas_thread
 from ..robots.base import Monitor
-from .diagram import WritingDiagram, build_writing_diagram
+from .diagram import simulation_seed, WritingDiagram, build_writing_diagram
 from .metrics import reference_at, shared_metrics
 from .robots import driver_for
 from .scenario import WritingScenario
@@ -288,7 +288,9 @@ def start_simulator(built: WritingDiagram, scenario: WritingScenario, inputs=Non
     context = simulator.get_mutable_context()
     for name, value in (inputs or {}).items():
         built.diagram.GetInputPort(name).FixValue(context, value)
-    built.diagram.SetRandomContext(context, RandomGenerator(scenario.random_seed))
+    built.diagram.SetRandomContext(context, RandomGenerator(simulation_seed(scenario)))
+    if built.station.set_parameters is not None:  # e.g. the true inertias of a plant that is not its model
+        built.station.set_parameters(context)
     built.plant.SetPositions(built.plant.GetMyMutableContextFromRoot(context), built.ports.model, built.ports.q_initial)
     simulator.Initialize()
     return simulator

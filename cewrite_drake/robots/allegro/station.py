@@ -82,7 +82,7 @@ def _geometries(plant, body):
     return plant.GetCollisionGeometriesForBody(body)
 
 
-def make_station(plant_config, plan: AllegroPlan, section: AllegroRobot) -> Station:
+def make_station(plant_config, plan: AllegroPlan, section: AllegroRobot, *, seed: int = 0) -> Station:
     """The Allegro station of a scenario (see the module doc for its ports)."""
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(plant_config, builder)

@@ -34,6 +34,8 @@ class KukaSensors:
         ft_bias_N: standard deviation of the constant bias per force axis, drawn once per run
             from the scenario's seed [N].
         ft_cutoff_hz: cutoff of the sensor's first-order low-pass [Hz].
+        torque_noise_N_m: standard deviation of the white noise on each joint's external torque
+            ``iiwa.torque_external`` [N m] (0: none).
     """
 
     encoder_noise_rad: float = 2e-5
@@ -41,6 +43,7 @@ class KukaSensors:
     ft_noise_N: float = 0.05
     ft_bias_N: float = 0.05
     ft_cutoff_hz: float = 100.0
+    torque_noise_N_m: float = 0.0
 
     def validate(self, where: str, controller_period: float) -> None:
         for f in fields(self):
@@ -48,7 +51,8 @@ class KukaSensors:
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise UserError(f"{where}.{f.name} must be a finite non-negative number, got {value}")
         limits = {"encoder_noise_rad": MAX_ENCODER_NOISE_RAD, "encoder_step_rad": MAX_ENCODER_NOISE_RAD,
-                  "ft_noise_N": MAX_FT_NOISE_N, "ft_bias_N": MAX_FT_NOISE_N}
+                  "ft_noise_N": MAX_FT_NOISE_N, "ft_bias_N": MAX_FT_NOISE_N,
+                  "torque_noise_N_m": MAX_FT_NOISE_N}
         for name, limit in limits.items():
             if getattr(self, name) > limit:
                 raise UserError(f"{where}.{name} = {getattr(self, name):g} is absurd (at most {limit:g})")
@@ -58,6 +62,74 @@ class KukaSensors:
                 f"{where}.ft_cutoff_hz must be in (0, {nyquist:g}] Hz (the controller's Nyquist frequency), "
                 f"got {self.ft_cutoff_hz:g}"
             )
+
+
+#: The arm's joints.
+NUM_JOINTS = 7
+#: Largest relative inertia error a plant may draw (a factor 1 - e must stay a mass).
+MAX_RELATIVE_ERROR = 0.9
+FORCE_SENSORS = ("wrist", "joint_torque")
+
+
+@dataclass
+class KukaPlant:
+    """How the simulated arm differs from the nominal model its controller, LQR design and
+    estimator use (they are never told these values). Drawn once per run from the scenario's
+    simulation seed (each quantity its own draw), reported in ``metrics.json`` (``plant``).
+
+    Default: the plant is the model (every error 0, the model files' 0.5 N m s/rad damping).
+
+    Attributes:
+        link_mass_error: half-range of each link's mass factor, ``1 + e U(-1, 1)`` (0.1: +-10 %).
+        link_inertia_error: half-range of each link's rotational-inertia factor (its own draw).
+        pen_mass_error: half-range of the pen's (and its mount's) mass and inertia factor.
+        coulomb_N_m: (7,) or [] the joints' Coulomb friction [N m] (smoothed, no stiction), each
+            scaled by its own ``1 + friction_error U(-1, 1)``; []: none.
+        viscous_N_m_s_per_rad: (7,) or [] the joints' true viscous friction [N m s/rad] (each scaled
+            like the Coulomb); []: the model's damping.
+        friction_error: half-range of each friction coefficient's factor.
+        actuation_jitter_s: jitter of the actuation delay (``robot.actuation_delay_s``) [s],
+            uniform per plant step; at most the delay.
+        sensing_delay_s: delay of the encoders and joint torque sensors behind the plant [s].
+        sensing_jitter_s: its jitter [s]; at most the sensing delay.
+    """
+
+    link_mass_error: float = 0.0
+    link_inertia_error: float = 0.0
+    pen_mass_error: float = 0.0
+    coulomb_N_m: list[float] = field(default_factory=list)
+    viscous_N_m_s_per_rad: list[float] = field(default_factory=list)
+    friction_error: float = 0.0
+    actuation_jitter_s: float = 0.0
+    sensing_delay_s: float = 0.0
+    sensing_jitter_s: float = 0.0
+
+    @property
+    def is_model(self) -> bool:
+        """True when the plant is the nominal model (no error of any kind)."""
+        return self == KukaPlant()
+
+    def validate(self, where: str, actuation_delay_s: float) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            values = value if isinstance(value, list) else [value]
+            if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in values):
+                raise UserError(f"{where}.{f.name} must be finite, got {value}")
+            if any(v < 0 for v in values):
+                raise UserError(f"{where}.{f.name} must be non-negative, got {value}")
+        for name in ("link_mass_error", "link_inertia_error", "pen_mass_error", "friction_error"):
+            if getattr(self, name) > MAX_RELATIVE_ERROR:
+                raise UserError(f"{where}.{name} = {getattr(self, name):g} would draw a mass or friction of "
+                                f"{1 - getattr(self, name):g} times the model or less (at most {MAX_RELATIVE_ERROR:g})")
+        for name in ("coulomb_N_m", "viscous_N_m_s_per_rad"):
+            if len(getattr(self, name)) not in (0, NUM_JOINTS):
+                raise UserError(f"{where}.{name} must list {NUM_JOINTS} joints or none, got {getattr(self, name)}")
+        if self.sensing_delay_s > 0.1:
+            raise UserError(f"{where}.sensing_delay_s = {self.sensing_delay_s:g} s is absurd (at most 0.1 s)")
+        for jitter, delay, name in ((self.actuation_jitter_s, actuation_delay_s, "actuation"),
+                                    (self.sensing_jitter_s, self.sensing_delay_s, "sensing")):
+            if jitter > delay:
+                raise UserError(f"{where}.{name}_jitter_s ({jitter:g} s) is larger than the {name} delay ({delay:g} s)")
 
 
 @dataclass
@@ -96,8 +168,13 @@ class KukaRobot:
         sensors: encoder and force/torque sensor levels.
         model_mass_error: relative error of every link mass in the controller's model (0.1:
             the controller believes the links 10 % heavier than they are).
-        actuation_delay_s: delay between the commanded and the applied torque [s] (a multiple
-            of the plant's time step; 0: none).
+        actuation_delay_s: delay between the commanded and the applied torque [s] (0: none);
+            a multiple of the plant's time step unless ``plant`` gives it a jitter (then any
+            delay: the applied torque is interpolated between the commands).
+        plant: how the simulated arm differs from the model (:class:`KukaPlant`).
+        force_sensor: what the pen-force regulator reads: ``wrist`` (the wrist force/torque
+            sensor, an add-on) or ``joint_torque`` (the iiwa's own joint torque sensors:
+            ``iiwa.torque_external`` through the pen tip's Jacobian).
         interface: how the controller reaches the station: ``in_process`` (one diagram) or
             ``lcm`` (the driver's ``lcmt_iiwa_status`` / ``lcmt_iiwa_command`` messages on
             ``lcm_bus``, to ``cewrite station`` or a real iiwa behind ``drake-iiwa-driver``).
@@ -125,6 +202,8 @@ class KukaRobot:
     sensors: KukaSensors = field(default_factory=KukaSensors)
     model_mass_error: float = 0.0
     actuation_delay_s: float = 0.0
+    plant: KukaPlant = field(default_factory=KukaPlant)
+    force_sensor: str = "wrist"
     interface: str = "in_process"
     lcm_bus: str = "default"
 
@@ -164,6 +243,9 @@ class KukaRobot:
         if self.actuation_delay_s > 0.1:
             raise UserError(f"{where}.actuation_delay_s = {self.actuation_delay_s:g} s is absurd for an impedance "
                             "controller (at most 0.1 s)")
+        if self.force_sensor not in FORCE_SENSORS:
+            raise UserError(f"{where}.force_sensor must be one of {', '.join(FORCE_SENSORS)}, got {self.force_sensor!r}")
+        self.plant.validate(f"{where}.plant", self.actuation_delay_s)
         if not -0.5 <= self.model_mass_error <= 1.0:
             raise UserError(f"{where}.model_mass_error must be in [-0.5, 1], got {self.model_mass_error:g}")
         self.sensors.validate(f"{where}.sensors", self.controller_period)

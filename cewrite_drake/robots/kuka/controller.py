@@ -12,7 +12,9 @@ force/torque sensor) gives, and commands the joint torque beyond gravity.
   of the arm, with the pen-force regulator on ``wrist_ft.force``.
 
 Input ports (station ports of the same names): ``iiwa.position_measured`` (7) [rad],
-``iiwa.velocity_estimated`` (7) [rad/s], ``wrist_ft.force`` (3) [N].
+``iiwa.velocity_estimated`` (7) [rad/s], and for the pen-force regulator either ``wrist_ft.force``
+(3) [N] (``force_sensor: wrist``) or ``iiwa.torque_external`` (7) [N m] (``joint_torque``: the
+force through the pen tip's Jacobian, :class:`.sensing.JointTorqueForce`, low-passed).
 Output ports: ``iiwa.torque`` (7) [N m] (the station's command input), and for the logs
 ``impedance_force`` (2) [N] (the LQR's u), ``state_estimate`` (14) (the estimate of the last tick;
 for ``perfect`` the status itself).
@@ -26,20 +28,22 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import DiscreteTimeDelay, Multiplexer
+from pydrake.systems.primitives import LinearSystem, Multiplexer
 from pydrake.trajectories import PiecewisePolynomial
 
 from ..base import add_trajectory_source
 from .config import KukaRobot
-from .model import make_controller_plant, model_context, start_posture
+from .model import PEN_TIP_FRAME, make_controller_plant, model_context, start_posture
 from .plan import WritingPlan
-from .sensing import _hold, joint_kalman_design, kalman_estimator
+from .sensing import JointTorqueForce, _hold, joint_kalman_design, kalman_estimator
 from .systems import ImpedanceController
 
 #: The status ports the controller reads (named as the station exports them).
 STATUS_INPUTS = ("iiwa.position_measured", "iiwa.velocity_estimated")
 #: The optional sensor it reads for the pen-force regulator.
 WRIST_INPUT = "wrist_ft.force"
+#: The joint torque sensors' port it reads with ``force_sensor: joint_torque``.
+TORQUE_INPUT = "iiwa.torque_external"
 #: The command it outputs.
 COMMAND_OUTPUT = "iiwa.torque"
 
@@ -59,8 +63,8 @@ def make_controller(plan: WritingPlan, section: KukaRobot, *, delay_step_s: floa
         plan: the letter and its gains.
         section: the robot section (period, force regulator, estimator, sensor levels its filter
             is designed for, the model's mass error).
-        delay_step_s: the step [s] of the actuation delay the Kalman filter's prediction is given
-            (``section.actuation_delay_s`` in steps of it; 0: no delay modelled).
+        delay_step_s: the plant's step [s] (unused: the controller is not told the plant's
+            actuation delay; kept for the robots' common signature).
     """
     n = 7
     period = section.controller_period
@@ -74,7 +78,8 @@ def make_controller(plan: WritingPlan, section: KukaRobot, *, delay_step_s: floa
         model_context=model_context(arm, section.model_mass_error)))
     for name, port in zip(("x_ref", "xdot_ref", "xddot_ref", "K", "D"), reference):
         builder.Connect(port, controller.GetInputPort(name))
-    builder.ExportInput(controller.GetInputPort("f_W"), WRIST_INPUT)
+    if section.force_sensor == "wrist":
+        builder.ExportInput(controller.GetInputPort("f_W"), WRIST_INPUT)
 
     sensors = section.sensors
     if section.estimator == "kalman":
@@ -82,15 +87,9 @@ def make_controller(plan: WritingPlan, section: KukaRobot, *, delay_step_s: floa
                                      bandwidth_hz=section.estimator_bandwidth_hz)
         estimator = builder.AddSystem(kalman_estimator(n, design, q_initial=q_start))
         builder.ExportInput(estimator.GetInputPort("q_measured"), STATUS_INPUTS[0])
-        # The filter predicts with the acceleration of the torque applied now: the command of
-        # ``actuation_delay_s`` ago when the plant has that delay.
-        accel = controller.GetOutputPort("model_acceleration")
-        steps = int(round(section.actuation_delay_s / delay_step_s)) if delay_step_s > 0 else 0
-        if steps:
-            accel_delay = builder.AddNamedSystem("model_acceleration_delay", DiscreteTimeDelay(delay_step_s, steps, n))
-            builder.Connect(accel, accel_delay.get_input_port())
-            accel = accel_delay.get_output_port()
-        builder.Connect(accel, estimator.GetInputPort("model_acceleration"))
+        # The filter predicts with the acceleration of the last command (it is not told the
+        # plant's actuation delay: a real controller does not know it).
+        builder.Connect(controller.GetOutputPort("model_acceleration"), estimator.GetInputPort("model_acceleration"))
         estimate, logged = estimator.GetOutputPort("state_estimate"), estimator.GetOutputPort("last_estimate")
     else:
         status = builder.AddNamedSystem("state_estimator", Multiplexer([n, n]))
@@ -102,6 +101,19 @@ def make_controller(plan: WritingPlan, section: KukaRobot, *, delay_step_s: floa
             builder.Connect(estimate, hold.get_input_port())
             logged = hold.get_output_port()
     builder.Connect(estimate, controller.GetInputPort("iiwa.state"))
+    if section.force_sensor == "joint_torque":
+        # The pen force from the iiwa's joint torque sensors through the pen tip's Jacobian at the
+        # estimate, low-passed at the wrist sensor's cutoff (Drake's discrete LinearSystem).
+        tip_force = builder.AddNamedSystem("joint_torque_force", JointTorqueForce(arm, PEN_TIP_FRAME))
+        builder.Connect(estimate, tip_force.GetInputPort("iiwa.state"))
+        builder.ExportInput(tip_force.GetInputPort("iiwa.torque_external"), TORQUE_INPUT)
+        a = float(np.exp(-2.0 * np.pi * sensors.ft_cutoff_hz * period))
+        lowpass = LinearSystem(a * np.eye(3), (1.0 - a) * np.eye(3), np.eye(3), np.zeros((3, 3)), period)
+        lowpass.configure_default_state([0.0, 0.0, section.pen_force_N])
+        lowpass = builder.AddNamedSystem("force_lowpass", lowpass)
+        builder.Connect(tip_force.GetOutputPort("f_W"), lowpass.get_input_port())
+        builder.Connect(lowpass.get_output_port(), controller.GetInputPort("f_W"))
+        builder.ExportOutput(lowpass.get_output_port(), "pen_force_estimate")
     builder.ExportOutput(controller.GetOutputPort("iiwa.torque"), COMMAND_OUTPUT)
     builder.ExportOutput(controller.GetOutputPort("impedance_force"), "impedance_force")
     builder.ExportOutput(logged, "state_estimate")

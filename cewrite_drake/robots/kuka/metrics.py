@@ -75,6 +75,11 @@ def kuka_metrics(plan: WritingPlan, section: KukaRobot, trace: dict, info: dict)
         "stiffness_range_N_per_m": [float(eig.min()), float(eig.max())],
         "stiffness_mean_N_per_m": float(np.mean(np.trace(K, axis1=1, axis2=2)) / 2),
     }
+    if "pen_force_estimate" in trace:  # the joint torque sensors' pen force, beside the wrist's
+        out["pen_force_joint_torque_mean_N"] = float(trace["pen_force_estimate"][w, 2].mean()) if w.any() else float("nan")
+    if "plant" in info:  # the drawn plant errors (the controller was never told them)
+        out["plant"] = info["plant"]
+    out["force_sensor"] = section.force_sensor
     # The normal force of the paper on the pen: Drake's contact force (the truth), z in W.
     out.update(pen_force_metrics(trace["contact_force"][:, 2], w, section.pen_force_N))
     if "state_estimate" not in trace:  # a station over a bus: the controller's logs are in its process

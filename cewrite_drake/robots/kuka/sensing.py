@@ -27,7 +27,8 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.multibody.math import SpatialForce
-from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.systems.framework import DiagramBuilder, LeafSystem, ValueProducer
 from pydrake.systems.primitives import LinearSystem, Multiplexer, TrajectoryLinearSystem
 from pydrake.trajectories import PiecewisePolynomial
 
@@ -241,3 +242,45 @@ def kalman_estimator(n: int, design: JointKalmanDesign, *, q_initial, name: str 
     builder.ExportInput(inputs.get_input_port(0), "model_acceleration")
     builder.ExportInput(inputs.get_input_port(1), "q_measured")
     return _estimator_diagram(name, builder, filt.get_output_port(), 2 * n, h, np.concatenate([q_initial, np.zeros(n)]))
+
+
+class JointTorqueForce(LeafSystem):
+    """The environment's force on the pen tip f_W (3) [N] from the iiwa's joint torque sensors:
+    the wrench ``w = (J J^T)^-1 J tau_ext`` whose ``J^T w`` is closest to the measured external
+    joint torques ``tau_ext`` (J the 6 x 7 spatial Jacobian of the pen tip in W, at the
+    controller's estimate of q), its translational part. A push elsewhere on the arm (the elbow)
+    reads as some tip force: the joint torques cannot tell where a force acts.
+
+    Input ports: ``iiwa.state`` (14) the state estimate [rad, rad/s]; ``iiwa.torque_external`` (7) [N m].
+    Output port: ``f_W`` (3) [N].
+    Cache entry: the arm model's Context at the estimate.
+    """
+
+    def __init__(self, arm_model, frame_name: str):
+        super().__init__()
+        self._plant = arm_model
+        self._frame = arm_model.GetFrameByName(frame_name)
+        n = arm_model.num_positions()
+        self._n = n
+        self._state_port = self.DeclareVectorInputPort("iiwa.state", 2 * n)
+        self._tau_port = self.DeclareVectorInputPort("iiwa.torque_external", n)
+        self._context_entry = self.DeclareCacheEntry(
+            description="arm model context at the estimate",
+            value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(arm_model.CreateDefaultContext()),
+                                         calc=self._CalcContext),
+            prerequisites_of_calc={self.input_port_ticket(self._state_port.get_index())},
+        )
+        self.DeclareVectorOutputPort("f_W", 3, self.CalcForce)
+
+    def _CalcContext(self, context, value):
+        self._plant.SetPositions(value.get_mutable_value(), self._state_port.Eval(context)[: self._n])
+
+    def force(self, J, tau_ext) -> np.ndarray:
+        """(3,) the tip force [N] of the least-squares wrench for ``J`` (6, n) and ``tau_ext`` (n,)."""
+        return np.linalg.solve(J @ J.T, J @ np.asarray(tau_ext))[3:]
+
+    def CalcForce(self, context, output):
+        W = self._plant.world_frame()
+        J = self._plant.CalcJacobianSpatialVelocity(self._context_entry.Eval(context), JacobianWrtVariable.kV,
+                                                   self._frame, np.zeros(3), W, W)
+        output.SetFromVector(self.force(J, self._tau_port.Eval(context)))

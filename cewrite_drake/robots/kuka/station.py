@@ -56,7 +56,10 @@ from pydrake.systems.primitives import Adder, Demultiplexer, DiscreteTimeDelay, 
 from ...errors import UserError
 from ..base import Station
 from ..models import add_welded_model
-from .config import KukaRobot
+from ..plant_errors import (
+    DelayWithJitter, JointFriction, error_generator, scale_body_inertias, stable_smoothing_velocity, uniform_factors,
+)
+from .config import NUM_JOINTS, KukaPlant, KukaRobot
 from .model import PEN_BODY, TABLE_URL, add_arm, make_controller_plant, pen_paper_friction, start_posture
 from .plan import TABLE_XY, WritingPlan
 from .sensing import JointEncoders, WristForceSensor
@@ -64,8 +67,6 @@ from .systems import PenTrace, p_PenTip
 
 #: Sampling interval of the F/T bias source [s]: longer than any run, so one draw per run.
 BIAS_HOLD_S = 1e9
-#: The joints of the arm (Drake's ``lcmt_iiwa_status`` carries this many).
-NUM_JOINTS = 7
 
 
 @dataclass
@@ -114,31 +115,47 @@ class ExternalTorques(LeafSystem):
     """The joint torques [N m] the environment applies on the arm: the plant's generalized contact
     forces plus ``J_Bq^T f`` of every applied spatial force (the pushes), at the plant's state.
 
-    A real iiwa estimates this from its joint torque sensors and its model; here it is the
-    simulator's exact value (noise-free), what a perfect joint-torque sensing would give.
+    A real iiwa estimates this from its joint torque sensors and its own model (its load data):
+    what the model does not explain reads as external. With ``true_context`` (a context of the
+    arm model with the plant's true inertias) the output adds that part of it the writing can
+    see, the gravity the model misses, ``tau_g,true(q) - tau_g,model(q)`` (the arm moves slowly:
+    inertial errors are left out; the joints' friction sits before the torque sensors and is not
+    seen), and ``noise_std`` times the ``noise`` input (unit white noise per joint).
 
     Input ports: ``state`` (14) [q; v]; ``contact`` (7) [N m] the plant's generalized contact
-    forces on the arm; ``applied_spatial_force`` (abstract, optional) the pushes.
+    forces on the arm; ``applied_spatial_force`` (abstract, optional) the pushes; ``noise`` (7,
+    optional) unit white noise.
     Output port: ``torque_external`` (7) [N m].
-    Cache entry: a context of the arm model at the state's positions.
+    Cache entries: contexts of the arm model (and of the true arm) at the state's positions.
     """
 
-    def __init__(self, arm_model, body_of):
+    def __init__(self, arm_model, body_of, *, true_context=None, noise_std: float = 0.0):
         super().__init__()
         self._plant = arm_model
         self._body_of = dict(body_of)  # station plant BodyIndex -> the arm model's body
         self._W = arm_model.world_frame()
+        self._noise_std = float(noise_std)
         n = arm_model.num_positions()
         self._state_port = self.DeclareVectorInputPort("state", 2 * n)
         self._contact_port = self.DeclareVectorInputPort("contact", n)
         self._forces_port = self.DeclareAbstractInputPort(
             "applied_spatial_force", AbstractValue.Make([ExternallyAppliedSpatialForce()]))
+        self._noise_port = self.DeclareVectorInputPort("noise", n)
+        ticket = {self.input_port_ticket(self._state_port.get_index())}
         self._context_entry = self.DeclareCacheEntry(
             description="arm model context at the state",
             value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(arm_model.CreateDefaultContext()),
                                          calc=self._CalcContext),
-            prerequisites_of_calc={self.input_port_ticket(self._state_port.get_index())},
+            prerequisites_of_calc=ticket,
         )
+        self._true_entry = None
+        if true_context is not None:
+            self._true_entry = self.DeclareCacheEntry(
+                description="the true arm's context at the state",
+                value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(true_context.Clone()),
+                                             calc=self._CalcContext),
+                prerequisites_of_calc=ticket,
+            )
         self.DeclareVectorOutputPort("torque_external", n, self.CalcTorque)
 
     def _CalcContext(self, context, value):
@@ -146,6 +163,12 @@ class ExternalTorques(LeafSystem):
 
     def CalcTorque(self, context, output):
         tau = np.array(self._contact_port.Eval(context))
+        if self._true_entry is not None:  # the gravity the driver's model misses reads as an external torque
+            plant = self._plant
+            tau += (plant.CalcGravityGeneralizedForces(self._true_entry.Eval(context))
+                    - plant.CalcGravityGeneralizedForces(self._context_entry.Eval(context)))
+        if self._noise_std and self._noise_port.HasValue(context):
+            tau += self._noise_std * np.asarray(self._noise_port.Eval(context))
         if self._forces_port.HasValue(context):
             forces = self._forces_port.Eval(context)
             if forces:
@@ -160,20 +183,33 @@ class ExternalTorques(LeafSystem):
         output.SetFromVector(tau)
 
 
-def add_torque_only_driver(builder, plant, iiwa, arm_model, *, delay_steps: int = 0):
+def add_torque_only_driver(builder, plant, iiwa, arm_model, *, delay_steps: int = 0, delay_s: float = 0.0,
+                           jitter_s: float = 0.0, friction=None):
     """The driver's actuation in torque-only mode: ``command`` (a ``PassThrough`` whose input is the
-    command beyond gravity), after ``delay_steps`` plant steps if any, plus the gravity
-    compensation ``-tau_g(q)`` of ``arm_model`` (Drake's ``InverseDynamics`` in
-    gravity-compensation mode, at the plant's state), into the plant's actuation input.
+    command beyond gravity), after ``delay_steps`` plant steps if any (Drake's
+    ``DiscreteTimeDelay``) or, with a ``jitter_s`` > 0, after ``delay_s`` +- ``jitter_s``
+    (:class:`~cewrite_drake.robots.plant_errors.DelayWithJitter` at the plant's step, its jitter a
+    ``RandomSource``), plus the gravity compensation ``-tau_g(q)`` of ``arm_model`` (Drake's
+    ``InverseDynamics`` in gravity-compensation mode, at the plant's state), plus the joints'
+    ``friction`` (a :class:`~cewrite_drake.robots.plant_errors.JointFriction`, or None), into the
+    plant's actuation input.
 
     Returns ``(command, actuation)``: the ``PassThrough`` system and the ``Adder`` whose output is
-    the torque applied [N m].
+    the motor torque applied [N m] (friction excluded: what a joint torque sensor after the gears
+    reads minus the external torques).
     """
     n = plant.num_actuated_dofs(iiwa)
+    h = plant.time_step()
     command = builder.AddNamedSystem("command", PassThrough(n))
     applied = command.get_output_port()
-    if delay_steps:
-        delay = builder.AddNamedSystem("actuation_delay", DiscreteTimeDelay(plant.time_step(), delay_steps, n))
+    if jitter_s > 0:
+        delay = builder.AddNamedSystem("actuation_delay", DelayWithJitter(n, h, delay_s, jitter_s))
+        jitter = builder.AddNamedSystem("actuation_jitter", RandomSource(RandomDistribution.kUniform, 1, h))
+        builder.Connect(applied, delay.GetInputPort("u"))
+        builder.Connect(jitter.get_output_port(), delay.GetInputPort("noise"))
+        applied = delay.GetOutputPort("y")
+    elif delay_steps:
+        delay = builder.AddNamedSystem("actuation_delay", DiscreteTimeDelay(h, delay_steps, n))
         builder.Connect(applied, delay.get_input_port())
         applied = delay.get_output_port()
     gravity = builder.AddNamedSystem(
@@ -182,27 +218,93 @@ def add_torque_only_driver(builder, plant, iiwa, arm_model, *, delay_steps: int 
     actuation = builder.AddNamedSystem("actuation", Adder(2, n))
     builder.Connect(applied, actuation.get_input_port(0))
     builder.Connect(gravity.get_output_port_generalized_force(), actuation.get_input_port(1))
-    builder.Connect(actuation.get_output_port(), plant.get_actuation_input_port(iiwa))
+    if friction is None:
+        builder.Connect(actuation.get_output_port(), plant.get_actuation_input_port(iiwa))
+    else:
+        friction = builder.AddNamedSystem("joint_friction", friction)
+        builder.Connect(plant.get_state_output_port(iiwa), friction.GetInputPort("state"))
+        total = builder.AddNamedSystem("actuation_with_friction", Adder(2, n))
+        builder.Connect(actuation.get_output_port(), total.get_input_port(0))
+        builder.Connect(friction.GetOutputPort("friction_torque"), total.get_input_port(1))
+        builder.Connect(total.get_output_port(), plant.get_actuation_input_port(iiwa))
     return command, actuation
 
 
-def make_station(plant_config, plan: WritingPlan, section: KukaRobot) -> Station:
+@dataclass
+class TruePlant:
+    """The plant errors of one run, drawn from its seed (:func:`draw_plant`).
+
+    Attributes:
+        link_bodies: names of the links (and the pen) whose inertias are scaled.
+        mass_factors, inertia_factors: (m,) their factors.
+        coulomb: (7,) [N m]; viscous: (7,) [N m s/rad] (the plant's joint damping).
+    """
+
+    link_bodies: list
+    mass_factors: np.ndarray
+    inertia_factors: np.ndarray
+    coulomb: np.ndarray
+    viscous: np.ndarray
+
+
+def draw_plant(errors: KukaPlant, plant, iiwa, seed: int) -> TruePlant:
+    """Draw the true plant of a run from ``seed`` (each purpose its own numpy stream,
+    :func:`~cewrite_drake.robots.plant_errors.error_generator`): per link a mass and an inertia
+    factor, the pen's factor (mass and inertia alike), per joint the friction factors."""
+    bodies = [plant.get_body(i) for i in plant.GetBodyIndices(iiwa)
+              if plant.get_body(i).default_mass() > 0 and i != plant.GetBodyByName("iiwa_link_0", iiwa).index()]
+    links = [b for b in bodies if b.name() != PEN_BODY]
+    fm = uniform_factors(error_generator(seed, "kuka.link_mass"), len(links), errors.link_mass_error)
+    fi = uniform_factors(error_generator(seed, "kuka.link_inertia"), len(links), errors.link_inertia_error)
+    f_pen = uniform_factors(error_generator(seed, "kuka.pen_mass"), 1, errors.pen_mass_error)
+    rng = error_generator(seed, "kuka.friction")
+    f_c = uniform_factors(rng, NUM_JOINTS, errors.friction_error)
+    f_b = uniform_factors(rng, NUM_JOINTS, errors.friction_error)
+    coulomb = f_c * np.asarray(errors.coulomb_N_m, dtype=float) if errors.coulomb_N_m else np.zeros(NUM_JOINTS)
+    nominal_b = np.array([plant.get_joint(j).default_damping() for j in plant.GetJointIndices(iiwa)
+                          if plant.get_joint(j).num_velocities() == 1])
+    viscous = f_b * np.asarray(errors.viscous_N_m_s_per_rad, dtype=float) if errors.viscous_N_m_s_per_rad else nominal_b
+    names = [b.name() for b in links] + [PEN_BODY]
+    return TruePlant(link_bodies=names, mass_factors=np.r_[fm, f_pen], inertia_factors=np.r_[fi, f_pen],
+                     coulomb=coulomb, viscous=viscous)
+
+
+def apply_inertias(true_plant: TruePlant, plant, model, context) -> list[dict]:
+    """Write ``true_plant``'s inertias into ``context`` of ``plant`` (the station's or an arm model)."""
+    bodies = [plant.GetBodyByName(name, model) for name in true_plant.link_bodies]
+    return scale_body_inertias(plant, context, bodies, true_plant.mass_factors, true_plant.inertia_factors)
+
+
+def make_station(plant_config, plan: WritingPlan, section: KukaRobot, *, seed: int = 0) -> Station:
     """The KUKA station of a scenario (its ``plant_config``, the plan's start, the robot section's
-    driver period, delay and sensors); see the module doc for its ports.
+    driver period, delay, sensors and plant errors, drawn from ``seed``: the scenario's
+    simulation seed); see the module doc for its ports.
+
+    The plant errors (``section.plant``): the true joint damping is the plant's default; the
+    friction a :class:`~cewrite_drake.robots.plant_errors.JointFriction` on the actuation; the
+    true inertias are Context parameters the runner writes with ``Station.set_parameters``
+    after seeding the Context. ``info["plant"]`` reports the drawn values.
 
     Raises:
-        UserError: an actuation delay that is not a multiple of the plant's step, or longer than the run.
+        UserError: an actuation delay that is not a multiple of the plant's step (without a
+            jitter), or longer than the run.
     """
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(plant_config, builder)
     plant.set_name("plant")
     scene_graph.set_name("scene_graph")
     models = add_models(plant)
-    plant.Finalize()
     iiwa, n = models.iiwa, NUM_JOINTS
+    errors = section.plant
+    truth = None if errors.is_model else draw_plant(errors, plant, iiwa, seed)
+    if truth is not None:
+        joints = [plant.get_joint(j) for j in plant.GetJointIndices(iiwa) if plant.get_joint(j).num_velocities() == 1]
+        for joint, b in zip(joints, truth.viscous, strict=True):
+            joint.set_default_damping_vector([float(b)])
+    plant.Finalize()
     pen_body = plant.GetBodyByName(PEN_BODY, iiwa)
     pen = pen_body.index()
-    friction = pen_paper_friction(plant, scene_graph, pen_body, plant.GetBodyByName("table_top", models.table))
+    mu = pen_paper_friction(plant, scene_graph, pen_body, plant.GetBodyByName("table_top", models.table))
     # The driver's own model of the arm and its tool (the load data a KUKA cabinet is given).
     arm_model = make_controller_plant()
     q_start = start_posture(arm_model, plan.p_ref[0])
@@ -210,10 +312,37 @@ def make_station(plant_config, plan: WritingPlan, section: KukaRobot) -> Station
     sensors = section.sensors
     state = plant.get_state_output_port(iiwa)
 
-    # The driver, torque-only: the command, after the actuation delay, plus gravity compensation.
+    # The driver, torque-only: the command, after the actuation delay, plus gravity compensation,
+    # plus the joints' friction.
+    h = plant.time_step()
+    friction = None
+    if truth is not None and np.any(truth.coulomb > 0):
+        ctx = arm_model.CreateDefaultContext()
+        arm_model.SetPositions(ctx, q_start)
+        v_s = stable_smoothing_velocity(truth.coulomb, np.diag(arm_model.CalcMassMatrix(ctx)), h)
+        friction = JointFriction(truth.coulomb, v_s)
+    jitter = errors.actuation_jitter_s
+    if jitter > 0 and section.actuation_delay_s >= plan.t[-1]:
+        delay_steps(section.actuation_delay_s, h, plan.t[-1])  # raises: longer than the run
     command, actuation = add_torque_only_driver(
-        builder, plant, iiwa, arm_model, delay_steps=delay_steps(section.actuation_delay_s, plant.time_step(), plan.t[-1]))
+        builder, plant, iiwa, arm_model,
+        delay_steps=0 if jitter > 0 else delay_steps(section.actuation_delay_s, h, plan.t[-1]),
+        delay_s=section.actuation_delay_s, jitter_s=jitter, friction=friction)
     builder.ExportInput(command.get_input_port(), "iiwa.torque")
+
+    # What the sensors see: the plant's state after the sensing delay (if any).
+    sensed = state
+    if errors.sensing_delay_s > 0 and section.estimator != "perfect":
+        if errors.sensing_delay_s >= plan.t[-1]:
+            raise UserError(f"robot.plant.sensing_delay_s ({errors.sensing_delay_s:g} s) is longer than the run "
+                            f"until the end of the writing ({plan.t[-1]:g} s)")
+        lag = builder.AddNamedSystem("sensing_delay", DelayWithJitter(
+            2 * n, h, errors.sensing_delay_s, errors.sensing_jitter_s, initial=np.r_[q_start, np.zeros(n)]))
+        builder.Connect(state, lag.GetInputPort("u"))
+        if errors.sensing_jitter_s > 0:
+            lag_jitter = builder.AddNamedSystem("sensing_jitter", RandomSource(RandomDistribution.kUniform, 1, h))
+            builder.Connect(lag_jitter.get_output_port(), lag.GetInputPort("noise"))
+        sensed = lag.GetOutputPort("y")
 
     # Encoders and the driver's velocity (ideal for the perfect-state control).
     if section.estimator == "perfect":
@@ -224,7 +353,7 @@ def make_station(plant_config, plan: WritingPlan, section: KukaRobot) -> Station
         encoders = builder.AddNamedSystem(
             "joint_encoders", JointEncoders(n, noise_std=sensors.encoder_noise_rad, step=sensors.encoder_step_rad))
         encoder_noise = builder.AddNamedSystem("encoder_noise", RandomSource(RandomDistribution.kGaussian, n, period))
-        builder.Connect(state, encoders.GetInputPort("state"))
+        builder.Connect(sensed, encoders.GetInputPort("state"))
         builder.Connect(encoder_noise.get_output_port(), encoders.GetInputPort("noise"))
         q_meas = encoders.GetOutputPort("q_measured")
         # v_k = (q_k - q_{k-1}) / period: Drake's discrete LinearSystem whose state is the last
@@ -240,10 +369,18 @@ def make_station(plant_config, plan: WritingPlan, section: KukaRobot) -> Station
     builder.ExportOutput(v_est, "iiwa.velocity_estimated")
     builder.ExportOutput(command.get_output_port(), "iiwa.torque_commanded")
     builder.ExportOutput(actuation.get_output_port(), "iiwa.torque_measured")
+    true_context = None
+    if truth is not None:
+        true_context = arm_model.CreateDefaultContext()
+        apply_inertias(truth, arm_model, arm_model.GetModelInstanceByName("iiwa14"), true_context)
     external = builder.AddNamedSystem("external_torques", ExternalTorques(
         arm_model, {plant.GetBodyByName(arm_model.get_body(b).name(), iiwa).index(): arm_model.get_body(b)
-                    for b in arm_model.GetBodyIndices(arm_model.GetModelInstanceByName("iiwa14"))}))
-    builder.Connect(state, external.GetInputPort("state"))
+                    for b in arm_model.GetBodyIndices(arm_model.GetModelInstanceByName("iiwa14"))},
+        true_context=true_context, noise_std=sensors.torque_noise_N_m))
+    builder.Connect(sensed, external.GetInputPort("state"))
+    if sensors.torque_noise_N_m > 0:
+        torque_noise = builder.AddNamedSystem("torque_noise", RandomSource(RandomDistribution.kGaussian, n, period))
+        builder.Connect(torque_noise.get_output_port(), external.GetInputPort("noise"))
     builder.Connect(plant.get_generalized_contact_forces_output_port(iiwa), external.GetInputPort("contact"))
     builder.ExportInput(plant.get_applied_spatial_force_input_port(), "sim.applied_spatial_force")
     builder.ConnectInput("sim.applied_spatial_force", external.GetInputPort("applied_spatial_force"))
@@ -288,6 +425,18 @@ def make_station(plant_config, plan: WritingPlan, section: KukaRobot) -> Station
     diagram = builder.Build()
     diagram.set_name("station")
     # (arm_model stays alive with the systems that use it: pydrake keeps a system's plant.)
-    info = {"friction_coefficient": friction, "controller_period": period, "plant_time_step": plant.time_step()}
+    info = {"friction_coefficient": mu, "controller_period": period, "plant_time_step": plant.time_step()}
+    set_parameters = None
+    if truth is not None:
+        bodies = [{"body": b, "mass_factor": float(fm), "inertia_factor": float(fi)}
+                  for b, fm, fi in zip(truth.link_bodies, truth.mass_factors, truth.inertia_factors)]
+        info["plant"] = {"seed": int(seed), "bodies": bodies, "coulomb_N_m": truth.coulomb.tolist(),
+                         "viscous_N_m_s_per_rad": truth.viscous.tolist(),
+                         "actuation_delay_s": section.actuation_delay_s, "actuation_jitter_s": jitter,
+                         "sensing_delay_s": errors.sensing_delay_s, "sensing_jitter_s": errors.sensing_jitter_s}
+
+        def set_parameters(root_context):
+            apply_inertias(truth, plant, iiwa, plant.GetMyMutableContextFromRoot(root_context))
+
     return Station(diagram=diagram, plant=plant, scene_graph=scene_graph, model=iiwa, q_initial=q_start,
-                   push_points=[(pen, p_PenTip)], info=info)
+                   push_points=[(pen, p_PenTip)], info=info, set_parameters=set_parameters)

@@ -24,6 +24,8 @@ def writing_ports(station: Station, controller=None) -> RobotPorts:
         logs.update({"torque": controller.GetOutputPort("iiwa.torque"),
                      "impedance_force": controller.GetOutputPort("impedance_force"),
                      "state_estimate": controller.GetOutputPort("state_estimate")})
+        if controller.HasOutputPort("pen_force_estimate"):  # force_sensor: joint_torque
+            logs["pen_force_estimate"] = controller.GetOutputPort("pen_force_estimate")
         log_periods = {"impedance_force": station.info["controller_period"]}
     return RobotPorts(
         model=station.model, state=s.GetOutputPort("truth.state"), pen_tip=s.GetOutputPort("truth.pen_tip"),

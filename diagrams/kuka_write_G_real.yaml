@@ -1,0 +1,53 @@
+# The LQG impedance of kuka_write_G_lqg on an arm that is not its model: every link's mass and
+# inertia off by up to +-10 % (each its own draw), the pen and its mount +-30 %, Coulomb and
+# viscous joint friction at iiwa-class levels (+-30 % per joint), a 2 +- 1 ms actuation delay and
+# a 1 +- 0.5 ms sensing delay, encoder noise and joint torque sensor noise. The errors are drawn
+# from random_seed and reported in metrics.json ("plant"); the controller, its LQR design and its
+# Kalman filter keep the nominal model and are told none of them (docs/method.md, "A plant that
+# is not the model"). The control: --set robot.estimator=perfect (the exact state, same plant).
+#   cewrite simulate kuka_write_G_real --out runs/kuka_G_real/
+letter:
+  shape: GShape
+  precision: local-diagonal
+timing: {settle_s: 0.5, writing_s: 10.0, hold_s: 0.5}
+random_seed: 0
+plant_config: {time_step: 0.001, contact_model: point, discrete_contact_approximation: lagged}
+log_period_s: 0.004
+perturbations:
+  - window: [7.4, 7.6]
+    direction: normal
+    magnitude_N: 4.0
+  - window: [9.4, 9.6]
+    direction: normal
+    magnitude_N: 4.0
+robot: !KukaRobot
+  letter_height_m: 0.10
+  center_xy: [0.6, 0.0]
+  gains: learned
+  control_cost_R: 0.01
+  tool_model: apparent_mass
+  max_stiffness_N_per_m: 5000.0
+  pen_force_N: 2.0
+  pen_force_i_max_N: 1.0
+  controller_period: 0.002
+  estimator: kalman
+  estimator_bandwidth_hz: 25.0
+  force_sensor: wrist
+  actuation_delay_s: 0.002
+  sensors:
+    encoder_noise_rad: 2.0e-5
+    encoder_step_rad: 5.99211245e-6
+    ft_noise_N: 0.05
+    ft_bias_N: 0.05
+    ft_cutoff_hz: 100.0
+    torque_noise_N_m: 0.1
+  plant:
+    link_mass_error: 0.10
+    link_inertia_error: 0.10
+    pen_mass_error: 0.30
+    coulomb_N_m: [0.8, 0.8, 0.5, 0.5, 0.3, 0.2, 0.2]
+    viscous_N_m_s_per_rad: [1.0, 1.0, 0.6, 0.6, 0.3, 0.2, 0.2]
+    friction_error: 0.30
+    actuation_jitter_s: 0.001
+    sensing_delay_s: 0.001
+    sensing_jitter_s: 0.0005
