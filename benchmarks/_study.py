@@ -16,7 +16,11 @@ from pathlib import Path
 import numpy as np
 
 from _provenance import stamped
+from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.systems.framework import LeafSystem
+
 from cewrite_drake.files import atomic_write_text
+from cewrite_drake.robots.kuka.model import make_controller_plant
 from cewrite_drake.simulation.metrics import json_safe
 from cewrite_drake.simulation.runner import run
 from cewrite_drake.simulation.scenario import Push, load_scenario
@@ -52,15 +56,56 @@ def random_pushes(seed: int, count: int, *, t_range=(1.5, 10.0), magnitude=(2.0,
     return out
 
 
+class ElbowPush(LeafSystem):
+    """Pushes on the KUKA's elbow (the origin of ``iiwa_link_4``) during time windows, as joint
+    torques ``J_E^T f`` on the station's ``sim.applied_generalized_force`` (a study's
+    disturbance: the simulator's, it reads the plant's true state).
+
+    Input port: ``state`` (14) the plant's [q; v]. Output port: ``tau`` (7) [N m].
+    """
+
+    def __init__(self, pushes):
+        super().__init__()
+        self._arm = make_controller_plant()
+        self._frame = self._arm.GetBodyByName("iiwa_link_4").body_frame()
+        self._pushes = [(float(p["window"][0]), float(p["window"][1]),
+                         float(p["magnitude_N"]) * np.asarray(p["vector"], dtype=float) / np.linalg.norm(p["vector"]))
+                        for p in pushes]
+        self._state = self.DeclareVectorInputPort("state", 14)
+        self.DeclareVectorOutputPort("tau", 7, self.CalcTau)
+
+    def CalcTau(self, context, output):
+        t = context.get_time()
+        f = sum((v for t0, t1, v in self._pushes if t0 <= t < t1), np.zeros(3))
+        if not np.any(f):
+            output.SetFromVector(np.zeros(7))
+            return
+        ctx = self._arm.CreateDefaultContext()
+        self._arm.SetPositions(ctx, self._state.Eval(context)[:7])
+        W = self._arm.world_frame()
+        Jv = self._arm.CalcJacobianTranslationalVelocity(ctx, JacobianWrtVariable.kV, self._frame, np.zeros(3), W, W)
+        output.SetFromVector(Jv.T @ f)
+
+
+def _elbow_extend(pushes):
+    def extend(builder, station, ports):
+        push = builder.AddNamedSystem("elbow_push", ElbowPush(pushes))
+        builder.Connect(station.GetOutputPort("truth.state"), push.get_input_port())
+        builder.Connect(push.get_output_port(), station.GetInputPort("sim.applied_generalized_force"))
+    return extend
+
+
 def run_case(case) -> dict:
-    """One run: ``case = (scenario, overrides [str], pushes [dict] or None, keep [trace keys])``."""
-    name, overrides, pushes, keep = case
+    """One run: ``case = (scenario, overrides [str], pushes [dict] or None, keep [trace keys][, elbow
+    pushes [dict] (window, vector, magnitude_N)])``."""
+    name, overrides, pushes, keep = case[:4]
+    elbow = case[4] if len(case) > 4 else None
     s = load_scenario(name, list(overrides) + ["recording.enabled=false"])
     if pushes is not None:
         s = dataclasses.replace(s, perturbations=[Push(**p) for p in pushes])
         s.validate()
     try:
-        r = run(s)
+        r = run(s, extend=_elbow_extend(elbow) if elbow else None)
     except Exception as e:  # noqa: BLE001 - a diverged run is a result of the study
         return {"overrides": list(overrides), "error": str(e).splitlines()[0]}
     out = {"overrides": list(overrides), "metrics": json_safe(r.metrics)}

@@ -1,9 +1,15 @@
 """Fig. 13 as a study (issue item 5): pushes along G, normal and tangent, several seeds; prints JSON.
 
-    python benchmarks/bench_push_study.py [--pushes 30] [--seeds 3] [--magnitude 6] [--tube-pushes 8]
-                                          [--workers 2] [--report reports/kuka_push_study.md]
+    python benchmarks/bench_push_study.py [--scenario kuka_write_G_real] [--delays 0 0.001 0.002 0.003]
+        [--pushes 30] [--seeds 3] [--magnitude 6] [--elbow-magnitude 10] [--tube-pushes 8]
+        [--workers 2] [--report reports/kuka_push_study.md]
 
-Runs the shipped ``kuka_write_G_lqg`` (sensors, Kalman filter, apparent-mass LQR, 500 Hz). For
+Runs the shipped ``kuka_write_G_real`` (an arm that is not its model; sensors, Kalman filter,
+apparent-mass LQR at 500 Hz) at each actuation delay of ``--delays`` (jitter half the delay),
+the constant-gain baselines at ``--baseline-delays``. Each seed is one robot (its plant errors,
+``robot.plant.seed``); every run draws its own noise (``random_seed``), so the unpushed reference
+shares no noise with the pushed runs. Pushes also act on the elbow (``iiwa_link_4``, through
+``sim.applied_generalized_force``), where the wrist sensor does not see them. For
 each seed, ``--pushes`` push times spread over the letter (jittered by the seed) are pushed once
 along the local normal and once along the tangent (0.2 s, ``--magnitude`` N; every other time in
 one run, so that a push has recovered before the next); one unpushed run per seed is the
@@ -45,7 +51,7 @@ from cewrite_drake.simulation.runner import plan_scenario
 from cewrite_drake.simulation.scenario import load_scenario
 from cewrite_drake.studies import design_response, push_response_fit
 
-SCENARIO = "kuka_write_G_lqg"
+SCENARIO = "kuka_write_G_real"
 KEEP = ("time", "pen_tip", "push", "f_W")
 
 
@@ -73,9 +79,15 @@ def tube_fraction(trace: dict, plan, demos_W: np.ndarray) -> float:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default=SCENARIO)
+    ap.add_argument("--delays", type=float, nargs="+", default=[0.0, 0.001, 0.002, 0.003],
+                    help="actuation delays [s] (robot.actuation_delay_s; jitter half the delay when the plant has one)")
+    ap.add_argument("--baseline-delays", type=float, nargs="*", default=[0.002],
+                    help="the delays at which the constant-gain baselines run too")
     ap.add_argument("--pushes", type=int, default=30)
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--magnitude", type=float, default=6.0)
+    ap.add_argument("--elbow-magnitude", type=float, default=10.0)
     ap.add_argument("--tube-pushes", type=int, default=8)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--report", help="write the Markdown tables here")
@@ -83,33 +95,88 @@ def main(argv=None) -> int:
     if args.pushes < 2 or args.seeds < 1 or args.workers < 1 or not args.magnitude > 0 or args.tube_pushes < 0:
         print("error: need --pushes >= 2, --seeds >= 1, --workers >= 1, --magnitude > 0, --tube-pushes >= 0", file=sys.stderr)
         return 2
+    if any(d < 0 for d in args.delays):
+        print("error: --delays must be non-negative", file=sys.stderr)
+        return 2
     t_start, load0 = time.time(), load_now()
-    g = encode_once("GShape", scratch(), load_scenario(SCENARIO).letter.precision)
-    shipped = load_scenario(SCENARIO)
+    g = encode_once("GShape", scratch(), load_scenario(args.scenario).letter.precision)
+    per_delay, errors, rows = {}, [], []
+    for delay in args.delays:
+        with_baselines = any(abs(delay - b) < 1e-12 for b in args.baseline_delays)
+        summary, d_rows, d_errors = one_delay(args, g, delay, with_baselines)
+        per_delay[f"{delay * 1e3:g} ms"] = summary
+        rows += [{"delay_s": delay, **r} for r in d_rows]
+        errors += [{"delay_s": delay, **e} for e in d_errors]
+        print(f"delay {delay:g} s", json.dumps({k: v for k, v in summary.items() if k != "tube"}, default=float), flush=True)
+    out = {"settings": vars(args), "machine": {"load_average_1min_at_start": load0}, "errors": errors,
+           "summary": per_delay, "pushes": rows, "wall_seconds": time.time() - t_start}
+    if args.report:
+        write_report(args, out)
+    print(json.dumps(out, indent=1, default=float))
+    return 0
+
+
+def seeds_of(seed: int, slot: int) -> list[str]:
+    """One robot per study seed (``robot.plant.seed``: the same plant errors in every run of the
+    seed), independent noise per run (``random_seed``): a pushed and an unpushed run share no noise."""
+    return [f"robot.plant.seed={seed}", f"random_seed={1000 + 16 * seed + slot}"]
+
+
+def elbow_pushes(plan, times, magnitude: float) -> list[dict]:
+    """Pushes of ``magnitude`` [N] on the elbow, 0.2 s from each of ``times``, along the letter's
+    local normal there (a world vector)."""
+    letter = plan.letter
+    out = []
+    for t in times:
+        i = int(np.clip(np.searchsorted(letter.t, t), 0, len(letter.t) - 1))
+        out.append({"window": [float(t), float(t) + 0.2], "vector": [float(v) for v in letter.normal[i]],
+                    "magnitude_N": magnitude})
+    return out
+
+
+def deviation_vs_free(trace, free, t0: float, u, *, after: float = 0.4) -> float:
+    """The largest pen displacement [mm] along ``u`` of a pushed run against the unpushed one over
+    [t0, t0 + ``after``] (their logs share the time grid)."""
+    t = trace["time"]
+    w = (t >= t0) & (t <= t0 + after)
+    d = (trace["pen_tip"][w] - free["pen_tip"][w]) @ np.asarray(u, dtype=float)
+    return float(1e3 * np.max(d))
+
+
+def one_delay(args, g: str, delay: float, with_baselines: bool):
+    """The study at one actuation ``delay`` [s]: ``(summary, per-push rows, errors)``."""
+    shipped = load_scenario(args.scenario)
     period = shipped.robot.controller_period
     # Logs at every tick: the wrist reading of each tick (for the identification's force).
-    base = ["letter.shape=''", f"letter.artifact={g}", f"log_period_s={period}"]
+    base = ["letter.shape=''", f"letter.artifact={g}", f"log_period_s={period}", f"robot.actuation_delay_s={delay}"]
+    if not shipped.robot.plant.is_model:
+        base.append(f"robot.plant.actuation_jitter_s={delay / 2}")
     lowpass_a = float(np.exp(-2.0 * np.pi * shipped.robot.sensors.ft_cutoff_hz * period))
     pen_mass = make_controller_plant().GetBodyByName(PEN_BODY).default_mass()
-    learned_plan = plan_scenario(load_scenario(SCENARIO, base))
+    learned_plan = plan_scenario(load_scenario(args.scenario, base))
     K = learned_plan.gains.K
     k_median = float(np.median(np.trace(K, axis1=1, axis2=2) / 2))
     k_mean = float(np.mean(np.trace(K, axis1=1, axis2=2) / 2))
-    gains = {"learned": ["robot.gains=learned"], "constant_median": ["robot.gains=constant",
-                                                                    f"robot.constant_stiffness_N_per_m={k_median}"]}
+    gains = {"learned": ["robot.gains=learned"]}
+    if with_baselines:
+        gains["constant_median"] = ["robot.gains=constant", f"robot.constant_stiffness_N_per_m={k_median}"]
 
     def study_cases(name, overrides, with_free):
         cases, keys = [], []
         for seed in range(args.seeds):
             times = push_times(args.pushes, seed)
-            for direction in ("normal", "tangent"):
+            for j, direction in enumerate(("normal", "tangent")):
                 for half in (0, 1):
-                    cases.append((SCENARIO, base + overrides + [f"random_seed={seed}"],
+                    cases.append((args.scenario, base + overrides + seeds_of(seed, 2 * j + half),
                                   pushes_at(times[half::2], direction, args.magnitude), KEEP))
                     keys.append((name, seed, direction, half))
             if with_free:
-                cases.append((SCENARIO, base + overrides + [f"random_seed={seed}"], [], KEEP))
+                cases.append((args.scenario, base + overrides + seeds_of(seed, 9), [], KEEP))
                 keys.append((name, seed, "free", 0))
+                for half in (0, 1):  # the same push times on the elbow
+                    cases.append((args.scenario, base + overrides + seeds_of(seed, 4 + half), [], KEEP,
+                                  elbow_pushes(learned_plan, times[half::2], args.elbow_magnitude)))
+                    keys.append((name, seed, "elbow", half))
         return cases, keys
 
     cases, keys = [], []
@@ -118,9 +185,10 @@ def main(argv=None) -> int:
         cases += c
         keys += k
     # The equal-effort match: the constant at the mean stiffness on seed 0's first normal run.
-    cases.append((SCENARIO, base + ["robot.gains=constant", f"robot.constant_stiffness_N_per_m={k_mean}", "random_seed=0"],
-                  pushes_at(push_times(args.pushes, 0)[0::2], "normal", args.magnitude), ()))
-    keys.append(("constant_mean", 0, "normal", 0))
+    if with_baselines:
+        cases.append((args.scenario, base + ["robot.gains=constant", f"robot.constant_stiffness_N_per_m={k_mean}"]
+                      + seeds_of(0, 0), pushes_at(push_times(args.pushes, 0)[0::2], "normal", args.magnitude), ()))
+        keys.append(("constant_mean", 0, "normal", 0))
     results = dict(zip(keys, run_all(cases, args.workers)))
     errors = [{"case": list(k), "error": r["error"]} for k, r in results.items() if "error" in r]
 
@@ -128,16 +196,18 @@ def main(argv=None) -> int:
         r = results.get(key)
         return r["metrics"]["realised_cost_input_per_s"] if r and "metrics" in r else float("nan")
 
-    e_learned = effort(("learned", 0, "normal", 0))
-    e_med, e_mean = effort(("constant_median", 0, "normal", 0)), effort(("constant_mean", 0, "normal", 0))
-    slope = np.log(e_mean / e_med) / np.log(k_mean / k_median)
-    k_effort = float(k_median * np.exp(np.log(e_learned / e_med) / slope))
-    gains["constant_effort"] = ["robot.gains=constant", f"robot.constant_stiffness_N_per_m={k_effort}"]
-    c, k = study_cases("constant_effort", gains["constant_effort"], False)
+    c, k, k_effort = [], [], float("nan")
+    if with_baselines:
+        e_learned = effort(("learned", 0, "normal", 0))
+        e_med, e_mean = effort(("constant_median", 0, "normal", 0)), effort(("constant_mean", 0, "normal", 0))
+        slope = np.log(e_mean / e_med) / np.log(k_mean / k_median)
+        k_effort = float(k_median * np.exp(np.log(e_learned / e_med) / slope))
+        gains["constant_effort"] = ["robot.gains=constant", f"robot.constant_stiffness_N_per_m={k_effort}"]
+        c, k = study_cases("constant_effort", gains["constant_effort"], False)
     tube_cases, tube_keys = [], []
     for name, overrides in gains.items():
-        for seed in range(args.seeds):
-            tube_cases.append((SCENARIO, base + overrides + [f"random_seed={seed}"],
+        for seed in range(args.seeds if with_baselines else 0):
+            tube_cases.append((args.scenario, base + overrides + seeds_of(seed, 7),
                                random_pushes(seed, args.tube_pushes, magnitude=(4.0, 8.0), spacing=0.8), KEEP))
             tube_keys.append((name, seed, "tube", 0))
     results.update(dict(zip(k + tube_keys, run_all(c + tube_cases, args.workers))))
@@ -167,8 +237,23 @@ def main(argv=None) -> int:
                             "design_mass_kg": design["mass_kg"]})
             rows.append(row)
     learned = [r for r in rows if r["gains"] == "learned"]
-    summary = {"k_median_N_per_m": k_median, "k_mean_N_per_m": k_mean, "k_equal_effort_N_per_m": k_effort,
-               "effort_learned_constant_median_constant_mean": [e_learned, e_med, e_mean]}
+    summary = {"k_median_N_per_m": k_median, "k_mean_N_per_m": k_mean, "k_equal_effort_N_per_m": k_effort}
+    # Elbow pushes: the pen's displacement against the unpushed run (independent noise).
+    elbow = []
+    for seed in range(args.seeds):
+        free = results.get(("learned", seed, "free", 0), {}).get("trace")
+        for half in (0, 1):
+            r = results.get(("learned", seed, "elbow", half), {})
+            if free is None or "trace" not in r:
+                continue
+            for p in elbow_pushes(learned_plan, push_times(args.pushes, seed)[half::2], args.elbow_magnitude):
+                t0 = p["window"][0]
+                elbow.append({"seed": seed, "t0": t0, "deviation_mm": deviation_vs_free(r["trace"], free, t0, p["vector"]),
+                              "stiffness_along_push_N_per_m": learned_plan.stiffness_along(t0 + 0.1, np.asarray(p["vector"]))})
+    if elbow:
+        summary["elbow_spearman_deviation_vs_inverse_stiffness"] = float(spearmanr(
+            [e["deviation_mm"] for e in elbow], [1 / e["stiffness_along_push_N_per_m"] for e in elbow]).statistic)
+        summary["elbow_deviation_median_mm"] = float(np.median([e["deviation_mm"] for e in elbow]))
     dev = np.array([r["deviation_along_push_mm"] for r in learned])
     inv_k = np.array([1.0 / r["stiffness_along_push_N_per_m"] for r in learned])
     summary["spearman_deviation_vs_inverse_stiffness"] = float(spearmanr(dev, inv_k).statistic)
@@ -215,11 +300,11 @@ def main(argv=None) -> int:
         summary[f"{name}_deviation_along_push_max_mm"] = float(np.max(sel)) if sel else None
     # The 2-sigma tube under random pushes.
     cost = CostModel.load(g)
-    section = load_scenario(SCENARIO, base).robot
+    section = load_scenario(args.scenario, base).robot
     demos_W = letter_to_world(section, cost.x_ref, cost.demos)
-    plans = {name: plan_scenario(load_scenario(SCENARIO, base + ov)) for name, ov in gains.items()}
+    plans = {name: plan_scenario(load_scenario(args.scenario, base + ov)) for name, ov in gains.items()} if with_baselines else {}
     tube = {}
-    for name in gains:
+    for name in (gains if with_baselines else ()):
         fr = [tube_fraction(results[(name, s, "tube", 0)]["trace"], plans[name], demos_W)
               for s in range(args.seeds) if "trace" in results.get((name, s, "tube", 0), {})]
         eff = [results[(name, s, "tube", 0)]["metrics"]["realised_cost_input_per_s"]
@@ -227,35 +312,31 @@ def main(argv=None) -> int:
         tube[name] = {"inside_2sigma_fraction_per_seed": fr, "median": float(np.median(fr)) if fr else None,
                       "effort_median": float(np.median(eff)) if eff else None}
     summary["tube"] = tube
-    out = {"settings": vars(args), "machine": {"load_average_1min_at_start": load0}, "errors": errors,
-           "summary": summary, "pushes": rows, "wall_seconds": time.time() - t_start}
-    if args.report:
-        write_report(args, out)
-    print(json.dumps(out, indent=1, default=float))
-    return 0
+    return summary, rows, errors
 
 
 def write_report(args, out) -> None:
-    s = out["summary"]
     lines = ["# Fig. 13 as a study: pushes along G", "",
-             f"`python benchmarks/bench_push_study.py --pushes {args.pushes} --seeds {args.seeds} --magnitude "
-             f"{args.magnitude:g} --tube-pushes {args.tube_pushes}` on `kuka_write_G_lqg` (encoders, wrist F/T, "
-             f"Kalman filter, apparent-mass LQR at 500 Hz): {args.pushes} push times x (normal, tangent) x {args.seeds} "
-             f"seeds, {args.magnitude:g} N for 0.2 s. The identification's input is the external in-plane force "
+             f"`python benchmarks/bench_push_study.py --scenario {args.scenario} --delays "
+             f"{' '.join(f'{d:g}' for d in args.delays)} --pushes {args.pushes} --seeds {args.seeds} --magnitude "
+             f"{args.magnitude:g} --elbow-magnitude {args.elbow_magnitude:g} --tube-pushes {args.tube_pushes}`: "
+             f"{args.pushes} push times x (normal, tangent) on the pen and the same times on the elbow x {args.seeds} "
+             f"seeds, {args.magnitude:g} N ({args.elbow_magnitude:g} N on the elbow) for 0.2 s. Each seed is one robot "
+             "(robot.plant.seed: its plant errors), every run its own noise (random_seed): the unpushed reference "
+             "shares no noise with the pushed runs. The identification's input is the external in-plane force "
              "the wrist sensor measures (push + the change of the paper's friction; its low-pass undone); "
-             "`*_push_only` fits the same displacement to the push alone (friction unmodelled).", ""]
-    keys = [k for k in s if k != "tube"]
-    lines += [table([[k, v if not isinstance(v, list) else ", ".join(f"{x:.4g}" for x in v)] for k, v in
-                     ((k, s[k]) for k in keys)], ["quantity", "value"]), ""]
-    lines += ["## Inside the demonstrations' 2-sigma tube under random pushes", ""]
-    lines += [table([[name, v["median"], ", ".join(f"{x:.3f}" for x in v["inside_2sigma_fraction_per_seed"]),
-                      v["effort_median"]] for name, v in s["tube"].items()],
-                    ["gains", "inside fraction (median)", "per seed", "u^T R u per s (median)"]), ""]
-    lines += ["## Per push (learned gains)", ""]
-    cols = ["seed", "direction", "t0", "deviation_along_push_mm", "stiffness_along_push_N_per_m",
-            "identified_stiffness_N_per_m", "identified_omega_rad_per_s", "design_omega_rad_per_s",
-            "identified_damping_ratio", "identified_damping_ratio_push_only", "design_damping_ratio"]
-    lines += [table([[r.get(c) for c in cols] for r in out["pushes"] if r["gains"] == "learned"], cols), ""]
+             "`*_push_only` fits the same displacement to the push alone. Elbow pushes: the largest pen "
+             "displacement along the push against the unpushed run, 0-0.4 s after the push starts.", ""]
+    for delay, s in out["summary"].items():
+        lines += [f"## Actuation delay {delay}", ""]
+        keys = [k for k in s if k != "tube"]
+        lines += [table([[k, v if not isinstance(v, list) else ", ".join(f"{x:.4g}" for x in v)] for k, v in
+                         ((k, s[k]) for k in keys)], ["quantity", "value"]), ""]
+        if s.get("tube"):
+            lines += ["Inside the demonstrations' 2-sigma tube under random pushes:", ""]
+            lines += [table([[name, v["median"], ", ".join(f"{x:.3f}" for x in v["inside_2sigma_fraction_per_seed"]),
+                              v["effort_median"]] for name, v in s["tube"].items()],
+                            ["gains", "inside fraction (median)", "per seed", "u^T R u per s (median)"]), ""]
     finish_report(args.report, lines, out)
 
 

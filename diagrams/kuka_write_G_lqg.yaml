@@ -1,4 +1,4 @@
-# LQG impedance: the letter and pushes of kuka_write_G, the controller on what an iiwa-class arm
+# LQR impedance with a Kalman state observer (the "LQG" scenario): the letter and pushes of kuka_write_G, the controller on what an iiwa-class arm
 # measures. Joint encoders (positions only: 2e-5 rad noise, a 20-bit step), a wrist force/torque
 # sensor at the pen mount (0.05 N noise, a per-run bias of 0.05 N per axis, 100 Hz low-pass);
 # the impedance acts on a joint-space Kalman filter (state q, v and a disturbance acceleration,

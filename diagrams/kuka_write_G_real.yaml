@@ -1,4 +1,4 @@
-# The LQG impedance of kuka_write_G_lqg on an arm that is not its model: every link's mass and
+# The LQR impedance with a Kalman state observer of kuka_write_G_lqg on an arm that is not its model: every link's mass and
 # inertia off by up to +-10 % (each its own draw), the pen and its mount +-30 %, Coulomb and
 # viscous joint friction at iiwa-class levels (+-30 % per joint), a 2 +- 1 ms actuation delay and
 # a 1 +- 0.5 ms sensing delay, encoder noise and joint torque sensor noise. The errors are drawn
@@ -28,7 +28,8 @@ robot: !KukaRobot
   tool_model: apparent_mass
   max_stiffness_N_per_m: 5000.0
   pen_force_N: 2.0
-  pen_force_i_max_N: 1.0
+  pen_force_kp: 2.0      # 1: an 8 Hz normal-force limit cycle after a push in 5 of 20 seeds (reports/kuka_real.md)
+  pen_force_i_max_N: 5.0  # 1 N leaves the integral clamped by the gravity the model misses (reports/kuka_real.md)
   controller_period: 0.002
   estimator: kalman
   estimator_bandwidth_hz: 25.0

@@ -252,7 +252,8 @@ def test_bad_scenarios_give_one_line_errors(case, g_cost_file, tmp_path, capsys)
 def test_shipped_scenarios_load_and_have_their_pictures():
     shipped = shipped_scenarios()
     names = sorted(name for name in shipped if name.startswith("kuka_"))
-    assert names == ["kuka_write_G", "kuka_write_G_constant_stiffness", "kuka_write_G_lqg", "kuka_write_N_with_G_cost",
+    assert names == ["kuka_write_G", "kuka_write_G_constant_stiffness", "kuka_write_G_lqg", "kuka_write_G_real",
+                     "kuka_write_N_with_G_cost",
                      "kuka_write_W_with_G_cost"]
     for name in names:
         s = load_scenario(name)
@@ -265,7 +266,7 @@ def test_shipped_scenarios_load_and_have_their_pictures():
 
 
 def _short_demo_scenario(monkeypatch):
-    """Make the demo's kuka_write_G run 1.8 s: a 5 cm letter in 1.5 s (the speed of the 10 cm one in 3 s),
+    """Make the demo's kuka_write_G_real run 1.8 s: a 5 cm letter in 1.5 s (the speed of the 10 cm one in 3 s),
     the same two pushes moved into its writing time."""
     import cewrite_drake.simulation.demo as demo
 
@@ -290,12 +291,13 @@ def test_cli_demo_writes_everything_and_prints_the_recording(g_cost_file, tmp_pa
         assert (out / "encoding" / name).is_file(), name
     for name in ("metrics.json", "trace.npz", "trace.png"):
         assert (out / "kuka_G" / name).is_file(), name
-    copy = load_scenario(out / "kuka_write_G.yaml")
+    copy = load_scenario(out / "kuka_write_G_real.yaml")
     assert copy.letter.artifact == str(Path(g_cost_file).resolve()) and not copy.letter.shape
     m = json.loads((out / "kuka_G" / "metrics.json").read_text())
     assert m["sim_seconds"] == pytest.approx(copy.end_time) and len(m["perturbations"]) == 2
     assert m["contact_fraction"] > 0.95
-    assert abs(m["pen_force_mean_N"] - copy.robot.pen_force_N) < 0.02 * copy.robot.pen_force_N  # the force regulator
+    assert "plant" in m  # the main job runs on an arm that is not its model
+    assert abs(m["pen_force_mean_N"] - copy.robot.pen_force_N) < 0.2  # the force regulator (issue 19's band)
     assert [p.name for p in tmp_path.iterdir()] == ["demo"]  # staged and renamed: no temporary folder left
 
 

@@ -1,8 +1,9 @@
 """``cewrite demo``: the main job on built-in defaults.
 
 Encodes GShape (and the Sec. IV-A particle) with seed 0 and draws the encoding figures, then
-writes G with the KUKA arm, pushed, as the shipped scenario ``kuka_write_G`` says, with a
-Meshcat recording.
+writes G with the KUKA arm, pushed, as the shipped scenario ``kuka_write_G_real`` says (the LQR
+impedance with a Kalman state observer on an arm that is not its model: mass, inertia and
+friction errors, delays with jitter, sensor noise), with a Meshcat recording.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from ..plots.encoding import draw_encoding_figures
 from .outputs import simulate_to_folder
 from .scenario import load_scenario
 
-DEMO_SCENARIO = "kuka_write_G"
+DEMO_SCENARIO = "kuka_write_G_real"
 
 
 def write_encoding(*, out_dir, cost=None, progress: bool = False) -> list[Path]:
@@ -36,7 +37,7 @@ def run_demo(out_dir, *, cost=None, progress: bool = False, force: bool = False)
     replaces a folder that is not a cewrite output); returns the path of ``kuka_G/recording.html``.
 
     ``encoding/``: the figures and ``G.npz`` (GShape encoded with seed 0 unless ``cost`` names a
-    GShape cost model); ``kuka_write_G.yaml``: the shipped scenario with that artifact as its
+    GShape cost model); ``kuka_write_G_real.yaml``: the shipped scenario with that artifact as its
     letter (the path relative to the copy); ``kuka_G/``: the run's outputs.
     """
     out_dir = Path(out_dir)

@@ -2,6 +2,7 @@
 
 # (No "from __future__ import annotations": yaml_load_typed reads the dataclass field types.)
 
+import dataclasses
 import math
 from dataclasses import dataclass, field, fields, replace
 
@@ -92,6 +93,8 @@ class KukaPlant:
             uniform per plant step; at most the delay.
         sensing_delay_s: delay of the encoders and joint torque sensors behind the plant [s].
         sensing_jitter_s: its jitter [s]; at most the sensing delay.
+        seed: the plant's own seed (one robot for several runs whose noise differs, e.g. a
+            pushed and an unpushed run); -1: the scenario's simulation seed (a new robot per seed).
     """
 
     link_mass_error: float = 0.0
@@ -103,14 +106,19 @@ class KukaPlant:
     actuation_jitter_s: float = 0.0
     sensing_delay_s: float = 0.0
     sensing_jitter_s: float = 0.0
+    seed: int = -1
 
     @property
     def is_model(self) -> bool:
         """True when the plant is the nominal model (no error of any kind)."""
-        return self == KukaPlant()
+        return dataclasses.replace(self, seed=-1) == KukaPlant()
 
     def validate(self, where: str, actuation_delay_s: float) -> None:
+        if not (isinstance(self.seed, int) and self.seed >= -1):
+            raise UserError(f"{where}.seed must be an integer >= -1 (-1: the scenario's seed), got {self.seed}")
         for f in fields(self):
+            if f.name == "seed":
+                continue
             value = getattr(self, f.name)
             values = value if isinstance(value, list) else [value]
             if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in values):
@@ -165,6 +173,9 @@ class KukaRobot:
             ``finite_difference`` (encoder positions, velocity by backward difference) or
             ``kalman`` (the joint Kalman filter on the encoders, :func:`~.sensing.kalman_estimator`).
         estimator_bandwidth_hz: bandwidth of the Kalman filter's disturbance model [Hz].
+        estimator_delay_s: the latency the Kalman filter's prediction assumes between a command
+            and the acceleration it gives [s], whole controller periods (a design value: the
+            filter is never told the plant's delay; 0: none).
         sensors: encoder and force/torque sensor levels.
         model_mass_error: relative error of every link mass in the controller's model (0.1:
             the controller believes the links 10 % heavier than they are).
@@ -199,6 +210,7 @@ class KukaRobot:
     controller_period: float = 0.001
     estimator: str = "perfect"
     estimator_bandwidth_hz: float = 25.0
+    estimator_delay_s: float = 0.0
     sensors: KukaSensors = field(default_factory=KukaSensors)
     model_mass_error: float = 0.0
     actuation_delay_s: float = 0.0
@@ -220,7 +232,7 @@ class KukaRobot:
             if not getattr(self, name) > 0:
                 raise UserError(f"{where}.{name} must be positive, got {getattr(self, name)}")
         for name in ("velocity_weight", "pen_force_N", "pen_force_kp", "pen_force_ki", "pen_force_i_max_N",
-                     "constant_stiffness_N_per_m", "actuation_delay_s"):
+                     "constant_stiffness_N_per_m", "actuation_delay_s", "estimator_delay_s"):
             if not getattr(self, name) >= 0:
                 raise UserError(f"{where}.{name} must be non-negative, got {getattr(self, name)}")
         if len(self.center_xy) != 2:
@@ -243,6 +255,10 @@ class KukaRobot:
         if self.actuation_delay_s > 0.1:
             raise UserError(f"{where}.actuation_delay_s = {self.actuation_delay_s:g} s is absurd for an impedance "
                             "controller (at most 0.1 s)")
+        steps = self.estimator_delay_s / self.controller_period
+        if abs(steps - round(steps)) > 1e-6 or steps > 50:
+            raise UserError(f"{where}.estimator_delay_s ({self.estimator_delay_s:g} s) must be a whole number of "
+                            f"controller periods ({self.controller_period:g} s), at most 50")
         if self.force_sensor not in FORCE_SENSORS:
             raise UserError(f"{where}.force_sensor must be one of {', '.join(FORCE_SENSORS)}, got {self.force_sensor!r}")
         self.plant.validate(f"{where}.plant", self.actuation_delay_s)

@@ -87,9 +87,15 @@ def make_controller(plan: WritingPlan, section: KukaRobot, *, delay_step_s: floa
                                      bandwidth_hz=section.estimator_bandwidth_hz)
         estimator = builder.AddSystem(kalman_estimator(n, design, q_initial=q_start))
         builder.ExportInput(estimator.GetInputPort("q_measured"), STATUS_INPUTS[0])
-        # The filter predicts with the acceleration of the last command (it is not told the
-        # plant's actuation delay: a real controller does not know it).
-        builder.Connect(controller.GetOutputPort("model_acceleration"), estimator.GetInputPort("model_acceleration"))
+        # The filter predicts with the acceleration of the last command, or of the command of
+        # ``estimator_delay_s`` before it (a design latency, whole ticks: discrete holds x_{k+1} = u_k);
+        # it is not told the plant's delay.
+        accel = controller.GetOutputPort("model_acceleration")
+        for i in range(int(round(section.estimator_delay_s / period))):
+            hold = builder.AddNamedSystem(f"assumed_latency_{i}", _hold(n, period, np.zeros(n)))
+            builder.Connect(accel, hold.get_input_port())
+            accel = hold.get_output_port()
+        builder.Connect(accel, estimator.GetInputPort("model_acceleration"))
         estimate, logged = estimator.GetOutputPort("state_estimate"), estimator.GetOutputPort("last_estimate")
     else:
         status = builder.AddNamedSystem("state_estimator", Multiplexer([n, n]))

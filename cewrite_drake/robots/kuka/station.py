@@ -296,7 +296,8 @@ def make_station(plant_config, plan: WritingPlan, section: KukaRobot, *, seed: i
     models = add_models(plant)
     iiwa, n = models.iiwa, NUM_JOINTS
     errors = section.plant
-    truth = None if errors.is_model else draw_plant(errors, plant, iiwa, seed)
+    plant_seed = errors.seed if errors.seed >= 0 else int(seed)
+    truth = None if errors.is_model else draw_plant(errors, plant, iiwa, plant_seed)
     if truth is not None:
         joints = [plant.get_joint(j) for j in plant.GetJointIndices(iiwa) if plant.get_joint(j).num_velocities() == 1]
         for joint, b in zip(joints, truth.viscous, strict=True):
@@ -394,9 +395,12 @@ def make_station(plant_config, plan: WritingPlan, section: KukaRobot, *, seed: i
     # state, so it depends on no command of the same instant (the reaction force does), and the
     # controller sees the same reading in one process or over the bus.
     weld = pen_weld(plant, pen_body)
+    # The sensor is tared with the pen hanging before the run: it removes the true pen's weight
+    # (a pen mass error changes the arm's dynamics and the driver's gravity model, not this reading).
+    pen_mass = pen_body.default_mass() * (float(truth.mass_factors[-1]) if truth is not None else 1.0)
     wrist = builder.AddNamedSystem("wrist_sensor", WristForceSensor(
         weld.index(), pen, weld.frame_on_child().GetFixedPoseInBodyFrame(),
-        pen_mass=pen_body.default_mass(), gravity_W=plant.gravity_field().gravity_vector(),
+        pen_mass=pen_mass, gravity_W=plant.gravity_field().gravity_vector(),
         noise_std=sensors.ft_noise_N, bias_std=sensors.ft_bias_N))
     ft_noise = builder.AddNamedSystem("ft_noise", RandomSource(RandomDistribution.kGaussian, 3, period))
     ft_bias = builder.AddNamedSystem("ft_bias", RandomSource(RandomDistribution.kGaussian, 3, BIAS_HOLD_S))
@@ -430,7 +434,7 @@ def make_station(plant_config, plan: WritingPlan, section: KukaRobot, *, seed: i
     if truth is not None:
         bodies = [{"body": b, "mass_factor": float(fm), "inertia_factor": float(fi)}
                   for b, fm, fi in zip(truth.link_bodies, truth.mass_factors, truth.inertia_factors)]
-        info["plant"] = {"seed": int(seed), "bodies": bodies, "coulomb_N_m": truth.coulomb.tolist(),
+        info["plant"] = {"seed": plant_seed, "bodies": bodies, "coulomb_N_m": truth.coulomb.tolist(),
                          "viscous_N_m_s_per_rad": truth.viscous.tolist(),
                          "actuation_delay_s": section.actuation_delay_s, "actuation_jitter_s": jitter,
                          "sensing_delay_s": errors.sensing_delay_s, "sensing_jitter_s": errors.sensing_jitter_s}

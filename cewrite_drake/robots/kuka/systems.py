@@ -56,7 +56,8 @@ def pen_contact(results, pen_index) -> tuple[np.ndarray, float, bool]:
 
 
 class ImpedanceController(LeafSystem):
-    """LQG Cartesian impedance of the pen tip, a discrete controller at ``period`` seconds.
+    """LQR Cartesian impedance of the pen tip (acting on a state estimate: with the Kalman filter of
+    :mod:`.sensing`, an LQR impedance with a Kalman state observer), a discrete controller at ``period`` seconds.
 
     With the pen tip P, its Jacobian J (6 x 7, [angular; translational] in W), the controller
     plant's mass matrix M, bias C v and gravity tau_g, and the task inertia

@@ -1,0 +1,92 @@
+"""kuka_write_G_real over seeds of its plant errors: does the controller hold up on an arm that
+is not its model? (issue 19's targets, reports/kuka_real.md)
+
+Per variant (the shipped scenario, plus ``--set`` overrides) and per seed ``k`` (``random_seed=k``:
+a new draw of every plant error, sensor noise and jitter; the letter is encoded once, seed 0):
+completed, mean pen force [N] (target 2 +- 0.2), contact fraction (>= 0.99), contour RMSE [mm]
+(<= 1; the metric version of this branch), the compliant/stiff push-deviation ratio (>= 2).
+
+    python benchmarks/bench_kuka_real.py --seeds 20 --workers 1
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+
+from _study import encode_once, finish_report, load_now, run_all, scratch, table
+
+VARIANTS = {
+    "kalman + wrist F/T (shipped)": [],
+    "perfect state (control)": ["robot.estimator=perfect"],
+    "kalman + joint torque force": ["robot.force_sensor=joint_torque"],
+    "kalman + wrist, force kp 1": ["robot.pen_force_kp=1.0"],
+    "kalman + wrist, integral clamp 1 N": ["robot.pen_force_i_max_N=1.0"],
+}
+
+
+def summarise(results: list[dict]) -> dict:
+    ok = [r["metrics"] for r in results if "metrics" in r]
+    out = {"runs": len(results), "completed": len(ok)}
+    if not ok:
+        return out
+    f = np.array([m["pen_force_mean_N"] for m in ok])
+    c = np.array([m["contact_fraction"] for m in ok])
+    e = np.array([m["contour_rmse_mm"] for m in ok])
+    ratio = np.array([m["perturbations"][0]["deviation_along_push_mm"] / m["perturbations"][1]["deviation_along_push_mm"]
+                      for m in ok])
+    inside = (np.abs(f - 2.0) <= 0.2) & (c >= 0.99) & (e <= 1.0) & (ratio >= 2.0)
+    out["per_seed"] = [{"pen_force_mean_N": float(a), "pen_force_min_N": float(m["pen_force_min_N"]),
+                        "contact_fraction": float(b), "contour_rmse_mm": float(x), "push_ratio": float(r),
+                        "all_targets": bool(i)} for a, b, x, r, i, m in zip(f, c, e, ratio, inside, ok)]
+    out.update(force_mean_range=[float(f.min()), float(f.max())], contact_min=float(c.min()),
+               contour_max_mm=float(e.max()), contour_median_mm=float(np.median(e)),
+               ratio_min=float(ratio.min()), all_targets=int(inside.sum()),
+               cpu_realtime_median=float(np.median([m["realtime_factor_cpu"] for m in ok])))
+    jt = [m["pen_force_joint_torque_mean_N"] for m in ok if "pen_force_joint_torque_mean_N" in m]
+    if jt:
+        out["joint_torque_estimate_mean_range"] = [float(min(jt)), float(max(jt))]
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--variants", nargs="*", default=list(VARIANTS), help="which variants (names of VARIANTS)")
+    ap.add_argument("--report", default="reports/kuka_real.md")
+    args = ap.parse_args()
+    letter = encode_once("GShape", scratch())
+    t0 = time.perf_counter()
+    out = {"machine": {"load_average_1min_at_start": load_now()}, "variants": {}, "errors": []}
+    for name in args.variants:
+        cases = [("kuka_write_G_real", [f"letter.artifact={letter}", "letter.shape=''", f"random_seed={k}"]
+                  + VARIANTS[name], None, []) for k in range(args.seeds)]
+        results = run_all(cases, args.workers)
+        out["variants"][name] = summarise(results)
+        out["errors"] += [{"case": f"{name}, seed {k}", "error": r["error"]} for k, r in enumerate(results) if "error" in r]
+        print(name, json.dumps({k: v for k, v in out["variants"][name].items() if k != "per_seed"}), flush=True)
+    out["wall_seconds"] = time.perf_counter() - t0
+    rows = []
+    for name, s in out["variants"].items():
+        rows.append([name, f"{s['completed']}/{s['runs']}",
+                     "-" if "force_mean_range" not in s else "{:.3f}-{:.3f}".format(*s["force_mean_range"]),
+                     s.get("contact_min", float("nan")), s.get("contour_max_mm", float("nan")),
+                     s.get("ratio_min", float("nan")), f"{s.get('all_targets', 0)}/{s['runs']}",
+                     "-" if "joint_torque_estimate_mean_range" not in s
+                     else "{:.3f}-{:.3f}".format(*s["joint_torque_estimate_mean_range"])])
+    lines = ["# kuka_write_G_real over seeds of its plant errors", "",
+             f"{args.seeds} seeds per variant (random_seed = 0..{args.seeds - 1}: every plant error, noise and "
+             "jitter redrawn; the letter encoded once). Targets: pen force 2 +- 0.2 N, contact >= 99 %, contour "
+             "RMSE <= 1 mm (this branch's one-sided metric), compliant/stiff push ratio >= 2.", "",
+             table(rows, ["variant", "completed", "mean pen force range [N]", "min contact", "max contour [mm]",
+                          "min push ratio", "all targets", "joint-torque force estimate [N]"]), ""]
+    finish_report(args.report, lines, out)
+    print(json.dumps(out, indent=1))
+
+
+if __name__ == "__main__":
+    main()
