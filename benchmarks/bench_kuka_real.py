@@ -7,6 +7,7 @@ completed, mean pen force [N] (target 2 +- 0.2), contact fraction (>= 0.99), con
 (<= 1; the metric version of this branch), the compliant/stiff push-deviation ratio (>= 2).
 
     python benchmarks/bench_kuka_real.py --seeds 20 --workers 1
+    python benchmarks/bench_kuka_real.py --seeds 4 --delays 0.003 0.004 0.006 0.008 0.012 --report reports/kuka_real_delays.md
 """
 
 from __future__ import annotations
@@ -57,8 +58,14 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--variants", nargs="*", default=list(VARIANTS), help="which variants (names of VARIANTS)")
+    ap.add_argument("--delays", type=float, nargs="*", default=[],
+                    help="instead of the variants: the shipped scenario at these actuation delays [s] (jitter 1 ms)")
     ap.add_argument("--report", default="reports/kuka_real.md")
     args = ap.parse_args()
+    if args.delays:  # the largest delay that stays stable
+        for d in args.delays:
+            VARIANTS[f"actuation delay {d * 1e3:g} ms"] = [f"robot.actuation_delay_s={d}"]
+        args.variants = [f"actuation delay {d * 1e3:g} ms" for d in args.delays]
     letter = encode_once("GShape", scratch())
     t0 = time.perf_counter()
     out = {"machine": {"load_average_1min_at_start": load_now()}, "variants": {}, "errors": []}
@@ -78,7 +85,7 @@ def main() -> None:
                      s.get("ratio_min", float("nan")), f"{s.get('all_targets', 0)}/{s['runs']}",
                      "-" if "joint_torque_estimate_mean_range" not in s
                      else "{:.3f}-{:.3f}".format(*s["joint_torque_estimate_mean_range"])])
-    lines = ["# kuka_write_G_real over seeds of its plant errors", "",
+    lines = ["# kuka_write_G_real over seeds of its plant errors" + (" and actuation delays" if args.delays else ""), "",
              f"{args.seeds} seeds per variant (random_seed = 0..{args.seeds - 1}: every plant error, noise and "
              "jitter redrawn; the letter encoded once). Targets: pen force 2 +- 0.2 N, contact >= 99 %, contour "
              "RMSE <= 1 mm (this branch's one-sided metric), compliant/stiff push ratio >= 2.", "",

@@ -32,6 +32,9 @@ def _run(capsys, *argv):
     ("robot.plant.sensing_jitter_s=0.002", "larger than the sensing delay"),
     ("robot.plant.sensing_delay_s=0.5", "absurd"),
     ("robot.force_sensor=elbow", "force_sensor"),
+    ("robot.plant.seed=-2", "seed"),
+    ("robot.estimator_delay_s=0.003", "whole number of controller periods"),
+    ("robot.actuation_delay_s=-0.001", "non-negative"),
 ])
 def test_bad_plant_errors_give_one_error_line_and_exit_2(tmp_path, capsys, override, message):
     out = tmp_path / "run"
@@ -107,5 +110,21 @@ def test_a_short_real_run_reports_its_drawn_plant(tmp_path):
     m = run(s, end_time=0.8).metrics
     plant = m["plant"]
     assert plant["seed"] == s.random_seed and len(plant["bodies"]) == 8 and len(plant["coulomb_N_m"]) == 7
+    assert [b["body"] for b in plant["bodies"]][-1] == "pen"
     assert plant["actuation_jitter_s"] == s.robot.plant.actuation_jitter_s
     assert m["contact_fraction"] > 0.9
+
+
+def test_the_plant_seed_fixes_the_robot_and_leaves_the_noise_to_random_seed():
+    from cewrite_drake.robots.kuka.station import make_station
+    from cewrite_drake.simulation.runner import plan_scenario
+
+    s = load_scenario("kuka_write_G_real", ["robot.plant.seed=5", "letter.encode_iterations=2"])
+    plan = plan_scenario(s)
+    a = make_station(s.plant_config, plan, s.robot, seed=1).info["plant"]
+    b = make_station(s.plant_config, plan, s.robot, seed=2).info["plant"]
+    assert a == b and a["seed"] == 5
+    s2 = load_scenario("kuka_write_G_real", ["letter.encode_iterations=2"])
+    c = make_station(s2.plant_config, plan, s2.robot, seed=1).info["plant"]
+    d = make_station(s2.plant_config, plan, s2.robot, seed=2).info["plant"]
+    assert c != d and (c["seed"], d["seed"]) == (1, 2)

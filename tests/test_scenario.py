@@ -20,7 +20,8 @@ def same(a, b) -> bool:
 
 SHIPPED = {
     "kuka_write_G": KukaRobot, "kuka_write_G_constant_stiffness": KukaRobot, "kuka_write_N_with_G_cost": KukaRobot,
-    "kuka_write_W_with_G_cost": KukaRobot, "kuka_write_G_lqg": KukaRobot, "allegro_write_e": AllegroRobot,
+    "kuka_write_W_with_G_cost": KukaRobot, "kuka_write_G_lqg": KukaRobot, "kuka_write_G_real": KukaRobot,
+    "allegro_write_e": AllegroRobot,
 }
 
 
