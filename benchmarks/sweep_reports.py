@@ -5,6 +5,7 @@ Usage::
     python benchmarks/sweep_reports.py lasa_loo DIR [--out reports]
     python benchmarks/sweep_reports.py kuka_push_monte_carlo DIR [--out reports]
     python benchmarks/sweep_reports.py kuka_R_tool_grid DIR [--out reports]
+    python benchmarks/sweep_reports.py kuka_real_monte_carlo DIR [--out reports]
 
 Prints one JSON document (the summary numbers) and writes ``reports/lasa_loo.{md,json,png}``,
 ``reports/sweep_kuka_push_monte_carlo.{md,png}`` or ``reports/sweep_kuka_R_tool_grid.{md,png}``.
@@ -262,7 +263,56 @@ def kuka_R_tool_grid(rows, sweep, out: Path):
     return {"tasks": len(rows), "ok": len(ok), "table": {str(k): v for k, v in table.items()}}
 
 
-REPORTS = {"lasa_loo": lasa_loo, "kuka_push_monte_carlo": kuka_push_monte_carlo, "kuka_R_tool_grid": kuka_R_tool_grid}
+def kuka_real_monte_carlo(rows, sweep, out: Path):
+    """Success (written, pen force 2 +- 0.2 N, contour <= 1 mm) and the per-task compliant/stiff
+    push-deviation ratio of ``sweeps/kuka_real_monte_carlo.yaml``."""
+    ok = [r for r in rows if r["status"] == "ok"]
+    force = np.array([num(r, "pen_force_mean_N") for r in ok])
+    contour = np.array([num(r, "contour_rmse_mm") for r in ok])
+    d0 = np.array([num(r, "perturbations[0].deviation_along_push_mm") for r in ok])
+    d1 = np.array([num(r, "perturbations[1].deviation_along_push_mm") for r in ok])
+    k0 = np.array([num(r, "perturbations[0].stiffness_along_push") for r in ok])
+    k1 = np.array([num(r, "perturbations[1].stiffness_along_push") for r in ok])
+    success = (np.abs(force - 2.0) <= 0.2) & (contour <= 1.0)
+    ratio = d0 / d1
+    summary = {"tasks": len(rows), "ok": len(ok), "success": int(success.sum()),
+               "success_fraction": float(success.sum() / len(rows)) if rows else math.nan,
+               "pen_force_mean_range_N": [float(force.min()), float(force.max())] if ok else [],
+               "contour_max_mm": float(contour.max()) if ok else math.nan,
+               "ratio_p5": float(np.percentile(ratio, 5)) if ok else math.nan,
+               "ratio_min": float(ratio.min()) if ok else math.nan,
+               "ratio_over_learned_stiffness_ratio_median": float(np.median(ratio / (k1 / k0))) if ok else math.nan,
+               "errors": [r["error"] for r in rows if r["status"] != "ok"]}
+    lines = [
+        "# Domain-randomised Monte Carlo of the KUKA on an arm that is not its model (sample)", "",
+        f"Spec `sweeps/kuka_real_monte_carlo.yaml` ({sweep['n_tasks']} draws); this report: {len(ok)} tasks ok of "
+        f"{len(rows)} run (`cewrite sweep kuka_real_monte_carlo --out DIR --workers 1 --limit {len(rows)}`; the rest run "
+        "with `--resume`). Success: the letter written, mean pen force 2 +- 0.2 N, contour RMSE <= 1 mm (one-sided). "
+        "Ratio: the deviation along the compliant-section push over the stiff-section push's (each normal or "
+        "tangent at random); over the learned stiffness ratio along the two pushes, 1 is a pen that yields as the "
+        "learned K_t says.", "",
+        table_rows([[k, v if not isinstance(v, list) else ", ".join(f"{x:.4g}" for x in v)]
+                    for k, v in summary.items() if k != "errors"]), "",
+        "| plant seed | push directions | pen force [N] | contour [mm] | ratio | learned stiffness ratio |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r, f, c, q, a, b in zip(ok, force, contour, ratio, k0, k1):
+        lines.append(f"| {r.get('robot.plant.seed', '')} | {r['perturbations[0].direction']}, {r['perturbations[1].direction']} "
+                     f"| {f:.3f} | {c:.3f} | {q:.2f} | {b / a:.2f} |")
+    lines.append("")
+    atomic_write_text(out / "sweep_kuka_real_monte_carlo.md", stamped("\n".join(lines)))
+    return summary
+
+
+def table_rows(rows) -> str:
+    """A two-column Markdown table (quantity, value) of ``rows``."""
+    def cell(v):
+        return f"{v:.4g}" if isinstance(v, float) else str(v)
+    return "\n".join(["| quantity | value |", "|---|---|"] + [f"| {k} | {cell(v)} |" for k, v in rows])
+
+
+REPORTS = {"lasa_loo": lasa_loo, "kuka_push_monte_carlo": kuka_push_monte_carlo, "kuka_R_tool_grid": kuka_R_tool_grid,
+           "kuka_real_monte_carlo": kuka_real_monte_carlo}
 
 
 def main(argv=None) -> int:
