@@ -30,8 +30,9 @@ INK_DOT_FRACTION = 0.03
 
 
 def simulation_seed(scenario: WritingScenario) -> int:
-    """The seed of a run's simulated world: the station's per-run draws (a hand that is not its
-    model) and, through ``SetRandomContext``, its in-diagram noise (today the scenario's ``random_seed``)."""
+    """The seed of a run's simulated world: the station's per-run draws (a plant or hand that is
+    not its model) and, through ``SetRandomContext``, its in-diagram noise (today the scenario's
+    ``random_seed``)."""
     return int(scenario.random_seed)
 
 

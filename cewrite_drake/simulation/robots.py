@@ -67,13 +67,8 @@ class RobotDriver:
     monitors: Callable = no_monitors
 
 
-def _kuka_station(plant_config, plan, section, *, seed: int = 0):
-    """The KUKA's station (it draws nothing per run yet: ``seed`` unused)."""
-    return make_kuka_station(plant_config, plan, section)
-
-
 DRIVERS = (
-    RobotDriver("kuka", KukaRobot, plan_kuka, _kuka_station, make_kuka_controller, kuka_ports,
+    RobotDriver("kuka", KukaRobot, plan_kuka, make_kuka_station, make_kuka_controller, kuka_ports,
                 kuka_metrics.kuka_metrics, kuka_metrics.window_metrics, kuka_bus, monitors=kuka_checks.kuka_monitors),
     RobotDriver("allegro", AllegroRobot, plan_allegro, make_allegro_station, make_allegro_controller, allegro_ports,
                 allegro_metrics.allegro_metrics, allegro_metrics.window_metrics, allegro_bus, decode=decode_allegro,
