@@ -141,3 +141,16 @@ def test_the_cli_refuses_the_probe_in_one_line(g_cost_file, tmp_path, capsys):
     assert code == 0, capsys.readouterr().err
     m = json.loads((out / "metrics.json").read_text())
     assert m["coverage"] > 0.9 and m["coverage_tolerance_mm"] == 2.0
+
+
+def test_diagram_dot_is_the_same_bytes_for_the_same_run(kuka_scenario, tmp_path):
+    # Drake's text names systems by a process-wide counter and lists edges by address: two
+    # identical runs in one process gave different diagram.dot files (issue 21, item 7).
+    from cewrite_drake.simulation.diagram import build_writing_diagram, graphviz
+
+    scenario, plan = kuka_scenario(settle_s=0.2, writing_s=0.6, hold_s=0.0)
+    a, b = (graphviz(build_writing_diagram(scenario, plan).diagram) for _ in range(2))
+    raw = [build_writing_diagram(scenario, plan).diagram.GetGraphvizString(max_depth=1) for _ in range(2)]
+    assert raw[0] != raw[1] and a == b
+    assert a.count("->") == raw[0].count("->") and len(a.splitlines()) == len(raw[0].splitlines())
+    assert a.startswith("digraph _0 {") and "s1 [shape=none" in a

@@ -44,7 +44,7 @@ from pydrake.systems.primitives import VectorLogSink
 from ..errors import DivergenceError, UserError
 from ..numerics.threads import one_blas_thread
 from ..robots.bus import BusSpec, utime
-from .diagram import build_writing_diagram
+from .diagram import build_writing_diagram, graphviz
 from .robots import driver_for
 from .runner import (
     SimulationResult,
@@ -431,4 +431,4 @@ def run_controller(scenario: WritingScenario, plan, *, allow_network: bool = Fal
                        "waited_for_station_s": waited, "malformed_messages": inbox.malformed,
                        **bus_timing(arrivals, responses, stamps, period)}}
     return SimulationResult(scenario=scenario, plan=plan, trace=trace, metrics=metrics,
-                            diagram_dot=diagram.GetGraphvizString(max_depth=1))
+                            diagram_dot=graphviz(diagram))

@@ -13,6 +13,7 @@ controller's outputs: the ``perturbations`` injector
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
 from pydrake.common import RandomDistribution
@@ -24,6 +25,33 @@ from ..robots.base import SIM, RobotPorts, Station, connect_by_name
 from .robots import RobotDriver, driver_for
 from .scenario import WritingScenario
 from .systems import InkTrace, PerturbationInjector
+
+#: Where Drake's Graphviz text names a system by its id (a process-wide counter): the graph, its
+#: clusters and its nodes (``s<id>``, ``s<id>in``, ``s<id>out``, ``s<id>:y0`` in an edge).
+_SYSTEM_ID = re.compile(r"(?<![A-Za-z0-9_])(digraph _|cluster|clusters|s)(\d+)(?=diagram\b|subsystems\b|out\b|in\b|\b)")
+
+
+def graphviz(diagram, max_depth: int = 1) -> str:
+    """``diagram``'s Graphviz source (Drake's ``GetGraphvizString``) made the same for the same
+    diagram in any process: the system ids (a counter of every system the process ever made)
+    renumbered 0, 1, ... in the order the text declares them, and each block of edges (listed in
+    the order of their systems' addresses) sorted."""
+    text = diagram.GetGraphvizString(max_depth=max_depth)
+    order: dict[str, int] = {}
+    for m in _SYSTEM_ID.finditer(text):
+        order.setdefault(m.group(2), len(order))
+    text = _SYSTEM_ID.sub(lambda m: f"{m.group(1)}{order[m.group(2)]}", text)
+    lines, out, edges = text.splitlines(), [], []
+    for line in lines:
+        if "->" in line:
+            edges.append(line)
+            continue
+        out.extend(sorted(edges))
+        edges = []
+        out.append(line)
+    out.extend(sorted(edges))
+    return "\n".join(out) + ("\n" if text.endswith("\n") else "")
+
 
 #: The ink dots' radius relative to the letter's height (0.6 mm on the hand's 20 mm letter).
 INK_DOT_FRACTION = 0.03

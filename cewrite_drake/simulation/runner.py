@@ -19,7 +19,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from ..errors import DivergenceError, UserError
 from ..numerics.threads import one_blas_thread
 from ..robots.base import Monitor
-from .diagram import WritingDiagram, build_writing_diagram
+from .diagram import WritingDiagram, build_writing_diagram, graphviz
 from .metrics import reference_at, shared_metrics
 from .robots import driver_for
 from .scenario import WritingScenario
@@ -41,7 +41,7 @@ class SimulationResult:
             ``impedance_force_fast``, ``pen_tip_fast`` with their ``*_fast_time``; Allegro: ``desired_state``
             (N, 32), ``actuation`` (N, 16) [N m], ``grasp_distances`` (N, 3) [m]).
         metrics: the JSON-able metrics (:data:`cewrite_drake.simulation.metrics.SCHEMA`).
-        diagram_dot: the diagram's Graphviz source.
+        diagram_dot: the diagram's Graphviz source (:func:`~.diagram.graphviz`: the same bytes for the same diagram).
     """
 
     scenario: WritingScenario
@@ -311,7 +311,7 @@ def measure(built: WritingDiagram, scenario: WritingScenario, plan, context, *, 
     metrics.update(built.driver.metrics(plan, scenario.robot, trace, {**built.info, **metrics}))
     metrics.update(extra or {})
     return SimulationResult(scenario=scenario, plan=plan, trace=trace, metrics=metrics,
-                            diagram_dot=built.diagram.GetGraphvizString(max_depth=1))
+                            diagram_dot=graphviz(built.diagram))
 
 
 def check_coverage(metrics: dict, letter, checks, t: float) -> None:
