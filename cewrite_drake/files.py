@@ -5,12 +5,19 @@
   (a folder, a device such as ``/dev/full``, a FIFO) and a target that is also an input are refused.
 * **Folders** (:func:`staged_output_dir`): ``--out`` is never empty, the root, the home folder,
   the working folder or one of its parents, nor a folder holding an input. An existing folder is
-  replaced only if it is a previous cewrite output (it holds the :data:`MARKER` file every
-  output folder gets) or is empty, or with ``force``. The new content is staged beside it and
-  swapped in with one atomic rename (Linux ``renameat2(RENAME_EXCHANGE)``; elsewhere two
-  renames), the old one removed after, with SIGINT and SIGTERM held back during the swap: an
-  interrupt at any instant leaves the complete old or the complete new output. A symlink given
-  as ``--out`` keeps pointing at the folder it names, which gets the new content.
+  replaced only if it is empty, or with ``force``, or if every file in it is one cewrite wrote
+  there: its :data:`MARKER` file holds a manifest (every file's path, size and SHA-256) and the
+  folder holds nothing else and nothing changed. A sweep's folder (:data:`MARKER` of kind
+  ``sweep``) is never replaced by another command, not even with ``force``. The new content is
+  staged beside it and swapped in with one atomic rename (Linux ``renameat2(RENAME_EXCHANGE)``;
+  elsewhere two renames), the old one removed after, with SIGINT and SIGTERM held back during
+  the swap: an interrupt at any instant leaves the complete old or the complete new output. A
+  symlink given as ``--out`` keeps pointing at the folder it names, which gets the new content.
+* **Locks** (:func:`output_lock`): a writer holds a lock on its ``--out`` (``flock`` on a file
+  beside it) from its checks to its last rename; a second writer on the same ``--out`` is
+  refused with one line naming the first's process. The kernel drops the lock of a killed
+  process, so a lock file a SIGKILL left behind is stale and taken over; the holder of the lock
+  also removes what a killed writer staged beside the folder.
 * **File sets** (:func:`staged_files`): a set of files written into an existing folder (the
   figures of ``cewrite report``) is staged and renamed in together, signals held back.
 
@@ -22,18 +29,32 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import errno
+import hashlib
+import json
 import os
 import shutil
 import signal
+import socket
 import stat
 import tempfile
 import threading
+import time
 from pathlib import Path
+
+try:
+    import fcntl
+except ImportError:  # pragma: no cover - not POSIX
+    fcntl = None
 
 from .errors import UserError
 
-#: The file every output folder holds: what makes it replaceable by the next run.
+#: The file every output folder holds: its manifest, what makes it replaceable by the next run.
 MARKER = ".cewrite-output"
+#: The manifest's format version (``MARKER`` holds JSON ``{"cewrite_output": 1, "kind", "files"}``).
+MANIFEST_VERSION = 1
+#: Names of what a writer puts beside its target (``.<name>`` + one of these + random letters):
+#: its lock, its staged folder, the old content during a swap, a file being written.
+LOCK_SUFFIX, STAGE_TAG, OLD_TAG, TMP_SUFFIX = ".cewrite-lock", ".cewrite-stage.", ".cewrite-old.", ".cewrite-tmp"
 #: How much of a user's value an error message quotes [characters].
 QUOTE_LIMIT = 200
 
@@ -118,7 +139,7 @@ def atomic_open(path, mode: str = "wb"):
         path = Path(os.path.realpath(path))
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name[:100]}.", dir=path.parent)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name[:100]}.", suffix=TMP_SUFFIX, dir=path.parent)
     except OSError as e:  # e.g. a parent is a file, or no permission
         raise _os_error(f"cannot write {quote(path)}", e) from None
     try:
@@ -148,12 +169,14 @@ def _is_within(inner: Path, outer: Path) -> bool:
     return inner == outer or outer in inner.parents
 
 
-def check_output_folder(out_dir, *, inputs=(), force: bool = False, what: str = "--out") -> Path:
+def check_output_folder(out_dir, *, inputs=(), force: bool = False, what: str = "--out",
+                        sweep: bool = False) -> Path:
     """The real folder that ``out_dir`` names, if a command may replace it; else :class:`UserError`.
 
     Refused: an empty name, the root, the home folder or a parent of it, the working folder or
     a parent of it, a folder that holds (or is) one of ``inputs``, an existing file, a broken
-    symlink, and an existing non-empty folder without :data:`MARKER` unless ``force``.
+    symlink, an existing non-empty folder whose :data:`MARKER` manifest does not vouch for every
+    file in it unless ``force`` (:func:`check_replaceable`), and a sweep's folder (unless ``sweep``).
     """
     if str(out_dir).strip() == "":
         raise UserError(f"{what} is empty: give a folder name, e.g. runs/out")
@@ -181,10 +204,224 @@ def check_output_folder(out_dir, *, inputs=(), force: bool = False, what: str = 
     if real.exists() or real.is_symlink():
         if not real.is_dir():
             raise UserError(f"output folder {quote(out_dir)} is an existing file")
-        if not force and not (real / MARKER).is_file() and any(real.iterdir()):
-            raise UserError(f"{what} {quote(out_dir)} exists and is not a cewrite output (it has no {MARKER}); "
-                            "give a new folder, or --force to replace it")
+        check_replaceable(real, out_dir, force=force, what=what, sweep=sweep)
     return real
+
+
+def read_manifest(folder) -> dict | None:
+    """The manifest in ``folder``'s :data:`MARKER` (``{"kind", "files": {path: {"size", "sha256"}}}``),
+    or None if it has none, or one that is not a manifest (an older cewrite's plain marker)."""
+    try:
+        data = json.loads((Path(folder) / MARKER).read_text())
+    except (OSError, ValueError):
+        return None
+    if not (isinstance(data, dict) and data.get("cewrite_output") == MANIFEST_VERSION
+            and isinstance(data.get("files"), dict) and isinstance(data.get("kind"), str)):
+        return None
+    return data
+
+
+def file_digest(path) -> str:
+    """SHA-256 (hex) of the file at ``path``."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def folder_manifest(folder) -> dict[str, dict]:
+    """Relative path -> ``{"size", "sha256"}`` of every file under ``folder`` but its :data:`MARKER`
+    (symlinks are recorded as files of their link text)."""
+    folder = Path(folder)
+    out = {}
+    for dirpath, dirnames, filenames in os.walk(folder):
+        dirnames.sort()
+        for name in sorted(filenames) + [d for d in dirnames if os.path.islink(os.path.join(dirpath, d))]:
+            p = Path(dirpath) / name
+            rel = p.relative_to(folder).as_posix()
+            if rel == MARKER:
+                continue
+            if p.is_symlink():
+                link = os.readlink(p).encode()
+                out[rel] = {"size": len(link), "sha256": hashlib.sha256(link).hexdigest(), "link": True}
+            else:
+                out[rel] = {"size": p.stat().st_size, "sha256": file_digest(p)}
+    return out
+
+
+def foreign_entries(folder, manifest: dict) -> list[str]:
+    """What in ``folder`` its ``manifest`` does not vouch for: a file or link not listed or changed
+    since (size, then SHA-256), a folder holding no listed file ("name/")."""
+    folder = Path(folder)
+    listed = manifest["files"]
+    parents = {str(Path(rel).parent.as_posix()) for rel in listed}
+    parents = {p for rel in parents for p in [rel, *[q.as_posix() for q in Path(rel).parents]]}
+    out = []
+    for dirpath, dirnames, filenames in os.walk(folder):
+        dirnames.sort()
+        here = Path(dirpath)
+        for name in sorted(dirnames):
+            rel = (here / name).relative_to(folder).as_posix()
+            if os.path.islink(here / name):
+                filenames.append(name)
+            elif rel not in parents:
+                out.append(rel + "/")
+        dirnames[:] = [d for d in dirnames if not os.path.islink(here / d) and (here / d).relative_to(folder).as_posix() in parents]
+        for name in sorted(filenames):
+            p = here / name
+            rel = p.relative_to(folder).as_posix()
+            if rel == MARKER:
+                continue
+            entry = listed.get(rel)
+            if not isinstance(entry, dict):
+                out.append(rel)
+            elif p.is_symlink():
+                link = os.readlink(p).encode()
+                if not entry.get("link") or hashlib.sha256(link).hexdigest() != entry.get("sha256"):
+                    out.append(rel)
+            elif entry.get("link") or p.stat().st_size != entry.get("size") or file_digest(p) != entry.get("sha256"):
+                out.append(rel)
+    return out
+
+
+def check_replaceable(real: Path, given, *, force: bool = False, what: str = "--out", sweep: bool = False) -> None:
+    """Raise :class:`UserError` unless the existing folder ``real`` may be replaced (module doc):
+    empty, or every entry vouched for by its manifest, or ``force``; a sweep's folder never
+    (unless the caller is the sweep, ``sweep``, which checks its folder itself)."""
+    manifest = read_manifest(real)
+    if manifest is not None and manifest["kind"] == "sweep" and not sweep:
+        raise UserError(f"{what} {quote(given)} is a sweep's folder (its results.csv and runs/): no other command "
+                        "replaces it, not even with --force; give another folder")
+    if force or not any(real.iterdir()):
+        return
+    if not (real / MARKER).exists():
+        raise UserError(f"{what} {quote(given)} exists and is not a cewrite output (it has no {MARKER}); "
+                        "give a new folder, or --force to replace it")
+    if manifest is None:
+        raise UserError(f"{what} {quote(given)}: its {MARKER} holds no manifest of the files cewrite wrote there "
+                        "(an older cewrite's output?); give a new folder, or --force to replace it")
+    foreign = foreign_entries(real, manifest)
+    if foreign:
+        names = ", ".join(quote(n, 80) for n in foreign[:3]) + (f" and {len(foreign) - 3} more" if len(foreign) > 3 else "")
+        raise UserError(f"{what} {quote(given)} holds files cewrite did not write there or that changed since "
+                        f"({names}); move them out, give a new folder, or --force to replace it")
+
+
+def marker_text(kind: str, files: dict | None = None) -> str:
+    """The :data:`MARKER` text of a folder of ``kind`` whose manifest is ``files`` (none: a
+    sweep's, which is never replaced and grows as results arrive)."""
+    return json.dumps({"cewrite_output": MANIFEST_VERSION, "kind": kind, "files": files or {}}, indent=1,
+                      sort_keys=True) + "\n"
+
+
+def write_manifest(folder, kind: str) -> Path:
+    """Write ``folder``'s :data:`MARKER`: the manifest of every file in it (:func:`folder_manifest`)."""
+    path = Path(folder) / MARKER
+    path.write_text(marker_text(kind, folder_manifest(folder)))
+    return path
+
+
+# ----------------------------------------------------------------------------- locks
+
+
+def _lock_path(target: Path) -> Path:
+    return target.parent / f".{target.name[:100]}{LOCK_SUFFIX}"
+
+
+@contextlib.contextmanager
+def output_lock(target, *, what: str = "--out", shown=None):
+    """Hold the lock of the output ``target`` (a folder or file path) for the block (module doc).
+
+    Raises :class:`UserError` naming the holder if another process holds it. Once held, the
+    leftovers of a killed writer beside ``target`` (its staged folder, its old content) are
+    removed: no writer can be using them. A no-op where ``fcntl`` is missing (not POSIX)."""
+    target = Path(target)
+    if fcntl is None:  # pragma: no cover - not POSIX
+        yield
+        return
+    path = _lock_path(target)
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise _os_error(f"cannot create the output folder {quote(shown or target)}", e) from None
+    for _ in range(100):
+        try:
+            fd = os.open(path, os.O_RDWR | os.O_CREAT, FILE_MODE)
+        except OSError as e:
+            raise _os_error(f"cannot lock {quote(shown or target)}", e) from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            holder = _read_holder(fd)
+            os.close(fd)
+            raise UserError(f"{what} {quote(shown or target)} is being written by another cewrite ({holder}); "
+                            "wait for it to finish, or give another folder") from None
+        try:
+            same = os.fstat(fd).st_ino == os.stat(path).st_ino
+        except OSError:
+            same = False
+        if same:
+            break
+        os.close(fd)  # the file was removed by its last holder after we opened it: again
+    else:  # pragma: no cover - a hundred removals in a row
+        raise UserError(f"cannot lock {quote(shown or target)}: its lock file keeps changing")
+    try:
+        os.ftruncate(fd, 0)
+        os.write(fd, json.dumps({"pid": os.getpid(), "host": socket.gethostname(), "started": time.time()}).encode())
+        remove_leftovers(target)
+        yield
+    finally:
+        with contextlib.suppress(OSError):
+            os.unlink(path)
+        os.close(fd)
+
+
+def _read_holder(fd) -> str:
+    try:
+        os.lseek(fd, 0, os.SEEK_SET)
+        info = json.loads(os.read(fd, 4096).decode() or "{}")
+        started = time.strftime("%H:%M:%S", time.localtime(float(info["started"])))
+        return f"process {int(info['pid'])} on {quote(info['host'], 60)}, since {started}"
+    except (OSError, ValueError, KeyError, TypeError):
+        return "a process that has just started"
+
+
+def remove_leftovers(target: Path) -> list[Path]:
+    """Remove what a killed writer of ``target`` left beside it (its staged folder, the old content
+    of a swap, a half-written file): call with ``target``'s lock held. Returns what was removed."""
+    head = f".{target.name[:100]}"
+    removed = []
+    try:
+        entries = list(os.scandir(target.parent))
+    except OSError:
+        return removed
+    for entry in entries:
+        name = entry.name
+        if not name.startswith(head):
+            continue
+        rest = name[len(head):]
+        if rest.startswith((STAGE_TAG, OLD_TAG)) and entry.is_dir(follow_symlinks=False):
+            shutil.rmtree(entry.path, ignore_errors=True)
+        elif rest.startswith(".") and rest.endswith(TMP_SUFFIX) and entry.is_file(follow_symlinks=False):
+            with contextlib.suppress(OSError):
+                os.unlink(entry.path)
+        else:
+            continue
+        removed.append(Path(entry.path))
+    return removed
+
+
+def remove_temporaries(folder) -> int:
+    """Remove the half-written files (``*``:data:`TMP_SUFFIX`) a killed writer left anywhere under
+    ``folder`` (a sweep's, resumed: call with its lock held). Returns how many."""
+    n = 0
+    for p in Path(folder).rglob(f".*{TMP_SUFFIX}"):
+        if p.is_file() and not p.is_symlink():
+            with contextlib.suppress(OSError):
+                p.unlink()
+                n += 1
+    return n
 
 
 def _exchange(a: Path, b: Path) -> bool:
@@ -211,7 +448,7 @@ def replace_folder(new: Path, target: Path) -> None:
     if _exchange(new, target):
         shutil.rmtree(new, ignore_errors=True)  # ``new`` now holds the old content
         return
-    old = Path(tempfile.mkdtemp(prefix=f".{target.name[:100]}.old.", dir=target.parent))
+    old = Path(tempfile.mkdtemp(prefix=f".{target.name[:100]}{OLD_TAG}", dir=target.parent))
     os.rename(target, old / "content")
     try:
         os.rename(new, target)
@@ -223,30 +460,32 @@ def replace_folder(new: Path, target: Path) -> None:
 
 
 @contextlib.contextmanager
-def staged_output_dir(out_dir, *, inputs=(), force: bool = False, marker: str = "cewrite\n"):
+def staged_output_dir(out_dir, *, inputs=(), force: bool = False, kind: str = "run"):
     """Write an output folder all at once (see the module doc): yields a temporary folder beside
-    ``out_dir``, checked first with :func:`check_output_folder`.
+    ``out_dir``, with ``out_dir``'s lock held (:func:`output_lock`) and ``out_dir`` checked under
+    it with :func:`check_output_folder`.
 
-    On success the staged folder gets :data:`MARKER` (holding ``marker``) and replaces
+    On success the staged folder gets its manifest (:data:`MARKER`, of ``kind``) and replaces
     ``out_dir``; on any error or interrupt it is removed and ``out_dir`` is left as it was.
     """
-    target = check_output_folder(out_dir, inputs=inputs, force=force)
-    try:
-        target.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{target.name[:100]}.", dir=target.parent))
-    except OSError as e:  # e.g. a parent is a file, or no permission
-        raise _os_error(f"cannot create the output folder {quote(out_dir)}", e) from None
-    try:
-        tmp.chmod(DIR_MODE)  # mkdtemp makes it private; the output folder is an ordinary one
-        yield tmp
-        (tmp / MARKER).write_text(marker)
-        with signals_deferred():
-            try:
-                replace_folder(tmp, target)
-            except OSError as e:
-                raise _os_error(f"cannot replace the output folder {quote(out_dir)}", e) from None
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+    target = check_output_folder(out_dir, inputs=inputs, force=force)  # first: a refused --out takes no lock
+    with output_lock(target, shown=out_dir):
+        target = check_output_folder(out_dir, inputs=inputs, force=force)  # again, now that no one else writes it
+        try:
+            tmp = Path(tempfile.mkdtemp(prefix=f".{target.name[:100]}{STAGE_TAG}", dir=target.parent))
+        except OSError as e:  # e.g. a parent is a file, or no permission
+            raise _os_error(f"cannot create the output folder {quote(out_dir)}", e) from None
+        try:
+            tmp.chmod(DIR_MODE)  # mkdtemp makes it private; the output folder is an ordinary one
+            yield tmp
+            write_manifest(tmp, kind)
+            with signals_deferred():
+                try:
+                    replace_folder(tmp, target)
+                except OSError as e:
+                    raise _os_error(f"cannot replace the output folder {quote(out_dir)}", e) from None
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
 
 
 @contextlib.contextmanager
@@ -260,10 +499,17 @@ def staged_files(out_dir):
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise UserError(f"output folder {quote(out_dir)} is an existing file")
+    with output_lock(Path(os.path.realpath(out_dir)), shown=out_dir):
+        yield from _staged_files(out_dir)
+
+
+def _staged_files(out_dir: Path):
     created = not out_dir.exists()
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=".staging.", dir=out_dir))
+        for stale in out_dir.glob(f".staging{STAGE_TAG}*"):  # a killed writer's (we hold the lock)
+            shutil.rmtree(stale, ignore_errors=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".staging{STAGE_TAG}", dir=out_dir))
     except OSError as e:
         raise _os_error(f"cannot create the output folder {quote(out_dir)}", e) from None
     done = False

@@ -429,7 +429,7 @@ def test_stderr_of_a_real_process_is_the_error_line_alone(case, short_trajectory
                        capture_output=True, text=True, timeout=300)
     if case == "bad seed":
         assert p.returncode == 2, p.stderr
-        assert p.stderr == f"error: {path}: random_seed must be a non-negative integer, got -1\n", p.stderr
+        assert p.stderr == f"error: {path}: random_seed must be an integer from 0 to 4294967295 (2^32 - 1: Drake's RandomGenerator), got -1\n", p.stderr
         assert sorted(x.name for x in tmp_path.iterdir()) == ["e.npz", "s.yaml"]
     else:
         assert p.returncode == 0 and p.stderr == "", p.stderr

@@ -86,11 +86,11 @@ def test_out_holding_an_input_elsewhere_is_refused(workdir, capsys, tmp_path_fac
     assert snapshot(other) == before
 
 
-def test_check_output_folder_allows_a_new_an_empty_and_a_marked_folder(tmp_path):
+def test_check_output_folder_allows_a_new_an_empty_and_a_manifested_folder(tmp_path):
     (tmp_path / "empty").mkdir()
     (tmp_path / "marked").mkdir()
-    (tmp_path / "marked" / MARKER).write_text("")
     (tmp_path / "marked" / "old.txt").write_text("")
+    files.write_manifest(tmp_path / "marked", "run")  # every file in it listed: cewrite's
     for name in ("new", "empty", "marked"):
         assert check_output_folder(tmp_path / name) == (tmp_path / name).resolve()
     (tmp_path / "user").mkdir()
@@ -98,6 +98,11 @@ def test_check_output_folder_allows_a_new_an_empty_and_a_marked_folder(tmp_path)
     with pytest.raises(UserError, match="--force"):
         check_output_folder(tmp_path / "user")
     assert check_output_folder(tmp_path / "user", force=True) == (tmp_path / "user").resolve()
+    (tmp_path / "legacy").mkdir()
+    (tmp_path / "legacy" / MARKER).write_text("cewrite\n")  # an older marker: no manifest to trust
+    (tmp_path / "legacy" / "old.txt").write_text("")
+    with pytest.raises(UserError, match="holds no manifest.*--force"):
+        check_output_folder(tmp_path / "legacy")
 
 
 # ----------------------------------------------------------------------------- replacement
@@ -107,12 +112,15 @@ def test_a_previous_output_is_replaced_and_a_symlinked_out_keeps_its_link(workdi
     assert main(["simulate", "s.yaml", "--out", "runs/a", "--quiet"]) == 0
     first = snapshot(workdir / "runs" / "a")
     assert MARKER in first and "metrics.json" in first
-    (workdir / "runs" / "a" / "stale.txt").write_text("from before")
+    (workdir / "runs" / "a" / "stale.txt").write_text("from before")  # a file the user added: kept
     os.symlink("runs/a", "link")
+    assert main(["simulate", "s.yaml", "--out", "link", "--quiet"]) == 2
+    assert "(stale.txt); move them out" in one_error_line(capsys)
+    (workdir / "runs" / "a" / "stale.txt").unlink()
     assert main(["simulate", "s.yaml", "--out", "link", "--quiet"]) == 0
     assert (workdir / "link").is_symlink() and os.readlink("link") == "runs/a"
     after = snapshot(workdir / "runs" / "a")
-    assert "stale.txt" not in after and after.keys() == first.keys()
+    assert after.keys() == first.keys()
     assert sorted(os.listdir(workdir / "runs")) == ["a"]  # no staged or old folder left beside it
     capsys.readouterr()
 

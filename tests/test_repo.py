@@ -14,7 +14,7 @@ PACKAGE = ROOT / "cewrite_drake"
 LAYERS = [
     ("cewrite_drake", "cewrite_drake.errors"),  # the package face (version) and the one error type
     ("cewrite_drake.numerics",),
-    ("cewrite_drake.files", "cewrite_drake.artifacts"),  # the output contract, the artifacts
+    ("cewrite_drake.files", "cewrite_drake.artifacts", "cewrite_drake.yamltext"),  # the output contract, the artifacts, YAML text checks
     ("cewrite_drake.learning",),
     ("cewrite_drake.robots",),
     ("cewrite_drake.plots",),
@@ -24,7 +24,8 @@ LAYERS = [
     ("cewrite_drake.studies",),  # for studies, benchmarks and tests: nothing of the product imports it
 ]
 #: The layers that must not import pydrake (nor anything above them).
-PURE = ("cewrite_drake.numerics", "cewrite_drake.files", "cewrite_drake.artifacts", "cewrite_drake.learning")
+PURE = ("cewrite_drake.numerics", "cewrite_drake.files", "cewrite_drake.artifacts", "cewrite_drake.yamltext",
+        "cewrite_drake.learning")
 
 
 def _code_lines(text):

@@ -151,7 +151,7 @@ def test_an_unreachable_address_is_a_clean_error_within_seconds(tmp_path, capsys
     # It returns (the 5 s bound is the message's); the wall bound only catches a hang, loose enough
     # for a loaded machine.
     assert time.perf_counter() - t0 < 60
-    assert "no Dask scheduler reached within 5 s" in capsys.readouterr().err
+    assert "no Dask scheduler reached (Connection refused)" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
 
 

@@ -18,6 +18,10 @@ from ..numerics.cost import PRECISION_MODELS
 from .data import load_lasa
 from .encode import EncodeSettings, encode
 
+#: The largest seed a scenario takes (Drake's ``RandomGenerator`` is a 32-bit Mersenne twister:
+#: 2^32 + 1 would silently be seed 1; every seed has this one bound).
+MAX_SEED = 2**32 - 1
+
 
 @dataclass
 class LetterSource:
@@ -29,12 +33,15 @@ class LetterSource:
         encode_iterations: CEM iterations of the on-the-fly encoding (0: the encoder's default).
         precision: precision model of the on-the-fly encoding: ``local-diagonal`` (the paper's),
             ``local-full``, or "" for the encoder's default (``EncodeSettings.precision``).
+        seed: the on-the-fly encoding's seed (0 to :data:`MAX_SEED`); -1: the seed its user gives
+            (a scenario's ``random_seed``).
     """
 
     artifact: str = ""
     shape: str = ""
     encode_iterations: int = 0
     precision: str = ""
+    seed: int = -1
 
     @property
     def given(self) -> bool:
@@ -46,6 +53,8 @@ class LetterSource:
             raise UserError(f"{where}: give 'artifact' or 'shape', not both")
         if not isinstance(self.encode_iterations, int) or self.encode_iterations < 0:
             raise UserError(f"{where}.encode_iterations must be a non-negative integer")
+        if not isinstance(self.seed, int) or not -1 <= self.seed <= MAX_SEED:
+            raise UserError(f"{where}.seed must be -1 or an integer from 0 to {MAX_SEED}, got {quote(self.seed)}")
         if self.precision and self.precision not in PRECISION_MODELS:
             raise UserError(f"{where}.precision must be one of {', '.join(PRECISION_MODELS)} (or empty), got {quote(self.precision)}")
 
@@ -57,12 +66,13 @@ class LetterSource:
 
 
 def load_cost(src: LetterSource, seed: int, *, progress: bool = False) -> CostModel:
-    """The cost model of ``src``: its artifact, or its LASA shape encoded now with ``seed``."""
+    """The cost model of ``src``: its artifact, or its LASA shape encoded now with ``src.seed``
+    (``seed`` if that is -1)."""
     if src.artifact:
         return CostModel.load(src.artifact)
     if not src.shape:
         raise UserError("a letter needs an 'artifact' path or a 'shape' name")
-    kwargs = {"seed": seed}
+    kwargs = {"seed": seed if src.seed < 0 else src.seed}
     if src.encode_iterations:
         kwargs["iterations"] = src.encode_iterations
     if src.precision:

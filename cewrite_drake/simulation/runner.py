@@ -9,7 +9,9 @@ the simulated time) and returns the logs and the metrics.
 
 from __future__ import annotations
 
+import dataclasses
 import time
+import zipfile
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,6 +19,9 @@ from pydrake.common import RandomGenerator
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
 from ..errors import DivergenceError, UserError
+from ..files import quote
+from ..learning.encode import EncodeSettings
+from ..learning.letters import LetterSource
 from ..numerics.threads import one_blas_thread
 from ..robots.base import Monitor
 from .diagram import WritingDiagram, build_writing_diagram, graphviz
@@ -58,7 +63,9 @@ DEFAULT_MAX_STEPS = 1_000_000
 
 
 def run_size(scenario: WritingScenario) -> dict[str, tuple[float, str]]:
-    """How many events of each periodic kind ``scenario`` takes: name -> (count, the setting that sets it)."""
+    """How many events of each kind ``scenario`` takes: name -> (count, the setting that sets it):
+    the periodic ones, the gaussian pushes' draws, and the on-the-fly encodings' and decoding's
+    evaluations (iterations x samples)."""
     end = scenario.end_time
     sizes = {
         "plant steps": (end / scenario.plant_config.time_step, f"plant_config.time_step {scenario.plant_config.time_step:g} s"),
@@ -71,6 +78,23 @@ def run_size(scenario: WritingScenario) -> dict[str, tuple[float, str]]:
     period = getattr(scenario.robot, "controller_period", None)
     if period:
         sizes["controller updates"] = (end / period, f"robot.controller_period {period:g} s")
+    draws = [(i, (p.window[1] - p.window[0]) / p.hold_s) for i, p in enumerate(scenario.perturbations)
+             if p.profile == "gaussian"]
+    if draws:
+        i, n = max(draws, key=lambda d: d[1])
+        sizes["push draws"] = (sum(n for _, n in draws), f"perturbations[{i}].hold_s {scenario.perturbations[i].hold_s:g} s")
+    letters = [("letter", scenario.letter)] + [(f"robot.{f.name}", getattr(scenario.robot, f.name))
+                                               for f in dataclasses.fields(scenario.robot)
+                                               if isinstance(getattr(scenario.robot, f.name), LetterSource)]
+    for name, src in letters:
+        if src.shape and not src.artifact:
+            iterations = src.encode_iterations or EncodeSettings().iterations
+            sizes[f"encoding evaluations ({name})"] = (iterations * EncodeSettings().samples,
+                                                       f"{name}.encode_iterations {iterations}")
+    robot = scenario.robot
+    if hasattr(robot, "decode_settings") and not getattr(robot, "trajectory", ""):
+        sizes["decoding evaluations"] = (robot.iterations * robot.samples,
+                                         f"robot.iterations {robot.iterations} x robot.samples {robot.samples}")
     return sizes
 
 
@@ -83,12 +107,49 @@ def check_bounds(scenario: WritingScenario, *, max_steps: int = DEFAULT_MAX_STEP
                 f"the run needs {count:.3g} {name} ({scenario.end_time:g} s simulated, {setting}), over the limit "
                 f"of {max_steps:.3g}; shorten the run, or raise the limit with --max-steps"
             )
+    for what, path, samples in plan_inputs(scenario):
+        if samples > MAX_PLAN_SAMPLES:
+            raise UserError(f"{what} {quote(path)} has {samples} samples, more than the {MAX_PLAN_SAMPLES} a plan takes "
+                            "(the LASA letters have 1000; the plan's gains and inverse kinematics grow with them): "
+                            "resample it")
+
+
+#: The most samples of a letter's cost model or a decoded trajectory a plan takes (a cost model
+#: of 1e5 samples took 58 s and 1.3 GB to plan a 2 s run).
+MAX_PLAN_SAMPLES = 20_000
+
+
+def plan_inputs(scenario: WritingScenario) -> list[tuple[str, str, int]]:
+    """``(what, path, samples)`` of the files the plan reads (cost models, a decoded trajectory),
+    their sample counts read from the arrays' headers (a missing or bad file: 0, refused later
+    by its loader)."""
+    robot = scenario.robot
+    files = [("the cost model", scenario.letter.artifact, "x_ref")]
+    files += [(f"robot.{f.name}'s cost model", getattr(robot, f.name).artifact, "x_ref")
+              for f in dataclasses.fields(robot) if isinstance(getattr(robot, f.name), LetterSource)]
+    files.append(("the decoded trajectory", getattr(robot, "trajectory", ""), "q"))
+    return [(what, path, npz_rows(path, key)) for what, path, key in files if path]
+
+
+def npz_rows(path, key: str) -> int:
+    """The first dimension of array ``key`` in the ``.npz`` file ``path`` from its header (0 if unreadable)."""
+    try:
+        with zipfile.ZipFile(path) as z, z.open(f"{key}.npy") as f:
+            major, _ = np.lib.format.read_magic(f)
+            read = np.lib.format.read_array_header_1_0 if major == 1 else np.lib.format.read_array_header_2_0
+            shape, _, _ = read(f)
+        return int(shape[0]) if shape else 0
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile, IndexError):
+        return 0
 
 
 def plan_scenario(scenario: WritingScenario, *, progress: bool = False):
-    """The robot's plan of ``scenario``: its letter encoded or loaded, decoded or placed, its gains."""
+    """The robot's plan of ``scenario``: its letter encoded (with its encoding seed, every letter
+    of the scenario: :meth:`~.scenario.WritingScenario.seeded_letters`) or loaded, decoded (with
+    the decoding seed) or placed, its gains."""
     t = scenario.timing
-    return driver_for(scenario.robot).plan(scenario.robot, scenario.letter, seed=scenario.random_seed,
+    seeded = scenario.seeded_letters()
+    return driver_for(scenario.robot).plan(seeded.robot, seeded.letter, seed=scenario.decoding_seed,
                                            settle_s=t.settle_s, writing_s=t.writing_s, progress=progress)
 
 
@@ -136,12 +197,29 @@ def first_sentence(e: Exception) -> str:
     return head + "." if dot else line
 
 
-def advance_checked(simulator, t_final: float, *, period: float, check) -> None:
+#: The longest sleep of the pacing [s]: a signal (Ctrl-C, SIGTERM) is handled within it.
+PACE_SLICE_S = 0.05
+
+
+def pace(wall0: float, t: float, rate: float) -> None:
+    """Sleep until the wall clock reaches ``wall0 + t / rate`` [s] (``rate`` 0: return), in slices
+    of at most :data:`PACE_SLICE_S`, so that Python handles a signal meanwhile (Drake's own pacing
+    sleeps in C++, where SIGINT and SIGTERM waited for the end of the run)."""
+    if rate <= 0:
+        return
+    target = wall0 + t / rate
+    while (left := target - time.perf_counter()) > 0:
+        time.sleep(min(left, PACE_SLICE_S))
+
+
+def advance_checked(simulator, t_final: float, *, period: float, check, rate: float = 0.0) -> None:
     """Advance ``simulator`` to ``t_final`` [s] in ``period`` chunks, calling ``check(t, context)``
-    after each; raise :class:`DivergenceError` (check ``drake``) with the simulated time if Drake
+    after each and pacing the chunks at ``rate`` x real time (:func:`pace`; 0: as fast as
+    possible); raise :class:`DivergenceError` (check ``drake``) with the simulated time if Drake
     stops (e.g. its contact solver meets NaN: the run diverged). ``check`` raises its own."""
     context = simulator.get_context()
-    t = context.get_time()
+    t = t0 = context.get_time()
+    wall0 = time.perf_counter()
     while t < t_final - 1e-12:
         t = min(t + period, t_final)
         try:
@@ -149,6 +227,7 @@ def advance_checked(simulator, t_final: float, *, period: float, check) -> None:
         except RuntimeError as e:
             raise DivergenceError(context.get_time(), "drake", f"Drake stopped: {first_sentence(e)}") from None
         check(context.get_time(), context)
+        pace(wall0, t - t0, rate)
 
 
 def monitor_check(monitors, t_start: float = 0.0):
@@ -265,7 +344,8 @@ def run(scenario: WritingScenario, *, plan=None, meshcat=None, end_time: float |
     # One BLAS thread: the controllers' small products are slower with a thread pool, more so
     # on a loaded machine.
     with one_blas_thread():
-        advance_checked(simulator, t_final, period=scenario.checks.period_s, check=check)
+        advance_checked(simulator, t_final, period=scenario.checks.period_s, check=check,
+                        rate=scenario.simulator_config.target_realtime_rate)
     return measure(built, scenario, plan, context, wall=time.perf_counter() - wall0, cpu=time.process_time() - cpu0)
 
 
@@ -280,15 +360,18 @@ def check_plan(scenario: WritingScenario, plan) -> None:
 
 
 def start_simulator(built: WritingDiagram, scenario: WritingScenario, inputs=None) -> Simulator:
-    """A Simulator of ``built`` with the scenario's ``simulator_config``, its Context seeded from
-    ``random_seed`` (Drake's ``SetRandomContext``), the robot at its initial positions, the
-    diagram's input ports named in ``inputs`` (name -> value) fixed, initialized."""
+    """A Simulator of ``built`` with the scenario's ``simulator_config`` but its pacing (the caller
+    paces, in slices that leave signals handled: :func:`pace`), its Context seeded from the
+    simulation seed (:attr:`~.scenario.WritingScenario.simulation_seed`, Drake's
+    ``SetRandomContext``), the robot at its initial positions, the diagram's input ports named in
+    ``inputs`` (name -> value) fixed, initialized."""
     simulator = Simulator(built.diagram)
     ApplySimulatorConfig(scenario.simulator_config, simulator)
+    simulator.set_target_realtime_rate(0.0)
     context = simulator.get_mutable_context()
     for name, value in (inputs or {}).items():
         built.diagram.GetInputPort(name).FixValue(context, value)
-    built.diagram.SetRandomContext(context, RandomGenerator(scenario.random_seed))
+    built.diagram.SetRandomContext(context, RandomGenerator(scenario.simulation_seed))
     built.plant.SetPositions(built.plant.GetMyMutableContextFromRoot(context), built.ports.model, built.ports.q_initial)
     simulator.Initialize()
     return simulator

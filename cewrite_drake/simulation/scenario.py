@@ -23,20 +23,25 @@ from typing import Union
 
 from pydrake.common.yaml import yaml_dump, yaml_dump_typed, yaml_load, yaml_load_typed
 from pydrake.lcm import DrakeLcmParams
-from pydrake.multibody.plant import MultibodyPlantConfig
-from pydrake.systems.analysis import SimulatorConfig
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
+from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
+from pydrake.systems.framework import DiagramBuilder
 
 from ..errors import UserError
 from ..files import quote
-from ..learning.letters import LetterSource
+from ..learning.letters import MAX_SEED, LetterSource
 from ..robots.allegro.config import AllegroRobot
 from ..robots.interface import LOOPBACK_URL, check_bus
 from ..robots.kuka.config import KukaRobot
+from ..yamltext import check_unique_keys, read_yaml_text
 
 DIRECTIONS = ("normal", "tangent", "fixed")
 PROFILES = ("constant", "gaussian")
 #: The package holding the shipped scenario files (the repository's ``diagrams/``).
 SCENARIO_PACKAGE = "cewrite_drake.scenarios"
+#: The slowest pacing a run may ask for (``simulator_config.target_realtime_rate``; 0: none):
+#: 100 times slower than real time (1e-6 made an 11 s run take four months).
+MIN_REALTIME_RATE = 0.01
 
 
 @dataclass
@@ -145,13 +150,31 @@ class Recording:
 
 
 @dataclass
+class Seeds:
+    """The seeds of a run by purpose; -1: the scenario's ``random_seed``. (The letter's encoding
+    seed is ``letter.seed``, beside its other encoding settings.)
+
+    Attributes:
+        decoding: the on-the-fly decoding's CEM (Algorithm 2) of a robot that decodes.
+        simulation: every random draw in the diagram (gaussian pushes, sensor noise, biases):
+            Drake's ``SetRandomContext`` with ``RandomGenerator(seed)``.
+    """
+
+    decoding: int = -1
+    simulation: int = -1
+
+
+@dataclass
 class WritingScenario:
     """One writing run, for either robot.
 
     Attributes:
         letter: the letter's cost model (file or LASA shape encoded on the fly).
         timing: settle, writing and hold durations [s].
-        random_seed: seed of every random draw (on-the-fly encoding and decoding, gaussian pushes).
+        random_seed: the default of every seed (``letter.seed``, ``seeds.decoding``,
+            ``seeds.simulation``) that is -1; 0 to :data:`~cewrite_drake.learning.letters.MAX_SEED`.
+        seeds: the seeds by purpose (:class:`Seeds`); read them as :attr:`encoding_seed`,
+            :attr:`decoding_seed`, :attr:`simulation_seed`.
         plant_config: Drake's ``MultibodyPlantConfig`` (time step, contact model).
         simulator_config: Drake's ``SimulatorConfig`` (target real-time rate, ...).
         log_period_s: period of the logged signals [s].
@@ -167,6 +190,7 @@ class WritingScenario:
     letter: LetterSource = field(default_factory=LetterSource)
     timing: Timing = field(default_factory=Timing)
     random_seed: int = 0
+    seeds: Seeds = field(default_factory=Seeds)
     plant_config: MultibodyPlantConfig = field(
         default_factory=lambda: MultibodyPlantConfig(
             time_step=0.001, contact_model="point", discrete_contact_approximation="lagged"
@@ -190,13 +214,49 @@ class WritingScenario:
         """Simulated seconds of the whole run."""
         return self.timing.end_s
 
+    def _seed(self, value: int) -> int:
+        return self.random_seed if value < 0 else value
+
+    @property
+    def encoding_seed(self) -> int:
+        """The seed of the letter's on-the-fly encoding (``letter.seed``, else ``random_seed``)."""
+        return self._seed(self.letter.seed)
+
+    @property
+    def decoding_seed(self) -> int:
+        """The seed of an on-the-fly decoding (``seeds.decoding``, else ``random_seed``)."""
+        return self._seed(self.seeds.decoding)
+
+    @property
+    def simulation_seed(self) -> int:
+        """The seed of the diagram's random draws (``seeds.simulation``, else ``random_seed``):
+        pushes, sensor noise, biases. Robot packages seed their draws from this one."""
+        return self._seed(self.seeds.simulation)
+
+    def seeded_letters(self) -> "WritingScenario":
+        """A copy whose letters (``letter`` and any :class:`LetterSource` of the robot's, e.g. the
+        KUKA's ``weights_from``) carry their encoding seed explicitly (-1 resolved)."""
+        def seeded(src):
+            return dataclasses.replace(src, seed=self._seed(src.seed))
+
+        robot = self.robot
+        changes = {f.name: seeded(getattr(robot, f.name)) for f in dataclasses.fields(robot)
+                   if isinstance(getattr(robot, f.name), LetterSource)}
+        return dataclasses.replace(self, letter=seeded(self.letter), robot=dataclasses.replace(robot, **changes))
+
     def validate(self, where: str = "scenario") -> None:
         """Raise :class:`UserError` naming the first bad value."""
         self.letter.validate(f"{where}: letter")
         if not self.letter.given and not (isinstance(self.robot, AllegroRobot) and self.robot.trajectory):
             raise UserError(f"{where}: letter needs an 'artifact' path or a 'shape' name")
-        if not isinstance(self.random_seed, int) or self.random_seed < 0:
-            raise UserError(f"{where}: random_seed must be a non-negative integer, got {self.random_seed}")
+        if not isinstance(self.random_seed, int) or not 0 <= self.random_seed <= MAX_SEED:
+            raise UserError(f"{where}: random_seed must be an integer from 0 to {MAX_SEED} (2^32 - 1: Drake's "
+                            f"RandomGenerator), got {quote(self.random_seed)}")
+        for name in ("decoding", "simulation"):
+            value = getattr(self.seeds, name)
+            if not isinstance(value, int) or not -1 <= value <= MAX_SEED:
+                raise UserError(f"{where}: seeds.{name} must be -1 (random_seed) or an integer from 0 to {MAX_SEED}, "
+                                f"got {quote(value)}")
         numbers = {
             "timing.settle_s": (self.timing.settle_s, False), "timing.writing_s": (self.timing.writing_s, True),
             "timing.hold_s": (self.timing.hold_s, False), "log_period_s": (self.log_period_s, True),
@@ -217,6 +277,7 @@ class WritingScenario:
             if not (isinstance(value, (int, float)) and math.isfinite(value) and (value > 0 if strict else value >= 0)):
                 kind = "positive" if strict else "non-negative"
                 raise UserError(f"{where}: {name} must be a finite {kind} number, got {value}")
+        self._validate_run(where)
         if self.checks.min_coverage > 1:
             raise UserError(f"{where}: checks.min_coverage is a fraction in [0, 1], got {self.checks.min_coverage}")
         if self.recording.publish_period_s < self.plant_config.time_step:
@@ -256,6 +317,43 @@ class WritingScenario:
         if self.robot.lcm_bus not in self.lcm_buses:
             raise UserError(f"{where}: robot.lcm_bus {self.robot.lcm_bus!r} is none of the lcm_buses "
                             f"({', '.join(self.lcm_buses) or 'none'})")
+
+    def _validate_run(self, where: str) -> None:
+        """The clock, the checks' period and Drake's two config structs (after the numbers are
+        known finite and positive)."""
+        t, log = self.timing, self.log_period_s
+        if t.writing_s < 2 * log or t.writing_s < self.plant_config.time_step:
+            raise UserError(f"{where}: timing.writing_s ({t.writing_s:g} s) must hold at least two log samples "
+                            f"(log_period_s {log:g} s) and one plant step ({self.plant_config.time_step:g} s): the "
+                            "writing-time metrics need them")
+        windows = {"checks.max_lift_s": self.checks.max_lift_s, "checks.pen_force_window_s": self.checks.pen_force_window_s,
+                   "checks.contact_loss_s": self.checks.contact_loss_s}
+        name, window = min(((k, v) for k, v in windows.items() if v > 0), key=lambda kv: kv[1],
+                           default=("timing.writing_s", t.writing_s))
+        if self.checks.period_s > min(window, t.writing_s):
+            limit, limit_name = (window, name) if window <= t.writing_s else (t.writing_s, "timing.writing_s")
+            raise UserError(f"{where}: checks.period_s ({self.checks.period_s:g} s) must be at most {limit_name} "
+                            f"({limit:g} s): checked less often, the checks would miss what they watch")
+        try:
+            AddMultibodyPlant(self.plant_config, DiagramBuilder())  # Drake's own check of its strings
+        except Exception as e:  # noqa: BLE001 - an unknown contact model, approximation, ...
+            raise UserError(f"{where}: plant_config: {_first_line(e)}") from None
+        sim = self.simulator_config
+        schemes = GetIntegrationSchemes()
+        if sim.integration_scheme not in schemes:
+            raise UserError(f"{where}: simulator_config.integration_scheme must be one of {', '.join(schemes)}, "
+                            f"got {quote(repr(sim.integration_scheme))}")
+        for name in ("max_step_size", "accuracy"):
+            value = getattr(sim, name)
+            if not (math.isfinite(value) and value > 0):
+                raise UserError(f"{where}: simulator_config.{name} must be a finite positive number, got {value}")
+        if not (math.isfinite(sim.start_time) and sim.start_time == 0):
+            raise UserError(f"{where}: simulator_config.start_time must be 0 (the scenario's clock starts there), "
+                            f"got {sim.start_time}")
+        rate = sim.target_realtime_rate
+        if not (math.isfinite(rate) and (rate == 0 or rate >= MIN_REALTIME_RATE)):
+            raise UserError(f"{where}: simulator_config.target_realtime_rate must be 0 (as fast as possible) or at "
+                            f"least {MIN_REALTIME_RATE:g} (100 x slower than real time), got {rate}")
 
     def lcm_params(self, *, allow_network: bool = False) -> DrakeLcmParams:
         """The robot's bus (raises :class:`UserError` for one that may leave the machine without
@@ -333,6 +431,7 @@ def parse_override(text: str) -> tuple[list[str], object]:
         parsed = yaml_load(data=f"value: {value}")["value"]
     except Exception as e:  # noqa: BLE001 - the user's YAML
         raise UserError(f"--set {quote(key)}: not a YAML value ({_first_line(e)})") from None
+    check_unique_keys(f"value: {value}", f"--set {quote(key)}")
     check_yaml_size(parsed, f"--set {quote(key)}")
     return parts, parsed
 
@@ -372,9 +471,14 @@ def check_structure(tree, schema=None, where: str = "scenario", prefix: str = ""
     for name, value in tree.items():
         kind = hints.get(name)
         key = f"{prefix}{name}"
-        if kind is None or value is None:
+        if kind is None:
             continue
         origin, args = typing.get_origin(kind), typing.get_args(kind)
+        if value is None:
+            if origin is Union or _is_struct(kind) or origin in (list, dict, typing.Mapping) \
+                    or typing.get_origin(kind) is not None:
+                raise UserError(f"{where}: '{key}' is null; give its section (or leave the key out for the default)")
+            continue
         if origin is Union:
             if not isinstance(value, dict):
                 tags = " or ".join(f"!{a.__name__}" for a in args)
@@ -408,8 +512,9 @@ def load_scenario(name_or_path, overrides=()) -> WritingScenario:
     """
     path = scenario_path(name_or_path)
     where = str(path)
+    text = read_yaml_text(path, where)  # bounded before it is read; a key given twice is refused
     try:
-        tree = yaml_load(filename=str(path))
+        tree = yaml_load(data=text)
     except Exception as e:  # noqa: BLE001 - any YAML syntax error is the user's
         raise UserError(f"{where}: not valid YAML ({_first_line(e)})") from None
     if not isinstance(tree, dict):

@@ -24,6 +24,21 @@ Measured pitfalls, and what is done about them:
   the one task it was running; the driver resubmits it up to ``--retries`` times, then records it
   as ``crashed`` while the other tasks go on. (Submitting every task at once, a killed worker
   took the tasks queued on it down with it: 5 of 12 tasks ``crashed`` where 4 should have.) No engine names a task's arguments in its errors: the driver keeps a key -> task map.
+* Dask's nanny restart (``Client.restart_workers``) timed out now and then (1 of 4 restarts
+  here, 120 s each) and left the worker gone: with ``worker_tasks: 1`` the embedded cluster ran
+  out of workers and the sweep waited forever. A worker is recycled by ending its process (its
+  nanny starts a new one in 1.5-3 s), and a watchdog adds a worker to the embedded cluster when
+  one has been missing for :data:`WORKER_START_S`; a cluster with no worker for
+  :data:`NO_WORKER_LIMIT_S` ends the sweep, its unfinished tasks ``crashed``.
+* A task running longer than the spec's ``timeout_s`` is recorded as an ``error`` and its
+  worker process killed (the nanny starts a new one); a task's ``SystemExit`` is its ``error``.
+* ``--address``: checked to be ``tcp://HOST:PORT`` or ``tls://HOST:PORT``; before Dask's client
+  connects, the address must answer within the connect timeout with a frame of Dask's protocol
+  (a silent listener made the client wait for minutes, random bytes became "out of memory").
+* The output folder is locked for the whole sweep (:func:`~cewrite_drake.files.output_lock`): a
+  second sweep on the same ``--out`` is refused while the first runs.
+* A simulate sweep encodes and decodes each distinct letter once (:func:`~.tasks.make_letter`,
+  on the cluster, before the tasks that share it), not once per task.
 """
 
 from __future__ import annotations
@@ -32,6 +47,10 @@ import contextlib
 import json
 import logging
 import os
+import queue
+import re
+import socket
+import struct
 import time
 import uuid
 from concurrent.futures import CancelledError
@@ -39,14 +58,14 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import dask
-from distributed import Client, KilledWorker, LocalCluster, as_completed
+from distributed import Client, KilledWorker, LocalCluster
 from tqdm import tqdm
 
-from ..files import MARKER, atomic_write_text, check_output_folder
 from ..errors import UserError
+from ..files import MARKER, atomic_write_text, check_output_folder, marker_text, output_lock, quote, remove_temporaries
 from .results import SWEEP_FILE, read_records, write_record, write_tables
 from .spec import SweepSpec
-from .tasks import execute, expand
+from .tasks import dask_worker_address, exception_line, execute, expand, make_letter, sweep_digest
 
 #: Seconds between rewrites of results.csv while results arrive (each run's metrics.json is written at once).
 TABLE_PERIOD_S = 2.0
@@ -85,14 +104,14 @@ def local_config(retries_counted_by_driver: bool = True) -> dict:
     }
 
 
-def check_out_dir(out_dir: Path, spec: SweepSpec, resume: bool) -> None:
+def check_out_dir(out_dir: Path, spec: SweepSpec, resume: bool, digest: str) -> None:
     """Refuse an output folder that is a file, another sweep's, or someone's other files.
 
     The project's output rules first (not the root, home, working folder or a parent of them, nor
-    a folder holding the spec); a sweep never removes anything, so instead of a marker check a
-    non-empty folder must be this spec's sweep, resumed.
+    a folder holding the spec); a sweep never removes anything, so instead of a manifest check a
+    non-empty folder must be this sweep's (the same ``digest``: :func:`~.tasks.sweep_digest`), resumed.
     """
-    check_output_folder(out_dir, inputs=[spec.source], force=True)
+    check_output_folder(out_dir, inputs=[spec.source], force=True, sweep=True)
     if out_dir.exists() and not out_dir.is_dir():
         raise UserError(f"--out {out_dir} is an existing file")
     if not out_dir.exists() or not any(out_dir.iterdir()):
@@ -103,18 +122,20 @@ def check_out_dir(out_dir: Path, spec: SweepSpec, resume: bool) -> None:
     if not resume:
         raise UserError(f"--out {out_dir} already holds a sweep; pass --resume to continue it, or choose another folder")
     try:
-        digest = json.loads(marker.read_text()).get("spec_digest")
+        record = json.loads(marker.read_text())
+        previous = record.get("sweep_digest") or record.get("spec_digest")
     except (OSError, json.JSONDecodeError, AttributeError):
         raise UserError(f"{marker}: unreadable; not a sweep folder this cewrite wrote") from None
-    if digest != spec.digest:
-        raise UserError(f"--out {out_dir} holds a sweep of another spec (hash {digest}, this one {spec.digest}); "
-                        f"resume it with its own spec or choose another folder")
+    if previous != digest:
+        raise UserError(f"--out {out_dir} holds a sweep of another spec, or of other files it names (hash {previous}, "
+                        f"this one {digest}); resume it with its own spec and files, or choose another folder")
 
 
 @contextlib.contextmanager
 def quiet_dask_logs():
     """Dask logs every lost worker and failed task; the sweep reports them in its rows instead."""
-    names = ("distributed", "distributed.scheduler", "distributed.nanny", "distributed.worker", "distributed.core")
+    names = ("distributed", "distributed.scheduler", "distributed.nanny", "distributed.worker", "distributed.core",
+             "distributed.deploy.spec")
     loggers = [logging.getLogger(n) for n in names]
     levels = [lg.level for lg in loggers]
     for lg in loggers:
@@ -126,26 +147,81 @@ def quiet_dask_logs():
             lg.setLevel(level)
 
 
+#: ``--address``: a scheme Dask's TCP comm speaks, a host, a port.
+ADDRESS = re.compile(r"^(tcp|tls)://(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9](?:[A-Za-z0-9.-]{0,251}[A-Za-z0-9])?):(\d{1,5})$")
+#: The largest first message a Dask scheduler's handshake may be [bytes] (a few hundred in fact).
+MAX_HANDSHAKE_BYTES = 1 << 20
+
+
+def parse_address(address: str) -> tuple[str, str, int]:
+    """``(scheme, host, port)`` of ``--address``, or :class:`UserError` naming the form it needs."""
+    m = ADDRESS.match(address or "")
+    if not m or not 1 <= int(m.group(3)) <= 65535:
+        raise UserError(f"--address {quote(repr(address), 100)} is not a Dask scheduler's address such as "
+                        "tcp://10.0.0.5:8786 (tcp:// or tls://, a host, a port 1-65535)")
+    return m.group(1), m.group(2).strip("[]"), int(m.group(3))
+
+
+def probe_scheduler(address: str, timeout_s: float) -> None:
+    """Raise :class:`UserError` unless something at ``address`` (tcp://) answers within
+    ``timeout_s`` with a well-formed first frame of Dask's TCP protocol (the scheduler's
+    handshake: an 8-byte length, then that many bytes holding a frame count and the frames'
+    lengths). Nothing is allocated from what the peer claims beyond :data:`MAX_HANDSHAKE_BYTES`."""
+    scheme, host, port = parse_address(address)
+    if scheme != "tcp":
+        return  # (TLS: the client's own timeout)
+    where = f"--address {quote(address, 100)}"
+    try:
+        with socket.create_connection((host, port), timeout=timeout_s) as sock:
+            sock.settimeout(timeout_s)
+            deadline = time.monotonic() + timeout_s
+
+            def read(n):
+                data = b""
+                while len(data) < n:
+                    sock.settimeout(max(0.01, deadline - time.monotonic()))
+                    chunk = sock.recv(n - len(data))
+                    if not chunk:
+                        raise UserError(f"{where}: the peer closed the connection; it is no Dask scheduler")
+                    data += chunk
+                return data
+
+            (size,) = struct.unpack("<Q", read(8))
+            if not 16 <= size <= MAX_HANDSHAKE_BYTES:
+                raise UserError(f"{where}: the peer's first message claims {size} bytes; it is no Dask scheduler")
+            body = read(size)
+            (n_frames,) = struct.unpack_from("<Q", body)
+            if not 1 <= n_frames <= 64 or 8 * (1 + n_frames) > size:
+                raise UserError(f"{where}: the peer does not speak Dask's protocol; it is no Dask scheduler")
+            lengths = struct.unpack_from(f"<{n_frames}Q", body, 8)
+            if 8 * (1 + n_frames) + sum(lengths) != size:
+                raise UserError(f"{where}: the peer does not speak Dask's protocol; it is no Dask scheduler")
+    except socket.timeout:
+        raise UserError(f"{where}: no Dask scheduler answered within {timeout_s:g} s") from None
+    except OSError as e:
+        raise UserError(f"{where}: no Dask scheduler reached ({e.strerror or e})") from None
+
+
 @contextlib.contextmanager
 def dask_client(*, workers: int | None, address: str | None, connect_timeout_s: float):
-    """A connected ``Client``: to ``address``, or to a new embedded ``LocalCluster``."""
+    """``(client, cluster)``: connected to ``address`` (cluster None), or to a new embedded ``LocalCluster``."""
     if address:
+        probe_scheduler(address, connect_timeout_s)
         try:
             client = Client(address, timeout=connect_timeout_s, set_as_default=False)
-        except (OSError, TimeoutError) as e:
-            raise UserError(f"--address {address}: no Dask scheduler reached within {connect_timeout_s:g} s ({e})") from None
+        except Exception as e:  # noqa: BLE001 - whatever the peer made Dask raise: one line
+            raise UserError(f"--address {quote(address, 100)}: no Dask scheduler reached within "
+                            f"{connect_timeout_s:g} s ({type(e).__name__}: {quote(e, 200)})") from None
         try:
             try:
                 client.wait_for_workers(1, timeout=max(connect_timeout_s, 10.0))
-            except TimeoutError:
-                raise UserError(f"--address {address}: the scheduler has no workers") from None
-            yield client
+            except Exception:  # noqa: BLE001 - a timeout (of either kind Dask raises)
+                raise UserError(f"--address {quote(address, 100)}: the scheduler has no workers") from None
+            yield client, None
         finally:
             client.close()
         return
     n = workers or os.cpu_count() or 1
-    if n < 1:
-        raise UserError(f"--workers must be at least 1, got {n}")
     with dask.config.set(local_config()):
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
                                # (its HTTP server too: on 127.0.0.1, any free port)
@@ -153,17 +229,83 @@ def dask_client(*, workers: int | None, address: str | None, connect_timeout_s: 
         try:
             client = Client(cluster, set_as_default=False)
             try:
-                yield client
+                yield client, cluster
             finally:
                 client.close()
         finally:
             cluster.close()
 
 
-def _crashed(task: dict, attempts: int) -> dict:
+#: Seconds between the driver's looks at its cluster (timeouts, lost workers) while it waits.
+POLL_S = 0.5
+#: A cluster without any worker for this long [s] ends the sweep (its unfinished tasks ``crashed``).
+NO_WORKER_LIMIT_S = 120.0
+#: How long a recycled or healed embedded worker may take to start before the watchdog asks again [s].
+WORKER_START_S = 30.0
+
+
+def _exit_now():  # (run on a worker by Client.run: a task past its time limit dies with its process)
+    os._exit(1)
+
+
+class Pool:
+    """The driver's handle on its workers: their count, recycling, healing and killing (see the
+    module doc). ``cluster`` is the embedded ``LocalCluster``, None for ``--address``."""
+
+    def __init__(self, client, cluster, n: int):
+        self.client, self.cluster, self.n = client, cluster, n
+        self.healed_at = 0.0
+        self.short_since = None
+
+    def workers(self) -> dict:
+        return dict(self.client.scheduler_info().get("workers", {}))
+
+    def capacity(self) -> int:
+        return sum(int(w.get("nthreads", 1)) for w in self.workers().values())
+
+    def recycle(self, address: str) -> None:
+        """Replace the worker at ``address`` (it holds no task) by a fresh process: the process
+        ends at once and its nanny starts a new one (1.5-3 s here; Dask's graceful restart timed
+        out in 1 of 4 tries, and a graceful retire of the last worker never returned)."""
+        self.kill(address)
+        self.healed_at = time.monotonic()
+
+    def heal(self) -> None:
+        """The embedded cluster back to ``n`` workers when one has been missing for
+        :data:`WORKER_START_S` (a nanny that failed to start its worker): a new worker is added
+        for each missing one (SpecCluster starts the new specs; a late one is extra capacity)."""
+        if self.cluster is None:
+            return
+        now = time.monotonic()
+        missing = self.n - len(self.workers())
+        if missing <= 0:
+            self.short_since = None
+            return
+        self.short_since = self.short_since or now
+        if now - self.short_since > WORKER_START_S and now - self.healed_at > WORKER_START_S:
+            self.cluster.scale(len(self.cluster.worker_spec) + missing)
+            self.healed_at = now
+
+    def kill(self, address: str) -> None:
+        """End the worker process at ``address`` at once (recycled, or running a task past its
+        time limit); its nanny starts a new one."""
+        with contextlib.suppress(Exception):  # (the reply never comes: the connection closes)
+            self.client.run(_exit_now, workers=[address])
+
+
+def _crashed(task: dict, attempts: int, error: str | None = None) -> dict:
     return {"id": task["id"], "status": "crashed", "metrics": {}, "files": {}, "wall_s": None, "cpu_s": None,
             "worker": "", "started": None,
-            "error": f"the worker process died running this task {attempts} times (KilledWorker)"}
+            "error": error or f"the worker process died running this task {attempts} times (KilledWorker)"}
+
+
+def _error(task: dict, error: str, wall_s=None) -> dict:
+    return {"id": task["id"], "status": "error", "metrics": {}, "files": {}, "wall_s": wall_s, "cpu_s": None,
+            "worker": "", "started": None, "error": error}
+
+
+def _machine_workers() -> int:
+    return os.cpu_count() or 1
 
 
 def run_sweep(spec: SweepSpec, out_dir, *, workers: int | None = None, address: str | None = None,
@@ -174,7 +316,7 @@ def run_sweep(spec: SweepSpec, out_dir, *, workers: int | None = None, address: 
     Args:
         spec: the sweep (:func:`~.spec.load_spec`).
         out_dir: the output folder (new, empty, or this spec's with ``resume``).
-        workers: embedded cluster's worker processes (default: as many as cores).
+        workers: embedded cluster's worker processes (default: as many as cores; at most that).
         address: an existing scheduler's address instead of the embedded cluster.
         resume: skip the tasks whose ``ok`` or ``error`` record is in ``out_dir`` (``crashed`` ones run again).
         retries: how many times a task whose worker died is run again before it is ``crashed``.
@@ -184,19 +326,36 @@ def run_sweep(spec: SweepSpec, out_dir, *, workers: int | None = None, address: 
         connect_timeout_s: how long to wait for ``address``.
 
     Raises:
-        UserError: bad spec, output folder or address; nothing is written then.
+        UserError: bad spec, output folder or address, or ``out_dir`` being written by another
+            sweep; nothing is written then.
     """
     out_dir = Path(out_dir)
-    if retries < 0:
-        raise UserError(f"--retries must be non-negative, got {retries}")
-    if workers is not None and workers < 1:
-        raise UserError(f"--workers must be at least 1, got {workers}")
+    if retries < 0 or retries > 100:
+        raise UserError(f"--retries must be from 0 to 100, got {retries}")
+    if workers is not None and not 1 <= workers <= _machine_workers():
+        raise UserError(f"--workers must be from 1 to {_machine_workers()} (this machine's cores), got {workers}; "
+                        "more workers than cores only slow every task")
     if limit is not None and limit < 1:
         raise UserError(f"--limit must be at least 1, got {limit}")
+    if max_tasks is not None and max_tasks < 1:
+        raise UserError(f"--max-tasks must be at least 1, got {max_tasks}")
     if workers is not None and address:
         raise UserError("--workers and --address conflict: an external cluster has its own workers")
+    if address:
+        parse_address(address)
     tasks = expand(spec, max_tasks=max_tasks)
-    check_out_dir(out_dir, spec, resume)
+    digest = sweep_digest(spec, tasks)
+    check_out_dir(out_dir, spec, resume, digest)  # (first without the lock: a refused --out takes none)
+    with output_lock(Path(os.path.realpath(out_dir)), shown=out_dir):
+        check_out_dir(out_dir, spec, resume, digest)  # again, now that no one else writes it
+        if out_dir.exists():
+            remove_temporaries(out_dir)  # what a killed sweep was writing
+        return _run_locked(spec, out_dir, tasks, digest, workers=workers, address=address, retries=retries,
+                           limit=limit, progress=progress, connect_timeout_s=connect_timeout_s)
+
+
+def _run_locked(spec, out_dir, tasks, digest, *, workers, address, retries, limit, progress,
+                connect_timeout_s) -> SweepSummary:
     records = read_records(out_dir) if out_dir.exists() else {}
     ids = {t["id"] for t in tasks}
     records = {k: v for k, v in records.items() if k in ids}
@@ -205,73 +364,21 @@ def run_sweep(spec: SweepSpec, out_dir, *, workers: int | None = None, address: 
     start = time.perf_counter()
     token = uuid.uuid4().hex[:8]  # keys unique on a shared scheduler
     with quiet_dask_logs(), dask_client(workers=workers, address=address,
-                                        connect_timeout_s=connect_timeout_s) as client:
+                                        connect_timeout_s=connect_timeout_s) as (client, cluster):
+        pool = Pool(client, cluster, workers or os.cpu_count() or 1)
         n_workers = len(client.scheduler_info().get("workers", {}))
         # Only now, with the spec checked and the engine reached, is anything written.
-        atomic_write_text(out_dir / MARKER, "cewrite sweep\n")
+        atomic_write_text(out_dir / MARKER, marker_text("sweep"))
         atomic_write_text(out_dir / SWEEP_FILE, json.dumps({
-            "spec": spec.source, "spec_digest": spec.digest, "spec_text": spec.text, "job": spec.job,
-            "n_tasks": len(tasks), "engine": address or f"LocalCluster({n_workers} workers)",
+            "spec": spec.source, "spec_digest": spec.digest, "sweep_digest": digest, "spec_text": spec.text,
+            "job": spec.job, "n_tasks": len(tasks), "inputs": sorted({p for t in tasks for p in t.get("inputs", [])}),
+            "engine": address or f"LocalCluster({n_workers} workers)",
         }, indent=1) + "\n")
-        inflight: dict[str, tuple[dict, int]] = {}
-        queue = as_completed(loop=client.loop)
-        waiting = list(reversed(pending))  # next task last: pop() in task order
-
-        def submit(task, attempt):
-            key = f"cewrite_sweep-{token}-{task['id']}-{attempt}"
-            inflight[key] = (task, attempt)
-            queue.add(client.submit(execute, task, key=key, pure=False))
-
-        def top_up():
-            # As many tasks in flight as there are worker threads, so that a worker holds only the
-            # task it runs and a lost worker is blamed on that task alone (and the scheduler
-            # does not hold thousands of tasks).
-            capacity = max(1, sum(client.nthreads().values()))
-            while waiting and len(inflight) < capacity:
-                submit(waiting.pop(), 1)
-
-        done_by: dict[str, int] = {}
-
-        def recycle(worker):
-            # Between two tasks: this worker's task is done and no other was sent to it (top_up
-            # runs after this), so the restart interrupts nothing.
-            if not worker or not spec.recycle_after:
-                return
-            done_by[worker] = done_by.get(worker, 0) + 1
-            if done_by[worker] >= spec.recycle_after:
-                client.restart_workers([worker], timeout=120, raise_for_error=False)
-                done_by.pop(worker)
-
-        top_up()
         bar = tqdm(total=len(pending), desc=f"sweep {spec.job}", disable=not progress, leave=False)
-        last_table = 0.0
+        driver = _Driver(spec, out_dir, tasks, records, pool, token, retries, bar)
         try:
-            for future in queue:
-                task, attempt = inflight.pop(future.key)
-                try:
-                    result = future.result()
-                except KilledWorker:
-                    if attempt <= retries:
-                        submit(task, attempt + 1)
-                        top_up()
-                        continue
-                    result = _crashed(task, attempt)
-                except CancelledError:
-                    result = {**_crashed(task, attempt), "error": "the task was cancelled by the cluster"}
-                finally:
-                    future.release()  # a lost worker must not recompute a result already written
-                files = result.pop("files", {})
-                result["attempts"] = attempt
-                recycle(result.pop("dask_worker", ""))
-                write_record(out_dir, task, result, files)
-                records[task["id"]] = result
-                top_up()
-                bar.update(1)
-                bar.set_postfix_str(" ".join(f"{s} {sum(r['status'] == s for r in records.values())}"
-                                             for s in ("ok", "error", "crashed")))
-                if time.perf_counter() - last_table > TABLE_PERIOD_S:
-                    write_tables(out_dir, tasks, records)
-                    last_table = time.perf_counter()
+            pending = driver.share_letters(pending)
+            driver.run(pending)
         finally:
             bar.close()
             write_tables(out_dir, tasks, records)
@@ -282,3 +389,185 @@ def run_sweep(spec: SweepSpec, out_dir, *, workers: int | None = None, address: 
         task_cpu_s=sum(records[t["id"]].get("cpu_s") or 0.0 for t in pending if t["id"] in records),
         workers=n_workers, out_dir=out_dir,
     )
+
+
+class _Driver:
+    """The driver's loop (one thread): as many tasks in flight as worker threads, each result
+    written as it arrives, the watchdog's look at time limits and workers every :data:`POLL_S`."""
+
+    def __init__(self, spec, out_dir, tasks, records, pool: Pool, token, retries, bar):
+        self.spec, self.out_dir, self.tasks, self.records = spec, out_dir, tasks, records
+        self.pool, self.client, self.token, self.retries, self.bar = pool, pool.client, token, retries, bar
+        self.inflight: dict[str, tuple[dict, int, object]] = {}
+        self.started: dict[str, float] = {}
+        self.done: queue.Queue = queue.Queue()
+        self.done_by: dict[str, int] = {}
+        self.last_table = 0.0
+        self.no_workers_since = None
+        self.fn, self.prefix = execute, "cewrite_sweep"
+
+    def submit(self, task, attempt):
+        key = f"{self.prefix}-{self.token}-{task['id']}-{attempt}"
+        future = self.client.submit(self.fn, task, key=key, pure=False)
+        self.inflight[key] = (task, attempt, future)
+        future.add_done_callback(self.done.put)
+
+    def record(self, task, result) -> None:
+        files = result.pop("files", {})
+        result.pop("dask_worker", None)
+        write_record(self.out_dir, task, result, files)
+        self.records[task["id"]] = result
+        self.bar.update(1)
+        self.bar.set_postfix_str(" ".join(f"{s} {sum(r['status'] == s for r in self.records.values())}"
+                                          for s in ("ok", "error", "crashed")))
+        if time.perf_counter() - self.last_table > TABLE_PERIOD_S:
+            write_tables(self.out_dir, self.tasks, self.records)
+            self.last_table = time.perf_counter()
+
+    def recycle(self, worker):
+        # Between two tasks: this worker's task is done and no other was sent to it (top_up
+        # runs after this), so the restart interrupts nothing.
+        if not worker or not self.spec.recycle_after:
+            return
+        self.done_by[worker] = self.done_by.get(worker, 0) + 1
+        if self.done_by[worker] >= self.spec.recycle_after:
+            self.pool.recycle(worker)
+            self.done_by.pop(worker)
+
+    def watch(self, on_result) -> bool:
+        """Time limits and workers; False once the cluster has had no worker too long."""
+        now = time.monotonic()
+        if self.spec.timeout_s > 0 and self.inflight:
+            try:
+                processing = self.client.processing()
+            except Exception:  # noqa: BLE001 - a scheduler that is restarting: next time
+                processing = {}
+            for address, keys in processing.items():
+                for key in keys:
+                    if key not in self.inflight:
+                        continue
+                    t0 = self.started.setdefault(key, now)
+                    if now - t0 > self.spec.timeout_s:
+                        task, attempt, future = self.inflight.pop(key)
+                        future.release()
+                        self.pool.kill(address)
+                        on_result(task, {**_error(task, f"the task ran longer than timeout_s ({self.spec.timeout_s:g} s); "
+                                                        "it was stopped (its worker process killed)", wall_s=now - t0),
+                                         "attempts": attempt})
+        self.pool.heal()
+        if self.pool.workers():
+            self.no_workers_since = None
+            return True
+        self.no_workers_since = self.no_workers_since or now
+        return now - self.no_workers_since < NO_WORKER_LIMIT_S
+
+    def next_done(self):
+        """The next finished future still in flight, or None after :data:`POLL_S`."""
+        deadline = time.monotonic() + POLL_S
+        while (left := deadline - time.monotonic()) > 0:
+            try:
+                future = self.done.get(timeout=left)
+            except queue.Empty:
+                return None
+            if future.key in self.inflight:
+                return future
+        return None
+
+    def result_of(self, future, task, attempt):
+        """The result dict of a finished future, or None if the task was submitted again."""
+        try:
+            return future.result()
+        except KilledWorker:
+            if attempt <= self.retries:
+                self.submit(task, attempt + 1)
+                return None
+            return _crashed(task, attempt)
+        except CancelledError:
+            return _crashed(task, attempt, "the task was cancelled by the cluster")
+        except Exception as e:  # noqa: BLE001 - the task's function never raises: the cluster's own error
+            return _crashed(task, attempt, f"the cluster failed the task ({type(e).__name__}: {quote(e, 200)})")
+        finally:
+            future.release()  # a lost worker must not recompute a result already written
+
+    def run_queue(self, waiting: list, on_result) -> None:
+        """Run ``waiting`` (tasks, in order) with ``on_result(task, result)`` for each."""
+        waiting = list(reversed(waiting))  # next task last: pop() in task order
+
+        def top_up():
+            # As many tasks in flight as there are worker threads, so that a worker holds only the
+            # task it runs and a lost worker is blamed on that task alone (and the scheduler
+            # does not hold thousands of tasks).
+            capacity = max(1, self.pool.capacity())
+            while waiting and len(self.inflight) < capacity:
+                self.submit(waiting.pop(), 1)
+
+        top_up()
+        while self.inflight or waiting:
+            future = self.next_done()
+            if future is not None:
+                task, attempt, _ = self.inflight.pop(future.key)
+                self.started.pop(future.key, None)
+                result = self.result_of(future, task, attempt)
+                if result is not None:
+                    result["attempts"] = attempt
+                    self.recycle(result.get("dask_worker", ""))
+                    on_result(task, result)
+            elif not self.watch(on_result):
+                message = f"the cluster had no worker for {NO_WORKER_LIMIT_S:g} s"
+                for task, attempt, fut in list(self.inflight.values()):
+                    fut.release()
+                    on_result(task, _crashed(task, attempt, message))
+                self.inflight.clear()
+                while waiting:
+                    task = waiting.pop()
+                    on_result(task, _crashed(task, 0, message))
+                return
+            top_up()
+
+    def run(self, pending: list) -> None:
+        self.fn, self.prefix = execute, "cewrite_sweep"
+        self.run_queue(pending, self.record)
+
+    def share_letters(self, pending: list) -> list:
+        """Make each distinct letter of the pending simulate tasks once (:func:`~.tasks.make_letter`,
+        on the cluster) and attach its files to the tasks that share it; a letter that fails makes
+        those tasks' records (``error`` or ``crashed``, with its error) and they are not run.
+        Returns the tasks still to run."""
+        groups: dict[str, list] = {}
+        for task in pending:
+            if task["job"] == "simulate" and task["base"].get("letter_key") is not None:
+                groups.setdefault(task["base"]["letter_key"], []).append(task)
+        if not groups:
+            return pending
+        preps = [{"id": f"letter-{i}", "key": key, "scenario_yaml": members[0]["base"]["scenario_yaml"]}
+                 for i, (key, members) in enumerate(groups.items())]
+        made: dict[str, dict] = {}
+        self.fn, self.prefix = execute_letter, "cewrite_letter"
+        self.run_queue(preps, lambda prep, result: made.__setitem__(prep["key"], result))
+        out = []
+        for task in pending:
+            key = task["base"].get("letter_key") if task["job"] == "simulate" else None
+            result = made.get(key) if key is not None else None
+            if result is None:
+                out.append(task)
+            elif result["status"] == "ok":
+                task["base"] = {**task["base"], "letter_files": result["files"]}
+                out.append(task)
+            elif result["status"] == "error":
+                self.record(task, _error(task, f"making its letter: {result['error']}"))
+            else:
+                self.record(task, _crashed(task, 1, f"making its letter: {result['error']}"))
+        return out
+
+
+def execute_letter(prep: dict) -> dict:
+    """Make one shared letter on a worker (:func:`~.tasks.make_letter`); never raises for its own
+    errors: ``{"status", "error", "files", "dask_worker"}``."""
+    result = {"status": "ok", "error": "", "files": {}, "dask_worker": dask_worker_address()}
+    try:
+        result["files"] = make_letter(prep["scenario_yaml"])
+    except KeyboardInterrupt:
+        result.update(status="crashed", error="interrupted (KeyboardInterrupt)")
+    except BaseException as e:  # noqa: BLE001 - any failure (a UserError too) is the letter's error, not the driver's
+        result.update(status="error", error=exception_line(e))
+    return result

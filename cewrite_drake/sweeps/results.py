@@ -16,7 +16,8 @@ sweep reads back.
 Columns of ``results.csv``: ``id, status, error, attempts, wall_s, cpu_s, worker``, then the
 parameters (their keys, e.g. ``shape``, ``perturbations[0].window``), then the metrics flattened
 with dots (``ours.loglik_per_step``, ``perturbations[0].deviation_mm``; a metric named like a
-parameter gets the prefix ``metric.``). Lists of numbers are written as JSON text.
+parameter gets the prefix ``metric.``, a parameter named like a fixed column ``param.``; a key with a dot or a bracket in it is quoted, ``["a.b"]``,
+so no two values share a column). Lists of numbers are written as JSON text.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import re
 from pathlib import Path
 
 from ..files import atomic_open, atomic_write_text
@@ -40,19 +42,67 @@ FIXED_COLUMNS = ("id", "status", "error", "attempts", "wall_s", "cpu_s", "worker
 SWEEP_FILE = "sweep.json"
 
 
+_PLAIN_KEY = re.compile(r"^[A-Za-z0-9_+-][A-Za-z0-9_+ -]*$")
+
+
+def _segment(key) -> str:
+    """A dict key as a column name segment: as it is if plain, else ``["..."]`` (JSON-quoted), so
+    that ``{"a.b": 1}`` and ``{"a": {"b": 2}}`` give two columns, ``["a.b"]`` and ``a.b``."""
+    key = str(key)
+    return key if _PLAIN_KEY.match(key) and key.strip() == key else f"[{json.dumps(key)}]"
+
+
 def flatten(value, prefix: str = "") -> dict:
-    """Nested dicts -> dotted keys; lists of dicts -> ``key[i].sub``; other lists -> JSON text."""
+    """Nested dicts -> dotted keys; lists of dicts -> ``key[i].sub``; other lists -> JSON text.
+
+    Lossless: a key that is not plain (a dot, a bracket, a quote, ...) is written ``["..."]``,
+    and two values that would still get one column raise ``ValueError``."""
     out = {}
+
+    def put(name, v):
+        if name in out:
+            raise ValueError(f"two metrics flatten to the column {name!r}")
+        out[name] = v
+
     if isinstance(value, dict):
         for k, v in value.items():
-            out.update(flatten(v, f"{prefix}.{k}" if prefix else str(k)))
+            seg = _segment(k)
+            name = (f"{prefix}{seg}" if seg.startswith("[") else f"{prefix}.{seg}") if prefix else seg
+            for kk, vv in flatten(v, name).items():
+                put(kk, vv)
     elif isinstance(value, list) and value and all(isinstance(v, dict) for v in value):
         for i, v in enumerate(value):
-            out.update(flatten(v, f"{prefix}[{i}]"))
+            for kk, vv in flatten(v, f"{prefix}[{i}]").items():
+                put(kk, vv)
     elif isinstance(value, (list, tuple)):
-        out[prefix] = json.dumps(value)
+        put(prefix, json.dumps(value))
     else:
-        out[prefix] = value
+        put(prefix, value)
+    return out
+
+
+def param_columns(params: dict) -> dict:
+    """The swept parameters' columns: each key as it is (a key path such as
+    ``perturbations[0].window``), its value flattened under it; a key named like a fixed column
+    (``status``, ``id``, ...) gets the prefix ``param.``: the fixed columns are never overwritten."""
+    out = {}
+    for key, value in params.items():
+        name = f"param.{key}" if str(key) in FIXED_COLUMNS else str(key)
+        out.update(flatten(value, name))
+    return out
+
+
+def metric_columns(params: dict, metrics: dict) -> dict:
+    """``metrics`` flattened to their columns beside ``params``'s: a metric named like a parameter
+    or a fixed column gets the prefix ``metric.``; raises ``ValueError`` if two values would share
+    a column."""
+    names = param_columns(params)
+    out = {}
+    for k, v in flatten(metrics).items():
+        name = f"metric.{k}" if k in names or k in FIXED_COLUMNS else k
+        if name in out:
+            raise ValueError(f"two metrics would share the column {name!r}")
+        out[name] = v
     return out
 
 
@@ -93,9 +143,11 @@ def rows(tasks: list[dict], records: dict[str, dict]) -> tuple[list[str], list[d
         record = records.get(task["id"])
         if record is None:
             continue
-        params = flatten(task["params"])
-        metrics = {(f"metric.{k}" if k in params or k in FIXED_COLUMNS else k): v
-                   for k, v in flatten(record.get("metrics", {})).items()}
+        params = param_columns(task["params"])
+        try:
+            metrics = metric_columns(task["params"], record.get("metrics", {}))
+        except ValueError:  # (checked on the worker: only a record written by another version)
+            metrics = {}
         for k in params:
             if k not in param_cols:
                 param_cols.append(k)

@@ -11,6 +11,8 @@
     artifacts: false             # keep each task's files (cost.npz, simulate outputs) in runs/<id>/
     worker_tasks: 50             # restart each worker after this many tasks (default: 50 for simulate
                                  # and decode, whose diagrams leak ~1 MB each; never for encode, python)
+    timeout_s: 3600              # a task still running after this many seconds is stopped (its worker
+                                 # restarted) and recorded as an error; 0: no limit
     grid:                        # cartesian product of these lists
       shape: all                 # every LASA shape ('all' alone or inside a list)
       heldout: [0, 1, 2, 3, 4, 5, 6]
@@ -24,6 +26,7 @@
         perturbations[0].magnitude_N: {normal: [4.0, 1.0]}                     # mean, std
         random_seed: {integers: [0, 1000]}                                     # [low, high)
 
+Paths in a spec (``base``) resolve from the spec's folder, as a scenario's paths from its file.
 The fixed part of the spec (everything but the values under ``grid`` and ``random.keys``) is
 loaded with Drake's ``yaml_load_typed`` into :class:`SweepSpec` (unknown keys and wrong types are
 errors). The grid's values and the distributions' values are any YAML values: each one is checked
@@ -46,6 +49,8 @@ import numpy as np
 from pydrake.common.yaml import yaml_dump, yaml_load, yaml_load_typed
 
 from ..errors import UserError
+from ..files import quote
+from ..yamltext import read_yaml_text
 
 #: The package holding the shipped sweep specs (the repository's ``sweeps/``).
 SWEEP_PACKAGE = "cewrite_drake.sweep_specs"
@@ -57,6 +62,8 @@ WORKER_TASKS = {"encode": 0, "decode": 50, "simulate": 50, "python": 0}
 #: Without ``--max-tasks``, a spec that expands to more tasks than this is refused (a typo in a
 #: grid can multiply a sweep by 1000).
 DEFAULT_MAX_TASKS = 5000
+#: A task's default time limit [s] (``timeout_s``).
+DEFAULT_TIMEOUT_S = 3600.0
 _KEY = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\[\d+\])*(\.[A-Za-z_][A-Za-z0-9_]*(\[\d+\])*)*$")
 
 
@@ -80,6 +87,8 @@ class SweepSpec:
         artifacts: keep each task's files in ``runs/<id>/``.
         worker_tasks: each worker process is restarted after this many tasks (0: never), between
             two tasks (see :mod:`.engine`); -1: the job's default (:data:`WORKER_TASKS`).
+        timeout_s: a task running longer [s] is stopped (its worker process killed and replaced)
+            and recorded as an ``error``; 0: no limit.
         random: the random draws' count and seed.
         grid: key -> list of values (raw YAML values).
         distributions: key -> distribution mapping (raw YAML), from ``random.keys``.
@@ -92,6 +101,7 @@ class SweepSpec:
     peers: list[str] = field(default_factory=list)
     artifacts: bool = False
     worker_tasks: int = -1
+    timeout_s: float = DEFAULT_TIMEOUT_S
     random: RandomDraws = field(default_factory=RandomDraws)
     grid: dict = field(default_factory=dict)
     distributions: dict = field(default_factory=dict)
@@ -105,8 +115,14 @@ class SweepSpec:
 
     @property
     def digest(self) -> str:
-        """A short hash of the spec's text: a resumed sweep must be the same sweep."""
+        """A short hash of the spec's text alone (the resume key adds every file it names:
+        :func:`~.tasks.sweep_digest`)."""
         return hashlib.sha256(self.text.encode()).hexdigest()[:16]
+
+    def path(self, name) -> Path:
+        """``name`` (a path in the spec) as a path: relative ones from the spec's folder."""
+        path = Path(name)
+        return path if path.is_absolute() or not self.source else Path(self.source).parent / path
 
 
 def _first_line(e: Exception) -> str:
@@ -127,11 +143,12 @@ def load_spec(name_or_path) -> SweepSpec:
     if not path.is_file():
         shipped = shipped_sweeps()
         if str(name_or_path) not in shipped:
-            raise UserError(f"no sweep spec file or shipped sweep named {str(name_or_path)!r}; shipped: {', '.join(shipped)}")
+            raise UserError(f"no sweep spec file or shipped sweep named {quote(repr(str(name_or_path)))}; "
+                            f"shipped: {', '.join(shipped)}")
         path = shipped[str(name_or_path)]
     where = str(path)
+    text = read_yaml_text(path, where)  # bounded before it is read; a key given twice is refused
     try:
-        text = path.read_text()
         tree = yaml_load(data=text)
     except Exception as e:  # noqa: BLE001 - the user's file
         raise UserError(f"{where}: not valid YAML ({_first_line(e)})") from None
@@ -180,6 +197,8 @@ def check_spec(spec: SweepSpec, where: str) -> None:
         _check_distribution(key, dist, where)
     if spec.worker_tasks < -1:
         raise UserError(f"{where}: worker_tasks must be a non-negative number of tasks, got {spec.worker_tasks}")
+    if not (math.isfinite(spec.timeout_s) and spec.timeout_s >= 0):
+        raise UserError(f"{where}: timeout_s must be a non-negative number of seconds (0: no limit), got {spec.timeout_s}")
 
 
 def _check_key(key, where):
@@ -256,22 +275,38 @@ def draw(spec: SweepSpec) -> list[dict]:
     return draws
 
 
-def grid_points(grid: dict, expand=None) -> list[dict]:
-    """The cartesian product of the grid's lists (a scalar is a list of one), in file order.
+def grid_lists(grid: dict, expand=None) -> dict[str, list]:
+    """Each grid key's list of values (a scalar is a list of one), in file order.
 
     ``expand(key, values)`` may rewrite a key's list first (``shape: all`` -> every shape).
     """
-    keys = list(grid)
-    lists = []
-    for key in keys:
+    lists = {}
+    for key in grid:
         values = grid[key] if isinstance(grid[key], list) else [grid[key]]
-        lists.append(expand(key, values) if expand else values)
-    return [dict(zip(keys, combo)) for combo in itertools.product(*lists)]
+        lists[key] = expand(key, values) if expand else values
+    return lists
 
 
-def params_hash(params: dict) -> str:
-    """8 hex digits of the parameters' canonical JSON."""
-    return hashlib.sha256(json.dumps(params, sort_keys=True, default=str).encode()).hexdigest()[:8]
+def grid_size(lists: dict[str, list]) -> int:
+    """How many points the product of ``lists`` has (counted, not built)."""
+    return math.prod(len(v) for v in lists.values())
+
+
+def grid_points(grid: dict, expand=None, *, lists: dict | None = None) -> list[dict]:
+    """The cartesian product of the grid's lists (:func:`grid_lists`), in file order."""
+    lists = grid_lists(grid, expand) if lists is None else lists
+    keys = list(lists)
+    return [dict(zip(keys, combo)) for combo in itertools.product(*lists.values())]
+
+
+def canonical(params: dict) -> str:
+    """The parameters' canonical JSON (sorted keys; floats by ``repr``: distinct floats differ)."""
+    return json.dumps(params, sort_keys=True, default=str)
+
+
+def params_hash(params: dict, digits: int = 8) -> str:
+    """``digits`` hex digits of the parameters' canonical JSON's SHA-256."""
+    return hashlib.sha256(canonical(params).encode()).hexdigest()[:digits]
 
 
 def _label(value) -> str:
@@ -282,9 +317,9 @@ def _label(value) -> str:
     return str(value)
 
 
-def task_id(label: dict, params: dict) -> str:
-    """A readable id from ``label`` (the grid's values, a draw's index) plus the short hash of all
-    ``params``, safe as a folder name, e.g. ``shape=GShape_heldout=6_seed=0-1a2b3c4d``."""
+def task_id(label: dict, params: dict, digits: int = 8) -> str:
+    """A readable id from ``label`` (the grid's values, a draw's index) plus ``digits`` hex digits
+    of the hash of all ``params``, safe as a folder name, e.g. ``shape=GShape_heldout=6_seed=0-1a2b3c4d``."""
     parts = [f"{key.split('.')[-1]}={_label(value)}" for key, value in label.items()]
     readable = re.sub(r"[^A-Za-z0-9._=+-]+", "_", "_".join(parts))[:80].strip("_") or "task"
-    return f"{readable}-{params_hash(params)}"
+    return f"{readable}-{params_hash(params, digits)}"

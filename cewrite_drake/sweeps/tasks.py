@@ -16,6 +16,7 @@ process died running the task more times than allowed.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import importlib
 import json
 import os
@@ -31,6 +32,7 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load, yaml_load_typed
 
 from ..artifacts import CostModel
 from ..errors import UserError
+from ..files import file_digest
 from ..learning.data import lasa_shapes, load_lasa
 from ..learning.decode import DecodeSettings
 from ..learning.encode import EncodeSettings, encode
@@ -38,12 +40,13 @@ from ..learning.heldout import cost_model_gaussian, leave_one_out, mean_covarian
 from ..learning.letters import LetterSource, load_cost
 from ..numerics.threads import one_blas_thread
 from ..simulation.metrics import json_safe
-from ..simulation.outputs import simulate_to_folder
-from ..simulation.robots import DRIVERS, driver_named
-from ..simulation.runner import run
+from ..simulation.outputs import scenario_inputs, simulate_to_folder
+from ..simulation.robots import DRIVERS, driver_for, driver_named
+from ..simulation.runner import check_bounds, run
 from ..simulation.scenario import Recording, load_scenario, scenario_path
 from . import peers as peer_models
-from .spec import DEFAULT_MAX_TASKS, SweepSpec, draw, grid_points, task_id
+from .results import metric_columns
+from .spec import DEFAULT_MAX_TASKS, SweepSpec, canonical, draw, grid_lists, grid_points, grid_size, task_id
 
 #: Peer models of the encode job on a held-out demo: name -> f(training demos (D, T, 2), seed).
 PEERS = {
@@ -103,9 +106,7 @@ class EncodeJob:
         if spec.base in ("", "default"):
             settings = {}
         else:
-            path = Path(spec.base)
-            if not path.is_absolute():
-                path = Path(spec.source).parent / path
+            path = spec.path(spec.base)
             if not path.is_file():
                 raise UserError(f"{where}: base {spec.base!r}: no such encode-settings file")
             try:
@@ -114,7 +115,7 @@ class EncodeJob:
                 raise UserError(f"{path}: {e}") from None
             except Exception as e:  # noqa: BLE001 - unknown keys, wrong types: the user's YAML
                 raise UserError(f"{path}: {_first_line(e)}") from None
-        return {"settings": settings, "shapes": lasa_shapes()}
+        return {"settings": settings, "shapes": lasa_shapes(), "inputs": [] if spec.base in ("", "default") else [path]}
 
     def expand(self, key, values, prepared):
         return _expand_shapes(key, values, prepared["shapes"])
@@ -243,9 +244,12 @@ class SimulateJob:
     own_keys = ()
 
     def prepare(self, spec, where):
-        path = scenario_path(spec.base)
+        # A file beside the spec first (a relative base resolves from the spec's folder, wherever
+        # the sweep is started), else a shipped scenario's name.
+        beside = spec.path(spec.base)
+        path = beside if beside.is_file() else scenario_path(spec.base)
         base = load_scenario(path)
-        return {"path": path, "tree": yaml_load(data=yaml_dump_typed(base))}
+        return {"path": path, "tree": yaml_load(data=yaml_dump_typed(base)), "inputs": [path]}
 
     def expand(self, key, values, prepared):
         return values
@@ -256,13 +260,17 @@ class SimulateJob:
             scenario = load_scenario(prepared["path"], overrides)
         except UserError as e:
             raise UserError(f"{where}: {e}") from None
-        return {"scenario_yaml": yaml_dump_typed(scenario)}
+        check_bounds(scenario)
+        return {"scenario_yaml": yaml_dump_typed(scenario), "inputs": scenario_inputs(scenario),
+                "letter_key": letter_key(scenario)}
 
     def run(self, params, base, options):
         with tempfile.TemporaryDirectory() as tmp:
             path = Path(tmp) / "scenario.yaml"
             path.write_text(base["scenario_yaml"])
             scenario = load_scenario(path)
+            if base.get("letter_files"):  # the letter made once for the sweep (:func:`make_letter`)
+                scenario = with_letter_files(scenario, base["letter_files"], Path(tmp))
             if options.get("artifacts"):
                 out = Path(tmp) / "out"
                 metrics = simulate_to_folder(scenario, out)
@@ -284,12 +292,10 @@ class DecodeJob:
 
     def prepare(self, spec, where):
         if spec.base in ("", "default"):
-            return {"cost": None, "shapes": lasa_shapes()}
-        path = Path(spec.base)
-        if not path.is_absolute():
-            path = Path(spec.source).parent / path
+            return {"cost": None, "shapes": lasa_shapes(), "inputs": []}
+        path = spec.path(spec.base)
         CostModel.load(path)  # a bad file is refused now, not on every worker
-        return {"cost": path.read_bytes(), "shapes": lasa_shapes()}
+        return {"cost": path.read_bytes(), "shapes": lasa_shapes(), "inputs": [path]}
 
     def expand(self, key, values, prepared):
         return _expand_shapes(key, values, prepared["shapes"])
@@ -332,8 +338,10 @@ def _import_function(name: str, where: str):
         raise UserError(f"{where}: function must be 'package.module:function', got {name!r}")
     try:
         fn = getattr(importlib.import_module(module), attr)
-    except (ImportError, AttributeError) as e:
-        raise UserError(f"{where}: cannot import {name!r} ({_first_line(e)})") from None
+    except SystemExit as e:  # a module that exits when imported: nothing to run, and no exit 0
+        raise UserError(f"{where}: importing {name!r} called sys.exit({e.code!r})") from None
+    except Exception as e:  # noqa: BLE001 - ImportError, AttributeError, or whatever its import raised
+        raise UserError(f"{where}: cannot import {name!r} ({type(e).__name__}: {_first_line(e)})") from None
     if not callable(fn):
         raise UserError(f"{where}: {name!r} is not callable")
     return fn
@@ -347,7 +355,7 @@ class PythonJob:
 
     def prepare(self, spec, where):
         _import_function(spec.function, where)
-        return {"function": spec.function}
+        return {"function": spec.function, "inputs": []}
 
     def expand(self, key, values, prepared):
         return values
@@ -372,7 +380,10 @@ def expand(spec: SweepSpec, *, max_tasks: int | None = None) -> list[dict]:
     """Every task of ``spec``, checked (raises :class:`UserError` on the first bad one).
 
     Order: the grid's product in file order, each point crossed with the random draws. More
-    than ``max_tasks`` (default :data:`DEFAULT_MAX_TASKS`) is refused before any task is built.
+    than ``max_tasks`` (default :data:`DEFAULT_MAX_TASKS`) is refused from the lists' lengths and
+    ``random.n``, before any task (or draw) is built. Each task's ``inputs`` are the files its
+    base reads (for :func:`sweep_digest`); a simulate task's ``letter_key`` says which letter it
+    shares with others (:func:`letter_key`).
     """
     where = spec.source or "sweep spec"
     job = JOB_TYPES[spec.job]
@@ -380,29 +391,130 @@ def expand(spec: SweepSpec, *, max_tasks: int | None = None) -> list[dict]:
         raise UserError(f"{where}: peers belong to the encode job")
     if spec.function and spec.job != "python":
         raise UserError(f"{where}: function belongs to the python job")
-    prepared = job.prepare(spec, where)
-    points = grid_points(spec.grid, lambda k, v: job.expand(k, v, prepared)) if spec.grid else [{}]
-    draws = draw(spec)
     limit = DEFAULT_MAX_TASKS if max_tasks is None else int(max_tasks)
-    count = len(points) * len(draws)
+    hint = "" if max_tasks is not None else " (pass --max-tasks to allow more)"
+    n_draws = spec.random.n if spec.distributions else 1
+    if n_draws > limit:
+        raise UserError(f"{where}: random.n is {n_draws}, more than the limit of {limit} tasks{hint}")
+    prepared = job.prepare(spec, where)
+    lists = grid_lists(spec.grid, lambda k, v: job.expand(k, v, prepared)) if spec.grid else {}
+    count = grid_size(lists) * n_draws
     if count > limit:
-        hint = "" if max_tasks is not None else " (pass --max-tasks to allow more)"
         raise UserError(f"{where}: the sweep has {count} tasks, more than the limit {limit}{hint}")
+    points = grid_points(spec.grid, lists=lists) if spec.grid else [{}]
+    draws = draw(spec)
     options = {"artifacts": bool(spec.artifacts), "peers": list(spec.peers)}
-    tasks, seen = [], set()
     # The readable part of an id names what varies (a key with one value is the same for all).
-    varying = [k for k in spec.grid if len({json.dumps(p[k], default=str) for p in points}) > 1]
+    varying = [k for k in spec.grid if len({canonical({"v": p[k]}) for p in points}) > 1]
+    labelled, by_params = [], {}
     for point in points:
         for k, values in enumerate(draws):
             params = {**point, **values}
-            label = {**({"draw": k} if spec.distributions else {}), **{key: point[key] for key in varying}}
-            tid = task_id(label, params)
-            if tid in seen:
-                raise UserError(f"{where}: two tasks have the same parameters ({tid}); a grid list repeats a value")
-            seen.add(tid)
-            base = job.build(params, prepared, f"{where}: task {tid}")
-            tasks.append({"id": tid, "job": spec.job, "params": params, "base": base, "options": options})
+            key = canonical(params)
+            if key in by_params:
+                raise UserError(f"{where}: two tasks have the same parameters ({by_params[key]}); a grid list "
+                                "repeats a value")
+            label = {**({"draw": k} if spec.distributions else {}), **{name: point[name] for name in varying}}
+            by_params[key] = task_id(label, params)
+            labelled.append((label, params))
+    ids = [task_id(label, params) for label, params in labelled]
+    if len(set(ids)) < len(ids):  # 8 hex digits of two distinct parameter sets met: more digits for all
+        ids = [task_id(label, params, digits=32) for label, params in labelled]
+    tasks = []
+    for tid, (_, params) in zip(ids, labelled):
+        base = job.build(params, prepared, f"{where}: task {tid}")
+        inputs = [str(p) for p in [*prepared.get("inputs", []), *base.pop("inputs", [])]]
+        tasks.append({"id": tid, "job": spec.job, "params": params, "base": base, "options": options,
+                      "inputs": sorted(set(inputs))})
     return tasks
+
+
+def sweep_digest(spec: SweepSpec, tasks: list[dict]) -> str:
+    """The resume key of a sweep: a hash of the spec's text, of every task's base (a simulate
+    task's scenario as resolved, an encode task's settings) and of the content of every file the
+    tasks read (the base scenario, its cost models and trajectories, an encode settings or cost
+    model file): a resumed sweep must be the same sweep, wherever it is started from."""
+    h = hashlib.sha256(spec.text.encode())
+    files = sorted({p for t in tasks for p in t.get("inputs", [])})
+    for path in files:
+        h.update(path.encode())
+        try:
+            h.update(file_digest(path).encode())
+        except OSError:
+            h.update(b"missing")
+    for task in tasks:
+        h.update(canonical({"id": task["id"], "base": {k: v for k, v in task["base"].items()
+                                                       if not isinstance(v, bytes)}}).encode())
+        for v in task["base"].values():
+            if isinstance(v, bytes):
+                h.update(hashlib.sha256(v).digest())
+    return h.hexdigest()[:16]
+
+
+# ------------------------------------------------------------------------------ shared letters
+
+
+def letter_key(scenario) -> str | None:
+    """What a simulate task's plan makes before it simulates and other tasks may share: its
+    letters' on-the-fly encodings (each :class:`LetterSource` with a ``shape``, its seed resolved)
+    and a decoding (a robot that decodes, without a ``trajectory``: its decode settings with the
+    decoding seed). None if the plan loads everything from files. Equal keys: equal artifacts."""
+    seeded = scenario.seeded_letters()
+    robot = seeded.robot
+    letters = {"letter": asdict(seeded.letter)}
+    letters.update({f"robot.{f.name}": asdict(getattr(robot, f.name)) for f in dataclasses.fields(robot)
+                    if isinstance(getattr(robot, f.name), LetterSource)})
+    encodes = {k: v for k, v in letters.items() if v["shape"] and not v["artifact"]}
+    decode = None
+    if hasattr(robot, "decode_settings") and not getattr(robot, "trajectory", ""):
+        decode = {"robot": type(robot).__name__, **asdict(robot.decode_settings(seed=scenario.decoding_seed))}
+    if not encodes and decode is None:
+        return None
+    return canonical({"encodes": encodes, "letter": letters["letter"], "decode": decode})
+
+
+def make_letter(scenario_yaml: str) -> dict[str, bytes]:
+    """The artifacts of a simulate task's :func:`letter_key`, made once for all tasks that share
+    it (on a worker): ``letter.npz`` and ``robot.<field>.npz`` (cost models), ``trajectory.npz``
+    (the decoded joints). The plan of each task then loads them (:func:`with_letter_files`): the
+    same models as encoding or decoding there, with the same seeds."""
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "scenario.yaml"
+        path.write_text(scenario_yaml)
+        scenario = load_scenario(path).seeded_letters()
+        robot = scenario.robot
+        out = {}
+        with one_blas_thread():
+            costs = {"letter": scenario.letter}
+            costs.update({f"robot.{f.name}": getattr(robot, f.name) for f in dataclasses.fields(robot)
+                          if isinstance(getattr(robot, f.name), LetterSource)})
+            models = {}
+            for name, src in costs.items():
+                if src.shape and not src.artifact:
+                    models[name] = load_cost(src, src.seed)
+                    out[f"{name}.npz"] = models[name].save(Path(tmp) / f"{name}.npz").read_bytes()
+            if hasattr(robot, "decode_settings") and not getattr(robot, "trajectory", ""):
+                cost = models.get("letter") or load_cost(scenario.letter, scenario.encoding_seed)
+                trajectory = driver_for(robot).decode(cost, robot.decode_settings(seed=scenario.decoding_seed))
+                out["trajectory.npz"] = trajectory.save(Path(tmp) / "trajectory.npz").read_bytes()
+    return out
+
+
+def with_letter_files(scenario, files: dict[str, bytes], folder: Path):
+    """``scenario`` with the artifacts of :func:`make_letter` written into ``folder`` and named
+    instead of their on-the-fly encoding or decoding."""
+    paths = {}
+    for name, data in files.items():
+        paths[name] = folder / f"shared-{name}"
+        paths[name].write_bytes(data)
+    letter, robot = scenario.letter, scenario.robot
+    if "letter.npz" in paths:
+        letter = LetterSource(artifact=str(paths["letter.npz"]))
+    changes = {f.name: LetterSource(artifact=str(paths[f"robot.{f.name}.npz"]))
+               for f in dataclasses.fields(robot) if f"robot.{f.name}.npz" in paths}
+    if "trajectory.npz" in paths:
+        changes["trajectory"] = str(paths["trajectory.npz"])
+    return dataclasses.replace(scenario, letter=letter, robot=dataclasses.replace(robot, **changes))
 
 
 # ------------------------------------------------------------------------------ executing
@@ -417,20 +529,72 @@ def execute(task: dict) -> dict:
         # One BLAS thread per worker: the jobs' products are small (see encode.py).
         with one_blas_thread():
             metrics, files = JOB_TYPES[task["job"]].run(task["params"], task["base"], task["options"])
+        metrics = checked_metrics(task, metrics)
     except UserError as e:
-        status, error = "error", _first_line(e)
-    except Exception as e:  # noqa: BLE001 - any failure of a task is reported in its row, not raised
-        frame = traceback.extract_tb(e.__traceback__)[-1]
-        status = "error"
-        error = f"{type(e).__name__}: {_first_line(e)} (at {Path(frame.filename).name}:{frame.lineno})"
+        status, error, metrics, files = "error", _first_line(e), {}, {}
+    except KeyboardInterrupt:  # (an interrupt of the worker: not the task's result; --resume runs it again)
+        status, error, metrics, files = "crashed", "the task was interrupted (KeyboardInterrupt)", {}, {}
+    except BaseException as e:  # noqa: BLE001 - any failure of a task (SystemExit too) is its row, not raised
+        status, error, metrics, files = "error", exception_line(e), {}, {}
     return {
-        "id": task["id"], "status": status, "error": error, "metrics": json_safe(metrics), "files": files,
+        "id": task["id"], "status": status, "error": error, "metrics": metrics, "files": files,
         "wall_s": time.perf_counter() - wall0, "cpu_s": time.process_time() - cpu0,
-        "worker": f"{socket.gethostname()}:{os.getpid()}", "started": started, "dask_worker": _dask_worker(),
+        "worker": f"{socket.gethostname()}:{os.getpid()}", "started": started, "dask_worker": dask_worker_address(),
     }
 
 
-def _dask_worker() -> str:
+#: The deepest nesting and the largest JSON text [characters] of a task's metrics.
+MAX_METRICS_DEPTH, MAX_METRICS_CHARS = 32, 10_000_000
+
+
+def exception_line(e: BaseException) -> str:
+    """One line for an exception of a task: ``sys.exit(code)``, a :class:`UserError`'s message, or
+    the type, the first line and where it was raised."""
+    if isinstance(e, SystemExit):
+        return f"the task called sys.exit({e.code!r})"
+    if isinstance(e, UserError):
+        return _first_line(e)
+    tb = traceback.extract_tb(e.__traceback__)
+    where = f" (at {Path(tb[-1].filename).name}:{tb[-1].lineno})" if tb else ""
+    return f"{type(e).__name__}: {_first_line(e)}{where}"
+
+
+def _depth(value) -> int:
+    """How deep ``value``'s dicts and lists nest (iteratively: a 5000-deep dict is no recursion)."""
+    deepest, stack = 0, [(value, 1)]
+    while stack:
+        v, d = stack.pop()
+        if isinstance(v, (dict, list, tuple)):
+            deepest = max(deepest, d)
+            if d > MAX_METRICS_DEPTH:
+                return d
+            stack.extend((x, d + 1) for x in (v.values() if isinstance(v, dict) else v))
+    return deepest
+
+
+def checked_metrics(task: dict, metrics) -> dict:
+    """``metrics`` as JSON-able values (NaN as null), or a :class:`UserError` naming why not: not a
+    dict, nested deeper than :data:`MAX_METRICS_DEPTH`, a value JSON has no form for (a set, an
+    object), larger than :data:`MAX_METRICS_CHARS`, or two values that would share a column."""
+    if not isinstance(metrics, dict):
+        raise UserError(f"the task returned {type(metrics).__name__}, not a dict of metrics")
+    if _depth(metrics) > MAX_METRICS_DEPTH:
+        raise UserError(f"the task's metrics nest deeper than {MAX_METRICS_DEPTH} levels")
+    safe = json_safe(metrics)
+    try:
+        text = json.dumps(safe, allow_nan=False)
+    except (TypeError, ValueError) as e:
+        raise UserError(f"the task's metrics are not JSON ({_first_line(e)})") from None
+    if len(text) > MAX_METRICS_CHARS:
+        raise UserError(f"the task's metrics are {len(text)} characters of JSON, more than {MAX_METRICS_CHARS}")
+    try:
+        metric_columns(task["params"], safe)
+    except ValueError as e:
+        raise UserError(f"the task's metrics: {e}") from None
+    return json.loads(text)
+
+
+def dask_worker_address() -> str:
     """The Dask address of the worker running this (the engine recycles workers by it), or ""."""
     try:
         return get_worker().address
