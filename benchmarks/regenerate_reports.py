@@ -89,6 +89,8 @@ def _steps() -> list[Step]:
              ("sweep_kuka_push_monte_carlo.md", "sweep_kuka_push_monte_carlo.png", "sweep_kuka_push_monte_carlo_results.csv",
               "sweep_kuka_R_tool_grid.md", "sweep_kuka_R_tool_grid.png", "sweep_kuka_R_tool_grid_results.csv"),
              (150, "18 KUKA runs of about 12 s simulated at about 2 x real time, on 2 workers")),
+        Step("probes", (py + ["benchmarks/probe_report.py", "--out", "{reports}"],), ("probes.md",),
+             (150, "the probe tests of issue 21, two of them with a process or a cluster")),
         Step("sweep_bench", (py + ["benchmarks/bench_sweep.py", "--out", "{reports}"],), ("sweep_bench.json",),
              (40, "three sweeps of 5-9 s (sweep_bench.json) and their clusters' start")),
         Step("allegro", (cw + ["encode", "--shape", "heee", "--precision", "local-diagonal", "--quiet", "--out", "{runs}/e.npz"],

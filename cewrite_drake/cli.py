@@ -256,6 +256,8 @@ def _cmd_simulate(args, *, station: bool = False) -> int:
     for flag, value in (("--wait-s", args.wait_s), ("--end-s", args.end_s)):
         if value is not None and not (math.isfinite(value) and value > 0):
             raise UserError(f"{flag} must be a positive number of seconds, got {value}")
+    if args.max_steps < 1:
+        raise UserError(f"--max-steps must be at least 1, got {args.max_steps}")
     scenario = load_scenario(args.scenario, args.set or ())
     source = Path(args.scenario)
     metrics = simulate_to_folder(scenario, args.out, live=getattr(args, "live", False), progress=not args.quiet,

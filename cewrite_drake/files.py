@@ -290,7 +290,7 @@ def check_replaceable(real: Path, given, *, force: bool = False, what: str = "--
     empty, or every entry vouched for by its manifest, or ``force``; a sweep's folder never
     (unless the caller is the sweep, ``sweep``, which checks its folder itself)."""
     manifest = read_manifest(real)
-    if manifest is not None and manifest["kind"] == "sweep" and not sweep:
+    if _is_sweep_folder(real, manifest) and not sweep:
         raise UserError(f"{what} {quote(given)} is a sweep's folder (its results.csv and runs/): no other command "
                         "replaces it, not even with --force; give another folder")
     if force or not any(real.iterdir()):
@@ -313,6 +313,17 @@ def marker_text(kind: str, files: dict | None = None) -> str:
     sweep's, which is never replaced and grows as results arrive)."""
     return json.dumps({"cewrite_output": MANIFEST_VERSION, "kind": kind, "files": files or {}}, indent=1,
                       sort_keys=True) + "\n"
+
+
+def _is_sweep_folder(folder: Path, manifest: dict | None) -> bool:
+    """A sweep's folder: its manifest says so, or an older cewrite's marker did ("cewrite sweep")."""
+    if manifest is not None:
+        return manifest["kind"] == "sweep"
+    try:
+        with open(folder / MARKER, "rb") as f:
+            return f.read(64).startswith(b"cewrite sweep")
+    except OSError:
+        return False
 
 
 def write_manifest(folder, kind: str) -> Path:

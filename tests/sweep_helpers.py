@@ -42,3 +42,29 @@ def runs(folder):
         _, i, pid, _ = p.name.split("-")
         out.setdefault(int(i), []).append(int(pid))
     return out
+
+
+def misbehave(params):
+    """What a hostile task does, by ``params["kind"]``: returns fine (``ok``), calls
+    ``sys.exit(0)``, sleeps past any time limit, returns a set, a 5000-deep dict, metrics whose
+    keys flatten alike, or raises KeyboardInterrupt."""
+    import sys
+
+    kind = params["kind"]
+    if kind == "exits":
+        sys.exit(0)
+    if kind == "sleeps":
+        time.sleep(3600)
+    if kind == "returns_set":
+        return {"s": {1, 2}}
+    if kind == "deep":
+        d = cur = {}
+        for _ in range(5000):
+            cur["a"] = {}
+            cur = cur["a"]
+        return d
+    if kind == "collide":
+        return {"a.b": 1, "a": {"b": 2}}
+    if kind == "interrupt":
+        raise KeyboardInterrupt
+    return {"pid": os.getpid()}

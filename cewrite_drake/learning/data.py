@@ -88,6 +88,11 @@ def check_positions(x, what: str) -> None:
         span = np.ptp(np.asarray(x, dtype=float).reshape(-1, 2), axis=0)
     if not np.all(np.isfinite(span)) or np.max(np.abs(x)) > 1e150:
         raise UserError(f"{what}: demonstration values are too large (|x| up to {np.max(np.abs(x)):.3g})")
+    # A letter is scaled to its height on the paper: demonstrations that stand still (or nearly,
+    # against their own magnitude) would be blown up from rounding noise to a letter 10 cm tall.
+    if not np.max(span) > 1e-9 * max(1.0, float(np.max(np.abs(x)))):
+        raise UserError(f"{what}: the demonstrations do not move (they span {span[0]:.3g} x {span[1]:.3g} in their "
+                        "units): there is no letter to learn")
 
 
 # ----------------------------------------------------------------------------------- LASA

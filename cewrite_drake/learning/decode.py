@@ -119,7 +119,7 @@ _DECODE_RULES = {
     "sigma_floor": non_negative(),
     "temperature": non_negative(),
     "smoothing": real(0, 1, low_open=True),
-    "letter_height": positive(),
+    "letter_height": real(0, 1.0, low_open=True),  # [m]: no hand here writes a letter a metre tall
     "plane_weight": non_negative(),
     "grasp_weight": non_negative(),
     "limit_weight": non_negative(),

@@ -14,6 +14,7 @@ load, so they are checked like the file.
 # (No "from __future__ import annotations": yaml_load_typed reads the dataclass field types.)
 
 import dataclasses
+import functools
 import math
 import typing
 from dataclasses import dataclass, field
@@ -334,10 +335,9 @@ class WritingScenario:
             limit, limit_name = (window, name) if window <= t.writing_s else (t.writing_s, "timing.writing_s")
             raise UserError(f"{where}: checks.period_s ({self.checks.period_s:g} s) must be at most {limit_name} "
                             f"({limit:g} s): checked less often, the checks would miss what they watch")
-        try:
-            AddMultibodyPlant(self.plant_config, DiagramBuilder())  # Drake's own check of its strings
-        except Exception as e:  # noqa: BLE001 - an unknown contact model, approximation, ...
-            raise UserError(f"{where}: plant_config: {_first_line(e)}") from None
+        problem = _plant_config_problem(yaml_dump_typed(self.plant_config))
+        if problem:
+            raise UserError(f"{where}: plant_config: {problem}")
         sim = self.simulator_config
         schemes = GetIntegrationSchemes()
         if sim.integration_scheme not in schemes:
@@ -365,6 +365,18 @@ class WritingScenario:
     def resolved(self, base_dir) -> "WritingScenario":
         """A copy whose relative paths (artifacts, trajectory) are taken from ``base_dir``."""
         return dataclasses.replace(self, letter=self.letter.resolved(base_dir), robot=self.robot.resolved(base_dir))
+
+
+@functools.lru_cache(maxsize=64)
+def _plant_config_problem(config_yaml: str) -> str:
+    """What Drake says of a ``MultibodyPlantConfig`` (as YAML) when it makes a plant of it (an
+    unknown contact model, approximation, ...), or "". Once per distinct config: each plant made
+    keeps memory (a sweep's driver checks every task's scenario)."""
+    try:
+        AddMultibodyPlant(yaml_load_typed(schema=MultibodyPlantConfig, data=config_yaml), DiagramBuilder())
+    except Exception as e:  # noqa: BLE001 - Drake's own check of its strings
+        return _first_line(e)
+    return ""
 
 
 # ----------------------------------------------------------------------------- loading

@@ -268,6 +268,9 @@ class Pool:
         ends at once and its nanny starts a new one (1.5-3 s here; Dask's graceful restart timed
         out in 1 of 4 tries, and a graceful retire of the last worker never returned)."""
         self.kill(address)
+        deadline = time.monotonic() + 5.0  # until the scheduler knows (no task is sent to the dying process)
+        while address in self.workers() and time.monotonic() < deadline:
+            time.sleep(0.02)
         self.healed_at = time.monotonic()
 
     def heal(self) -> None:
@@ -502,6 +505,7 @@ class _Driver:
                 self.submit(waiting.pop(), 1)
 
         top_up()
+        watched = time.monotonic()
         while self.inflight or waiting:
             future = self.next_done()
             if future is not None:
@@ -512,7 +516,11 @@ class _Driver:
                     result["attempts"] = attempt
                     self.recycle(result.get("dask_worker", ""))
                     on_result(task, result)
-            elif not self.watch(on_result):
+            if future is not None and time.monotonic() - watched < POLL_S:
+                top_up()
+                continue
+            watched = time.monotonic()  # (at least every POLL_S, also while results keep arriving)
+            if not self.watch(on_result):
                 message = f"the cluster had no worker for {NO_WORKER_LIMIT_S:g} s"
                 for task, attempt, fut in list(self.inflight.values()):
                     fut.release()
