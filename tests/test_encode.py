@@ -157,11 +157,13 @@ def test_demos_without_spread_encode_at_the_weight_bound():
     """Identical demos: the straight-line start's ML weight is infinite; it takes the upper bound of log q
     instead of failing (math domain error)."""
     t = np.linspace(0, 1, 50)
-    for x in (np.zeros((50, 2)), np.stack([10 * t, np.sin(3 * t)], axis=1)):
-        demos = Demos(np.stack([x, x, x]), float("nan"), "test")
-        m = encode(demos, EncodeSettings(iterations=5))
-        assert np.isfinite(m.meta["initial_nll"]) and np.isfinite(m.meta["final_nll"])
-        m.validate()
+    x = np.stack([10 * t, np.sin(3 * t)], axis=1)
+    m = encode(Demos(np.stack([x, x, x]), float("nan"), "test"), EncodeSettings(iterations=5))
+    assert np.isfinite(m.meta["initial_nll"]) and np.isfinite(m.meta["final_nll"])
+    m.validate()
+    # Identical demos that do not move either are no letter (issue 21: they were written 100 mm tall).
+    with pytest.raises(UserError, match="do not move"):
+        Demos(np.zeros((3, 50, 2)), float("nan"), "test")
 
 
 @pytest.mark.parametrize(
