@@ -88,8 +88,15 @@ def check_positions(x, what: str) -> None:
         span = np.ptp(np.asarray(x, dtype=float).reshape(-1, 2), axis=0)
     if not np.all(np.isfinite(span)) or np.max(np.abs(x)) > 1e150:
         raise UserError(f"{what}: demonstration values are too large (|x| up to {np.max(np.abs(x)):.3g})")
-    # A letter is scaled to its height on the paper: demonstrations that stand still (or nearly,
-    # against their own magnitude) would be blown up from rounding noise to a letter 10 cm tall.
+
+
+def check_moves(x, what: str) -> None:
+    """Raise :class:`UserError` if a user's demonstrations ``x`` (D, T, 2) stand still (their span
+    nil against their own magnitude): a letter is scaled to its height on the paper, and the
+    encoding of a point would be blown up from rounding noise to a letter 10 cm tall. (The
+    encoder itself takes such demos: its weights go to their bound.)"""
+    x = np.asarray(x, dtype=float)
+    span = np.ptp(x.reshape(-1, 2), axis=0)
     if not np.max(span) > 1e-9 * max(1.0, float(np.max(np.abs(x)))):
         raise UserError(f"{what}: the demonstrations do not move (they span {span[0]:.3g} x {span[1]:.3g} in their "
                         "units): there is no letter to learn")
@@ -181,6 +188,7 @@ def load_demo_file(path) -> Demos:
     else:
         raise UserError(f"{path}: unsupported demo file type {suffix!r}; use .npy or .csv")
     check_positions(np.asarray(x), str(path))
+    check_moves(x, str(path))
     return Demos(x, math.nan, f"file:{path}")
 
 
