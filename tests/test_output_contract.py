@@ -21,41 +21,7 @@ from cewrite_drake import files
 from cewrite_drake.cli import main
 from cewrite_drake.errors import UserError
 from cewrite_drake.files import MARKER, atomic_write_text, check_output_folder, staged_files, staged_output_dir
-
-SHORT = """letter: {{artifact: {cost}}}
-timing: {{settle_s: 0.05, writing_s: 0.2, hold_s: 0.0}}
-recording: {{enabled: false}}
-robot: !KukaRobot {{letter_height_m: 0.02}}
-"""
-
-
-def snapshot(root: Path) -> dict:
-    """Every path under ``root`` -> its bytes (files), its target (links) or None (folders)."""
-    out = {}
-    for dirpath, dirnames, filenames in os.walk(root):
-        for name in dirnames + filenames:
-            p = Path(dirpath) / name
-            rel = str(p.relative_to(root))
-            out[rel] = ("link", os.readlink(p)) if p.is_symlink() else (p.read_bytes() if p.is_file() else None)
-    return out
-
-
-def one_error_line(capsys) -> str:
-    err = capsys.readouterr().err
-    assert err.startswith("error: ") and err.count("\n") == 1 and "Traceback" not in err, err
-    return err
-
-
-@pytest.fixture
-def workdir(tmp_path, monkeypatch, g_cost_file):
-    """A user's folder as the working folder: a scenario, a cost model, notes, a sub-folder."""
-    (tmp_path / "cost.npz").write_bytes(Path(g_cost_file).read_bytes())
-    (tmp_path / "s.yaml").write_text(SHORT.format(cost="cost.npz"))
-    (tmp_path / "notes.txt").write_text("my notes")
-    (tmp_path / "data").mkdir()
-    (tmp_path / "data" / "x.csv").write_text("demo,x,y\n")
-    monkeypatch.chdir(tmp_path)
-    return tmp_path
+from conftest import SHORT, one_error_line, snapshot
 
 
 # ----------------------------------------------------------------------------- refused targets

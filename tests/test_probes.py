@@ -30,36 +30,9 @@ from cewrite_drake.errors import UserError
 from cewrite_drake.sweeps.results import FIXED_COLUMNS, flatten, rows
 from cewrite_drake.sweeps.spec import load_spec
 from cewrite_drake.sweeps.tasks import expand, sweep_digest
+from conftest import SHORT, one_error_line, snapshot
 
 TESTS = Path(__file__).resolve().parent
-SHORT = """letter: {{artifact: {cost}}}
-timing: {{settle_s: 0.05, writing_s: 0.2, hold_s: 0.0}}
-recording: {{enabled: false}}
-robot: !KukaRobot {{letter_height_m: 0.02}}
-"""
-
-
-def snapshot(root: Path) -> dict:
-    out = {}
-    for dirpath, dirnames, filenames in os.walk(root):
-        for name in dirnames + filenames:
-            p = Path(dirpath) / name
-            out[str(p.relative_to(root))] = p.read_bytes() if p.is_file() and not p.is_symlink() else None
-    return out
-
-
-def one_error_line(capsys) -> str:
-    err = capsys.readouterr().err
-    assert err.startswith("error: ") and err.count("\n") == 1 and "Traceback" not in err, err
-    return err
-
-
-@pytest.fixture
-def workdir(tmp_path, monkeypatch, g_cost_file):
-    (tmp_path / "cost.npz").write_bytes(Path(g_cost_file).read_bytes())
-    (tmp_path / "s.yaml").write_text(SHORT.format(cost="cost.npz"))
-    monkeypatch.chdir(tmp_path)
-    return tmp_path
 
 
 def _sim(*sets, scenario="s.yaml", out="runs/o"):
