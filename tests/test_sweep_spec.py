@@ -21,7 +21,8 @@ from cewrite_drake.simulation.scenario import load_scenario
 from cewrite_drake.sweeps import peers
 from cewrite_drake.sweeps.results import flatten, read_records, rows, write_record, write_tables
 from cewrite_drake.sweeps.spec import draw, grid_points, load_spec, shipped_sweeps
-from cewrite_drake.sweeps.tasks import _yaml_value, execute, expand
+from cewrite_drake.robots.allegro.config import VIRTUAL_REPLAY
+from cewrite_drake.sweeps.tasks import _yaml_value, execute, expand, make_letter
 
 HELPERS = "sweep_helpers:burn"
 
@@ -287,3 +288,35 @@ def test_the_output_folder_rules_hold_for_a_sweep(tmp_path, capsys, monkeypatch)
     nested.write_text(path.read_text())
     assert main(["sweep", str(nested), "--out", str(nested.parent), "--quiet"]) == 2
     assert "holds the input" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("robot", ["kuka", "allegro"])
+def test_a_shared_letter_gives_the_metrics_of_encoding_and_decoding_in_each_task(tmp_path, robot):
+    """Tasks that vary only simulation keys share one letter (make_letter once, its files sent to
+    each task): the same metrics as a task that encodes (and decodes) the letter itself."""
+    if robot == "kuka":
+        base = "kuka_write_G"
+        grid = {"timing.writing_s": [1.0], "perturbations": [[]], "letter.encode_iterations": [20],
+                "seeds.simulation": [0, 1]}
+    else:
+        base = "allegro_write_e"
+        grid = {"timing.writing_s": [0.3], "perturbations": [[]], "letter.encode_iterations": [20],
+                "robot.iterations": [5], **{o.split("=")[0]: [yaml_load(data="v: " + o.split("=", 1)[1])["v"]]
+                                             for o in VIRTUAL_REPLAY}, "seeds.simulation": [0, 1],
+                "checks.min_coverage": [0]}  # (5 iterations decode no letter: only the sharing is tested)
+    spec_path = tmp_path / "spec.yaml"
+    spec_path.write_text(f"job: simulate\nbase: {base}\ngrid: {json.dumps(grid)}\n")
+    tasks = expand(load_spec(spec_path))
+    assert len(tasks) == 2 and tasks[0]["base"]["letter_key"] == tasks[1]["base"]["letter_key"] is not None
+    files = make_letter(tasks[0]["base"]["scenario_yaml"])
+    assert set(files) == ({"letter.npz"} if robot == "kuka" else {"letter.npz", "trajectory.npz"})
+    alone = execute(tasks[0])
+    shared = execute({**tasks[0], "base": {**tasks[0]["base"], "letter_files": files}})
+    assert alone["status"] == shared["status"] == "ok", (alone["error"], shared["error"])
+    clocks = {"wall_seconds", "cpu_seconds", "realtime_factor", "realtime_factor_cpu", "decode_seconds"}
+    a = {k: v for k, v in alone["metrics"].items() if k not in clocks}
+    b = {k: v for k, v in shared["metrics"].items() if k not in clocks}
+    assert a == b
+    if robot == "allegro":  # decoded in the task, or loaded: the schema's null
+        assert alone["metrics"]["decode_seconds"] > 0 and shared["metrics"]["decode_seconds"] is None
