@@ -74,6 +74,9 @@ LINE_PROBES = {
                                       "the demonstrations do not move"),
     "silent/letter 1e308 m tall": (lambda w: ["decode", "--cost", "cost.npz", "--letter-height", "1e308", "--out",
                                               "e.npz", "--quiet"], "letter_height"),
+    "metric/an Allegro letter 10 m tall": (lambda w: ["simulate", "allegro_write_e", "--out", "runs/o", "--quiet",
+                                                      "--set", "robot.letter_height_m=10"],
+                                           "letter_height must be a finite number in (0, 1]"),
     "bound/10000 workers": (lambda w: ["sweep", _spec(w, "grid: {i: [0, 1]}"), "--out", "sw", "--workers", "10000"],
                             "--workers must be from 1 to"),
     "bound/grid of 1e9 tasks": (lambda w: ["sweep", _spec(w, "grid:\n" + "".join(f"  k{i}: {list(range(10))}\n"
