@@ -41,6 +41,7 @@ COMMANDS = (
     ("decode", "derive joint motion that writes a learned letter (Algorithm 2)"),
     ("sweep", "run a sweep (grid / random draws of encode, decode or simulate tasks) on Dask"),
     ("demo", "the main job: encode G, write it with the KUKA arm (pushed), record it for Meshcat"),
+    ("record", "draw demonstrations of a glyph in a browser (a page on 127.0.0.1) and save them as a CSV"),
 )
 
 
@@ -346,6 +347,35 @@ def _cmd_sweep(args) -> int:
                         progress=not args.quiet)
     print(summary.line())
     return 0 if summary.error == 0 and summary.crashed == 0 else 1
+
+
+def _args_record(p) -> None:
+    from .record import MAX_DEMOS, MAX_STROKES
+
+    p.add_argument("--glyph", required=True, help="the character the demonstrations are of, e.g. t")
+    p.add_argument("--strokes", type=int, default=1, help=f"strokes of each demonstration, 1 to {MAX_STROKES} "
+                   "(default %(default)s)")
+    p.add_argument("--demos", type=int, default=7, help=f"demonstrations to draw, 2 to {MAX_DEMOS} (default %(default)s)")
+    p.add_argument("--out", required=True, help="the CSV to save: demo,stroke,x,y (canvas CSS px, y up)")
+    p.add_argument("--port", type=int, default=0, help="the port on 127.0.0.1 (default 0: any free one)")
+    p.add_argument("--force", action="store_true", help="replace an existing --out file when the drawing is saved")
+    p.add_argument("--open", action="store_true", help="open the page in this machine's web browser")
+    p.add_argument("--verbose", action="store_true", help="print each request the page makes")
+
+
+def _cmd_record(args) -> int:
+    from .record import check_settings, record
+
+    settings = check_settings(args.glyph, args.strokes, args.demos, args.out, force=args.force)
+
+    def announce(url):
+        strokes = f"{settings.strokes} {'stroke' if settings.strokes == 1 else 'strokes'}"
+        print(f"draw {settings.demos} demonstrations of {settings.glyph!r} ({strokes} each) in a browser at\n{url}\n"
+              f"then press Save there; Ctrl-C here stops without saving", flush=True)
+
+    done = record(settings, args.port, announce=announce, open_browser=args.open, quiet=not args.verbose)
+    print(f"wrote {done.out} ({settings.demos} demonstrations x {settings.strokes} strokes, {done.points} points)")
+    return 0
 
 
 # ------------------------------------------------------------------------------ the parser

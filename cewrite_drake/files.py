@@ -122,12 +122,15 @@ def check_not_input(path, inputs, *, what: str = "--out") -> None:
 
 
 @contextlib.contextmanager
-def atomic_open(path, mode: str = "wb"):
+def atomic_open(path, mode: str = "wb", *, replace: bool = True):
     """Open a temporary file beside ``path`` for writing; rename it to ``path`` on success.
 
     On any exception (and on SIGINT/SIGTERM in the CLI) the temporary file is removed and
     ``path`` keeps its old content. A folder that cannot be created or written, an empty path,
-    or a ``path`` that exists and is not a regular file is a :class:`UserError`.
+    or a ``path`` that exists and is not a regular file is a :class:`UserError`. With
+    ``replace=False`` an existing ``path`` is never replaced, not even one that appears while the
+    file is written: the complete file gets its name by a hard link, which fails if the name is
+    taken (:class:`UserError`; where the file system has no hard links, a check then a rename).
     """
     if str(path).strip() == "":
         raise UserError("the output file name is empty")
@@ -147,12 +150,33 @@ def atomic_open(path, mode: str = "wb"):
             yield f
         os.chmod(tmp, FILE_MODE)
         try:
-            os.replace(tmp, path)
+            if replace:
+                os.replace(tmp, path)
+            else:
+                _rename_new(tmp, path)
         except OSError as e:
             raise _os_error(f"cannot write {quote(path)}", e) from None
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def _rename_new(tmp: str, path: Path) -> None:
+    """Give the complete file ``tmp`` the name ``path`` only if nothing has that name yet."""
+    try:
+        os.link(tmp, path)
+    except FileExistsError:
+        raise UserError(f"cannot write {quote(path)}: a file of that name exists (it appeared while this command "
+                        "ran); move it away, or give --force to replace it") from None
+    except OSError as e:
+        if e.errno not in (errno.EPERM, errno.ENOTSUP, errno.EOPNOTSUPP, errno.ENOSYS, errno.EMLINK):
+            raise
+        if os.path.lexists(path):  # no hard links here (e.g. FAT, some network file systems)
+            raise UserError(f"cannot write {quote(path)}: a file of that name exists; move it away, or give --force "
+                            "to replace it") from None
+        os.replace(tmp, path)
+        return
+    os.unlink(tmp)
 
 
 def atomic_write_text(path, text: str) -> Path:

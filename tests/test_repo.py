@@ -20,7 +20,7 @@ LAYERS = [
     ("cewrite_drake.plots",),
     ("cewrite_drake.simulation",),
     ("cewrite_drake.sweeps",),
-    ("cewrite_drake.api", "cewrite_drake.cli"),
+    ("cewrite_drake.api", "cewrite_drake.cli", "cewrite_drake.record"),  # the interfaces (record: a page for a person)
     ("cewrite_drake.studies",),  # for studies, benchmarks and tests: nothing of the product imports it
 ]
 #: The layers that must not import pydrake (nor anything above them).
@@ -167,6 +167,8 @@ def test_an_installed_copy_runs_from_elsewhere_with_its_own_models_and_scenarios
         "from cewrite_drake.robots.kuka.model import make_controller_plant\n"
         "from cewrite_drake.robots.allegro.model import hand_plant\n"
         "from cewrite_drake.simulation.scenario import load_scenario, shipped_scenarios\n"
+        "from cewrite_drake.record import check_settings, page_html\n"
+        "assert b'setPointerCapture' in page_html(check_settings('t', 1, 2, 'x.csv'))\n"
         "names = sorted(shipped_scenarios())\n"
         "robots = [load_scenario(n).robot_name for n in names]\n"
         "print(json.dumps([cewrite_drake.__file__, str(models_dir()), names, robots,"
@@ -181,5 +183,6 @@ def test_an_installed_copy_runs_from_elsewhere_with_its_own_models_and_scenarios
 
     package_file, models, names, robots, n_arm, n_hand = json.loads(out.stdout)
     assert package_file.startswith(str(lib)) and models.startswith(str(lib))
+    assert (lib / "cewrite_drake" / "static" / "record.html").is_file()  # the page of cewrite record
     assert names == sorted(p.stem for p in (ROOT / "diagrams").glob("*.yaml"))
     assert sorted(set(robots)) == ["allegro", "kuka"] and (n_arm, n_hand) == (7, 16)
