@@ -141,6 +141,26 @@ def test_a_drawing_of_too_many_points_is_refused(tmp_path, monkeypatch):
     assert len(parse_drawing(json.dumps(body), st)[0][0]) == 998
 
 
+def test_an_atomic_write_that_may_not_replace_refuses_a_file_that_appears_meanwhile(tmp_path):
+    """files.atomic_open(replace=False): the complete file gets its name only if the name is free."""
+    from cewrite_drake.files import atomic_open
+
+    target = tmp_path / "t.csv"
+    with atomic_open(target, "w", replace=False) as f:
+        f.write("first\n")
+    assert target.read_text() == "first\n"
+    with pytest.raises(UserError, match="a file of that name exists"):
+        with atomic_open(target, "w", replace=False) as f:
+            f.write("second\n")
+    other = tmp_path / "u.csv"
+    with pytest.raises(UserError, match="appeared while this command ran"):
+        with atomic_open(other, "w", replace=False) as f:
+            f.write("mine\n" * 1000)
+            other.write_text("theirs\n")  # another program takes the name while ours is written
+    assert target.read_text() == "first\n" and other.read_text() == "theirs\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["t.csv", "u.csv"]  # no temporary file left
+
+
 @pytest.mark.parametrize("args, message", [
     (["--glyph", "tt"], "one printable character"),
     (["--glyph", ""], "one printable character"),
@@ -266,6 +286,24 @@ def test_two_saves_at_once_leave_one_whole_file(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["t.csv"]
 
 
+def test_a_body_too_large_is_refused_before_it_is_read(tmp_path):
+    import http.client
+
+    from cewrite_drake.record import MAX_BODY_BYTES
+
+    with Recorder(settings(tmp_path)) as rec:
+        host, port = rec.url.split("/")[2].split(":")
+        conn = http.client.HTTPConnection(host, int(port), timeout=5)
+        conn.putrequest("POST", "/" + rec.url.split("/")[3] + "/save")
+        conn.putheader("Content-Type", "application/json")
+        conn.putheader("Content-Length", str(MAX_BODY_BYTES + 1))
+        conn.endheaders()  # and no body: the answer comes without waiting for it
+        answer = conn.getresponse()
+        assert answer.status == 413 and "at most" in json.loads(answer.read())["error"]
+        conn.close()
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_an_out_that_appears_after_the_start_is_not_overwritten_without_force(tmp_path):
     st = settings(tmp_path)
     with Recorder(st) as rec:
@@ -324,13 +362,14 @@ def test_the_command_prints_the_url_and_exits_0_after_a_save(tmp_path):
     read_contract(out)
 
 
-def test_ctrl_c_before_a_save_exits_cleanly_and_writes_nothing(tmp_path):
+@pytest.mark.parametrize("sig, code, line", [(signal.SIGINT, 130, "error: interrupted\n"),
+                                             (signal.SIGTERM, 143, "error: terminated\n")])
+def test_ctrl_c_before_a_save_exits_cleanly_and_writes_nothing(tmp_path, sig, code, line):
     proc, url, out = _start(tmp_path, "--glyph", "t")
     assert _request(url)[0] == 200
     before = snapshot(tmp_path)
-    proc.send_signal(signal.SIGINT)
-    code, _, stderr = _finish(proc)
-    assert code == 130 and stderr == "error: interrupted\n"
+    proc.send_signal(sig)
+    assert _finish(proc)[::2] == (code, line)
     assert snapshot(tmp_path) == before == {}
 
 
@@ -524,3 +563,44 @@ def test_a_second_session_with_force_replaces_the_first_file_whole(session, tmp_
                                "document.getElementById('message').textContent")
     assert "does not answer" in text
     assert read_contract(second.out) == saved and os.listdir(tmp_path) == ["t.csv"]
+
+
+def test_the_page_says_what_is_next_and_a_stroke_is_one_pointer_wherever_it_goes(session):
+    """The glyph and the next demo/stroke are shown; a stroke that leaves the canvas stays one
+    (pointer capture), and a second finger put down meanwhile adds nothing to it."""
+    s = session("--glyph", "W", "--strokes", "2", "--demos", "2")
+    text = "document.getElementById('status').textContent"
+    assert s.page.evaluate("document.getElementById('glyph').textContent") == "W"
+    assert s.page.evaluate(text) == "Demo 1 of 2 \u00b7 stroke 1 of 2 next"
+    width = s.box[2]
+    out_and_back = [(width - 40 + 10 * i, 60 + i) for i in range(6)] + [(width + 10 - 10 * i, 70 + i) for i in range(6)]
+    stroke_00 = s.draw(out_and_back, burst=False)
+    assert s.page.evaluate(text) == "Demo 1 of 2 \u00b7 stroke 2 of 2 next"
+    # One finger draws; a second one lands and moves meanwhile; the first one lifts, then the second.
+    left, top, _, height = s.box
+    s.page.send("Emulation.setTouchEmulationEnabled", {"enabled": True, "maxTouchPoints": 2})
+    one = [(100 + 4 * i, 150 + 3 * i) for i in range(10)]
+    touch = lambda kind, pts: s.page.send("Input.dispatchTouchEvent", {  # noqa: E731
+        "type": kind, "touchPoints": [{"x": left + x, "y": top + y, "id": k} for k, (x, y) in pts]})
+    touch("touchStart", [(1, one[0])])
+    for p in one[1:5]:
+        touch("touchMove", [(1, p)])
+    touch("touchStart", [(1, one[4]), (2, (300, 300))])
+    for i, p in enumerate(one[5:], 5):
+        touch("touchMove", [(1, p), (2, (300 + 5 * i, 300))])
+    touch("touchEnd", [(2, (350, 300))])  # finger 1 lifted: only finger 2 is still down
+    touch("touchMove", [(2, (360, 310))])
+    touch("touchEnd", [])
+    stroke_01 = [(x, height - y) for x, y in one]
+    assert (s.state()["demos"], s.state()["strokes"]) == (1, 0)
+    assert s.page.evaluate(text) == "Demo 2 of 2 \u00b7 stroke 1 of 2 next"
+    s.draw(path(400, 40, 10, 0, 8))
+    s.draw(path(380, 80, 10, 5, 0))
+    assert s.page.evaluate(text) == "All 2 demonstrations drawn: press Save (or undo)."
+    s.page.click("#save")
+    assert _finish(s.proc)[0] == 0
+    saved = read_contract(s.out)
+    assert_within_1px(saved[(0, 0)], stroke_00)
+    assert max(x for x, _ in saved[(0, 0)]) > width  # the pointer left the canvas and came back
+    assert_within_1px(saved[(0, 1)], stroke_01)
+    assert "Saved: 2 demonstrations of 2 strokes." == s.page.evaluate(text)
