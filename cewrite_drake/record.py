@@ -213,7 +213,8 @@ def save_drawing(demos, settings: RecordSettings) -> Path:
 
 def page_html(settings: RecordSettings) -> bytes:
     """The page with ``settings`` filled in (the package's ``static/record.html``)."""
-    template = files("cewrite_drake").joinpath(PAGE).read_text(encoding="utf-8")
+    folder, name = PAGE.split("/")
+    template = files("cewrite_drake").joinpath(folder).joinpath(name).read_text(encoding="utf-8")
     config = json.dumps({"glyph": settings.glyph, "strokes": settings.strokes, "demos": settings.demos,
                          "out": str(settings.out), "maxPoints": MAX_POINTS})
     # In a <script> element: no "</script>" nor "<!--" may appear in it.
@@ -235,11 +236,10 @@ _HEADERS = {
 
 
 class _Server(http.server.ThreadingHTTPServer):
-    """The recorder's HTTP server: its handler threads are joined on close (a save being
-    written is finished, never cut off)."""
+    """The recorder's HTTP server. Closing it waits for a save under way (``save_lock``), not
+    for idle connections (a browser opens some ahead of need): their threads are daemons."""
 
-    daemon_threads = False
-    block_on_close = True
+    daemon_threads = True
     allow_reuse_address = False
 
     def __init__(self, port: int, settings: RecordSettings, quiet: bool):
@@ -249,6 +249,7 @@ class _Server(http.server.ThreadingHTTPServer):
         self.page = page_html(settings)
         self.save_lock = threading.Lock()
         self.saved = threading.Event()
+        self.closing = False  # set under save_lock: no save starts after it
         self.saved_points = 0
         super().__init__((HOST, port), _Handler)
 
@@ -259,8 +260,8 @@ class _Server(http.server.ThreadingHTTPServer):
 
 class _Handler(http.server.BaseHTTPRequestHandler):
     server: _Server
-    # HTTP/1.0: one request per connection, so that closing the server never waits on an idle
-    # keep-alive connection of the browser; a client that sends nothing is dropped after this [s].
+    # HTTP/1.0: one request per connection (no keep-alive); a client that sends nothing is
+    # dropped after this [s].
     timeout = 10.0
     server_version = "cewrite-record"
     sys_version = ""
@@ -319,6 +320,9 @@ class _Handler(http.server.BaseHTTPRequestHandler):
         body = self.rfile.read(length)
         settings = self.server.settings
         with self.server.save_lock:  # one save at a time; after a save, none
+            if self.server.closing:
+                self._json(503, {"error": "the recorder is stopping; nothing was saved"})
+                return
             if self.server.saved.is_set():
                 self._json(409, {"error": f"this session already saved {settings.out}; start cewrite record again "
                                           "for another file"})
@@ -388,10 +392,12 @@ class Recorder:
         return Recorded(self.settings.out, self._server.saved_points if self._server.saved.is_set() else None)
 
     def close(self) -> Recorded:
-        """Stop serving; a save under way is finished first. What was saved."""
+        """Stop serving; a save under way is finished first, none starts after. What was saved."""
         if self._thread.is_alive():
             self._server.shutdown()
             self._thread.join()
+        with self._server.save_lock:
+            self._server.closing = True
         self._server.server_close()
         return self.result()
 

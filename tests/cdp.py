@@ -13,6 +13,7 @@ import fcntl
 import json
 import os
 import shutil
+import signal
 import subprocess
 import tempfile
 import threading
@@ -23,7 +24,10 @@ BINARIES = ("chromium", "chromium-browser", "google-chrome", "google-chrome-stab
 
 
 def find_chromium() -> str | None:
-    """The path of a Chromium binary on PATH, or None."""
+    """The Chromium binary ``$CEWRITE_CHROMIUM`` names, or the first of :data:`BINARIES` on PATH, or None."""
+    given = os.environ.get("CEWRITE_CHROMIUM")
+    if given:
+        return shutil.which(given)
     for name in BINARIES:
         path = shutil.which(name)
         if path:
@@ -55,6 +59,7 @@ class Browser:
              "--remote-debugging-pipe", f"--user-data-dir={self._profile}", "about:blank"],
             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
             preexec_fn=child_fds, pass_fds=(3, 4, to_browser_r, from_browser_w), close_fds=True,
+            start_new_session=True,  # its helper processes in a group of their own, to end together
         )
         os.close(to_browser_r)
         os.close(from_browser_w)
@@ -155,7 +160,10 @@ class Browser:
         try:
             self.process.wait(timeout=5)
         except subprocess.TimeoutExpired:
-            self.process.kill()
+            try:
+                os.killpg(self.process.pid, signal.SIGKILL)  # the group this browser leads
+            except OSError:
+                self.process.kill()
             self.process.wait()
         for fd in (self._to_browser, self._from_browser):
             try:

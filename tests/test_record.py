@@ -304,6 +304,34 @@ def test_a_body_too_large_is_refused_before_it_is_read(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+def test_closing_finishes_a_save_under_way_and_does_not_wait_for_idle_connections(tmp_path, monkeypatch):
+    import cewrite_drake.record as record
+
+    started, real = threading.Event(), record.save_drawing
+
+    def slow_save(demos, st):
+        started.set()
+        time.sleep(0.5)
+        return real(demos, st)
+
+    monkeypatch.setattr(record, "save_drawing", slow_save)
+    st = settings(tmp_path)
+    rec = Recorder(st).start()
+    host, port = rec.url.split("/")[2].split(":")
+    idle = socket.create_connection((host, int(port)))  # a connection that never sends a request
+    answers = []
+    poster = threading.Thread(target=lambda: answers.append(_request(rec.url + "save", drawing())))
+    poster.start()
+    assert started.wait(5)
+    t0 = time.monotonic()
+    done = rec.close()  # while the save sleeps: it is finished, not cut off
+    assert time.monotonic() - t0 < 5.0  # not the idle connection's 10 s
+    poster.join()
+    idle.close()
+    assert answers[0][0] == 200 and done.points == 20
+    assert st.out.read_text() == csv_text(parse_drawing(json.dumps(drawing()), st))
+
+
 def test_an_out_that_appears_after_the_start_is_not_overwritten_without_force(tmp_path):
     st = settings(tmp_path)
     with Recorder(st) as rec:
@@ -604,3 +632,23 @@ def test_the_page_says_what_is_next_and_a_stroke_is_one_pointer_wherever_it_goes
     assert max(x for x, _ in saved[(0, 0)]) > width  # the pointer left the canvas and came back
     assert_within_1px(saved[(0, 1)], stroke_01)
     assert "Saved: 2 demonstrations of 2 strokes." == s.page.evaluate(text)
+
+
+def test_a_refused_save_keeps_the_drawing_on_the_page_to_save_again(session):
+    """A file put at --out after the start is not overwritten (no --force): the page names the
+    reason and keeps every stroke; once the file is moved away, Save writes the drawing."""
+    s = session("--glyph", "t", "--strokes", "1", "--demos", "2")
+    a = s.draw(path(30, 30, 20, 3, 3))
+    b = s.draw(path(40, 30, 20, 3, 3))
+    s.out.write_text("someone else's\n")
+    s.page.click("#save")
+    message = "document.getElementById('message').textContent"
+    text = s.page.wait_for(f"{message}.startsWith('Not saved') && {message}")
+    assert "a file of that name exists" in text and s.out.read_text() == "someone else's\n"
+    assert s.state()["demos"] == 2 and s.proc.poll() is None
+    s.out.unlink()
+    s.page.click("#save")
+    assert _finish(s.proc)[0] == 0
+    saved = read_contract(s.out)
+    assert_within_1px(saved[(0, 0)], a)
+    assert_within_1px(saved[(1, 0)], b)
