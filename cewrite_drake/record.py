@@ -29,6 +29,7 @@ import json
 import math
 import os
 import secrets
+import sys
 import threading
 import unicodedata
 import webbrowser
@@ -256,6 +257,14 @@ class _Server(http.server.ThreadingHTTPServer):
     @property
     def url(self) -> str:
         return f"http://{HOST}:{self.server_address[1]}/{self.token}/"
+
+    def handle_error(self, request, client_address):
+        """A connection that failed (the browser closed it, a body that never came): one line
+        with ``--verbose``, else nothing; the server goes on."""
+        if not self.quiet:
+            error = sys.exc_info()[1]
+            print(f"cewrite record: a request from {client_address[0]} failed: {type(error).__name__}: {error}",
+                  file=sys.stderr)
 
 
 class _Handler(http.server.BaseHTTPRequestHandler):

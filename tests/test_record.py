@@ -332,6 +332,28 @@ def test_closing_finishes_a_save_under_way_and_does_not_wait_for_idle_connection
     assert st.out.read_text() == csv_text(parse_drawing(json.dumps(drawing()), st))
 
 
+@pytest.mark.parametrize("ending", ["stalls", "resets"])
+def test_a_body_that_never_comes_fails_quietly_and_the_server_goes_on(tmp_path, capsys, monkeypatch, ending):
+    import struct
+
+    import cewrite_drake.record as record
+
+    monkeypatch.setattr(record._Handler, "timeout", 0.2)
+    with Recorder(settings(tmp_path)) as rec:
+        host, port = rec.url.split("/")[2].split(":")
+        conn = socket.create_connection((host, int(port)))
+        conn.sendall((f"POST /{rec.url.split('/')[3]}/save HTTP/1.0\r\nHost: {host}:{port}\r\n"
+                      "Content-Type: application/json\r\nContent-Length: 1000\r\n\r\n{").encode())
+        if ending == "resets":  # the browser tab is closed mid-request: a TCP reset
+            conn.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))
+            time.sleep(0.05)
+            conn.close()
+        time.sleep(0.5)  # the server gives up on the body
+        conn.close()
+        assert _request(rec.url + "save", drawing())[0] == 200
+    assert capsys.readouterr().err == ""  # no traceback on the person's terminal
+
+
 def test_an_out_that_appears_after_the_start_is_not_overwritten_without_force(tmp_path):
     st = settings(tmp_path)
     with Recorder(st) as rec:
