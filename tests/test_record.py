@@ -123,7 +123,7 @@ def _bad(change):
     ("[" * 100000 + "]" * 100000, "not JSON"),
 ])
 def test_a_bad_drawing_is_one_line_naming_the_problem(tmp_path, body, message):
-    with pytest.raises(UserError, match=None) as e:
+    with pytest.raises(UserError) as e:
         parse_drawing(body if isinstance(body, bytes) else body.encode(), settings(tmp_path))
     assert message in str(e.value) and "\n" not in str(e.value)
 
