@@ -10,6 +10,8 @@
     trajectory = cw.decode_allegro(cost)                  # Algorithm 2 on the Allegro hand
     summary = cw.run_sweep(cw.load_spec("lasa_loo"), "runs/loo", workers=2)  # a sweep on Dask
     cw.cost_model_gaussian(cost).scores(held_out_demo)    # held-out log-likelihood per step, RMSE
+    glyph = cw.build_glyph("T", "T.csv")                  # a demo,stroke,x,y file -> Glyph (docs/glyphs.md)
+    layout = cw.layout_text("We", cw.shipped_library(), height_m=0.05, width_m=0.3)  # -> TextLayout
 
 To add your own LeafSystem to the writing diagram (a disturbance, a sensor, a logger), pass
 ``extend=f`` to :func:`run` (or :func:`build_writing_diagram`): ``f(builder, station, ports)`` is
@@ -20,9 +22,11 @@ physical check is a :class:`Monitor` returned by its driver's ``monitors``; a ru
 raises :class:`DivergenceError` (``.check``, ``.t``).
 """
 
-from .artifacts import CostModel, JointTrajectory
+from .artifacts import CostModel, Glyph, JointTrajectory, load_library, shipped_library
 from .errors import DivergenceError, UserError
-from .learning.data import Demos, lasa_shapes, load_demo_file, load_lasa, particle_demos
+from .learning.data import Demos, StrokeDemos, lasa_shapes, load_demo_file, load_lasa, load_strokes, particle_demos
+from .learning.glyphs import build_glyph
+from .learning.layout import PlacedGlyph, PlacedStroke, TextLayout, layout_text
 from .learning.decode import DecodeSettings, decode
 from .learning.encode import EncodeSettings, encode
 from .learning.heldout import (
@@ -49,5 +53,6 @@ __all__ = [
     "build_writing_diagram", "decode", "decode_allegro", "encode", "lasa_shapes", "load_cost", "load_demo_file",
     "load_lasa", "load_scenario", "particle_demos", "plan_scenario", "run", "shipped_scenarios",
     "simulate_to_folder", "write_outputs", "Station", "find_subsystem", "truth_paths", "run_controller",
-    "serve_station",
+    "serve_station", "Glyph", "StrokeDemos", "PlacedGlyph", "PlacedStroke", "TextLayout", "build_glyph", "layout_text",
+    "load_library", "load_strokes", "shipped_library",
 ]

@@ -9,7 +9,9 @@ crash never leaves half a file.
 from __future__ import annotations
 
 import json
+import re
 import zipfile
+from importlib.resources import files
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -151,24 +153,32 @@ def read_artifact(path, *, kind: str, version: int, numeric, strings=(), label: 
     ``strings`` arrays must hold text. Optional keys stay in ``arrays`` as stored.
     Raises :class:`UserError` naming the file and the first problem.
     """
-    a = read_npz(path, kind=kind, version=version)
-    missing = [k for k in (*numeric, *strings, "meta") if k not in a]
+    return checked_arrays(read_npz(path, kind=kind, version=version), path, numeric=numeric, strings=strings,
+                          label=label)
+
+
+def checked_arrays(a: dict, path, *, numeric, strings=(), label: str = "artifact", prefix: str = ""):
+    """``(arrays, meta)`` of :func:`read_artifact` from the arrays ``a`` of an artifact ``path``:
+    the keys ``prefix + name`` of ``numeric``, ``strings`` and ``meta``, checked and returned
+    without the prefix (a glyph holds one cost model's arrays per stroke under ``stroke<k>.``)."""
+    missing = [k for k in (*numeric, *strings, "meta") if prefix + k not in a]
     if missing:
-        raise UserError(f"{path}: {label} lacks '{missing[0]}'")
+        raise UserError(f"{path}: {label} lacks '{prefix}{missing[0]}'")
+    a = {k[len(prefix):]: v for k, v in a.items() if k.startswith(prefix)}
     if a["meta"].ndim != 0 or a["meta"].dtype.kind != "U":
-        raise UserError(f"{quote(path)}: 'meta' must be one JSON string")
+        raise UserError(f"{quote(path)}: '{prefix}meta' must be one JSON string")
     try:
         meta = json.loads(str(a["meta"]))
     except json.JSONDecodeError as e:
-        raise UserError(f"{path}: 'meta' is not JSON ({e})") from None
+        raise UserError(f"{path}: '{prefix}meta' is not JSON ({e})") from None
     if not isinstance(meta, dict):
-        raise UserError(f"{path}: 'meta' must be a JSON object")
+        raise UserError(f"{path}: '{prefix}meta' must be a JSON object")
     for k in strings:
         if a[k].dtype.kind != "U":
-            raise UserError(f"{path}: '{k}' must be strings")
+            raise UserError(f"{path}: '{prefix}{k}' must be strings")
     for k in numeric:
         if a[k].dtype.kind not in "fiu":
-            raise UserError(f"{quote(path)}: {label} '{k}' must be numeric (real numbers), got {a[k].dtype}")
+            raise UserError(f"{quote(path)}: {label} '{prefix}{k}' must be numeric (real numbers), got {a[k].dtype}")
     a.update({k: np.asarray(a[k], dtype=float) for k in numeric})
     return a, meta
 
@@ -289,12 +299,9 @@ class CostModel:
         if not isinstance(self.meta, dict):
             raise UserError(f"{where}: 'meta' must be a JSON object")
 
-    def save(self, path) -> Path:
-        """Write the artifact atomically to ``path`` (.npz)."""
-        return atomic_savez(
-            path,
-            kind=np.array(COST_MODEL_KIND),
-            format_version=np.array(COST_MODEL_VERSION),
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The arrays :meth:`save` stores (without ``kind`` and ``format_version``), in file order."""
+        return dict(
             t=self.t, x_ref=self.x_ref, Q=self.Q, q_local=self.q_local, demos=self.demos,
             nll_history=np.asarray(self.nll_history, dtype=float),
             meta=np.array(stored_meta(self.meta)),
@@ -304,11 +311,26 @@ class CostModel:
             phi_local=np.asarray(self.phi_local, dtype=float),
         )
 
+    def save(self, path) -> Path:
+        """Write the artifact atomically to ``path`` (.npz)."""
+        return atomic_savez(path, kind=np.array(COST_MODEL_KIND), format_version=np.array(COST_MODEL_VERSION),
+                            **self.arrays())
+
+    #: The arrays every cost model holds (the others are optional).
+    NUMERIC = ("t", "x_ref", "Q", "q_local", "demos", "nll_history")
+
     @classmethod
     def load(cls, path) -> "CostModel":
         """Read and validate a cost model written by :meth:`save` (or ``cewrite encode``)."""
-        numeric = ("t", "x_ref", "Q", "q_local", "demos", "nll_history")
-        a, meta = read_artifact(path, kind=COST_MODEL_KIND, version=COST_MODEL_VERSION, numeric=numeric, label="cost model")
+        a, meta = read_artifact(path, kind=COST_MODEL_KIND, version=COST_MODEL_VERSION, numeric=cls.NUMERIC,
+                                label="cost model")
+        return cls.from_arrays(a, meta, path)
+
+    @classmethod
+    def from_arrays(cls, a: dict, meta: dict, path, where: str | None = None) -> "CostModel":
+        """The cost model of the checked arrays ``a`` and ``meta`` (:func:`checked_arrays`) of the
+        file ``path``, validated; errors name ``where`` (default: the file)."""
+        numeric = cls.NUMERIC
         T = a["t"].shape[0] if a["t"].ndim == 1 else 0  # a bad 't' is named by validate()
         optional = {
             "snapshot_iterations": (int, np.zeros(0, dtype=int)),
@@ -322,8 +344,23 @@ class CostModel:
         snaps = {k: np.asarray(a.get(k, empty), dtype=dtype) for k, (dtype, empty) in optional.items()}
         model = cls.__new__(cls)  # fields first, then one validation naming the file
         model.__dict__.update({k: a[k] for k in numeric}, meta=meta, **snaps)
-        model.validate(where=str(path))
+        model.validate(where=str(path) if where is None else where)
         return model
+
+    def transformed(self, scale: float, offset) -> "CostModel":
+        """This model in other units, ``x -> scale * x + offset`` (``scale`` > 0, ``offset`` (2,)):
+        x_ref, the demos and the snapshots map so, the weights scale by ``1 / scale**2`` (the
+        frames of x_ref turn with nothing: phi_local stays). ``nll_history`` and ``meta`` stay
+        as they were (the NLL in the units encoded)."""
+        k, d = float(scale), np.asarray(offset, dtype=float).reshape(2)
+        return CostModel(
+            t=self.t.copy(), x_ref=k * self.x_ref + d, Q=self.Q / k**2, q_local=self.q_local / k**2,
+            demos=k * self.demos + d, nll_history=np.asarray(self.nll_history, dtype=float).copy(), meta=dict(self.meta),
+            snapshot_iterations=np.asarray(self.snapshot_iterations).copy(),
+            snapshots=k * np.asarray(self.snapshots, dtype=float) + d,
+            snapshot_means=k * np.asarray(self.snapshot_means, dtype=float) + d,
+            phi_local=np.asarray(self.phi_local, dtype=float).copy(),
+        )
 
 
 @dataclass
@@ -408,3 +445,218 @@ class JointTrajectory:
         obj.__dict__.update(arrays, joint_names=a["joint_names"], meta=meta)
         obj.validate(where=str(path))
         return obj
+
+
+# ----------------------------------------------------------------------------------- glyphs
+
+GLYPH_KIND = "glyph"
+GLYPH_VERSION = 1
+GLYPH_LIBRARY_KIND = "glyph_library"
+GLYPH_LIBRARY_VERSION = 1
+#: The file of a glyph library's folder that lists its glyphs (docs/glyphs.md).
+LIBRARY_INDEX = "index.json"
+#: The package holding the shipped glyph library (the repository's ``glyphs/`` folder).
+SHIPPED_GLYPHS_PACKAGE = "cewrite_drake.glyphs"
+#: Glyph units: every glyph of every library has its cap height at y = 1 and its baseline at
+#: y = 0, so that one number (the cap height on paper) scales a whole text.
+CAP_HEIGHT = 1.0
+#: The most strokes a glyph file may hold.
+MAX_STROKES = 64
+_CODE_POINT = re.compile(r"^U\+([0-9A-Fa-f]{4,6})$")
+
+
+def glyph_file_stem(char: str) -> str:
+    """The name (without suffix) of ``char``'s files: ``U+XXXX`` (``U+0057`` for "W"), which every
+    file system holds and no two characters share, case-insensitive file systems included."""
+    return f"U+{ord(char):04X}"
+
+
+def char_label(char: str) -> str:
+    """A character as an error message names it: ``'W' (U+0057)``, ``'\\t' (U+0009)``."""
+    if not (isinstance(char, str) and len(char) == 1):
+        return quote(repr(char), 40)
+    return f"{char!r} ({glyph_file_stem(char)})"
+
+
+def char_of_file_stem(stem: str) -> str | None:
+    """The character a glyph file's name (without suffix) names, or None: the character itself
+    (``W``, ``e``) or its code point ``U+XXXX`` (4 to 6 hex digits, e.g. ``U+002F`` for "/")."""
+    m = _CODE_POINT.match(stem)
+    if m:
+        code = int(m.group(1), 16)
+        return chr(code) if code <= 0x10FFFF and not 0xD800 <= code <= 0xDFFF else None
+    return stem if len(stem) == 1 else None
+
+
+def check_glyph_char(char, where: str) -> None:
+    """Raise :class:`UserError` unless ``char`` is one printable character that is not white space
+    (a space or a line break is laid out, not drawn)."""
+    if not isinstance(char, str) or len(char) != 1:
+        raise UserError(f"{where}: a glyph is one character, got {quote(repr(char), 40)}")
+    if char.isspace() or not char.isprintable():
+        raise UserError(f"{where}: {char_label(char)} is white space or not printable; only drawn "
+                        "characters have glyphs (spaces and line breaks are laid out)")
+
+
+@dataclass
+class Glyph:
+    """A character's strokes: one learned cost model each, in writing order, in one glyph frame.
+
+    Attributes:
+        char: the character (one printable, non-space character).
+        strokes: S cost models in writing order; every x_ref, demo and weight is in glyph units
+            (x right, y up; :data:`CAP_HEIGHT` = 1 is the cap height, y = 0 the baseline), all in
+            the same frame, so their relative placement is the glyph's.
+        bbox: (4,) ``(x_min, y_min, x_max, y_max)`` of the strokes' x_ref (the ink written),
+            glyph units.
+        advance: glyph units from this glyph's origin (x = 0 on the baseline) to the next
+            one's; the ink lies within ``0 <= x <= advance``.
+        meta: JSON-able dict (source file, the band the ink was scaled into, the file-to-glyph
+            transform, the encode settings, the package version).
+    """
+
+    char: str
+    strokes: list
+    bbox: np.ndarray
+    advance: float
+    meta: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        self.strokes = list(self.strokes)
+        self.bbox = np.asarray(self.bbox, dtype=float)
+        self.validate()
+
+    @property
+    def n_strokes(self) -> int:
+        return len(self.strokes)
+
+    @staticmethod
+    def ink_box(strokes) -> np.ndarray:
+        """(4,) ``(x_min, y_min, x_max, y_max)`` of the x_ref of ``strokes`` (cost models)."""
+        points = np.concatenate([np.asarray(s.x_ref, dtype=float) for s in strokes])
+        return np.concatenate([points.min(axis=0), points.max(axis=0)])
+
+    def validate(self, where: str = "glyph") -> None:
+        """Raise :class:`UserError` naming the first inconsistency."""
+        check_glyph_char(self.char, where)
+        if not self.strokes or len(self.strokes) > MAX_STROKES:
+            raise UserError(f"{where}: a glyph has 1 to {MAX_STROKES} strokes, got {len(self.strokes)}")
+        bad = [k for k, s in enumerate(self.strokes) if not isinstance(s, CostModel)]
+        if bad:
+            raise UserError(f"{where}: stroke {bad[0]} is not a cost model")
+        if self.bbox.shape != (4,) or not np.all(np.isfinite(self.bbox)):
+            raise UserError(f"{where}: 'bbox' must be 4 finite numbers (x_min, y_min, x_max, y_max), got shape "
+                            f"{self.bbox.shape}")
+        ink = self.ink_box(self.strokes)
+        tol = 1e-9 * max(1.0, float(np.max(np.abs(ink))))
+        if np.max(np.abs(ink - self.bbox)) > tol:
+            raise UserError(f"{where}: 'bbox' {np.round(self.bbox, 6).tolist()} is not the box of its strokes' x_ref "
+                            f"{np.round(ink, 6).tolist()}")
+        if not (isinstance(self.advance, (int, float, np.floating, np.integer)) and not isinstance(self.advance, bool)
+                and np.isfinite(self.advance)
+                and self.advance > 0):
+            raise UserError(f"{where}: 'advance' must be a positive finite number, got {self.advance!r}")
+        self.advance = float(self.advance)
+        if self.bbox[0] < -tol or self.bbox[2] > self.advance + tol:
+            raise UserError(f"{where}: the ink (x from {self.bbox[0]:.6g} to {self.bbox[2]:.6g}) must lie within "
+                            f"0 <= x <= advance ({self.advance:.6g})")
+        if not isinstance(self.meta, dict):
+            raise UserError(f"{where}: 'meta' must be a JSON object")
+
+    def save(self, path) -> Path:
+        """Write the artifact atomically to ``path`` (.npz): the glyph's fields, then each stroke's
+        cost-model arrays under ``stroke<k>.`` (``stroke0.x_ref``, ...)."""
+        arrays = dict(kind=np.array(GLYPH_KIND), format_version=np.array(GLYPH_VERSION), char=np.array(self.char),
+                      bbox=self.bbox, advance=np.array(self.advance), n_strokes=np.array(self.n_strokes),
+                      meta=np.array(stored_meta(self.meta)))
+        for k, stroke in enumerate(self.strokes):
+            arrays.update({f"stroke{k}.{name}": value for name, value in stroke.arrays().items()})
+        return atomic_savez(path, **arrays)
+
+    @classmethod
+    def load(cls, path) -> "Glyph":
+        """Read and validate a glyph written by :meth:`save` (or ``cewrite glyphs``)."""
+        a, meta = read_artifact(path, kind=GLYPH_KIND, version=GLYPH_VERSION, numeric=("bbox", "advance", "n_strokes"),
+                                strings=("char",), label="glyph")
+        if a["char"].ndim != 0:
+            raise UserError(f"{quote(path)}: 'char' must be one string")
+        n = a["n_strokes"]
+        if n.ndim != 0 or not float(n).is_integer() or not 1 <= int(n) <= MAX_STROKES:
+            raise UserError(f"{quote(path)}: 'n_strokes' must be one integer from 1 to {MAX_STROKES}")
+        n = int(n)
+        if a["advance"].ndim != 0:
+            raise UserError(f"{quote(path)}: 'advance' must be one number")
+        extra = sorted(k for k in a if k.startswith("stroke") and "." in k and k.split(".", 1)[0] not in
+                       {f"stroke{i}" for i in range(n)})
+        if extra:
+            raise UserError(f"{quote(path)}: holds '{extra[0]}' beyond its {n} stroke{'s' * (n != 1)}")
+        strokes = []
+        for k in range(n):
+            sub, sub_meta = checked_arrays(a, path, numeric=CostModel.NUMERIC, label="glyph", prefix=f"stroke{k}.")
+            strokes.append(CostModel.from_arrays(sub, sub_meta, path, where=f"{path} stroke {k}"))
+        glyph = cls.__new__(cls)
+        glyph.__dict__.update(char=str(a["char"]), strokes=strokes, bbox=a["bbox"], advance=float(a["advance"]), meta=meta)
+        glyph.validate(where=str(path))
+        return glyph
+
+
+def library_index_text(glyphs: dict) -> str:
+    """The :data:`LIBRARY_INDEX` text of a library of ``glyphs`` (char -> :class:`Glyph`) whose
+    files are named by :func:`glyph_file_stem` (the same bytes for the same glyphs)."""
+    entries = [{"char": c, "file": f"{glyph_file_stem(c)}.npz", "strokes": g.n_strokes, "advance": g.advance}
+               for c, g in sorted(glyphs.items())]
+    return json.dumps({"kind": GLYPH_LIBRARY_KIND, "format_version": GLYPH_LIBRARY_VERSION, "cap_height": CAP_HEIGHT,
+                       "glyphs": entries}, indent=1, ensure_ascii=False) + "\n"
+
+
+def load_library(path) -> dict[str, Glyph]:
+    """The glyphs of the library folder ``path`` (or of its :data:`LIBRARY_INDEX` file): char ->
+    :class:`Glyph`, in the index's order, each file validated and its character checked against
+    the index's. Every problem is one :class:`UserError` naming the file (and the character)."""
+    path = Path(path)
+    folder = path.parent if path.name == LIBRARY_INDEX and path.is_file() else path
+    index = folder / LIBRARY_INDEX
+    if not folder.is_dir():
+        raise UserError(f"glyph library not found: {quote(path)} (a folder from 'cewrite glyphs')")
+    if not index.is_file():
+        raise UserError(f"{quote(folder)}: not a glyph library (it has no {LIBRARY_INDEX}; make one with 'cewrite glyphs')")
+    try:
+        data = json.loads(index.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as e:
+        raise UserError(f"{quote(index)}: unreadable glyph library index ({quote(e, 120)})") from None
+    if not isinstance(data, dict) or data.get("kind") != GLYPH_LIBRARY_KIND:
+        raise UserError(f"{quote(index)}: not a glyph library index (no kind {GLYPH_LIBRARY_KIND!r})")
+    version = data.get("format_version")
+    if not isinstance(version, int) or isinstance(version, bool) or version != GLYPH_LIBRARY_VERSION:
+        newer = isinstance(version, int) and not isinstance(version, bool) and version > GLYPH_LIBRARY_VERSION
+        raise UserError(f"{quote(index)}: format version {quote(repr(version), 40)} is "
+                        f"{'newer than this cewrite reads; upgrade cewrite' if newer else 'not one this cewrite reads'} "
+                        f"(it reads {GLYPH_LIBRARY_VERSION})")
+    if data.get("cap_height") != CAP_HEIGHT:
+        raise UserError(f"{quote(index)}: cap_height must be {CAP_HEIGHT:g} (glyph units), got "
+                        f"{quote(repr(data.get('cap_height')), 40)}")
+    entries = data.get("glyphs")
+    if not isinstance(entries, list) or not entries:
+        raise UserError(f"{quote(index)}: 'glyphs' must be a non-empty list of {{char, file}}")
+    glyphs: dict[str, Glyph] = {}
+    for i, entry in enumerate(entries):
+        if not isinstance(entry, dict) or not isinstance(entry.get("char"), str) or not isinstance(entry.get("file"), str):
+            raise UserError(f"{quote(index)}: glyph entry {i} must be an object with 'char' and 'file' strings")
+        char, name = entry["char"], entry["file"]
+        check_glyph_char(char, f"{index} entry {i}")
+        if char in glyphs:
+            raise UserError(f"{quote(index)}: the character {char_label(char)} is listed twice")
+        if Path(name).name != name or name.startswith(".") or not name.endswith(".npz"):
+            raise UserError(f"{quote(index)}: glyph {char_label(char)}: file {quote(name, 80)} must be a .npz file name "
+                            "in the library's folder")
+        glyph = Glyph.load(folder / name)
+        if glyph.char != char:
+            raise UserError(f"{quote(folder / name)}: holds the glyph {char_label(glyph.char)}, the index says {char_label(char)}")
+        glyphs[char] = glyph
+    return glyphs
+
+
+def shipped_library() -> dict[str, Glyph]:
+    """The glyph library that ships with the package (docs/glyphs.md lists it and the command
+    that rebuilds it)."""
+    return load_library(Path(str(files(SHIPPED_GLYPHS_PACKAGE))))
