@@ -606,7 +606,16 @@ def library_index_text(glyphs: dict) -> str:
     entries = [{"char": c, "file": f"{glyph_file_stem(c)}.npz", "strokes": g.n_strokes, "advance": g.advance}
                for c, g in sorted(glyphs.items())]
     return json.dumps({"kind": GLYPH_LIBRARY_KIND, "format_version": GLYPH_LIBRARY_VERSION, "cap_height": CAP_HEIGHT,
-                       "glyphs": entries}, indent=1, ensure_ascii=False) + "\n"
+                       "glyphs": entries}, indent=1) + "\n"
+
+
+def write_library(glyphs: dict, folder) -> list[Path]:
+    """Write the library of ``glyphs`` (char -> :class:`Glyph`) into the existing ``folder``: one
+    ``U+XXXX.npz`` per glyph (:func:`glyph_file_stem`) and the :data:`LIBRARY_INDEX`. Returns the
+    files written (write into a staged folder: :func:`~cewrite_drake.files.staged_output_dir`)."""
+    folder = Path(folder)
+    paths = [g.save(folder / f"{glyph_file_stem(c)}.npz") for c, g in sorted(glyphs.items())]
+    return [*paths, atomic_write_text(folder / LIBRARY_INDEX, library_index_text(glyphs))]
 
 
 def load_library(path) -> dict[str, Glyph]:

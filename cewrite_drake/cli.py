@@ -34,6 +34,7 @@ from .files import quote
 COMMANDS = (
     ("shapes", "list the 30 LASA shapes"),
     ("encode", "learn x_ref and Q_t from demonstrations (Algorithm 1)"),
+    ("glyphs", "learn a glyph library: every demo file of a folder (W.csv, e.csv, ...), each stroke on its own"),
     ("report", "write the encoding figures (Figs. 6-8, NLL curve) into a folder"),
     ("scenarios", "list the scenarios that ship with the package"),
     ("simulate", "run a writing scenario (shipped name or YAML file) and record it"),
@@ -122,11 +123,11 @@ def _cmd_shapes(args) -> int:
     return 0
 
 
-def _args_encode(p) -> None:
+def _add_encode_options(p) -> None:
+    """The options of Algorithm 1 (:func:`encode_settings`), for ``encode`` and ``glyphs``."""
     from .learning.encode import OPTIMIZERS, PARTITIONS, PRECISION_MODELS, EncodeSettings
 
     d = EncodeSettings()
-    _add_demo_source(p)
     p.add_argument("--seed", type=int, default=d.seed, help="random seed (default %(default)s)")
     p.add_argument("--iterations", type=int, default=d.iterations, help="CEM iterations (default %(default)s)")
     p.add_argument("--samples", type=int, default=d.samples, help="CEM samples per iteration (default %(default)s)")
@@ -136,8 +137,13 @@ def _args_encode(p) -> None:
     p.add_argument("--partition-samples", type=int, default=d.partition_samples, help="K for --partition sampled (default %(default)s)")
     p.add_argument("--optimizer", choices=OPTIMIZERS, default=d.optimizer, help="cem (default) or cma (pycma, in the bench and test extras)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--out", required=True, help="output .npz cost model")
     _add_budget_options(p)
+
+
+def _args_encode(p) -> None:
+    _add_demo_source(p)
+    _add_encode_options(p)
+    p.add_argument("--out", required=True, help="output .npz cost model")
 
 
 #: What ``cewrite encode`` prints for the CEM's start (``meta["start"]``).
@@ -168,6 +174,59 @@ def _cmd_encode(args) -> int:
         f"NLL {m['initial_nll']:.1f} ({start}) -> {m['final_nll']:.1f} in {settings.iterations} iterations, "
         f"{m['elapsed_seconds']:.1f} s; wrote {out}"
     )
+    return 0
+
+
+def _args_glyphs(p) -> None:
+    p.add_argument("--from", dest="from_dir", required=True,
+                   help="folder of demo files, one per glyph, named by its character: W.csv, e.csv, U+002F.csv for '/' "
+                        "(demo,stroke,x,y or demo,x,y; .npy: one stroke)")
+    p.add_argument("--out", required=True, help="output folder: the glyph library (index.json, U+0057.npz, ...)")
+    _add_encode_options(p)
+    p.add_argument("--workers", type=int,
+                   help="encode the strokes on this many worker processes of an embedded Dask cluster (default: as "
+                        "many as cores and strokes; 1: in this process)")
+    p.add_argument("--force", action="store_true", help="replace an existing --out folder that is not a cewrite output")
+
+
+def _cmd_glyphs(args) -> int:
+    from .artifacts import write_library
+    from .files import check_output_folder, staged_output_dir
+    from .learning.budget import ENCODE_BYTES_PER_SAMPLE_STEP, check_evaluations, check_memory
+    from .learning.data import load_strokes
+    from .learning.glyphs import glyph_demos, glyph_files, stroke_samples
+
+    settings = encode_settings(args)  # first: a bad option is refused before any file is read
+    check_evaluations("encoding", settings.iterations, settings.samples, args.max_evaluations)
+    cores = os.cpu_count() or 1
+    if args.workers is not None and not 1 <= args.workers <= cores:
+        raise UserError(f"--workers must be from 1 to {cores} (this machine's cores), got {args.workers}")
+    source = Path(args.from_dir)
+    files = glyph_files(source)
+    check_output_folder(args.out, inputs=[source], force=args.force)
+    real_out, real_source = Path(os.path.realpath(args.out)), Path(os.path.realpath(source))
+    if real_source in real_out.parents:
+        raise UserError(f"--out {quote(args.out)} is inside --from {quote(source)}; give a folder outside it")
+    strokes = {c: load_strokes(path) for c, path in files.items()}
+    prepared = {c: glyph_demos(c, s) for c, s in strokes.items()}
+    samples = settings.samples + (settings.partition_samples if settings.partition == "sampled" else 0)
+    check_memory("encoding", samples, max(stroke_samples(s) for s in strokes.values()), ENCODE_BYTES_PER_SAMPLE_STEP,
+                 args.max_memory_gb)
+    n_strokes = sum(s.n_strokes for s in strokes.values())
+    workers = args.workers or min(cores, n_strokes)
+
+    from .sweeps.glyphs import encode_glyphs  # (Dask: only now, every input checked)
+
+    with staged_output_dir(args.out, inputs=[source], force=args.force, kind="glyphs") as tmp:
+        glyphs = encode_glyphs(prepared, settings, sources={c: s.source for c, s in strokes.items()},
+                               workers=workers, progress=not args.quiet)
+        write_library(glyphs, tmp)
+    for c, g in glyphs.items():
+        nll = ", ".join(f"{s.meta['final_nll']:.1f}" for s in g.strokes)
+        print(f"{c!r}: {g.n_strokes} stroke{'s' * (g.n_strokes != 1)} (final NLL {nll}), advance {g.advance:.3f}, "
+              f"box {', '.join(f'{v:.3f}' for v in g.bbox)} [cap heights]")
+    mode = f"on {min(workers, n_strokes)} workers" if min(workers, n_strokes) > 1 else "in this process"
+    print(f"wrote {len(glyphs)} glyphs ({n_strokes} strokes, encoded {mode}) to {args.out}")
     return 0
 
 

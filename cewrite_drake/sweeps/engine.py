@@ -579,3 +579,35 @@ def execute_letter(prep: dict) -> dict:
     except BaseException as e:  # noqa: BLE001 - any failure (a UserError too) is the letter's error, not the driver's
         result.update(status="error", error=exception_line(e))
     return result
+
+
+def map_tasks(fn, tasks: list[dict], *, workers: int, retries: int = 2, progress: bool = False,
+              desc: str = "tasks") -> dict[str, dict]:
+    """``fn(task)`` for every task (a plain dict with a unique ``"id"``) on an embedded cluster of
+    ``workers`` one-thread processes, with a sweep's care for its workers (as many tasks in flight
+    as workers, a task whose worker died run again up to ``retries`` times, then the engine's
+    ``crashed`` record): the results by id, in no particular order.
+
+    ``fn`` is a module-level function the workers import; it returns a dict with ``"status"``
+    (``ok``/``error``), ``"error"`` and ``"dask_worker"`` (:func:`~.tasks.dask_worker_address`),
+    and never raises for its task's own errors. Nothing is written: the caller writes the results.
+    """
+    if not 1 <= workers <= _machine_workers():
+        raise UserError(f"--workers must be from 1 to {_machine_workers()} (this machine's cores), got {workers}")
+    results: dict[str, dict] = {}
+    with quiet_dask_logs(), dask_client(workers=workers, address=None, connect_timeout_s=5.0) as (client, cluster):
+        pool = Pool(client, cluster, workers)
+        bar = tqdm(total=len(tasks), desc=desc, disable=not progress, leave=False)
+        spec = SweepSpec(job="python", worker_tasks=0, timeout_s=0.0)  # no recycling, no time limit
+        driver = _Driver(spec, None, tasks, {}, pool, uuid.uuid4().hex[:8], retries, bar)
+        driver.fn, driver.prefix = fn, "cewrite_map"
+
+        def on_result(task, result):
+            results[task["id"]] = result
+            bar.update(1)
+
+        try:
+            driver.run_queue(list(tasks), on_result)
+        finally:
+            bar.close()
+    return results
