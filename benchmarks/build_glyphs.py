@@ -3,8 +3,9 @@
 Writes the LASA demo files of :data:`_lasa_glyphs.SHIPPED` (``benchmarks/_lasa_glyphs.py`` says
 which shape is which character) into a temporary folder and runs ``cewrite glyphs`` on it with
 the default encode settings, so that the shipped glyphs are what a user's ``cewrite glyphs``
-makes. The same command gives the same bytes (the files' sources are named relative to that
-folder, the encoder is seeded).
+makes; then its ``index.json`` and ``*.npz`` replace those in ``--out`` (the package's
+``__init__.py`` stays). The same command gives the same bytes (the files' sources are named
+relative to that folder, the encoder is seeded).
 
 Usage: ``python benchmarks/build_glyphs.py [--out glyphs] [--workers N]``
 """
@@ -18,7 +19,9 @@ import tempfile
 from pathlib import Path
 
 from _lasa_glyphs import SHIPPED, write_glyph_folder
+from cewrite_drake.artifacts import LIBRARY_INDEX
 from cewrite_drake.cli import main
+from cewrite_drake.files import atomic_open
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -30,10 +33,24 @@ def build(out: Path, workers: int | None) -> int:
         here = os.getcwd()
         os.chdir(tmp)  # the glyphs' meta names its files as lasa/W.csv, wherever this runs
         try:
-            argv = ["glyphs", "--from", "lasa", "--out", str(out), "--quiet"]
-            return main(argv + (["--workers", str(workers)] if workers else []))
+            argv = ["glyphs", "--from", "lasa", "--out", "library", "--quiet"]
+            code = main(argv + (["--workers", str(workers)] if workers else []))
         finally:
             os.chdir(here)
+        if code:
+            return code
+        out.mkdir(parents=True, exist_ok=True)
+        for old in out.glob("*.npz"):
+            old.unlink()
+        for new in sorted((Path(tmp) / "library").iterdir()):
+            if new.name == LIBRARY_INDEX or new.suffix == ".npz":
+                atomic_write_bytes(out / new.name, new.read_bytes())
+    return 0
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    with atomic_open(path, "wb") as f:
+        f.write(data)
 
 
 if __name__ == "__main__":
