@@ -194,7 +194,7 @@ def _cmd_glyphs(args) -> int:
     from .files import check_output_folder, staged_output_dir
     from .learning.budget import ENCODE_BYTES_PER_SAMPLE_STEP, check_evaluations, check_memory
     from .learning.data import load_strokes
-    from .learning.glyphs import glyph_demos, glyph_files, stroke_samples
+    from .learning.glyphs import encode_glyphs, glyph_demos, glyph_files, stroke_samples
 
     settings = encode_settings(args)  # first: a bad option is refused before any file is read
     check_evaluations("encoding", settings.iterations, settings.samples, args.max_evaluations)
@@ -215,11 +215,15 @@ def _cmd_glyphs(args) -> int:
     n_strokes = sum(s.n_strokes for s in strokes.values())
     workers = args.workers or min(cores, n_strokes)
 
-    from .sweeps.glyphs import encode_glyphs  # (Dask: only now, every input checked)
-
+    sources = {c: s.source for c, s in strokes.items()}
     with staged_output_dir(args.out, inputs=[source], force=args.force, kind="glyphs") as tmp:
-        glyphs = encode_glyphs(prepared, settings, sources={c: s.source for c, s in strokes.items()},
-                               workers=workers, progress=not args.quiet)
+        if min(workers, n_strokes) > 1:
+            from .sweeps.glyphs import encode_glyphs_parallel  # (Dask only for a cluster, every input checked)
+
+            glyphs = encode_glyphs_parallel(prepared, settings, sources=sources, workers=workers,
+                                            progress=not args.quiet)
+        else:
+            glyphs = encode_glyphs(prepared, settings, sources=sources, progress=not args.quiet)
         write_library(glyphs, tmp)
     for c, g in glyphs.items():
         nll = ", ".join(f"{s.meta['final_nll']:.1f}" for s in g.strokes)

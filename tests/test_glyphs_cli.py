@@ -1,11 +1,14 @@
 """``cewrite glyphs``: bad input is one error line and exit 2 with nothing written; the output contract."""
 
+import os
+
 import numpy as np
 import pytest
 
 from cewrite_drake.artifacts import LIBRARY_INDEX, load_library, shipped_library
 from cewrite_drake.cli import main
 from cewrite_drake.files import MARKER, read_manifest
+from cewrite_drake.sweeps.cluster import dask_worker_address, map_tasks
 from conftest import one_error_line, snapshot
 
 FAST = ["--iterations", "2", "--samples", "4", "--quiet"]
@@ -111,3 +114,23 @@ def test_shipped_library():
     for c, g in lib.items():
         assert g.bbox[1] == pytest.approx(0.0, abs=1e-12)
         assert g.bbox[3] == pytest.approx(0.6 if c == "e" else 1.0, abs=1e-12)
+
+
+def _square_or_fail(task):
+    if task["x"] == 3:
+        return {"id": task["id"], "status": "error", "error": "three", "dask_worker": dask_worker_address()}
+    if task["x"] == 4:
+        os._exit(1)  # the worker dies: retried, then the engine's "crashed"
+    return {"id": task["id"], "status": "ok", "error": "", "value": task["x"] ** 2, "pid": os.getpid(),
+            "dask_worker": dask_worker_address()}
+
+
+@pytest.mark.slow
+def test_map_tasks_on_forked_workers():
+    tasks = [{"id": f"t{x}", "x": x} for x in range(6)]
+    results = map_tasks(_square_or_fail, tasks, workers=2, retries=1)
+    assert sorted(results) == [t["id"] for t in tasks]
+    assert [results[f"t{x}"]["value"] for x in (0, 1, 2, 5)] == [0, 1, 4, 25]
+    assert results["t3"]["status"] == "error" and results["t3"]["error"] == "three"
+    assert results["t4"]["status"] == "crashed" and "died" in results["t4"]["error"]
+    assert all(results[f"t{x}"]["pid"] != os.getpid() for x in (0, 1, 2, 5))

@@ -15,13 +15,17 @@ more scale and offset of all of them (x_ref, not the demos' mean, is what is wri
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 from .. import __version__
-from ..artifacts import CAP_HEIGHT, CostModel, Glyph, char_label, char_of_file_stem, check_glyph_char
+from ..artifacts import (
+    CAP_HEIGHT, CostModel, Glyph, char_label, char_of_file_stem, check_glyph_char, glyph_file_stem,
+)
 from ..errors import UserError
 from ..files import quote
 from .data import Demos, StrokeDemos, load_strokes
@@ -137,12 +141,49 @@ def assemble_glyph(char: str, strokes: list[CostModel], *, source: str = "", set
 
 
 def build_glyph(char: str, path, settings: EncodeSettings = EncodeSettings()) -> Glyph:
-    """The glyph of the demo file ``path`` (one process, stroke after stroke): the reference
-    that :func:`~cewrite_drake.sweeps.glyphs.encode_glyphs` parallelises."""
+    """The glyph ``char`` of the demo file ``path``, its strokes encoded one after the other."""
     strokes = load_strokes(path)
     demos, meta = glyph_demos(char, strokes)
     return assemble_glyph(char, [encode_stroke(d, settings) for d in demos], source=strokes.source,
                           settings=settings, meta=meta)
+
+
+def stroke_jobs(prepared: dict, settings: EncodeSettings) -> list[dict]:
+    """One plain dict per stroke of ``prepared`` (char -> (its strokes' :class:`Demos` in glyph
+    units, meta), :func:`glyph_demos`): ``{"id", "char", "stroke", "positions", "source",
+    "indices", "settings", "samples"}``, the longest strokes first (run in this order on a few
+    workers, the short ones come last and the workers finish together)."""
+    jobs = [{"id": f"{glyph_file_stem(c)}-{k}", "char": c, "stroke": k, "positions": d.positions, "source": d.source,
+             "indices": list(d.indices), "settings": asdict(settings), "samples": d.n_samples}
+            for c, (demos, _) in prepared.items() for k, d in enumerate(demos)]
+    return sorted(jobs, key=lambda j: -j["samples"])
+
+
+def run_stroke_job(job: dict) -> CostModel:
+    """The encoding of one job of :func:`stroke_jobs` (:func:`encode_stroke`)."""
+    demos = Demos(job["positions"], math.nan, job["source"], tuple(job["indices"]))
+    return encode_stroke(demos, EncodeSettings(**job["settings"]))
+
+
+def glyphs_of(prepared: dict, costs: dict, settings: EncodeSettings, sources: dict | None = None) -> dict[str, Glyph]:
+    """The glyphs of ``prepared`` from their strokes' cost models ``costs`` (job id -> CostModel)."""
+    return {c: assemble_glyph(c, [costs[f"{glyph_file_stem(c)}-{k}"] for k in range(len(demos))],
+                              source=(sources or {}).get(c, ""), settings=settings, meta=meta)
+            for c, (demos, meta) in prepared.items()}
+
+
+def encode_glyphs(prepared: dict, settings: EncodeSettings, *, sources: dict | None = None,
+                  progress: bool = False) -> dict[str, Glyph]:
+    """The glyphs of ``prepared`` (:func:`glyph_demos` of each), their strokes encoded in this
+    process one after the other (:func:`~cewrite_drake.sweeps.glyphs.encode_glyphs_parallel`
+    runs the same jobs on workers). Raises :class:`UserError` naming the glyph and stroke."""
+    costs = {}
+    for job in tqdm(stroke_jobs(prepared, settings), desc="glyph strokes", disable=not progress, leave=False):
+        try:
+            costs[job["id"]] = run_stroke_job(job)
+        except UserError as e:
+            raise UserError(f"glyph {char_label(job['char'])} stroke {job['stroke']}: {e}") from None
+    return glyphs_of(prepared, costs, settings, sources)
 
 
 def stroke_samples(strokes: StrokeDemos) -> int:

@@ -1,34 +1,28 @@
-"""A glyph library's strokes encoded in parallel: one task per stroke on the sweep engine.
+"""A glyph library's strokes encoded in parallel: one task per stroke on the engine's cluster.
 
-Each stroke of each glyph is one task (:func:`encode_stroke_task`: Algorithm 1 on that stroke's
-demos in glyph units, :func:`~cewrite_drake.learning.glyphs.encode_stroke`), run on an embedded
-Dask cluster (:func:`~.engine.map_tasks`) when more than one worker is asked for and there is more
-than one stroke, else in this process, one after the other: the same function and settings, so
-the same glyphs either way (the encoder is seeded and runs with one BLAS thread).
+Each stroke of each glyph is one task (:func:`encode_stroke_task`, the job of
+:func:`~cewrite_drake.learning.glyphs.stroke_jobs`), run on an embedded Dask cluster of forked
+workers (:func:`~.cluster.map_tasks`: a sweep's care for lost workers); with one worker or one
+stroke, in this process (:func:`~cewrite_drake.learning.glyphs.encode_glyphs`). The same jobs,
+function and settings either way: the same glyphs, byte for byte (the encoder is seeded and runs
+with one BLAS thread).
 """
 
 from __future__ import annotations
 
-import math
-from dataclasses import asdict
-
-from tqdm import tqdm
-
-from ..artifacts import Glyph, char_label, glyph_file_stem
+from ..artifacts import Glyph, char_label
 from ..errors import UserError
-from ..learning.data import Demos
 from ..learning.encode import EncodeSettings
-from ..learning.glyphs import assemble_glyph, encode_stroke
-from .engine import map_tasks
-from .tasks import dask_worker_address, exception_line
+from ..learning.glyphs import encode_glyphs, glyphs_of, run_stroke_job, stroke_jobs
+from .cluster import dask_worker_address, exception_line, map_tasks
 
 
 def encode_stroke_task(task: dict) -> dict:
-    """One stroke's encoding (on a worker or here); never raises for its own errors:
+    """One stroke's encoding on a worker; never raises for its own errors:
     ``{"id", "status", "error", "cost", "dask_worker"}``."""
     result = {"id": task["id"], "status": "ok", "error": "", "cost": None, "dask_worker": dask_worker_address()}
     try:
-        result["cost"] = _encode(task)
+        result["cost"] = run_stroke_job(task)
     except KeyboardInterrupt:
         result.update(status="crashed", error="interrupted (KeyboardInterrupt)")
     except BaseException as e:  # noqa: BLE001 - the stroke's error, reported with its glyph by the caller
@@ -36,49 +30,18 @@ def encode_stroke_task(task: dict) -> dict:
     return result
 
 
-def _encode(task: dict):
-    demos = Demos(task["positions"], math.nan, task["source"], tuple(task["indices"]))
-    return encode_stroke(demos, EncodeSettings(**task["settings"]))
-
-
-def _in_process(task: dict) -> dict:
-    try:
-        return {"status": "ok", "cost": _encode(task)}
-    except UserError as e:
-        return {"status": "error", "error": exception_line(e)}
-
-
-def stroke_tasks(prepared: dict, settings: EncodeSettings) -> list[dict]:
-    """The tasks of ``prepared`` (char -> (strokes' :class:`Demos` in glyph units, meta), from
-    :func:`~cewrite_drake.learning.glyphs.glyph_demos`), the longest strokes first (the last
-    tasks to start are the short ones: the workers finish together)."""
-    tasks = [{"id": f"{glyph_file_stem(c)}-{k}", "char": c, "stroke": k, "positions": d.positions, "source": d.source,
-              "indices": list(d.indices), "settings": asdict(settings), "samples": d.n_samples}
-             for c, (demos, _) in prepared.items() for k, d in enumerate(demos)]
-    return sorted(tasks, key=lambda t: -t["samples"])
-
-
-def encode_glyphs(prepared: dict, settings: EncodeSettings, *, sources: dict | None = None, workers: int = 1,
-                  progress: bool = False) -> dict[str, Glyph]:
-    """The glyphs of ``prepared`` (char -> (demos, meta), :func:`stroke_tasks`), by character.
-
-    ``workers`` > 1 and more than one stroke: on an embedded cluster of ``min(workers, strokes)``
-    processes; else in this process. ``sources``: char -> source text for the glyphs' meta.
-    Raises :class:`UserError` naming the glyph and stroke whose encoding failed.
-    """
-    tasks = stroke_tasks(prepared, settings)
-    n = min(workers, len(tasks))
-    if n > 1:
-        results = map_tasks(encode_stroke_task, tasks, workers=n, progress=progress, desc="glyph strokes")
-    else:
-        results = {t["id"]: _in_process(t) for t in tqdm(tasks, desc="glyph strokes", disable=not progress,
-                                                                leave=False)}
-    for task in tasks:
-        result = results[task["id"]]
+def encode_glyphs_parallel(prepared: dict, settings: EncodeSettings, *, sources: dict | None = None,
+                           workers: int = 2, progress: bool = False) -> dict[str, Glyph]:
+    """The glyphs of ``prepared`` (char -> (demos, meta), :func:`~cewrite_drake.learning.glyphs.glyph_demos`),
+    their strokes encoded on ``min(workers, strokes)`` worker processes (1: in this process).
+    Raises :class:`UserError` naming the glyph and stroke whose encoding failed."""
+    jobs = stroke_jobs(prepared, settings)
+    n = min(workers, len(jobs))
+    if n <= 1:
+        return encode_glyphs(prepared, settings, sources=sources, progress=progress)
+    results = map_tasks(encode_stroke_task, jobs, workers=n, progress=progress, desc="glyph strokes")
+    for job in jobs:
+        result = results[job["id"]]
         if result["status"] != "ok":
-            raise UserError(f"glyph {char_label(task['char'])} stroke {task['stroke']}: {result['error']}")
-    glyphs = {}
-    for c, (demos, meta) in prepared.items():
-        costs = [results[f"{glyph_file_stem(c)}-{k}"]["cost"] for k in range(len(demos))]
-        glyphs[c] = assemble_glyph(c, costs, source=(sources or {}).get(c, ""), settings=settings, meta=meta)
-    return glyphs
+            raise UserError(f"glyph {char_label(job['char'])} stroke {job['stroke']}: {result['error']}")
+    return glyphs_of(prepared, {j["id"]: results[j["id"]]["cost"] for j in jobs}, settings, sources)

@@ -23,11 +23,9 @@ import os
 import socket
 import tempfile
 import time
-import traceback
 from dataclasses import asdict
 from pathlib import Path
 
-from distributed import get_worker
 from pydrake.common.yaml import yaml_dump_typed, yaml_load, yaml_load_typed
 
 from ..artifacts import CostModel
@@ -45,6 +43,7 @@ from ..simulation.robots import DRIVERS, driver_for, driver_named
 from ..simulation.runner import check_bounds, run
 from ..simulation.scenario import Recording, load_scenario, scenario_path
 from . import peers as peer_models
+from .cluster import dask_worker_address, exception_line
 from .results import metric_columns
 from .spec import DEFAULT_MAX_TASKS, SweepSpec, canonical, draw, grid_lists, grid_points, grid_size, task_id
 
@@ -547,18 +546,6 @@ def execute(task: dict) -> dict:
 MAX_METRICS_DEPTH, MAX_METRICS_CHARS = 32, 10_000_000
 
 
-def exception_line(e: BaseException) -> str:
-    """One line for an exception of a task: ``sys.exit(code)``, a :class:`UserError`'s message, or
-    the type, the first line and where it was raised."""
-    if isinstance(e, SystemExit):
-        return f"the task called sys.exit({e.code!r})"
-    if isinstance(e, UserError):
-        return _first_line(e)
-    tb = traceback.extract_tb(e.__traceback__)
-    where = f" (at {Path(tb[-1].filename).name}:{tb[-1].lineno})" if tb else ""
-    return f"{type(e).__name__}: {_first_line(e)}{where}"
-
-
 def _depth(value) -> int:
     """How deep ``value``'s dicts and lists nest (iteratively: a 5000-deep dict is no recursion)."""
     deepest, stack = 0, [(value, 1)]
@@ -593,10 +580,3 @@ def checked_metrics(task: dict, metrics) -> dict:
         raise UserError(f"the task's metrics: {e}") from None
     return json.loads(text)
 
-
-def dask_worker_address() -> str:
-    """The Dask address of the worker running this (the engine recycles workers by it), or ""."""
-    try:
-        return get_worker().address
-    except ValueError:  # not on a Dask worker (called directly)
-        return ""
