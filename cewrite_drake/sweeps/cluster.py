@@ -111,9 +111,13 @@ def probe_scheduler(address: str, timeout_s: float) -> None:
 
 @contextlib.contextmanager
 def dask_client(*, workers: int | None, address: str | None, connect_timeout_s: float, fork: bool = False):
-    """``(client, cluster)``: connected to ``address`` (cluster None), or to a new embedded ``LocalCluster``
-    (``fork``: its worker processes forked from this one, with its modules already imported, instead
-    of spawned: 0.5 s instead of 2.8 s to start two here, at a load of 5)."""
+    """``(client, cluster)``: connected to ``address`` (cluster None), or to a new embedded ``LocalCluster``.
+
+    ``fork``: its worker processes are forked from this one, with its modules already imported,
+    instead of spawned (0.5 s instead of 2.8 s to start two here, at a load of 5), and without
+    Dask's statistical profiler (a thread that samples the task's stack every 10 ms: encoding
+    strokes took 25-35 % more CPU time on a worker with it than in a plain process, without it
+    the same; 4 strokes, 2 runs each way)."""
     if address:
         probe_scheduler(address, connect_timeout_s)
         try:
@@ -131,7 +135,8 @@ def dask_client(*, workers: int | None, address: str | None, connect_timeout_s: 
             client.close()
         return
     n = workers or os.cpu_count() or 1
-    config = {**local_config(), **({"distributed.worker.multiprocessing-method": "fork"} if fork else {})}
+    forked = {"distributed.worker.multiprocessing-method": "fork", "distributed.worker.profile.enabled": False}
+    config = {**local_config(), **(forked if fork else {})}
     with dask.config.set(config):
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
                                # (its HTTP server too: on 127.0.0.1, any free port)
