@@ -108,6 +108,8 @@ def _steps() -> list[Step]:
              (150, "the probe tests of issue 21, two of them with a process or a cluster")),
         Step("sweep_bench", (py + ["benchmarks/bench_sweep.py", "--out", "{reports}"],), ("sweep_bench.json",),
              (40, "three sweeps of 5-9 s (sweep_bench.json) and their clusters' start")),
+        Step("glyphs_bench", (py + ["benchmarks/bench_glyphs.py", "--out", "{reports}"],), ("glyphs_bench.json",),
+             (250, "four cewrite glyphs runs of 52-77 s at a load of 8-9 (glyphs_bench.json)")),
         Step("allegro", (cw + ["encode", "--shape", "heee", "--precision", "local-diagonal", "--quiet", "--out", "{runs}/e.npz"],
                          cw + ["decode", "--cost", "{runs}/e.npz", "--quiet", "--out", "{runs}/e_allegro.npz"],
                          py + ["benchmarks/bench_decode.py", "--cost", "{runs}/e.npz", "> {reports}/allegro_decode.json"],

@@ -113,11 +113,10 @@ def probe_scheduler(address: str, timeout_s: float) -> None:
 def dask_client(*, workers: int | None, address: str | None, connect_timeout_s: float, fork: bool = False):
     """``(client, cluster)``: connected to ``address`` (cluster None), or to a new embedded ``LocalCluster``.
 
-    ``fork``: its worker processes are forked from this one, with its modules already imported,
-    instead of spawned (0.5 s instead of 2.8 s to start two here, at a load of 5), and without
-    Dask's statistical profiler (a thread that samples the task's stack every 10 ms: encoding
-    strokes took 25-35 % more CPU time on a worker with it than in a plain process, without it
-    the same; 4 strokes, 2 runs each way)."""
+    ``fork``: its worker processes are forked from this one, with its modules already imported
+    (spawned ones start a new interpreter and import them again: seconds), and run without Dask's
+    statistical profiler (a thread that samples the task's stack every 10 ms, taking the GIL: an
+    encoding took more CPU time on a worker with it than in a plain process)."""
     if address:
         probe_scheduler(address, connect_timeout_s)
         try:
