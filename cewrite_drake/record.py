@@ -46,8 +46,9 @@ HOST = "127.0.0.1"
 MAX_STROKES, MAX_DEMOS = 20, 100
 #: The least demonstrations (every stroke needs two: the multi-stroke CSV's rule).
 MIN_DEMOS = 2
-#: The least points of one stroke.
-MIN_POINTS = 2
+#: The least points of one stroke: the demo reader's least samples of a demonstration
+#: (``learning.data.MIN_SAMPLES``; a test keeps the two equal), so that every file saved here loads.
+MIN_POINTS = 10
 #: The most points of one drawing, and the largest request body [bytes] the server reads.
 MAX_POINTS, MAX_BODY_BYTES = 500_000, 32 * 2**20
 #: The largest coordinate (and canvas side) accepted [CSS px].

@@ -69,7 +69,7 @@ def settings(tmp_path, glyph="t", strokes=2, demos=2, name="t.csv", force=False)
     return check_settings(glyph, strokes, demos, tmp_path / name, force=force)
 
 
-def drawing(n_demos=2, n_strokes=2, n_points=5, glyph="t", height=300.0, shift=0.0):
+def drawing(n_demos=2, n_strokes=2, n_points=12, glyph="t", height=300.0, shift=0.0):
     """A valid page drawing: stroke (d, s) is a line from (10 d + s + shift, 20) going right and down."""
     demos = [[[[10.0 * d + s + shift + 3.5 * i, 20.0 + 2.25 * i + 40 * s] for i in range(n_points)]
               for s in range(n_strokes)] for d in range(n_demos)]
@@ -107,7 +107,7 @@ def _bad(change):
     (_bad(lambda b: b["demos"].pop()), "has 1 demonstrations, --demos asks for 2"),
     (_bad(lambda b: b["demos"][1].pop()), "demonstration 1 has 1 strokes, --strokes asks for 2"),
     (_bad(lambda b: b["demos"][0][1].__setitem__(slice(1, None), [])), "demonstration 0, stroke 1 has 1 points"),
-    (_bad(lambda b: b["demos"][1][0].__setitem__(slice(None), [[5, 5]] * 4)), "stroke 0 does not move"),
+    (_bad(lambda b: b["demos"][1][0].__setitem__(slice(None), [[5, 5]] * 12)), "stroke 0 does not move"),
     (_bad(lambda b: b["demos"][0][0].__setitem__(2, [1, "2"])), "point 2, y is not a number"),
     (_bad(lambda b: b["demos"][0][0].__setitem__(2, [True, 2])), "point 2, x is not a number"),
     (_bad(lambda b: b["demos"][0][0].__setitem__(2, [1, 2, 3])), "point 2 is not a pair"),
@@ -134,11 +134,11 @@ def test_a_drawing_of_too_many_points_is_refused(tmp_path, monkeypatch):
     assert MAX_POINTS >= 100_000  # an hour of drawing at 30 points a second (what is shipped)
     monkeypatch.setattr(record, "MAX_POINTS", 1000)  # the same check, on a small drawing
     st = settings(tmp_path, demos=2, strokes=1)
-    body = {"glyph": "t", "height": 100, "demos": [[[[i % 7, 1] for i in range(999)]], [[[0, 0], [1, 1]]]]}
+    body = {"glyph": "t", "height": 100, "demos": [[[[i % 7, 1] for i in range(989)]], [[[i, 0] for i in range(12)]]]}
     with pytest.raises(UserError, match="more than 1000 points"):
         parse_drawing(json.dumps(body), st)
     body["demos"][0][0].pop()
-    assert len(parse_drawing(json.dumps(body), st)[0][0]) == 998
+    assert len(parse_drawing(json.dumps(body), st)[0][0]) == 988
 
 
 def test_an_atomic_write_that_may_not_replace_refuses_a_file_that_appears_meanwhile(tmp_path):
@@ -257,7 +257,7 @@ def test_a_save_writes_the_file_once_and_a_second_save_is_refused(tmp_path):
         assert snapshot(tmp_path) == before == {}  # nothing written by a refused save
         assert not rec.wait(timeout_s=0.05)
         status, reply = _request(save, drawing())
-        assert status == 200 and reply == {"saved": str(st.out), "points": 20}
+        assert status == 200 and reply == {"saved": str(st.out), "points": 2 * 2 * 12}
         first = st.out.read_bytes()
         assert rec.wait(timeout_s=1)
         status, reply = _request(save, drawing(shift=100))
@@ -328,7 +328,7 @@ def test_closing_finishes_a_save_under_way_and_does_not_wait_for_idle_connection
     assert time.monotonic() - t0 < 5.0  # not the idle connection's 10 s
     poster.join()
     idle.close()
-    assert answers[0][0] == 200 and done.points == 20
+    assert answers[0][0] == 200 and done.points == 2 * 2 * 12
     assert st.out.read_text() == csv_text(parse_drawing(json.dumps(drawing()), st))
 
 
@@ -408,7 +408,7 @@ def test_the_command_prints_the_url_and_exits_0_after_a_save(tmp_path):
     assert url.startswith("http://127.0.0.1:")
     assert _request(url + "save", drawing())[0] == 200
     code, stdout, stderr = _finish(proc)
-    assert code == 0 and stderr == "" and f"wrote {out} (2 demonstrations x 2 strokes, 20 points)" in stdout
+    assert code == 0 and stderr == "" and f"wrote {out} (2 demonstrations x 2 strokes, 48 points)" in stdout
     read_contract(out)
 
 
@@ -674,3 +674,25 @@ def test_a_refused_save_keeps_the_drawing_on_the_page_to_save_again(session):
     saved = read_contract(s.out)
     assert_within_1px(saved[(0, 0)], a)
     assert_within_1px(saved[(1, 0)], b)
+
+
+def test_a_saved_stroke_has_as_many_points_as_the_reader_needs():
+    """Every file the recorder accepts is one the demo reader loads: the same least samples."""
+    from cewrite_drake.learning.data import MIN_SAMPLES
+    from cewrite_drake.record import MIN_POINTS
+
+    assert MIN_POINTS == MIN_SAMPLES
+
+
+def test_a_saved_file_loads_as_the_glyph_s_strokes(tmp_path):
+    """The recorder's CSV and the glyph reader agree: the strokes and points come back as saved."""
+    import numpy as np
+
+    from cewrite_drake.learning.data import load_strokes
+
+    st = settings(tmp_path, demos=3, strokes=2)
+    demos = parse_drawing(json.dumps(drawing(n_demos=3, n_strokes=2)), st)
+    glyph = load_strokes(save_drawing(demos, st))
+    assert len(glyph.strokes) == 2
+    for k, stroke in enumerate(glyph.strokes):
+        np.testing.assert_allclose(stroke.positions, np.array([demo[k] for demo in demos]), atol=1e-3)
