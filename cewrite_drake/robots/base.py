@@ -51,6 +51,8 @@ class LetterPlan:
         plane: the writing plane (paper surface) in W.
         letter_height_m: the letter's height on the paper [m].
         source: a short description of the letter (and of its weights).
+        pen_up: the planned pen-up intervals ``((t0, t1), ...)`` [s] inside [t[0], t[-1]]: from a
+            lift to the start of the next stroke (a text's transits); () for a single stroke.
     """
 
     t: np.ndarray
@@ -60,6 +62,22 @@ class LetterPlan:
     plane: WritingPlane
     letter_height_m: float
     source: str
+    pen_up: tuple = ()
+
+    def pen_down(self, t) -> np.ndarray:
+        """(N,) bool: the times ``t`` (N,) [s] at which the plan writes: inside [t_start, t_end]
+        and in no planned pen-up interval (a transit starts with its lift and ends with the next
+        stroke's first sample, which writes)."""
+        t = np.asarray(t, dtype=float)
+        mask = (t >= self.t_start) & (t <= self.t_end)
+        for t0, t1 in self.pen_up:
+            mask &= ~((t > t0) & (t < t1))
+        return mask
+
+    def strokes(self) -> list[tuple[float, float]]:
+        """The pen-down intervals ``[(t0, t1), ...]`` [s] between the pen-up ones, in order."""
+        edges = [self.t_start] + [v for interval in self.pen_up for v in interval] + [self.t_end]
+        return [(float(edges[i]), float(edges[i + 1])) for i in range(0, len(edges), 2)]
 
     @property
     def t_start(self) -> float:

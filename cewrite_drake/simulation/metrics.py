@@ -165,6 +165,14 @@ def contour_metrics(ink, reference, tolerance_m: float) -> dict:
     tracking is). Reference to ink: the reference resampled uniformly in arc length
     (:data:`ARC_SAMPLES_PER_TOLERANCE` points per tolerance, within the bounds), each point's
     distance to the ink polyline (a pen that stands still is a point)."""
+    a, b, _ = _contour_distances(ink, reference, tolerance_m)
+    rms_a, rms_b = float(np.sqrt(np.mean(a**2))), float(np.sqrt(np.mean(b**2)))
+    return _contour_summary(rms_a, rms_b, float(np.mean(b <= tolerance_m)), tolerance_m)
+
+
+def _contour_distances(ink, reference, tolerance_m: float):
+    """``(a (N,), b (n,), length)``: the ink's distances to the reference, the reference's
+    (resampled in arc length) to the ink [m], and the reference's length [m] (see :func:`contour_metrics`)."""
     ink = np.asarray(ink, dtype=float)
     reference = np.asarray(reference, dtype=float)
     ink_curve = ink if len(ink) > 1 else np.repeat(ink, 2, axis=0)
@@ -173,14 +181,53 @@ def contour_metrics(ink, reference, tolerance_m: float) -> dict:
     length = polyline_length(ref_curve)
     n = int(np.clip(np.ceil(ARC_SAMPLES_PER_TOLERANCE * length / tolerance_m), ARC_SAMPLES_MIN, ARC_SAMPLES_MAX))
     b = distance_to_curve(resample_by_arc_length(ref_curve, n), ink_curve)
-    rms_a, rms_b = float(np.sqrt(np.mean(a**2))), float(np.sqrt(np.mean(b**2)))
+    return a, b, length
+
+
+def _contour_summary(rms_a: float, rms_b: float, coverage: float, tolerance_m: float) -> dict:
     return {
         "contour_rmse_mm": float(np.sqrt(0.5 * (rms_a**2 + rms_b**2))) * 1e3,
         "contour_ink_to_reference_rmse_mm": rms_a * 1e3,
         "contour_reference_to_ink_rmse_mm": rms_b * 1e3,
-        "coverage": float(np.mean(b <= tolerance_m)),
+        "coverage": float(coverage),
         "coverage_tolerance_mm": float(tolerance_m) * 1e3,
     }
+
+
+def strokes_contour_metrics(pairs, tolerance_m: float) -> dict:
+    """:func:`contour_metrics` of several strokes together: ``pairs`` a list of (ink (N_i, 2),
+    reference (M_i, 2)) [m], each stroke's ink against its own reference (a pen lifted between
+    strokes draws no line from one to the next). Ink to reference: the RMS over all ink samples;
+    reference to ink and coverage: over the strokes' references together, uniformly in arc length
+    (each stroke weighted by its length). One pair: :func:`contour_metrics` itself."""
+    pairs = list(pairs)
+    if len(pairs) == 1:
+        return contour_metrics(*pairs[0], tolerance_m)
+    parts = [_contour_distances(ink, ref, tolerance_m) for ink, ref in pairs]
+    a = np.concatenate([p[0] for p in parts])
+    lengths = np.array([p[2] for p in parts])
+    weights = lengths / lengths.sum() if lengths.sum() > 0 else np.full(len(parts), 1.0 / len(parts))
+    rms_b = float(np.sqrt(sum(w * np.mean(p[1] ** 2) for w, p in zip(weights, parts))))
+    coverage = float(sum(w * np.mean(p[1] <= tolerance_m) for w, p in zip(weights, parts)))
+    return _contour_summary(float(np.sqrt(np.mean(a**2))), rms_b, coverage, tolerance_m)
+
+
+def stroke_pairs(letter: LetterPlan, t, pen_tip, t_reached: float, spans=None) -> list:
+    """``[(ink (N, 2), reference (M, 2)), ...]`` in the plane [m]: for each pen-down interval of
+    ``letter`` (or each of ``spans``, ``[(t0, t1), ...]`` [s]) that began by ``t_reached`` [s]
+    and has log samples, the pen tip ``pen_tip`` (N, 3) at the log times ``t`` inside it and the
+    reference from its start to its end or ``t_reached``."""
+    t = np.asarray(t, dtype=float)
+    out = []
+    for t0, t1 in (letter.strokes() if spans is None else spans):
+        sel = (t >= t0) & (t <= t1)
+        if t0 > t_reached or not sel.any():
+            continue
+        end = min(t1, t_reached)
+        keep = (letter.t >= t0) & (letter.t < end)
+        ref = np.concatenate([letter.reference[keep], reference_at(letter, [end])])
+        out.append((in_plane(letter, np.asarray(pen_tip)[sel]), in_plane(letter, ref)))
+    return out
 
 
 def reference_reached(letter: LetterPlan, t_reached: float) -> np.ndarray:
@@ -247,7 +294,10 @@ def shared_metrics(trace: dict, letter: LetterPlan, pushes, *, lower, upper, sim
         }
         window.update(deviation_along_push(t, e_vec, push_xy, t0, t1, letter.plane.axes))
         windows.append(window)
-    if w.any():
+    if w.any() and letter.pen_up:  # a text: each stroke against its own reference
+        contour = strokes_contour_metrics(stroke_pairs(letter, t, trace["pen_tip"], float(sim_seconds)),
+                                          coverage_tolerance_m)
+    elif w.any():
         contour = contour_metrics(in_plane(letter, trace["pen_tip"][w]),
                                   in_plane(letter, reference_reached(letter, float(sim_seconds))), coverage_tolerance_m)
     else:  # stopped before the writing began: undefined by definition

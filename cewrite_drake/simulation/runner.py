@@ -260,8 +260,10 @@ def shared_monitors(scenario: WritingScenario, built: WritingDiagram, plan) -> l
       velocity limits (an unstable controller shows here before the joints reach a limit);
     * ``pen_depth``: the pen tip not deeper than ``checks.max_depth_m`` below the paper;
     * ``pen_lift``: the tip not higher than ``checks.lift_height_m`` above the paper for more
-      than ``checks.max_lift_s`` (the pen is meant to touch the paper the whole run: it starts on
-      it, writes in one stroke and stays at the end point).
+      than ``checks.max_lift_s`` outside the plan's pen-up intervals (a letter's pen is meant to
+      touch the paper the whole run: it starts on it, writes in one stroke and stays at the end
+      point; a text's lifts between its strokes are planned, and the pen must be down again by
+      the next stroke's start).
     """
     checks = scenario.checks
     plant, model = built.plant, built.ports.model
@@ -284,9 +286,11 @@ def shared_monitors(scenario: WritingScenario, built: WritingDiagram, plan) -> l
             return None
         return f"the pen tip is {-1000 * h:.1f} mm below the paper (limit {1000 * checks.max_depth_m:g} mm)"
 
+    pen_up = plan.letter.pen_up
+
     def lift(t, p_WP):
         h = height(p_WP)
-        if h < checks.lift_height_m:
+        if h < checks.lift_height_m or any(t0 <= t <= t1 for t0, t1 in pen_up):
             return None
         return f"the pen left the paper for more than {checks.max_lift_s:g} s (tip {1000 * h:.1f} mm above it)"
 
@@ -434,5 +438,5 @@ def collect_trace(built: WritingDiagram, context, plan) -> dict:
     letter = plan.letter
     t = trace["time"]
     trace["reference"] = reference_at(letter, t)
-    trace["writing"] = (t >= letter.t_start) & (t <= letter.t_end)
+    trace["writing"] = letter.pen_down(t)
     return trace

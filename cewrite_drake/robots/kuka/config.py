@@ -65,6 +65,59 @@ class KukaSensors:
             )
 
 
+@dataclass
+class KukaPenUp:
+    """The pen-up phase of a text (a plan with several strokes; a single letter never lifts).
+
+    Between two strokes the pen lifts to ``lift_height_m`` (z under position control, the force
+    regulator's integral frozen and applied as the feedforward of the model's gravity error it
+    learned), travels to the next stroke's start, lowers to ``guard_height_m`` and descends at
+    ``descent_speed_m_per_s`` until the wrist sensor reads ``touch_force_N``; the force regulator
+    then takes over, its set point ramped from the touch force to ``robot.pen_force_N`` at
+    ``force_ramp_N_per_s``, and the stroke starts ``settle_s`` after the planned touch-down.
+
+    Attributes:
+        writing_speed_m_per_s: mean pen speed along a stroke [m/s] (a stroke's duration is its
+            length over it).
+        lift_height_m: the pen tip's height above the paper during a transit [m].
+        transit_speed_m_per_s: peak speed of the travel between strokes [m/s] (min-jerk).
+        lift_s: duration of the lift and of the lowering [s] each.
+        guard_height_m: height above the paper where the guarded descent starts [m].
+        descent_speed_m_per_s: speed of the guarded descent [m/s].
+        settle_s: time from the planned touch-down to the next stroke's start [s].
+        touch_force_N: normal force on the wrist sensor that counts as touching the paper [N].
+        force_ramp_N_per_s: rate of the force set point's ramp after a touch-down [N/s].
+        k_z_per_s2, d_z_per_s: the pen's height control in the air, in acceleration units
+            (a_z = zddot_ref + k (z_ref - z) + d (zdot_ref - zdot)) [1/s^2, 1/s].
+    """
+
+    writing_speed_m_per_s: float = 0.02
+    lift_height_m: float = 0.005
+    transit_speed_m_per_s: float = 0.1
+    lift_s: float = 0.15
+    guard_height_m: float = 0.001
+    descent_speed_m_per_s: float = 0.005
+    settle_s: float = 0.2
+    touch_force_N: float = 0.5
+    force_ramp_N_per_s: float = 10.0
+    k_z_per_s2: float = 400.0
+    d_z_per_s: float = 40.0
+
+    def validate(self, where: str, pen_force_N: float) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise UserError(f"{where}.{f.name} must be a finite positive number, got {value}")
+        if self.guard_height_m >= self.lift_height_m:
+            raise UserError(f"{where}.guard_height_m ({self.guard_height_m:g} m) must be below lift_height_m "
+                            f"({self.lift_height_m:g} m)")
+        if self.lift_height_m > 0.1:
+            raise UserError(f"{where}.lift_height_m = {self.lift_height_m:g} m is absurd for a pen lift (at most 0.1 m)")
+        if pen_force_N > 0 and self.touch_force_N >= pen_force_N:
+            raise UserError(f"{where}.touch_force_N ({self.touch_force_N:g} N) must be below robot.pen_force_N "
+                            f"({pen_force_N:g} N): the touch is detected before the pen presses")
+
+
 #: The arm's joints.
 NUM_JOINTS = 7
 #: Largest relative inertia error a plant may draw (a factor 1 - e must stay a mass).
@@ -190,6 +243,7 @@ class KukaRobot:
             ``lcm`` (the driver's ``lcmt_iiwa_status`` / ``lcmt_iiwa_command`` messages on
             ``lcm_bus``, to ``cewrite station`` or a real iiwa behind ``drake-iiwa-driver``).
         lcm_bus: the name of the scenario's ``lcm_buses`` entry the messages travel on.
+        pen_up: the pen-up phase between the strokes of a text (:class:`KukaPenUp`; ``cewrite write``).
     """
 
     weights_from: LetterSource = field(default_factory=LetterSource)
@@ -218,6 +272,7 @@ class KukaRobot:
     force_sensor: str = "wrist"
     interface: str = "in_process"
     lcm_bus: str = "default"
+    pen_up: KukaPenUp = field(default_factory=KukaPenUp)
 
     def validate(self, where: str = "robot") -> None:
         """Raise :class:`UserError` naming the first bad value."""
@@ -265,6 +320,7 @@ class KukaRobot:
         if not -0.5 <= self.model_mass_error <= 1.0:
             raise UserError(f"{where}.model_mass_error must be in [-0.5, 1], got {self.model_mass_error:g}")
         self.sensors.validate(f"{where}.sensors", self.controller_period)
+        self.pen_up.validate(f"{where}.pen_up", self.pen_force_N)
         check_interface(self, where)
 
     def resolved(self, base_dir) -> "KukaRobot":

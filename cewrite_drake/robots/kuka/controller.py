@@ -3,7 +3,8 @@ force/torque sensor) gives, and commands the joint torque beyond gravity.
 
 :func:`make_controller` builds the Diagram (named ``controller``):
 
-* ``reference``: Drake's ``TrajectorySource`` of x_ref, xdot_ref, xddot_ref, K_t, D_t (the plan);
+* ``reference``: Drake's ``TrajectorySource`` of x_ref, xdot_ref, xddot_ref, K_t, D_t, the pen's
+  height reference (z, zdot, zddot) and its phase (the plan; a letter: on the paper, phase 1);
 * ``state_estimator``: what the impedance acts on, from the status ports:
   ``perfect`` and ``finite_difference`` take ``iiwa.position_measured`` and the driver's
   ``iiwa.velocity_estimated`` as they are (the station makes them ideal for ``perfect``);
@@ -48,11 +49,21 @@ TORQUE_INPUT = "iiwa.torque_external"
 COMMAND_OUTPUT = "iiwa.torque"
 
 
+#: The reference's rows: x_ref, xdot_ref, xddot_ref, K, D, z_ref (height, rate, acceleration), pen_phase.
+REFERENCE_SIZES = (2, 2, 2, 4, 4, 3, 1)
+
+
 def reference_trajectory(plan: WritingPlan) -> PiecewisePolynomial:
     """x_ref (2) [m], xdot_ref (2) [m/s], xddot_ref (2) [m/s^2], K (4), D (4) (row-major 2x2,
-    N/m and N s/m) stacked (14 rows), linear between the plan's samples and held outside them."""
+    N/m and N s/m), z_ref (3) the pen's height reference [m, m/s, m/s^2] and the pen phase (1)
+    stacked (18 rows), linear between the plan's samples and held outside them. A plan without
+    a pen-up phase: the height of its surface, phase 1 throughout."""
     T = len(plan.t)
-    rows = np.hstack([plan.p_ref, plan.v_ref, plan.a_ref, plan.gains.K.reshape(T, 4), plan.gains.D.reshape(T, 4)])
+    if plan.phase is None:
+        height = np.column_stack([np.full(T, plan.surface_z), np.zeros(T), np.zeros(T), np.ones(T)])
+    else:
+        height = np.column_stack([plan.z_ref, plan.zdot_ref, plan.zddot_ref, plan.phase])
+    rows = np.hstack([plan.p_ref, plan.v_ref, plan.a_ref, plan.gains.K.reshape(T, 4), plan.gains.D.reshape(T, 4), height])
     return PiecewisePolynomial.FirstOrderHold(plan.t, rows.T)
 
 
@@ -71,12 +82,14 @@ def make_controller(plan: WritingPlan, section: KukaRobot, *, delay_step_s: floa
     arm = make_controller_plant()
     q_start = start_posture(arm, plan.p_ref[0])
     builder = DiagramBuilder()
-    reference = add_trajectory_source(builder, "reference", reference_trajectory(plan), (2, 2, 2, 4, 4))
+    reference = add_trajectory_source(builder, "reference", reference_trajectory(plan), REFERENCE_SIZES)
+    pen_up = section.pen_up
     controller = builder.AddNamedSystem("impedance_controller", ImpedanceController(
         arm, period=period, pen_force=section.pen_force_N, q_nominal=q_start,
         force_kp=section.pen_force_kp, force_ki=section.pen_force_ki, force_i_max=section.pen_force_i_max_N,
-        model_context=model_context(arm, section.model_mass_error)))
-    for name, port in zip(("x_ref", "xdot_ref", "xddot_ref", "K", "D"), reference):
+        model_context=model_context(arm, section.model_mass_error), k_z_up=pen_up.k_z_per_s2,
+        d_z_up=pen_up.d_z_per_s, touch_force=pen_up.touch_force_N, force_ramp=pen_up.force_ramp_N_per_s))
+    for name, port in zip(("x_ref", "xdot_ref", "xddot_ref", "K", "D", "z_ref", "pen_phase"), reference, strict=True):
         builder.Connect(port, controller.GetInputPort(name))
     if section.force_sensor == "wrist":
         builder.ExportInput(controller.GetInputPort("f_W"), WRIST_INPUT)

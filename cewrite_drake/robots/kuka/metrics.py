@@ -34,7 +34,7 @@ def lqr_signals(plan: WritingPlan, section: KukaRobot, trace: dict):
     Qbar = tool_cost(interpolate_rows(t, plan.t, plan.Q), section.velocity_weight)
     t_fast = trace["impedance_force_fast_time"]
     u = trace["impedance_force_fast"]
-    w_fast = (t_fast >= plan.t[0]) & (t_fast <= plan.t[-1])
+    w_fast = plan.letter.pen_down(t_fast)
     return (trace["writing"], xbar, Qbar), (t_fast, w_fast, u)
 
 

@@ -56,6 +56,13 @@ class WritingPlan:
         scale: metres per demo unit of the letter.
         source: a short description of letter and weights.
         letter_height_m: the letter's height on the table [m].
+        z_ref, zdot_ref, zddot_ref: (T,) the pen tip's planned height in the world [m, m/s, m/s^2]
+            where the pen is up (the controller's height control reads it there only; the
+            surface's height on the strokes), or None: a single stroke, never lifted.
+        phase: (T,) the planned pen phase: 1 pen down (force regulator), 0 pen up (height
+            control), 0.5 the guarded descent (pen up until the wrist sensor feels the paper);
+            None: 1 throughout.
+        segments: the strokes and transits in time order (:class:`~.text.Segment`; () for a letter).
     """
 
     t: np.ndarray
@@ -72,6 +79,16 @@ class WritingPlan:
     source: str
     letter_height_m: float
     tool_mass: np.ndarray
+    z_ref: np.ndarray | None = None
+    zdot_ref: np.ndarray | None = None
+    zddot_ref: np.ndarray | None = None
+    phase: np.ndarray | None = None
+    segments: tuple = ()
+
+    @property
+    def pen_up_intervals(self) -> tuple:
+        """``((t0, t1), ...)`` [s]: each transit's span (see :attr:`LetterPlan.pen_up`)."""
+        return tuple((s.t0, s.t1) for s in self.segments if s.kind == "transit")
 
     def _index(self, t: float) -> int:
         return int(np.clip(np.searchsorted(self.t, t), 0, len(self.t) - 1))
@@ -102,7 +119,7 @@ class WritingPlan:
             # The paper's axes are the letter's (x right = world -y, y up = world +x), so that
             # in-plane coordinates read the letter upright.
             plane=WritingPlane(np.array([TABLE_XY[0], TABLE_XY[1], self.surface_z]), np.vstack([R_WL, np.zeros(2)])),
-            letter_height_m=self.letter_height_m, source=self.source,
+            letter_height_m=self.letter_height_m, source=self.source, pen_up=self.pen_up_intervals,
         )
 
 

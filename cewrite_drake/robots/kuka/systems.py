@@ -82,6 +82,21 @@ class ImpedanceController(LeafSystem):
     integral I [N] is discrete state in the Context. With ``k_pf = k_if = 0`` it is the plain
     feedforward.
 
+    The pen-up phase (a text's transits; the plan's ``pen_phase`` input: 1 pen down, 0 pen up, 0.5
+    the guarded descent): the controller's pen mode (discrete state, 1 down, 0 up) goes up when
+    the phase falls below 0.25 and down when it rises above 0.75 or, during the descent, when the
+    measured normal force exceeds ``touch_force``. Pen up, z is under position control in
+    acceleration units and the integral is frozen and applied as the feedforward of the gravity
+    error it learned on the paper:
+
+        a_task_z = zddot_ref + k_z (z_ref - z) + d_zu (zdot_ref - v_z),   F_z = -I
+
+    At a touch-down the force set point f_set (discrete state, ``pen_force`` while writing)
+    starts at the measured force and ramps to ``pen_force`` at ``force_ramp`` N/s, so that the
+    regulator takes over from the touch without a jump (e_k = f_set - f_meas_k, f_cmd = f_set +
+    k_pf e_k + I_k). A plan that never lifts (phase 1 throughout) never leaves the down mode, and
+    f_set stays ``pen_force``: the regulator above, unchanged.
+
     The controller plant is the arm with its pen and no table (no contact), as Drake practice does;
     ``model_context`` (optional) is a context of it whose parameters (e.g. link masses with an
     error) the controller's model uses.
@@ -93,11 +108,14 @@ class ImpedanceController(LeafSystem):
     ``M^-1 J^T`` that Lambda needs: the filter evaluates no dynamics of its own.
 
     Input ports: ``iiwa.state`` (14) the state estimate [rad, rad/s], ``x_ref`` (2), ``xdot_ref`` (2),
-    ``xddot_ref`` (2), ``K`` (4), ``D`` (4), ``f_W`` (3) the wrist sensor's force on the pen [N].
+    ``xddot_ref`` (2), ``K`` (4), ``D`` (4), ``f_W`` (3) the wrist sensor's force on the pen [N],
+    ``z_ref`` (3) the pen tip's planned height, its rate and acceleration in W [m, m/s, m/s^2]
+    (read pen up only), ``pen_phase`` (1) the plan's phase.
     Output ports: ``iiwa.torque`` (7) [N m] the command beyond gravity, held between updates (discrete state);
     ``impedance_force`` (2) F_xy [N] of the same update (the LQR's input u);
     ``model_acceleration`` (7) a [rad/s^2] of the same update.
-    Discrete state: the torque (7) [N m], the force integral I (1) [N], F_xy (2) [N], a (7) [rad/s^2].
+    Discrete state: the torque (7) [N m], the force integral I (1) [N], F_xy (2) [N], a (7) [rad/s^2],
+    the pen mode (1), the force set point f_set (1) [N].
     Cache entry: the controller plant's Context at the measured state (allocated in this
     system's Context, so the system itself holds no mutable state).
     """
@@ -106,6 +124,7 @@ class ImpedanceController(LeafSystem):
         self, controller_plant, *, period: float, pen_force: float, q_nominal,
         k_rot: float = 400.0, d_rot: float = 40.0, d_z: float = 40.0, k_null: float = 10.0, d_null: float = 6.0,
         force_kp: float = 1.0, force_ki: float = 20.0, force_i_max: float = 1.0, model_context=None,
+        k_z_up: float = 400.0, d_z_up: float = 40.0, touch_force: float = 0.5, force_ramp: float = 10.0,
     ):
         super().__init__()
         self._plant = controller_plant
@@ -120,6 +139,7 @@ class ImpedanceController(LeafSystem):
         self._origin = np.zeros(3)
         self._gains = dict(k_rot=k_rot, d_rot=d_rot, d_z=d_z, k_null=k_null, d_null=d_null)
         self._force_gains = (float(force_kp), float(force_ki), float(force_i_max))
+        self._pen_up = (float(k_z_up), float(d_z_up), float(touch_force), float(force_ramp))
         self._state_port = self.DeclareVectorInputPort("iiwa.state", 2 * n)
         self._x_port = self.DeclareVectorInputPort("x_ref", 2)
         self._xdot_port = self.DeclareVectorInputPort("xdot_ref", 2)
@@ -127,6 +147,8 @@ class ImpedanceController(LeafSystem):
         self._K_port = self.DeclareVectorInputPort("K", 4)
         self._D_port = self.DeclareVectorInputPort("D", 4)
         self._f_port = self.DeclareVectorInputPort("f_W", 3)
+        self._z_port = self.DeclareVectorInputPort("z_ref", 3)
+        self._phase_port = self.DeclareVectorInputPort("pen_phase", 1)
         self._damping = joint_damping(controller_plant)
         context0 = controller_plant.CreateDefaultContext() if model_context is None else model_context
         # The controller plant's Context lives in this system's Context (a cache entry that
@@ -144,6 +166,8 @@ class ImpedanceController(LeafSystem):
         self._integral_state = self.DeclareDiscreteState(1)
         self._force_state = self.DeclareDiscreteState(2)
         self._accel_state = self.DeclareDiscreteState(n)
+        self._mode_state = self.DeclareDiscreteState(np.ones(1))
+        self._setpoint_state = self.DeclareDiscreteState(np.full(1, self._pen_force))
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self.UpdateTorque)
         # No zero-torque first step: the initial torque is the feedforward (no measurement yet).
         self.DeclareInitializationDiscreteUpdateEvent(self.InitializeTorque)
@@ -154,24 +178,43 @@ class ImpedanceController(LeafSystem):
     def _CalcPlantContext(self, context, value):
         self._plant.SetPositionsAndVelocities(value.get_mutable_value(), self._state_port.Eval(context))
 
-    def normal_force_command(self, f_meas: float, integral: float) -> tuple[float, float]:
+    def normal_force_command(self, f_meas: float, integral: float, f_set: float | None = None) -> tuple[float, float]:
         """One step of the PI force regulator: ``(f_cmd, integral')`` [N] (see the class doc).
 
         Args:
             f_meas: measured normal force of the table on the pen [N] (0: not touching).
             integral: the regulator's integral I_{k-1} [N].
+            f_set: the force set point [N] (None: ``pen_force``).
         """
         kp, ki, i_max = self._force_gains
-        e = self._pen_force - f_meas
+        f_set = self._pen_force if f_set is None else f_set
+        e = f_set - f_meas
         if f_meas > 0.0:
             integral = min(max(integral + ki * self._period * e, -i_max), i_max)
-        return self._pen_force + kp * e + integral, integral
+        return f_set + kp * e + integral, integral
+
+    def pen_mode_step(self, mode: float, phase: float, f_meas: float, f_set: float) -> tuple[float, float]:
+        """The pen mode and force set point of this tick: ``(mode', f_set')`` (see the class doc).
+
+        Args:
+            mode: the last tick's mode (1 down, 0 up); phase: the plan's pen phase now.
+            f_meas: the measured normal force [N]; f_set: the last tick's set point [N].
+        """
+        _, _, touch, ramp = self._pen_up
+        if phase < 0.25:
+            return 0.0, self._pen_force
+        if mode < 0.5:
+            if not (phase > 0.75 or f_meas > touch):
+                return 0.0, f_set
+            f_set = min(max(f_meas, 0.0), self._pen_force)  # the touch-down: the ramp starts at the force felt
+        return 1.0, min(f_set + ramp * self._period, self._pen_force) if f_set < self._pen_force else f_set
 
     def torque(self, x, x_ref, xdot_ref, xddot_ref, K, D, f_cmd: float, *, plant_context=None) -> np.ndarray:
         """The commanded torque (7,) [N m] (see the class doc); arguments as :meth:`command`."""
         return self.command(x, x_ref, xdot_ref, xddot_ref, K, D, f_cmd, plant_context=plant_context)[0]
 
-    def command(self, x, x_ref, xdot_ref, xddot_ref, K, D, f_cmd: float, *, f_W=None, plant_context=None):
+    def command(self, x, x_ref, xdot_ref, xddot_ref, K, D, f_cmd: float, *, f_W=None, plant_context=None,
+                z_ref=None):
         """``(tau (7,) [N m], F_xy (2,) [N], a (7,) [rad/s^2])``: the commanded torque, its impedance
         force F_xy = K_t e + D_t edot (the LQR's u) and the joint acceleration the model predicts
         under tau and the force ``f_W`` (see the class doc).
@@ -180,10 +223,13 @@ class ImpedanceController(LeafSystem):
             x: (14,) arm state q [rad], v [rad/s].
             x_ref, xdot_ref, xddot_ref: (2,) reference pen tip in the world xy plane [m, m/s, m/s^2].
             K, D: (4,) row-major 2x2 stiffness [N/m] and damping [N s/m].
-            f_cmd: the normal force to press the pen down with [N] (:meth:`normal_force_command`).
+            f_cmd: the normal force to press the pen down with [N] (:meth:`normal_force_command`);
+                pen up (``z_ref`` given) the frozen integral I, the gravity error's feedforward.
             f_W: (3,) the measured force of the environment on the pen [N] (None: zero), for a only.
             plant_context: a context of the controller plant whose positions and velocities are
                 already ``x`` (the system's cache entry), or None to make one here.
+            z_ref: pen up: (3,) the planned height, rate, acceleration [m, m/s, m/s^2] (z under
+                position control); None: pen down (z under the force regulator).
         """
         plant, g = self._plant, self._gains
         n = self._n
@@ -220,31 +266,47 @@ class ImpedanceController(LeafSystem):
         # Null-space posture as an acceleration a_null, projected dynamically consistently:
         # (I - J^T Lambda J M^-1) M a_null = M a_null - J^T Lambda J a_null.
         a_null = g["k_null"] * (self._q0 - q) - g["d_null"] * v
-        a_task = np.array([k_rot * ux - d_rot * V[0], k_rot * uy - d_rot * V[1], k_rot * uz - d_rot * V[2], axx, ayy, 0.0])
+        if z_ref is None:  # pen down: the force regulator
+            a_z, F_z = 0.0, -f_cmd - g["d_z"] * V[5]
+        else:  # pen up: the height under position control, the gravity error's feedforward
+            k_z, d_z = self._pen_up[:2]
+            z, zd, zdd = _floats(z_ref)
+            a_z, F_z = zdd + k_z * (z - X_WP.translation()[2]) + d_z * (zd - V[5]), -f_cmd
+        a_task = np.array([k_rot * ux - d_rot * V[0], k_rot * uy - d_rot * V[1], k_rot * uz - d_rot * V[2], axx, ayy, a_z])
         F = Lambda @ (a_task - Jdot_v - J @ a_null)
-        F += (0.0, 0.0, 0.0, F_x, F_y, -f_cmd - g["d_z"] * V[5])
+        F += (0.0, 0.0, 0.0, F_x, F_y, F_z)
         tau = J.T @ F + M @ a_null + plant.CalcBiasTerm(ctx) + self._damping * v
         if f_W is not None:
             F[3:] += f_W
         return tau, np.array([F_x, F_y]), Minv_Jt @ F + a_null
 
-    def _command_now(self, context, f_cmd: float, f_W):
+    def _command_now(self, context, f_cmd: float, f_W, pen_down: bool = True):
         return self.command(
             self._state_port.Eval(context), self._x_port.Eval(context), self._xdot_port.Eval(context),
             self._xddot_port.Eval(context), self._K_port.Eval(context), self._D_port.Eval(context), f_cmd,
             f_W=f_W, plant_context=self._plant_context_entry.Eval(context),
+            z_ref=None if pen_down else self._z_port.Eval(context),
         )
 
     def UpdateTorque(self, context, discrete_state):
-        """Periodic update: one PI step on the measured normal force, then the torque."""
+        """Periodic update: the pen mode, one PI step on the measured normal force (pen down), then the torque."""
         integral = context.get_discrete_state(self._integral_state).GetAtIndex(0)
         f_W = self._f_port.Eval(context)
-        f_cmd, integral = self.normal_force_command(float(f_W[2]), integral)
-        tau, F_xy, a = self._command_now(context, f_cmd, f_W)
+        f_meas = float(f_W[2])
+        mode, f_set = self.pen_mode_step(context.get_discrete_state(self._mode_state).GetAtIndex(0),
+                                         float(self._phase_port.Eval(context)[0]), f_meas,
+                                         context.get_discrete_state(self._setpoint_state).GetAtIndex(0))
+        if mode > 0.5:
+            f_cmd, integral = self.normal_force_command(f_meas, integral, f_set)
+        else:
+            f_cmd = integral
+        tau, F_xy, a = self._command_now(context, f_cmd, f_W, mode > 0.5)
         discrete_state.set_value(self._torque_state, tau)
         discrete_state.set_value(self._force_state, F_xy)
         discrete_state.set_value(self._accel_state, a)
         discrete_state.get_mutable_vector(self._integral_state).SetAtIndex(0, integral)
+        discrete_state.get_mutable_vector(self._mode_state).SetAtIndex(0, mode)
+        discrete_state.get_mutable_vector(self._setpoint_state).SetAtIndex(0, f_set)
         return EventStatus.Succeeded()
 
     def InitializeTorque(self, context, discrete_state):
