@@ -20,8 +20,11 @@ def trace_figure(trace: dict, letter: LetterPlan, metrics: dict, path) -> Path:
     ref = (letter.reference - origin) @ axes * 1e3
     pen = (trace["pen_tip"] - origin) @ axes * 1e3
     w = trace["writing"]
+    # A text's pen-up transits: gaps in both lines (no ink between the strokes).
+    ref[~letter.pen_down(letter.t)] = np.nan
     ax.plot(ref[:, 0], ref[:, 1], "r--", lw=1, label="reference")
-    ax.plot(pen[w, 0], pen[w, 1], "k", lw=1, label="pen tip")
+    ink = np.where(w[:, None], pen, np.nan)
+    ax.plot(ink[:, 0], ink[:, 1], "k", lw=1, label="pen tip")
     pushed = np.linalg.norm(trace["push"], axis=1) > 0
     if pushed.any():
         ax.plot(pen[pushed, 0], pen[pushed, 1], ".", color="tab:orange", ms=2, label="pushed")

@@ -96,7 +96,7 @@ def scenario_inputs(scenario: WritingScenario) -> list[str]:
 def simulate_to_folder(scenario: WritingScenario, out_dir, *, live: bool = False, end_time: float | None = None,
                        progress: bool = False, on_url=None, inputs=(), force: bool = False,
                        max_steps: int = DEFAULT_MAX_STEPS, station: bool = False, allow_network: bool = False,
-                       wait_s: float = DEFAULT_START_TIMEOUT_S) -> dict:
+                       wait_s: float = DEFAULT_START_TIMEOUT_S, plan=None, add_metrics=None) -> dict:
     """Plan, simulate (recorded, or ``live`` at real-time pace) and write ``scenario``'s outputs
     into ``out_dir`` (staged); returns the JSON-able metrics. ``live`` reports Meshcat's URL
     through ``on_url(text)`` (default: a line on stderr, so stdout stays the metrics).
@@ -109,13 +109,16 @@ def simulate_to_folder(scenario: WritingScenario, out_dir, *, live: bool = False
     (:func:`~.bus.run_controller`: no recording, its own signals and the bus's timing); with
     ``station`` the station runs alone at real-time pace (:func:`~.bus.serve_station`, ``cewrite
     station``), recorded as a run is. ``allow_network`` permits a bus that may leave the machine;
-    ``wait_s`` is how long either waits for the other."""
+    ``wait_s`` is how long either waits for the other.
+
+    ``plan``: the scenario's plan if already made (a text's, :mod:`.text`); ``add_metrics(result)
+    -> dict``: further metrics of the finished run, merged before anything is written."""
     check_bounds(scenario, max_steps=max_steps)
     over_bus = scenario.robot.interface == "lcm" and not station
     if station or over_bus:
         scenario.lcm_params(allow_network=allow_network)  # a refused bus: before any work
     with staged_output_dir(out_dir, inputs=[*inputs, *scenario_inputs(scenario)], force=force) as tmp:
-        plan = plan_scenario(scenario, progress=progress)
+        plan = plan_scenario(scenario, progress=progress) if plan is None else plan
         if over_bus:
             result = run_controller(scenario, plan, allow_network=allow_network, start_timeout_s=wait_s,
                                     end_time=end_time)
@@ -143,6 +146,8 @@ def simulate_to_folder(scenario: WritingScenario, out_dir, *, live: bool = False
                                    start_timeout_s=wait_s, end_time=end_time)
         else:
             result = run(scenario, plan=plan, meshcat=meshcat, end_time=end_time, on_built=start, max_steps=max_steps)
+        if add_metrics is not None:
+            result.metrics.update(add_metrics(result))
         html = None
         if record and meshcat is not None:
             meshcat.StopRecording()

@@ -23,7 +23,7 @@ from ..robots.kuka.bus import bus_spec as kuka_bus
 from ..robots.kuka import metrics as kuka_metrics
 from ..robots.kuka.config import KukaRobot
 from ..robots.kuka.controller import make_controller as make_kuka_controller
-from ..robots.kuka.design import plan_kuka
+from ..robots.kuka.design import plan_kuka, plan_kuka_text
 from ..robots.kuka.station import make_station as make_kuka_station
 from ..robots.kuka.wiring import writing_ports as kuka_ports
 
@@ -52,6 +52,8 @@ class RobotDriver:
             physical checks (:class:`~cewrite_drake.robots.base.Monitor`), with ``ports`` its
             :class:`~cewrite_drake.robots.base.RobotPorts` and ``checks`` the scenario's
             :class:`~.scenario.Checks`; the runner adds the shared ones.
+        plan_text: ``plan_text(section, layout, *, settle_s, text) -> plan`` of a laid-out text
+            (strokes and pen-up transits, ``cewrite write``), or None: the robot writes no texts.
     """
 
     name: str
@@ -65,11 +67,13 @@ class RobotDriver:
     bus: Callable
     decode: Callable | None = None
     monitors: Callable = no_monitors
+    plan_text: Callable | None = None
 
 
 DRIVERS = (
     RobotDriver("kuka", KukaRobot, plan_kuka, make_kuka_station, make_kuka_controller, kuka_ports,
-                kuka_metrics.kuka_metrics, kuka_metrics.window_metrics, kuka_bus, monitors=kuka_checks.kuka_monitors),
+                kuka_metrics.kuka_metrics, kuka_metrics.window_metrics, kuka_bus, monitors=kuka_checks.kuka_monitors,
+                plan_text=plan_kuka_text),
     RobotDriver("allegro", AllegroRobot, plan_allegro, make_allegro_station, make_allegro_controller, allegro_ports,
                 allegro_metrics.allegro_metrics, allegro_metrics.window_metrics, allegro_bus, decode=decode_allegro,
                 monitors=allegro_checks.allegro_monitors),

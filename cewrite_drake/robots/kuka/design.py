@@ -19,6 +19,7 @@ from ...learning.letters import LetterSource
 from .config import KukaRobot
 from .plan import SURFACE_Z, WritingPlan, load_costs, make_plan
 from .model import PEN_TIP_FRAME, START_PENETRATION, make_controller_plant, solve_pen_pose
+from .text import plan_text
 
 #: The apparent mass is computed at every this many letter samples and interpolated between
 #: (it changes over centimetres of the letter, not over samples).
@@ -69,3 +70,10 @@ def plan_kuka(section: KukaRobot, letter: LetterSource, *, seed: int, settle_s: 
     cost, weights = load_costs(section, letter, seed=seed, progress=progress)
     mass_of = apparent_mass_along if section.tool_model == "apparent_mass" else None
     return make_plan(section, cost, weights, settle_s=settle_s, writing_s=writing_s, mass_of=mass_of)
+
+
+def plan_kuka_text(section: KukaRobot, layout, *, settle_s: float, text: str = "") -> WritingPlan:
+    """The writing plan of a laid-out text (:func:`.text.plan_text`), each stroke's gains designed
+    on the scenario's tool model."""
+    mass_of = apparent_mass_along if section.tool_model == "apparent_mass" else None
+    return plan_text(section, layout, settle_s=settle_s, mass_of=mass_of, text=text)
