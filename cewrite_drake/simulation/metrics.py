@@ -70,6 +70,17 @@ SCHEMA = {
     "tool_model": "-: KUKA: the LQR's tool model (apparent_mass, point_mass)",
     "stiffness_range_N_per_m": "N/m: KUKA, Allegro physical: smallest and largest eigenvalue of the stiffness K_t over the plan",
     "stiffness_mean_N_per_m": "N/m: KUKA, Allegro physical: mean over the plan of trace(K_t) / 2",
+    # A text (cewrite write; KUKA): the writing time is the strokes' (pen down), the transits are the planned pen-up intervals
+    "text": "-: the text written",
+    "text_strokes": "list: per stroke in writing order: char, glyph_index, stroke_index, window [s], and its own contour_rmse_mm, contour_ink_to_reference_rmse_mm, contour_reference_to_ink_rmse_mm, coverage, coverage_tolerance_mm (the stroke's ink against its reference, as for a letter)",
+    "text_glyphs": "list: per glyph: char, glyph_index, line, the two-sided contour and coverage of its strokes together (each stroke's ink against its own reference; reference to ink and coverage weighted by the strokes' lengths), ink_box_mm and reference_box_mm [x_min, y_min, x_max, y_max] on the paper [mm], baseline_offset_mm (the ink's lowest point minus the reference's [mm]), ink_length_mm (the pen tip's path over its strokes [mm])",
+    "text_transits": "list: per pen-up transit: window [s] (from the previous stroke's end to the next one's start), to_char, to_glyph_index, to_stroke_index, ink_length_mm (the pen tip's in-plane path over consecutive log samples in contact with the paper, Drake's contact results, while the pen is planned in the air: from the lift to the guarded descent [mm]), contact_s (how long it touched then [s]), max_height_mm (the tip's highest point over the paper then [mm]), touchdown_s (the first contact of the guarded descent minus the planned touch-down [s]), touchdown_force_peak_N (largest normal contact force of the paper on the pen from the guarded descent's start to 0.2 s into the next stroke [N]), touchdown_force_ratio (that over the set point), touchdown_slide_mm (the in-contact path from the descent's start to the stroke's start [mm])",
+    "text_glyph_contour_rmse_max_mm": "mm: the largest contour_rmse_mm of the text's glyphs",
+    "text_glyph_coverage_min": "-: the smallest coverage of the text's glyphs",
+    "text_transit_ink_length_mm": "mm: the sum over the transits of ink_length_mm (ink where the pen is planned in the air)",
+    "text_touchdown_force_ratio_max": "-: the largest touchdown_force_ratio over the transits (null: a text of one stroke)",
+    "text_baseline_spread_mm": "mm: per line, the largest minus the smallest baseline_offset_mm of its glyphs; the largest over the lines",
+    "text_glyph_box_overlap_mm": "mm: the widest overlap in x of two glyphs' ink boxes on a line whose y ranges meet (0: no two boxes overlap)",
     # Allegro only
     "decoded_tracking_rmse_mm": "mm: Allegro: tracking_rmse_mm of the decoded kappa(q) (before simulation), at the trajectory's samples",
     "tracking_rmse_ratio": "-: Allegro: tracking_rmse_mm / decoded_tracking_rmse_mm (what the PD loses)",

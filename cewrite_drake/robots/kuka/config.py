@@ -79,6 +79,8 @@ class KukaPenUp:
     Attributes:
         writing_speed_m_per_s: mean pen speed along a stroke [m/s] (a stroke's duration is its
             length over it).
+        dwell_s: how long the pen stays down at a stroke's end before it lifts [s] (the pen
+            catches up its lag on the paper, so the lift starts where the stroke ends).
         lift_height_m: the pen tip's height above the paper during a transit [m].
         transit_speed_m_per_s: peak speed of the travel between strokes [m/s] (min-jerk).
         lift_s: duration of the lift and of the lowering [s] each.
@@ -92,6 +94,7 @@ class KukaPenUp:
     """
 
     writing_speed_m_per_s: float = 0.02
+    dwell_s: float = 0.1
     lift_height_m: float = 0.005
     transit_speed_m_per_s: float = 0.1
     lift_s: float = 0.15

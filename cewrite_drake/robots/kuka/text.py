@@ -12,7 +12,9 @@ of the text's box, so the text reads upright from where a reader of the letters 
 Each stroke is planned by :func:`.plan.make_plan` on its own (its x_ref, its Q_t / scale^2, the
 LQR over its own duration: its length at ``pen_up.writing_speed_m_per_s``, the tool model along
 it, the stiffness clip); between two strokes a transit (:func:`transit`): lift, travel, lower, the
-guarded descent and the settling under the force regulator. The pieces are joined on one time
+guarded descent and the settling under the force regulator. A stroke that a lift follows ends
+with ``pen_up.dwell_s`` at its end point, pen down (part of the stroke: the pen writes its end
+there). The pieces are joined on one time
 grid, a :class:`~.plan.WritingPlan` with the pen's height reference and phase.
 """
 
@@ -149,6 +151,7 @@ def text_duration(section: KukaRobot, layout) -> float:
     """The planned duration [s] of writing the whole text (strokes and transits)."""
     strokes = list(layout.strokes)
     total = sum(stroke_length_m(s) / section.pen_up.writing_speed_m_per_s for s in strokes)
+    total += section.pen_up.dwell_s * (len(strokes) - 1)
     for a, b in zip(strokes, strokes[1:]):
         w = paper_to_world(section, layout, np.stack([paper_points(a)[-1], paper_points(b)[0]]))
         t = transit(w[0], w[1], 0.0, section)[0]
@@ -191,21 +194,30 @@ def plan_text(section: KukaRobot, layout, *, settle_s: float, mass_of=None, text
         placed = replace(section, letter_height_m=float(s.scale * np.ptp(x[:, 1])),
                          center_xy=paper_to_world(section, layout, np.asarray(s.offset_m) + s.scale * c_x).tolist())
         plan = make_plan(placed, s.cost, settle_s=t, writing_s=duration, mass_of=mass_of)
-        pieces.append(_stroke_piece(plan))
-        segments.append(Segment("stroke", float(plan.t[0]), float(plan.t[-1]), s.glyph_index, s.stroke_index, s.char))
-        t = float(plan.t[-1])
+        pieces.append(_stroke_piece(plan, section.pen_up.dwell_s if i + 1 < len(strokes) else 0.0))
+        t_end = float(pieces[-1]["t"][-1])
+        segments.append(Segment("stroke", float(plan.t[0]), t_end, s.glyph_index, s.stroke_index, s.char))
+        t = t_end
     # The transits' gains: the previous stroke's at the lift, the next one's at the touch-down.
     for k in range(1, len(pieces), 2):
         _blend_gains(pieces[k], pieces[k - 1], pieces[k + 1])
     return _join(pieces, segments, section, text)
 
 
-def _stroke_piece(plan: WritingPlan) -> dict:
+def _stroke_piece(plan: WritingPlan, dwell_s: float) -> dict:
+    """A stroke's arrays, and ``dwell_s`` [s] at its end point (pen down, at rest, its last gains)."""
     T = len(plan.t)
-    return dict(t=plan.t, p=plan.p_ref, v=plan.v_ref, a=plan.a_ref, tangent=plan.tangent, normal=plan.normal,
-                Q=plan.Q, q_local=plan.q_local, K=plan.gains.K, D=plan.gains.D, L=plan.gains.L, S=plan.gains.S[:T],
-                mass=plan.tool_mass, z=np.full(T, SURFACE_Z), zd=np.zeros(T), zdd=np.zeros(T), phase=np.ones(T),
-                source=plan.source)
+    piece = dict(t=plan.t, p=plan.p_ref, v=plan.v_ref, a=plan.a_ref, tangent=plan.tangent, normal=plan.normal,
+                 Q=plan.Q, q_local=plan.q_local, K=plan.gains.K, D=plan.gains.D, L=plan.gains.L, S=plan.gains.S[:T],
+                 mass=plan.tool_mass, z=np.full(T, SURFACE_Z), zd=np.zeros(T), zdd=np.zeros(T), phase=np.ones(T))
+    if dwell_s > 0:
+        n = max(2, int(np.ceil(dwell_s * TRANSIT_RATE_HZ)))
+        extra = plan.t[-1] + np.linspace(0.0, dwell_s, n + 1)[1:]
+        for key, value in piece.items():
+            held = np.zeros_like(value[-1]) if key in ("v", "a", "zd", "zdd") else value[-1]
+            piece[key] = np.concatenate([value, extra if key == "t" else np.repeat(held[None], n, axis=0)])
+    piece["source"] = plan.source
+    return piece
 
 
 def _transit_piece(t, p, v, a, z, zd, zdd, phase, prev: dict, nxt) -> dict:
