@@ -10,6 +10,8 @@
     trajectory = cw.decode_allegro(cost)                  # Algorithm 2 on the Allegro hand
     summary = cw.run_sweep(cw.load_spec("lasa_loo"), "runs/loo", workers=2)  # a sweep on Dask
     cw.cost_model_gaussian(cost).scores(held_out_demo)    # held-out log-likelihood per step, RMSE
+    result = cw.run_text(cw.load_scenario("kuka_write_G_lqg", ["perturbations=[]"]), layout, text="We")
+                                                          # a laid-out text in one run (examples/write_a_word.py)
 
 To add your own LeafSystem to the writing diagram (a disturbance, a sensor, a logger), pass
 ``extend=f`` to :func:`run` (or :func:`build_writing_diagram`): ``f(builder, station, ports)`` is
@@ -38,6 +40,7 @@ from .simulation.diagram import WritingDiagram, build_writing_diagram
 from .simulation.outputs import simulate_to_folder, write_outputs
 from .simulation.runner import SimulationResult, plan_scenario, run
 from .simulation.scenario import Push, Timing, WritingScenario, load_scenario, shipped_scenarios
+from .simulation.text import run_text, text_metrics, write_text_to_folder
 from .sweeps.engine import SweepSummary, run_sweep
 from .sweeps.spec import SweepSpec, load_spec, shipped_sweeps
 
@@ -49,5 +52,5 @@ __all__ = [
     "build_writing_diagram", "decode", "decode_allegro", "encode", "lasa_shapes", "load_cost", "load_demo_file",
     "load_lasa", "load_scenario", "particle_demos", "plan_scenario", "run", "shipped_scenarios",
     "simulate_to_folder", "write_outputs", "Station", "find_subsystem", "truth_paths", "run_controller",
-    "serve_station",
+    "serve_station", "run_text", "text_metrics", "write_text_to_folder",
 ]

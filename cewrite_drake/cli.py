@@ -41,6 +41,7 @@ COMMANDS = (
     ("decode", "derive joint motion that writes a learned letter (Algorithm 2)"),
     ("sweep", "run a sweep (grid / random draws of encode, decode or simulate tasks) on Dask"),
     ("demo", "the main job: encode G, write it with the KUKA arm (pushed), record it for Meshcat"),
+    ("write", "write a text with the KUKA arm: its glyphs laid out on the paper, the pen lifted between strokes"),
 )
 
 
@@ -270,6 +271,59 @@ def _cmd_simulate(args, *, station: bool = False) -> int:
 
 def _cmd_station(args) -> int:
     return _cmd_simulate(args, station=True)
+
+
+#: The scenario ``cewrite write`` writes on unless ``--scenario`` names another.
+WRITE_SCENARIO = "kuka_write_G_lqg"
+
+
+def _args_write(p) -> None:
+    from .simulation.runner import DEFAULT_MAX_STEPS
+
+    p.add_argument("text", help="the text to write (a line break: a new line)")
+    p.add_argument("--out", required=True, help="output folder (metrics.json, trace.npz, recording.html, ...)")
+    p.add_argument("--glyphs", default=None, help="a glyph library folder ('cewrite glyphs'; default: the shipped glyphs)")
+    p.add_argument("--height-m", type=float, default=0.05, help="the glyphs' cap height on the paper in m (default %(default)s)")
+    p.add_argument("--width-m", type=float, default=0.3, help="the longest line on the paper in m (default %(default)s)")
+    p.add_argument("--robot", default="kuka", help="the robot (kuka; default %(default)s)")
+    p.add_argument("--scenario", default=WRITE_SCENARIO,
+                   help="the scenario whose robot, plant, sensing, pushes and checks write the text "
+                        "(a shipped name or a YAML file; its letter and writing time are the text's; default %(default)s)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a scenario field, e.g. --set robot.pen_up.lift_height_m=0.01 (YAML values)")
+    p.add_argument("--force", action="store_true", help="replace an existing --out folder that is not a cewrite output")
+    p.add_argument("--max-steps", type=int, default=DEFAULT_MAX_STEPS,
+                   help="most plant steps, log samples, checks or frames a run may take (default %(default)s)")
+    p.add_argument("--end-s", type=float, default=None, help="stop at this simulated time [s] (default: the text's end)")
+
+
+def _cmd_write(args) -> int:
+    from .artifacts import load_library, shipped_library
+    from .learning.layout import layout_text
+    from .simulation.robots import DRIVERS, driver_named
+    from .simulation.scenario import load_scenario
+    from .simulation.text import write_text_to_folder
+
+    driver = driver_named(args.robot)
+    if driver is None or driver.plan_text is None:
+        valid = ", ".join(d.name for d in DRIVERS if d.plan_text is not None)
+        known = "does not write texts" if driver is not None else "is no robot"
+        raise UserError(f"--robot {quote(args.robot)} {known}; valid: {valid}")
+    for flag, value in (("--height-m", args.height_m), ("--width-m", args.width_m), ("--end-s", args.end_s)):
+        if value is not None and not (math.isfinite(value) and value > 0):
+            raise UserError(f"{flag} must be a positive number, got {value}")
+    if args.max_steps < 1:
+        raise UserError(f"--max-steps must be at least 1, got {args.max_steps}")
+    base = load_scenario(args.scenario, args.set or ())
+    if base.robot_name != driver.name:
+        raise UserError(f"--scenario {quote(args.scenario)} is a scenario of the {base.robot_name}, not the {driver.name}")
+    library = shipped_library() if args.glyphs is None else load_library(args.glyphs)
+    layout = layout_text(args.text, library, height_m=args.height_m, width_m=args.width_m)
+    inputs = [Path(p) for p in (args.scenario, args.glyphs) if p is not None and Path(p).exists()]
+    metrics = write_text_to_folder(base, layout, args.out, text=args.text, inputs=inputs, force=args.force,
+                                   max_steps=args.max_steps, end_time=args.end_s)
+    print(json.dumps(metrics, indent=1))
+    return 0
 
 
 def _args_decode(p) -> None:

@@ -1,6 +1,6 @@
 """Texts for the tests of the KUKA's text plan: a stand-in layout shaped as the glyph layout's
 ``TextLayout`` (its ``strokes``: ``char``, ``glyph_index``, ``stroke_index``, ``cost``, ``scale``,
-``offset_m``; its ``glyphs``: ``char``, ``line``, ``box``), built from single-stroke cost models
+``offset_m``; its ``glyphs``: ``char``, ``glyph_index``, ``line``, ``box_m``), built from single-stroke cost models
 side by side, so that the plan is tested on layouts the tests generate themselves."""
 
 from __future__ import annotations
@@ -23,8 +23,9 @@ class Placed:
 @dataclass(frozen=True)
 class Box:
     char: str
+    glyph_index: int
     line: int
-    box: tuple
+    box_m: tuple
 
 
 @dataclass(frozen=True)
@@ -46,6 +47,6 @@ def side_by_side(glyphs, *, height_m: float, gap_m: float = 0.005) -> Layout:
         for k, c in enumerate(costs):
             strokes.append(Placed(char, g, k, c, float(scale), offset))
         width = scale * (hi[0] - lo[0])
-        boxes.append(Box(char, 0, (x, 0.0, x + width, height_m)))
+        boxes.append(Box(char, g, 0, (x, 0.0, x + width, height_m)))
         x += width + gap_m
     return Layout(strokes, boxes)

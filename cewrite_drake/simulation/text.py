@@ -42,6 +42,11 @@ def text_run(base: WritingScenario, layout, *, text: str):
     letter = plan.letter
     timing = dataclasses.replace(base.timing, writing_s=float(letter.t_end - letter.t_start))
     scenario = dataclasses.replace(base, timing=timing)
+    for i, push in enumerate(scenario.perturbations):
+        if push.window[1] > scenario.end_time:
+            raise UserError(f"the text {quote(text)} is written by {scenario.end_time:g} s, before the scenario's "
+                            f"perturbations[{i}] (window {push.window}) ends: give --set perturbations=[] or a "
+                            "scenario whose pushes fall within the text's run")
     scenario.validate(f"the text {quote(text)} on the scenario")
     return scenario, plan
 
@@ -127,10 +132,11 @@ def text_metrics(plan, trace: dict, *, pen_force_N: float, tolerance_m: float, l
         })
     glyphs = []
     lines = {}
+    lines_of = {int(pg.glyph_index): int(pg.line) for pg in getattr(layout, "glyphs", ())}
     for g in sorted({s.glyph_index for s in segs if s.kind == "stroke"}):
         spans = [(s.t0, s.t1) for s in segs if s.kind == "stroke" and s.glyph_index == g]
         char = next(s.char for s in segs if s.kind == "stroke" and s.glyph_index == g)
-        line = int(getattr(layout.glyphs[g], "line", 0)) if layout is not None and g < len(layout.glyphs) else 0
+        line = lines_of.get(g, 0)
         pairs = stroke_pairs(letter, t, trace["pen_tip"], t_reached, spans=spans)
         entry = {"char": char, "glyph_index": g, "line": line}
         if pairs:
