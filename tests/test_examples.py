@@ -130,3 +130,18 @@ def test_a_script_runs_from_the_command_line_and_a_user_error_is_one_line(tmp_pa
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines() == [f"error: artifact not found: {missing}"]
     assert proc.stdout == "" and not (tmp_path / "out").exists()
+
+
+def test_write_a_word(tmp_path, capsys):
+    # Demonstrations (a two-stroke "T") -> a glyph library -> the text in one run: the library
+    # loads back with the glyph's two strokes, the run wrote both strokes with one pen lift between.
+    from cewrite_drake.artifacts import load_library
+
+    out = tmp_path / "out"
+    assert load_example("write_a_word").main(["--short", "--out", str(out)]) == 0
+    assert "T: contour RMSE" in capsys.readouterr().out
+    library = load_library(out / "glyphs")
+    assert list(library) == ["T"] and library["T"].n_strokes == 2
+    m = read_metrics(out / "run")
+    assert m["text"] == "T" and len(m["text_strokes"]) == 2 and len(m["text_transits"]) == 1
+    assert m["text_transit_ink_length_mm"] < 0.01 and m["text_glyph_coverage_min"] > 0.95
