@@ -100,8 +100,10 @@ def test_pen_mode_switches_up_on_the_plan_and_down_on_the_touch():
     c = ImpedanceController(arm, period=0.002, pen_force=2.0, q_nominal=start_posture(arm, [0.6, 0.0]),
                             touch_force=0.5, force_ramp=10.0)
     assert c.pen_mode_step(1.0, 1.0, 2.0, 2.0) == (1.0, 2.0)  # writing: unchanged
-    assert c.pen_mode_step(1.0, 0.0, 2.0, 2.0) == (0.0, 2.0)  # the plan lifts
-    assert c.pen_mode_step(0.0, 0.5, 0.2, 2.0) == (0.0, 2.0)  # descending, not touching yet
+    assert c.pen_mode_step(1.0, 0.0, 2.0, 2.0) == (0.0, 2.0)  # the plan lifts: the release starts at the set point
+    decay = np.exp(-0.002 / 0.03)
+    assert c.pen_mode_step(0.0, 0.0, 2.0, 2.0) == (0.0, pytest.approx(2.0 * decay))  # and decays
+    assert c.pen_mode_step(0.0, 0.5, 0.2, 1e-3) == (0.0, pytest.approx(1e-3 * decay))  # descending, not touching yet
     mode, f_set = c.pen_mode_step(0.0, 0.5, 0.6, 2.0)  # the touch: the ramp starts at the force felt
     assert mode == 1.0 and f_set == pytest.approx(0.6 + 10.0 * 0.002)
     for _ in range(200):

@@ -89,22 +89,25 @@ class KukaPenUp:
         settle_s: time from the planned touch-down to the next stroke's start [s].
         touch_force_N: normal force on the wrist sensor that counts as touching the paper [N].
         force_ramp_N_per_s: rate of the force set point's ramp after a touch-down [N/s].
+        release_s: time constant of the pen's unloading at a lift [s] (the press decays, the
+            height control takes over without a kick).
         k_z_per_s2, d_z_per_s: the pen's height control in the air, in acceleration units
             (a_z = zddot_ref + k (z_ref - z) + d (zdot_ref - zdot)) [1/s^2, 1/s].
     """
 
     writing_speed_m_per_s: float = 0.02
-    dwell_s: float = 0.1
+    dwell_s: float = 0.2
     lift_height_m: float = 0.005
     transit_speed_m_per_s: float = 0.1
-    lift_s: float = 0.15
+    lift_s: float = 0.08
     guard_height_m: float = 0.001
     descent_speed_m_per_s: float = 0.005
-    settle_s: float = 0.2
+    settle_s: float = 0.3
     touch_force_N: float = 0.5
     force_ramp_N_per_s: float = 10.0
-    k_z_per_s2: float = 400.0
-    d_z_per_s: float = 40.0
+    release_s: float = 0.03
+    k_z_per_s2: float = 900.0
+    d_z_per_s: float = 60.0
 
     def validate(self, where: str, pen_force_N: float) -> None:
         for f in fields(self):

@@ -88,7 +88,8 @@ def make_controller(plan: WritingPlan, section: KukaRobot, *, delay_step_s: floa
         arm, period=period, pen_force=section.pen_force_N, q_nominal=q_start,
         force_kp=section.pen_force_kp, force_ki=section.pen_force_ki, force_i_max=section.pen_force_i_max_N,
         model_context=model_context(arm, section.model_mass_error), k_z_up=pen_up.k_z_per_s2,
-        d_z_up=pen_up.d_z_per_s, touch_force=pen_up.touch_force_N, force_ramp=pen_up.force_ramp_N_per_s))
+        d_z_up=pen_up.d_z_per_s, touch_force=pen_up.touch_force_N, force_ramp=pen_up.force_ramp_N_per_s,
+        release_tau=pen_up.release_s))
     for name, port in zip(("x_ref", "xdot_ref", "xddot_ref", "K", "D", "z_ref", "pen_phase"), reference, strict=True):
         builder.Connect(port, controller.GetInputPort(name))
     if section.force_sensor == "wrist":

@@ -89,9 +89,11 @@ class ImpedanceController(LeafSystem):
     acceleration units and the integral is frozen and applied as the feedforward of the gravity
     error it learned on the paper:
 
-        a_task_z = zddot_ref + k_z (z_ref - z) + d_zu (zdot_ref - v_z),   F_z = -I
+        a_task_z = zddot_ref + k_z (z_ref - z) + d_zu (zdot_ref - v_z),   F_z = -I - f_rel
 
-    At a touch-down the force set point f_set (discrete state, ``pen_force`` while writing)
+    with f_rel the release: at the lift the set point f_set it pressed with, decaying by
+    exp(-period / release_tau) every tick (the pen unloads over a few ticks instead of one, so the
+    hand-over to the height control does not kick the pen across the paper). At a touch-down the force set point f_set (discrete state, ``pen_force`` while writing)
     starts at the measured force and ramps to ``pen_force`` at ``force_ramp`` N/s, so that the
     regulator takes over from the touch without a jump (e_k = f_set - f_meas_k, f_cmd = f_set +
     k_pf e_k + I_k). A plan that never lifts (phase 1 throughout) never leaves the down mode, and
@@ -125,6 +127,7 @@ class ImpedanceController(LeafSystem):
         k_rot: float = 400.0, d_rot: float = 40.0, d_z: float = 40.0, k_null: float = 10.0, d_null: float = 6.0,
         force_kp: float = 1.0, force_ki: float = 20.0, force_i_max: float = 1.0, model_context=None,
         k_z_up: float = 400.0, d_z_up: float = 40.0, touch_force: float = 0.5, force_ramp: float = 10.0,
+        release_tau: float = 0.03,
     ):
         super().__init__()
         self._plant = controller_plant
@@ -140,6 +143,7 @@ class ImpedanceController(LeafSystem):
         self._gains = dict(k_rot=k_rot, d_rot=d_rot, d_z=d_z, k_null=k_null, d_null=d_null)
         self._force_gains = (float(force_kp), float(force_ki), float(force_i_max))
         self._pen_up = (float(k_z_up), float(d_z_up), float(touch_force), float(force_ramp))
+        self._release_decay = float(np.exp(-self._period / release_tau))
         self._state_port = self.DeclareVectorInputPort("iiwa.state", 2 * n)
         self._x_port = self.DeclareVectorInputPort("x_ref", 2)
         self._xdot_port = self.DeclareVectorInputPort("xdot_ref", 2)
@@ -194,18 +198,19 @@ class ImpedanceController(LeafSystem):
         return f_set + kp * e + integral, integral
 
     def pen_mode_step(self, mode: float, phase: float, f_meas: float, f_set: float) -> tuple[float, float]:
-        """The pen mode and force set point of this tick: ``(mode', f_set')`` (see the class doc).
+        """The pen mode and force set point of this tick: ``(mode', f_set')`` (see the class doc;
+        pen up, f_set is the release f_rel).
 
         Args:
             mode: the last tick's mode (1 down, 0 up); phase: the plan's pen phase now.
             f_meas: the measured normal force [N]; f_set: the last tick's set point [N].
         """
         _, _, touch, ramp = self._pen_up
-        if phase < 0.25:
-            return 0.0, self._pen_force
+        if phase < 0.25:  # up: the release decays from the set point pressed with at the lift
+            return 0.0, f_set * self._release_decay if mode < 0.5 else f_set
         if mode < 0.5:
             if not (phase > 0.75 or f_meas > touch):
-                return 0.0, f_set
+                return 0.0, f_set * self._release_decay
             f_set = min(max(f_meas, 0.0), self._pen_force)  # the touch-down: the ramp starts at the force felt
         return 1.0, min(f_set + ramp * self._period, self._pen_force) if f_set < self._pen_force else f_set
 
@@ -299,7 +304,7 @@ class ImpedanceController(LeafSystem):
         if mode > 0.5:
             f_cmd, integral = self.normal_force_command(f_meas, integral, f_set)
         else:
-            f_cmd = integral
+            f_cmd = integral + f_set
         tau, F_xy, a = self._command_now(context, f_cmd, f_W, mode > 0.5)
         discrete_state.set_value(self._torque_state, tau)
         discrete_state.set_value(self._force_state, F_xy)
