@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from cewrite_drake.artifacts import library_index_text
+from cewrite_drake.artifacts import library_index_text, shipped_library
 from cewrite_drake.cli import main
 from cewrite_drake.files import MARKER
 from cewrite_drake.learning.layout import layout_text
@@ -105,3 +105,13 @@ def test_plans_of_generated_texts_keep_their_strokes_and_lifts():
         np.testing.assert_array_equal(down, on_strokes)
         np.testing.assert_array_equal(plan.phase[on_strokes], 1.0)
         assert np.all(plan.phase[~on_strokes] < 1.0)
+
+
+def test_the_shipped_glyphs_are_the_default_and_a_missing_one_is_named(workdir, capsys):
+    before = snapshot(workdir)
+    assert main(["write", "We?", "--scenario", "s.yaml", "--out", "runs/x"]) == 2
+    assert "?" in one_error_line(capsys)
+    assert snapshot(workdir) == before
+    layout = layout_text("We", shipped_library(), height_m=0.05, width_m=0.3)
+    plan = plan_text(KukaRobot(tool_model="point_mass"), layout, settle_s=0.5, text="We")
+    assert [s.char for s in plan.segments] == ["W", "e", "e"] and plan.segments[1].kind == "transit"
