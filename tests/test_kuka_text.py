@@ -190,3 +190,18 @@ def test_a_two_stroke_text_lifts_travels_and_lands_without_ink_in_the_air():
     # The diagram's controller reads only driver ports, pen-up phase included.
     built = build_writing_diagram(*text_run(base, layout, text="ab"))
     assert truth_paths(built.diagram, built.controller, built.station.diagram) == []
+
+
+def test_the_pen_force_check_lets_the_pen_off_the_paper_only_where_a_lift_is_planned():
+    from types import SimpleNamespace
+
+    from cewrite_drake.robots.kuka.checks import kuka_monitors
+
+    section = robot(pen_force_N=8.0)
+    plan = plan_text(section, side_by_side([("a", [arc()]), ("b", [arc(start=1.0)])], height_m=0.02), settle_s=0.3)
+    (monitor,) = kuka_monitors(SimpleNamespace(logs={"contact_force": None}), plan, section, Checks())
+    transit = plan.segments[1]
+    t_air = 0.5 * (transit.t0 + transit.t_descent)
+    assert monitor.violation(t_air, [0.0, 0.0, 0.0]) is None  # lifted as planned
+    assert monitor.violation(t_air, [0.0, 0.0, 20.0]) is not None  # pressed far too hard, even there
+    assert monitor.violation(plan.segments[0].t1 - 0.5, [0.0, 0.0, 0.0]) is not None  # off the paper mid-stroke

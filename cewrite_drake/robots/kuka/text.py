@@ -147,18 +147,6 @@ def paper_to_world(section: KukaRobot, layout, p) -> np.ndarray:
     return np.asarray(section.center_xy, dtype=float) + (np.asarray(p, dtype=float) - c) @ R_WL.T
 
 
-def text_duration(section: KukaRobot, layout) -> float:
-    """The planned duration [s] of writing the whole text (strokes and transits)."""
-    strokes = list(layout.strokes)
-    total = sum(stroke_length_m(s) / section.pen_up.writing_speed_m_per_s for s in strokes)
-    total += section.pen_up.dwell_s * (len(strokes) - 1)
-    for a, b in zip(strokes, strokes[1:]):
-        w = paper_to_world(section, layout, np.stack([paper_points(a)[-1], paper_points(b)[0]]))
-        t = transit(w[0], w[1], 0.0, section)[0]
-        total += float(t[-1])
-    return float(total)
-
-
 def plan_text(section: KukaRobot, layout, *, settle_s: float, mass_of=None, text: str = "") -> WritingPlan:
     """One :class:`~.plan.WritingPlan` of the whole ``layout`` (see the module doc), writing from
     ``settle_s`` [s]; ``mass_of`` as in :func:`.plan.make_plan`.
