@@ -162,7 +162,9 @@ def plan_text(section: KukaRobot, layout, *, settle_s: float, mass_of=None, text
     for s, w in zip(strokes, world):
         if stroke_length_m(s) <= 0 or float(np.ptp(w[:, 0])) <= 0:
             raise UserError(f"stroke {s.stroke_index} of {s.char!r} has no length or no height on the paper")
-    check_fits(np.concatenate(world), where=f"the text {text!r}" if text else "the text")
+    u = np.linspace(0.0, 1.0, 50)[:, None]
+    travels = [a[-1] + u * (b[0] - a[-1]) for a, b in zip(world, world[1:])]
+    check_fits(np.concatenate(world + travels), where=f"the text {text!r}" if text else "the text")
     speed = section.pen_up.writing_speed_m_per_s
     pieces, segments = [], []
     t = float(settle_s)
@@ -170,7 +172,7 @@ def plan_text(section: KukaRobot, layout, *, settle_s: float, mass_of=None, text
         if i > 0:
             tt, p, v, a, z, zd, zdd, phase, t_desc, t_touch = transit(world[i - 1][-1], w[0], t, section)
             prev = pieces[-1]
-            pieces.append(_transit_piece(tt, p, v, a, z, zd, zdd, phase, prev, None))
+            pieces.append(_transit_piece(tt, p, v, a, z, zd, zdd, phase, prev))
             segments.append(Segment("transit", float(tt[0]), float(tt[-1]), s.glyph_index, s.stroke_index, s.char,
                                     float(t_desc), float(t_touch)))
             t = float(tt[-1])
@@ -208,7 +210,9 @@ def _stroke_piece(plan: WritingPlan, dwell_s: float) -> dict:
     return piece
 
 
-def _transit_piece(t, p, v, a, z, zd, zdd, phase, prev: dict, nxt) -> dict:
+def _transit_piece(t, p, v, a, z, zd, zdd, phase, prev: dict) -> dict:
+    """A transit's arrays; its local frame: the direction of travel (the previous stroke's at its
+    end for a transit that does not move in the plane)."""
     n = len(t)
     d = p[-1] - p[0]
     tangent = np.tile(d / np.linalg.norm(d) if np.linalg.norm(d) > 0 else prev["tangent"][-1], (n, 1))
