@@ -149,6 +149,9 @@ def test_text_metrics_measure_ink_in_a_transit():
     in_contact[idx] = 1.0
     m = text_metrics(plan, {**trace, "pen_tip": tip2, "in_contact": in_contact}, pen_force_N=2.0, tolerance_m=1e-3)
     assert m["text_transit_ink_length_mm"] == pytest.approx(3.0, rel=1e-6)
+    end = np.array([np.interp(seg.t0, plan.t, plan.p_ref[:, j]) for j in range(2)])
+    farthest = max(np.linalg.norm(tip2[i, :2] - end) for i in idx)  # (paper and world distances are equal)
+    assert m["text_transits"][0]["ink_from_stroke_end_max_mm"] == pytest.approx(1e3 * farthest, rel=1e-6)
 
 
 def scenario_for(section, *, hold_s=0.3) -> WritingScenario:

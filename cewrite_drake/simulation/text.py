@@ -105,6 +105,10 @@ def text_metrics(plan, trace: dict, *, pen_force_N: float, tolerance_m: float, l
     f_n = np.asarray(trace["contact_force"])[:, 2]
     strokes, transits = [], []
     segs = list(plan.segments)
+
+    def end_of(t_end):  # the reference on the paper at a stroke's end [m]
+        return in_plane(letter, np.array([[np.interp(t_end, letter.t, letter.reference[:, j]) for j in range(3)]]))[0]
+
     for k, seg in enumerate(segs):
         if seg.kind == "stroke":
             pairs = stroke_pairs(letter, t, trace["pen_tip"], t_reached, spans=[(seg.t0, seg.t1)])
@@ -123,6 +127,8 @@ def text_metrics(plan, trace: dict, *, pen_force_N: float, tolerance_m: float, l
             "to_stroke_index": seg.stroke_index,
             "ink_length_mm": 1e3 * _ink_length(p, air & contact),
             "contact_s": float(np.sum(air & contact) * (t[1] - t[0])) if len(t) > 1 else 0.0,
+            "ink_from_stroke_end_max_mm": 1e3 * float(np.max(np.linalg.norm(p[air & contact] - end_of(seg.t0), axis=1)))
+            if np.any(air & contact) else 0.0,
             "max_height_mm": 1e3 * float(((trace["pen_tip"][air] - letter.plane.origin) @ letter.plane.normal).max())
             if air.any() else float("nan"),
             "touchdown_s": float(t[touched[0]] - seg.t_touch) if len(touched) else float("nan"),
