@@ -112,7 +112,8 @@ class ImpedanceController(LeafSystem):
     Input ports: ``iiwa.state`` (14) the state estimate [rad, rad/s], ``x_ref`` (2), ``xdot_ref`` (2),
     ``xddot_ref`` (2), ``K`` (4), ``D`` (4), ``f_W`` (3) the wrist sensor's force on the pen [N],
     ``z_ref`` (3) the pen tip's planned height, its rate and acceleration in W [m, m/s, m/s^2]
-    (read pen up only), ``pen_phase`` (1) the plan's phase.
+    (read pen up only), ``pen_phase`` (1) the plan's phase (both optional: unconnected, the pen
+    stays down).
     Output ports: ``iiwa.torque`` (7) [N m] the command beyond gravity, held between updates (discrete state);
     ``impedance_force`` (2) F_xy [N] of the same update (the LQR's input u);
     ``model_acceleration`` (7) a [rad/s^2] of the same update.
@@ -298,8 +299,9 @@ class ImpedanceController(LeafSystem):
         integral = context.get_discrete_state(self._integral_state).GetAtIndex(0)
         f_W = self._f_port.Eval(context)
         f_meas = float(f_W[2])
-        mode, f_set = self.pen_mode_step(context.get_discrete_state(self._mode_state).GetAtIndex(0),
-                                         float(self._phase_port.Eval(context)[0]), f_meas,
+        # (pen_phase unconnected: a controller that never lifts, e.g. built alone in a test)
+        phase = float(self._phase_port.Eval(context)[0]) if self._phase_port.HasValue(context) else 1.0
+        mode, f_set = self.pen_mode_step(context.get_discrete_state(self._mode_state).GetAtIndex(0), phase, f_meas,
                                          context.get_discrete_state(self._setpoint_state).GetAtIndex(0))
         if mode > 0.5:
             f_cmd, integral = self.normal_force_command(f_meas, integral, f_set)
