@@ -32,7 +32,7 @@ def test_diagram_names_ports_and_short_run(kuka_scenario):
     assert built.info["friction_coefficient"] == 0.3  # pen/paper friction read from the model files
     ctl = find_subsystem(d, "impedance_controller")
     assert [ctl.get_input_port(i).get_name() for i in range(ctl.num_input_ports())] == [
-        "iiwa.state", "x_ref", "xdot_ref", "xddot_ref", "K", "D", "f_W"]
+        "iiwa.state", "x_ref", "xdot_ref", "xddot_ref", "K", "D", "f_W", "z_ref", "pen_phase"]
     sim = Simulator(d)
     ctx = sim.get_mutable_context()
     built.plant.SetPositions(built.plant.GetMyMutableContextFromRoot(ctx), built.ports.model, built.ports.q_initial)
