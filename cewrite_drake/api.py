@@ -12,6 +12,8 @@
     cw.cost_model_gaussian(cost).scores(held_out_demo)    # held-out log-likelihood per step, RMSE
     glyph = cw.build_glyph("T", "T.csv")                  # a demo,stroke,x,y file -> Glyph (docs/glyphs.md)
     layout = cw.layout_text("We", cw.shipped_library(), height_m=0.05, width_m=0.3)  # -> TextLayout
+    result = cw.run_text(cw.load_scenario("kuka_write_G_lqg"), layout, text="We")
+                                                          # the text in one run (examples/write_a_word.py)
 
 To add your own LeafSystem to the writing diagram (a disturbance, a sensor, a logger), pass
 ``extend=f`` to :func:`run` (or :func:`build_writing_diagram`): ``f(builder, station, ports)`` is
@@ -42,6 +44,7 @@ from .simulation.diagram import WritingDiagram, build_writing_diagram
 from .simulation.outputs import simulate_to_folder, write_outputs
 from .simulation.runner import SimulationResult, plan_scenario, run
 from .simulation.scenario import Push, Timing, WritingScenario, load_scenario, shipped_scenarios
+from .simulation.text import run_text, text_metrics, write_text_to_folder
 from .sweeps.engine import SweepSummary, run_sweep
 from .sweeps.spec import SweepSpec, load_spec, shipped_sweeps
 
@@ -54,5 +57,5 @@ __all__ = [
     "load_lasa", "load_scenario", "particle_demos", "plan_scenario", "run", "shipped_scenarios",
     "simulate_to_folder", "write_outputs", "Station", "find_subsystem", "truth_paths", "run_controller",
     "serve_station", "Glyph", "StrokeDemos", "PlacedGlyph", "PlacedStroke", "TextLayout", "build_glyph", "layout_text",
-    "load_library", "load_strokes", "shipped_library",
+    "load_library", "load_strokes", "shipped_library", "run_text", "text_metrics", "write_text_to_folder",
 ]
