@@ -5,12 +5,15 @@
 One run of a scenario (default ``allegro_write_e_real``, its pushes kept) records the inputs of
 ``object_impedance`` at every controller tick; the ticks are then replayed, cycling through the
 record, into the controller alone (its own Context): each timed tick is what the controller does
-once per status period on a real hand, the discrete update (the pen estimate, the tracker's
-fusion, the velocity filter) and the command (the distribution's cone programs included). The
+once per status period on a real hand and what the simulator asks of it once per plant step: the
+command from the tick's inputs and state (the distribution's cone programs included), then the
+periodic discrete update (the pen estimate, the tracker's fusion, the velocity filter) from the
+same inputs and state, which re-uses the command's cache entries, and the new state stored. The
 inputs are fixed into the Context outside the timed part. Beside it, in the same loop, a peer: a
-fixed numpy workload of about the same median, whose tail is the machine's (load, scheduling),
-not the controller's. Prints the histogram, median, p99, p99.9, max and how many ticks took
-over 1 and 2 ms, for both; and the recorded run's whole CPU real-time factor.
+fixed numpy workload, whose tail is the machine's (load, scheduling), not the controller's. Prints
+the histogram, median, p99, p99.9, max and how many ticks took over 1 and 2 ms, for both, in wall
+time and in the thread's CPU time (the CPU time leaves out the time the thread waited for a
+core); and the recorded run's whole CPU real-time factor.
 """
 
 from __future__ import annotations
@@ -83,13 +86,13 @@ def main(argv=None) -> int:
         ObjectImpedanceController.UpdateEstimate = original
     controller = find_subsystem(build_writing_diagram(scenario, plan_scenario(scenario)).controller, "object_impedance")
     context = controller.CreateDefaultContext()
-    update = controller.AllocateDiscreteVariables()
     actuation = controller.GetOutputPort("actuation")
     fixed = [controller.get_input_port(i).FixValue(context, record[0][i]) for i in range(controller.num_input_ports())]
     h = scenario.plant_config.time_step
     rng = np.random.default_rng(0)
     A, b = rng.normal(size=(40, 40)), rng.normal(size=40)
     tick_ms, peer_ms = np.empty(args.ticks), np.empty(args.ticks)
+    tick_cpu_ms, peer_cpu_ms = np.empty(args.ticks), np.empty(args.ticks)
     gc.disable()  # (a real-time loop does not collect mid-tick; collected between ticks below)
     try:
         for k in range(args.ticks):
@@ -97,15 +100,15 @@ def main(argv=None) -> int:
             for port_value, value in zip(fixed, values):
                 port_value.GetMutableData().get_mutable_value().SetFromVector(value)
             context.SetTime(k * h)
-            t0 = time.perf_counter()
-            controller.CalcForcedDiscreteVariableUpdate(context, update)
-            context.SetDiscreteState(update)
+            c0, t0 = time.thread_time(), time.perf_counter()
             actuation.Eval(context)
-            t1 = time.perf_counter()
+            context.SetDiscreteState(controller.EvalUniquePeriodicDiscreteUpdate(context))
+            c1, t1 = time.thread_time(), time.perf_counter()
             for _ in range(12):
                 np.linalg.solve(A, b)
-            t2 = time.perf_counter()
+            c2, t2 = time.thread_time(), time.perf_counter()
             tick_ms[k], peer_ms[k] = (t1 - t0) * 1e3, (t2 - t1) * 1e3
+            tick_cpu_ms[k], peer_cpu_ms[k] = (c1 - c0) * 1e3, (c2 - c1) * 1e3
             if k % 100 == 99:
                 gc.collect(0)
     finally:
@@ -113,6 +116,7 @@ def main(argv=None) -> int:
     out = {"provenance": provenance(), "scenario": args.scenario, "seed": args.seed, "ticks": args.ticks,
            "recorded_ticks": len(record), "status_period_ms": h * 1e3,
            "controller": stats(tick_ms), "peer_numpy": stats(peer_ms),
+           "controller_cpu": stats(tick_cpu_ms), "peer_numpy_cpu": stats(peer_cpu_ms),
            "run_diverged": diverged}
     if result is not None:
         out.update({k: result.metrics[k] for k in ("realtime_factor_cpu", "cpu_seconds", "sim_seconds")})

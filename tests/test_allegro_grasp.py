@@ -511,3 +511,22 @@ def test_a_push_that_engages_the_cone_program_gives_the_same_bytes_twice(physica
     assert len(calls) > 0
     for key in traces[0]:
         assert np.asarray(traces[0][key]).tobytes() == np.asarray(traces[1][key]).tobytes(), key
+
+
+def test_closed_form_internal_forces_and_tangents_match_the_svd_and_give_the_same_nearest_forces(rng):
+    """internal_force_basis: the edge forces span exactly the null space of the grasp map (G B = 0,
+    rank 3, the SVD's null space inside their span); the cone program's nearest forces are the same
+    with either basis; tangent_bases: orthonormal and orthogonal to the normals (Duff et al.)."""
+    for _ in range(20):
+        contacts, normals, G, N = _random_grasp(rng)
+        B = grasp.internal_force_basis(contacts)
+        assert np.abs(G @ B).max() < 1e-12 and np.linalg.matrix_rank(B) == 3
+        np.testing.assert_allclose(B @ np.linalg.lstsq(B, N, rcond=None)[0], N, atol=1e-12)
+        T = grasp.tangent_bases(normals)
+        np.testing.assert_allclose(np.einsum("kai,ki->ka", T, normals), 0.0, atol=1e-14)
+        np.testing.assert_allclose(np.einsum("kai,kbi->kab", T, T), np.broadcast_to(np.eye(2), (3, 2, 2)), atol=1e-14)
+        f0 = -1.5 * normals + rng.normal(size=(3, 3)) * 0.8
+        a, b = grasp.forces_in_cones(f0, normals, N, 0.6, 6.0), grasp.forces_in_cones(f0, normals, B, 0.6, 6.0)
+        assert (a is None) == (b is None)
+        if a is not None:
+            np.testing.assert_allclose(a[0], b[0], atol=2e-5)

@@ -11,6 +11,7 @@ from ...learning.decode import DecodeSettings
 from ..interface import check_interface
 
 PENS = ("physical", "virtual")
+PEN_FUSIONS = ("blend", "kalman")
 #: Overrides that turn the shipped ``allegro_write_e`` (the physical pen, pushed) into the
 #: virtual-pen replay: the decoded joints tracked by a PD loop, no pen body, no pushes, point
 #: contact (nothing touches: the fingertips are ~40 mm above the paper); CPU real-time factor
@@ -44,6 +45,8 @@ class AllegroRobot:
             force is re-chosen, the nearest that keeps every pad inside it (a second-order cone
             program, :func:`~.grasp.forces_in_cones`); <= friction_design; 0: the equal squeeze only.
         max_pad_force_N: the largest normal force that re-chosen internal force may give a pad [N].
+        min_pad_force_N: the least normal force it must leave each pad [N] (0: none; > 0: no pad
+            is unloaded to keep the others in their cones, it would let go of the pen).
         control_cost_R: R = control_cost_R * I of the Riccati on Q_t [1/N^2].
         rotation_stiffness, rotation_damping: the virtual frame's orientation hold [N m/rad, N m s/rad].
         normal_damping: damping of the virtual frame along the paper's normal [N s/m].
@@ -57,6 +60,14 @@ class AllegroRobot:
         encoder_noise_rad, encoder_resolution_rad: the joint encoders' white noise (standard
             deviation) and their step [rad] (0: none; the real Allegro's 333.3 deg over 65536
             counts: 8.9e-5 rad), sampled at the status period (the plant's step).
+        pen_fusion: how the controller's pen estimate takes in what it measures: ``blend`` (the
+            rolling kinematics, each tracker frame pulling it the share of
+            ``camera_time_constant_s``) or ``kalman`` (an error-state Kalman filter: the rolling
+            kinematics predict, the covariance grows with ``pen_slip_std_m`` [m per sqrt(s)] of
+            slip; at every tick the three pads' centres must lie the pad radius plus the pen's
+            radius (and a common offset the filter estimates) from the pen's axis, with
+            ``pad_contact_noise_m`` [m]; each tracker frame at its capture time with the camera's
+            noise ``camera_noise_m``).
         velocity_filter_hz: > 0: the controller estimates the joint velocities itself, a
             first-order low-pass of the encoders' backward difference with this cut-off [Hz] (as
             a real Allegro's host driver does: the hand reports positions only); 0: it reads
@@ -97,6 +108,7 @@ class AllegroRobot:
     friction_limit: float = 0.9
     friction_target: float = 0.5
     max_pad_force_N: float = 5.0
+    min_pad_force_N: float = 0.0
     control_cost_R: float = 1.0
     rotation_stiffness: float = 1.0
     rotation_damping: float = 0.01
@@ -106,6 +118,9 @@ class AllegroRobot:
     camera_time_constant_s: float = 0.1
     camera_latency_s: list[float] = field(default_factory=lambda: [0.0, 0.0])
     camera_dropout: float = 0.0
+    pen_fusion: str = "blend"
+    pen_slip_std_m: float = 0.005
+    pad_contact_noise_m: float = 3e-4
     encoder_noise_rad: float = 0.0
     encoder_resolution_rad: float = 0.0
     velocity_filter_hz: float = 0.0
@@ -146,6 +161,15 @@ class AllegroRobot:
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise UserError(f"{where}.{name} must be non-negative, got {v!r}")
         self._validate_real(where)
+        if self.pen_fusion not in PEN_FUSIONS:
+            raise UserError(f"{where}.pen_fusion must be one of {', '.join(PEN_FUSIONS)}, got {self.pen_fusion!r}")
+        if not (isinstance(self.min_pad_force_N, (int, float)) and 0 <= self.min_pad_force_N < self.max_pad_force_N):
+            raise UserError(f"{where}.min_pad_force_N must be in [0, max_pad_force_N ({self.max_pad_force_N:g})), "
+                            f"got {self.min_pad_force_N!r}")
+        for name in ("pen_slip_std_m", "pad_contact_noise_m"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise UserError(f"{where}.{name} must be positive, got {v!r}")
         band = self.pen_force_band_N
         if not (len(band) == 2 and all(math.isfinite(b) for b in band) and 0 <= band[0] < self.pen_force_N < band[1]):
             raise UserError(f"{where}.pen_force_band_N must be [low, high] around pen_force_N, got {band}")

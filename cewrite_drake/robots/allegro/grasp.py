@@ -24,6 +24,7 @@ Monogram notation: p_WC position of contact C in W [m]; R_WPn the pen's orientat
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -111,7 +112,8 @@ def cross(a, b) -> np.ndarray:
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     if a.ndim == 1 and b.ndim == 1:
         return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
-    a, b = np.broadcast_arrays(a, b)
+    if a.shape != b.shape:
+        a, b = np.broadcast_arrays(a, b)
     out = np.empty(a.shape)
     out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
     out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
@@ -119,10 +121,22 @@ def cross(a, b) -> np.ndarray:
     return out
 
 
+def skews(v) -> np.ndarray:
+    """(k, 3, 3) the cross-product matrices of k vectors (k, 3): ``skews(a)[i] @ b = a[i] x b``."""
+    v = np.asarray(v, dtype=float)
+    S = np.zeros((len(v), 3, 3))
+    S[:, 0, 1], S[:, 0, 2], S[:, 1, 2] = -v[:, 2], v[:, 1], -v[:, 0]
+    S[:, 1, 0], S[:, 2, 0], S[:, 2, 1] = v[:, 2], -v[:, 1], v[:, 0]
+    return S
+
+
 def grasp_map(contacts, origin) -> np.ndarray:
     """(6, 3 k) the grasp map of k point contacts (k, 3) [m] about ``origin`` (3,): force rows, then moment rows."""
     c = np.asarray(contacts, dtype=float) - np.asarray(origin, dtype=float)
-    return np.vstack([np.hstack([np.eye(3)] * len(c)), np.hstack([skew(ci) for ci in c])])
+    G = np.empty((6, 3 * len(c)))
+    G[:3] = np.tile(np.eye(3), len(c))
+    G[3:] = skews(c).transpose(1, 0, 2).reshape(3, -1)
+    return G
 
 
 def squeeze_forces(normals, squeeze_N) -> np.ndarray:
@@ -162,12 +176,13 @@ def tip_push_wrench(geometry: TripodGeometry, origin, push) -> np.ndarray:
 
 
 def friction_ratio(forces, normals) -> np.ndarray:
-    """(k,) |tangential| / normal of each force (k, 3) the fingers apply (inward = positive normal);
-    inf where the force pulls."""
+    """(..., k) |tangential| / normal of each force (..., k, 3) the fingers apply (inward = positive
+    normal; the normals (k, 3) broadcast over a stack of force sets); inf where the force pulls."""
     f = np.asarray(forces, dtype=float)
     n = np.asarray(normals, dtype=float)
-    fn = -np.einsum("kd,kd->k", f, n)
-    ft = np.linalg.norm(f + fn[:, None] * n, axis=1)
+    fn = -(f * n).sum(axis=-1)
+    t = f + fn[..., None] * n
+    ft = np.sqrt((t * t).sum(axis=-1))
     return np.where(fn > 0, ft / np.maximum(fn, 1e-300), np.inf)
 
 
@@ -179,19 +194,42 @@ def null_space(G) -> np.ndarray:
     return Vt[rank:].T
 
 
-def _tangent_basis(n) -> np.ndarray:
-    """(2, 3) two unit vectors orthogonal to the unit ``n`` (3,) and to each other."""
-    a = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    t1 = a - (a @ n) * n
-    t1 /= np.linalg.norm(t1)
-    return np.vstack([t1, cross(n, t1)])
+def internal_force_basis(contacts) -> np.ndarray:
+    """(9, 3) a basis of the internal forces of three point contacts (3, 3) [m] not on a line, in
+    closed form: the pairs of opposite unit forces along the triangle's edges (thumb-index,
+    thumb-middle, index-middle), which span the null space of :func:`grasp_map` (any origin).
+    Not orthonormal (:func:`null_space` is); the nearest forces of :func:`forces_in_cones` do not
+    depend on the basis chosen for the same space."""
+    c = np.asarray(contacts, dtype=float)
+    B = np.zeros((9, 3))
+    for k, (i, j) in enumerate(((0, 1), (0, 2), (1, 2))):
+        u = c[j] - c[i]
+        u = u / math.sqrt(float(u @ u))
+        B[3 * i:3 * i + 3, k] = u
+        B[3 * j:3 * j + 3, k] = -u
+    return B
+
+
+def tangent_bases(normals) -> np.ndarray:
+    """(k, 2, 3) two unit vectors orthogonal to each unit normal (k, 3) and to each other, in
+    closed form without a branch (Duff et al., "Building an orthonormal basis, revisited", 2017)."""
+    n = np.asarray(normals, dtype=float)
+    x, y, z = n[:, 0], n[:, 1], n[:, 2]
+    sign = np.copysign(1.0, z)
+    a = -1.0 / (sign + z)
+    b = x * y * a
+    T = np.empty((len(n), 2, 3))
+    T[:, 0, 0], T[:, 0, 1], T[:, 0, 2] = 1.0 + sign * x * x * a, sign * b, -sign * x
+    T[:, 1, 0], T[:, 1, 1], T[:, 1, 2] = b, sign + y * y * a, -y
+    return T
 
 
 class ConeProgram:
     """The program of :func:`forces_in_cones`, built once for ``k`` pads and a ``d``-dimensional
     internal-force basis and re-used: each call writes the new coefficients into its bindings
-    (``UpdateCoefficients``) and solves it with Drake's Clarabel (no program is built in the
-    controller's loop). A workspace, not state: the result depends only on the call's arguments.
+    (``UpdateCoefficients``, computed for all pads at once) and solves it with Drake's Clarabel
+    (no program is built in the controller's loop). A workspace, not state: the result depends
+    only on the call's arguments.
     """
 
     def __init__(self, k: int = 3, d: int = 3):
@@ -200,50 +238,63 @@ class ConeProgram:
         self._z = prog.NewContinuousVariables(self.d + 1, "z")  # z, then the task's share
         zero = np.zeros((3, self.d + 1))
         self._cones = [prog.AddLorentzConeConstraint(zero, np.array([1.0, 0.0, 0.0]), self._z) for _ in range(self.k)]
-        self._caps = [prog.AddLinearConstraint(np.zeros((1, self.d + 1)), [-np.inf], [1.0], self._z)
-                      for _ in range(self.k)]
+        self._caps = prog.AddLinearConstraint(np.zeros((self.k, self.d + 1)), np.full(self.k, -np.inf),
+                                              np.ones(self.k), self._z)
         self._share = prog.AddBoundingBoxConstraint(0.0, 0.0, self._z[self.d])
         self._cost = prog.AddQuadraticCost(np.eye(self.d + 1), np.zeros(self.d + 1), self._z, is_convex=True)
         self._prog = prog
         self._solver = ClarabelSolver()
+        self._lower = np.full(self.k, -np.inf)
 
     def solve(self, forces, normals, basis, friction: float, max_normal: float, *, task=None,
-              share_weight: float = 1e3) -> tuple[np.ndarray, float] | None:
+              share_weight: float = 1e3, min_normal: float = 0.0) -> tuple[np.ndarray, float] | None:
         """:func:`forces_in_cones` on this program (same arguments, same result)."""
         f = np.asarray(forces, dtype=float)
         n = np.asarray(normals, dtype=float)
         B = np.asarray(basis, dtype=float)
-        d = self.d
-        if B.shape != (3 * self.k, d) or f.shape != (self.k, 3):
-            raise ValueError(f"expected forces ({self.k}, 3) and a basis ({3 * self.k}, {d}), got {f.shape}, {B.shape}")
-        column = np.zeros((3 * self.k, 1)) if task is None else np.asarray(task, dtype=float).reshape(-1, 1)
-        B = np.hstack([B, column])
-        for i in range(self.k):
-            Bi, T = B[3 * i:3 * i + 3], _tangent_basis(n[i])
-            self._cones[i].evaluator().UpdateCoefficients(
-                np.vstack([-friction * n[i] @ Bi, T @ Bi]), np.concatenate([[-friction * n[i] @ f[i]], T @ f[i]]))
-            self._caps[i].evaluator().UpdateCoefficients((-n[i] @ Bi).reshape(1, -1), [-np.inf],
-                                                          [max_normal + n[i] @ f[i]])
+        d, k = self.d, self.k
+        if B.shape != (3 * k, d) or f.shape != (k, 3):
+            raise ValueError(f"expected forces ({k}, 3) and a basis ({3 * k}, {d}), got {f.shape}, {B.shape}")
+        Bt = np.empty((3 * k, d + 1))
+        Bt[:, :d] = B
+        Bt[:, d] = 0.0 if task is None else np.asarray(task, dtype=float).reshape(-1)
+        Bk = Bt.reshape(k, 3, d + 1)
+        T = tangent_bases(n)
+        nB = np.einsum("ki,kij->kj", n, Bk)  # (k, d + 1) the normal rows
+        TB = np.einsum("kai,kij->kaj", T, Bk)  # (k, 2, d + 1) the tangential rows
+        nf = np.sum(n * f, axis=1)
+        Tf = np.einsum("kai,ki->ka", T, f)
+        A = np.empty((3, d + 1))
+        b = np.empty(3)
+        for i in range(k):
+            A[0], A[1:] = -friction * nB[i], TB[i]
+            b[0], b[1:] = -friction * nf[i], Tf[i]
+            self._cones[i].evaluator().UpdateCoefficients(A, b)
+        if min_normal > 0:
+            self._caps.evaluator().UpdateCoefficients(-nB, min_normal + nf, max_normal + nf)
+        else:
+            self._caps.evaluator().UpdateCoefficients(-nB, self._lower, max_normal + nf)
         Q = np.zeros((d + 1, d + 1))
-        Q[:d, :d] = 2.0 * B[:, :d].T @ B[:, :d]
+        Q[:d, :d] = 2.0 * B.T @ B
         Q[d, d] = 1e-9  # (strictly convex in the share too; it is bounded)
-        b = np.zeros(d + 1)
+        c = np.zeros(d + 1)
         if task is not None:
-            b[d] = -share_weight
+            c[d] = -share_weight
         self._share.evaluator().set_bounds([0.0], [1.0 if task is not None else 0.0])
-        self._cost.evaluator().UpdateCoefficients(Q, b)
+        self._cost.evaluator().UpdateCoefficients(Q, c)
         result = self._solver.Solve(self._prog)
         if not result.is_success():
             return None
-        x = result.GetSolution(self._z)
-        return f + (B @ x).reshape(f.shape), (float(x[d]) if task is not None else 1.0)
+        x = result.get_x_val()
+        return f + (Bt @ x).reshape(f.shape), (float(x[d]) if task is not None else 1.0)
 
 
 def forces_in_cones(forces, normals, basis, friction: float, max_normal: float, *, task=None,
-                    share_weight: float = 1e3) -> tuple[np.ndarray, float] | None:
+                    share_weight: float = 1e3, min_normal: float = 0.0) -> tuple[np.ndarray, float] | None:
     """The pad forces (k, 3) [N] nearest (Euclidean) to ``forces`` (k, 3) among ``forces + basis z``
     with every pad inside the cone ``friction`` (``|f_t| <= friction f_n``, f_n the inward normal
-    force) and no normal force above ``max_normal`` [N]; None if no such z exists.
+    force) and no normal force above ``max_normal`` [N] (nor below ``min_normal`` [N], if > 0: no pad
+    let go); None if no such z exists.
 
     ``basis`` (3 k, d) spans the internal forces (the null space of the grasp map, :func:`null_space`),
     so the result transmits the same wrench as ``forces``. With ``task`` (k, 3) the forces are
@@ -258,4 +309,4 @@ def forces_in_cones(forces, normals, basis, friction: float, max_normal: float, 
     """
     f = np.asarray(forces, dtype=float)
     return ConeProgram(len(f), np.asarray(basis).shape[1]).solve(f, normals, basis, friction, max_normal, task=task,
-                                                                 share_weight=share_weight)
+                                                                 share_weight=share_weight, min_normal=min_normal)

@@ -25,7 +25,8 @@ from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem, ValueProducer
 
 from .config import AllegroRobot
-from .grasp import GRAVITY, ConeProgram, cross, forces_in_cones, friction_ratio, grasp_map, null_space, skew, squeeze_forces
+from .grasp import (GRAVITY, PAD_PRELOAD, ConeProgram, cross, forces_in_cones, friction_ratio, grasp_map, internal_force_basis,
+                    null_space, skew, skews, squeeze_forces)
 from .kinematics import PenKappa, pen_from_components, virtual_frame
 
 
@@ -83,6 +84,15 @@ def _rotation_vector(R) -> np.ndarray:
 
 #: The most the squeeze may be scaled up to keep the pads in the cone (:func:`squeeze_scale`).
 LARGEST_SQUEEZE = 3.0
+#: The Kalman pen filter's prior on its error state (tip [m], tilt [rad], the pads' common offset
+#: [m]): the pen starts up to 1 mm from where the controller believes, its radius +-0.5 mm.
+KALMAN_PRIOR_STD = np.array([1e-3, 1e-3, 1e-3, 0.02, 0.02, 0.02, 5e-4])
+#: The slip's angular random walk is ``pen_slip_std_m`` over this lever [m] (the pads ~35 mm from the tip).
+SLIP_LEVER_M = 0.035
+#: How fast the pads' common offset (the pen's radius, the pads' indentation) may drift [m per sqrt(s)].
+OFFSET_DRIFT_STD = 2e-4
+#: The tracker's axis noise is its tip noise over this lever [m] (a marker 70 mm up the pen; :class:`~.hand_errors.PenTracker`).
+MARKER_LEVER_M = 0.07
 #: PD holding the unused ring finger [N m/rad, N m s/rad].
 K_RING, D_RING = 1.0, 0.01
 
@@ -105,7 +115,9 @@ def rolling_pen_twist(pads, w_pads, v_pads, p_WTip, axis, pad_radius: float):
     normals = radial / np.linalg.norm(radial, axis=1, keepdims=True)
     contacts = pads - pad_radius * normals
     v_c = np.asarray(v_pads) + cross(np.asarray(w_pads), contacts - pads)
-    A = np.vstack([np.hstack([np.eye(3), -skew(c - p_WTip)]) for c in contacts])
+    A = np.empty((9, 6))
+    A[:, :3] = np.tile(np.eye(3), (3, 1))
+    A[:, 3:] = -skews(contacts - p_WTip).reshape(9, 3)
     x = np.linalg.solve(A.T @ A, A.T @ v_c.reshape(-1))  # least squares (A: 9 x 6, full rank for 3 contacts not on a line)
     return x[:3], x[3:], contacts, normals
 
@@ -118,17 +130,15 @@ def squeeze_scale(external, internal, normals, friction: float, *, largest: floa
     equal squeeze projected into the grasp map's null space; once the pads have rolled round the
     barrel it has tangential parts of its own, and then more of it can push a pad further out:
     measured on the "e", the worst ratio 0.96 at 1x and 1.48 at 3x)."""
-    def worst(s):
-        return float(np.max(friction_ratio(external + s * internal, normals)))
-
-    if worst(1.0) <= friction:
+    ends = friction_ratio(external + np.array([1.0, largest])[:, None, None] * internal, normals).max(axis=1)
+    if ends[0] <= friction:
         return 1.0
-    if worst(largest) > friction:
-        return largest if worst(largest) <= worst(1.0) else 1.0
+    if ends[1] > friction:
+        return largest if ends[1] <= ends[0] else 1.0
     lo, hi = 1.0, largest
     for _ in range(steps):
         mid = 0.5 * (lo + hi)
-        lo, hi = (lo, mid) if worst(mid) <= friction else (mid, hi)
+        lo, hi = (lo, mid) if float(np.max(friction_ratio(external + mid * internal, normals))) <= friction else (mid, hi)
     return hi
 
 
@@ -144,9 +154,10 @@ def task_scale(base, task, internal, normals, friction: float, *, largest: float
     squeeze's design cone 0.8: saturating at 0.8 and at 3x squeeze only scaled the task down 65 %
     of the unpushed "e", the pen lagged its reference (tracking RMSE 9.1 mm against 1.0) and the
     compliant/stiff push ratio fell to 1.6."""
+    both = np.stack([internal, largest * internal])  # the squeeze at s = 1 and s = largest
+
     def inside(a):
-        forces = base + a * task
-        return any(bool(np.all(friction_ratio(forces + s * internal, normals) <= friction)) for s in (1.0, largest))
+        return bool(np.any(np.all(friction_ratio(base + a * task + both, normals) <= friction, axis=1)))
 
     if inside(1.0):
         return 1.0
@@ -159,7 +170,8 @@ def task_scale(base, task, internal, normals, friction: float, *, largest: float
     return lo
 
 
-def distribute(base, task, internal, normals, G, section: AllegroRobot, program: ConeProgram | None = None) -> np.ndarray:
+def distribute(base, task, internal, normals, G, section: AllegroRobot, program: ConeProgram | None = None,
+               basis=None) -> np.ndarray:
     """The pad forces (3, 3) [N] from the balance ``base``, the impedance's task ``task`` and the
     equal squeeze's ``internal`` part (each (3, 3), the last in the null space of the grasp map
     ``G`` (6, 9)), for the cones of the robot ``section`` (``friction_target``, ``friction_design``,
@@ -175,24 +187,39 @@ def distribute(base, task, internal, normals, G, section: AllegroRobot, program:
     the balance alone cannot be held, the squeeze and task scalings of :func:`squeeze_scale` and
     :func:`task_scale`.
 
-    At most two cone programs a call (``program``: a :class:`~.grasp.ConeProgram` to re-use, else
-    one is built): the nearest internal force inside ``friction_target``, else one program at
-    ``friction_design`` with the task's share as a variable (share 1 where that cone holds the
-    whole task: then it is the nearest internal force there)."""
+    ``basis`` (9, d): the null space of ``G`` if the caller has it (:func:`~.grasp.internal_force_basis`
+    of the contacts, in closed form), else :func:`~.grasp.null_space` (an SVD). At most two cone
+    programs a call, usually one (``program``: a :class:`~.grasp.ConeProgram` to re-use, else
+    one is built): first the one at ``friction_design`` with the task's share as a variable; only
+    if that holds the whole task (share 1) can the nearest internal force inside the narrower
+    ``friction_target`` exist, and only then is that program solved (the order of the checks
+    does not change the result: a share below 1 at ``friction_design`` means no internal force
+    holds the whole task inside ``friction_target``)."""
     g = section
     if g.friction_target > 0:
         f = base + task + internal
         if float(np.max(friction_ratio(f, normals))) <= g.friction_target:
             return f
-        basis = null_space(G)
+        basis = null_space(G) if basis is None else basis
         solve = forces_in_cones if program is None else program.solve
-        if (chosen := solve(f, normals, basis, g.friction_target, g.max_pad_force_N)) is not None:
-            return chosen[0]
-        if (chosen := solve(base + internal, normals, basis, g.friction_design, g.max_pad_force_N,
-                            task=task)) is not None:
-            return chosen[0]
+        low = g.min_pad_force_N
+        shared = solve(base + internal, normals, basis, g.friction_design, g.max_pad_force_N, task=task, min_normal=low)
+        if shared is not None:
+            if shared[1] >= 1.0 - 1e-4 and (chosen := solve(f, normals, basis, g.friction_target,
+                                                            g.max_pad_force_N, min_normal=low)) is not None:
+                return chosen[0]
+            return shared[0]
     external = base + task_scale(base, task, internal, normals, g.friction_limit, largest=LARGEST_SQUEEZE) * task
     return external + squeeze_scale(external, internal, normals, g.friction_design, largest=LARGEST_SQUEEZE) * internal
+
+
+def _orthonormal(R) -> np.ndarray:
+    """(3, 3) the rotation nearest a near-rotation ``R`` (3, 3) by Gram-Schmidt from its third
+    column (the pen's axis) (keeps the integrated estimate a rotation; rounding only)."""
+    z = R[:, 2] / math.sqrt(float(R[:, 2] @ R[:, 2]))
+    x = R[:, 0] - float(R[:, 0] @ z) * z
+    x = x / math.sqrt(float(x @ x))
+    return np.column_stack([x, cross(z, x), z])
 
 
 def _exp_so3(w) -> np.ndarray:
@@ -278,8 +305,10 @@ class ObjectImpedanceController(LeafSystem):
         # undone from a history of the estimate, the correction applied to the whole history).
         tau = section.camera_time_constant_s if section.camera_rate_hz > 0 else 0.0
         self._blend = 1.0 - math.exp(-1.0 / (section.camera_rate_hz * tau)) if tau > 0 else 0.0
-        self._camera_port = self.DeclareVectorInputPort("pen_camera", 7) if self._blend > 0 else None
-        latest = section.camera_latency_s[1] if self._blend > 0 else 0.0
+        self._kalman = section.pen_fusion == "kalman"
+        camera = section.camera_rate_hz > 0 and (self._kalman or self._blend > 0)
+        self._camera_port = self.DeclareVectorInputPort("pen_camera", 7) if camera else None
+        latest = section.camera_latency_s[1] if camera else 0.0
         self._L = int(math.ceil(latest / self._period)) + 3  # estimates kept: the longest latency and a tick
         # [the last fused frame's capture time; L x (tip (3), axis (3)), newest first]
         self._history = self.DeclareDiscreteState(np.concatenate(
@@ -290,10 +319,26 @@ class ObjectImpedanceController(LeafSystem):
             J = controller_plant.CalcJacobianTranslationalVelocity(ctx, JacobianWrtVariable.kV, f, np.zeros(3),
                                                                    self._W, self._W)
             self._columns.append(np.flatnonzero(np.abs(J).sum(axis=0) > 0))
+        self._columns = np.array(self._columns)  # (3, 4): each finger moves its pad by 4 joints
         X0 = X_WPen0
         self._R_0 = X0.rotation().matrix()
         self._estimate = self.DeclareDiscreteState(np.concatenate([X0.translation(), self._R_0.reshape(-1)]))
+        if self._kalman:  # [the error state's covariance (7 x 7, row-major); the pads' common offset (1) [m]]
+            self._filter = self.DeclareDiscreteState(np.concatenate([np.diag(KALMAN_PRIOR_STD ** 2).reshape(-1), [0.0]]))
+            s = section.pen_slip_std_m
+            self._Q = self._period * np.diag(np.array([s, s, s, s / SLIP_LEVER_M, s / SLIP_LEVER_M, s / SLIP_LEVER_M,
+                                                       OFFSET_DRIFT_STD]) ** 2)
+            self._pad_distance = section.pen_radius_m + self._pad_radius - PAD_PRELOAD
+            self._pad_variance = section.pad_contact_noise_m ** 2
+            c = section.camera_noise_m
+            self._frame_variance = np.concatenate([np.full(3, c * c), np.full(3, (c / MARKER_LEVER_M) ** 2)])
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self.UpdateEstimate)
+        if self._v_port is None:
+            self._velocity_entry = self.DeclareCacheEntry(
+                description="the filtered joint velocities at this tick (n) [rad/s]",
+                value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros(n)), calc=self._CalcVelocity),
+                prerequisites_of_calc={self.input_port_ticket(self._q_port.get_index()),
+                                       self.discrete_state_ticket(self._velocity), self.time_ticket()})
         self._contexts_entry = self.DeclareCacheEntry(
             description="controller plant contexts at q and at q_ref",
             value_producer=ValueProducer(
@@ -333,13 +378,19 @@ class ObjectImpedanceController(LeafSystem):
     def _velocity_ticket(self):
         if self._v_port is not None:
             return self.input_port_ticket(self._v_port.get_index())
-        return self.discrete_state_ticket(self._velocity)
+        return self._velocity_entry.ticket()
 
     def velocity(self, context) -> np.ndarray:
         """(n,) the joint velocities the controller uses [rad/s]: the ``v`` input, or its own
-        filter's value at this tick, ``v_hat + alpha ((q - q_last) / h - v_hat)``."""
+        filter's value at this tick, ``v_hat + alpha ((q - q_last) / h - v_hat)`` (a cache entry)."""
         if self._v_port is not None:
             return self._v_port.Eval(context)
+        return self._velocity_entry.Eval(context)
+
+    def _CalcVelocity(self, context, value):
+        value.set_value(self._filtered_velocity(context))
+
+    def _filtered_velocity(self, context) -> np.ndarray:
         x = context.get_discrete_state(self._velocity).get_value()
         n = self._n
         if not self._started(context):
@@ -397,9 +448,7 @@ class ObjectImpedanceController(LeafSystem):
         tip, R = self._unpack(x)
         p, _, w_p, v_p = pads
         v_tip, w, _, _ = rolling_pen_twist(p, w_p, v_p, tip, R[:, 2], self._pad_radius) if rolling is None else rolling
-        R = _exp_so3(w * self._period) @ R
-        U, _, Vt = np.linalg.svd(R)  # stay a rotation
-        return np.concatenate([tip + v_tip * self._period, (U @ Vt).reshape(-1)])
+        return np.concatenate([tip + v_tip * self._period, _orthonormal(_exp_so3(w * self._period) @ R).reshape(-1)])
 
     def UpdateEstimate(self, context, discrete_state):
         x = context.get_discrete_state(self._estimate).get_value()
@@ -409,12 +458,85 @@ class ObjectImpedanceController(LeafSystem):
         # newest first: the estimate at this tick's end (the time t + h)
         history[7:] = history[1:-6]
         history[1:4], history[4:7] = x[:3], x[3:].reshape(3, 3)[:, 2]
-        if self._camera_port is not None:
+        if self._kalman:
+            pads = self._pads_entry.Eval(context)
+            P, offset = self._unpack_filter(context.get_discrete_state(self._filter).get_value())
+            x, history, P, offset = self.pads_fused(x, history, P + self._Q, offset, pads[0] + self._period * pads[3])
+            if self._camera_port is not None:
+                x, history, P, offset = self.frame_fused(x, history, P, offset, self._camera_port.Eval(context),
+                                                         context.get_time() + self._period)
+            discrete_state.set_value(self._filter, np.concatenate([P.reshape(-1), [offset]]))
+        elif self._camera_port is not None:
             x, history = self.fused(x, history, self._camera_port.Eval(context), context.get_time() + self._period)
         discrete_state.set_value(self._estimate, x)
         discrete_state.set_value(self._history, history)
         discrete_state.set_value(self._velocity, np.concatenate([v, q]))
         return EventStatus.Succeeded()
+
+    @staticmethod
+    def _unpack_filter(f):
+        return np.asarray(f[:49], dtype=float).reshape(7, 7), float(f[49])
+
+    def _corrected(self, x, history, P, offset, H, innovation, variance):
+        """The error-state Kalman update: with the measurement rows ``H`` (m, 7) of the error
+        [d tip (3) [m]; d theta (3) [rad] (R <- exp(d theta) R); d offset [m]], the ``innovation``
+        (m,) and the measurement variances (m,): the gain, the estimate ``x`` (12,), its
+        ``history`` (the same correction to every entry: the error is taken as constant over the
+        latency) and the covariance ``P`` (7, 7) corrected. Returns (x, history, P, offset)."""
+        S = H @ P @ H.T + np.diag(variance)
+        K = np.linalg.solve(S, H @ P).T  # P H^T S^-1 (P, S symmetric)
+        d = K @ innovation
+        P = P - K @ S @ K.T
+        P = 0.5 * (P + P.T)
+        R_c = _exp_so3(d[3:6])
+        tip, R = self._unpack(x)
+        x = np.concatenate([tip + d[:3], _orthonormal(R_c @ R).reshape(-1)])
+        history = history.copy()
+        entries = history[1:].reshape(self._L, 6)
+        entries[:, :3] += d[:3]
+        entries[:, 3:] = entries[:, 3:] @ R_c.T
+        return x, history, P, offset + float(d[6])
+
+    def pads_fused(self, x, history, P, offset, pads):
+        """The estimate after the pads' constraint (Kalman): each pad centre (``pads`` (3, 3) [m], at
+        the time of ``x``) lies ``pen_radius_m + pad_radius - preload + offset`` from the pen's
+        axis, with the variance ``pad_contact_noise_m^2``. Slip moves the pen in the grasp; the
+        constraint says where its axis is whether it slid or rolled (not where along the axis:
+        that the tracker tells)."""
+        tip, R = self._unpack(x)
+        z = R[:, 2]
+        r = np.asarray(pads) - tip
+        along = r @ z
+        u = r - np.outer(along, z)
+        d = np.sqrt(np.sum(u * u, axis=1))
+        n = u / d[:, None]
+        H = np.empty((3, 7))
+        H[:, :3] = -n
+        H[:, 3:6] = -along[:, None] * cross(z, n)
+        H[:, 6] = -1.0
+        return self._corrected(x, history, P, offset, H, self._pad_distance + offset - d, np.full(3, self._pad_variance))
+
+    def frame_fused(self, x, history, P, offset, frame, t_next: float):
+        """The estimate after a tracker ``frame`` (7,) if it is new (Kalman): the innovation is the
+        frame minus the history's estimate at its capture time (as :meth:`fused`), the tip with the
+        variance ``camera_noise_m^2``, the axis with that over the marker's lever squared; the
+        gain from the present covariance (an approximation: the covariance at capture time is
+        smaller by the process noise of the latency)."""
+        s = float(frame[0])
+        if s <= history[0]:
+            return x, history, P, offset
+        history = history.copy()
+        history[0] = s
+        j = int(round((t_next - s) / self._period))
+        if j >= self._L:
+            return x, history, P, offset
+        past = history[1 + 6 * j:7 + 6 * j]
+        z_m = np.asarray(frame[4:7]) / math.sqrt(float(np.dot(frame[4:7], frame[4:7])))
+        H = np.zeros((6, 7))
+        H[:3, :3] = np.eye(3)
+        H[3:, 3:6] = -skew(past[3:])  # d z = d theta x z
+        innovation = np.concatenate([np.asarray(frame[1:4]) - past[:3], z_m - past[3:]])
+        return self._corrected(x, history, P, offset, H, innovation, self._frame_variance)
 
     def fused(self, x, history, frame, t_next: float):
         """The estimate ``x`` (12,) and its ``history`` (1 + 6 L) with a tracker ``frame`` (7,)
@@ -481,17 +603,20 @@ class ObjectImpedanceController(LeafSystem):
         G_pinv = np.linalg.solve(G @ G.T, G).T  # G^T (G G^T)^-1: G (6 x 9) has full row rank (contacts not on a line)
         base = -(G_pinv @ w_ext).reshape(3, 3)
         task = (G_pinv @ np.concatenate([force, moment])).reshape(3, 3)
-        internal = ((np.eye(9) - G_pinv @ G) @ squeeze_forces(normals, g.squeeze_N).reshape(-1)).reshape(3, 3)
-        f = distribute(base, task, internal, normals, G, g, self._program)
+        f_sq = squeeze_forces(normals, g.squeeze_N).reshape(-1)
+        internal = (f_sq - G_pinv @ (G @ f_sq)).reshape(3, 3)
+        f = distribute(base, task, internal, normals, G, g, self._program, internal_force_basis(contacts))
         plant, ctx = self._plant, contexts[0]
         tau = -plant.CalcGravityGeneralizedForces(ctx)
         posture = g.posture_kp * (q_ref - q) + g.posture_kd * (v_ref - v)
-        for Ji, fi, cols in zip(J, f, self._columns):
-            Jt = Ji[3:]
-            tau += Jt.T @ fi
-            Jc = Jt[:, cols]
-            # the posture minus its part that moves the pad: J^+ J with J^+ = J^T (J J^T)^-1 (a finger's 3 x 4 Jacobian, full row rank in the grasp)
-            tau[cols] += posture[cols] - Jc.T @ np.linalg.solve(Jc @ Jc.T, Jc @ posture[cols])
+        Jt = np.stack([Ji[3:] for Ji in J])  # (3 pads, 3, n)
+        tau += np.einsum("kdn,kd->n", Jt, f)
+        # the posture minus its part that moves the pad: J^+ J with J^+ = J^T (J J^T)^-1 (a finger's
+        # 3 x 4 Jacobian, full row rank in the grasp); the three fingers in one batched solve
+        Jc = np.take_along_axis(Jt, self._columns[:, None, :], axis=2)  # (3, 3, 4)
+        pc = posture[self._columns]  # (3, 4)
+        y = np.linalg.solve(Jc @ Jc.transpose(0, 2, 1), np.einsum("kdj,kj->kd", Jc, pc)[..., None])[..., 0]
+        tau[self._columns] += pc - np.einsum("kdj,kd->kj", Jc, y)
         r = self._ring
         tau[r] += K_RING * (q_ref[r] - q[r]) - D_RING * v[r]
         return tau, f
