@@ -7,7 +7,8 @@ from pydrake.math import RigidTransform, RotationMatrix
 
 from cewrite_drake.errors import UserError
 from cewrite_drake.robots.allegro.config import AllegroRobot
-from cewrite_drake.robots.allegro.hand_errors import JointEncoders, PenTracker, draw_hand_errors
+from cewrite_drake.robots.allegro.hand_errors import PenTracker, draw_hand_errors
+from cewrite_drake.robots.sensors import JointEncoders
 from cewrite_drake.simulation.scenario import load_scenario
 
 
@@ -49,7 +50,7 @@ def test_the_hand_errors_are_seeded_within_their_ranges_and_independent_by_kind(
 
 
 def test_encoders_round_to_their_step_and_add_their_noise():
-    enc = JointEncoders(4, noise_rad=1e-3, resolution_rad=1e-2)
+    enc = JointEncoders(4, noise_rad=1e-3, step_rad=1e-2)
     q, w = np.array([0.004, 0.0151, -0.026, 1.0]), np.array([0.0, 0.0, 0.0, 2.0])
     np.testing.assert_allclose(enc.measure(q, w), [0.0, 0.02, -0.03, 1.0], atol=1e-15)
     assert np.all(np.abs(enc.measure(q, w) - (q + 1e-3 * w)) <= 0.005 + 1e-15)

@@ -435,3 +435,22 @@ def test_stderr_of_a_real_process_is_the_error_line_alone(case, short_trajectory
     else:
         assert p.returncode == 0 and p.stderr == "", p.stderr
         assert (out / "recording.html").is_file()
+
+
+def test_the_virtual_pen_hand_moves_in_free_space_over_its_table(scenario):
+    """The virtual replay's hand never touches its table (SceneGraph filters every hand-table
+    pair; the thumb's pad reached the paper from ~4 s of the "e" and lagged its joints: 1.79 mm of
+    fingertip distance change), while the hand's own pairs are as the plant left them."""
+    s = scenario()
+    built = build_writing_diagram(s, plan_scenario(s))
+    plant, inspector = built.plant, built.scene_graph.model_inspector()
+    hand, table = (plant.GetModelInstanceByName(name) for name in ("allegro", "writing_table"))
+
+    def geometries(model):
+        return [g for i in plant.GetBodyIndices(model) for g in plant.GetCollisionGeometriesForBody(plant.get_body(i))]
+
+    pairs = [(a, b) for a in geometries(hand) for b in geometries(table)]
+    assert s.robot.pen == "virtual" and len(pairs) >= 3  # (the three pads collide; the table is one box)
+    assert all(inspector.CollisionFiltered(a, b) for a, b in pairs)
+    tips = [plant.GetCollisionGeometriesForBody(plant.GetBodyByName(t))[0] for t in TRIPOD_TIPS]
+    assert not inspector.CollisionFiltered(tips[0], tips[1])

@@ -19,9 +19,8 @@ from cewrite_drake.robots.kuka.design import apparent_mass
 from cewrite_drake.studies import design_response, push_response_fit
 from cewrite_drake.robots.kuka.plan import SURFACE_Z
 from cewrite_drake.numerics.lqr import kalman_update_covariance
-from cewrite_drake.robots.kuka.sensing import (
-    JointEncoders, finite_difference_estimator, joint_kalman_design, kalman_estimator,
-)
+from cewrite_drake.robots.kuka.sensing import finite_difference_estimator, joint_kalman_design, kalman_estimator
+from cewrite_drake.robots.sensors import JointEncoders
 from cewrite_drake.robots.kuka.model import make_controller_plant, solve_pen_pose
 from cewrite_drake.robots.kuka.systems import PEN_BODY, PEN_TIP_FRAME
 from cewrite_drake.simulation.metrics import deviation_along_push
@@ -36,7 +35,7 @@ def _encoder_log(seed: int, sigma=SIGMA, step=1e-5, T=0.5, dt=1e-3):
     q = np.linspace(0.1, 0.7, 7)
     state = builder.AddSystem(ConstantVectorSource(np.concatenate([q, np.zeros(7)])))
     noise = builder.AddSystem(RandomSource(RandomDistribution.kGaussian, 7, dt))
-    enc = builder.AddSystem(JointEncoders(7, noise_std=sigma, step=step))
+    enc = builder.AddSystem(JointEncoders(7, noise_rad=sigma, step_rad=step))
     builder.Connect(state.get_output_port(), enc.GetInputPort("state"))
     builder.Connect(noise.get_output_port(), enc.GetInputPort("noise"))
     log = LogVectorOutput(enc.GetOutputPort("q_measured"), builder, dt)

@@ -8,10 +8,9 @@ and where it starts up its axis, each joint's Coulomb friction and motor gain. E
 draw has its own generator (:func:`~cewrite_drake.robots.plant_errors.error_generator`), so
 adding one never changes another's. With the section's defaults every draw is nominal.
 
-Sensor systems (station side):
+Sensor systems (station side; the joint encoders are the shared
+:class:`~cewrite_drake.robots.sensors.JointEncoders`):
 
-* :class:`JointEncoders`: q + noise, rounded to the encoder's step (direct feedthrough: the
-  controller samples it at its period, the status period);
 * :class:`PenTracker`: a camera's time-stamped frames of the pen's tip and axis, captured at a
   frame rate, each lost with a probability, delivered after a latency drawn per frame.
 """
@@ -84,32 +83,6 @@ def draw_hand_errors(section: AllegroRobot, seed: int, n_joints: int) -> HandErr
         joint_coulomb_Nm=tuple(float(v) for v in _uniform(rng("joint_friction"), section.joint_friction_Nm, n_joints)),
         torque_gain=tuple(float(v) for v in 1.0 + _uniform(rng("torque_gain"), (-g, g), n_joints)),
     )
-
-
-class JointEncoders(LeafSystem):
-    """Joint encoders: ``round((q + noise_rad w) / resolution) * resolution`` (w unit Gaussians
-    from a Drake ``RandomSource`` at the status period on the ``noise`` input; resolution 0: no
-    rounding).
-
-    Input ports: ``state`` (2n) the plant's [q; v]; ``noise`` (n). Output port: ``position`` (n) [rad].
-    """
-
-    def __init__(self, n: int, *, noise_rad: float, resolution_rad: float):
-        super().__init__()
-        self._n = int(n)
-        self._noise = float(noise_rad)
-        self._step = float(resolution_rad)
-        self.state_port = self.DeclareVectorInputPort("state", 2 * self._n)
-        self.noise_port = self.DeclareVectorInputPort("noise", self._n)
-        self.position_port = self.DeclareVectorOutputPort("position", self._n, self.CalcPosition)
-
-    def measure(self, q, w) -> np.ndarray:
-        """(n,) the reading of true positions ``q`` (n,) [rad] with unit noise ``w`` (n,)."""
-        y = np.asarray(q, dtype=float) + self._noise * np.asarray(w, dtype=float)
-        return np.round(y / self._step) * self._step if self._step > 0 else y
-
-    def CalcPosition(self, context, output):
-        output.SetFromVector(self.measure(self.state_port.Eval(context)[: self._n], self.noise_port.Eval(context)))
 
 
 class PenTracker(LeafSystem):

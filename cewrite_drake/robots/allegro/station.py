@@ -38,6 +38,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common import RandomDistribution
+from pydrake.geometry import CollisionFilterDeclaration
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import AddMultibodyPlant
 from pydrake.systems.framework import DiagramBuilder
@@ -46,11 +47,12 @@ from pydrake.systems.primitives import (Adder, Demultiplexer, DiscreteDerivative
 
 from ..base import Station
 from ..plant_errors import JointFriction, stable_smoothing_velocity
+from ..sensors import JointEncoders
 from .config import AllegroRobot
 from .decoding import AllegroPlan
 from .grasp import PEN_LENGTH, tripod_geometry
 from .kinematics import TRIPOD_TIPS
-from .hand_errors import HandErrors, JointEncoders, PenTracker, draw_hand_errors
+from .hand_errors import HandErrors, PenTracker, draw_hand_errors
 from .model import PEN_BODY, add_hand, add_pen, add_table, set_contact
 from .systems import GraspContacts, PadSlip, PhysicalPen, VirtualFramePen
 
@@ -110,6 +112,15 @@ def make_station(plant_config, plan: AllegroPlan, section: AllegroRobot, *, seed
             set_contact(scene_graph, plant, plant.GetBodyByName(tip, model), friction=m * b / (2.0 * b - m),
                         modulus_Pa=modulus)
         set_contact(scene_graph, plant, pen_body, friction=b, named="barrel")
+    else:
+        # The virtual pen replays the decoded joints in free space: its paper is where the ink is
+        # drawn, not a body the hand may touch (the thumb's pad reaches the table from ~4 s of the
+        # "e" and, pressed against it, lags its joints by up to 0.018 rad: 1.79 mm of fingertip
+        # distance change against the decoded 0.23 mm).
+        hand_bodies = [plant.get_body(i) for i in plant.GetBodyIndices(models.hand)]
+        table_bodies = [plant.get_body(i) for i in plant.GetBodyIndices(models.table)]
+        scene_graph.collision_filter_manager().Apply(CollisionFilterDeclaration().ExcludeBetween(
+            plant.CollectRegisteredGeometries(hand_bodies), plant.CollectRegisteredGeometries(table_bodies)))
     plant.Finalize()
     n = plant.num_positions(model)
     state = plant.get_state_output_port(model)
@@ -135,7 +146,7 @@ def make_station(plant_config, plan: AllegroPlan, section: AllegroRobot, *, seed
         builder.Connect(motors.get_output_port(), plant.get_actuation_input_port(model))
     if section.encoder_noise_rad > 0 or section.encoder_resolution_rad > 0:
         encoders = builder.AddNamedSystem("encoders", JointEncoders(
-            n, noise_rad=section.encoder_noise_rad, resolution_rad=section.encoder_resolution_rad))
+            n, noise_rad=section.encoder_noise_rad, step_rad=section.encoder_resolution_rad))
         builder.Connect(state, encoders.state_port)
         noise = builder.AddNamedSystem("encoder_noise", RandomSource(RandomDistribution.kGaussian, n, plant.time_step()))
         builder.Connect(noise.get_output_port(), encoders.noise_port)

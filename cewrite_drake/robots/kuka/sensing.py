@@ -1,7 +1,5 @@
 """What the KUKA's controller measures, and the state it acts on.
 
-- :class:`JointEncoders`: joint positions with seeded white noise and quantisation (an arm's
-  encoders measure no velocity).
 - :class:`WristForceSensor`: a force/torque sensor at the pen mount, from the plant's reaction
   forces at the weld that holds the pen (seeded noise and a per-run bias, the pen's weight
   compensated); its 100 Hz low-pass is Drake's discrete ``LinearSystem`` (see :mod:`.station`).
@@ -40,34 +38,6 @@ from ...numerics.estimation import (
 #: starts at rest, the disturbance is unknown.
 PRIOR_V_STD = 0.01
 PRIOR_D_STD = 1.0
-
-
-class JointEncoders(LeafSystem):
-    """Joint encoders: ``q_measured = step * round((q + noise_std * n) / step)`` (no rounding for step 0).
-
-    Input ports: ``state`` (2n) the plant's [q; v] [rad, rad/s]; ``noise`` (n) unit white noise
-    (a ``RandomSource`` held over the sensor period).
-    Output port: ``q_measured`` (n) [rad] (direct feedthrough: the encoders are read at the
-    controller's tick, before the plant steps).
-    """
-
-    def __init__(self, n: int, *, noise_std: float, step: float):
-        super().__init__()
-        self._n = int(n)
-        self._noise_std = float(noise_std)
-        self._step = float(step)
-        self._state_port = self.DeclareVectorInputPort("state", 2 * self._n)
-        self._noise_port = self.DeclareVectorInputPort("noise", self._n)
-        self.DeclareVectorOutputPort("q_measured", self._n, self.CalcMeasurement)
-
-    def measure(self, q, noise) -> np.ndarray:
-        """The reading (n,) [rad] of the true positions ``q`` with unit noise ``noise``."""
-        y = np.asarray(q) + self._noise_std * np.asarray(noise)
-        return self._step * np.round(y / self._step) if self._step > 0 else y
-
-    def CalcMeasurement(self, context, output):
-        x = self._state_port.Eval(context)
-        output.SetFromVector(self.measure(x[: self._n], self._noise_port.Eval(context)))
 
 
 class WristForceSensor(LeafSystem):

@@ -62,7 +62,8 @@ from ..plant_errors import (
 from .config import NUM_JOINTS, KukaPlant, KukaRobot
 from .model import PEN_BODY, TABLE_URL, add_arm, make_controller_plant, pen_paper_friction, start_posture
 from .plan import TABLE_XY, WritingPlan
-from .sensing import JointEncoders, WristForceSensor
+from ..sensors import JointEncoders
+from .sensing import WristForceSensor
 from .systems import PenTrace, p_PenTip
 
 #: Sampling interval of the F/T bias source [s]: longer than any run, so one draw per run.
@@ -352,7 +353,7 @@ def make_station(plant_config, plan: WritingPlan, section: KukaRobot, *, seed: i
         q_meas, v_est = split.get_output_port(0), split.get_output_port(1)
     else:
         encoders = builder.AddNamedSystem(
-            "joint_encoders", JointEncoders(n, noise_std=sensors.encoder_noise_rad, step=sensors.encoder_step_rad))
+            "joint_encoders", JointEncoders(n, noise_rad=sensors.encoder_noise_rad, step_rad=sensors.encoder_step_rad))
         encoder_noise = builder.AddNamedSystem("encoder_noise", RandomSource(RandomDistribution.kGaussian, n, period))
         builder.Connect(sensed, encoders.GetInputPort("state"))
         builder.Connect(encoder_noise.get_output_port(), encoders.GetInputPort("noise"))
