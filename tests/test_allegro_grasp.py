@@ -5,6 +5,8 @@ the direct sums of forces and moments for the grasp map and the static balance; 
 results (through the diagram) for what holds the pen; the CLI for bad input.
 """
 
+import dataclasses
+
 import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RotationMatrix
@@ -22,7 +24,7 @@ from cewrite_drake.robots.allegro.kinematics import TRIPOD_TIPS, writing_hand
 from cewrite_drake.robots.allegro.model import DEFAULT_GRASP, hand_plant
 from cewrite_drake.robots.allegro.systems import (distribute, pad_slip_velocity, rolling_pen_twist,
                                                 squeeze_scale, task_scale)
-from cewrite_drake.robots.base import truth_paths
+from cewrite_drake.robots.base import find_subsystem, truth_paths
 from cewrite_drake.simulation.diagram import build_writing_diagram
 from cewrite_drake.simulation.runner import plan_scenario, run
 from cewrite_drake.studies import push_capacity
@@ -530,3 +532,45 @@ def test_closed_form_internal_forces_and_tangents_match_the_svd_and_give_the_sam
         assert (a is None) == (b is None)
         if a is not None:
             np.testing.assert_allclose(a[0], b[0], atol=2e-5)
+
+
+def test_the_kalman_pen_estimate_pulls_the_axis_onto_the_pads_and_the_tip_onto_a_tracker_frame(physical_files):
+    """robot.pen_fusion=kalman (the physical pen's controller): from an estimate 1 mm off across the
+    pen's axis, the pads' constraint (each pad centre the pen's radius plus the pad's radius, less
+    the preload, from the axis: true at the grasp by its construction) brings the pads' distances
+    back towards it and leaves the unobservable shift along the axis; a tracker frame at the truth
+    then moves the tip towards it by the Kalman gain's share, and the covariance shrinks."""
+    s = physical_scenario(physical_files)
+    s = dataclasses.replace(s, robot=dataclasses.replace(s.robot, pen_fusion="kalman"))
+    s.validate()
+    c = find_subsystem(build_writing_diagram(s, plan_scenario(s)).controller, "object_impedance")
+    context = c.CreateDefaultContext()
+    x0 = context.get_discrete_state(c._estimate).get_value().copy()
+    history = context.get_discrete_state(c._history).get_value().copy()
+    P, offset = c._unpack_filter(context.get_discrete_state(c._filter).get_value())
+    plant = c._plant
+    ctx = plant.CreateDefaultContext()
+    plant.SetPositions(ctx, plan_scenario(s).hand.q0)
+    pads = c._pads(ctx, np.zeros(plant.num_velocities()))[0]
+    tip0, R0 = x0[:3], x0[3:].reshape(3, 3)
+    across, along = R0[:, 0], R0[:, 2]
+
+    def residual(x):
+        tip, z = x[:3], x[3:].reshape(3, 3)[:, 2]
+        r = pads - tip
+        return np.linalg.norm(r - np.outer(r @ z, z), axis=1) - c._pad_distance
+
+    assert np.abs(residual(x0)).max() < 1e-6  # the grasp's own geometry
+    x = x0.copy()
+    x[:3] += 1e-3 * across + 1e-3 * along
+    history[1:].reshape(c._L, 6)[:, :3] += 1e-3 * across + 1e-3 * along  # the estimate's past, as wrong
+    before = np.abs(residual(x)).max()
+    x1, history1, P1, _ = c.pads_fused(x, history, P, offset, pads)
+    x2, history2, P2, _ = c.pads_fused(x1, history1, P1, offset, pads)
+    assert before > 5e-4 and np.abs(residual(x1)).max() < 0.5 * before and np.abs(residual(x2)).max() < 0.3 * before
+    assert abs((x2[:3] - tip0) @ along - 1e-3) < 3e-4  # along the axis: the pads cannot tell
+    assert np.trace(P2) < np.trace(P)
+    frame = np.concatenate([[0.0], tip0, along])
+    x3, _, P3, _ = c.frame_fused(x2, history2, P2, offset, frame, c._period)
+    gain = np.linalg.norm(x3[:3] - tip0) / np.linalg.norm(x2[:3] - tip0)
+    assert 0.0 < gain < 0.9 and np.trace(P3) < np.trace(P2)

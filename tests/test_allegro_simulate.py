@@ -454,3 +454,4 @@ def test_the_virtual_pen_hand_moves_in_free_space_over_its_table(scenario):
     assert all(inspector.CollisionFiltered(a, b) for a, b in pairs)
     tips = [plant.GetCollisionGeometriesForBody(plant.GetBodyByName(t))[0] for t in TRIPOD_TIPS]
     assert not inspector.CollisionFiltered(tips[0], tips[1])
+
