@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as st
 from pydrake.systems.controllers import (
     DiscreteTimeLinearQuadraticRegulator,
     FiniteHorizonLinearQuadraticRegulator,
@@ -15,7 +16,7 @@ from cewrite_drake.numerics.estimation import (
 )
 from cewrite_drake.numerics.lqr import (
     clip_stiffness, constant_gains_like, double_integrator, finite_horizon_kalman, finite_horizon_lqr, impedance_gains,
-    point_mass_model, tool_cost,
+    point_mass_model, stiffness_outside, tool_cost,
 )
 
 
@@ -214,6 +215,101 @@ def test_clip_stiffness_caps_the_eigenvalues_and_keeps_the_damping_ratio():
             after = u @ c.D[t] @ u / np.sqrt(u @ c.K[t] @ u)
             assert after == pytest.approx(before, rel=1e-6)
     assert clip_stiffness(g, 1e9) is g
+
+
+def _psd_2x2(M, tol):
+    """Closed form (no eigen-solver): a symmetric 2 x 2 [[a, b], [b, c]] is positive semi-definite
+    iff a >= 0, c >= 0 and a c >= b^2; per sample, with a tolerance ``tol`` on the entries."""
+    a, b, c = M[:, 0, 0], 0.5 * (M[:, 0, 1] + M[:, 1, 0]), M[:, 1, 1]
+    return (a >= -tol) & (c >= -tol) & (a * c - b * b >= -tol * (np.abs(a) + np.abs(c) + tol))
+
+
+def _rotations(angles):
+    c, s = np.cos(angles), np.sin(angles)
+    return np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)
+
+
+def _spd(rng, T, lo, hi, turning):
+    """(T, 2, 2) symmetric positive definite matrices, eigenvalues log-uniform in [lo, hi], axes
+    turning by up to ``turning`` rad over the samples."""
+    w = np.exp(rng.uniform(np.log(lo), np.log(hi), (T, 2)))
+    Rm = _rotations(rng.uniform(0, np.pi) + turning * np.linspace(0, 1, T) * rng.uniform(-1, 1))
+    return np.einsum("tij,tj,tkj->tik", Rm, w, Rm)
+
+
+def _check_clipped(raw, c, k_max):
+    """Every sample of ``c`` passive and inside [0, k_max]; samples ``raw`` had inside are kept."""
+    tol = 1e-9 * k_max
+    assert np.all(_psd_2x2(c.K, tol)), "a stiffness with a negative eigenvalue"
+    assert np.all(_psd_2x2(k_max * np.eye(2) - c.K, tol)), "a stiffness above k_max"
+    d_scale = 1e-9 * (1 + np.abs(c.D).max())
+    assert np.all(_psd_2x2(c.D, d_scale)), "a damping with a negative eigenvalue"
+    np.testing.assert_array_equal(c.L, -np.concatenate([c.K, c.D], axis=2))
+    inside = _psd_2x2(raw.K, 0.0) & _psd_2x2(k_max * np.eye(2) - raw.K, 0.0) & _psd_2x2(raw.D, 0.0)
+    np.testing.assert_array_equal(c.K[inside], raw.K[inside])
+    np.testing.assert_array_equal(c.D[inside], raw.D[inside])
+    return inside
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), T=st.integers(2, 25), substeps=st.integers(1, 3),
+       q_hi=st.floats(1e3, 1e10), anisotropy=st.floats(1.0, 1e4), m_ratio=st.floats(1.0, 10.0),
+       log_R=st.floats(-5, 1), k_max=st.floats(50.0, 1e5), log_dt=st.floats(-4, -2))
+def test_every_clipped_stiffness_is_in_0_kmax_and_every_damping_psd(seed, T, substeps, q_hi, anisotropy, m_ratio,
+                                                                   log_R, k_max, log_dt):
+    """Issue 21: a plan's stiffness had an eigenvalue of -218 N/m. Over generated tool models (an
+    anisotropic mass, turning) and weights (anisotropic, turning), the clipped gains pass a closed
+    form PSD test of K_t, k_max I - K_t and D_t at every sample, and keep the samples that did."""
+    rng = np.random.default_rng(seed)
+    Q = _spd(rng, T, q_hi / anisotropy, q_hi, np.pi)
+    mass = _spd(rng, T, 0.3, 0.3 * m_ratio, 1.0)
+    duration = 10.0**log_dt * (T - 1) * substeps  # LQR steps of 0.1-10 ms (about 1 in 10 cases has a negative one)
+    raw = impedance_gains(Q, duration=duration, mass=mass, R=10.0**log_R, substeps=substeps)
+    c = clip_stiffness(raw, k_max)
+    inside = _check_clipped(raw, c, k_max)
+    counts = stiffness_outside(raw, k_max)
+    assert counts["negative"] + counts["above_max"] + counts["negative_damping"] >= int(np.sum(~inside)) > 0 or (
+        c is raw and inside.all())
+
+
+def test_the_one_step_gain_of_an_anisotropic_tool_had_a_negative_stiffness_and_is_clipped():
+    # The last sample of a KUKA Zshape plan (apparent mass and Q_t at its end): the one-step Riccati
+    # gain G^-1 B^T Q of an anisotropic mass is not symmetric and its symmetric part indefinite.
+    M = np.array([[0.371, 0.1205], [0.1205, 0.482]])
+    Q = np.array([[1.48e8, -4.9e6], [-4.9e6, 7.5e5]])
+    raw = impedance_gains(np.broadcast_to(Q, (20, 2, 2)), duration=0.019, mass=np.broadcast_to(M, (20, 2, 2)), R=0.01)
+    counts = stiffness_outside(raw, 5000.0)
+    assert counts["negative"] >= 1 and counts["range_N_per_m"][0] < -100  # the input is the bad case
+    assert not _psd_2x2(raw.K, 0.0).all()  # seen by the closed form too
+    c = clip_stiffness(raw, 5000.0)
+    _check_clipped(raw, c, 5000.0)
+    # The direction whose raw stiffness was negative now has none; the stiff one is at the limit.
+    w = np.linalg.eigvalsh(c.K[-1])
+    assert w[0] == pytest.approx(0.0, abs=1e-9) and w[1] == pytest.approx(5000.0)
+
+
+def test_a_kuka_plan_records_what_its_clip_changed_and_applies_no_negative_stiffness(loop_cost):
+    from conftest import cost_model
+
+    from cewrite_drake.robots.kuka.config import KukaRobot
+    from cewrite_drake.robots.kuka.plan import design_substeps, make_plan
+
+    T, M = 120, np.array([[0.371, 0.1205], [0.1205, 0.482]])
+    x_ref = loop_cost(T=T).x_ref
+    section = KukaRobot()  # apparent_mass: the mass comes from mass_of
+    records = {}
+    for name, q in {"anisotropic": [4e3, 2.0], "isotropic": [2.0, 2.0]}.items():
+        plan = make_plan(section, cost_model(x_ref, np.tile(q, (T, 1))), settle_s=0.5, writing_s=2.0,
+                         mass_of=lambda p: np.broadcast_to(M, (len(p), 2, 2)))
+        raw = impedance_gains(plan.Q, duration=2.0, mass=plan.tool_mass, R=section.control_cost_R,
+                              substeps=design_substeps(section, 2.0, T))
+        k_max = section.max_stiffness_N_per_m
+        assert plan.stiffness_clip["negative"] == int(np.sum(~_psd_2x2(raw.K, 0.0)))
+        assert plan.stiffness_clip["above_max"] == int(np.sum(~_psd_2x2(k_max * np.eye(2) - raw.K, 0.0)))
+        _check_clipped(raw, plan.gains, k_max)
+        records[name] = plan.stiffness_clip
+    assert records["anisotropic"]["negative"] >= 1 and records["anisotropic"]["range_N_per_m"][0] < 0
+    assert records["isotropic"]["negative"] == 0
 
 
 def _joint_filter(dt=0.002, bandwidth=25.0, sigma=2e-5):

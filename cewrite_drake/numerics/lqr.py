@@ -214,22 +214,48 @@ def impedance_gains(
     return ImpedanceGains(t=np.linspace(0.0, duration, T), K=-L[:, :, :2], D=-L[:, :, 2:], L=L, S=S)
 
 
-def clip_stiffness(gains: ImpedanceGains, k_max: float) -> ImpedanceGains:
-    """The gains with every eigenvalue of K_t above ``k_max`` [N/m] lowered to it.
+def _sym(M) -> np.ndarray:
+    return 0.5 * (M + np.swapaxes(M, -1, -2))
 
-    The damping D_t is scaled along the same eigenvectors by sqrt(k_max / k), which keeps the
-    damping ratio of each clipped direction (c / (2 sqrt(k m)) with m unchanged). Gains with
-    all eigenvalues at or below ``k_max`` are returned unchanged.
+
+def stiffness_outside(gains: ImpedanceGains, k_max: float) -> dict:
+    """What :func:`clip_stiffness` changes in ``gains`` at ``k_max`` [N/m]: the number of samples
+    whose stiffness (the symmetric part of K_t) has an eigenvalue below 0 (``negative``) or above
+    ``k_max`` (``above_max``), whose damping (symmetric part of D_t) has one below 0
+    (``negative_damping``), and the eigenvalue range of the unclipped stiffness
+    (``range_N_per_m``, [min, max])."""
+    w = np.linalg.eigvalsh(_sym(gains.K))
+    wd = np.linalg.eigvalsh(_sym(gains.D))
+    return {"negative": int(np.sum(w[:, 0] < 0)), "above_max": int(np.sum(w[:, -1] > k_max)),
+            "negative_damping": int(np.sum(wd[:, 0] < 0)), "range_N_per_m": [float(w.min()), float(w.max())]}
+
+
+def clip_stiffness(gains: ImpedanceGains, k_max: float) -> ImpedanceGains:
+    """The gains with the stiffness of every sample in [0, ``k_max``] [N/m] and its damping
+    positive semi-definite (an impedance that is passive at every instant).
+
+    A sample is changed when the symmetric part of K_t has an eigenvalue outside [0, k_max] or
+    that of D_t one below 0 (:func:`stiffness_outside` counts them; the finite-horizon Riccati of
+    an anisotropic tool mass and Q_t can give both, e.g. at its last, one-step sample). There
+    K_t becomes the symmetric ``V clip(w, 0, k_max) V^T`` (w, V the eigenpairs of its symmetric
+    part: its skew part, a force field that does work around loops, is dropped). The damping is
+    scaled along the same eigenvectors by sqrt(k_max / k) where k > k_max, which keeps the damping
+    ratio of each lowered direction (c / (2 sqrt(k m)) with m unchanged); where the symmetric part
+    of the result has a negative eigenvalue, D_t becomes that symmetric part with its negative
+    eigenvalues raised to 0. Gains with every sample inside are returned unchanged (the same object).
     """
-    K = 0.5 * (gains.K + np.swapaxes(gains.K, 1, 2))
+    K = _sym(gains.K)
     w, V = np.linalg.eigh(K)
-    if not np.any(w > k_max):
+    wd = np.linalg.eigvalsh(_sym(gains.D))
+    hit = (w[:, 0] < 0) | (w[:, -1] > k_max) | (wd[:, 0] < 0)
+    if not np.any(hit):
         return gains
     scale = np.sqrt(np.minimum(1.0, k_max / np.maximum(w, 1e-300)))
-    Kc = np.einsum("tij,tj,tkj->tik", V, np.minimum(w, k_max), V)
+    Kc = np.einsum("tij,tj,tkj->tik", V, np.clip(w, 0.0, k_max), V)
     S_ = np.einsum("tij,tj,tkj->tik", V, scale, V)
     Dc = S_ @ gains.D @ S_
-    hit = np.any(w > k_max, axis=1)
+    wD, VD = np.linalg.eigh(_sym(Dc))
+    Dc = np.where((wD[:, 0] < 0)[:, None, None], np.einsum("tij,tj,tkj->tik", VD, np.maximum(wD, 0.0), VD), Dc)
     K_out = np.where(hit[:, None, None], Kc, gains.K)
     D_out = np.where(hit[:, None, None], Dc, gains.D)
     return ImpedanceGains(t=gains.t, K=K_out, D=D_out, L=-np.concatenate([K_out, D_out], axis=2), S=gains.S)

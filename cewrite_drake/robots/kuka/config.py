@@ -153,14 +153,16 @@ class KukaRobot:
         center_xy: [x, y] world position of the letter's bounding-box centre [m].
         gains: ``learned`` (LQR of Q_t) or ``constant`` (isotropic, same mean stiffness unless
             ``constant_stiffness_N_per_m`` says otherwise).
-        constant_stiffness_N_per_m: the constant gains' stiffness [N/m]; 0: the learned mean.
+        constant_stiffness_N_per_m: the constant gains' stiffness [N/m]; 0: the learned mean (at
+            most ``max_stiffness_N_per_m``).
         control_cost_R: R = control_cost_R * I of the LQR [1/N^2].
         tool_model: the tool model of eq. (10): ``apparent_mass`` (time-varying A_t, B_t from
             the pen tip's apparent mass at the planned configurations, in the plane with z held
             by the contact) or ``point_mass`` (``tool_mass_kg``).
         tool_mass_kg: mass of the ``point_mass`` tool model [kg].
-        max_stiffness_N_per_m: stiffness limit [N/m]: eigenvalues of K_t above it are clipped
-            (5 kN/m: what an iiwa-class Cartesian impedance allows).
+        max_stiffness_N_per_m: stiffness limit [N/m]: eigenvalues of K_t above it are clipped, and
+            negative ones raised to 0 (5 kN/m: what an iiwa-class Cartesian impedance allows;
+            the run's ``stiffness_clip`` metric counts the samples changed).
         velocity_weight: velocity weight of Qbar_t [s^2/m^2].
         pen_force_N: normal force the pen presses with [N] (the force regulator's set point).
         pen_force_kp: proportional gain of the force regulator on the measured normal force [N/N].
@@ -239,6 +241,9 @@ class KukaRobot:
             raise UserError(f"{where}.center_xy must be [x, y], got {self.center_xy}")
         if self.gains not in GAINS:
             raise UserError(f"{where}.gains must be one of {', '.join(GAINS)}, got {self.gains!r}")
+        if self.constant_stiffness_N_per_m > self.max_stiffness_N_per_m:
+            raise UserError(f"{where}.constant_stiffness_N_per_m ({self.constant_stiffness_N_per_m:g} N/m) is above "
+                            f"{where}.max_stiffness_N_per_m ({self.max_stiffness_N_per_m:g} N/m), the stiffness the arm allows")
         if self.weights_frame not in WEIGHT_FRAMES:
             raise UserError(f"{where}.weights_frame must be one of {', '.join(WEIGHT_FRAMES)}, got {self.weights_frame!r}")
         if self.tool_model not in TOOL_MODELS:

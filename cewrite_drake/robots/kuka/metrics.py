@@ -74,6 +74,7 @@ def kuka_metrics(plan: WritingPlan, section: KukaRobot, trace: dict, info: dict)
         "pen_force_sensor_mean_N": float(trace["f_W"][w, 2].mean()) if w.any() else float("nan"),
         "stiffness_range_N_per_m": [float(eig.min()), float(eig.max())],
         "stiffness_mean_N_per_m": float(np.mean(np.trace(K, axis1=1, axis2=2)) / 2),
+        "stiffness_clip": dict(plan.stiffness_clip),
     }
     if "pen_force_estimate" in trace:  # the joint torque sensors' pen force, beside the wrist's
         out["pen_force_joint_torque_mean_N"] = float(trace["pen_force_estimate"][w, 2].mean()) if w.any() else float("nan")

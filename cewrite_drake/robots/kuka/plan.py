@@ -12,7 +12,7 @@ Weights transform as ``Q_W = R_WL Q R_WL^T / s^2`` (1/m^2).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -20,7 +20,7 @@ from ...artifacts import CostModel
 from ...errors import UserError
 from ...learning.letters import LetterSource, load_cost
 from ...numerics.frames import WritingPlane, local_to_global, principal_axes, tangent_normal
-from ...numerics.lqr import ImpedanceGains, clip_stiffness, constant_gains_like, impedance_gains
+from ...numerics.lqr import ImpedanceGains, clip_stiffness, constant_gains_like, impedance_gains, stiffness_outside
 from ..base import LetterPlan
 from .config import KukaRobot
 
@@ -56,6 +56,10 @@ class WritingPlan:
         scale: metres per demo unit of the letter.
         source: a short description of letter and weights.
         letter_height_m: the letter's height on the table [m].
+        stiffness_clip: what the clip into [0, max_stiffness_N_per_m] changed in the LQR's gains
+            (:func:`~cewrite_drake.numerics.lqr.stiffness_outside` of the unclipped gains: samples
+            with a negative or too large stiffness eigenvalue, with a negative damping one, and the
+            unclipped eigenvalue range [N/m]); with constant gains, of the learned gains they replace.
     """
 
     t: np.ndarray
@@ -72,6 +76,7 @@ class WritingPlan:
     source: str
     letter_height_m: float
     tool_mass: np.ndarray
+    stiffness_clip: dict = field(default_factory=dict)
 
     def _index(self, t: float) -> int:
         return int(np.clip(np.searchsorted(self.t, t), 0, len(self.t) - 1))
@@ -155,7 +160,8 @@ def make_plan(scenario: KukaRobot, letter: CostModel, weights: CostModel | None 
     ``mass_of(p_ref) -> (T, 2, 2)``: the tool model's mass matrix [kg] at the placed letter's
     samples p_ref (T, 2) [m] (needed with ``tool_model: apparent_mass``; see :mod:`.design`);
     with ``point_mass`` the mass is ``tool_mass_kg``. The LQR runs at the controller's period
-    and its stiffness is clipped at ``max_stiffness_N_per_m``.
+    and its stiffness is clipped into [0, ``max_stiffness_N_per_m``], its damping made positive
+    semi-definite (:func:`~cewrite_drake.numerics.lqr.clip_stiffness`; recorded in ``stiffness_clip``).
     """
     x = np.asarray(letter.x_ref, dtype=float)
     T = len(x)
@@ -197,7 +203,9 @@ def make_plan(scenario: KukaRobot, letter: CostModel, weights: CostModel | None 
         mass = np.broadcast_to(scenario.tool_mass_kg * np.eye(2), (T, 2, 2))
     substeps = design_substeps(scenario, writing_s, T)
     design = dict(mass=mass, R=scenario.control_cost_R, velocity_weight=scenario.velocity_weight, substeps=substeps)
-    gains = clip_stiffness(impedance_gains(Q, duration=writing_s, **design), scenario.max_stiffness_N_per_m)
+    raw = impedance_gains(Q, duration=writing_s, **design)
+    clipped = stiffness_outside(raw, scenario.max_stiffness_N_per_m)
+    gains = clip_stiffness(raw, scenario.max_stiffness_N_per_m)
     if scenario.gains == "constant":
         k = scenario.constant_stiffness_N_per_m
         gains = constant_gains_like(gains, stiffness=k if k > 0 else None, **design)
@@ -206,7 +214,7 @@ def make_plan(scenario: KukaRobot, letter: CostModel, weights: CostModel | None 
     return WritingPlan(
         t=t, p_ref=p_ref, v_ref=v_ref, a_ref=a_ref, tangent=tangent, normal=normal, Q=Q,
         q_local=q_local, gains=gains, surface_z=SURFACE_Z, scale=s, source=str(source),
-        letter_height_m=scenario.letter_height_m, tool_mass=np.array(mass),
+        letter_height_m=scenario.letter_height_m, tool_mass=np.array(mass), stiffness_clip=clipped,
     )
 
 
