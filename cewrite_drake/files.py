@@ -352,6 +352,9 @@ def output_lock(target, *, what: str = "--out", shown=None):
         yield
         return
     path = _lock_path(target)
+    # The folders made here for the lock (deepest first) go again if the block leaves them empty:
+    # a refused run leaves no empty parent of its --out.
+    made = [p for p in (target.parent, *target.parent.parents) if not p.exists()]
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
     except OSError as e:
@@ -386,6 +389,11 @@ def output_lock(target, *, what: str = "--out", shown=None):
         with contextlib.suppress(OSError):
             os.unlink(path)
         os.close(fd)
+        for folder in made:
+            try:
+                folder.rmdir()  # only if empty (the output is in it after a success)
+            except OSError:
+                break
 
 
 def _read_holder(fd) -> str:

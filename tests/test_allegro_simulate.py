@@ -435,3 +435,28 @@ def test_stderr_of_a_real_process_is_the_error_line_alone(case, short_trajectory
     else:
         assert p.returncode == 0 and p.stderr == "", p.stderr
         assert (out / "recording.html").is_file()
+
+
+def test_a_trajectory_is_refused_for_another_letter_by_name_or_by_shape_and_taken_for_its_own(short_trajectory, hand,
+                                                                                              loop_cost, arc_cost):
+    from cewrite_drake.robots.allegro.decoding import check_decoded_for
+
+    own = loop_cost(T=60)  # the cost short_trajectory was decoded from (source "synthetic")
+    check_decoded_for(short_trajectory, "synthetic", where="e.npz", cost=own, hand=hand)  # its own letter: taken
+    check_decoded_for(short_trajectory, None, where="e.npz")  # a letter without a name: nothing to compare
+    with pytest.raises(UserError, match="was decoded for the letter synthetic, the scenario's letter is lasa:heee"):
+        check_decoded_for(short_trajectory, "lasa:heee", where="e.npz")
+    other = arc_cost(T=60)  # another letter of the same length, no name
+    with pytest.raises(UserError, match=r"not the scenario's letter \(unnamed\).*differs from the letter's x_ref by"):
+        check_decoded_for(short_trajectory, None, where="e.npz", cost=other, hand=hand)
+    with pytest.raises(UserError, match="the letter's cost has 20 samples, the trajectory 60"):
+        check_decoded_for(short_trajectory, None, where="e.npz", cost=loop_cost(T=20), hand=hand)
+
+
+def test_the_virtual_pen_refuses_a_trajectory_of_another_letter_without_encoding(tmp_path, short_trajectory, capsys):
+    path = write_scenario(tmp_path / "in", "letter: {shape: heee}\n" + short_yaml(short_trajectory), short_trajectory)
+    out = tmp_path / "run"
+    assert main(["simulate", str(path), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "decoded for the letter synthetic, the scenario's letter is lasa:heee" in err, err
+    assert not out.exists() and sorted(p.name for p in tmp_path.iterdir()) == ["in"]

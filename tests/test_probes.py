@@ -77,6 +77,14 @@ LINE_PROBES = {
     "metric/an Allegro letter 10 m tall": (lambda w: ["simulate", "allegro_write_e", "--out", "runs/o", "--quiet",
                                                       "--set", "robot.letter_height_m=10"],
                                            "letter_height must be a finite number in (0, 1]"),
+    "silent/an Allegro trajectory decoded for G run as heee": (
+        lambda w: ["simulate", "allegro_write_e", "--out", "runs/o", "--quiet",
+                   "--set", f"robot.trajectory={_decoded(w, 'GShape', source='lasa:GShape')}"],
+        "was decoded for the letter lasa:GShape, the scenario's letter is lasa:heee"),
+    "silent/an unnamed trajectory of heee under G's cost": (
+        lambda w: ["simulate", "allegro_write_e", "--out", "runs/o", "--quiet", "--set", "letter.artifact=cost.npz",
+                   "--set", 'letter.shape=""', "--set", f"robot.trajectory={_decoded(w, 'heee', source=None)}"],
+        "(unnamed) it was decoded for is not the scenario's letter test:GShape"),
     "bound/10000 workers": (lambda w: ["sweep", _spec(w, "grid: {i: [0, 1]}"), "--out", "sw", "--workers", "10000"],
                             "--workers must be from 1 to"),
     "bound/grid of 1e9 tasks": (lambda w: ["sweep", _spec(w, "grid:\n" + "".join(f"  k{i}: {list(range(10))}\n"
@@ -113,6 +121,21 @@ def _long_cost(folder: Path) -> str:
     t = np.linspace(0, 1, 100_000)
     cost_model(np.stack([np.cos(3 * t), np.sin(3 * t)], axis=1) * 20, np.ones((len(t), 2))).save(folder / "long.npz")
     return str(folder / "long.npz")
+
+
+def _decoded(folder: Path, shape: str, *, source) -> str:
+    """A trajectory decoded (one CEM iteration: a real decoded motion, in 0.1 s) for the mean of
+    ``shape``'s demos, its meta naming the letter ``source`` (None: a file that names none)."""
+    from conftest import _lasa_mean_cost
+
+    from cewrite_drake.learning.decode import DecodeSettings
+    from cewrite_drake.robots.allegro.decoding import decode_allegro
+
+    cost = _lasa_mean_cost(shape)
+    cost.meta["source"] = source
+    path = folder / f"{shape}_decoded.npz"
+    decode_allegro(cost, DecodeSettings(iterations=1, samples=2, letter_height=0.02)).save(path)
+    return str(path)
 
 
 def _flat_demos(folder: Path) -> str:
@@ -240,7 +263,7 @@ def test_data_loss_a_second_writer_is_refused_while_the_first_holds_the_lock(wor
         with files.output_lock(workdir / "sw"):
             assert main(["sweep", spec, "--out", "sw", "--quiet"]) == 2
             assert "is being written by another cewrite" in one_error_line(capsys)
-    assert not target.exists() and sorted(os.listdir(workdir / "runs")) == []
+    assert not (workdir / "runs").exists()  # the folder made for the lock goes with it, left empty
     assert main(_sim(out="runs/o")) == 0  # released: the next writer runs
     assert sorted(os.listdir(workdir / "runs")) == ["o"]
 
@@ -437,4 +460,4 @@ def test_hang_a_paced_run_answers_sigterm_at_once_and_leaves_nothing(workdir):
             p.wait()
     assert p.returncode == 143 and err == "error: terminated\n", err
     assert answered < 5  # Drake's own pacing held SIGTERM for > 30 s
-    assert os.listdir(workdir / "runs") == []
+    assert not (workdir / "runs").exists()  # no staged folder, and the folder made for the lock gone

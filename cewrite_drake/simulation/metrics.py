@@ -70,7 +70,7 @@ SCHEMA = {
     "tool_model": "-: KUKA: the LQR's tool model (apparent_mass, point_mass)",
     "stiffness_range_N_per_m": "N/m: KUKA, Allegro physical: smallest and largest eigenvalue of the stiffness K_t over the plan",
     "stiffness_mean_N_per_m": "N/m: KUKA, Allegro physical: mean over the plan of trace(K_t) / 2",
-    "stiffness_clip": "KUKA: what the clip of the LQR's gains into [0, max_stiffness_N_per_m] changed (robots/kuka/plan.py): negative and above_max (count: samples whose stiffness, the symmetric part of K_t, had an eigenvalue below 0 or above the limit), negative_damping (count: samples whose damping had an eigenvalue below 0; raised to 0), range_N_per_m ([min, max] N/m eigenvalues before the clip); with constant gains, of the learned gains they replace",
+    "stiffness_clip": "KUKA, Allegro physical: what the clip of the LQR's gains into [0, max_stiffness_N_per_m] (Allegro: [0, inf)) changed (robots/kuka/plan.py, robots/allegro/decoding.py): negative and above_max (count: samples whose stiffness, the symmetric part of K_t, had an eigenvalue below 0 or above the limit), negative_damping (count: samples whose damping had an eigenvalue below 0; raised to 0), range_N_per_m ([min, max] N/m eigenvalues before the clip); with constant gains, of the learned gains they replace",
     # Allegro only
     "decoded_tracking_rmse_mm": "mm: Allegro: tracking_rmse_mm of the decoded kappa(q) (before simulation), at the trajectory's samples",
     "tracking_rmse_ratio": "-: Allegro: tracking_rmse_mm / decoded_tracking_rmse_mm (what the PD loses)",

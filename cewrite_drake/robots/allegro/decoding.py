@@ -19,7 +19,7 @@ from ...learning.letters import LetterSource, load_cost
 from pydrake.multibody.tree import JacobianWrtVariable
 
 from ...numerics.frames import tangent_normal
-from ...numerics.lqr import ImpedanceGains, impedance_gains
+from ...numerics.lqr import ImpedanceGains, clip_stiffness, impedance_gains, stiffness_outside
 from ..base import LetterPlan
 from .config import AllegroRobot
 from .grasp import (PAD_PRELOAD, PEN_MASS, PEN_RADIUS, friction_ratio, pen_wrench, static_forces,
@@ -31,6 +31,10 @@ from .model import hand_plant
 UNREACHABLE_FRACTION = 0.10
 #: The deepest a pad may be pressed into the pen at the grasp [m] (a thicker pen: bad input).
 MAX_PRESS_M = 0.0015
+#: A loaded trajectory whose reference differs from the scenario's letter's x_ref by more than this
+#: share of its height (RMS, sample by sample, scaled and placed alike) was decoded for another
+#: letter (heee encoded with seeds 0, 1, 2: 1.5-2.6 %; heee against GShape: 84 %).
+LETTER_MISMATCH_FRACTION = 0.10
 
 
 def decode_allegro(cost: CostModel, settings: DecodeSettings = DecodeSettings(), *, hand: WritingHand | None = None,
@@ -75,6 +79,9 @@ class AllegroPlan:
             same clock (the Riccati of the letter's Q_t with the hand-plus-pen tool model), or None
             for the virtual pen.
         tool_mass_kg: the tool model's mass: the pads' apparent mass at the grasp plus the pen [kg].
+        stiffness_clip: what making K_t and D_t positive semi-definite changed
+            (:func:`~cewrite_drake.numerics.lqr.stiffness_outside` of the Riccati's gains, no upper
+            limit), or None for the virtual pen.
     """
 
     trajectory: JointTrajectory
@@ -86,6 +93,7 @@ class AllegroPlan:
     pen_radius_m: float = PEN_RADIUS
     gains: ImpedanceGains | None = None
     tool_mass_kg: float | None = None
+    stiffness_clip: dict | None = None
 
     def stiffness_along(self, t: float, direction) -> float:
         """d^T K_t d [N/m] at time ``t`` (nearest sample) for a unit in-plane ``direction`` (3,) in W."""
@@ -154,18 +162,59 @@ def check_physical_grasp(hand: WritingHand, section: AllegroRobot) -> None:
 
 
 def physical_gains(cost: CostModel, trajectory: JointTrajectory, hand: WritingHand, section: AllegroRobot, *,
-                   writing_s: float, t) -> tuple[ImpedanceGains, float]:
-    """K_t, D_t of the object-level impedance on the clock ``t``, and the tool model's mass [kg]:
-    the Riccati (:func:`~cewrite_drake.numerics.lqr.impedance_gains`) of the letter's Q_t scaled
-    to the paper (1/m^2) and turned into its axes."""
+                   writing_s: float, t) -> tuple[ImpedanceGains, float, dict]:
+    """K_t, D_t of the object-level impedance on the clock ``t``, the tool model's mass [kg] and
+    what the clip changed: the Riccati (:func:`~cewrite_drake.numerics.lqr.impedance_gains`) of the
+    letter's Q_t scaled to the paper (1/m^2) and turned into its axes, made positive semi-definite
+    (:func:`~cewrite_drake.numerics.lqr.clip_stiffness` without an upper limit)."""
     if len(cost.Q) != len(t):
         raise UserError(f"the letter's cost has {len(cost.Q)} samples, its decoded trajectory {len(t)}")
     s = float(trajectory.meta.get("scale_m_per_unit", section.letter_height_m / np.ptp(cost.x_ref[:, 1])))
     A = hand.plane.axes[:2, :]  # letter axes -> the paper's x, y (W)
     Q = np.einsum("ij,tjk,lk->til", A, np.asarray(cost.Q, dtype=float), A) / s**2
     mass = tool_mass(hand)
-    gains = impedance_gains(Q, duration=writing_s, mass=mass, R=section.control_cost_R)
-    return ImpedanceGains(t=np.asarray(t, dtype=float), K=gains.K, D=gains.D, L=gains.L, S=gains.S), mass
+    raw = impedance_gains(Q, duration=writing_s, mass=mass, R=section.control_cost_R)
+    gains = clip_stiffness(raw, np.inf)  # passive at every sample (a point mass: none measured negative)
+    return (ImpedanceGains(t=np.asarray(t, dtype=float), K=gains.K, D=gains.D, L=gains.L, S=gains.S), mass,
+            stiffness_outside(raw, np.inf))
+
+
+def letter_name(letter: LetterSource) -> str | None:
+    """The source a cost model of ``letter`` carries in its meta (``lasa:<shape>`` for a shape,
+    the artifact's own for a file; None if it has none), without encoding it."""
+    if letter.artifact:
+        source = CostModel.load(letter.artifact).meta.get("source")
+        return str(source) if source else None
+    return f"lasa:{letter.shape}" if letter.shape else None
+
+
+def check_decoded_for(trajectory: JointTrajectory, letter_source: str | None, *, where: str, cost: CostModel | None = None,
+                      hand: WritingHand | None = None) -> None:
+    """Raise :class:`UserError` naming both letters if the loaded ``trajectory`` was decoded for
+    another letter than the scenario's: its meta's ``cost_source`` differs from ``letter_source``
+    (when both are known), or, given the scenario's ``cost`` and ``hand``, its samples differ in
+    number or its reference on the paper differs from the cost's x_ref (scaled and placed as the
+    decoder places it) by more than :data:`LETTER_MISMATCH_FRACTION` of the letter's height."""
+    decoded_for = trajectory.meta.get("cost_source") or None
+    if decoded_for and letter_source and str(decoded_for) != letter_source:
+        raise UserError(f"{where} was decoded for the letter {decoded_for}, the scenario's letter is {letter_source}: "
+                        "decode the scenario's letter (cewrite decode) or give the trajectory's letter")
+    if cost is None or hand is None:
+        return
+    names = f"the letter {decoded_for or '(unnamed)'} it was decoded for is not the scenario's letter {letter_source or '(unnamed)'}"
+    x_ref = np.asarray(cost.x_ref, dtype=float)
+    if len(x_ref) != len(trajectory.t):
+        raise UserError(f"{where}: {names} (the letter's cost has {len(x_ref)} samples, the trajectory {len(trajectory.t)})")
+    xy = (np.asarray(trajectory.reference, dtype=float) - hand.plane.origin) @ hand.plane.axes
+    h_ref, h_xy = float(np.ptp(x_ref[:, 1])), float(np.ptp(xy[:, 1]))
+    if not (h_ref > 0 and h_xy > 0):
+        return  # a letter without height is refused where it is placed
+    # The decoder's placement: reference = origin + scale (x_ref - x_ref[0]) axes^T.
+    miss = (xy - xy[0]) / h_xy - (x_ref - x_ref[0]) / h_ref
+    rms = float(np.sqrt(np.mean(np.sum(miss**2, axis=1))))
+    if rms > LETTER_MISMATCH_FRACTION:
+        raise UserError(f"{where}: {names} (its reference differs from the letter's x_ref by {100 * rms:.0f} % of "
+                        f"the height RMS, more than {100 * LETTER_MISMATCH_FRACTION:g} %)")
 
 
 def plan_allegro(section: AllegroRobot, letter: LetterSource, *, seed: int, settle_s: float, writing_s: float,
@@ -180,9 +229,15 @@ def plan_allegro(section: AllegroRobot, letter: LetterSource, *, seed: int, sett
         if not letter.given:
             raise UserError("robot.pen = physical needs the letter's cost (letter: artifact or shape) for its Q_t")
     decode_seconds = None
-    cost = load_cost(letter, seed, progress=progress) if (physical or not section.trajectory) else None
-    if section.trajectory:
-        trajectory = JointTrajectory.load(section.trajectory)
+    trajectory = JointTrajectory.load(section.trajectory) if section.trajectory else None
+    if trajectory is not None and letter.given:
+        # Decoded for another letter than the scenario's (the physical pen would write it with this
+        # letter's Q_t): refused by name before any encoding, by shape once the cost is loaded.
+        check_decoded_for(trajectory, letter_name(letter), where=section.trajectory)
+    cost = load_cost(letter, seed, progress=progress) if (physical or trajectory is None) else None
+    if trajectory is not None:
+        if cost is not None:
+            check_decoded_for(trajectory, cost.meta.get("source") or None, where=section.trajectory, cost=cost, hand=hand)
     else:
         check_memory("decoding", section.samples, cost.n_steps, DECODE_BYTES_PER_SAMPLE_STEP,
                      remedy="use fewer robot.samples, or decode with 'cewrite decode --max-memory-gb'")
@@ -206,13 +261,13 @@ def plan_allegro(section: AllegroRobot, letter: LetterSource, *, seed: int, sett
     if physical and rmse > 1e3 * UNREACHABLE_FRACTION * height:
         raise UserError(f"the letter is out of the hand's reach: its decoded pen path misses it by {rmse:.2f} mm RMS, "
                         f"more than {100 * UNREACHABLE_FRACTION:g} % of its {1e3 * height:g} mm height")
-    gains = mass = None
+    gains = mass = clip = None
     if physical:
-        gains, mass = physical_gains(cost, trajectory, hand, section, writing_s=writing_s, t=t)
+        gains, mass, clip = physical_gains(cost, trajectory, hand, section, writing_s=writing_s, t=t)
     return AllegroPlan(
         trajectory=trajectory, t=t, hand=hand,
         letter=LetterPlan(t=t, reference=np.asarray(trajectory.reference, dtype=float), tangent=tangent @ plane.axes.T,
                           normal=normal @ plane.axes.T, plane=plane, letter_height_m=height, source=str(source)),
         decode_seconds=decode_seconds, pen=section.pen, pen_radius_m=section.pen_radius_m, gains=gains,
-        tool_mass_kg=mass,
+        tool_mass_kg=mass, stiffness_clip=clip,
     )

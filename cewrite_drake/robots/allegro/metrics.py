@@ -85,6 +85,7 @@ def allegro_metrics(plan: AllegroPlan, section: AllegroRobot, trace: dict, info:
         "hand_errors": info.get("hand_errors"),
         "stiffness_range_N_per_m": [float(eig.min()), float(eig.max())],
         "stiffness_mean_N_per_m": float(np.mean(np.trace(K, axis1=1, axis2=2)) / 2),
+        "stiffness_clip": plan.stiffness_clip,
     })
     return out
 
