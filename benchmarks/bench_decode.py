@@ -74,16 +74,19 @@ def kappa_throughput(hand, rng, n_batched=(15 + 1) * 1000, n_plant=1000, repeats
     }
 
 
-def execute(traj, out_dir: Path) -> dict:
+def execute(traj, out_dir: Path, cost_path=None) -> dict:
     """Run ``traj`` in the shipped ``allegro_write_e`` scenario's virtual-pen replay (written in
-    its own duration, no recording); the run's metrics."""
+    its own duration, no recording; its letter the cost file ``cost_path`` it was decoded from,
+    if given, else heee); the run's metrics."""
     from cewrite_drake.robots.allegro.config import VIRTUAL_REPLAY
     from cewrite_drake.simulation.runner import run
     from cewrite_drake.simulation.scenario import load_scenario
 
     path = traj.save(out_dir / "decoded.npz")
     scenario = load_scenario("allegro_write_e", [f"robot.trajectory={path}", f"timing.writing_s={traj.duration!r}",
-                                                 "recording.enabled=false", *VIRTUAL_REPLAY])
+                                                 "recording.enabled=false", *VIRTUAL_REPLAY,
+                                                 *([f"letter.artifact={os.path.abspath(cost_path)}", 'letter.shape=""']
+                                                   if cost_path else [])])
     return run(scenario).metrics
 
 
@@ -134,7 +137,7 @@ def main(argv=None) -> int:
         "final_cost_terms": traj.meta["final_cost_terms"],
     }
     with tempfile.TemporaryDirectory() as tmp:
-        sim = execute(traj, Path(tmp))
+        sim = execute(traj, Path(tmp), args.cost)
     out["execute"] = {k: sim[k] for k in ("tracking_rmse_mm", "decoded_tracking_rmse_mm", "tracking_rmse_ratio",
                                           "contour_rmse_mm", "grasp_distance_error_mm", "joint_limit_violations",
                                           "joint_tracking_rmse_rad", "max_abs_actuation_Nm", "sim_seconds",

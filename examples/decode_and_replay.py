@@ -61,6 +61,8 @@ def decode_and_replay(out_dir: Path, *, cost_path: Path | None = None, short: bo
         f"timing.writing_s={trajectory.duration!r}",
         *VIRTUAL_REPLAY,
     ]
+    if cost_path is not None:  # the scenario's letter is the decoded one (another letter's file is refused)
+        overrides += [f"letter.artifact={json.dumps(str(Path(cost_path).resolve()))}", 'letter.shape=""']
     scenario = cw.load_scenario("allegro_write_e", overrides + (SHORT_OVERRIDES if short else []))
     # Its own subfolder: simulate_to_folder replaces the whole folder it is given.
     return cw.simulate_to_folder(scenario, out_dir / "replay")
