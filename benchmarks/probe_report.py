@@ -37,8 +37,9 @@ CLASSES = {
               "refused from counts and sizes before any work"),
     "traceback": ("a traceback for a bad enum, seed, address, step size, null section",
                   "one error: line, exit 2"),
-    "silent": ("checks or logs switched off by a period, a duplicate key, a 1e308 m letter",
-               "one error: line, exit 2; a deterministic diagram.dot"),
+    "silent": ("checks or logs switched off by a period, a duplicate key, a 1e308 m letter, a trajectory "
+               "of G run as heee, a stiffness of -218 N/m",
+               "one error: line, exit 2; a deterministic diagram.dot; the stiffness clipped into [0, k_max], recorded"),
 }
 #: The metric tests that are probes of the issue (test name -> class).
 METRIC_PROBES = {
@@ -59,7 +60,7 @@ def probe_class(name: str) -> str | None:
     if base in METRIC_PROBES:
         return METRIC_PROBES[base]
     for prefix, cls in (("test_data_loss_", "data-loss"), ("test_sweep_silent_", "sweep-silent"),
-                        ("test_sweep_specs_", "sweep-silent"), ("test_hang_", "hang")):
+                        ("test_sweep_specs_", "sweep-silent"), ("test_hang_", "hang"), ("test_silent_", "silent")):
         if base.startswith(prefix):
             return cls
     return None

@@ -406,6 +406,25 @@ def test_sweep_specs_expand_to_distinct_tasks_whose_rows_keep_every_value(tmp_pa
             assert row[f"param.{k}" if k in FIXED_COLUMNS else k] == v
 
 
+# ----------------------------------------------------------------------------- silent: gains
+
+
+def test_silent_a_negative_stiffness_is_raised_to_zero_and_recorded():
+    """The probe's "[-218, 5000] N/m": Zshape on the KUKA (its last, one-step Riccati gains of the
+    anisotropic apparent mass). The applied K_t pass a closed-form PSD test at every sample; the
+    plan records the samples the clip raised (what ``metrics.json``'s ``stiffness_clip`` shows)."""
+    from cewrite_drake.simulation.runner import plan_scenario
+    from cewrite_drake.simulation.scenario import load_scenario
+
+    plan = plan_scenario(load_scenario("kuka_write_G", ["letter.shape=Zshape", "perturbations=[]"]))
+    clip = plan.stiffness_clip
+    assert clip["negative"] >= 1 and clip["range_N_per_m"][0] < -100  # the input still has the bad sample
+    K = plan.gains.K
+    a, b, c = K[:, 0, 0], 0.5 * (K[:, 0, 1] + K[:, 1, 0]), K[:, 1, 1]
+    tol = 1e-9 * plan.gains.K.max()
+    assert np.all(a >= -tol) and np.all(c >= -tol) and np.all(a * c - b * b >= -tol * (a + c + tol))
+
+
 # ----------------------------------------------------------------------------- hangs (processes, under timeouts)
 
 
