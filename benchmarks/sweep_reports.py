@@ -287,7 +287,7 @@ def kuka_real_monte_carlo(rows, sweep, out: Path):
         "# Domain-randomised Monte Carlo of the KUKA on an arm that is not its model (sample)", "",
         f"Spec `sweeps/kuka_real_monte_carlo.yaml` ({sweep['n_tasks']} draws); this report: {len(ok)} tasks ok of "
         f"{len(rows)} run (`cewrite sweep kuka_real_monte_carlo --out DIR --workers 1 --limit {len(rows)}`; the rest run "
-        "with `--resume`). Success: the letter written, mean pen force 2 +- 0.2 N, contour RMSE <= 1 mm (one-sided). "
+        "with `--resume`). Success: the letter written, mean pen force 2 +- 0.2 N, contour RMSE <= 1 mm (two-sided). "
         "Ratio: the deviation along the compliant-section push over the stiff-section push's (each normal or "
         "tangent at random); over the learned stiffness ratio along the two pushes, 1 is a pen that yields as the "
         "learned K_t says.", "",

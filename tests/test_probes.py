@@ -434,12 +434,12 @@ def test_hang_hostile_tasks_on_a_recycled_worker_end_as_rows(tmp_path):
     exit, sleep past the time limit, return a set or a 5000-deep dict, or collide in their keys."""
     kinds = ["ok", "exits", "sleeps", "returns_set", "deep", "collide", "ok", "ok"]
     path = tmp_path / "spec.yaml"
-    path.write_text("job: python\nfunction: sweep_helpers:misbehave\nworker_tasks: 1\ntimeout_s: 4\n"
+    path.write_text("job: python\nfunction: sweep_helpers:misbehave\nworker_tasks: 1\ntimeout_s: 15\n"
                     f"grid:\n  kind: {json.dumps(sorted(set(kinds)))}\n  n: [0, 1]\n")
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(TESTS), os.environ.get("PYTHONPATH")]))}
     t0 = time.perf_counter()
     r = subprocess.run([sys.executable, "-m", "cewrite_drake.cli", "sweep", str(path), "--out", str(tmp_path / "o"),
-                        "--workers", "1", "--quiet"], capture_output=True, text=True, timeout=240, env=env)
+                        "--workers", "1", "--quiet"], capture_output=True, text=True, timeout=400, env=env)
     wall = time.perf_counter() - t0
     assert r.returncode == 1, r.stderr  # some tasks are errors: exit 1, not a hang, not a traceback
     import csv
@@ -450,11 +450,11 @@ def test_hang_hostile_tasks_on_a_recycled_worker_end_as_rows(tmp_path):
         assert table[("ok", n)]["status"] == "ok" and table[("collide", n)]["status"] == "ok"
         assert table[("collide", n)]['["a.b"]'] == "1" and table[("collide", n)]["a.b"] == "2"
         assert table[("exits", n)]["error"] == "the task called sys.exit(0)"
-        assert table[("sleeps", n)]["error"].startswith("the task ran longer than timeout_s (4 s)")
+        assert table[("sleeps", n)]["error"].startswith("the task ran longer than timeout_s (15 s)")
         assert "not JSON" in table[("returns_set", n)]["error"]
         assert "nest deeper than 32 levels" in table[("deep", n)]["error"]
     assert len({table[("ok", n)]["worker"] for n in ("0", "1")}) == 2  # recycled: another process
-    assert wall < 200
+    assert wall < 360  # (the limit is 15 s: a fresh worker importing its task on a machine at load 10 took > 4 s)
 
 
 @pytest.mark.slow
