@@ -307,7 +307,7 @@ BAD = {
     "delay off the step": ("robot.actuation_delay_s=0.0015", "multiple"),
     "mass error": ("robot.model_mass_error=-0.9", "model_mass_error"),
     "zero stiffness limit": ("robot.max_stiffness_N_per_m=0", "max_stiffness_N_per_m"),
-    "constant stiffness above the limit": ("robot.constant_stiffness_N_per_m=6000", "is above robot.max_stiffness_N_per_m"),
+    "constant stiffness above the limit": ("robot.constant_stiffness_N_per_m=6000", "is above max_stiffness_N_per_m (5000 N/m)"),
 }
 
 

@@ -243,7 +243,7 @@ class KukaRobot:
             raise UserError(f"{where}.gains must be one of {', '.join(GAINS)}, got {self.gains!r}")
         if self.constant_stiffness_N_per_m > self.max_stiffness_N_per_m:
             raise UserError(f"{where}.constant_stiffness_N_per_m ({self.constant_stiffness_N_per_m:g} N/m) is above "
-                            f"{where}.max_stiffness_N_per_m ({self.max_stiffness_N_per_m:g} N/m), the stiffness the arm allows")
+                            f"max_stiffness_N_per_m ({self.max_stiffness_N_per_m:g} N/m), the stiffness the arm allows")
         if self.weights_frame not in WEIGHT_FRAMES:
             raise UserError(f"{where}.weights_frame must be one of {', '.join(WEIGHT_FRAMES)}, got {self.weights_frame!r}")
         if self.tool_model not in TOOL_MODELS:
