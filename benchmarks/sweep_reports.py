@@ -229,8 +229,9 @@ def kuka_R_tool_grid(rows, sweep, out: Path):
     lines = [
         "# Grid: LQR control cost R x tool model mass on the KUKA writing G",
         "",
-        f"`cewrite sweep kuka_R_tool_grid --out DIR --workers 2` ({len(ok)} of {len(rows)} tasks ok); kuka_write_G with its "
-        "two 4 N normal pushes (t = 7.4 s compliant section, 9.4 s stiff section).",
+        f"`cewrite sweep kuka_R_tool_grid --out DIR --workers 1` ({len(ok)} of {len(rows)} tasks ok); kuka_write_G with its "
+        "two 4 N normal pushes (t = 7.4 s compliant section, 9.4 s stiff section), its LQR designed on the point-mass "
+        "tool model (the shipped apparent-mass model ignores the mass). Contour RMSE two-sided.",
         "",
         "| tool mass [kg] | R [1/N^2] | push 1 deviation [mm] | k_n at push 1 [N/m] | push 2 deviation [mm] | k_n at push 2 [N/m] | tracking RMSE [mm] | contour RMSE [mm] |",
         "|---|---|---|---|---|---|---|---|",
