@@ -156,7 +156,7 @@ def _cli_fails(capsys, tmp_path, scenario):
     assert main(["simulate", str(scenario), "--out", str(out), "--quiet"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: ") and err.count("\n") == 1, err
-    assert not out.exists() and list((tmp_path / "runs").iterdir()) == []  # no partial or temporary folder
+    assert not (tmp_path / "runs").exists()  # no partial or temporary folder, nor the parent made for it
     return err
 
 
@@ -324,8 +324,8 @@ def test_failed_demo_leaves_no_output_folder(g_cost_file, tmp_path, capsys, monk
     assert main(["demo", "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert err == "error: simulation diverged at t = 1.234 s: the pen left the paper\n", err
-    assert not out.exists() and list(runs.iterdir()) == []
-    out.mkdir()
+    assert not runs.exists()  # the parent made for the output goes with it, left empty
+    out.mkdir(parents=True)
     (out / "old.txt").write_text("an earlier demo")
     assert main(["demo", "--out", str(out)]) == 2
     assert [p.name for p in runs.iterdir()] == ["demo"] and [p.name for p in out.iterdir()] == ["old.txt"]
