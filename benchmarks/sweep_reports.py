@@ -229,8 +229,9 @@ def kuka_R_tool_grid(rows, sweep, out: Path):
     lines = [
         "# Grid: LQR control cost R x tool model mass on the KUKA writing G",
         "",
-        f"`cewrite sweep kuka_R_tool_grid --out DIR --workers 2` ({len(ok)} of {len(rows)} tasks ok); kuka_write_G with its "
-        "two 4 N normal pushes (t = 7.4 s compliant section, 9.4 s stiff section).",
+        f"`cewrite sweep kuka_R_tool_grid --out DIR --workers 1` ({len(ok)} of {len(rows)} tasks ok); kuka_write_G with its "
+        "two 4 N normal pushes (t = 7.4 s compliant section, 9.4 s stiff section), its LQR designed on the point-mass "
+        "tool model (the shipped apparent-mass model ignores the mass). Contour RMSE two-sided.",
         "",
         "| tool mass [kg] | R [1/N^2] | push 1 deviation [mm] | k_n at push 1 [N/m] | push 2 deviation [mm] | k_n at push 2 [N/m] | tracking RMSE [mm] | contour RMSE [mm] |",
         "|---|---|---|---|---|---|---|---|",
@@ -287,7 +288,7 @@ def kuka_real_monte_carlo(rows, sweep, out: Path):
         "# Domain-randomised Monte Carlo of the KUKA on an arm that is not its model (sample)", "",
         f"Spec `sweeps/kuka_real_monte_carlo.yaml` ({sweep['n_tasks']} draws); this report: {len(ok)} tasks ok of "
         f"{len(rows)} run (`cewrite sweep kuka_real_monte_carlo --out DIR --workers 1 --limit {len(rows)}`; the rest run "
-        "with `--resume`). Success: the letter written, mean pen force 2 +- 0.2 N, contour RMSE <= 1 mm (one-sided). "
+        "with `--resume`). Success: the letter written, mean pen force 2 +- 0.2 N, contour RMSE <= 1 mm (two-sided). "
         "Ratio: the deviation along the compliant-section push over the stiff-section push's (each normal or "
         "tangent at random); over the learned stiffness ratio along the two pushes, 1 is a pen that yields as the "
         "learned K_t says.", "",

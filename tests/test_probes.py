@@ -77,6 +77,14 @@ LINE_PROBES = {
     "metric/an Allegro letter 10 m tall": (lambda w: ["simulate", "allegro_write_e", "--out", "runs/o", "--quiet",
                                                       "--set", "robot.letter_height_m=10"],
                                            "letter_height must be a finite number in (0, 1]"),
+    "silent/an Allegro trajectory decoded for G run as heee": (
+        lambda w: ["simulate", "allegro_write_e", "--out", "runs/o", "--quiet",
+                   "--set", f"robot.trajectory={_decoded(w, 'GShape', source='lasa:GShape')}"],
+        "was decoded for the letter lasa:GShape, the scenario's letter is lasa:heee"),
+    "silent/an unnamed trajectory of heee under G's cost": (
+        lambda w: ["simulate", "allegro_write_e", "--out", "runs/o", "--quiet", "--set", "letter.artifact=cost.npz",
+                   "--set", 'letter.shape=""', "--set", f"robot.trajectory={_decoded(w, 'heee', source=None)}"],
+        "(unnamed) it was decoded for is not the scenario's letter test:GShape"),
     "bound/10000 workers": (lambda w: ["sweep", _spec(w, "grid: {i: [0, 1]}"), "--out", "sw", "--workers", "10000"],
                             "--workers must be from 1 to"),
     "bound/grid of 1e9 tasks": (lambda w: ["sweep", _spec(w, "grid:\n" + "".join(f"  k{i}: {list(range(10))}\n"
@@ -113,6 +121,21 @@ def _long_cost(folder: Path) -> str:
     t = np.linspace(0, 1, 100_000)
     cost_model(np.stack([np.cos(3 * t), np.sin(3 * t)], axis=1) * 20, np.ones((len(t), 2))).save(folder / "long.npz")
     return str(folder / "long.npz")
+
+
+def _decoded(folder: Path, shape: str, *, source) -> str:
+    """A trajectory decoded (one CEM iteration: a real decoded motion, in 0.1 s) for the mean of
+    ``shape``'s demos, its meta naming the letter ``source`` (None: a file that names none)."""
+    from conftest import _lasa_mean_cost
+
+    from cewrite_drake.learning.decode import DecodeSettings
+    from cewrite_drake.robots.allegro.decoding import decode_allegro
+
+    cost = _lasa_mean_cost(shape)
+    cost.meta["source"] = source
+    path = folder / f"{shape}_decoded.npz"
+    decode_allegro(cost, DecodeSettings(iterations=1, samples=2, letter_height=0.02)).save(path)
+    return str(path)
 
 
 def _flat_demos(folder: Path) -> str:
@@ -240,7 +263,7 @@ def test_data_loss_a_second_writer_is_refused_while_the_first_holds_the_lock(wor
         with files.output_lock(workdir / "sw"):
             assert main(["sweep", spec, "--out", "sw", "--quiet"]) == 2
             assert "is being written by another cewrite" in one_error_line(capsys)
-    assert not target.exists() and sorted(os.listdir(workdir / "runs")) == []
+    assert not (workdir / "runs").exists()  # the folder made for the lock goes with it, left empty
     assert main(_sim(out="runs/o")) == 0  # released: the next writer runs
     assert sorted(os.listdir(workdir / "runs")) == ["o"]
 
@@ -383,6 +406,25 @@ def test_sweep_specs_expand_to_distinct_tasks_whose_rows_keep_every_value(tmp_pa
             assert row[f"param.{k}" if k in FIXED_COLUMNS else k] == v
 
 
+# ----------------------------------------------------------------------------- silent: gains
+
+
+def test_silent_a_negative_stiffness_is_raised_to_zero_and_recorded():
+    """The probe's "[-218, 5000] N/m": Zshape on the KUKA (its last, one-step Riccati gains of the
+    anisotropic apparent mass). The applied K_t pass a closed-form PSD test at every sample; the
+    plan records the samples the clip raised (what ``metrics.json``'s ``stiffness_clip`` shows)."""
+    from cewrite_drake.simulation.runner import plan_scenario
+    from cewrite_drake.simulation.scenario import load_scenario
+
+    plan = plan_scenario(load_scenario("kuka_write_G", ["letter.shape=Zshape", "perturbations=[]"]))
+    clip = plan.stiffness_clip
+    assert clip["negative"] >= 1 and clip["range_N_per_m"][0] < -100  # the input still has the bad sample
+    K = plan.gains.K
+    a, b, c = K[:, 0, 0], 0.5 * (K[:, 0, 1] + K[:, 1, 0]), K[:, 1, 1]
+    tol = 1e-9 * plan.gains.K.max()
+    assert np.all(a >= -tol) and np.all(c >= -tol) and np.all(a * c - b * b >= -tol * (a + c + tol))
+
+
 # ----------------------------------------------------------------------------- hangs (processes, under timeouts)
 
 
@@ -392,12 +434,12 @@ def test_hang_hostile_tasks_on_a_recycled_worker_end_as_rows(tmp_path):
     exit, sleep past the time limit, return a set or a 5000-deep dict, or collide in their keys."""
     kinds = ["ok", "exits", "sleeps", "returns_set", "deep", "collide", "ok", "ok"]
     path = tmp_path / "spec.yaml"
-    path.write_text("job: python\nfunction: sweep_helpers:misbehave\nworker_tasks: 1\ntimeout_s: 4\n"
+    path.write_text("job: python\nfunction: sweep_helpers:misbehave\nworker_tasks: 1\ntimeout_s: 15\n"
                     f"grid:\n  kind: {json.dumps(sorted(set(kinds)))}\n  n: [0, 1]\n")
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(TESTS), os.environ.get("PYTHONPATH")]))}
     t0 = time.perf_counter()
     r = subprocess.run([sys.executable, "-m", "cewrite_drake.cli", "sweep", str(path), "--out", str(tmp_path / "o"),
-                        "--workers", "1", "--quiet"], capture_output=True, text=True, timeout=240, env=env)
+                        "--workers", "1", "--quiet"], capture_output=True, text=True, timeout=400, env=env)
     wall = time.perf_counter() - t0
     assert r.returncode == 1, r.stderr  # some tasks are errors: exit 1, not a hang, not a traceback
     import csv
@@ -408,11 +450,11 @@ def test_hang_hostile_tasks_on_a_recycled_worker_end_as_rows(tmp_path):
         assert table[("ok", n)]["status"] == "ok" and table[("collide", n)]["status"] == "ok"
         assert table[("collide", n)]['["a.b"]'] == "1" and table[("collide", n)]["a.b"] == "2"
         assert table[("exits", n)]["error"] == "the task called sys.exit(0)"
-        assert table[("sleeps", n)]["error"].startswith("the task ran longer than timeout_s (4 s)")
+        assert table[("sleeps", n)]["error"].startswith("the task ran longer than timeout_s (15 s)")
         assert "not JSON" in table[("returns_set", n)]["error"]
         assert "nest deeper than 32 levels" in table[("deep", n)]["error"]
     assert len({table[("ok", n)]["worker"] for n in ("0", "1")}) == 2  # recycled: another process
-    assert wall < 200
+    assert wall < 360  # (the limit is 15 s: a fresh worker importing its task on a machine at load 10 took > 4 s)
 
 
 @pytest.mark.slow
@@ -437,4 +479,4 @@ def test_hang_a_paced_run_answers_sigterm_at_once_and_leaves_nothing(workdir):
             p.wait()
     assert p.returncode == 143 and err == "error: terminated\n", err
     assert answered < 5  # Drake's own pacing held SIGTERM for > 30 s
-    assert os.listdir(workdir / "runs") == []
+    assert not (workdir / "runs").exists()  # no staged folder, and the folder made for the lock gone

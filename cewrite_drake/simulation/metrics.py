@@ -81,6 +81,7 @@ SCHEMA = {
     "text_touchdown_force_ratio_max": "-: the largest touchdown_force_ratio over the transits (null: a text of one stroke)",
     "text_baseline_spread_mm": "mm: per line, the largest minus the smallest baseline_offset_mm of its glyphs; the largest over the lines",
     "text_glyph_box_overlap_mm": "mm: the widest overlap in x of two glyphs' ink boxes on a line whose y ranges meet (0: no two boxes overlap)",
+    "stiffness_clip": "KUKA, Allegro physical: what the clip of the LQR's gains into [0, max_stiffness_N_per_m] (Allegro: [0, inf)) changed (robots/kuka/plan.py, robots/allegro/decoding.py): negative and above_max (count: samples whose stiffness, the symmetric part of K_t, had an eigenvalue below 0 or above the limit), negative_damping (count: samples whose damping had an eigenvalue below 0; raised to 0), range_N_per_m ([min, max] N/m eigenvalues before the clip); with constant gains, of the learned gains they replace",
     # Allegro only
     "decoded_tracking_rmse_mm": "mm: Allegro: tracking_rmse_mm of the decoded kappa(q) (before simulation), at the trajectory's samples",
     "tracking_rmse_ratio": "-: Allegro: tracking_rmse_mm / decoded_tracking_rmse_mm (what the PD loses)",

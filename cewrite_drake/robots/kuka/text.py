@@ -207,6 +207,7 @@ def _stroke_piece(plan: WritingPlan, dwell_s: float) -> dict:
             held = np.zeros_like(value[-1]) if key in ("v", "a", "zd", "zdd") else value[-1]
             piece[key] = np.concatenate([value, extra if key == "t" else np.repeat(held[None], n, axis=0)])
     piece["source"] = plan.source
+    piece["clip"] = plan.stiffness_clip
     return piece
 
 
@@ -242,11 +243,17 @@ def _join(pieces, segments, section: KukaRobot, text: str) -> WritingPlan:
     S = np.concatenate([cat("S"), pieces[-1]["S"][-1:]])
     gains = ImpedanceGains(t=t, K=K, D=cat("D"), L=cat("L"), S=S)
     sources = sorted({pc["source"] for pc in pieces if "source" in pc})
+    # What the clip changed, over the strokes (a transit's gains blend two clipped samples: a
+    # convex combination of matrices whose symmetric parts are PSD, so nothing more to clip).
+    clips = [pc["clip"] for pc in pieces if pc.get("clip")]
+    clip = {key: sum(c[key] for c in clips) for key in ("negative", "above_max", "negative_damping")} if clips else {}
+    if clips:
+        clip["range_N_per_m"] = [min(c["range_N_per_m"][0] for c in clips), max(c["range_N_per_m"][1] for c in clips)]
     height = float(np.ptp(np.concatenate([pc["p"] for pc in pieces if "source" in pc])[:, 0]))
     return WritingPlan(
         t=t, p_ref=p_ref, v_ref=v_ref, a_ref=a_ref, tangent=cat("tangent"), normal=cat("normal"), Q=cat("Q"),
         q_local=cat("q_local"), gains=gains, surface_z=SURFACE_Z, scale=float("nan"),
         source=f"text {text!r} ({', '.join(sources)})" if text else ", ".join(sources),
         letter_height_m=height, tool_mass=cat("mass"), z_ref=cat("z"), zdot_ref=cat("zd"), zddot_ref=cat("zdd"),
-        phase=cat("phase"), segments=tuple(segments),
+        phase=cat("phase"), segments=tuple(segments), stiffness_clip=clip,
     )
