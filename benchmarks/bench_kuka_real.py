@@ -24,6 +24,8 @@ VARIANTS = {
     "kalman + wrist F/T (shipped)": [],
     "perfect state (control)": ["robot.estimator=perfect"],
     "kalman + joint torque force": ["robot.force_sensor=joint_torque"],
+    "kalman + joint torque, tared in the air": ["robot.force_sensor=joint_torque", "robot.tare_s=0.15",
+                                                "robot.pen_up.descent_speed_m_per_s=0.01"],
     "kalman + wrist, force kp 1": ["robot.pen_force_kp=1.0"],
     "kalman + wrist, integral clamp 1 N": ["robot.pen_force_i_max_N=1.0"],
 }

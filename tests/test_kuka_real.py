@@ -6,11 +6,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces
+from pydrake.systems.analysis import Simulator
 
 from cewrite_drake.cli import main
 from cewrite_drake.robots.kuka.config import KukaPlant
-from cewrite_drake.robots.kuka.model import PEN_TIP_FRAME, Q_SEED, make_controller_plant
-from cewrite_drake.robots.kuka.sensing import JointTorqueForce
+from cewrite_drake.robots.kuka.model import PEN_TIP_FRAME, Q_SEED, SURFACE_Z, make_controller_plant, solve_pen_pose
+from cewrite_drake.robots.kuka.sensing import JointTorqueForce, TorqueTare
 from cewrite_drake.robots.kuka.station import ExternalTorques, apply_inertias, draw_plant
 from cewrite_drake.simulation.runner import run
 from cewrite_drake.simulation.scenario import load_scenario
@@ -81,12 +82,7 @@ def test_torque_external_adds_the_gravity_the_model_misses():
     arm.SetPositions(true_ctx, Q_SEED)
     nominal = arm.CreateDefaultContext()
     arm.SetPositions(nominal, Q_SEED)
-    def holding_torque(ctx):  # inverse dynamics at rest with the plant's force elements (gravity)
-        f = MultibodyForces(arm)
-        arm.CalcForceElementsContribution(ctx, f)
-        return arm.CalcInverseDynamics(ctx, np.zeros(7), f)
-
-    expected = holding_torque(nominal) - holding_torque(true_ctx)
+    expected = _holding_torque(arm, nominal) - _holding_torque(arm, true_ctx)
     assert np.allclose(ext.get_output_port().Eval(context), expected, atol=1e-9)
     assert np.abs(expected).max() > 0.1  # the draw matters
 
@@ -128,3 +124,73 @@ def test_the_plant_seed_fixes_the_robot_and_leaves_the_noise_to_random_seed():
     c = make_station(s2.plant_config, plan, s2.robot, seed=1).info["plant"]
     d = make_station(s2.plant_config, plan, s2.robot, seed=2).info["plant"]
     assert c != d and (c["seed"], d["seed"]) == (1, 2)
+
+
+def _holding_torque(arm, ctx):
+    """Drake's inverse dynamics at rest with the plant's force elements: the gravity torques."""
+    f = MultibodyForces(arm)
+    arm.CalcForceElementsContribution(ctx, f)
+    return arm.CalcInverseDynamics(ctx, np.zeros(7), f)
+
+
+def test_the_tare_in_the_air_identifies_the_gravity_the_model_misses_and_follows_the_posture():
+    arm = make_controller_plant()
+    model = arm.GetModelInstanceByName("iiwa14")
+    truth = draw_plant(KukaPlant(link_mass_error=0.1, link_inertia_error=0.1, pen_mass_error=0.3), arm, model, 2)
+    true_ctx, nominal = arm.CreateDefaultContext(), arm.CreateDefaultContext()
+    apply_inertias(truth, arm, model, true_ctx)
+
+    def gravity_error(q):  # the oracle: what the model misses, from Drake's inverse dynamics of both arms
+        arm.SetPositions(true_ctx, q)
+        arm.SetPositions(nominal, q)
+        return _holding_torque(arm, nominal) - _holding_torque(arm, true_ctx)
+
+    def tip_force(q, tau):
+        ctx = arm.CreateDefaultContext()
+        arm.SetPositions(ctx, q)
+        W = arm.world_frame()
+        J = arm.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, arm.GetFrameByName(PEN_TIP_FRAME),
+                                            np.zeros(3), W, W)
+        return np.linalg.solve(J @ J.T, J @ tau)[3:]
+
+    q_air = solve_pen_pose(arm, np.array([0.55, 0.04, SURFACE_Z + 0.001]))  # the tare, above one corner
+    q_down = solve_pen_pose(arm, np.array([0.65, -0.04, SURFACE_Z]))       # writing at the opposite one
+    tare = TorqueTare(arm, period=0.002)
+    sim = Simulator(tare)
+    ctx = sim.get_mutable_context()
+    ports = [tare.GetInputPort(p) for p in ("iiwa.state", "torque_external", "pen_phase")]
+    for port, value in zip(ports, (np.r_[q_air, np.zeros(7)], gravity_error(q_air), [0.0])):
+        port.FixValue(ctx, value)
+    sim.AdvanceTo(0.3)
+    assert np.allclose(tare.get_output_port().Eval(ctx), 0.0, atol=1e-6)  # in the air: nothing external
+    f_contact = np.array([0.1, -0.05, 2.0])
+    ctx_down = arm.CreateDefaultContext()
+    arm.SetPositions(ctx_down, q_down)
+    W = arm.world_frame()
+    J = arm.CalcJacobianSpatialVelocity(ctx_down, JacobianWrtVariable.kV, arm.GetFrameByName(PEN_TIP_FRAME),
+                                        np.zeros(3), W, W)
+    for port, value in zip(ports, (np.r_[q_down, np.zeros(7)], gravity_error(q_down) + J.T @ np.r_[np.zeros(3), f_contact],
+                                   [1.0])):
+        port.FixValue(ctx, value)
+    sim.AdvanceTo(0.4)
+    tared = tip_force(q_down, tare.get_output_port().Eval(ctx))
+    assert np.allclose(tared, f_contact, atol=0.01), tared
+    # The controls: untared, the gravity error reads as pen force; a constant tare (the reading in
+    # the air subtracted as it is) misses how it changes with the posture.
+    untared = tip_force(q_down, gravity_error(q_down))
+    constant = tip_force(q_down, gravity_error(q_down) - gravity_error(q_air))
+    assert abs(untared[2]) > 1.0 and abs(constant[2]) > 0.1, (untared, constant)
+
+
+def test_a_short_run_with_the_tare_reads_the_true_pen_force_from_the_joint_torques():
+    s = load_scenario("kuka_write_G_real", ["recording.enabled=false", "random_seed=2", "robot.force_sensor=joint_torque",
+                                            "robot.tare_s=0.15", "robot.pen_up.descent_speed_m_per_s=0.01"])
+    trace = run(s, end_time=1.5).trace
+    t = trace["time"]
+    air, down = t < 0.15, (t > 0.6) & (t < 1.5)
+    assert np.all(trace["in_contact"][air] == 0)  # the tare is in the air
+    truth, estimate = trace["contact_force"][down, 2], trace["pen_force_estimate"][down, 2]
+    # Against the simulator's contact force (which the controller never reads); seed 2's gravity
+    # error reads as 4 N at the tip untared.
+    assert abs(estimate.mean() - truth.mean()) < 0.1, (estimate.mean(), truth.mean())
+    assert abs(truth.mean() - 2.0) < 0.2

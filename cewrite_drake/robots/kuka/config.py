@@ -250,6 +250,11 @@ class KukaRobot:
             ``lcm_bus``, to ``cewrite station`` or a real iiwa behind ``drake-iiwa-driver``).
         lcm_bus: the name of the scenario's ``lcm_buses`` entry the messages travel on.
         pen_up: the pen-up phase between the strokes of a text (:class:`KukaPenUp`; ``cewrite write``).
+        tare_s: a single letter's approach from the air (0: none, the pen starts on the paper):
+            the run starts with the pen tip ``pen_up.guard_height_m`` above the letter's start,
+            held there ``tare_s`` seconds while the joint torque sensors are tared (the external
+            torque known to be zero: what they read is the gravity the driver's model misses),
+            then the guarded descent of ``pen_up`` and the force ramp, all before the writing.
     """
 
     weights_from: LetterSource = field(default_factory=LetterSource)
@@ -279,6 +284,12 @@ class KukaRobot:
     interface: str = "in_process"
     lcm_bus: str = "default"
     pen_up: KukaPenUp = field(default_factory=KukaPenUp)
+    tare_s: float = 0.0
+
+    @property
+    def start_height_m(self) -> float:
+        """The pen tip's height above the paper at the start [m] (0: on the paper)."""
+        return self.pen_up.guard_height_m if self.tare_s > 0 else 0.0
 
     def validate(self, where: str = "robot") -> None:
         """Raise :class:`UserError` naming the first bad value."""
@@ -293,7 +304,7 @@ class KukaRobot:
             if not getattr(self, name) > 0:
                 raise UserError(f"{where}.{name} must be positive, got {getattr(self, name)}")
         for name in ("velocity_weight", "pen_force_N", "pen_force_kp", "pen_force_ki", "pen_force_i_max_N",
-                     "constant_stiffness_N_per_m", "actuation_delay_s", "estimator_delay_s"):
+                     "constant_stiffness_N_per_m", "actuation_delay_s", "estimator_delay_s", "tare_s"):
             if not getattr(self, name) >= 0:
                 raise UserError(f"{where}.{name} must be non-negative, got {getattr(self, name)}")
         if len(self.center_xy) != 2:

@@ -36,8 +36,9 @@ from ..base import add_trajectory_source
 from .config import KukaRobot
 from .model import PEN_TIP_FRAME, make_controller_plant, model_context, start_posture
 from .plan import WritingPlan
-from .sensing import JointTorqueForce, _hold, joint_kalman_design, kalman_estimator
+from .sensing import JointTorqueForce, TorqueTare, _hold, joint_kalman_design, kalman_estimator
 from .systems import ImpedanceController
+from .text import approach
 
 #: The status ports the controller reads (named as the station exports them).
 STATUS_INPUTS = ("iiwa.position_measured", "iiwa.velocity_estimated")
@@ -53,18 +54,25 @@ COMMAND_OUTPUT = "iiwa.torque"
 REFERENCE_SIZES = (2, 2, 2, 4, 4, 3, 1)
 
 
-def reference_trajectory(plan: WritingPlan) -> PiecewisePolynomial:
+def reference_trajectory(plan: WritingPlan, section: KukaRobot | None = None) -> PiecewisePolynomial:
     """x_ref (2) [m], xdot_ref (2) [m/s], xddot_ref (2) [m/s^2], K (4), D (4) (row-major 2x2,
     N/m and N s/m), z_ref (3) the pen's height reference [m, m/s, m/s^2] and the pen phase (1)
     stacked (18 rows), linear between the plan's samples and held outside them. A plan without
-    a pen-up phase: the height of its surface, phase 1 throughout."""
+    a pen-up phase: the height of its surface, phase 1 throughout; with ``section.tare_s`` > 0
+    the approach from the air before it (:func:`.text.approach`; the other rows held at the
+    plan's first sample)."""
     T = len(plan.t)
+    t = plan.t
     if plan.phase is None:
         height = np.column_stack([np.full(T, plan.surface_z), np.zeros(T), np.zeros(T), np.ones(T)])
     else:
         height = np.column_stack([plan.z_ref, plan.zdot_ref, plan.zddot_ref, plan.phase])
     rows = np.hstack([plan.p_ref, plan.v_ref, plan.a_ref, plan.gains.K.reshape(T, 4), plan.gains.D.reshape(T, 4), height])
-    return PiecewisePolynomial.FirstOrderHold(plan.t, rows.T)
+    if plan.phase is None and section is not None and section.tare_s > 0:
+        t_a, *air = approach(section, float(plan.t[0]))
+        before = np.hstack([np.repeat(rows[:1, :14], len(t_a), axis=0), np.column_stack(air)])
+        t, rows = np.concatenate([t_a, t]), np.vstack([before, rows])
+    return PiecewisePolynomial.FirstOrderHold(t, rows.T)
 
 
 def make_controller(plan: WritingPlan, section: KukaRobot, *, delay_step_s: float = 0.0) -> object:
@@ -80,9 +88,9 @@ def make_controller(plan: WritingPlan, section: KukaRobot, *, delay_step_s: floa
     n = 7
     period = section.controller_period
     arm = make_controller_plant()
-    q_start = start_posture(arm, plan.p_ref[0])
+    q_start = start_posture(arm, plan.p_ref[0], section.start_height_m)
     builder = DiagramBuilder()
-    reference = add_trajectory_source(builder, "reference", reference_trajectory(plan), REFERENCE_SIZES)
+    reference = add_trajectory_source(builder, "reference", reference_trajectory(plan, section), REFERENCE_SIZES)
     pen_up = section.pen_up
     controller = builder.AddNamedSystem("impedance_controller", ImpedanceController(
         arm, period=period, pen_force=section.pen_force_N, q_nominal=q_start,
@@ -122,14 +130,19 @@ def make_controller(plan: WritingPlan, section: KukaRobot, *, delay_step_s: floa
             logged = hold.get_output_port()
     builder.Connect(estimate, controller.GetInputPort("iiwa.state"))
     if section.force_sensor == "joint_torque":
-        # The pen force from the iiwa's joint torque sensors through the pen tip's Jacobian at the
-        # estimate, low-passed at the wrist sensor's cutoff (Drake's discrete LinearSystem).
+        # The pen force from the iiwa's joint torque sensors, tared while the plan has the pen in
+        # the air (the gravity error as link mass errors, :class:`.sensing.TorqueTare`), through the pen tip's Jacobian at the estimate, low-passed at the wrist
+        # sensor's cutoff (Drake's discrete LinearSystem).
+        tare = builder.AddNamedSystem("torque_tare", TorqueTare(arm, period=period))
+        builder.ExportInput(tare.GetInputPort("torque_external"), TORQUE_INPUT)
+        builder.Connect(estimate, tare.GetInputPort("iiwa.state"))
+        builder.Connect(reference[6], tare.GetInputPort("pen_phase"))
         tip_force = builder.AddNamedSystem("joint_torque_force", JointTorqueForce(arm, PEN_TIP_FRAME))
         builder.Connect(estimate, tip_force.GetInputPort("iiwa.state"))
-        builder.ExportInput(tip_force.GetInputPort("iiwa.torque_external"), TORQUE_INPUT)
+        builder.Connect(tare.get_output_port(), tip_force.GetInputPort("iiwa.torque_external"))
         a = float(np.exp(-2.0 * np.pi * sensors.ft_cutoff_hz * period))
         lowpass = LinearSystem(a * np.eye(3), (1.0 - a) * np.eye(3), np.eye(3), np.zeros((3, 3)), period)
-        lowpass.configure_default_state([0.0, 0.0, section.pen_force_N])
+        lowpass.configure_default_state([0.0, 0.0, section.pen_force_N if section.start_height_m == 0 else 0.0])
         lowpass = builder.AddNamedSystem("force_lowpass", lowpass)
         builder.Connect(tip_force.GetOutputPort("f_W"), lowpass.get_input_port())
         builder.Connect(lowpass.get_output_port(), controller.GetInputPort("f_W"))

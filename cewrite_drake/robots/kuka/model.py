@@ -75,10 +75,12 @@ def solve_pen_pose(plant, p_WP, q_seed=Q_SEED, *, iterations: int = 200, tol: fl
     return q
 
 
-def start_posture(plant, p_ref0) -> np.ndarray:
+def start_posture(plant, p_ref0, height_m: float = 0.0) -> np.ndarray:
     """(7,) the posture [rad] a run starts from: the pen tip at the reference's first point ``p_ref0``
-    (2,) [m], :data:`START_PENETRATION` into the writing surface, pointing down (``plant``: an arm model)."""
-    return solve_pen_pose(plant, np.array([p_ref0[0], p_ref0[1], SURFACE_Z - START_PENETRATION]))
+    (2,) [m], :data:`START_PENETRATION` into the writing surface (or ``height_m`` [m] > 0 above it,
+    in the air), pointing down (``plant``: an arm model)."""
+    z = SURFACE_Z + height_m if height_m > 0 else SURFACE_Z - START_PENETRATION
+    return solve_pen_pose(plant, np.array([p_ref0[0], p_ref0[1], z]))
 
 
 def pen_paper_friction(plant, scene_graph, pen_body, table_body) -> float:

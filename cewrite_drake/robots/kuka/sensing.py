@@ -214,6 +214,85 @@ def kalman_estimator(n: int, design: JointKalmanDesign, *, q_initial, name: str 
     return _estimator_diagram(name, builder, filt.get_output_port(), 2 * n, h, np.concatenate([q_initial, np.zeros(n)]))
 
 
+def gravity_mass_regressor(arm_model, context) -> np.ndarray:
+    """(n, L) the joint torques [N m] of gravity on one kilogram at the centre of mass of each of the
+    arm model's L bodies with a mass (``J_Bcm^T g_W``, J_Bcm the translational Jacobian of the
+    body's centre of mass in W, at ``context``'s positions): ``tau_g`` is linear in the link
+    masses, ``tau_g = Y m`` with the centres of mass fixed."""
+    W = arm_model.world_frame()
+    g_W = arm_model.gravity_field().gravity_vector()
+    bodies = [arm_model.get_body(b) for b in arm_model.GetBodyIndices(arm_model.GetModelInstanceByName("iiwa14"))
+              if arm_model.get_body(b).default_mass() > 0]
+    return np.column_stack([
+        arm_model.CalcJacobianTranslationalVelocity(context, JacobianWrtVariable.kV, b.body_frame(), b.default_com(),
+                                                    W, W).T @ g_W for b in bodies])
+
+
+class TorqueTare(LeafSystem):
+    """The joint torque sensors tared in the air: ``tau_ext - Y(q) dm``, the gravity the driver's
+    model misses as link mass errors dm (L) [kg] identified while the plan has the pen up
+    (``pen_phase`` < 0.25: the external torque known to be zero).
+
+    Pen up, every tick: b (7) [N m], an exponential average (time constant ``tau`` [s], afresh at
+    each pen-up interval) of what the sensors read, and ``dm = pinv(Y(q)) b`` (the least-norm mass
+    errors that explain it; :func:`gravity_mass_regressor` of the arm model at the estimate q).
+    Pen down: dm held, so the tare follows the posture, ``Y(q) dm`` (a constant b would not: the
+    gravity error changes along a letter by up to 0.7 N at the tip on ``kuka_write_G_real``).
+    The centres of mass are the model's: an error of theirs would need tares at more postures. A
+    plan that never lifts never tares (dm = 0: the reading unchanged).
+
+    Input ports: ``iiwa.state`` (14) the estimate [rad, rad/s]; ``torque_external`` (7) [N m];
+    ``pen_phase`` (1) the plan's phase.
+    Output port: ``torque_external_tared`` (7) [N m].
+    Discrete state: b (7) [N m], dm (L) [kg], whether the last tick was pen up (1); updated every
+    ``period`` [s]. Cache entry: the arm model's Context at the estimate.
+    """
+
+    def __init__(self, arm_model, *, period: float, tau: float = 0.05):
+        super().__init__()
+        self._plant = arm_model
+        n = arm_model.num_positions()
+        self._n = n
+        self._alpha = float(1.0 - np.exp(-period / tau))
+        self._state_port = self.DeclareVectorInputPort("iiwa.state", 2 * n)
+        self._tau_port = self.DeclareVectorInputPort("torque_external", n)
+        self._phase_port = self.DeclareVectorInputPort("pen_phase", 1)
+        self._context_entry = self.DeclareCacheEntry(
+            description="arm model context at the estimate",
+            value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(arm_model.CreateDefaultContext()),
+                                         calc=self._CalcContext),
+            prerequisites_of_calc={self.input_port_ticket(self._state_port.get_index())},
+        )
+        self._L = gravity_mass_regressor(arm_model, arm_model.CreateDefaultContext()).shape[1]
+        self._state = self.DeclareDiscreteState(n + self._L + 1)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self.Update)
+        self.DeclareVectorOutputPort("torque_external_tared", n, self.CalcTared)
+
+    def _CalcContext(self, context, value):
+        self._plant.SetPositions(value.get_mutable_value(), self._state_port.Eval(context)[: self._n])
+
+    def regressor(self, context) -> np.ndarray:
+        """(7, L) :func:`gravity_mass_regressor` at the estimate."""
+        return gravity_mass_regressor(self._plant, self._context_entry.Eval(context))
+
+    def Update(self, context, discrete_state):
+        n = self._n
+        x = context.get_discrete_state(self._state).CopyToVector()
+        if self._phase_port.Eval(context)[0] < 0.25:
+            tau = np.asarray(self._tau_port.Eval(context))
+            b = x[:n] + self._alpha * (tau - x[:n]) if x[-1] > 0.5 else tau
+            dm = np.linalg.pinv(self.regressor(context)) @ b
+            discrete_state.set_value(self._state, np.concatenate([b, dm, [1.0]]))
+        elif x[-1] > 0.5:
+            x[-1] = 0.0
+            discrete_state.set_value(self._state, x)
+
+    def CalcTared(self, context, output):
+        dm = context.get_discrete_state(self._state).get_value()[self._n:-1]
+        tau = np.asarray(self._tau_port.Eval(context))
+        output.SetFromVector(tau - self.regressor(context) @ dm if np.any(dm) else tau)
+
+
 class JointTorqueForce(LeafSystem):
     """The environment's force on the pen tip f_W (3) [N] from the iiwa's joint torque sensors:
     the wrench ``w = (J J^T)^-1 J tau_ext`` whose ``J^T w`` is closest to the measured external

@@ -309,7 +309,7 @@ def make_station(plant_config, plan: WritingPlan, section: KukaRobot, *, seed: i
     mu = pen_paper_friction(plant, scene_graph, pen_body, plant.GetBodyByName("table_top", models.table))
     # The driver's own model of the arm and its tool (the load data a KUKA cabinet is given).
     arm_model = make_controller_plant()
-    q_start = start_posture(arm_model, plan.p_ref[0])
+    q_start = start_posture(arm_model, plan.p_ref[0], section.start_height_m)
     period = section.controller_period
     sensors = section.sensors
     state = plant.get_state_output_port(iiwa)

@@ -250,3 +250,30 @@ def _join(pieces, segments, section: KukaRobot, text: str) -> WritingPlan:
         letter_height_m=height, tool_mass=cat("mass"), z_ref=cat("z"), zdot_ref=cat("zd"), zddot_ref=cat("zdd"),
         phase=cat("phase"), segments=tuple(segments),
     )
+
+
+def approach(section: KukaRobot, t_write: float):
+    """A single letter's approach from the air (``robot.tare_s`` > 0): ``(t, z, zdot, zddot,
+    phase)`` (K,) from 0 to ``t_write`` [s] (the writing's start), the height in the world [m,
+    m/s, m/s^2]. The pen is held at ``pen_up.guard_height_m`` above the paper, phase 0 (the
+    joint torque sensors tared, :class:`~.sensing.TorqueTare`), until ``tare_s``; then the guarded
+    descent at ``pen_up.descent_speed_m_per_s`` (phase 0.5) to :data:`DESCENT_DEPTH_M` below the
+    paper, held; phase 1 (pen down) from ``t_write``.
+
+    Raises:
+        UserError: the tare, the descent and the force ramp do not fit before the writing.
+    """
+    pu = section.pen_up
+    g, v_d = pu.guard_height_m, pu.descent_speed_m_per_s
+    t_touch = section.tare_s + g / v_d
+    needed = t_touch + (section.pen_force_N - pu.touch_force_N) / pu.force_ramp_N_per_s
+    if needed > t_write:
+        raise UserError(f"robot.tare_s ({section.tare_s:g} s), the descent from {g:g} m at {v_d:g} m/s and the force "
+                        f"ramp take {needed:g} s: more than timing.settle_s ({t_write:g} s)")
+    t_bottom = section.tare_s + (g + DESCENT_DEPTH_M) / v_d
+    eps = 1e-4  # the phase's steps (the reference is linear between samples)
+    t = np.array([0.0, section.tare_s, section.tare_s + eps, t_bottom, t_write - eps])
+    z = SURFACE_Z + np.array([g, g, g - v_d * eps, -DESCENT_DEPTH_M, -DESCENT_DEPTH_M])
+    zdot = np.array([0.0, 0.0, -v_d, -v_d, 0.0])
+    phase = np.array([0.0, 0.0, 0.5, 0.5, 0.5])
+    return t, z, zdot, np.zeros_like(t), phase
