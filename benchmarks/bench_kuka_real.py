@@ -21,13 +21,14 @@ import numpy as np
 from _study import encode_once, finish_report, load_now, run_all, scratch, table
 
 VARIANTS = {
-    "kalman + wrist F/T (shipped)": [],
+    "kalman + joint torque, tared in the air (shipped)": [],
+    "kalman + wrist F/T, on the paper from the start (shipped before 2026-12-22)": [
+        "robot.force_sensor=wrist", "robot.tare_s=0"],
+    "kalman + wrist F/T, with the approach": ["robot.force_sensor=wrist"],
     "perfect state (control)": ["robot.estimator=perfect"],
-    "kalman + joint torque force": ["robot.force_sensor=joint_torque"],
-    "kalman + joint torque, tared in the air": ["robot.force_sensor=joint_torque", "robot.tare_s=0.15",
-                                                "robot.pen_up.descent_speed_m_per_s=0.01"],
-    "kalman + wrist, force kp 1": ["robot.pen_force_kp=1.0"],
-    "kalman + wrist, integral clamp 1 N": ["robot.pen_force_i_max_N=1.0"],
+    "kalman + joint torque, untared": ["robot.tare_s=0"],
+    "kalman + wrist, force kp 1": ["robot.force_sensor=wrist", "robot.tare_s=0", "robot.pen_force_kp=1.0"],
+    "kalman + wrist, integral clamp 1 N": ["robot.force_sensor=wrist", "robot.tare_s=0", "robot.pen_force_i_max_N=1.0"],
 }
 
 
@@ -58,6 +59,7 @@ def summarise(results: list[dict]) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument("--seed-start", type=int, default=0, help="the first seed (random_seed = start .. start + seeds - 1)")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--variants", nargs="*", default=list(VARIANTS), help="which variants (names of VARIANTS)")
     ap.add_argument("--delays", type=float, nargs="*", default=[],
@@ -68,15 +70,16 @@ def main() -> None:
         for d in args.delays:
             VARIANTS[f"actuation delay {d * 1e3:g} ms"] = [f"robot.actuation_delay_s={d}"]
         args.variants = [f"actuation delay {d * 1e3:g} ms" for d in args.delays]
+    seeds = range(args.seed_start, args.seed_start + args.seeds)
     letter = encode_once("GShape", scratch())
     t0 = time.perf_counter()
     out = {"machine": {"load_average_1min_at_start": load_now()}, "variants": {}, "errors": []}
     for name in args.variants:
         cases = [("kuka_write_G_real", [f"letter.artifact={letter}", "letter.shape=''", f"random_seed={k}"]
-                  + VARIANTS[name], None, []) for k in range(args.seeds)]
+                  + VARIANTS[name], None, []) for k in seeds]
         results = run_all(cases, args.workers)
         out["variants"][name] = summarise(results)
-        out["errors"] += [{"case": f"{name}, seed {k}", "error": r["error"]} for k, r in enumerate(results) if "error" in r]
+        out["errors"] += [{"case": f"{name}, seed {k}", "error": r["error"]} for k, r in zip(seeds, results) if "error" in r]
         print(name, json.dumps({k: v for k, v in out["variants"][name].items() if k != "per_seed"}), flush=True)
     out["wall_seconds"] = time.perf_counter() - t0
     rows = []
@@ -88,7 +91,7 @@ def main() -> None:
                      "-" if "joint_torque_estimate_mean_range" not in s
                      else "{:.3f}-{:.3f}".format(*s["joint_torque_estimate_mean_range"])])
     lines = ["# kuka_write_G_real over seeds of its plant errors" + (" and actuation delays" if args.delays else ""), "",
-             f"{args.seeds} seeds per variant (random_seed = 0..{args.seeds - 1}: every plant error, noise and "
+             f"{args.seeds} seeds per variant (random_seed = {seeds[0]}..{seeds[-1]}: every plant error, noise and "
              "jitter redrawn; the letter encoded once). Targets: pen force 2 +- 0.2 N, contact >= 99 %, contour "
              "RMSE <= 1 mm (this branch's one-sided metric), compliant/stiff push ratio >= 2.", "",
              table(rows, ["variant", "completed", "mean pen force range [N]", "min contact", "max contour [mm]",

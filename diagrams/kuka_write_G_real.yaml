@@ -33,7 +33,13 @@ robot: !KukaRobot
   controller_period: 0.002
   estimator: kalman
   estimator_bandwidth_hz: 25.0
-  force_sensor: wrist
+  # The pen force from the iiwa's own joint torque sensors, tared in the air before the pen
+  # touches down (the gravity the driver's model misses as link mass errors; reports/kuka_real.md,
+  # 2026-12-22). The add-on wrist sensor: --set robot.force_sensor=wrist (and robot.tare_s=0 to
+  # start on the paper, as before).
+  force_sensor: joint_torque
+  tare_s: 0.15
+  pen_up: {descent_speed_m_per_s: 0.01}   # the approach: 1 mm above the paper, down in 0.1 s
   actuation_delay_s: 0.002
   sensors:
     encoder_noise_rad: 2.0e-5

@@ -13,6 +13,7 @@ from cewrite_drake.robots.kuka.config import KukaPlant
 from cewrite_drake.robots.kuka.model import PEN_TIP_FRAME, Q_SEED, SURFACE_Z, make_controller_plant, solve_pen_pose
 from cewrite_drake.robots.kuka.sensing import JointTorqueForce, TorqueTare
 from cewrite_drake.robots.kuka.station import ExternalTorques, apply_inertias, draw_plant
+from cewrite_drake.robots.kuka.text import approach
 from cewrite_drake.simulation.runner import run
 from cewrite_drake.simulation.scenario import load_scenario
 
@@ -194,3 +195,24 @@ def test_a_short_run_with_the_tare_reads_the_true_pen_force_from_the_joint_torqu
     # error reads as 4 N at the tip untared.
     assert abs(estimate.mean() - truth.mean()) < 0.1, (estimate.mean(), truth.mean())
     assert abs(truth.mean() - 2.0) < 0.2
+
+
+def test_an_approach_that_does_not_fit_before_the_writing_is_one_error_line(tmp_path, capsys):
+    out = tmp_path / "run"
+    code, err = _run(capsys, "simulate", "kuka_write_G_real", "--out", str(out), "--set", "timing.settle_s=0.3")
+    assert code == 2
+    assert err.count("\n") == 1 and err.startswith("error: ") and "tare_s" in err and "settle_s" in err, err
+    assert not out.exists()
+
+
+def test_the_approach_holds_in_the_air_for_the_tare_then_descends_at_its_speed():
+    robot = load_scenario("kuka_write_G_real").robot
+    pu = robot.pen_up
+    t, z, zdot, _, phase = approach(robot, 0.5)
+    air = t <= robot.tare_s
+    assert np.all(phase[air] == 0) and np.allclose(z[air], SURFACE_Z + pu.guard_height_m)
+    assert np.all(phase[~air] == 0.5) and z[-1] < SURFACE_Z and t[-1] < 0.5
+    # The planned touch-down (z at the paper) at tare_s + guard height / descent speed.
+    t_touch = np.interp(0.0, (z - SURFACE_Z)[::-1][:-1], t[::-1][:-1])
+    assert abs(t_touch - (robot.tare_s + pu.guard_height_m / pu.descent_speed_m_per_s)) < 1e-9
+    assert robot.start_height_m == pu.guard_height_m

@@ -266,11 +266,11 @@ def test_shipped_scenarios_load_and_have_their_pictures():
 
 
 def _short_demo_scenario(monkeypatch):
-    """Make the demo's kuka_write_G_real run 1.8 s: a 5 cm letter in 1.5 s (the speed of the 10 cm one in 3 s),
+    """Make the demo's kuka_write_G_real run 2.05 s: a 5 cm letter in 1.5 s (the speed of the 10 cm one in 3 s),
     the same two pushes moved into its writing time."""
     import cewrite_drake.simulation.demo as demo
 
-    short = ["timing.settle_s=0.2", "timing.writing_s=1.5", "timing.hold_s=0.1", "robot.letter_height_m=0.05",
+    short = ["timing.settle_s=0.45",  # the tare in the air, the descent and the force ramp: 0.4 s "timing.writing_s=1.5", "timing.hold_s=0.1", "robot.letter_height_m=0.05",
              "perturbations=[{window: [0.8, 0.9], magnitude_N: 4.0}, {window: [1.3, 1.4], magnitude_N: 4.0}]"]
     monkeypatch.setattr(demo, "load_scenario", lambda path, overrides=(): load_scenario(path, [*overrides, *short]))
 

@@ -19,7 +19,7 @@ from ...learning.letters import LetterSource
 from .config import KukaRobot
 from .plan import SURFACE_Z, WritingPlan, load_costs, make_plan
 from .model import PEN_TIP_FRAME, START_PENETRATION, make_controller_plant, solve_pen_pose
-from .text import plan_text
+from .text import check_approach, plan_text
 
 #: The apparent mass is computed at every this many letter samples and interpolated between
 #: (it changes over centimetres of the letter, not over samples).
@@ -66,7 +66,8 @@ def apparent_mass_along(p_ref, *, plant=None) -> np.ndarray:
 def plan_kuka(section: KukaRobot, letter: LetterSource, *, seed: int, settle_s: float, writing_s: float,
               progress: bool = False) -> WritingPlan:
     """The writing plan of a KUKA run: load or encode its cost models (seeded), place the letter,
-    design the gains on the scenario's tool model."""
+    design the gains on the scenario's tool model (an approach that does not fit: UserError first)."""
+    check_approach(section, settle_s)
     cost, weights = load_costs(section, letter, seed=seed, progress=progress)
     mass_of = apparent_mass_along if section.tool_model == "apparent_mass" else None
     return make_plan(section, cost, weights, settle_s=settle_s, writing_s=writing_s, mass_of=mass_of)

@@ -261,19 +261,32 @@ def approach(section: KukaRobot, t_write: float):
     paper, held; phase 1 (pen down) from ``t_write``.
 
     Raises:
-        UserError: the tare, the descent and the force ramp do not fit before the writing.
+        UserError: the tare, the descent and the force ramp do not fit before the writing
+            (:func:`check_approach`).
     """
+    check_approach(section, t_write)
     pu = section.pen_up
     g, v_d = pu.guard_height_m, pu.descent_speed_m_per_s
-    t_touch = section.tare_s + g / v_d
-    needed = t_touch + (section.pen_force_N - pu.touch_force_N) / pu.force_ramp_N_per_s
-    if needed > t_write:
-        raise UserError(f"robot.tare_s ({section.tare_s:g} s), the descent from {g:g} m at {v_d:g} m/s and the force "
-                        f"ramp take {needed:g} s: more than timing.settle_s ({t_write:g} s)")
-    t_bottom = section.tare_s + (g + DESCENT_DEPTH_M) / v_d
     eps = 1e-4  # the phase's steps (the reference is linear between samples)
+    # The descent ends DESCENT_DEPTH_M below the paper, or where it is when the writing starts.
+    t_bottom = min(section.tare_s + (g + DESCENT_DEPTH_M) / v_d, t_write - 2 * eps)
+    z_bottom = g - v_d * (t_bottom - section.tare_s)
     t = np.array([0.0, section.tare_s, section.tare_s + eps, t_bottom, t_write - eps])
-    z = SURFACE_Z + np.array([g, g, g - v_d * eps, -DESCENT_DEPTH_M, -DESCENT_DEPTH_M])
+    z = SURFACE_Z + np.array([g, g, g - v_d * eps, z_bottom, z_bottom])
     zdot = np.array([0.0, 0.0, -v_d, -v_d, 0.0])
     phase = np.array([0.0, 0.0, 0.5, 0.5, 0.5])
     return t, z, zdot, np.zeros_like(t), phase
+
+
+def check_approach(section: KukaRobot, t_write: float) -> None:
+    """Raise :class:`UserError` if a single letter's approach (``robot.tare_s`` > 0: the tare, the
+    descent from ``pen_up.guard_height_m`` and the force ramp to ``pen_force_N``) does not fit
+    before the writing starts at ``t_write`` [s] (``timing.settle_s``)."""
+    if section.tare_s <= 0:
+        return
+    pu = section.pen_up
+    g, v_d = pu.guard_height_m, pu.descent_speed_m_per_s
+    needed = section.tare_s + g / v_d + (section.pen_force_N - pu.touch_force_N) / pu.force_ramp_N_per_s
+    if needed > t_write:
+        raise UserError(f"robot.tare_s ({section.tare_s:g} s), the descent from {g:g} m at {v_d:g} m/s and the force "
+                        f"ramp take {needed:g} s: more than timing.settle_s ({t_write:g} s)")
