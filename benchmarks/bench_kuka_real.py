@@ -93,7 +93,7 @@ def main() -> None:
     lines = ["# kuka_write_G_real over seeds of its plant errors" + (" and actuation delays" if args.delays else ""), "",
              f"{args.seeds} seeds per variant (random_seed = {seeds[0]}..{seeds[-1]}: every plant error, noise and "
              "jitter redrawn; the letter encoded once). Targets: pen force 2 +- 0.2 N, contact >= 99 %, contour "
-             "RMSE <= 1 mm (this branch's one-sided metric), compliant/stiff push ratio >= 2.", "",
+             "RMSE <= 1 mm (two-sided, simulation/metrics.contour_metrics), compliant/stiff push ratio >= 2.", "",
              table(rows, ["variant", "completed", "mean pen force range [N]", "min contact", "max contour [mm]",
                           "min push ratio", "all targets", "joint-torque force estimate [N]"]), ""]
     finish_report(args.report, lines, out)
