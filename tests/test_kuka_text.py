@@ -208,3 +208,18 @@ def test_the_pen_force_check_lets_the_pen_off_the_paper_only_where_a_lift_is_pla
     assert monitor.violation(t_air, [0.0, 0.0, 0.0]) is None  # lifted as planned
     assert monitor.violation(t_air, [0.0, 0.0, 20.0]) is not None  # pressed far too hard, even there
     assert monitor.violation(plan.segments[0].t1 - 0.5, [0.0, 0.0, 0.0]) is not None  # off the paper mid-stroke
+
+
+def test_a_text_plan_records_what_the_clip_changed_in_each_of_its_strokes():
+    # Additivity over strokes: the same glyph written twice clips twice as many samples over the
+    # same unclipped range as once (a stiffness limit low enough that the clip acts), and a
+    # text's record has the letter's keys (so metrics.json reads the same for both).
+    section = robot(max_stiffness_N_per_m=300.0)
+    once = plan_text(section, side_by_side([("a", [arc()])], height_m=0.02), settle_s=0.3).stiffness_clip
+    twice = plan_text(section, side_by_side([("a", [arc()]), ("b", [arc()])], height_m=0.02), settle_s=0.3).stiffness_clip
+    assert set(once) == {"negative", "above_max", "negative_damping", "range_N_per_m"}
+    assert once["above_max"] > 0
+    for key in ("negative", "above_max", "negative_damping"):
+        assert twice[key] == 2 * once[key]
+    assert twice["range_N_per_m"] == pytest.approx(once["range_N_per_m"])
+    assert once["range_N_per_m"][1] > 300.0
