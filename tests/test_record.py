@@ -379,11 +379,26 @@ def test_with_force_a_save_replaces_the_old_file_whole(tmp_path):
 # ----------------------------------------------------------------------------- the command
 
 
+#: The ``cewrite record`` processes a test started (killed at its end, whatever it asserted).
+_STARTED: list = []
+
+
+@pytest.fixture(autouse=True)
+def _no_recorder_left_running():
+    yield
+    while _STARTED:
+        proc = _STARTED.pop()
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+
+
 def _start(tmp_path, *args, name="t.csv"):
     """``cewrite record`` in a process of its own; ``(process, url, out)`` once it serves."""
     out = tmp_path / name
     proc = subprocess.Popen([sys.executable, "-m", "cewrite_drake.cli", "record", "--out", str(out), *args],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    _STARTED.append(proc)
     lines = []
     for line in proc.stdout:
         lines.append(line)
