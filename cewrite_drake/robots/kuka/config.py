@@ -7,6 +7,7 @@ import math
 from dataclasses import dataclass, field, fields, replace
 
 from ...errors import UserError
+from ...numerics.fields import check_fields, non_negative, positive
 from ...learning.letters import LetterSource
 from ..interface import check_interface
 
@@ -47,10 +48,7 @@ class KukaSensors:
     torque_noise_N_m: float = 0.0
 
     def validate(self, where: str, controller_period: float) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
-                raise UserError(f"{where}.{f.name} must be a finite non-negative number, got {value}")
+        check_fields(self, {f.name: non_negative() for f in fields(self)}, error=lambda m: UserError(f"{where}.{m}"))
         limits = {"encoder_noise_rad": MAX_ENCODER_NOISE_RAD, "encoder_step_rad": MAX_ENCODER_NOISE_RAD,
                   "ft_noise_N": MAX_FT_NOISE_N, "ft_bias_N": MAX_FT_NOISE_N,
                   "torque_noise_N_m": MAX_FT_NOISE_N}
@@ -110,10 +108,7 @@ class KukaPenUp:
     d_z_per_s: float = 60.0
 
     def validate(self, where: str, pen_force_N: float) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise UserError(f"{where}.{f.name} must be a finite positive number, got {value}")
+        check_fields(self, {f.name: positive() for f in fields(self)}, error=lambda m: UserError(f"{where}.{m}"))
         if self.guard_height_m >= self.lift_height_m:
             raise UserError(f"{where}.guard_height_m ({self.guard_height_m:g} m) must be below lift_height_m "
                             f"({self.lift_height_m:g} m)")
