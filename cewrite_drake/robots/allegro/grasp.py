@@ -132,11 +132,14 @@ def skews(v) -> np.ndarray:
 
 def grasp_map(contacts, origin) -> np.ndarray:
     """(6, 3 k) the grasp map of k point contacts (k, 3) [m] about ``origin`` (3,): force rows, then moment rows."""
-    c = np.asarray(contacts, dtype=float) - np.asarray(origin, dtype=float)
-    G = np.empty((6, 3 * len(c)))
-    G[:3] = np.tile(np.eye(3), len(c))
-    G[3:] = skews(c).transpose(1, 0, 2).reshape(3, -1)
-    return G
+    ox, oy, oz = (float(a) for a in origin)
+    c = [(x - ox, y - oy, z - oz) for x, y, z in np.asarray(contacts, dtype=float).tolist()]
+    k = len(c)
+    # (rows written out in floats: the controller builds one every tick)
+    return np.array([[1.0, 0.0, 0.0] * k, [0.0, 1.0, 0.0] * k, [0.0, 0.0, 1.0] * k,
+                     [v for x, y, z in c for v in (0.0, -z, y)],
+                     [v for x, y, z in c for v in (z, 0.0, -x)],
+                     [v for x, y, z in c for v in (-y, x, 0.0)]])
 
 
 def squeeze_forces(normals, squeeze_N) -> np.ndarray:
@@ -200,28 +203,26 @@ def internal_force_basis(contacts) -> np.ndarray:
     thumb-middle, index-middle), which span the null space of :func:`grasp_map` (any origin).
     Not orthonormal (:func:`null_space` is); the nearest forces of :func:`forces_in_cones` do not
     depend on the basis chosen for the same space."""
-    c = np.asarray(contacts, dtype=float)
+    c = np.asarray(contacts, dtype=float).tolist()
     B = np.zeros((9, 3))
     for k, (i, j) in enumerate(((0, 1), (0, 2), (1, 2))):
-        u = c[j] - c[i]
-        u = u / math.sqrt(float(u @ u))
-        B[3 * i:3 * i + 3, k] = u
-        B[3 * j:3 * j + 3, k] = -u
+        ux, uy, uz = c[j][0] - c[i][0], c[j][1] - c[i][1], c[j][2] - c[i][2]
+        m = math.sqrt(ux * ux + uy * uy + uz * uz)
+        B[3 * i:3 * i + 3, k] = ux / m, uy / m, uz / m
+        B[3 * j:3 * j + 3, k] = -ux / m, -uy / m, -uz / m
     return B
 
 
 def tangent_bases(normals) -> np.ndarray:
     """(k, 2, 3) two unit vectors orthogonal to each unit normal (k, 3) and to each other, in
     closed form without a branch (Duff et al., "Building an orthonormal basis, revisited", 2017)."""
-    n = np.asarray(normals, dtype=float)
-    x, y, z = n[:, 0], n[:, 1], n[:, 2]
-    sign = np.copysign(1.0, z)
-    a = -1.0 / (sign + z)
-    b = x * y * a
-    T = np.empty((len(n), 2, 3))
-    T[:, 0, 0], T[:, 0, 1], T[:, 0, 2] = 1.0 + sign * x * x * a, sign * b, -sign * x
-    T[:, 1, 0], T[:, 1, 1], T[:, 1, 2] = b, sign + y * y * a, -y
-    return T
+    rows = []
+    for x, y, z in np.asarray(normals, dtype=float).tolist():  # (in floats: one call a tick)
+        sign = math.copysign(1.0, z)
+        a = -1.0 / (sign + z)
+        b = x * y * a
+        rows.append(((1.0 + sign * x * x * a, sign * b, -sign * x), (b, sign + y * y * a, -y)))
+    return np.array(rows).reshape(-1, 2, 3)
 
 
 class ConeProgram:

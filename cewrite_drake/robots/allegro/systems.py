@@ -26,7 +26,7 @@ from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem, Valu
 
 from .config import AllegroRobot
 from .grasp import (GRAVITY, PAD_PRELOAD, ConeProgram, cross, forces_in_cones, friction_ratio, grasp_map, internal_force_basis,
-                    null_space, skew, skews, squeeze_forces)
+                    null_space, skew, squeeze_forces)
 from .kinematics import PenKappa, pen_from_components, virtual_frame
 
 
@@ -109,17 +109,50 @@ def rolling_pen_twist(pads, w_pads, v_pads, p_WTip, axis, pad_radius: float):
 
     Returns (v_Tip, w, contacts (3, 3), normals (3, 3)).
     """
-    pads = np.asarray(pads, dtype=float)
-    r = pads - p_WTip
-    radial = r - np.outer(r @ axis, axis)
-    normals = radial / np.linalg.norm(radial, axis=1, keepdims=True)
-    contacts = pads - pad_radius * normals
-    v_c = np.asarray(v_pads) + cross(np.asarray(w_pads), contacts - pads)
-    A = np.empty((9, 6))
-    A[:, :3] = np.tile(np.eye(3), (3, 1))
-    A[:, 3:] = -skews(contacts - p_WTip).reshape(9, 3)
-    x = np.linalg.solve(A.T @ A, A.T @ v_c.reshape(-1))  # least squares (A: 9 x 6, full rank for 3 contacts not on a line)
-    return x[:3], x[3:], contacts, normals
+    # The least squares of ``v_Tip + w x (c_i - p_WTip) = v_c,i`` (9 equations, 6 unknowns) in closed
+    # form about the contacts' centroid c: v_Tip = mean(v_c) - w x (c - p_WTip), and w from the 3 x 3
+    # normal equations sum_i (|d_i|^2 I - d_i d_i^T) w = sum_i d_i x v_c,i, d_i = c_i - c (the 6 x 6
+    # normal equations with the translation eliminated; regular for 3 contacts not on a line),
+    # solved by Cramer's rule. In floats: on 3-vectors that is ~10x fewer microseconds than numpy
+    # calls (the controller's tick).
+    tx, ty, tz = (float(a) for a in p_WTip)
+    ax, ay, az = (float(a) for a in axis)
+    contacts, normals, vcs = [], [], []
+    for (px, py, pz), (wx, wy, wz), (vx, vy, vz) in zip(np.asarray(pads, dtype=float).tolist(),
+                                                        np.asarray(w_pads, dtype=float).tolist(),
+                                                        np.asarray(v_pads, dtype=float).tolist()):
+        rx, ry, rz = px - tx, py - ty, pz - tz
+        k = rx * ax + ry * ay + rz * az
+        nx, ny, nz = rx - k * ax, ry - k * ay, rz - k * az
+        m = math.sqrt(nx * nx + ny * ny + nz * nz)
+        nx, ny, nz = nx / m, ny / m, nz / m
+        normals.append((nx, ny, nz))
+        contacts.append((px - pad_radius * nx, py - pad_radius * ny, pz - pad_radius * nz))
+        ex, ey, ez = -pad_radius * nx, -pad_radius * ny, -pad_radius * nz  # c_i - p_i
+        vcs.append((vx + wy * ez - wz * ey, vy + wz * ex - wx * ez, vz + wx * ey - wy * ex))
+    cx = (contacts[0][0] + contacts[1][0] + contacts[2][0]) / 3.0
+    cy = (contacts[0][1] + contacts[1][1] + contacts[2][1]) / 3.0
+    cz = (contacts[0][2] + contacts[1][2] + contacts[2][2]) / 3.0
+    mx = (vcs[0][0] + vcs[1][0] + vcs[2][0]) / 3.0
+    my = (vcs[0][1] + vcs[1][1] + vcs[2][1]) / 3.0
+    mz = (vcs[0][2] + vcs[1][2] + vcs[2][2]) / 3.0
+    sxx = syy = szz = sxy = sxz = syz = bx = by = bz = 0.0
+    for (qx, qy, qz), (ux, uy, uz) in zip(contacts, vcs):
+        dx, dy, dz = qx - cx, qy - cy, qz - cz
+        sxx, syy, szz = sxx + dx * dx, syy + dy * dy, szz + dz * dz
+        sxy, sxz, syz = sxy + dx * dy, sxz + dx * dz, syz + dy * dz
+        bx, by, bz = bx + dy * uz - dz * uy, by + dz * ux - dx * uz, bz + dx * uy - dy * ux
+    # M = tr(S) I - S (S = sum d d^T): symmetric
+    a11, a22, a33 = syy + szz, sxx + szz, sxx + syy
+    a12, a13, a23 = -sxy, -sxz, -syz
+    c11, c12, c13 = a22 * a33 - a23 * a23, a13 * a23 - a12 * a33, a12 * a23 - a13 * a22
+    c22, c23, c33 = a11 * a33 - a13 * a13, a12 * a13 - a11 * a23, a11 * a22 - a12 * a12
+    det = a11 * c11 + a12 * c12 + a13 * c13
+    wx, wy, wz = ((c11 * bx + c12 * by + c13 * bz) / det, (c12 * bx + c22 * by + c23 * bz) / det,
+                  (c13 * bx + c23 * by + c33 * bz) / det)
+    ox, oy, oz = cx - tx, cy - ty, cz - tz
+    v_tip = np.array([mx - (wy * oz - wz * oy), my - (wz * ox - wx * oz), mz - (wx * oy - wy * ox)])
+    return v_tip, np.array([wx, wy, wz]), np.array(contacts), np.array(normals)
 
 
 def squeeze_scale(external, internal, normals, friction: float, *, largest: float = 3.0, steps: int = 12) -> float:
@@ -215,20 +248,30 @@ def distribute(base, task, internal, normals, G, section: AllegroRobot, program:
 
 def _orthonormal(R) -> np.ndarray:
     """(3, 3) the rotation nearest a near-rotation ``R`` (3, 3) by Gram-Schmidt from its third
-    column (the pen's axis) (keeps the integrated estimate a rotation; rounding only)."""
-    z = R[:, 2] / math.sqrt(float(R[:, 2] @ R[:, 2]))
-    x = R[:, 0] - float(R[:, 0] @ z) * z
-    x = x / math.sqrt(float(x @ x))
-    return np.column_stack([x, cross(z, x), z])
+    column (the pen's axis) (keeps the integrated estimate a rotation; rounding only). In floats:
+    a 3 x 3 is cheaper so than as numpy calls (the controller's tick)."""
+    (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = R.tolist()  # rows
+    zn = math.sqrt(a2 * a2 + b2 * b2 + c2 * c2)
+    z0, z1, z2 = a2 / zn, b2 / zn, c2 / zn
+    k = a0 * z0 + b0 * z1 + c0 * z2
+    x0, x1, x2 = a0 - k * z0, b0 - k * z1, c0 - k * z2
+    xn = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+    x0, x1, x2 = x0 / xn, x1 / xn, x2 / xn
+    return np.array([[x0, z1 * x2 - z2 * x1, z0], [x1, z2 * x0 - z0 * x2, z1], [x2, z0 * x1 - z1 * x0, z2]])
 
 
 def _exp_so3(w) -> np.ndarray:
-    """exp([w]x) (3, 3), Rodrigues."""
-    angle = float(np.linalg.norm(w))
+    """exp([w]x) (3, 3), Rodrigues: ``I + sin(a)/a [w]x + (1 - cos(a))/a^2 (w w^T - a^2 I)``, a = |w| (in floats)."""
+    x, y, z = (float(c) for c in w)
+    aa = x * x + y * y + z * z
+    angle = math.sqrt(aa)
     if angle < 1e-12:
-        return np.eye(3) + skew(w)
-    K = skew(np.asarray(w) / angle)
-    return np.eye(3) + math.sin(angle) * K + (1.0 - math.cos(angle)) * (K @ K)
+        return np.array([[1.0, -z, y], [z, 1.0, -x], [-y, x, 1.0]])
+    s = math.sin(angle) / angle
+    c = (1.0 - math.cos(angle)) / aa
+    return np.array([[1.0 + c * (x * x - aa), c * x * y - s * z, c * x * z + s * y],
+                     [c * x * y + s * z, 1.0 + c * (y * y - aa), c * y * z - s * x],
+                     [c * x * z - s * y, c * y * z + s * x, 1.0 + c * (z * z - aa)]])
 
 
 class ObjectImpedanceController(LeafSystem):
@@ -322,6 +365,9 @@ class ObjectImpedanceController(LeafSystem):
         self._columns = np.array(self._columns)  # (3, 4): each finger moves its pad by 4 joints
         X0 = X_WPen0
         self._R_0 = X0.rotation().matrix()
+        self._R_V0T_R0 = self._R_V0.T @ self._R_0
+        self._weight = np.array([0.0, 0.0, -self._pen_mass * GRAVITY])  # the pen's weight [N]
+        self._paper = np.array([0.0, 0.0, section.pen_force_N])  # the paper's reaction the grasp balances [N]
         self._estimate = self.DeclareDiscreteState(np.concatenate([X0.translation(), self._R_0.reshape(-1)]))
         if self._kalman:  # [the error state's covariance (7 x 7, row-major); the pads' common offset (1) [m]]
             self._filter = self.DeclareDiscreteState(np.concatenate([np.diag(KALMAN_PRIOR_STD ** 2).reshape(-1), [0.0]]))
@@ -584,27 +630,30 @@ class ObjectImpedanceController(LeafSystem):
         p_Vr, R_Vr = virtual_frame(*p_r)
         tip_ref = p_Vr + R_Vr @ self._p_VTip
         v_tip_ref = v_pr.mean(axis=0)  # the reference frame's translation (its rotation is slow)
-        R_ref = R_Vr @ self._R_V0.T @ self._R_0
+        R_ref = R_Vr @ self._R_V0T_R0  # R_Vr R_V0^T R_0
         e, edot = tip_ref - tip, v_tip_ref - v_tip
         K2, D2 = np.asarray(K).reshape(2, 2), np.asarray(D).reshape(2, 2)
-        force = np.concatenate([K2 @ e[:2] + D2 @ edot[:2], [g.normal_damping * edot[2]]])
+        F = np.empty((6, 3))  # the wrenches about o the pads must carry: [task, -w_ext, G f_squeeze]
+        F[:2, 0] = K2 @ e[:2] + D2 @ edot[:2]
+        F[2, 0] = g.normal_damping * edot[2]
         # No moment about the pen's own axis: spinning a 4 mm barrel takes tangential pad forces
         # 1 / radius times the moment, and the spin does not move the tip.
-        across = np.eye(3) - np.outer(R[:, 2], R[:, 2])
-        moment = across @ (g.rotation_stiffness * _rotation_vector(R_ref @ R.T) - g.rotation_damping * w)
-        weight = np.array([0.0, 0.0, -self._pen_mass * GRAVITY])
-        paper = np.array([0.0, 0.0, g.pen_force_N])
-        com = tip + self._com_s * R[:, 2]
+        z = R[:, 2]
+        m = g.rotation_stiffness * _rotation_vector(R_ref @ R.T) - g.rotation_damping * w
+        F[3:, 0] = m - (m @ z) * z
         # The wrench acts about the pads' centre: a force at the tip would need pad forces ~2.5x
         # larger (the tip is 35 mm from the contacts, which are 14 mm apart along the axis).
         o = p.mean(axis=0)
-        w_ext = np.concatenate([weight + paper, cross(com - o, weight) + cross(tip - o, paper)])
+        weight, paper = self._weight, self._paper
+        F[:3, 1] = -(weight + paper)
+        F[3:, 1] = -(cross(tip + self._com_s * z - o, weight) + cross(tip - o, paper))
         G = grasp_map(contacts, o)
-        G_pinv = np.linalg.solve(G @ G.T, G).T  # G^T (G G^T)^-1: G (6 x 9) has full row rank (contacts not on a line)
-        base = -(G_pinv @ w_ext).reshape(3, 3)
-        task = (G_pinv @ np.concatenate([force, moment])).reshape(3, 3)
         f_sq = squeeze_forces(normals, g.squeeze_N).reshape(-1)
-        internal = (f_sq - G_pinv @ (G @ f_sq)).reshape(3, 3)
+        F[:, 2] = G @ f_sq
+        # G^+ F = G^T (G G^T)^-1 F (G (6 x 9) has full row rank: contacts not on a line)
+        split = G.T @ np.linalg.solve(G @ G.T, F)
+        task, base = split[:, 0].reshape(3, 3), split[:, 1].reshape(3, 3)
+        internal = (f_sq - split[:, 2]).reshape(3, 3)
         f = distribute(base, task, internal, normals, G, g, self._program, internal_force_basis(contacts))
         plant, ctx = self._plant, contexts[0]
         tau = -plant.CalcGravityGeneralizedForces(ctx)
