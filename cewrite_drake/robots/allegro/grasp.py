@@ -183,6 +183,13 @@ def friction_ratio(forces, normals) -> np.ndarray:
     normal; the normals (k, 3) broadcast over a stack of force sets); inf where the force pulls."""
     f = np.asarray(forces, dtype=float)
     n = np.asarray(normals, dtype=float)
+    if f.ndim == 2 and f.shape == n.shape and f.shape[1] == 3:  # one set (the controller's tick): in floats
+        out = []
+        for (x, y, z), (a, b, c) in zip(f.tolist(), n.tolist()):
+            fn = -(x * a + y * b + z * c)
+            tx, ty, tz = x + fn * a, y + fn * b, z + fn * c
+            out.append(math.sqrt(tx * tx + ty * ty + tz * tz) / fn if fn > 0 else math.inf)
+        return np.array(out)
     fn = -(f * n).sum(axis=-1)
     t = f + fn[..., None] * n
     ft = np.sqrt((t * t).sum(axis=-1))
@@ -259,18 +266,14 @@ class ConeProgram:
         Bt = np.empty((3 * k, d + 1))
         Bt[:, :d] = B
         Bt[:, d] = 0.0 if task is None else np.asarray(task, dtype=float).reshape(-1)
-        Bk = Bt.reshape(k, 3, d + 1)
-        T = tangent_bases(n)
-        nB = np.einsum("ki,kij->kj", n, Bk)  # (k, d + 1) the normal rows
-        TB = np.einsum("kai,kij->kaj", T, Bk)  # (k, 2, d + 1) the tangential rows
-        nf = np.sum(n * f, axis=1)
-        Tf = np.einsum("kai,ki->ka", T, f)
-        A = np.empty((3, d + 1))
-        b = np.empty(3)
+        NT = np.concatenate([n[:, None, :], tangent_bases(n)], axis=1)  # (k, 3, 3): each pad's normal, tangents
+        A = NT @ Bt.reshape(k, 3, d + 1)  # (k, 3, d + 1): the normal row, then the tangential rows
+        b = (NT @ f[:, :, None])[:, :, 0]  # (k, 3)
+        nB, nf = A[:, 0].copy(), b[:, 0].copy()
+        A[:, 0] *= -friction  # the cone: -friction (n . f) >= |T f|
+        b[:, 0] *= -friction
         for i in range(k):
-            A[0], A[1:] = -friction * nB[i], TB[i]
-            b[0], b[1:] = -friction * nf[i], Tf[i]
-            self._cones[i].evaluator().UpdateCoefficients(A, b)
+            self._cones[i].evaluator().UpdateCoefficients(A[i], b[i])
         if min_normal > 0:
             self._caps.evaluator().UpdateCoefficients(-nB, min_normal + nf, max_normal + nf)
         else:
