@@ -84,6 +84,10 @@ class AllegroRobot:
             barrel radius minus ``pen_radius_m`` [m] (uniform), per run.
         pen_spawn_offset_m: [low, high] how far up its axis the pen starts from where the
             controller believes it is [m] (uniform per run): its estimate never starts at the truth.
+        pad_mesh_m, barrel_mesh_m: the resolution hints [m] of the pads' and the pen barrel's
+            hydroelastic meshes (0: the model files' 4 mm and 2 mm). Coarser meshes make fewer
+            contact polygons for the plant's contact solver and a cheaper step, and change the
+            contact (a simulation option, not the hand's: reports/allegro_real.md has its numbers).
         posture_kp, posture_kd: tracking of the decoded joints within each finger's null space
             (the joint motion that leaves the fingertip in place) [N m/rad, N m s/rad].
         interface: how the controller reaches the station: ``in_process`` (one diagram) or
@@ -133,6 +137,8 @@ class AllegroRobot:
     pen_spawn_offset_m: list[float] = field(default_factory=lambda: [0.0, 0.0])
     posture_kp: float = 0.2
     posture_kd: float = 0.005
+    pad_mesh_m: float = 0.0
+    barrel_mesh_m: float = 0.0
     interface: str = "in_process"
     lcm_bus: str = "default"
 
@@ -201,6 +207,10 @@ class AllegroRobot:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise UserError(f"{where}.{name} must be non-negative, got {v!r}")
+        for name in ("pad_mesh_m", "barrel_mesh_m"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and 0 <= v <= 0.02):
+                raise UserError(f"{where}.{name} must be in [0, 0.02] m (0: the model's mesh), got {v!r}")
         if self.encoder_noise_rad > 0.01 or self.encoder_resolution_rad > 0.01:
             raise UserError(f"{where}.encoder_noise_rad and encoder_resolution_rad must be at most 0.01 rad, got "
                             f"{self.encoder_noise_rad!r}, {self.encoder_resolution_rad!r}")

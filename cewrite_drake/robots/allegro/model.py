@@ -54,10 +54,10 @@ def add_hand(plant, *, X_WH=None):
 
 
 def set_contact(scene_graph, plant, body, *, friction: float | None = None, modulus_Pa: float | None = None,
-                named: str = ""):
-    """Replace the friction coefficient (static = dynamic) and/or the hydroelastic modulus [Pa]
-    of the collision geometries of ``body`` (those whose name ends with ``named``) in
-    ``scene_graph`` (before the diagram is built)."""
+                named: str = "", mesh_m: float | None = None):
+    """Replace the friction coefficient (static = dynamic), the hydroelastic modulus [Pa] and/or
+    the hydroelastic mesh's resolution hint ``mesh_m`` [m] of the collision geometries of ``body``
+    (those whose name ends with ``named``) in ``scene_graph`` (before the diagram is built)."""
     inspector = scene_graph.model_inspector()
     for geometry in plant.GetCollisionGeometriesForBody(body):
         if not inspector.GetName(geometry).endswith(named):
@@ -67,6 +67,8 @@ def set_contact(scene_graph, plant, body, *, friction: float | None = None, modu
             props.UpdateProperty("material", "coulomb_friction", CoulombFriction(friction, friction))
         if modulus_Pa is not None:
             props.UpdateProperty("hydroelastic", "hydroelastic_modulus", float(modulus_Pa))
+        if mesh_m is not None:
+            props.UpdateProperty("hydroelastic", "resolution_hint", float(mesh_m))
         scene_graph.AssignRole(plant.get_source_id(), geometry, props, RoleAssign.kReplace)
 
 

@@ -108,10 +108,11 @@ def make_station(plant_config, plan: AllegroPlan, section: AllegroRobot, *, seed
         # Drake combines two friction coefficients as 2 a b / (a + b): the barrel gets the largest
         # drawn, b, and each pad a = m b / (2 b - m), so that each pad-barrel pair has its drawn m.
         b = max(errors.pad_friction)
+        pad_mesh, barrel_mesh = (v if v > 0 else None for v in (section.pad_mesh_m, section.barrel_mesh_m))
         for tip, m, modulus in zip(TRIPOD_TIPS, errors.pad_friction, errors.pad_modulus_Pa):
             set_contact(scene_graph, plant, plant.GetBodyByName(tip, model), friction=m * b / (2.0 * b - m),
-                        modulus_Pa=modulus)
-        set_contact(scene_graph, plant, pen_body, friction=b, named="barrel")
+                        modulus_Pa=modulus, mesh_m=pad_mesh)
+        set_contact(scene_graph, plant, pen_body, friction=b, named="barrel", mesh_m=barrel_mesh)
     else:
         # The virtual pen replays the decoded joints in free space: its paper is where the ink is
         # drawn, not a body the hand may touch (the thumb's pad reaches the table from ~4 s of the
