@@ -13,7 +13,8 @@ inputs are fixed into the Context outside the timed part. Beside it, in the same
 fixed numpy workload, whose tail is the machine's (load, scheduling), not the controller's. Prints
 the histogram, median, p99, p99.9, max and how many ticks took over 1 and 2 ms, for both, in wall
 time and in the thread's CPU time (the CPU time leaves out the time the thread waited for a
-core); and the recorded run's whole CPU real-time factor.
+core); the controller's CPU time by how many cone programs the tick solved (0, 1 or 2); and the
+recorded run's whole CPU real-time factor.
 """
 
 from __future__ import annotations
@@ -89,6 +90,18 @@ def main(argv=None) -> int:
     actuation = controller.GetOutputPort("actuation")
     fixed = [controller.get_input_port(i).FixValue(context, record[0][i]) for i in range(controller.num_input_ports())]
     h = scenario.plant_config.time_step
+    # How many cone programs each tick solved (the distribution's Clarabel solves: 0, 1 or 2), counted
+    # by a wrapper of the controller's own ConeProgram.solve (a call and an increment a solve).
+    program = controller._program
+    solves = [0]
+    solve = program.solve
+
+    def counted(*a, **k):
+        solves[0] += 1
+        return solve(*a, **k)
+
+    program.solve = counted
+    n_solves = np.empty(args.ticks, dtype=int)
     rng = np.random.default_rng(0)
     A, b = rng.normal(size=(40, 40)), rng.normal(size=40)
     tick_ms, peer_ms = np.empty(args.ticks), np.empty(args.ticks)
@@ -100,10 +113,12 @@ def main(argv=None) -> int:
             for port_value, value in zip(fixed, values):
                 port_value.GetMutableData().get_mutable_value().SetFromVector(value)
             context.SetTime(k * h)
+            solves[0] = 0
             c0, t0 = time.thread_time(), time.perf_counter()
             actuation.Eval(context)
             context.SetDiscreteState(controller.EvalUniquePeriodicDiscreteUpdate(context))
             c1, t1 = time.thread_time(), time.perf_counter()
+            n_solves[k] = solves[0]
             for _ in range(12):
                 np.linalg.solve(A, b)
             c2, t2 = time.thread_time(), time.perf_counter()
@@ -117,6 +132,12 @@ def main(argv=None) -> int:
            "recorded_ticks": len(record), "status_period_ms": h * 1e3,
            "controller": stats(tick_ms), "peer_numpy": stats(peer_ms),
            "controller_cpu": stats(tick_cpu_ms), "peer_numpy_cpu": stats(peer_cpu_ms),
+           "controller_cpu_by_cone_programs": {str(j): {"ticks": int(np.sum(n_solves == j)),
+                                                        **({"median_ms": float(np.median(tick_cpu_ms[n_solves == j])),
+                                                            "p999_ms": float(np.quantile(tick_cpu_ms[n_solves == j], 0.999)),
+                                                            "max_ms": float(tick_cpu_ms[n_solves == j].max())}
+                                                           if np.any(n_solves == j) else {})}
+                                               for j in range(3)},
            "run_diverged": diverged}
     if result is not None:
         out.update({k: result.metrics[k] for k in ("realtime_factor_cpu", "cpu_seconds", "sim_seconds")})
