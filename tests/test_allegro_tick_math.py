@@ -70,3 +70,14 @@ def test_grasp_map_bases_and_the_single_virtual_frame_agree_with_their_definitio
         batch = virtual_frame(c[None, 0], c[None, 1], c[None, 2])  # the batched path is the oracle
         np.testing.assert_allclose(one[0], batch[0][0], atol=1e-15)
         np.testing.assert_allclose(one[1], batch[1][0], atol=1e-15)
+
+
+def test_friction_ratio_of_one_force_set_is_the_stacked_paths(rng):
+    """One (3, 3) force set (the floats) against the same set inside a stack (numpy), pulling pads included."""
+    for _ in range(200):
+        n = rng.normal(size=(3, 3))
+        n /= np.linalg.norm(n, axis=1, keepdims=True)
+        f = rng.normal(size=(3, 3))
+        one, stacked = grasp.friction_ratio(f, n), grasp.friction_ratio(f[None], n)[0]
+        assert np.array_equal(np.isinf(one), np.isinf(stacked))
+        np.testing.assert_allclose(one[np.isfinite(one)], stacked[np.isfinite(stacked)], rtol=1e-12)

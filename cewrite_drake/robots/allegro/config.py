@@ -87,7 +87,7 @@ class AllegroRobot:
         pad_mesh_m, barrel_mesh_m: the resolution hints [m] of the pads' and the pen barrel's
             hydroelastic meshes (0: the model files' 4 mm and 2 mm). Coarser meshes make fewer
             contact polygons for the plant's contact solver and a cheaper step, and change the
-            contact (a simulation option, not the hand's: reports/allegro_real.md has its numbers).
+            contact (a simulation option, not the hand's: reports/allegro_speed.md has its numbers).
         posture_kp, posture_kd: tracking of the decoded joints within each finger's null space
             (the joint motion that leaves the fingertip in place) [N m/rad, N m s/rad].
         interface: how the controller reaches the station: ``in_process`` (one diagram) or
