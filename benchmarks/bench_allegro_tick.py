@@ -2,14 +2,16 @@
 
     python benchmarks/bench_allegro_tick.py --cost runs/e.npz --trajectory runs/e_allegro.npz [--ticks 100000]
 
-One run of a scenario (default ``allegro_write_e_real``, its pushes kept) records the inputs of
-``object_impedance`` at every controller tick; the ticks are then replayed, cycling through the
-record, into the controller alone (its own Context): each timed tick is what the controller does
+One run of a scenario (default ``allegro_write_e_real``, its pushes kept) records the inputs,
+the time and the discrete state of ``object_impedance`` at every controller tick; the ticks are
+then replayed, cycling through the record, into the controller alone (its own Context, set to
+the tick's recorded inputs, time and state: every replayed tick is one of the run's, also after
+the first pass through the record): each timed tick is what the controller does
 once per status period on a real hand and what the simulator asks of it once per plant step: the
 command from the tick's inputs and state (the distribution's cone programs included), then the
 periodic discrete update (the pen estimate, the tracker's fusion, the velocity filter) from the
 same inputs and state, which re-uses the command's cache entries, and the new state stored. The
-inputs are fixed into the Context outside the timed part. Beside it, in the same loop, a peer: a
+inputs and the state are set in the Context outside the timed part. Beside it, in the same loop, a peer: a
 fixed numpy workload, whose tail is the machine's (load, scheduling), not the controller's. Prints
 the histogram, median, p99, p99.9, max and how many ticks took over 1 and 2 ms, for both, in wall
 time and in the thread's CPU time (the CPU time leaves out the time the thread waited for a
@@ -71,10 +73,13 @@ def main(argv=None) -> int:
         return 2
 
     record = []
+    record_times = []
     original = ObjectImpedanceController.UpdateEstimate
 
     def recording(self, context, discrete_state):
-        record.append([self.get_input_port(i).Eval(context).copy() for i in range(self.num_input_ports())])
+        record_times.append(context.get_time())
+        record.append(([self.get_input_port(i).Eval(context).copy() for i in range(self.num_input_ports())],
+                       [context.get_discrete_state(i).get_value().copy() for i in range(context.num_discrete_state_groups())]))
         return original(self, context, discrete_state)
 
     ObjectImpedanceController.UpdateEstimate = recording
@@ -88,7 +93,7 @@ def main(argv=None) -> int:
     controller = find_subsystem(build_writing_diagram(scenario, plan_scenario(scenario)).controller, "object_impedance")
     context = controller.CreateDefaultContext()
     actuation = controller.GetOutputPort("actuation")
-    fixed = [controller.get_input_port(i).FixValue(context, record[0][i]) for i in range(controller.num_input_ports())]
+    fixed = [controller.get_input_port(i).FixValue(context, record[0][0][i]) for i in range(controller.num_input_ports())]
     h = scenario.plant_config.time_step
     # How many cone programs each tick solved (the distribution's Clarabel solves: 0, 1 or 2), counted
     # by a wrapper of the controller's own ConeProgram.solve (a call and an increment a solve).
@@ -109,10 +114,12 @@ def main(argv=None) -> int:
     gc.disable()  # (a real-time loop does not collect mid-tick; collected between ticks below)
     try:
         for k in range(args.ticks):
-            values = record[k % len(record)]
+            values, state = record[k % len(record)]
             for port_value, value in zip(fixed, values):
                 port_value.GetMutableData().get_mutable_value().SetFromVector(value)
-            context.SetTime(k * h)
+            for i, value in enumerate(state):  # the run's own state at this tick
+                context.get_mutable_discrete_state(i).SetFromVector(value)
+            context.SetTime(record_times[k % len(record)])
             solves[0] = 0
             c0, t0 = time.thread_time(), time.perf_counter()
             actuation.Eval(context)
