@@ -68,6 +68,18 @@ class AllegroRobot:
             radius (and a common offset the filter estimates) from the pen's axis, with
             ``pad_contact_noise_m`` [m]; each tracker frame at its capture time with the camera's
             noise ``camera_noise_m``).
+        rolling_normal_weight: in (0, 1]: the weight of each contact's normal row (the pad
+            staying on the barrel) against its tangential rows (no slip) in the rolling estimate
+            of the pen's motion (:func:`~.systems.rolling_pen_twist`): below 1 a pad pressing
+            deeper into the barrel (its indentation, unknown with the pads' modulus) moves the
+            estimate less.
+        rotation_error_limit_rad: > 0: the orientation hold's error is clipped to this angle [rad]
+            (its moment at most ``rotation_stiffness`` times it, plus the damping): the pads roll
+            the pen away from the decoded orientation over the letter, and a spring that keeps
+            growing asks for moments no cone holds; 0: no limit.
+        moment_after_force: the force distribution serves the tip's force first and the
+            orientation hold with the share of the cones left (two shares,
+            :func:`~.systems.distribute`'s ``moment``); false: one share for both.
         velocity_filter_hz: > 0: the controller estimates the joint velocities itself, a
             first-order low-pass of the encoders' backward difference with this cut-off [Hz] (as
             a real Allegro's host driver does: the hand reports positions only); 0: it reads
@@ -120,6 +132,9 @@ class AllegroRobot:
     camera_dropout: float = 0.0
     pen_fusion: str = "blend"
     pen_slip_std_m: float = 0.005
+    rolling_normal_weight: float = 1.0
+    moment_after_force: bool = False
+    rotation_error_limit_rad: float = 0.0
     pad_contact_noise_m: float = 3e-4
     encoder_noise_rad: float = 0.0
     encoder_resolution_rad: float = 0.0
@@ -154,7 +169,7 @@ class AllegroRobot:
         if self.camera_rate_hz > 0 and not (self.camera_time_constant_s > 0 and self.camera_noise_m >= 0):
             raise UserError(f"{where}.camera_time_constant_s must be positive and camera_noise_m non-negative "
                             "with a camera (camera_rate_hz > 0)")
-        for name in ("camera_rate_hz", "camera_noise_m", "camera_time_constant_s", "rotation_stiffness",
+        for name in ("camera_rate_hz", "camera_noise_m", "camera_time_constant_s", "rotation_stiffness", "rotation_error_limit_rad",
                      "rotation_damping", "normal_damping",
                      "posture_kp", "posture_kd"):
             v = getattr(self, name)
@@ -166,6 +181,8 @@ class AllegroRobot:
         if not (isinstance(self.min_pad_force_N, (int, float)) and 0 <= self.min_pad_force_N < self.max_pad_force_N):
             raise UserError(f"{where}.min_pad_force_N must be in [0, max_pad_force_N ({self.max_pad_force_N:g})), "
                             f"got {self.min_pad_force_N!r}")
+        if not (isinstance(self.rolling_normal_weight, (int, float)) and 0 < self.rolling_normal_weight <= 1):
+            raise UserError(f"{where}.rolling_normal_weight must be in (0, 1], got {self.rolling_normal_weight!r}")
         for name in ("pen_slip_std_m", "pad_contact_noise_m"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):

@@ -97,7 +97,7 @@ MARKER_LEVER_M = 0.07
 K_RING, D_RING = 1.0, 0.01
 
 
-def rolling_pen_twist(pads, w_pads, v_pads, p_WTip, axis, pad_radius: float):
+def rolling_pen_twist(pads, w_pads, v_pads, p_WTip, axis, pad_radius: float, normal_weight: float = 1.0):
     """The pen's twist (v_Tip (3,) [m/s], w (3,) [rad/s]) that the pads' material at the contacts
     imposes when nothing slips (least squares over the three contacts).
 
@@ -106,6 +106,12 @@ def rolling_pen_twist(pads, w_pads, v_pads, p_WTip, axis, pad_radius: float):
     axis through ``p_WTip`` along ``axis``); the pen's material there moves with the pad's:
     ``v_Tip + w x (c_i - p_WTip) = v_i + w_i x (c_i - p_i)``. Rolling moves a pad's centre over
     the pen, so the pads' centres alone (the virtual frame) do not say where the pen is.
+
+    ``normal_weight`` in (0, 1] weighs each contact's normal row against its two tangential
+    (no-slip) rows: a pad pressed deeper into the barrel (a soft pad, a squeeze that rises) moves
+    its centre towards the axis without moving the pen, and with the weight 1 that indentation
+    rate reads as the pen's motion (measured on the randomised hand: the estimate ran 4 mm from
+    the pen in 16 ms while the thumb and middle pads, antipodal, pressed from 2 to 5 N).
 
     Returns (v_Tip, w, contacts (3, 3), normals (3, 3)).
     """
@@ -118,7 +124,13 @@ def rolling_pen_twist(pads, w_pads, v_pads, p_WTip, axis, pad_radius: float):
     A = np.empty((9, 6))
     A[:, :3] = np.tile(np.eye(3), (3, 1))
     A[:, 3:] = -skews(contacts - p_WTip).reshape(9, 3)
-    x = np.linalg.solve(A.T @ A, A.T @ v_c.reshape(-1))  # least squares (A: 9 x 6, full rank for 3 contacts not on a line)
+    b = v_c.reshape(-1)
+    if normal_weight != 1.0:  # rows scaled by P_i = I - (1 - w) n_i n_i^T (the normal part by w)
+        Wn = np.einsum("ki,kj->kij", normals, normals)
+        P = np.eye(3)[None] - (1.0 - float(normal_weight)) * Wn
+        A = np.einsum("kij,kjc->kic", P, A.reshape(3, 3, 6)).reshape(9, 6)
+        b = np.einsum("kij,kj->ki", P, v_c).reshape(-1)
+    x = np.linalg.solve(A.T @ A, A.T @ b)  # least squares (A: 9 x 6, full rank for 3 contacts not on a line)
     return x[:3], x[3:], contacts, normals
 
 
@@ -171,7 +183,7 @@ def task_scale(base, task, internal, normals, friction: float, *, largest: float
 
 
 def distribute(base, task, internal, normals, G, section: AllegroRobot, program: ConeProgram | None = None,
-               basis=None) -> np.ndarray:
+               basis=None, moment=None) -> np.ndarray:
     """The pad forces (3, 3) [N] from the balance ``base``, the impedance's task ``task`` and the
     equal squeeze's ``internal`` part (each (3, 3), the last in the null space of the grasp map
     ``G`` (6, 9)), for the cones of the robot ``section`` (``friction_target``, ``friction_design``,
@@ -194,10 +206,18 @@ def distribute(base, task, internal, normals, G, section: AllegroRobot, program:
     if that holds the whole task (share 1) can the nearest internal force inside the narrower
     ``friction_target`` exist, and only then is that program solved (the order of the checks
     does not change the result: a share below 1 at ``friction_design`` means no internal force
-    holds the whole task inside ``friction_target``)."""
+    holds the whole task inside ``friction_target``).
+
+    ``moment`` (3, 3): a second task (the orientation hold's pad forces), served after ``task``
+    (the tip's): its share is the largest the cones leave once the whole of ``task`` is held (a
+    second program, on the first one's forces), none of it if ``task`` is not. One share for both
+    let a moment the grasp cannot hold (its capacity is ~0.005-0.02 N m at the cone 0.4, against
+    ~3-5 N of force) scale the tip's force down with it: measured on the nominal hand with the
+    real scenario's cones, the share fell to 0.05-0.3 from 2.6 s and the tip lost the letter."""
     g = section
+    whole = task if moment is None else task + moment
     if g.friction_target > 0:
-        f = base + task + internal
+        f = base + whole + internal
         if float(np.max(friction_ratio(f, normals))) <= g.friction_target:
             return f
         basis = null_space(G) if basis is None else basis
@@ -205,10 +225,18 @@ def distribute(base, task, internal, normals, G, section: AllegroRobot, program:
         low = g.min_pad_force_N
         shared = solve(base + internal, normals, basis, g.friction_design, g.max_pad_force_N, task=task, min_normal=low)
         if shared is not None:
-            if shared[1] >= 1.0 - 1e-4 and (chosen := solve(f, normals, basis, g.friction_target,
-                                                            g.max_pad_force_N, min_normal=low)) is not None:
+            held = shared[1] >= 1.0 - 1e-4
+            if held and moment is not None:
+                second = solve(shared[0], normals, basis, g.friction_design, g.max_pad_force_N, task=moment,
+                               min_normal=low)
+                if second is None:
+                    return shared[0]
+                shared, held = second, second[1] >= 1.0 - 1e-4
+            if held and (chosen := solve(f, normals, basis, g.friction_target,
+                                         g.max_pad_force_N, min_normal=low)) is not None:
                 return chosen[0]
             return shared[0]
+    task = whole
     external = base + task_scale(base, task, internal, normals, g.friction_limit, largest=LARGEST_SQUEEZE) * task
     return external + squeeze_scale(external, internal, normals, g.friction_design, largest=LARGEST_SQUEEZE) * internal
 
@@ -413,7 +441,7 @@ class ObjectImpedanceController(LeafSystem):
     def _CalcRolling(self, context, value):
         tip, R = self._unpack(context.get_discrete_state(self._estimate).get_value())
         p, _, w_p, v_p = self._pads_entry.Eval(context)
-        value.set_value(rolling_pen_twist(p, w_p, v_p, tip, R[:, 2], self._pad_radius))
+        value.set_value(rolling_pen_twist(p, w_p, v_p, tip, R[:, 2], self._pad_radius, self._g.rolling_normal_weight))
 
     def _reference_pads(self, ctx, v):
         """Pad centres (3, 3) [m] and their linear velocities (3, 3) [m/s] (the reference needs no rotation)."""
@@ -447,7 +475,8 @@ class ObjectImpedanceController(LeafSystem):
             pads = self._pads(ctx, v)
         tip, R = self._unpack(x)
         p, _, w_p, v_p = pads
-        v_tip, w, _, _ = rolling_pen_twist(p, w_p, v_p, tip, R[:, 2], self._pad_radius) if rolling is None else rolling
+        v_tip, w, _, _ = (rolling_pen_twist(p, w_p, v_p, tip, R[:, 2], self._pad_radius, self._g.rolling_normal_weight)
+                          if rolling is None else rolling)
         return np.concatenate([tip + v_tip * self._period, _orthonormal(_exp_so3(w * self._period) @ R).reshape(-1)])
 
     def UpdateEstimate(self, context, discrete_state):
@@ -579,8 +608,8 @@ class ObjectImpedanceController(LeafSystem):
         tip, R = self._unpack(x)
         p, J, w_p, v_p = self._pads(contexts[0], v) if pads is None else pads
         p_r, v_pr = self._reference_pads(contexts[1], v_ref)
-        v_tip, w, contacts, normals = (rolling_pen_twist(p, w_p, v_p, tip, R[:, 2], self._pad_radius)
-                                       if rolling is None else rolling)
+        v_tip, w, contacts, normals = (rolling_pen_twist(p, w_p, v_p, tip, R[:, 2], self._pad_radius,
+                                                         g.rolling_normal_weight) if rolling is None else rolling)
         p_Vr, R_Vr = virtual_frame(*p_r)
         tip_ref = p_Vr + R_Vr @ self._p_VTip
         v_tip_ref = v_pr.mean(axis=0)  # the reference frame's translation (its rotation is slow)
@@ -591,7 +620,12 @@ class ObjectImpedanceController(LeafSystem):
         # No moment about the pen's own axis: spinning a 4 mm barrel takes tangential pad forces
         # 1 / radius times the moment, and the spin does not move the tip.
         across = np.eye(3) - np.outer(R[:, 2], R[:, 2])
-        moment = across @ (g.rotation_stiffness * _rotation_vector(R_ref @ R.T) - g.rotation_damping * w)
+        tilt = _rotation_vector(R_ref @ R.T)
+        if g.rotation_error_limit_rad > 0:  # a spring that saturates: the hold asks at most what the cones can give
+            size = math.sqrt(float(tilt @ tilt))
+            if size > g.rotation_error_limit_rad:
+                tilt = tilt * (g.rotation_error_limit_rad / size)
+        moment = across @ (g.rotation_stiffness * tilt - g.rotation_damping * w)
         weight = np.array([0.0, 0.0, -self._pen_mass * GRAVITY])
         paper = np.array([0.0, 0.0, g.pen_force_N])
         com = tip + self._com_s * R[:, 2]
@@ -602,10 +636,15 @@ class ObjectImpedanceController(LeafSystem):
         G = grasp_map(contacts, o)
         G_pinv = np.linalg.solve(G @ G.T, G).T  # G^T (G G^T)^-1: G (6 x 9) has full row rank (contacts not on a line)
         base = -(G_pinv @ w_ext).reshape(3, 3)
-        task = (G_pinv @ np.concatenate([force, moment])).reshape(3, 3)
         f_sq = squeeze_forces(normals, g.squeeze_N).reshape(-1)
         internal = (f_sq - G_pinv @ (G @ f_sq)).reshape(3, 3)
-        f = distribute(base, task, internal, normals, G, g, self._program, internal_force_basis(contacts))
+        if g.moment_after_force:  # the tip's force first, the orientation hold with what the cones leave
+            task = (G_pinv[:, :3] @ force).reshape(3, 3)
+            f = distribute(base, task, internal, normals, G, g, self._program, internal_force_basis(contacts),
+                           moment=(G_pinv[:, 3:] @ moment).reshape(3, 3))
+        else:
+            task = (G_pinv @ np.concatenate([force, moment])).reshape(3, 3)
+            f = distribute(base, task, internal, normals, G, g, self._program, internal_force_basis(contacts))
         plant, ctx = self._plant, contexts[0]
         tau = -plant.CalcGravityGeneralizedForces(ctx)
         posture = g.posture_kp * (q_ref - q) + g.posture_kd * (v_ref - v)
