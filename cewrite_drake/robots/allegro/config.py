@@ -77,6 +77,16 @@ class AllegroRobot:
             (its moment at most ``rotation_stiffness`` times it, plus the damping): the pads roll
             the pen away from the decoded orientation over the letter, and a spring that keeps
             growing asks for moments no cone holds; 0: no limit.
+        task_force_limit_N: > 0: the impedance's force on the pen is clipped to this magnitude [N]
+            (K_t of the letter reaches ~6.8 kN/m: a 1 mm error of the pen's estimate would ask
+            6.8 N, more than the pads hold; the pushes are 0.2-0.5 N); 0: no limit.
+        joint_friction_feedforward_Nm: > 0: each joint's torque gets this much [N m] along the sign
+            of its decoded velocity (smoothed): the part of the joints' Coulomb friction the
+            controller can count on (the low end of its range); the impedance no longer has to
+            build an error before a finger moves. 0: none.
+        lift_stiffness_N_per_m: > 0: a one-sided spring [N/m] pushing the estimated tip back down
+            when it is above the paper (the grasp's tip height); 0: the tip's force along the
+            paper's normal is the feedforward ``pen_force_N`` and damping only.
         moment_after_force: the force distribution serves the tip's force first and the
             orientation hold with the share of the cones left (two shares,
             :func:`~.systems.distribute`'s ``moment``); false: one share for both.
@@ -135,6 +145,9 @@ class AllegroRobot:
     rolling_normal_weight: float = 1.0
     moment_after_force: bool = False
     rotation_error_limit_rad: float = 0.0
+    task_force_limit_N: float = 0.0
+    joint_friction_feedforward_Nm: float = 0.0
+    lift_stiffness_N_per_m: float = 0.0
     pad_contact_noise_m: float = 3e-4
     encoder_noise_rad: float = 0.0
     encoder_resolution_rad: float = 0.0
@@ -170,6 +183,7 @@ class AllegroRobot:
             raise UserError(f"{where}.camera_time_constant_s must be positive and camera_noise_m non-negative "
                             "with a camera (camera_rate_hz > 0)")
         for name in ("camera_rate_hz", "camera_noise_m", "camera_time_constant_s", "rotation_stiffness", "rotation_error_limit_rad",
+                     "task_force_limit_N", "joint_friction_feedforward_Nm", "lift_stiffness_N_per_m",
                      "rotation_damping", "normal_damping",
                      "posture_kp", "posture_kd"):
             v = getattr(self, name)

@@ -93,6 +93,8 @@ SLIP_LEVER_M = 0.035
 OFFSET_DRIFT_STD = 2e-4
 #: The tracker's axis noise is its tip noise over this lever [m] (a marker 70 mm up the pen; :class:`~.hand_errors.PenTracker`).
 MARKER_LEVER_M = 0.07
+#: The decoded joint speed [rad/s] at which the friction feedforward reaches ~76 % of its size (tanh(1); the "e" moves its joints at up to ~0.16 rad/s).
+FRICTION_FEEDFORWARD_SPEED = 0.02
 #: PD holding the unused ring finger [N m/rad, N m s/rad].
 K_RING, D_RING = 1.0, 0.01
 
@@ -349,6 +351,7 @@ class ObjectImpedanceController(LeafSystem):
             self._columns.append(np.flatnonzero(np.abs(J).sum(axis=0) > 0))
         self._columns = np.array(self._columns)  # (3, 4): each finger moves its pad by 4 joints
         X0 = X_WPen0
+        self._z_paper = float(X0.translation()[2])  # the grasp's tip is on the paper
         self._R_0 = X0.rotation().matrix()
         self._estimate = self.DeclareDiscreteState(np.concatenate([X0.translation(), self._R_0.reshape(-1)]))
         if self._kalman:  # [the error state's covariance (7 x 7, row-major); the pads' common offset (1) [m]]
@@ -617,6 +620,15 @@ class ObjectImpedanceController(LeafSystem):
         e, edot = tip_ref - tip, v_tip_ref - v_tip
         K2, D2 = np.asarray(K).reshape(2, 2), np.asarray(D).reshape(2, 2)
         force = np.concatenate([K2 @ e[:2] + D2 @ edot[:2], [g.normal_damping * edot[2]]])
+        if g.lift_stiffness_N_per_m > 0 and tip[2] > self._z_paper:
+            # a tip estimated above the paper is pushed back down: without it nothing but the
+            # feedforward holds the tip on the paper, and a tip that lifts (moving back along the
+            # pen's axis) asks a force forward that unloads the index pad, which lifts it more
+            force[2] -= g.lift_stiffness_N_per_m * (tip[2] - self._z_paper)
+        if g.task_force_limit_N > 0:  # the impedance saturates: an estimate's error of a few mm asks no more
+            size = math.sqrt(float(force @ force))
+            if size > g.task_force_limit_N:
+                force = force * (g.task_force_limit_N / size)
         # No moment about the pen's own axis: spinning a 4 mm barrel takes tangential pad forces
         # 1 / radius times the moment, and the spin does not move the tip.
         across = np.eye(3) - np.outer(R[:, 2], R[:, 2])
@@ -656,6 +668,8 @@ class ObjectImpedanceController(LeafSystem):
         pc = posture[self._columns]  # (3, 4)
         y = np.linalg.solve(Jc @ Jc.transpose(0, 2, 1), np.einsum("kdj,kj->kd", Jc, pc)[..., None])[..., 0]
         tau[self._columns] += pc - np.einsum("kdj,kd->kj", Jc, y)
+        if g.joint_friction_feedforward_Nm > 0:  # the low end of the joints' Coulomb friction, along the decoded motion
+            tau += g.joint_friction_feedforward_Nm * np.tanh(np.asarray(v_ref) / FRICTION_FEEDFORWARD_SPEED)
         r = self._ring
         tau[r] += K_RING * (q_ref[r] - q[r]) - D_RING * v[r]
         return tau, f
