@@ -26,7 +26,7 @@ from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem, Valu
 
 from .config import AllegroRobot
 from .grasp import (GRAVITY, PAD_PRELOAD, ConeProgram, cross, forces_in_cones, friction_ratio, grasp_map, internal_force_basis,
-                    null_space, skew, squeeze_forces)
+                    null_space, skew, skews, squeeze_forces)
 from .kinematics import PenKappa, pen_from_components, virtual_frame
 
 
@@ -93,11 +93,13 @@ SLIP_LEVER_M = 0.035
 OFFSET_DRIFT_STD = 2e-4
 #: The tracker's axis noise is its tip noise over this lever [m] (a marker 70 mm up the pen; :class:`~.hand_errors.PenTracker`).
 MARKER_LEVER_M = 0.07
+#: The decoded joint speed [rad/s] at which the friction feedforward reaches ~76 % of its size (tanh(1); the "e" moves its joints at up to ~0.16 rad/s).
+FRICTION_FEEDFORWARD_SPEED = 0.02
 #: PD holding the unused ring finger [N m/rad, N m s/rad].
 K_RING, D_RING = 1.0, 0.01
 
 
-def rolling_pen_twist(pads, w_pads, v_pads, p_WTip, axis, pad_radius: float):
+def rolling_pen_twist(pads, w_pads, v_pads, p_WTip, axis, pad_radius: float, normal_weight: float = 1.0):
     """The pen's twist (v_Tip (3,) [m/s], w (3,) [rad/s]) that the pads' material at the contacts
     imposes when nothing slips (least squares over the three contacts).
 
@@ -107,8 +109,32 @@ def rolling_pen_twist(pads, w_pads, v_pads, p_WTip, axis, pad_radius: float):
     ``v_Tip + w x (c_i - p_WTip) = v_i + w_i x (c_i - p_i)``. Rolling moves a pad's centre over
     the pen, so the pads' centres alone (the virtual frame) do not say where the pen is.
 
+    ``normal_weight`` in (0, 1] weighs each contact's normal row against its two tangential
+    (no-slip) rows: a pad pressed deeper into the barrel (a soft pad, a squeeze that rises) moves
+    its centre towards the axis without moving the pen, and with the weight 1 that indentation
+    rate reads as the pen's motion (measured on the randomised hand: the estimate ran 4 mm from
+    the pen in 16 ms while the thumb and middle pads, antipodal, pressed from 2 to 5 N).
+
     Returns (v_Tip, w, contacts (3, 3), normals (3, 3)).
     """
+    if normal_weight != 1.0:  # the weighted rows: the general least squares (rare: an option)
+        pads = np.asarray(pads, dtype=float)
+        r = pads - p_WTip
+        radial = r - np.outer(r @ axis, axis)
+        normals = radial / np.linalg.norm(radial, axis=1, keepdims=True)
+        contacts = pads - pad_radius * normals
+        v_c = np.asarray(v_pads) + cross(np.asarray(w_pads), contacts - pads)
+        A = np.empty((9, 6))
+        A[:, :3] = np.tile(np.eye(3), (3, 1))
+        A[:, 3:] = -skews(contacts - p_WTip).reshape(9, 3)
+        b = v_c.reshape(-1)
+        if normal_weight != 1.0:  # rows scaled by P_i = I - (1 - w) n_i n_i^T (the normal part by w)
+            Wn = np.einsum("ki,kj->kij", normals, normals)
+            P = np.eye(3)[None] - (1.0 - float(normal_weight)) * Wn
+            A = np.einsum("kij,kjc->kic", P, A.reshape(3, 3, 6)).reshape(9, 6)
+            b = np.einsum("kij,kj->ki", P, v_c).reshape(-1)
+        x = np.linalg.solve(A.T @ A, A.T @ b)  # least squares (A: 9 x 6, full rank for 3 contacts not on a line)
+        return x[:3], x[3:], contacts, normals
     # The least squares of ``v_Tip + w x (c_i - p_WTip) = v_c,i`` (9 equations, 6 unknowns) in closed
     # form about the contacts' centroid c: v_Tip = mean(v_c) - w x (c - p_WTip), and w from the 3 x 3
     # normal equations sum_i (|d_i|^2 I - d_i d_i^T) w = sum_i d_i x v_c,i, d_i = c_i - c (the 6 x 6
@@ -204,7 +230,7 @@ def task_scale(base, task, internal, normals, friction: float, *, largest: float
 
 
 def distribute(base, task, internal, normals, G, section: AllegroRobot, program: ConeProgram | None = None,
-               basis=None) -> np.ndarray:
+               basis=None, moment=None) -> np.ndarray:
     """The pad forces (3, 3) [N] from the balance ``base``, the impedance's task ``task`` and the
     equal squeeze's ``internal`` part (each (3, 3), the last in the null space of the grasp map
     ``G`` (6, 9)), for the cones of the robot ``section`` (``friction_target``, ``friction_design``,
@@ -227,10 +253,18 @@ def distribute(base, task, internal, normals, G, section: AllegroRobot, program:
     if that holds the whole task (share 1) can the nearest internal force inside the narrower
     ``friction_target`` exist, and only then is that program solved (the order of the checks
     does not change the result: a share below 1 at ``friction_design`` means no internal force
-    holds the whole task inside ``friction_target``)."""
+    holds the whole task inside ``friction_target``).
+
+    ``moment`` (3, 3): a second task (the orientation hold's pad forces), served after ``task``
+    (the tip's): its share is the largest the cones leave once the whole of ``task`` is held (a
+    second program, on the first one's forces), none of it if ``task`` is not. One share for both
+    let a moment the grasp cannot hold (its capacity is ~0.005-0.02 N m at the cone 0.4, against
+    ~3-5 N of force) scale the tip's force down with it: measured on the nominal hand with the
+    real scenario's cones, the share fell to 0.05-0.3 from 2.6 s and the tip lost the letter."""
     g = section
+    whole = task if moment is None else task + moment
     if g.friction_target > 0:
-        f = base + task + internal
+        f = base + whole + internal
         if float(np.max(friction_ratio(f, normals))) <= g.friction_target:
             return f
         basis = null_space(G) if basis is None else basis
@@ -238,10 +272,18 @@ def distribute(base, task, internal, normals, G, section: AllegroRobot, program:
         low = g.min_pad_force_N
         shared = solve(base + internal, normals, basis, g.friction_design, g.max_pad_force_N, task=task, min_normal=low)
         if shared is not None:
-            if shared[1] >= 1.0 - 1e-4 and (chosen := solve(f, normals, basis, g.friction_target,
-                                                            g.max_pad_force_N, min_normal=low)) is not None:
+            held = shared[1] >= 1.0 - 1e-4
+            if held and moment is not None:
+                second = solve(shared[0], normals, basis, g.friction_design, g.max_pad_force_N, task=moment,
+                               min_normal=low)
+                if second is None:
+                    return shared[0]
+                shared, held = second, second[1] >= 1.0 - 1e-4
+            if held and (chosen := solve(f, normals, basis, g.friction_target,
+                                         g.max_pad_force_N, min_normal=low)) is not None:
                 return chosen[0]
             return shared[0]
+    task = whole
     external = base + task_scale(base, task, internal, normals, g.friction_limit, largest=LARGEST_SQUEEZE) * task
     return external + squeeze_scale(external, internal, normals, g.friction_design, largest=LARGEST_SQUEEZE) * internal
 
@@ -364,6 +406,7 @@ class ObjectImpedanceController(LeafSystem):
             self._columns.append(np.flatnonzero(np.abs(J).sum(axis=0) > 0))
         self._columns = np.array(self._columns)  # (3, 4): each finger moves its pad by 4 joints
         X0 = X_WPen0
+        self._z_paper = float(X0.translation()[2])  # the grasp's tip is on the paper
         self._R_0 = X0.rotation().matrix()
         self._R_V0T_R0 = self._R_V0.T @ self._R_0
         self._weight = np.array([0.0, 0.0, -self._pen_mass * GRAVITY])  # the pen's weight [N]
@@ -459,7 +502,7 @@ class ObjectImpedanceController(LeafSystem):
     def _CalcRolling(self, context, value):
         tip, R = self._unpack(context.get_discrete_state(self._estimate).get_value())
         p, _, w_p, v_p = self._pads_entry.Eval(context)
-        value.set_value(rolling_pen_twist(p, w_p, v_p, tip, R[:, 2], self._pad_radius))
+        value.set_value(rolling_pen_twist(p, w_p, v_p, tip, R[:, 2], self._pad_radius, self._g.rolling_normal_weight))
 
     def _reference_pads(self, ctx, v):
         """Pad centres (3, 3) [m] and their linear velocities (3, 3) [m/s] (the reference needs no rotation)."""
@@ -493,7 +536,8 @@ class ObjectImpedanceController(LeafSystem):
             pads = self._pads(ctx, v)
         tip, R = self._unpack(x)
         p, _, w_p, v_p = pads
-        v_tip, w, _, _ = rolling_pen_twist(p, w_p, v_p, tip, R[:, 2], self._pad_radius) if rolling is None else rolling
+        v_tip, w, _, _ = (rolling_pen_twist(p, w_p, v_p, tip, R[:, 2], self._pad_radius, self._g.rolling_normal_weight)
+                          if rolling is None else rolling)
         return np.concatenate([tip + v_tip * self._period, _orthonormal(_exp_so3(w * self._period) @ R).reshape(-1)])
 
     def UpdateEstimate(self, context, discrete_state):
@@ -625,36 +669,57 @@ class ObjectImpedanceController(LeafSystem):
         tip, R = self._unpack(x)
         p, J, w_p, v_p = self._pads(contexts[0], v) if pads is None else pads
         p_r, v_pr = self._reference_pads(contexts[1], v_ref)
-        v_tip, w, contacts, normals = (rolling_pen_twist(p, w_p, v_p, tip, R[:, 2], self._pad_radius)
-                                       if rolling is None else rolling)
+        v_tip, w, contacts, normals = (rolling_pen_twist(p, w_p, v_p, tip, R[:, 2], self._pad_radius,
+                                                         g.rolling_normal_weight) if rolling is None else rolling)
         p_Vr, R_Vr = virtual_frame(*p_r)
         tip_ref = p_Vr + R_Vr @ self._p_VTip
         v_tip_ref = v_pr.mean(axis=0)  # the reference frame's translation (its rotation is slow)
         R_ref = R_Vr @ self._R_V0T_R0  # R_Vr R_V0^T R_0
         e, edot = tip_ref - tip, v_tip_ref - v_tip
         K2, D2 = np.asarray(K).reshape(2, 2), np.asarray(D).reshape(2, 2)
-        F = np.empty((6, 3))  # the wrenches about o the pads must carry: [task, -w_ext, G f_squeeze]
-        F[:2, 0] = K2 @ e[:2] + D2 @ edot[:2]
-        F[2, 0] = g.normal_damping * edot[2]
+        z = R[:, 2]
+        force = np.array([*(K2 @ e[:2] + D2 @ edot[:2]), g.normal_damping * edot[2]])
+        if g.lift_stiffness_N_per_m > 0 and tip[2] > self._z_paper:
+            # a tip estimated above the paper is pushed back down: without it nothing but the
+            # feedforward holds the tip on the paper, and a tip that lifts (moving back along the
+            # pen's axis) asks a force forward that unloads the index pad, which lifts it more
+            force[2] -= g.lift_stiffness_N_per_m * (tip[2] - self._z_paper)
+        if g.task_force_limit_N > 0:  # the impedance saturates: an estimate's error of a few mm asks no more
+            size = math.sqrt(float(force @ force))
+            if size > g.task_force_limit_N:
+                force = force * (g.task_force_limit_N / size)
+        tilt = _rotation_vector(R_ref @ R.T)
+        if g.rotation_error_limit_rad > 0:  # a spring that saturates: the hold asks at most what the cones can give
+            size = math.sqrt(float(tilt @ tilt))
+            if size > g.rotation_error_limit_rad:
+                tilt = tilt * (g.rotation_error_limit_rad / size)
+        # the wrenches about o the pads must carry: [task force, task moment, -w_ext, G f_squeeze]
+        F = np.zeros((6, 4))
+        F[:3, 0] = force
         # No moment about the pen's own axis: spinning a 4 mm barrel takes tangential pad forces
         # 1 / radius times the moment, and the spin does not move the tip.
-        z = R[:, 2]
-        m = g.rotation_stiffness * _rotation_vector(R_ref @ R.T) - g.rotation_damping * w
-        F[3:, 0] = m - (m @ z) * z
+        m = g.rotation_stiffness * tilt - g.rotation_damping * w
+        F[3:, 1] = m - (m @ z) * z
         # The wrench acts about the pads' centre: a force at the tip would need pad forces ~2.5x
         # larger (the tip is 35 mm from the contacts, which are 14 mm apart along the axis).
         o = p.mean(axis=0)
         weight, paper = self._weight, self._paper
-        F[:3, 1] = -(weight + paper)
-        F[3:, 1] = -(cross(tip + self._com_s * z - o, weight) + cross(tip - o, paper))
+        F[:3, 2] = -(weight + paper)
+        F[3:, 2] = -(cross(tip + self._com_s * z - o, weight) + cross(tip - o, paper))
         G = grasp_map(contacts, o)
         f_sq = squeeze_forces(normals, g.squeeze_N).reshape(-1)
-        F[:, 2] = G @ f_sq
+        F[:, 3] = G @ f_sq
         # G^+ F = G^T (G G^T)^-1 F (G (6 x 9) has full row rank: contacts not on a line)
         split = G.T @ np.linalg.solve(G @ G.T, F)
-        task, base = split[:, 0].reshape(3, 3), split[:, 1].reshape(3, 3)
-        internal = (f_sq - split[:, 2]).reshape(3, 3)
-        f = distribute(base, task, internal, normals, G, g, self._program, internal_force_basis(contacts))
+        base = split[:, 2].reshape(3, 3)
+        internal = (f_sq - split[:, 3]).reshape(3, 3)
+        basis = internal_force_basis(contacts)
+        if g.moment_after_force:  # the tip's force first, the orientation hold with what the cones leave
+            f = distribute(base, split[:, 0].reshape(3, 3), internal, normals, G, g, self._program, basis,
+                           moment=split[:, 1].reshape(3, 3))
+        else:
+            f = distribute(base, (split[:, 0] + split[:, 1]).reshape(3, 3), internal, normals, G, g,
+                           self._program, basis)
         plant, ctx = self._plant, contexts[0]
         tau = -plant.CalcGravityGeneralizedForces(ctx)
         posture = g.posture_kp * (q_ref - q) + g.posture_kd * (v_ref - v)
@@ -666,6 +731,8 @@ class ObjectImpedanceController(LeafSystem):
         pc = posture[self._columns]  # (3, 4)
         y = np.linalg.solve(Jc @ Jc.transpose(0, 2, 1), np.einsum("kdj,kj->kd", Jc, pc)[..., None])[..., 0]
         tau[self._columns] += pc - np.einsum("kdj,kd->kj", Jc, y)
+        if g.joint_friction_feedforward_Nm > 0:  # the low end of the joints' Coulomb friction, along the decoded motion
+            tau += g.joint_friction_feedforward_Nm * np.tanh(np.asarray(v_ref) / FRICTION_FEEDFORWARD_SPEED)
         r = self._ring
         tau[r] += K_RING * (q_ref[r] - q[r]) - D_RING * v[r]
         return tau, f
