@@ -192,24 +192,25 @@ class DelayWithJitter(LeafSystem):
         """The delay [s] for a noise sample ``w`` in [0, 1)."""
         return max(0.0, self._delay + self._jitter * (2.0 * w - 1.0))
 
-    def _samples(self, context) -> np.ndarray:
-        """u_k, u_{k-1}, ..., u_{k-N} stacked ((N + 1) n)."""
-        return np.concatenate([self._u_port.Eval(context), context.get_discrete_state(self._buffer_state).get_value()])
-
     def CalcOutput(self, context, output):
         w = float(self._noise_port.Eval(context)[0]) if self._noise_port.HasValue(context) else 0.5
         s = self.delay_at(w) / self._period
         i = min(int(math.floor(s + 1e-9)), self._N)
         f = 0.0 if i == self._N else min(max(s - i, 0.0), 1.0)
         n = self._n
-        samples = self._samples(context)
-        y = samples[i * n:(i + 1) * n]
+        # Only the one or two samples the output needs (u itself only for a delay under a period).
+        past = context.get_discrete_state(self._buffer_state).get_value()
+        y = self._u_port.Eval(context) if i == 0 else past[(i - 1) * n:i * n]
         if f > 0.0:
-            y = (1.0 - f) * y + f * samples[(i + 1) * n:(i + 2) * n]
+            y = (1.0 - f) * y + f * past[i * n:(i + 1) * n]
         output.SetFromVector(y)
 
     def Update(self, context, discrete_state):
-        discrete_state.set_value(self._buffer_state, self._samples(context)[: self._N * self._n])
+        # The shift in place in the next state (a copy of this one): newest first.
+        n = self._n
+        buffer = discrete_state.get_mutable_vector(self._buffer_state).get_mutable_value()
+        buffer[n:] = buffer[:-n].copy()
+        buffer[:n] = self._u_port.Eval(context)
 
 
 def check_delay(delay: float, jitter: float, period: float) -> None:

@@ -214,6 +214,12 @@ def kalman_estimator(n: int, design: JointKalmanDesign, *, q_initial, name: str 
     return _estimator_diagram(name, builder, filt.get_output_port(), 2 * n, h, np.concatenate([q_initial, np.zeros(n)]))
 
 
+def mass_bodies(arm_model) -> list:
+    """The arm model's bodies with a mass (the columns of :func:`gravity_mass_regressor`), in index order."""
+    return [arm_model.get_body(b) for b in arm_model.GetBodyIndices(arm_model.GetModelInstanceByName("iiwa14"))
+            if arm_model.get_body(b).default_mass() > 0]
+
+
 def gravity_mass_regressor(arm_model, context) -> np.ndarray:
     """(n, L) the joint torques [N m] of gravity on one kilogram at the centre of mass of each of the
     arm model's L bodies with a mass (``J_Bcm^T g_W``, J_Bcm the translational Jacobian of the
@@ -221,8 +227,7 @@ def gravity_mass_regressor(arm_model, context) -> np.ndarray:
     masses, ``tau_g = Y m`` with the centres of mass fixed."""
     W = arm_model.world_frame()
     g_W = arm_model.gravity_field().gravity_vector()
-    bodies = [arm_model.get_body(b) for b in arm_model.GetBodyIndices(arm_model.GetModelInstanceByName("iiwa14"))
-              if arm_model.get_body(b).default_mass() > 0]
+    bodies = mass_bodies(arm_model)
     return np.column_stack([
         arm_model.CalcJacobianTranslationalVelocity(context, JacobianWrtVariable.kV, b.body_frame(), b.default_com(),
                                                     W, W).T @ g_W for b in bodies])
@@ -245,7 +250,10 @@ class TorqueTare(LeafSystem):
     ``pen_phase`` (1) the plan's phase.
     Output port: ``torque_external_tared`` (7) [N m].
     Discrete state: b (7) [N m], dm (L) [kg], whether the last tick was pen up (1); updated every
-    ``period`` [s]. Cache entry: the arm model's Context at the estimate.
+    ``period`` [s]. Cache entry: the arm model's Context at the estimate whose body masses are dm
+    (the tare ``Y(q) dm`` is then Drake's gravity torques of that context: they are linear in the
+    masses with the centres of mass fixed, so one call in C++ instead of the regressor's L
+    Jacobians; a mass error may be negative, which this context, never simulated, allows).
     """
 
     def __init__(self, arm_model, *, period: float, tau: float = 0.05):
@@ -257,23 +265,34 @@ class TorqueTare(LeafSystem):
         self._state_port = self.DeclareVectorInputPort("iiwa.state", 2 * n)
         self._tau_port = self.DeclareVectorInputPort("torque_external", n)
         self._phase_port = self.DeclareVectorInputPort("pen_phase", 1)
-        self._context_entry = self.DeclareCacheEntry(
-            description="arm model context at the estimate",
-            value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(arm_model.CreateDefaultContext()),
-                                         calc=self._CalcContext),
-            prerequisites_of_calc={self.input_port_ticket(self._state_port.get_index())},
-        )
-        self._L = gravity_mass_regressor(arm_model, arm_model.CreateDefaultContext()).shape[1]
+        self._bodies = mass_bodies(arm_model)
+        self._L = len(self._bodies)
         self._state = self.DeclareDiscreteState(n + self._L + 1)
+        self._context_entry = self.DeclareCacheEntry(
+            description="arm model context at the estimate, its body masses the mass errors dm",
+            value_producer=ValueProducer(
+                allocate=lambda: AbstractValue.Make([arm_model.CreateDefaultContext(), np.full(self._L, np.nan)]),
+                calc=self._CalcContext),
+            prerequisites_of_calc={self.input_port_ticket(self._state_port.get_index()), self.xd_ticket()},
+        )
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self.Update)
-        self.DeclareVectorOutputPort("torque_external_tared", n, self.CalcTared)
+        self.DeclareVectorOutputPort("torque_external_tared", n, self.CalcTared,
+                                     prerequisites_of_calc={self.all_input_ports_ticket(), self.xd_ticket()})
 
     def _CalcContext(self, context, value):
-        self._plant.SetPositions(value.get_mutable_value(), self._state_port.Eval(context)[: self._n])
+        # The value: [the context, the masses it holds] (masses written only when dm changes:
+        # pen down it is held, and a tick then only moves the positions).
+        ctx, masses = value.get_mutable_value()
+        self._plant.SetPositions(ctx, self._state_port.Eval(context)[: self._n])
+        dm = context.get_discrete_state(self._state).get_value()[self._n:-1]
+        if not np.array_equal(dm, masses):
+            for body, m in zip(self._bodies, dm.tolist()):
+                body.SetMass(ctx, m)
+            masses[:] = dm
 
     def regressor(self, context) -> np.ndarray:
         """(7, L) :func:`gravity_mass_regressor` at the estimate."""
-        return gravity_mass_regressor(self._plant, self._context_entry.Eval(context))
+        return gravity_mass_regressor(self._plant, self._context_entry.Eval(context)[0])
 
     def Update(self, context, discrete_state):
         n = self._n
@@ -288,9 +307,11 @@ class TorqueTare(LeafSystem):
             discrete_state.set_value(self._state, x)
 
     def CalcTared(self, context, output):
-        dm = context.get_discrete_state(self._state).get_value()[self._n:-1]
-        tau = np.asarray(self._tau_port.Eval(context))
-        output.SetFromVector(tau - self.regressor(context) @ dm if np.any(dm) else tau)
+        tau = self._tau_port.Eval(context)
+        if not context.get_discrete_state(self._state).get_value()[self._n:-1].any():
+            output.SetFromVector(tau)
+            return
+        output.SetFromVector(tau - self._plant.CalcGravityGeneralizedForces(self._context_entry.Eval(context)[0]))
 
 
 class JointTorqueForce(LeafSystem):

@@ -1,0 +1,155 @@
+"""Where a KUKA run's time goes: the CPU real-time factor of ``kuka_write_G_real`` and each of our
+Python LeafSystems' share of the loop, against the plant alone (issue 19, item 7).
+
+The letter is planned once; then the scenario runs ``--repeats`` times unobserved (the CPU
+real-time factor, ``realtime_factor_cpu`` of metrics.json: simulated seconds per CPU second of the
+loop), and once more with every callback of our LeafSystems wrapped in a timer that counts its
+own time (a callback's time minus that of the callbacks it evaluates, e.g. the controller's tick
+without the sensors it reads). What is not in a Python callback is Drake's C++: the plant's step,
+the framework (events, cache invalidation, port evaluation) and Drake's C++ systems. The floor:
+the same plant (station's MultibodyPlant and scene graph, Drake's gravity compensation in C++ on
+its actuation) alone over the same simulated time.
+
+    python benchmarks/bench_kuka_speed.py --repeats 3 --out reports
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import time
+from collections import defaultdict
+
+import numpy as np
+
+from _provenance import emit_json
+from _study import load_now
+from pydrake.multibody.plant import AddMultibodyPlant
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.controllers import InverseDynamics
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+
+import cewrite_drake.robots.kuka.sensing  # noqa: F401 (their LeafSystems are found as subclasses)
+import cewrite_drake.robots.kuka.station  # noqa: F401
+import cewrite_drake.robots.kuka.systems  # noqa: F401
+import cewrite_drake.robots.plant_errors  # noqa: F401
+import cewrite_drake.robots.sensors  # noqa: F401
+import cewrite_drake.simulation.systems  # noqa: F401
+from cewrite_drake.robots.kuka.model import make_controller_plant
+from cewrite_drake.robots.kuka.station import add_models
+from cewrite_drake.simulation.runner import plan_scenario, run
+from cewrite_drake.simulation.scenario import load_scenario
+
+
+def _our_leaf_systems() -> list[type]:
+    out, todo = [], list(LeafSystem.__subclasses__())
+    while todo:
+        cls = todo.pop()
+        todo += cls.__subclasses__()
+        if cls.__module__.startswith("cewrite_drake."):
+            out.append(cls)
+    return out
+
+
+class SelfTimer:
+    """Wraps the callbacks (methods named ``Calc*``, ``_Calc*``, ``Update*``, ``Initialize*``) of
+    our LeafSystem classes before a diagram is built, and sums each one's own wall time."""
+
+    def __init__(self):
+        self.seconds = defaultdict(float)
+        self.calls = defaultdict(int)
+        self._stack: list[float] = []
+        self._saved = []
+
+    def _wrap(self, name, f):
+        stack, seconds, calls = self._stack, self.seconds, self.calls
+
+        @functools.wraps(f)
+        def timed(*args, **kwargs):
+            t0 = time.perf_counter()
+            stack.append(0.0)
+            try:
+                return f(*args, **kwargs)
+            finally:
+                dt = time.perf_counter() - t0
+                seconds[name] += dt - stack.pop()
+                calls[name] += 1
+                if stack:
+                    stack[-1] += dt
+        return timed
+
+    def __enter__(self):
+        for cls in _our_leaf_systems():
+            for attr, f in list(vars(cls).items()):
+                if callable(f) and attr.lstrip("_").startswith(("Calc", "Update", "Initialize")):
+                    self._saved.append((cls, attr, f))
+                    setattr(cls, attr, self._wrap(f"{cls.__name__}.{attr.lstrip('_')}", f))
+        return self
+
+    def __exit__(self, *exc):
+        for cls, attr, f in self._saved:
+            setattr(cls, attr, f)
+
+
+def plant_alone(scenario, end_s: float) -> float:
+    """CPU seconds of the scenario's plant (its config, the arm, pen and table) with Drake's
+    gravity compensation on its actuation, from the run's start posture, over ``end_s`` [s]."""
+    from cewrite_drake.robots.kuka.model import start_posture
+
+    builder = DiagramBuilder()
+    plant, _ = AddMultibodyPlant(scenario.plant_config, builder)
+    models = add_models(plant)
+    plant.Finalize()
+    arm = make_controller_plant()
+    q0 = start_posture(arm, np.asarray(scenario.robot.center_xy), 0.0)
+    gravity = builder.AddSystem(InverseDynamics(arm, InverseDynamics.InverseDynamicsMode.kGravityCompensation))
+    builder.Connect(plant.get_state_output_port(models.iiwa), gravity.get_input_port_estimated_state())
+    builder.Connect(gravity.get_output_port_generalized_force(), plant.get_actuation_input_port(models.iiwa))
+    simulator = Simulator(builder.Build())
+    plant.SetPositions(plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()), models.iiwa, q0)
+    simulator.Initialize()
+    c0 = time.process_time()
+    simulator.AdvanceTo(end_s)
+    return time.process_time() - c0
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default="kuka_write_G_real")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--out", default="", help="folder to write kuka_speed.json into")
+    args = ap.parse_args()
+    scenario = load_scenario(args.scenario, args.set + ["recording.enabled=false"])
+    load0 = load_now()
+    plan = plan_scenario(scenario)
+    runs = []
+    for _ in range(args.repeats):
+        m = run(scenario, plan=plan).metrics
+        runs.append({"cpu_seconds": m["cpu_seconds"], "wall_seconds": m["wall_seconds"],
+                     "realtime_factor_cpu": m["realtime_factor_cpu"]})
+    sim_s = float(m["sim_seconds"])
+    with SelfTimer() as timer:
+        observed = run(scenario, plan=plan).metrics
+    floor = plant_alone(scenario, sim_s)
+    wall = observed["wall_seconds"]
+    python = sum(timer.seconds.values())
+    systems = sorted(timer.seconds, key=timer.seconds.get, reverse=True)
+    result = {
+        "scenario": args.scenario, "overrides": args.set, "sim_seconds": sim_s,
+        "load_average_1min": [load0, load_now()], "runs": runs,
+        "realtime_factor_cpu_median": float(np.median([r["realtime_factor_cpu"] for r in runs])),
+        "observed_run": {
+            "wall_seconds": wall, "python_callbacks_s": python,
+            "drake_cpp_and_framework_s": wall - python,
+            "per_callback": [{"callback": k, "seconds": timer.seconds[k], "share": timer.seconds[k] / wall,
+                              "calls": timer.calls[k], "us_per_call": 1e6 * timer.seconds[k] / timer.calls[k]}
+                             for k in systems],
+        },
+        "plant_alone_cpu_s": floor, "plant_alone_realtime_factor_cpu": sim_s / floor,
+    }
+    emit_json(result, args.out, "kuka_speed.json")
+
+
+if __name__ == "__main__":
+    main()
