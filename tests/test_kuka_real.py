@@ -11,10 +11,11 @@ from pydrake.systems.analysis import Simulator
 from cewrite_drake.cli import main
 from cewrite_drake.robots.kuka.config import KukaPlant
 from cewrite_drake.robots.kuka.model import PEN_TIP_FRAME, Q_SEED, SURFACE_Z, make_controller_plant, solve_pen_pose
-from cewrite_drake.robots.kuka.sensing import JointTorqueForce, TorqueTare
+from cewrite_drake.robots.kuka.sensing import JointTorqueForce, TorqueTare, delay_predictor_gain
 from cewrite_drake.robots.kuka.station import ExternalTorques, apply_inertias, draw_plant
 from cewrite_drake.robots.kuka.text import approach
-from cewrite_drake.simulation.runner import run
+from cewrite_drake.simulation.diagram import build_writing_diagram
+from cewrite_drake.simulation.runner import plan_scenario, run
 from cewrite_drake.simulation.scenario import load_scenario
 
 
@@ -37,10 +38,14 @@ def _run(capsys, *argv):
     ("robot.plant.seed=-2", "seed"),
     ("robot.estimator_delay_s=0.003", "whole number of controller periods"),
     ("robot.actuation_delay_s=-0.001", "non-negative"),
+    ("robot.predictor_delay_s=-0.001", "non-negative"),
+    ("robot.predictor_delay_s=0.2", "over 50 controller periods"),
+    ("robot.predictor_delay_s=0.004 robot.estimator_delay_s=0.002", "leave estimator_delay_s at 0"),
 ])
 def test_bad_plant_errors_give_one_error_line_and_exit_2(tmp_path, capsys, override, message):
     out = tmp_path / "run"
-    code, err = _run(capsys, "simulate", "kuka_write_G_real", "--out", str(out), "--set", override)
+    sets = [a for o in override.split() for a in ("--set", o)]
+    code, err = _run(capsys, "simulate", "kuka_write_G_real", "--out", str(out), *sets)
     assert code == 2
     assert err.count("\n") == 1 and err.startswith("error: ") and message in err, err
     assert not out.exists()
@@ -216,3 +221,36 @@ def test_the_approach_holds_in_the_air_for_the_tare_then_descends_at_its_speed()
     t_touch = np.interp(0.0, (z - SURFACE_Z)[::-1][:-1], t[::-1][:-1])
     assert abs(t_touch - (robot.tare_s + pu.guard_height_m / pu.descent_speed_m_per_s)) < 1e-9
     assert robot.start_height_m == pu.guard_height_m
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.0005, 0.002, 0.003, 0.005, 0.006])
+def test_the_delay_predictor_integrates_the_unseen_commands_exactly(delay):
+    # The oracle: a fine Euler integration of q'' = a(t) + d over the window [0, delay], with the
+    # command of p ticks before acting on [delay - p h, delay - (p - 1) h] (the newest last).
+    n, h = 2, 0.002
+    G, taps, filter_tap = delay_predictor_gain(n, h, delay)
+    assert filter_tap == 1 + round(delay / h) and taps >= filter_tap
+    rng = np.random.default_rng(3)
+    q, v, d = rng.normal(size=n), rng.normal(size=n), rng.normal(size=n)
+    a = rng.normal(size=(taps, n))
+    steps = 20000
+    dt = delay / steps if delay > 0 else 0.0
+    qq, vv = q.copy(), v.copy()
+    for i in range(steps if delay > 0 else 0):
+        s = (i + 0.5) * dt
+        p = int(np.floor((delay - s) / h)) + 1  # the tap acting at window time s
+        vv = vv + dt * (a[p - 1] + d)
+        qq = qq + dt * vv - 0.5 * dt * dt * (a[p - 1] + d)
+    predicted = G @ np.concatenate([q, v, d, a.ravel()])
+    assert np.allclose(predicted, np.concatenate([qq, vv]), atol=1e-6), (predicted, qq, vv)
+
+
+def test_the_predictor_runs_in_the_controller_and_only_when_asked():
+    s = load_scenario("kuka_write_G_real", ["recording.enabled=false", "robot.predictor_delay_s=0.003"])
+    plan = plan_scenario(s)
+    names = {sys.get_name() for sys in build_writing_diagram(s, plan).controller.GetSystems()}
+    assert {"past_accelerations", "state_predictor", "filter_acceleration"} <= names
+    plain = load_scenario("kuka_write_G_real", ["recording.enabled=false"])
+    assert "state_predictor" not in {sys.get_name() for sys in build_writing_diagram(plain, plan).controller.GetSystems()}
+    r = run(s, plan=plan, end_time=0.6)
+    assert r.metrics["contact_fraction"] > 0.9

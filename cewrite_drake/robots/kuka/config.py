@@ -232,6 +232,14 @@ class KukaRobot:
         estimator_delay_s: the latency the Kalman filter's prediction assumes between a command
             and the acceleration it gives [s], whole controller periods (a design value: the
             filter is never told the plant's delay; 0: none).
+        predictor_delay_s: the loop delay (sensing and actuation) the controller's state predictor
+            is designed for [s] (0: no predictor; ``estimator: kalman`` only): the Kalman estimate,
+            of the arm as the sensors saw it, is propagated over this delay with the commands the
+            sensors have not yet seen, and the impedance acts on that prediction (a Smith-predictor
+            state prediction, :func:`~.sensing.delay_predictor_gain`); the filter's model input
+            is then the command of ``round(predictor_delay_s / controller_period)`` ticks before
+            (``estimator_delay_s`` must be 0). A design value: the controller is never told the
+            plant's draw.
         sensors: encoder and force/torque sensor levels.
         model_mass_error: relative error of every link mass in the controller's model (0.1:
             the controller believes the links 10 % heavier than they are).
@@ -273,6 +281,7 @@ class KukaRobot:
     estimator: str = "perfect"
     estimator_bandwidth_hz: float = 25.0
     estimator_delay_s: float = 0.0
+    predictor_delay_s: float = 0.0
     sensors: KukaSensors = field(default_factory=KukaSensors)
     model_mass_error: float = 0.0
     actuation_delay_s: float = 0.0
@@ -301,7 +310,8 @@ class KukaRobot:
             if not getattr(self, name) > 0:
                 raise UserError(f"{where}.{name} must be positive, got {getattr(self, name)}")
         for name in ("velocity_weight", "pen_force_N", "pen_force_kp", "pen_force_ki", "pen_force_i_max_N",
-                     "constant_stiffness_N_per_m", "actuation_delay_s", "estimator_delay_s", "tare_s"):
+                     "constant_stiffness_N_per_m", "actuation_delay_s", "estimator_delay_s", "predictor_delay_s",
+                     "tare_s"):
             if not getattr(self, name) >= 0:
                 raise UserError(f"{where}.{name} must be non-negative, got {getattr(self, name)}")
         if len(self.center_xy) != 2:
@@ -331,6 +341,16 @@ class KukaRobot:
         if abs(steps - round(steps)) > 1e-6 or steps > 50:
             raise UserError(f"{where}.estimator_delay_s ({self.estimator_delay_s:g} s) must be a whole number of "
                             f"controller periods ({self.controller_period:g} s), at most 50")
+        if self.predictor_delay_s > 0:
+            if self.estimator != "kalman":
+                raise UserError(f"{where}.predictor_delay_s needs estimator: kalman (it propagates the filter's "
+                                f"estimate), got estimator: {self.estimator}")
+            if self.estimator_delay_s > 0:
+                raise UserError(f"{where}.predictor_delay_s sets the filter's model latency itself: leave "
+                                f"estimator_delay_s at 0, got {self.estimator_delay_s:g} s")
+            if self.predictor_delay_s > 50 * self.controller_period:
+                raise UserError(f"{where}.predictor_delay_s ({self.predictor_delay_s:g} s) is over 50 controller "
+                                f"periods ({self.controller_period:g} s)")
         if self.force_sensor not in FORCE_SENSORS:
             raise UserError(f"{where}.force_sensor must be one of {', '.join(FORCE_SENSORS)}, got {self.force_sensor!r}")
         self.plant.validate(f"{where}.plant", self.actuation_delay_s)

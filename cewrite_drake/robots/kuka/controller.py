@@ -29,14 +29,16 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import LinearSystem, Multiplexer
+from pydrake.systems.primitives import LinearSystem, MatrixGain, Multiplexer
 from pydrake.trajectories import PiecewisePolynomial
 
 from ..base import add_trajectory_source
 from .config import KukaRobot
 from .model import PEN_TIP_FRAME, make_controller_plant, model_context, start_posture
 from .plan import WritingPlan
-from .sensing import JointTorqueForce, TorqueTare, _hold, joint_kalman_design, kalman_estimator
+from .sensing import (
+    JointTorqueForce, TorqueTare, _hold, delay_predictor_gain, joint_kalman_design, kalman_estimator,
+)
 from .systems import ImpedanceController
 from .text import approach
 
@@ -107,28 +109,52 @@ def make_controller(plan: WritingPlan, section: KukaRobot, *, delay_step_s: floa
     if section.estimator == "kalman":
         design = joint_kalman_design(period, noise_std=sensors.encoder_noise_rad, step=sensors.encoder_step_rad,
                                      bandwidth_hz=section.estimator_bandwidth_hz)
-        estimator = builder.AddSystem(kalman_estimator(n, design, q_initial=q_start))
+        predict = section.predictor_delay_s > 0
+        estimator = builder.AddSystem(kalman_estimator(n, design, q_initial=q_start, posterior=predict))
         builder.ExportInput(estimator.GetInputPort("q_measured"), STATUS_INPUTS[0])
-        # The filter predicts with the acceleration of the last command, or of the command of
-        # ``estimator_delay_s`` before it (a design latency, whole ticks: discrete holds x_{k+1} = u_k);
-        # it is not told the plant's delay.
-        accel = controller.GetOutputPort("model_acceleration")
-        for i in range(int(round(section.estimator_delay_s / period))):
-            hold = builder.AddNamedSystem(f"assumed_latency_{i}", _hold(n, period, np.zeros(n)))
-            builder.Connect(accel, hold.get_input_port())
-            accel = hold.get_output_port()
-        builder.Connect(accel, estimator.GetInputPort("model_acceleration"))
         estimate, logged = estimator.GetOutputPort("state_estimate"), estimator.GetOutputPort("last_estimate")
+        accel = controller.GetOutputPort("model_acceleration")
+        if predict:
+            # The Smith-predictor state prediction: the past model accelerations in a shift
+            # register (Drake's discrete LinearSystem, newest first, the newest fed through), the
+            # filter's model input the one that acted over its last step, and the impedance acting
+            # on the estimate propagated over the nominal delay (a MatrixGain).
+            G, taps, filter_tap = delay_predictor_gain(n, period, section.predictor_delay_s)
+            m = n * taps
+            shift = np.eye(m, k=-n)[:, : m]  # x_{k+1} = [u_k; x_k without its oldest]
+            register = LinearSystem(shift[:, :m], np.eye(m)[:, :n], np.vstack([np.zeros((n, m)), np.eye(m)[: m - n]]),
+                                    np.eye(m)[:, :n], period)
+            register = builder.AddNamedSystem("past_accelerations", register)
+            builder.Connect(accel, register.get_input_port())
+            pick = builder.AddNamedSystem("filter_acceleration", MatrixGain(np.eye(m)[(filter_tap - 1) * n:filter_tap * n]))
+            builder.Connect(register.get_output_port(), pick.get_input_port())
+            builder.Connect(pick.get_output_port(), estimator.GetInputPort("model_acceleration"))
+            stack = builder.AddNamedSystem("predictor_inputs", Multiplexer([3 * n, m]))
+            builder.Connect(estimator.GetOutputPort("posterior"), stack.get_input_port(0))
+            builder.Connect(register.get_output_port(), stack.get_input_port(1))
+            predictor = builder.AddNamedSystem("state_predictor", MatrixGain(G))
+            builder.Connect(stack.get_output_port(), predictor.get_input_port())
+            acted_on = predictor.get_output_port()
+        else:
+            # The filter predicts with the acceleration of the last command, or of the command of
+            # ``estimator_delay_s`` before it (a design latency, whole ticks: discrete holds x_{k+1} = u_k);
+            # it is not told the plant's delay.
+            for i in range(int(round(section.estimator_delay_s / period))):
+                hold = builder.AddNamedSystem(f"assumed_latency_{i}", _hold(n, period, np.zeros(n)))
+                builder.Connect(accel, hold.get_input_port())
+                accel = hold.get_output_port()
+            builder.Connect(accel, estimator.GetInputPort("model_acceleration"))
+            acted_on = estimate
     else:
         status = builder.AddNamedSystem("state_estimator", Multiplexer([n, n]))
         for i, name in enumerate(STATUS_INPUTS):
             builder.ExportInput(status.get_input_port(i), name)
-        estimate = logged = status.get_output_port()
+        estimate = logged = acted_on = status.get_output_port()
         if section.estimator == "finite_difference":  # the logs: the estimate of the last tick
             hold = builder.AddNamedSystem("last_tick", _hold(2 * n, period, np.concatenate([q_start, np.zeros(n)])))
             builder.Connect(estimate, hold.get_input_port())
             logged = hold.get_output_port()
-    builder.Connect(estimate, controller.GetInputPort("iiwa.state"))
+    builder.Connect(acted_on, controller.GetInputPort("iiwa.state"))
     if section.force_sensor == "joint_torque":
         # The pen force from the iiwa's joint torque sensors, tared while the plan has the pen in
         # the air (the gravity error as link mass errors, :class:`.sensing.TorqueTare`), through the pen tip's Jacobian at the estimate, low-passed at the wrist

@@ -27,7 +27,7 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import DiagramBuilder, LeafSystem, ValueProducer
-from pydrake.systems.primitives import LinearSystem, Multiplexer, TrajectoryLinearSystem
+from pydrake.systems.primitives import LinearSystem, MatrixGain, Multiplexer, TrajectoryLinearSystem
 from pydrake.trajectories import PiecewisePolynomial
 
 from ...numerics.estimation import (
@@ -161,7 +161,8 @@ def joint_kalman_design(period: float, *, noise_std: float, step: float, bandwid
                              G=G[:, :, 0], P_post=P_post)
 
 
-def kalman_estimator(n: int, design: JointKalmanDesign, *, q_initial, name: str = "state_estimator"):
+def kalman_estimator(n: int, design: JointKalmanDesign, *, q_initial, name: str = "state_estimator",
+                     posterior: bool = False):
     """A Kalman filter per joint on the arm's dynamics (a Diagram of Drake's C++ systems).
 
     Per joint i the state is ``(q_i, v_i, d_i)``: the model's joint acceleration a_i (the
@@ -187,7 +188,9 @@ def kalman_estimator(n: int, design: JointKalmanDesign, *, q_initial, name: str 
 
     Input ports: ``model_acceleration`` (n) [rad/s^2], ``q_measured`` (n) [rad].
     Output ports: ``state_estimate`` (2n) [q; v] [rad, rad/s] (this tick's posterior);
-    ``last_estimate`` (2n) the posterior of the last tick (for logs).
+    ``last_estimate`` (2n) the posterior of the last tick (for logs); with ``posterior``,
+    ``posterior`` (3n) the whole posterior [q; v; d] (for :func:`delay_predictor_gain`; the filter
+    then outputs it and a ``MatrixGain`` selects [q; v]).
     """
     F, H_a, H_y = posterior_matrices(design.A, design.B[:, None], design.C, design.G[:, :, None])
     K = len(design.G)
@@ -202,8 +205,9 @@ def kalman_estimator(n: int, design: JointKalmanDesign, *, q_initial, name: str 
     def pieces(select):
         return PiecewisePolynomial.ZeroOrderHold(breaks, [select(b) for b in blocks])
 
+    rows = 3 * n if posterior else 2 * n
     filt = TrajectoryLinearSystem(pieces(lambda b: b[0]), pieces(lambda b: b[1]),
-                                  pieces(lambda b: b[0][: 2 * n]), pieces(lambda b: b[1][: 2 * n]), h)
+                                  pieces(lambda b: b[0][:rows]), pieces(lambda b: b[1][:rows]), h)
     filt.configure_default_state(np.concatenate([q_initial, np.zeros(2 * n)]))
     builder = DiagramBuilder()
     filt = builder.AddNamedSystem("filter", filt)
@@ -211,13 +215,51 @@ def kalman_estimator(n: int, design: JointKalmanDesign, *, q_initial, name: str 
     builder.Connect(inputs.get_output_port(), filt.get_input_port())
     builder.ExportInput(inputs.get_input_port(0), "model_acceleration")
     builder.ExportInput(inputs.get_input_port(1), "q_measured")
-    return _estimator_diagram(name, builder, filt.get_output_port(), 2 * n, h, np.concatenate([q_initial, np.zeros(n)]))
+    estimate = filt.get_output_port()
+    if posterior:
+        builder.ExportOutput(estimate, "posterior")
+        select = builder.AddNamedSystem("q_v", MatrixGain(np.eye(3 * n)[: 2 * n]))
+        builder.Connect(estimate, select.get_input_port())
+        estimate = select.get_output_port()
+    return _estimator_diagram(name, builder, estimate, 2 * n, h, np.concatenate([q_initial, np.zeros(n)]))
 
 
 def mass_bodies(arm_model) -> list:
     """The arm model's bodies with a mass (the columns of :func:`gravity_mass_regressor`), in index order."""
     return [arm_model.get_body(b) for b in arm_model.GetBodyIndices(arm_model.GetModelInstanceByName("iiwa14"))
             if arm_model.get_body(b).default_mass() > 0]
+
+
+def delay_predictor_gain(n: int, period: float, delay: float) -> tuple[np.ndarray, int, int]:
+    """The state predictor over a loop delay: ``[q_p; v_p] = G [q; v; d; a_1; ...; a_m]``.
+
+    The Kalman posterior ``(q, v, d)`` (n each: quantity-major, as :func:`kalman_estimator`'s) is
+    of the arm as the sensors saw it, ``delay`` [s] (sensing plus actuation) before the command of
+    this tick acts. Over that window the arm moved under the commands not yet seen, each a
+    constant acceleration for one ``period``: ``a_p`` the model acceleration of the command of
+    ``p`` ticks before (tap p, newest first), plus the disturbance d throughout. In window time
+    s in [0, delay], command p acts on [delay - p period, delay - (p - 1) period] clipped to the
+    window; a constant acceleration on [s0, s1] adds ``(s1 - s0)`` to v and
+    ``((delay - s0)^2 - (delay - s1)^2) / 2`` to q at its end; q also moves by ``delay v`` and
+    ``delay^2 / 2 d`` (exact for piecewise-constant accelerations).
+
+    Returns ``(G (2n, (3 + taps) n), taps, filter_tap)``: the gain (every joint alike, a Kronecker
+    product with I_n), the number of past accelerations it reads, and which tap (1-based) is the
+    acceleration that acted over the filter's last step (``1 + round(delay / period)``: the
+    filter's model input).
+    """
+    h, D = float(period), float(delay)
+    filter_tap = 1 + int(round(D / h))
+    taps = max(filter_tap, int(np.ceil(D / h - 1e-9)))
+    row_q = [1.0, D, 0.5 * D * D]
+    row_v = [0.0, 1.0, D]
+    for p in range(1, taps + 1):
+        s0, s1 = max(D - p * h, 0.0), min(max(D - (p - 1) * h, 0.0), D)
+        s1 = max(s1, s0)
+        row_q.append(0.5 * ((D - s0) ** 2 - (D - s1) ** 2))
+        row_v.append(s1 - s0)
+    G = np.kron(np.array([row_q, row_v]), np.eye(n))
+    return G, taps, filter_tap
 
 
 def gravity_mass_regressor(arm_model, context) -> np.ndarray:
