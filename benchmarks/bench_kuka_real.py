@@ -29,6 +29,10 @@ VARIANTS = {
     "kalman + joint torque, untared": ["robot.tare_s=0"],
     "kalman + wrist, force kp 1": ["robot.force_sensor=wrist", "robot.tare_s=0", "robot.pen_force_kp=1.0"],
     "kalman + wrist, integral clamp 1 N": ["robot.force_sensor=wrist", "robot.tare_s=0", "robot.pen_force_i_max_N=1.0"],
+    "kalman + joint torque, normal damping 40 N s/m only (shipped before 2026-12-22 06:40)": [
+        "robot.pen_down_damping_per_s=0"],
+    "kalman + joint torque, Smith-predictor state prediction over the nominal loop delay": [
+        "robot.predictor_delay_s=NOMINAL"],
 }
 
 
@@ -56,6 +60,16 @@ def summarise(results: list[dict]) -> dict:
     return out
 
 
+def _largest_prefix(delays, ok) -> str:
+    """The largest of the sorted ``delays`` [s] up to which every one is in ``ok``, as text."""
+    best = None
+    for d in sorted(delays):
+        if d not in ok:
+            break
+        best = d
+    return "none of the delays run" if best is None else f"{best * 1e3:g} ms"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=20)
@@ -63,13 +77,19 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--variants", nargs="*", default=list(VARIANTS), help="which variants (names of VARIANTS)")
     ap.add_argument("--delays", type=float, nargs="*", default=[],
-                    help="instead of the variants: the shipped scenario at these actuation delays [s] (jitter 1 ms)")
+                    help="each variant (default: the shipped one) at these actuation delays [s] (jitter 1 ms); "
+                         "a variant's NOMINAL is the delay plus the sensing delay (the loop delay a controller may "
+                         "be told, never the plant's draw)")
     ap.add_argument("--report", default="reports/kuka_real.md")
     args = ap.parse_args()
-    if args.delays:  # the largest delay that stays stable
-        for d in args.delays:
-            VARIANTS[f"actuation delay {d * 1e3:g} ms"] = [f"robot.actuation_delay_s={d}"]
-        args.variants = [f"actuation delay {d * 1e3:g} ms" for d in args.delays]
+    if args.delays:  # the largest delay that stays stable, per variant
+        chosen = args.variants if args.variants != list(VARIANTS) else [next(iter(VARIANTS))]
+        sensing = 0.001  # kuka_write_G_real's robot.plant.sensing_delay_s (nominal)
+        for name in chosen:
+            for d in args.delays:
+                sets = [o.replace("NOMINAL", f"{d + sensing:g}") for o in VARIANTS[name]]
+                VARIANTS[f"{name}: actuation delay {d * 1e3:g} ms"] = sets + [f"robot.actuation_delay_s={d}"]
+        args.variants = [f"{name}: actuation delay {d * 1e3:g} ms" for name in chosen for d in args.delays]
     seeds = range(args.seed_start, args.seed_start + args.seeds)
     letter = encode_once("GShape", scratch())
     t0 = time.perf_counter()
@@ -90,12 +110,23 @@ def main() -> None:
                      s.get("ratio_min", float("nan")), f"{s.get('all_targets', 0)}/{s['runs']}",
                      "-" if "joint_torque_estimate_mean_range" not in s
                      else "{:.3f}-{:.3f}".format(*s["joint_torque_estimate_mean_range"])])
+    summary = []
+    if args.delays:
+        for name in chosen:
+            held = [d for d in args.delays if out["variants"][f"{name}: actuation delay {d * 1e3:g} ms"].get(
+                "all_targets", 0) == args.seeds]
+            stable = [d for d in args.delays if out["variants"][f"{name}: actuation delay {d * 1e3:g} ms"]["completed"]
+                      == args.seeds]
+            summary.append(f"- {name}: every target held in every run up to "
+                           f"{_largest_prefix(args.delays, held)}; every run completed up to "
+                           f"{_largest_prefix(args.delays, stable)}.")
+        summary.append("")
     lines = ["# kuka_write_G_real over seeds of its plant errors" + (" and actuation delays" if args.delays else ""), "",
              f"{args.seeds} seeds per variant (random_seed = {seeds[0]}..{seeds[-1]}: every plant error, noise and "
              "jitter redrawn; the letter encoded once). Targets: pen force 2 +- 0.2 N, contact >= 99 %, contour "
              "RMSE <= 1 mm (two-sided: ink to reference and reference to ink), compliant/stiff push ratio >= 2.", "",
              table(rows, ["variant", "completed", "mean pen force range [N]", "min contact", "max contour [mm]",
-                          "min push ratio", "all targets", "joint-torque force estimate [N]"]), ""]
+                          "min push ratio", "all targets", "joint-torque force estimate [N]"]), "", *summary]
     finish_report(args.report, lines, out)
     print(json.dumps(out, indent=1))
 

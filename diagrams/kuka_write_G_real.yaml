@@ -30,6 +30,11 @@ robot: !KukaRobot
   pen_force_N: 2.0
   pen_force_kp: 2.0      # 1: an 8 Hz normal-force limit cycle after a push in 5 of 20 seeds (reports/kuka_real.md)
   pen_force_i_max_N: 5.0  # 1 N leaves the integral clamped by the gravity the model misses (reports/kuka_real.md)
+  # The normal damping through the arm's apparent mass along z (6-8 kg at the tip): the pen
+  # bouncing on the paper's contact stiffness (6-10 Hz) is damped by the state, not by the force
+  # reading the loop's delay makes late (reports/kuka_real_delays.md: without it the pen lifts
+  # from 4 ms of actuation delay on).
+  pen_down_damping_per_s: 40.0
   controller_period: 0.002
   estimator: kalman
   estimator_bandwidth_hz: 25.0

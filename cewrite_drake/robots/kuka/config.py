@@ -222,6 +222,11 @@ class KukaRobot:
         pen_force_kp: proportional gain of the force regulator on the measured normal force [N/N].
         pen_force_ki: its integral gain [1/s] (0 and 0: feedforward only, no force feedback).
         pen_force_i_max_N: anti-windup clamp of the integral [N].
+        pen_down_damping_per_s: the pen's damping along the paper's normal while it writes, in
+            acceleration units [1/s] (through the task inertia Lambda, whose normal apparent mass
+            is 6-8 kg at the tip; 0: only the 40 N s/m force damping): it damps the pen bouncing
+            on the paper's contact stiffness (a 6-10 Hz mode that the force loop, reading the
+            force after the loop's delay, undamps from about 4 ms of actuation delay on).
         controller_period: the driver's status (and command) period, at which the impedance
             controller, its sensors and estimator tick [s] (an iiwa under FRI: 1 ms; Drake's
             ``IiwaDriver`` default: 5 ms); the LQR and the filter are designed at this step.
@@ -277,6 +282,7 @@ class KukaRobot:
     pen_force_kp: float = 1.0
     pen_force_ki: float = 20.0
     pen_force_i_max_N: float = 1.0
+    pen_down_damping_per_s: float = 0.0
     controller_period: float = 0.001
     estimator: str = "perfect"
     estimator_bandwidth_hz: float = 25.0
@@ -311,6 +317,7 @@ class KukaRobot:
                 raise UserError(f"{where}.{name} must be positive, got {getattr(self, name)}")
         for name in ("velocity_weight", "pen_force_N", "pen_force_kp", "pen_force_ki", "pen_force_i_max_N",
                      "constant_stiffness_N_per_m", "actuation_delay_s", "estimator_delay_s", "predictor_delay_s",
+                     "pen_down_damping_per_s",
                      "tare_s"):
             if not getattr(self, name) >= 0:
                 raise UserError(f"{where}.{name} must be non-negative, got {getattr(self, name)}")

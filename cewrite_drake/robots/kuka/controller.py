@@ -96,7 +96,7 @@ def make_controller(plan: WritingPlan, section: KukaRobot, *, delay_step_s: floa
     pen_up = section.pen_up
     controller = builder.AddNamedSystem("impedance_controller", ImpedanceController(
         arm, period=period, pen_force=section.pen_force_N, q_nominal=q_start,
-        force_kp=section.pen_force_kp, force_ki=section.pen_force_ki, force_i_max=section.pen_force_i_max_N,
+        d_z_accel=section.pen_down_damping_per_s, force_kp=section.pen_force_kp, force_ki=section.pen_force_ki, force_i_max=section.pen_force_i_max_N,
         model_context=model_context(arm, section.model_mass_error), k_z_up=pen_up.k_z_per_s2,
         d_z_up=pen_up.d_z_per_s, touch_force=pen_up.touch_force_N, force_ramp=pen_up.force_ramp_N_per_s,
         release_tau=pen_up.release_s))

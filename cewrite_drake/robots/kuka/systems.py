@@ -84,6 +84,11 @@ class ImpedanceController(LeafSystem):
     force regulator
 
         F_z = -f_cmd - d_z v_z,  f_cmd = pen_force + k_pf e_k + I_k,  e_k = pen_force - f_meas_k
+
+    plus, with ``d_z_accel`` [1/s] > 0, the normal damping in acceleration units, a_task_z = -d_z_accel v_z
+    (through Lambda: the arm's apparent mass along z at the tip, 6-8 kg here against 0.3-0.5 kg
+    in the plane, so that the pen bouncing on the paper's contact stiffness, a 6-10 Hz mode, is
+    damped by the state rather than by the delayed force reading)
         I_k = clip(I_{k-1} + k_if * period * e_k, -i_max, i_max)   (only while f_meas_k > 0)
 
     (feedforward + PI on the measured normal force f_meas = z component of the wrist sensor's
@@ -135,7 +140,8 @@ class ImpedanceController(LeafSystem):
 
     def __init__(
         self, controller_plant, *, period: float, pen_force: float, q_nominal,
-        k_rot: float = 400.0, d_rot: float = 40.0, d_z: float = 40.0, k_null: float = 10.0, d_null: float = 6.0,
+        k_rot: float = 400.0, d_rot: float = 40.0, d_z: float = 40.0, d_z_accel: float = 0.0, k_null: float = 10.0,
+        d_null: float = 6.0,
         force_kp: float = 1.0, force_ki: float = 20.0, force_i_max: float = 1.0, model_context=None,
         k_z_up: float = 400.0, d_z_up: float = 40.0, touch_force: float = 0.5, force_ramp: float = 10.0,
         release_tau: float = 0.03,
@@ -151,7 +157,7 @@ class ImpedanceController(LeafSystem):
         self._q0 = np.asarray(q_nominal, dtype=float)
         self._R_des = R_WPen_desired
         self._origin = np.zeros(3)
-        self._gains = dict(k_rot=k_rot, d_rot=d_rot, d_z=d_z, k_null=k_null, d_null=d_null)
+        self._gains = dict(k_rot=k_rot, d_rot=d_rot, d_z=d_z, d_z_accel=float(d_z_accel), k_null=k_null, d_null=d_null)
         self._force_gains = (float(force_kp), float(force_ki), float(force_i_max))
         self._pen_up = (float(k_z_up), float(d_z_up), float(touch_force), float(force_ramp))
         self._release_decay = float(np.exp(-self._period / release_tau))
@@ -282,7 +288,7 @@ class ImpedanceController(LeafSystem):
         # (I - J^T Lambda J M^-1) M a_null = M a_null - J^T Lambda J a_null.
         a_null = g["k_null"] * (self._q0 - q) - g["d_null"] * v
         if z_ref is None:  # pen down: the force regulator
-            a_z, F_z = 0.0, -f_cmd - g["d_z"] * V[5]
+            a_z, F_z = -g["d_z_accel"] * V[5], -f_cmd - g["d_z"] * V[5]
         else:  # pen up: the height under position control, the gravity error's feedforward
             k_z, d_z = self._pen_up[:2]
             z, zd, zdd = _floats(z_ref)
