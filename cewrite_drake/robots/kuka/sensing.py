@@ -30,6 +30,7 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem, ValueProducer
 from pydrake.systems.primitives import LinearSystem, MatrixGain, Multiplexer, TrajectoryLinearSystem
 from pydrake.trajectories import PiecewisePolynomial
 
+from ...numerics.linalg import spd_solve
 from ...numerics.estimation import (
     joint_filter_model, measurement_variance, posterior_matrices, process_noise_for_bandwidth, settled_kalman_gains,
 )
@@ -389,7 +390,7 @@ class JointTorqueForce(LeafSystem):
 
     def force(self, J, tau_ext) -> np.ndarray:
         """(3,) the tip force [N] of the least-squares wrench for ``J`` (6, n) and ``tau_ext`` (n,)."""
-        return np.linalg.solve(J @ J.T, J @ np.asarray(tau_ext))[3:]
+        return spd_solve(J @ J.T, J @ np.asarray(tau_ext))[3:]
 
     def CalcForce(self, context, output):
         W = self._plant.world_frame()

@@ -149,11 +149,19 @@ class ExternalTorques(LeafSystem):
                                          calc=self._CalcContext),
             prerequisites_of_calc=ticket,
         )
-        self._true_entry = None
+        self._error_entry = None
         if true_context is not None:
-            self._true_entry = self.DeclareCacheEntry(
-                description="the true arm's context at the state",
-                value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(true_context.Clone()),
+            # tau_g is linear in the masses with the centres of mass fixed (the plant errors keep
+            # them): the gravity the model misses is the gravity of a context of the arm model whose
+            # masses are the true minus the model's (one call, not two), never simulated.
+            error_context = arm_model.CreateDefaultContext()
+            for b in arm_model.GetBodyIndices(arm_model.GetModelInstanceByName("iiwa14")):
+                body = arm_model.get_body(b)
+                if body.default_mass() > 0:
+                    body.SetMass(error_context, body.get_mass(true_context) - body.default_mass())
+            self._error_entry = self.DeclareCacheEntry(
+                description="the arm model's context at the state, its masses the true minus the model's",
+                value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(error_context.Clone()),
                                              calc=self._CalcContext),
                 prerequisites_of_calc=ticket,
             )
@@ -164,10 +172,8 @@ class ExternalTorques(LeafSystem):
 
     def CalcTorque(self, context, output):
         tau = np.array(self._contact_port.Eval(context))
-        if self._true_entry is not None:  # the gravity the driver's model misses reads as an external torque
-            plant = self._plant
-            tau += (plant.CalcGravityGeneralizedForces(self._true_entry.Eval(context))
-                    - plant.CalcGravityGeneralizedForces(self._context_entry.Eval(context)))
+        if self._error_entry is not None:  # the gravity the driver's model misses reads as an external torque
+            tau += self._plant.CalcGravityGeneralizedForces(self._error_entry.Eval(context))
         if self._noise_std and self._noise_port.HasValue(context):
             tau += self._noise_std * np.asarray(self._noise_port.Eval(context))
         if self._forces_port.HasValue(context):

@@ -21,22 +21,13 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.plant import ContactResults
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import EventStatus, LeafSystem, ValueProducer
-from scipy.linalg.lapack import dposv
 
+from ...numerics.linalg import spd_solve
 from .model import PEN_BODY, PEN_TIP_FRAME, R_WPen_desired, joint_damping, p_PenTip  # noqa: F401 (PEN_BODY: the pen's name)
 
 def _floats(a) -> list:
     """The entries of a small vector (array or sequence) as Python floats."""
     return a.tolist() if isinstance(a, np.ndarray) else [float(v) for v in a]
-
-
-def _spd_solve(A, B) -> np.ndarray:
-    """``A^-1 B`` for a symmetric positive definite ``A`` (n, n) (a mass matrix, a task inertia's
-    inverse): LAPACK's Cholesky solve, called directly (numpy's ``solve`` spends 4x as long in its
-    Python wrapper as in LAPACK at this size, at every controller tick); LU if ``A`` is not
-    positive definite."""
-    _, X, info = dposv(A, B)
-    return X if info == 0 else np.linalg.solve(A, B)
 
 
 def pen_contact(results, pen_index) -> tuple[np.ndarray, float, bool]:
@@ -266,7 +257,7 @@ class ImpedanceController(LeafSystem):
         J = plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, frame, o, W, W)
         Jdot_v = plant.CalcBiasSpatialAcceleration(ctx, JacobianWrtVariable.kV, frame, o, W, W).get_coeffs()
         M = plant.CalcMassMatrix(ctx)
-        Minv_Jt = _spd_solve(M, J.T)
+        Minv_Jt = spd_solve(M, J.T)
         # The planar error terms in Python floats: a dozen 2-vector numpy operations cost more
         # than the arithmetic (this runs every controller tick).
         V = (J @ v).tolist()
@@ -294,7 +285,7 @@ class ImpedanceController(LeafSystem):
             z, zd, zdd = _floats(z_ref)
             a_z, F_z = zdd + k_z * (z - X_WP.translation()[2]) + d_z * (zd - V[5]), -f_cmd
         a_task = np.array([k_rot * ux - d_rot * V[0], k_rot * uy - d_rot * V[1], k_rot * uz - d_rot * V[2], axx, ayy, a_z])
-        F = _spd_solve(J @ Minv_Jt, a_task - Jdot_v - J @ a_null)  # Lambda (a_task - Jdot v - J a_null)
+        F = spd_solve(J @ Minv_Jt, a_task - Jdot_v - J @ a_null)  # Lambda (a_task - Jdot v - J a_null)
         F += (0.0, 0.0, 0.0, F_x, F_y, F_z)
         tau = J.T @ F + M @ a_null + plant.CalcBiasTerm(ctx) + self._damping * v
         if f_W is not None:
