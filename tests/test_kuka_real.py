@@ -11,7 +11,7 @@ from pydrake.systems.analysis import Simulator
 from cewrite_drake.cli import main
 from cewrite_drake.robots.kuka.config import KukaPlant
 from cewrite_drake.robots.kuka.model import PEN_TIP_FRAME, Q_SEED, SURFACE_Z, make_controller_plant, solve_pen_pose
-from cewrite_drake.robots.kuka.sensing import JointTorqueForce, TorqueTare, delay_predictor_gain
+from cewrite_drake.robots.kuka.sensing import JointTorqueForce, TorqueTare, delay_predictor_gain, past_inputs
 from cewrite_drake.robots.kuka.station import ExternalTorques, apply_inertias, draw_plant
 from cewrite_drake.robots.kuka.text import approach
 from cewrite_drake.simulation.diagram import build_writing_diagram
@@ -254,3 +254,18 @@ def test_the_predictor_runs_in_the_controller_and_only_when_asked():
     assert "state_predictor" not in {sys.get_name() for sys in build_writing_diagram(plain, plan).controller.GetSystems()}
     r = run(s, plan=plan, end_time=0.6)
     assert r.metrics["contact_fraction"] > 0.9
+
+
+def test_the_past_inputs_register_gives_the_newest_first():
+    n, taps, h = 2, 3, 0.002
+    reg = past_inputs(n, taps, h)
+    ctx = reg.CreateDefaultContext()
+    seen = []
+    for k in range(5):  # the input at tick k is (k, -k)
+        u = np.array([float(k), -float(k)])
+        reg.get_input_port().FixValue(ctx, u)
+        seen.append(reg.get_output_port().Eval(ctx).copy())
+        ctx.SetDiscreteState(reg.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector().value())
+    last = seen[-1].reshape(taps, n)
+    assert np.array_equal(last[:, 0], [4.0, 3.0, 2.0]) and np.array_equal(last[:, 1], [-4.0, -3.0, -2.0])
+    assert np.array_equal(seen[0].reshape(taps, n)[1:], np.zeros((taps - 1, n)))  # zeros before the start

@@ -37,7 +37,7 @@ from .config import KukaRobot
 from .model import PEN_TIP_FRAME, make_controller_plant, model_context, start_posture
 from .plan import WritingPlan
 from .sensing import (
-    JointTorqueForce, TorqueTare, _hold, delay_predictor_gain, joint_kalman_design, kalman_estimator,
+    JointTorqueForce, TorqueTare, _hold, delay_predictor_gain, joint_kalman_design, kalman_estimator, past_inputs,
 )
 from .systems import ImpedanceController
 from .text import approach
@@ -121,10 +121,7 @@ def make_controller(plan: WritingPlan, section: KukaRobot, *, delay_step_s: floa
             # on the estimate propagated over the nominal delay (a MatrixGain).
             G, taps, filter_tap = delay_predictor_gain(n, period, section.predictor_delay_s)
             m = n * taps
-            shift = np.eye(m, k=-n)[:, : m]  # x_{k+1} = [u_k; x_k without its oldest]
-            register = LinearSystem(shift[:, :m], np.eye(m)[:, :n], np.vstack([np.zeros((n, m)), np.eye(m)[: m - n]]),
-                                    np.eye(m)[:, :n], period)
-            register = builder.AddNamedSystem("past_accelerations", register)
+            register = builder.AddNamedSystem("past_accelerations", past_inputs(n, taps, period))
             builder.Connect(accel, register.get_input_port())
             pick = builder.AddNamedSystem("filter_acceleration", MatrixGain(np.eye(m)[(filter_tap - 1) * n:filter_tap * n]))
             builder.Connect(register.get_output_port(), pick.get_input_port())

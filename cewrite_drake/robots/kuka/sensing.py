@@ -263,6 +263,17 @@ def delay_predictor_gain(n: int, period: float, delay: float) -> tuple[np.ndarra
     return G, taps, filter_tap
 
 
+def past_inputs(n: int, taps: int, period: float) -> LinearSystem:
+    """The last ``taps`` samples of an input (n) sampled every ``period`` [s], newest first: Drake's
+    discrete ``LinearSystem`` with state ``x_k = [u_{k-1}; ...; u_{k-taps}]`` shifted at each tick,
+    output ``[u_k; u_{k-1}; ...; u_{k-taps+1}]`` (the newest fed through; zeros before the start).
+    Fed the controller's held ``model_acceleration`` (at tick k the command of tick k - 1), tap p
+    is the model acceleration of the command of p ticks before (:func:`delay_predictor_gain`)."""
+    m = n * taps
+    return LinearSystem(np.eye(m, k=-n), np.eye(m)[:, :n], np.vstack([np.zeros((n, m)), np.eye(m)[: m - n]]),
+                        np.eye(m)[:, :n], period)
+
+
 def gravity_mass_regressor(arm_model, context) -> np.ndarray:
     """(n, L) the joint torques [N m] of gravity on one kilogram at the centre of mass of each of the
     arm model's L bodies with a mass (``J_Bcm^T g_W``, J_Bcm the translational Jacobian of the
