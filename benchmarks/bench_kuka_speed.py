@@ -4,8 +4,9 @@ Python LeafSystems' share of the loop, against the plant alone (issue 19, item 7
 The letter is planned once; then the scenario runs ``--repeats`` times unobserved (the CPU
 real-time factor, ``realtime_factor_cpu`` of metrics.json: simulated seconds per CPU second of the
 loop), and once more with every callback of our LeafSystems wrapped in a timer that counts its
-own time (a callback's time minus that of the callbacks it evaluates, e.g. the controller's tick
-without the sensors it reads). What is not in a Python callback is Drake's C++: the plant's step,
+own CPU time (a callback's time minus that of the callbacks it evaluates, e.g. the controller's
+tick without the sensors it reads; but with the C++ it triggers: a sensor that is the first to ask
+for the plant's contact results pays for the contact solve the plant's step then reuses). What is not in a Python callback is Drake's C++: the plant's step,
 the framework (events, cache invalidation, port evaluation) and Drake's C++ systems. The floor:
 the same plant (station's MultibodyPlant and scene graph, Drake's gravity compensation in C++ on
 its actuation) alone over the same simulated time.
@@ -53,7 +54,8 @@ def _our_leaf_systems() -> list[type]:
 
 class SelfTimer:
     """Wraps the callbacks (methods named ``Calc*``, ``_Calc*``, ``Update*``, ``Initialize*``) of
-    our LeafSystem classes before a diagram is built, and sums each one's own wall time."""
+    our LeafSystem classes before a diagram is built, and sums each one's own CPU time (this
+    process's, so that other processes on a loaded machine do not count)."""
 
     def __init__(self):
         self.seconds = defaultdict(float)
@@ -66,12 +68,12 @@ class SelfTimer:
 
         @functools.wraps(f)
         def timed(*args, **kwargs):
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             stack.append(0.0)
             try:
                 return f(*args, **kwargs)
             finally:
-                dt = time.perf_counter() - t0
+                dt = time.process_time() - t0
                 seconds[name] += dt - stack.pop()
                 calls[name] += 1
                 if stack:
@@ -132,7 +134,7 @@ def main() -> None:
     with SelfTimer() as timer:
         observed = run(scenario, plan=plan).metrics
     floor = plant_alone(scenario, sim_s)
-    wall = observed["wall_seconds"]
+    cpu = observed["cpu_seconds"]
     python = sum(timer.seconds.values())
     systems = sorted(timer.seconds, key=timer.seconds.get, reverse=True)
     result = {
@@ -140,9 +142,9 @@ def main() -> None:
         "load_average_1min": [load0, load_now()], "runs": runs,
         "realtime_factor_cpu_median": float(np.median([r["realtime_factor_cpu"] for r in runs])),
         "observed_run": {
-            "wall_seconds": wall, "python_callbacks_s": python,
-            "drake_cpp_and_framework_s": wall - python,
-            "per_callback": [{"callback": k, "seconds": timer.seconds[k], "share": timer.seconds[k] / wall,
+            "cpu_seconds": cpu, "python_callbacks_cpu_s": python,
+            "drake_cpp_and_framework_cpu_s": cpu - python,
+            "per_callback": [{"callback": k, "cpu_seconds": timer.seconds[k], "share": timer.seconds[k] / cpu,
                               "calls": timer.calls[k], "us_per_call": 1e6 * timer.seconds[k] / timer.calls[k]}
                              for k in systems],
         },
