@@ -67,7 +67,7 @@ def _largest_prefix(delays, ok) -> str:
         if d not in ok:
             break
         best = d
-    return "none of the delays run" if best is None else f"{best * 1e3:g} ms"
+    return "none of these delays" if best is None else f"{best * 1e3:g} ms"
 
 
 def main() -> None:
