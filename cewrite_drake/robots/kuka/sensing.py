@@ -27,9 +27,10 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import DiagramBuilder, LeafSystem, ValueProducer
-from pydrake.systems.primitives import LinearSystem, Multiplexer, TrajectoryLinearSystem
+from pydrake.systems.primitives import LinearSystem, MatrixGain, Multiplexer, TrajectoryLinearSystem
 from pydrake.trajectories import PiecewisePolynomial
 
+from ...numerics.linalg import spd_solve
 from ...numerics.estimation import (
     joint_filter_model, measurement_variance, posterior_matrices, process_noise_for_bandwidth, settled_kalman_gains,
 )
@@ -161,7 +162,8 @@ def joint_kalman_design(period: float, *, noise_std: float, step: float, bandwid
                              G=G[:, :, 0], P_post=P_post)
 
 
-def kalman_estimator(n: int, design: JointKalmanDesign, *, q_initial, name: str = "state_estimator"):
+def kalman_estimator(n: int, design: JointKalmanDesign, *, q_initial, name: str = "state_estimator",
+                     posterior: bool = False):
     """A Kalman filter per joint on the arm's dynamics (a Diagram of Drake's C++ systems).
 
     Per joint i the state is ``(q_i, v_i, d_i)``: the model's joint acceleration a_i (the
@@ -187,7 +189,9 @@ def kalman_estimator(n: int, design: JointKalmanDesign, *, q_initial, name: str 
 
     Input ports: ``model_acceleration`` (n) [rad/s^2], ``q_measured`` (n) [rad].
     Output ports: ``state_estimate`` (2n) [q; v] [rad, rad/s] (this tick's posterior);
-    ``last_estimate`` (2n) the posterior of the last tick (for logs).
+    ``last_estimate`` (2n) the posterior of the last tick (for logs); with ``posterior``,
+    ``posterior`` (3n) the whole posterior [q; v; d] (for :func:`delay_predictor_gain`; the filter
+    then outputs it and a ``MatrixGain`` selects [q; v]).
     """
     F, H_a, H_y = posterior_matrices(design.A, design.B[:, None], design.C, design.G[:, :, None])
     K = len(design.G)
@@ -202,8 +206,9 @@ def kalman_estimator(n: int, design: JointKalmanDesign, *, q_initial, name: str 
     def pieces(select):
         return PiecewisePolynomial.ZeroOrderHold(breaks, [select(b) for b in blocks])
 
+    rows = 3 * n if posterior else 2 * n
     filt = TrajectoryLinearSystem(pieces(lambda b: b[0]), pieces(lambda b: b[1]),
-                                  pieces(lambda b: b[0][: 2 * n]), pieces(lambda b: b[1][: 2 * n]), h)
+                                  pieces(lambda b: b[0][:rows]), pieces(lambda b: b[1][:rows]), h)
     filt.configure_default_state(np.concatenate([q_initial, np.zeros(2 * n)]))
     builder = DiagramBuilder()
     filt = builder.AddNamedSystem("filter", filt)
@@ -211,7 +216,62 @@ def kalman_estimator(n: int, design: JointKalmanDesign, *, q_initial, name: str 
     builder.Connect(inputs.get_output_port(), filt.get_input_port())
     builder.ExportInput(inputs.get_input_port(0), "model_acceleration")
     builder.ExportInput(inputs.get_input_port(1), "q_measured")
-    return _estimator_diagram(name, builder, filt.get_output_port(), 2 * n, h, np.concatenate([q_initial, np.zeros(n)]))
+    estimate = filt.get_output_port()
+    if posterior:
+        builder.ExportOutput(estimate, "posterior")
+        select = builder.AddNamedSystem("q_v", MatrixGain(np.eye(3 * n)[: 2 * n]))
+        builder.Connect(estimate, select.get_input_port())
+        estimate = select.get_output_port()
+    return _estimator_diagram(name, builder, estimate, 2 * n, h, np.concatenate([q_initial, np.zeros(n)]))
+
+
+def mass_bodies(arm_model) -> list:
+    """The arm model's bodies with a mass (the columns of :func:`gravity_mass_regressor`), in index order."""
+    return [arm_model.get_body(b) for b in arm_model.GetBodyIndices(arm_model.GetModelInstanceByName("iiwa14"))
+            if arm_model.get_body(b).default_mass() > 0]
+
+
+def delay_predictor_gain(n: int, period: float, delay: float) -> tuple[np.ndarray, int, int]:
+    """The state predictor over a loop delay: ``[q_p; v_p] = G [q; v; d; a_1; ...; a_m]``.
+
+    The Kalman posterior ``(q, v, d)`` (n each: quantity-major, as :func:`kalman_estimator`'s) is
+    of the arm as the sensors saw it, ``delay`` [s] (sensing plus actuation) before the command of
+    this tick acts. Over that window the arm moved under the commands not yet seen, each a
+    constant acceleration for one ``period``: ``a_p`` the model acceleration of the command of
+    ``p`` ticks before (tap p, newest first), plus the disturbance d throughout. In window time
+    s in [0, delay], command p acts on [delay - p period, delay - (p - 1) period] clipped to the
+    window; a constant acceleration on [s0, s1] adds ``(s1 - s0)`` to v and
+    ``((delay - s0)^2 - (delay - s1)^2) / 2`` to q at its end; q also moves by ``delay v`` and
+    ``delay^2 / 2 d`` (exact for piecewise-constant accelerations).
+
+    Returns ``(G (2n, (3 + taps) n), taps, filter_tap)``: the gain (every joint alike, a Kronecker
+    product with I_n), the number of past accelerations it reads, and which tap (1-based) is the
+    acceleration that acted over the filter's last step (``1 + round(delay / period)``: the
+    filter's model input).
+    """
+    h, D = float(period), float(delay)
+    filter_tap = 1 + int(round(D / h))
+    taps = max(filter_tap, int(np.ceil(D / h - 1e-9)))
+    row_q = [1.0, D, 0.5 * D * D]
+    row_v = [0.0, 1.0, D]
+    for p in range(1, taps + 1):
+        s0, s1 = max(D - p * h, 0.0), min(max(D - (p - 1) * h, 0.0), D)
+        s1 = max(s1, s0)
+        row_q.append(0.5 * ((D - s0) ** 2 - (D - s1) ** 2))
+        row_v.append(s1 - s0)
+    G = np.kron(np.array([row_q, row_v]), np.eye(n))
+    return G, taps, filter_tap
+
+
+def past_inputs(n: int, taps: int, period: float) -> LinearSystem:
+    """The last ``taps`` samples of an input (n) sampled every ``period`` [s], newest first: Drake's
+    discrete ``LinearSystem`` with state ``x_k = [u_{k-1}; ...; u_{k-taps}]`` shifted at each tick,
+    output ``[u_k; u_{k-1}; ...; u_{k-taps+1}]`` (the newest fed through; zeros before the start).
+    Fed the controller's held ``model_acceleration`` (at tick k the command of tick k - 1), tap p
+    is the model acceleration of the command of p ticks before (:func:`delay_predictor_gain`)."""
+    m = n * taps
+    return LinearSystem(np.eye(m, k=-n), np.eye(m)[:, :n], np.vstack([np.zeros((n, m)), np.eye(m)[: m - n]]),
+                        np.eye(m)[:, :n], period)
 
 
 def gravity_mass_regressor(arm_model, context) -> np.ndarray:
@@ -221,8 +281,7 @@ def gravity_mass_regressor(arm_model, context) -> np.ndarray:
     masses, ``tau_g = Y m`` with the centres of mass fixed."""
     W = arm_model.world_frame()
     g_W = arm_model.gravity_field().gravity_vector()
-    bodies = [arm_model.get_body(b) for b in arm_model.GetBodyIndices(arm_model.GetModelInstanceByName("iiwa14"))
-              if arm_model.get_body(b).default_mass() > 0]
+    bodies = mass_bodies(arm_model)
     return np.column_stack([
         arm_model.CalcJacobianTranslationalVelocity(context, JacobianWrtVariable.kV, b.body_frame(), b.default_com(),
                                                     W, W).T @ g_W for b in bodies])
@@ -245,7 +304,10 @@ class TorqueTare(LeafSystem):
     ``pen_phase`` (1) the plan's phase.
     Output port: ``torque_external_tared`` (7) [N m].
     Discrete state: b (7) [N m], dm (L) [kg], whether the last tick was pen up (1); updated every
-    ``period`` [s]. Cache entry: the arm model's Context at the estimate.
+    ``period`` [s]. Cache entry: the arm model's Context at the estimate whose body masses are dm
+    (the tare ``Y(q) dm`` is then Drake's gravity torques of that context: they are linear in the
+    masses with the centres of mass fixed, so one call in C++ instead of the regressor's L
+    Jacobians; a mass error may be negative, which this context, never simulated, allows).
     """
 
     def __init__(self, arm_model, *, period: float, tau: float = 0.05):
@@ -257,23 +319,34 @@ class TorqueTare(LeafSystem):
         self._state_port = self.DeclareVectorInputPort("iiwa.state", 2 * n)
         self._tau_port = self.DeclareVectorInputPort("torque_external", n)
         self._phase_port = self.DeclareVectorInputPort("pen_phase", 1)
-        self._context_entry = self.DeclareCacheEntry(
-            description="arm model context at the estimate",
-            value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(arm_model.CreateDefaultContext()),
-                                         calc=self._CalcContext),
-            prerequisites_of_calc={self.input_port_ticket(self._state_port.get_index())},
-        )
-        self._L = gravity_mass_regressor(arm_model, arm_model.CreateDefaultContext()).shape[1]
+        self._bodies = mass_bodies(arm_model)
+        self._L = len(self._bodies)
         self._state = self.DeclareDiscreteState(n + self._L + 1)
+        self._context_entry = self.DeclareCacheEntry(
+            description="arm model context at the estimate, its body masses the mass errors dm",
+            value_producer=ValueProducer(
+                allocate=lambda: AbstractValue.Make([arm_model.CreateDefaultContext(), np.full(self._L, np.nan)]),
+                calc=self._CalcContext),
+            prerequisites_of_calc={self.input_port_ticket(self._state_port.get_index()), self.xd_ticket()},
+        )
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self.Update)
-        self.DeclareVectorOutputPort("torque_external_tared", n, self.CalcTared)
+        self.DeclareVectorOutputPort("torque_external_tared", n, self.CalcTared,
+                                     prerequisites_of_calc={self.all_input_ports_ticket(), self.xd_ticket()})
 
     def _CalcContext(self, context, value):
-        self._plant.SetPositions(value.get_mutable_value(), self._state_port.Eval(context)[: self._n])
+        # The value: [the context, the masses it holds] (masses written only when dm changes:
+        # pen down it is held, and a tick then only moves the positions).
+        ctx, masses = value.get_mutable_value()
+        self._plant.SetPositions(ctx, self._state_port.Eval(context)[: self._n])
+        dm = context.get_discrete_state(self._state).get_value()[self._n:-1]
+        if not np.array_equal(dm, masses):
+            for body, m in zip(self._bodies, dm.tolist()):
+                body.SetMass(ctx, m)
+            masses[:] = dm
 
     def regressor(self, context) -> np.ndarray:
         """(7, L) :func:`gravity_mass_regressor` at the estimate."""
-        return gravity_mass_regressor(self._plant, self._context_entry.Eval(context))
+        return gravity_mass_regressor(self._plant, self._context_entry.Eval(context)[0])
 
     def Update(self, context, discrete_state):
         n = self._n
@@ -288,9 +361,11 @@ class TorqueTare(LeafSystem):
             discrete_state.set_value(self._state, x)
 
     def CalcTared(self, context, output):
-        dm = context.get_discrete_state(self._state).get_value()[self._n:-1]
-        tau = np.asarray(self._tau_port.Eval(context))
-        output.SetFromVector(tau - self.regressor(context) @ dm if np.any(dm) else tau)
+        tau = self._tau_port.Eval(context)
+        if not context.get_discrete_state(self._state).get_value()[self._n:-1].any():
+            output.SetFromVector(tau)
+            return
+        output.SetFromVector(tau - self._plant.CalcGravityGeneralizedForces(self._context_entry.Eval(context)[0]))
 
 
 class JointTorqueForce(LeafSystem):
@@ -326,7 +401,7 @@ class JointTorqueForce(LeafSystem):
 
     def force(self, J, tau_ext) -> np.ndarray:
         """(3,) the tip force [N] of the least-squares wrench for ``J`` (6, n) and ``tau_ext`` (n,)."""
-        return np.linalg.solve(J @ J.T, J @ np.asarray(tau_ext))[3:]
+        return spd_solve(J @ J.T, J @ np.asarray(tau_ext))[3:]
 
     def CalcForce(self, context, output):
         W = self._plant.world_frame()
