@@ -61,7 +61,7 @@ SCHEMA = {
     "pen_force_std_N": "N: KUKA: its standard deviation",
     "contact_fraction": "-: KUKA: share of writing-time samples in which the paper pushes on the pen with at least 25 % of the set pen force (the pen inks; Drake's contact results, not the sensor); Allegro physical: share in which the paper touches the pen (> 1 mN)",
     "pen_force_sensor_mean_N": "N: KUKA: mean over the writing time of the wrist sensor's normal force (what the force regulator sees: bias and noise included)",
-    "estimator": "-: KUKA: what the controller acts on (perfect, finite_difference, kalman)",
+    "estimator": "-: KUKA: what the controller acts on (perfect, finite_difference, filtered_difference, kalman)",
     "pen_force_joint_torque_mean_N": "N: KUKA (force_sensor: joint_torque): mean over the writing time of the pen force the controller estimated from iiwa.torque_external through the pen tip's Jacobian (low-passed), z in W",
     "plant": "KUKA: the drawn plant errors of the run (seed, per body mass and inertia factors, joint Coulomb [N m] and viscous [N m s/rad] friction, actuation and sensing delay and jitter [s]); absent when the plant is the model",
     "force_sensor": "KUKA: what the pen-force regulator read: wrist (F/T sensor) or joint_torque (iiwa.torque_external through the pen tip's Jacobian)",

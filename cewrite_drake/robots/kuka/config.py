@@ -14,7 +14,7 @@ from ..interface import check_interface
 GAINS = ("learned", "constant")
 WEIGHT_FRAMES = ("local", "global")
 TOOL_MODELS = ("apparent_mass", "point_mass")
-ESTIMATORS = ("perfect", "finite_difference", "kalman")
+ESTIMATORS = ("perfect", "finite_difference", "filtered_difference", "kalman")
 #: Largest sensor noise we accept (beyond these a "sensor" carries no information at all).
 MAX_ENCODER_NOISE_RAD = 0.01
 MAX_FT_NOISE_N = 10.0
@@ -226,7 +226,9 @@ class KukaRobot:
             controller, its sensors and estimator tick [s] (an iiwa under FRI: 1 ms; Drake's
             ``IiwaDriver`` default: 5 ms); the LQR and the filter are designed at this step.
         estimator: what the controller acts on: ``perfect`` (the plant's exact q, v),
-            ``finite_difference`` (encoder positions, velocity by backward difference) or
+            ``finite_difference`` (encoder positions, velocity by backward difference),
+            ``filtered_difference`` (that velocity low-passed at ``estimator_bandwidth_hz``, first
+            order: a baseline of the push study) or
             ``kalman`` (the joint Kalman filter on the encoders, :func:`~.sensing.kalman_estimator`).
         estimator_bandwidth_hz: bandwidth of the Kalman filter's disturbance model [Hz].
         estimator_delay_s: the latency the Kalman filter's prediction assumes between a command

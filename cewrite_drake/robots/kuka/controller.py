@@ -8,6 +8,7 @@ force/torque sensor) gives, and commands the joint torque beyond gravity.
 * ``state_estimator``: what the impedance acts on, from the status ports:
   ``perfect`` and ``finite_difference`` take ``iiwa.position_measured`` and the driver's
   ``iiwa.velocity_estimated`` as they are (the station makes them ideal for ``perfect``);
+  ``filtered_difference`` low-passes that velocity at ``estimator_bandwidth_hz`` (first order);
   ``kalman`` filters the positions with the arm's dynamics (:func:`.sensing.kalman_estimator`);
 * ``impedance_controller``: :class:`.systems.ImpedanceController` on its own contact-free model
   of the arm, with the pen-force regulator on ``wrist_ft.force``.
@@ -121,10 +122,20 @@ def make_controller(plan: WritingPlan, section: KukaRobot, *, delay_step_s: floa
         estimate, logged = estimator.GetOutputPort("state_estimate"), estimator.GetOutputPort("last_estimate")
     else:
         status = builder.AddNamedSystem("state_estimator", Multiplexer([n, n]))
-        for i, name in enumerate(STATUS_INPUTS):
-            builder.ExportInput(status.get_input_port(i), name)
+        builder.ExportInput(status.get_input_port(0), STATUS_INPUTS[0])
+        if section.estimator == "filtered_difference":
+            # The driver's backward difference through a first-order low-pass at the Kalman
+            # filter's bandwidth (the push study's baseline): y_k = a y_{k-1} + (1 - a) v_k,
+            # Drake's discrete LinearSystem whose state is the last output.
+            a = float(np.exp(-2.0 * np.pi * section.estimator_bandwidth_hz * period))
+            lowpass = builder.AddNamedSystem("velocity_lowpass", LinearSystem(
+                a * np.eye(n), (1.0 - a) * np.eye(n), a * np.eye(n), (1.0 - a) * np.eye(n), period))
+            builder.ExportInput(lowpass.get_input_port(), STATUS_INPUTS[1])
+            builder.Connect(lowpass.get_output_port(), status.get_input_port(1))
+        else:
+            builder.ExportInput(status.get_input_port(1), STATUS_INPUTS[1])
         estimate = logged = status.get_output_port()
-        if section.estimator == "finite_difference":  # the logs: the estimate of the last tick
+        if section.estimator in ("finite_difference", "filtered_difference"):  # the logs: the estimate of the last tick
             hold = builder.AddNamedSystem("last_tick", _hold(2 * n, period, np.concatenate([q_start, np.zeros(n)])))
             builder.Connect(estimate, hold.get_input_port())
             logged = hold.get_output_port()
