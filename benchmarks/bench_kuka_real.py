@@ -26,6 +26,8 @@ VARIANTS = {
         "robot.force_sensor=wrist", "robot.tare_s=0"],
     "kalman + wrist F/T, with the approach": ["robot.force_sensor=wrist"],
     "perfect state (control)": ["robot.estimator=perfect"],
+    "perfect state, wrist F/T on the paper (the control before 2026-12-22)": [
+        "robot.estimator=perfect", "robot.force_sensor=wrist", "robot.tare_s=0"],
     "kalman + joint torque, untared": ["robot.tare_s=0"],
     "kalman + wrist, force kp 1": ["robot.force_sensor=wrist", "robot.tare_s=0", "robot.pen_force_kp=1.0"],
     "kalman + wrist, integral clamp 1 N": ["robot.force_sensor=wrist", "robot.tare_s=0", "robot.pen_force_i_max_N=1.0"],
@@ -64,11 +66,13 @@ def main() -> None:
     ap.add_argument("--variants", nargs="*", default=list(VARIANTS), help="which variants (names of VARIANTS)")
     ap.add_argument("--delays", type=float, nargs="*", default=[],
                     help="instead of the variants: the shipped scenario at these actuation delays [s] (jitter 1 ms)")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="a scenario override for the --delays runs (e.g. robot.force_sensor=wrist), repeatable")
     ap.add_argument("--report", default="reports/kuka_real.md")
     args = ap.parse_args()
     if args.delays:  # the largest delay that stays stable
         for d in args.delays:
-            VARIANTS[f"actuation delay {d * 1e3:g} ms"] = [f"robot.actuation_delay_s={d}"]
+            VARIANTS[f"actuation delay {d * 1e3:g} ms"] = args.set + [f"robot.actuation_delay_s={d}"]
         args.variants = [f"actuation delay {d * 1e3:g} ms" for d in args.delays]
     seeds = range(args.seed_start, args.seed_start + args.seeds)
     letter = encode_once("GShape", scratch())

@@ -10,9 +10,13 @@ whole has not been timed end to end. Scratch files (cost models, sweep folders) 
 (default ``runs/regenerate``). The first failing command stops it (exit 1); every report is
 written atomically, so a stopped run leaves each report either old or new.
 
-Not made here: ``reports/allegro_results.md`` and ``reports/allegro_physical.md`` are tables
-written from the JSON that the ``allegro`` steps print (kept beside them as
-``allegro_decode.json`` and ``allegro_physical.json``).
+Every ``reports/*.md`` is named by a step (``tests/test_repo.py`` checks): in its ``outputs``
+when the step's commands write it, or in its ``by_hand`` when it is written by hand from what the
+step's commands print (``allegro_results.md`` and ``allegro_physical.md`` from the JSON of the
+``allegro`` step, ``allegro_real.md`` from the ``allegro_real`` step's runs). A report with a
+hand-written dated section after its generated table keeps that section in
+``benchmarks/report_notes/`` and its step appends it (``["append", NOTES, REPORT]``), so that the
+step rewrites the report as it is (``kuka_real.md``).
 """
 
 from __future__ import annotations
@@ -40,12 +44,14 @@ class Step:
             command whose last word is ``> FILE`` has its stdout written to FILE.
         outputs: what it writes into ``reports/``.
         seconds: the estimated wall time on 2 cores, and where the estimate comes from.
+        by_hand: reports written by hand from what the commands print (not rewritten by the step).
     """
 
     name: str
     commands: tuple
     outputs: tuple
     seconds: tuple[float, str]
+    by_hand: tuple = ()
 
 
 def _steps() -> list[Step]:
@@ -77,18 +83,41 @@ def _steps() -> list[Step]:
                                 "--step-seeds", "6", "--report", "{reports}/kuka_lqg.md"]),
              ("kuka_lqg_1kHz.md", "kuka_lqg.md"), (690, "331 s + 358 s, the walls the two reports record")),
         Step("kuka_push_study", (py + ["benchmarks/bench_push_study.py", "--scenario", "kuka_write_G_lqg", "--delays", "0",
-                                       "--baseline-delays", "0", "--pushes", "30", "--seeds", "3", "--magnitude", "6",
-                                       "--tube-pushes", "8", "--report", "{reports}/kuka_push_study.md"],),
-             ("kuka_push_study.md",), (436, "the wall the report records")),
-        Step("kuka_real", (py + ["benchmarks/bench_kuka_real.py", "--seeds", "20", "--workers", "1",
-                                 "--report", "{reports}/kuka_real.md"],
+                                       "--baseline-delays", "0", "--pushes", "12", "--seeds", "3", "--magnitude", "6",
+                                       "--tube-pushes", "8", "--workers", "1", "--report", "{reports}/kuka_push_study.md"],),
+             ("kuka_push_study.md",), (None, "the wall the report records")),
+        Step("kuka_real", (py + ["benchmarks/bench_kuka_real.py", "--seeds", "20", "--workers", "1", "--variants",
+                                 "kalman + wrist F/T, on the paper from the start (shipped before 2026-12-22)",
+                                 "perfect state, wrist F/T on the paper (the control before 2026-12-22)",
+                                 "kalman + joint torque, untared", "--report", "{reports}/kuka_real.md"],
+                           ["append", "benchmarks/report_notes/kuka_real.md", "{reports}/kuka_real.md"],
                            py + ["benchmarks/bench_kuka_real.py", "--seeds", "4", "--workers", "1", "--delays", "0.003",
-                                 "0.004", "0.006", "0.008", "0.012", "--report", "{reports}/kuka_real_delays.md"],
-                           py + ["benchmarks/bench_push_study.py", "--delays", "0", "0.001", "0.002", "0.003",
-                                 "--baseline-delays", "--pushes", "8", "--seeds", "2", "--tube-pushes", "0", "--workers", "1",
-                                 "--report", "{reports}/kuka_push_study_real.md"]),
-             ("kuka_real.md", "kuka_real_delays.md", "kuka_push_study_real.md"),
-             (None, "measured per report: each records its wall")),
+                                 "0.004", "0.006", "0.008", "0.012", "--set", "robot.force_sensor=wrist", "--set",
+                                 "robot.tare_s=0", "--report", "{reports}/kuka_real_delays.md"]),
+             ("kuka_real.md", "kuka_real_delays.md"), (2620, "2300 s and 320 s, the walls the two reports record")),
+        Step("kuka_real_joint_torque",
+             (py + ["benchmarks/bench_kuka_real.py", "--seeds", "10", "--workers", "1", "--variants",
+                    "kalman + wrist F/T, on the paper from the start (shipped before 2026-12-22)",
+                    "kalman + joint torque, tared in the air (shipped)", "--report", "{reports}/kuka_real_joint_torque.md"],
+              py + ["benchmarks/bench_kuka_real.py", "--seeds", "10", "--seed-start", "10", "--workers", "1", "--variants",
+                    "kalman + joint torque, tared in the air (shipped)",
+                    "kalman + wrist F/T, on the paper from the start (shipped before 2026-12-22)",
+                    "--report", "{reports}/kuka_real_joint_torque_10_19.md"],
+              py + ["benchmarks/bench_kuka_real.py", "--seeds", "10", "--workers", "1", "--variants",
+                    "kalman + wrist F/T, with the approach", "kalman + joint torque, untared",
+                    "--report", "{reports}/kuka_real_wrist_approach.md"]),
+             ("kuka_real_joint_torque.md", "kuka_real_joint_torque_10_19.md", "kuka_real_wrist_approach.md"),
+             (900, "274 s, 263 s and 365 s, the walls the reports record (20 runs each)")),
+        Step("kuka_push_study_real", (py + ["benchmarks/bench_push_study.py", "--scenario", "kuka_write_G_real", "--sensor",
+                                            "joint_torque", "--delays", "0", "0.001", "0.002", "0.003", "--baseline-delays",
+                                            "0.002", "--pushes", "12", "--seeds", "2", "--tube-pushes", "0", "--workers", "1",
+                                            "--report", "{reports}/kuka_push_study_real.md"],),
+             ("kuka_push_study_real.md",), (None, "the wall the report records")),
+        Step("write_speed", (py + ["benchmarks/bench_write.py", "--scenario", "kuka_write_G_real", "--repeats", "3",
+                                   "> {reports}/write_speed_kuka_write_G_real.json"],),
+             ("write_speed_kuka_write_G_real.json",), (None, "three texts and three letters on kuka_write_G_real")),
+        Step("stations_bus", (py + ["benchmarks/bench_bus.py", "--end-s", "5", "--report", "{reports}/stations_bus.md"],),
+             ("stations_bus.md",), (60, "two processes against one, 5 s simulated at two status periods")),
         Step("kuka_real_sweep", (cw + ["sweep", "kuka_real_monte_carlo", "--out", "{runs}/real_mc", "--workers", "1",
                                        "--limit", "12", "--quiet"],
                                  py + ["benchmarks/sweep_reports.py", "kuka_real_monte_carlo", "{runs}/real_mc",
@@ -121,7 +150,14 @@ def _steps() -> list[Step]:
                                "{runs}/e_allegro.npz", "--seeds", "10", "> {reports}/allegro_physical.json"]),
              ("allegro_fig11_cost.png", "allegro_fig12_pen_path.png", "allegro_fig12_snapshots.png",
               "allegro_decode.json", "allegro_physical.json"),
-             (None, "not measured as a whole; the physical pen runs at about 0.5 x real time (allegro_physical.md)")),
+             (None, "not measured as a whole; the physical pen runs at about 0.5 x real time (allegro_physical.md)"),
+             by_hand=("allegro_results.md", "allegro_physical.md")),
+        Step("allegro_real", (cw + ["sweep", "allegro_real_monte_carlo", "--out", "{runs}/allegro_real_mc", "--workers", "1",
+                                    "--limit", "10", "--quiet"],
+                              py + ["benchmarks/bench_allegro_tick.py", "--cost", "{runs}/e.npz", "--trajectory",
+                                    "{runs}/e_allegro.npz", "> {reports}/allegro_tick.json"]),
+             ("allegro_tick.json",), (1500, "1338 s wall for the sweep on 1 worker (allegro_real.md), and 1e5 ticks"),
+             by_hand=("allegro_real.md",)),
     ]
 
 
@@ -141,6 +177,13 @@ def _run(command, runs: Path, reports: Path) -> int:
     argv = [_expand(w, runs, reports) for w in command]
     if argv[0] == "copy":
         shutil.copyfile(argv[1], argv[2])
+        return 0
+    if argv[0] == "append":  # a report's hand-written section after its generated part
+        report = Path(argv[2])
+        text = report.read_text().rstrip("\n") + "\n\n" + Path(ROOT / argv[1]).read_text()
+        tmp = report.with_name(f".{report.name}.tmp")
+        tmp.write_text(text)
+        tmp.replace(report)
         return 0
     out = None
     if argv[-1].startswith("> "):
@@ -175,7 +218,8 @@ def main(argv=None) -> int:
         known = sum(s.seconds[0] for s in steps if s.seconds[0] is not None)
         for s in steps:
             est = "?" if s.seconds[0] is None else f"~{s.seconds[0] / 60:.0f} min"
-            print(f"{s.name:<16} {est:>8}  {', '.join(s.outputs)}\n{'':<26}({s.seconds[1]})")
+            by_hand = f"; by hand from its output: {', '.join(s.by_hand)}" if s.by_hand else ""
+            print(f"{s.name:<16} {est:>8}  {', '.join(s.outputs)}{by_hand}\n{'':<26}({s.seconds[1]})")
         print(f"estimated: {known / 60:.0f} min for the steps with an estimate, plus the ones marked ?")
         return 0
     runs.mkdir(parents=True, exist_ok=True)

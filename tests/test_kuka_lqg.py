@@ -16,7 +16,7 @@ from cewrite_drake.numerics.lqr import finite_horizon_kalman
 from cewrite_drake.numerics.signals import high_frequency_rms, pen_force_metrics, realised_cost
 from cewrite_drake.robots.kuka.config import KukaSensors
 from cewrite_drake.robots.kuka.design import apparent_mass
-from cewrite_drake.studies import design_response, push_response_fit
+from cewrite_drake.studies import design_response, fit_second_order, push_response_fit, second_order_response
 from cewrite_drake.robots.kuka.plan import SURFACE_Z
 from cewrite_drake.numerics.lqr import kalman_update_covariance
 from cewrite_drake.robots.kuka.sensing import finite_difference_estimator, joint_kalman_design, kalman_estimator
@@ -271,26 +271,106 @@ def test_kalman_beats_the_encoders_and_finite_differences(lqg_runs):
     assert k["tracking_rmse_mm"] < 1.05 * perfect["tracking_rmse_mm"]
 
 
-def test_push_identification_matches_the_design_loop(kuka_scenario):
-    # Item 1 on a short horizon: an 8 N normal push at one point of G; the identified natural
-    # frequency and damping ratio of the deviation along the push (pushed minus unpushed run,
-    # against the external force the wrist sensor measures) against the apparent-mass design
-    # (the full study is benchmarks/bench_push_study.py); fitted to the push alone the
-    # paper's friction reads as extra damping.
+def _known_response(zeta, omega, m=0.4, dt=2e-3, sub=40):
+    """A push of 6 N for 0.2 s on m x'' + c x' + k x = f, integrated finely (semi-implicit Euler
+    at dt / sub, f held over each sample): (t, x, f, k)."""
+    k, c = m * omega**2, 2 * zeta * omega * m
+    t = np.arange(0, 0.52, dt)
+    f = np.where((t >= 0.02) & (t < 0.22), 6.0, 0.0)
+    e = de = 0.0
+    xs = []
+    for fk in f:
+        xs.append(e)
+        for _ in range(sub):
+            de += (fk - c * de - k * e) / m * (dt / sub)
+            e += de * (dt / sub)
+    return t, np.array(xs), f, k
+
+
+def test_second_order_response_matches_a_fine_integration():
+    t, x, f, k = _known_response(0.7, 60.0)
+    np.testing.assert_allclose(second_order_response(60.0, 0.7, 1 / k, f, t[1] - t[0]), x, atol=2e-3 * np.max(x))
+
+
+def test_output_error_fit_recovers_a_known_system_where_noise_biases_the_equation_error_fit():
+    # The force input carries the joint-torque estimate's noise level (0.5 N white per sample,
+    # pushed minus unpushed): the output-error fit recovers zeta and omega within 3 %; the
+    # equation-error fit on the same data is biased (its damping ratio low, as the study had it).
+    rng = np.random.default_rng(3)
+    for zeta, omega in ((0.7, 60.0), (0.45, 45.0), (1.2, 70.0)):
+        t, x, f, k = _known_response(zeta, omega)
+        f_noisy = f + rng.normal(0.0, 0.5, len(f))
+        oe = fit_second_order(t, x, f_noisy)
+        assert oe["damping_ratio"] == pytest.approx(zeta, rel=0.03)
+        assert oe["omega_rad_per_s"] == pytest.approx(omega, rel=0.03)
+        assert oe["static_gain"] == pytest.approx(1 / k, rel=0.03)
+        arx = identify_second_order(t, x, f_noisy)
+        assert abs(arx["damping_ratio"] / zeta - 1) > 2 * abs(oe["damping_ratio"] / zeta - 1)
+    with pytest.raises(ValueError, match="finite"):
+        fit_second_order(t, x * np.nan, f)
+
+
+def test_design_response_is_the_discrete_loop_the_lqr_was_designed_for(kuka_scenario):
+    # Oracle: the design loop m x'' = -k x_j - c v_j with the force held over each period,
+    # integrated finely and fitted: its omega and zeta are the design's discrete ones; with a
+    # vanishing period the discrete values are the continuous closed forms.
+    _, plan = kuka_scenario(settle_s=0.3, writing_s=1.5, hold_s=0.0, tool_model="apparent_mass")
+    T = 0.002
+    u = plan.normal[len(plan.t) // 2]
+    t_mid = float(plan.t[len(plan.t) // 2])
+    d = design_response(plan, t_mid, u, period=T)
+    m, k, c = d["mass_kg"], d["stiffness_N_per_m"], d["damping_N_s_per_m"]
+    assert d["continuous_omega_rad_per_s"] == pytest.approx(np.sqrt(k / m), rel=1e-12)
+    assert d["continuous_damping_ratio"] == pytest.approx(c / (2 * np.sqrt(k * m)), rel=1e-12)
+    fine = design_response(plan, t_mid, u, period=1e-6)
+    assert fine["omega_rad_per_s"] == pytest.approx(d["continuous_omega_rad_per_s"], rel=1e-4)
+    assert fine["damping_ratio"] == pytest.approx(d["continuous_damping_ratio"], rel=1e-4)
+    t = np.arange(0, 0.5, T)
+    f = np.where((t >= 0.02) & (t < 0.22), 6.0, 0.0)
+    x = v = 0.0
+    xs = []
+    for fk in f:
+        xs.append(x)
+        force = -k * x - c * v  # the controller's, held over the period; the push is continuous
+        for _ in range(50):
+            v += (fk + force) / m * (T / 50)
+            x += v * (T / 50)
+    fit = fit_second_order(t, np.array(xs), f)
+    assert fit["omega_rad_per_s"] == pytest.approx(d["omega_rad_per_s"], rel=0.01)
+    assert fit["damping_ratio"] == pytest.approx(d["damping_ratio"], rel=0.02)
+
+
+@pytest.mark.parametrize("force_sensor", ["wrist", "joint_torque"])
+def test_push_identification_matches_the_design_loop(kuka_scenario, force_sensor):
+    # On a plant that is its model (exact state, the default sensors' noise): an 8 N normal
+    # push at one point of G; the identified natural frequency and damping ratio of the
+    # deviation along the push (pushed minus unpushed run, independent noise, against the
+    # external force the robot's sensor measures) against the apparent-mass design loop at the
+    # controller's period (the full study is benchmarks/bench_push_study.py); fitted to the push
+    # alone the paper's friction reads as extra damping.
     push = Push(window=[1.0, 1.2], direction="normal", magnitude_N=8.0)
-    scenario, plan = kuka_scenario(settle_s=0.3, writing_s=1.5, hold_s=0.0)
+    scenario, plan = kuka_scenario(settle_s=0.3, writing_s=1.5, hold_s=0.0, force_sensor=force_sensor)
     period = scenario.robot.controller_period
     scenario = dataclasses.replace(scenario, log_period_s=period)
-    free = run(scenario, plan=plan)
+    free = run(dataclasses.replace(scenario, random_seed=1), plan=plan)
     pushed = run(dataclasses.replace(scenario, perturbations=[push]), plan=plan)
     a = np.exp(-2 * np.pi * scenario.robot.sensors.ft_cutoff_hz * period)
     pen_mass = make_controller_plant().GetBodyByName(PEN_BODY).default_mass()
-    ident = push_response_fit(pushed.trace, free.trace, 1.0, lowpass_a=a, pen_mass=pen_mass)
-    design = design_response(plan, 1.1, ident["u"])
-    assert ident["omega_rad_per_s"] == pytest.approx(design["omega_rad_per_s"], rel=0.1)
-    assert ident["damping_ratio"] == pytest.approx(design["damping_ratio"], rel=0.1)
+    ident = push_response_fit(pushed.trace, free.trace, 1.0, lowpass_a=a, pen_mass=pen_mass, force=force_sensor)
+    design = design_response(plan, 1.1, ident["u"], period=period)
+    assert ident["omega_rad_per_s"] == pytest.approx(design["omega_rad_per_s"], rel=0.08)
+    assert ident["damping_ratio"] == pytest.approx(design["damping_ratio"], rel=0.08)
     assert ident["static_gain"] == pytest.approx(1 / design["stiffness_N_per_m"], rel=0.05)
     assert ident["damping_ratio_push_only"] > ident["damping_ratio"]
+
+
+def test_push_response_fit_refuses_an_unknown_force_and_a_missing_push():
+    t = np.arange(0, 1.0, 0.002)
+    trace = {"time": t, "pen_tip": np.zeros((len(t), 3)), "push": np.zeros((len(t), 3)), "f_W": np.zeros((len(t), 3))}
+    with pytest.raises(ValueError, match="force must be one of"):
+        push_response_fit(trace, trace, 0.5, lowpass_a=0.5, force="camera")
+    with pytest.raises(ValueError, match="no push"):
+        push_response_fit(trace, trace, 0.5, lowpass_a=0.5, force="wrist")
 
 
 BAD = {

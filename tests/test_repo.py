@@ -186,3 +186,24 @@ def test_an_installed_copy_runs_from_elsewhere_with_its_own_models_and_scenarios
     assert (lib / "cewrite_drake" / "static" / "record.html").is_file()  # the page of cewrite record
     assert names == sorted(p.stem for p in (ROOT / "diagrams").glob("*.yaml"))
     assert sorted(set(robots)) == ["allegro", "kuka"] and (n_arm, n_hand) == (7, 16)
+
+
+def test_every_report_is_named_by_a_regeneration_step():
+    # benchmarks/regenerate_reports.py: each reports/*.md is written by a step (outputs) or by
+    # hand from what a step prints (by_hand); a report's hand-written section it appends exists.
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        import regenerate_reports
+    finally:
+        sys.path.remove(str(ROOT / "benchmarks"))
+    steps = regenerate_reports._steps()
+    named = {name for s in steps for name in (*s.outputs, *s.by_hand)}
+    reports = {p.name for p in (ROOT / "reports").glob("*.md")}
+    assert reports - named == set()
+    assert len({s.name for s in steps}) == len(steps)
+    for s in steps:
+        assert not set(s.outputs) & set(s.by_hand), s.name
+        for command in s.commands:
+            if command[0] == "append":
+                assert (ROOT / command[1]).is_file(), command
+                assert Path(command[2]).name in s.outputs, command
