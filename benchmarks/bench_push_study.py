@@ -106,6 +106,10 @@ def main(argv=None) -> int:
     if args.pushes < 2 or args.seeds < 1 or args.workers < 1 or not args.magnitude > 0 or args.tube_pushes < 0:
         print("error: need --pushes >= 2, --seeds >= 1, --workers >= 1, --magnitude > 0, --tube-pushes >= 0", file=sys.stderr)
         return 2
+    if 9.0 / (args.pushes - 1) < 0.7:
+        print(f"error: --pushes {args.pushes} puts the pushes of a run {9.0 / (args.pushes - 1):.2f} s apart, "
+              "less than the 0.7 s a push needs to recover (at most 13)", file=sys.stderr)
+        return 2
     if any(d < 0 for d in args.delays):
         print("error: --delays must be non-negative", file=sys.stderr)
         return 2

@@ -271,20 +271,26 @@ def test_kalman_beats_the_encoders_and_finite_differences(lqg_runs):
     assert k["tracking_rmse_mm"] < 1.05 * perfect["tracking_rmse_mm"]
 
 
-def _known_response(zeta, omega, m=0.4, dt=2e-3, sub=40):
+def _push_response(m, k, c, *, dt=2e-3, sub=40, held=False):
     """A push of 6 N for 0.2 s on m x'' + c x' + k x = f, integrated finely (semi-implicit Euler
-    at dt / sub, f held over each sample): (t, x, f, k)."""
-    k, c = m * omega**2, 2 * zeta * omega * m
+    at dt / sub, f held over each sample; ``held``: the loop's force -k x - c x' too, as a
+    discrete controller at dt applies it): (t, x, f)."""
     t = np.arange(0, 0.52, dt)
     f = np.where((t >= 0.02) & (t < 0.22), 6.0, 0.0)
     e = de = 0.0
     xs = []
     for fk in f:
         xs.append(e)
+        loop = -k * e - c * de
         for _ in range(sub):
-            de += (fk - c * de - k * e) / m * (dt / sub)
+            de += (fk + (loop if held else -k * e - c * de)) / m * (dt / sub)
             e += de * (dt / sub)
-    return t, np.array(xs), f, k
+    return t, np.array(xs), f
+
+
+def _known_response(zeta, omega, m=0.4):
+    k, c = m * omega**2, 2 * zeta * omega * m
+    return (*_push_response(m, k, c), k)
 
 
 def test_second_order_response_matches_a_fine_integration():
@@ -325,16 +331,7 @@ def test_design_response_is_the_discrete_loop_the_lqr_was_designed_for(kuka_scen
     fine = design_response(plan, t_mid, u, period=1e-6)
     assert fine["omega_rad_per_s"] == pytest.approx(d["continuous_omega_rad_per_s"], rel=1e-4)
     assert fine["damping_ratio"] == pytest.approx(d["continuous_damping_ratio"], rel=1e-4)
-    t = np.arange(0, 0.5, T)
-    f = np.where((t >= 0.02) & (t < 0.22), 6.0, 0.0)
-    x = v = 0.0
-    xs = []
-    for fk in f:
-        xs.append(x)
-        force = -k * x - c * v  # the controller's, held over the period; the push is continuous
-        for _ in range(50):
-            v += (fk + force) / m * (T / 50)
-            x += v * (T / 50)
+    t, xs, f = _push_response(m, k, c, dt=T, sub=50, held=True)
     fit = fit_second_order(t, np.array(xs), f)
     assert fit["omega_rad_per_s"] == pytest.approx(d["omega_rad_per_s"], rel=0.01)
     assert fit["damping_ratio"] == pytest.approx(d["damping_ratio"], rel=0.02)
