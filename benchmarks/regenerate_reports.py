@@ -83,7 +83,7 @@ def _steps() -> list[Step]:
                                 "--step-seeds", "6", "--report", "{reports}/kuka_lqg.md"]),
              ("kuka_lqg_1kHz.md", "kuka_lqg.md"), (690, "331 s + 358 s, the walls the two reports record")),
         Step("kuka_push_study", (py + ["benchmarks/bench_push_study.py", "--scenario", "kuka_write_G_lqg", "--delays", "0",
-                                       "--baseline-delays", "0", "--pushes", "12", "--seeds", "3", "--magnitude", "6",
+                                       "--baseline-delays", "0", "--pushes", "12", "--seeds", "2", "--magnitude", "6",
                                        "--tube-pushes", "8", "--workers", "1", "--report", "{reports}/kuka_push_study.md"],),
              ("kuka_push_study.md",), (None, "the wall the report records")),
         Step("kuka_real", (py + ["benchmarks/bench_kuka_real.py", "--seeds", "20", "--workers", "1", "--variants",

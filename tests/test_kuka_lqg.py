@@ -19,6 +19,8 @@ from cewrite_drake.robots.kuka.design import apparent_mass
 from cewrite_drake.studies import design_response, fit_second_order, push_response_fit, second_order_response
 from cewrite_drake.robots.kuka.plan import SURFACE_Z
 from cewrite_drake.numerics.lqr import kalman_update_covariance
+from cewrite_drake.robots.base import find_subsystem
+from cewrite_drake.robots.kuka.controller import make_controller
 from cewrite_drake.robots.kuka.sensing import finite_difference_estimator, joint_kalman_design, kalman_estimator
 from cewrite_drake.robots.sensors import JointEncoders
 from cewrite_drake.robots.kuka.model import make_controller_plant, solve_pen_pose
@@ -80,6 +82,25 @@ def test_finite_difference_is_the_backward_difference_of_the_readings():
         np.testing.assert_allclose(est, np.concatenate([y, (y - prev) / 0.002]), rtol=1e-12)
         np.testing.assert_allclose(fd.GetOutputPort("last_estimate").Eval(ctx), est)
         prev = y
+
+
+def test_filtered_difference_low_passes_the_drivers_velocity_at_the_filter_bandwidth(kuka_scenario):
+    # The push study's baseline: y_k = a y_{k-1} + (1 - a) v_k with a = exp(-2 pi f_c T), the
+    # driver's backward-difference velocity v_k the input, y_0 from rest (closed form below).
+    scenario, plan = kuka_scenario(settle_s=0.05, writing_s=0.5, estimator="filtered_difference",
+                                   estimator_bandwidth_hz=25.0)
+    T = scenario.robot.controller_period
+    lowpass = find_subsystem(make_controller(plan, scenario.robot), "velocity_lowpass")
+    ctx = lowpass.CreateDefaultContext()
+    a = np.exp(-2 * np.pi * 25.0 * T)
+    v = np.random.default_rng(1).normal(size=(6, 7))
+    y = np.zeros(7)
+    for k, vk in enumerate(v):
+        ctx.SetTime(k * T)
+        lowpass.get_input_port().FixValue(ctx, vk)
+        y = a * y + (1 - a) * vk
+        np.testing.assert_allclose(lowpass.get_output_port().Eval(ctx), y, rtol=1e-12, atol=1e-15)
+        ctx.SetDiscreteState(lowpass.EvalUniquePeriodicDiscreteUpdate(ctx))
 
 
 def test_kalman_estimator_is_the_time_varying_filter_of_an_independent_loop():

@@ -29,7 +29,7 @@ def _ports(system, kind):
             for i in range(n)}
 
 
-@pytest.mark.parametrize("estimator", ["perfect", "finite_difference", "kalman"])
+@pytest.mark.parametrize("estimator", ["perfect", "finite_difference", "filtered_difference", "kalman"])
 def test_kuka_station_exports_the_iiwa_status_and_the_controller_reads_nothing_else(kuka_scenario, estimator):
     scenario, plan = kuka_scenario(settle_s=0.05, writing_s=0.5, estimator=estimator)
     built = build_writing_diagram(scenario, plan)
