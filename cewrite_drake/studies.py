@@ -136,10 +136,11 @@ def fit_second_order(t, x, f) -> dict:
     :func:`~cewrite_drake.numerics.estimation.identify_second_order`).
 
     The equation-error fit regresses x_{k+1} on the measured x_k, x_{k-1}, f_k, f_{k-1}; noise on
-    the force (a joint-torque estimate of the tip force carries ~0.5 N) and on x biases it (errors
-    in variables: its damping ratio came out 0.46-0.64 for a 0.72 design on a plant that is its
-    model). The output error compares x with the model's response to the whole force history,
-    which the plant's own low-pass averages, so white noise on f hardly biases it.
+    the force (a joint-torque estimate of the tip force is noisy) and on x biases it (errors in
+    variables: on the plant that is its model its damping ratio came out 0.79-0.84 x the design,
+    this fit's 0.96-0.99 x, reports/kuka_push_identification.md). The output error compares x with
+    the model's response to the whole force history, which the model's own low-pass averages, so
+    white noise on f hardly biases it (tests/test_kuka_lqg.py).
 
     Returns:
         dict with ``omega_rad_per_s``, ``damping_ratio``, ``static_gain`` [m/N] and ``fit_rms``
@@ -174,14 +175,13 @@ def push_response_fit(pushed: dict, free: dict, t0: float, *, lowpass_a: float, 
     against the push alone (keys with ``_push_only``).
 
     The two runs are one robot with independent noise: before the push they differ by their
-    noise and tracking (up to 1.5 mm measured on the plant with errors), so the displacement and
-    the force are each taken relative to their mean over [t0 - ``baseline``, t0).
+    noise and tracking (and the wrist sensor by its bias), so the displacement and the force are
+    each taken relative to their mean over [t0 - ``baseline``, t0).
 
     The external force is what the robot's sensors measure, pushed minus free, with its known
     first-order low-pass of coefficient ``lowpass_a`` undone (the log must hold every tick) and
     its latency of ``latency_steps`` samples taken out (both sensors deliver the reading of their
-    last tick: measured against the simulator's contact force, the undone reading lags it by one
-    sample, 0.10 N RMS against 0.18 N unshifted for the wrist):
+    last tick: the undone reading of sample k + 1 is the force of sample k):
 
     * ``force="joint_torque"`` (the default; the iiwa's own sensors): the controller's estimate of
       the tip force from ``iiwa.torque_external`` (``pen_force_estimate``), the whole tool's
