@@ -26,6 +26,8 @@ VARIANTS = {
         "robot.force_sensor=wrist", "robot.tare_s=0"],
     "kalman + wrist F/T, with the approach": ["robot.force_sensor=wrist"],
     "perfect state (control)": ["robot.estimator=perfect"],
+    "perfect state, wrist F/T on the paper (the control before 2026-12-22)": [
+        "robot.estimator=perfect", "robot.force_sensor=wrist", "robot.tare_s=0"],
     "kalman + joint torque, untared": ["robot.tare_s=0"],
     "kalman + wrist, force kp 1": ["robot.force_sensor=wrist", "robot.tare_s=0", "robot.pen_force_kp=1.0"],
     "kalman + wrist, integral clamp 1 N": ["robot.force_sensor=wrist", "robot.tare_s=0", "robot.pen_force_i_max_N=1.0"],
@@ -80,6 +82,8 @@ def main() -> None:
                     help="each variant (default: the shipped one) at these actuation delays [s] (jitter 1 ms); "
                          "a variant's NOMINAL is the delay plus the sensing delay (the loop delay a controller may "
                          "be told, never the plant's draw)")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="a scenario override for the --delays runs (e.g. robot.force_sensor=wrist), repeatable")
     ap.add_argument("--report", default="reports/kuka_real.md")
     args = ap.parse_args()
     if args.delays:  # the largest delay that stays stable, per variant
@@ -88,7 +92,7 @@ def main() -> None:
         for name in chosen:
             for d in args.delays:
                 sets = [o.replace("NOMINAL", f"{d + sensing:g}") for o in VARIANTS[name]]
-                VARIANTS[f"{name}: actuation delay {d * 1e3:g} ms"] = sets + [f"robot.actuation_delay_s={d}"]
+                VARIANTS[f"{name}: actuation delay {d * 1e3:g} ms"] = sets + args.set + [f"robot.actuation_delay_s={d}"]
         args.variants = [f"{name}: actuation delay {d * 1e3:g} ms" for name in chosen for d in args.delays]
     seeds = range(args.seed_start, args.seed_start + args.seeds)
     letter = encode_once("GShape", scratch())
