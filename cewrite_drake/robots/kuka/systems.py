@@ -75,12 +75,12 @@ class ImpedanceController(LeafSystem):
     force regulator
 
         F_z = -f_cmd - d_z v_z,  f_cmd = pen_force + k_pf e_k + I_k,  e_k = pen_force - f_meas_k
+        I_k = clip(I_{k-1} + k_if * period * e_k, -i_max, i_max)   (only while f_meas_k > 0)
 
     plus, with ``d_z_accel`` [1/s] > 0, the normal damping in acceleration units, a_task_z = -d_z_accel v_z
     (through Lambda: the arm's apparent mass along z at the tip, 6-8 kg here against 0.3-0.5 kg
     in the plane, so that the pen bouncing on the paper's contact stiffness, a 6-10 Hz mode, is
-    damped by the state rather than by the delayed force reading)
-        I_k = clip(I_{k-1} + k_if * period * e_k, -i_max, i_max)   (only while f_meas_k > 0)
+    damped by the state rather than by the delayed force reading).
 
     (feedforward + PI on the measured normal force f_meas = z component of the wrist sensor's
     ``f_W``; anti-windup: the integral is
