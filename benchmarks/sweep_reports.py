@@ -284,11 +284,13 @@ def kuka_real_monte_carlo(rows, sweep, out: Path):
                "ratio_min": float(ratio.min()) if ok else math.nan,
                "ratio_over_learned_stiffness_ratio_median": float(np.median(ratio / (k1 / k0))) if ok else math.nan,
                "errors": [r["error"] for r in rows if r["status"] != "ok"]}
+    whole = len(rows) >= sweep["n_tasks"]
+    how = ("all of the spec" if whole else f"`cewrite sweep kuka_real_monte_carlo --out DIR --workers 1 --limit {len(rows)}`; "
+           "the rest run with `--resume`")
     lines = [
-        "# Domain-randomised Monte Carlo of the KUKA on an arm that is not its model (sample)", "",
+        "# Domain-randomised Monte Carlo of the KUKA on an arm that is not its model" + ("" if whole else " (sample)"), "",
         f"Spec `sweeps/kuka_real_monte_carlo.yaml` ({sweep['n_tasks']} draws); this report: {len(ok)} tasks ok of "
-        f"{len(rows)} run (`cewrite sweep kuka_real_monte_carlo --out DIR --workers 1 --limit {len(rows)}`; the rest run "
-        "with `--resume`). Success: the letter written, mean pen force 2 +- 0.2 N, contour RMSE <= 1 mm (two-sided). "
+        f"{len(rows)} run ({how}). Success: the letter written, mean pen force 2 +- 0.2 N, contour RMSE <= 1 mm (two-sided). "
         "Ratio: the deviation along the compliant-section push over the stiff-section push's (each normal or "
         "tangent at random); over the learned stiffness ratio along the two pushes, 1 is a pen that yields as the "
         "learned K_t says.", "",
