@@ -104,6 +104,13 @@ def joint_damping(plant) -> np.ndarray:
     return b
 
 
+def mass_bodies(arm_model) -> list:
+    """The arm model's iiwa bodies with a mass, in index order (the columns of
+    :func:`~.sensing.gravity_mass_regressor`; the bodies whose masses a plant's errors change)."""
+    return [arm_model.get_body(b) for b in arm_model.GetBodyIndices(arm_model.GetModelInstanceByName("iiwa14"))
+            if arm_model.get_body(b).default_mass() > 0]
+
+
 def model_context(plant, mass_error: float):
     """A context of an arm model ``plant`` whose link masses are (1 + ``mass_error``) times the model's."""
     context = plant.CreateDefaultContext()

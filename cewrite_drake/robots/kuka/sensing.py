@@ -34,6 +34,7 @@ from ...numerics.linalg import spd_solve
 from ...numerics.estimation import (
     joint_filter_model, measurement_variance, posterior_matrices, process_noise_for_bandwidth, settled_kalman_gains,
 )
+from .model import mass_bodies
 
 #: Prior standard deviations of the Kalman filter's initial (v [rad/s], d [rad/s^2]): the arm
 #: starts at rest, the disturbance is unknown.
@@ -223,12 +224,6 @@ def kalman_estimator(n: int, design: JointKalmanDesign, *, q_initial, name: str 
         builder.Connect(estimate, select.get_input_port())
         estimate = select.get_output_port()
     return _estimator_diagram(name, builder, estimate, 2 * n, h, np.concatenate([q_initial, np.zeros(n)]))
-
-
-def mass_bodies(arm_model) -> list:
-    """The arm model's bodies with a mass (the columns of :func:`gravity_mass_regressor`), in index order."""
-    return [arm_model.get_body(b) for b in arm_model.GetBodyIndices(arm_model.GetModelInstanceByName("iiwa14"))
-            if arm_model.get_body(b).default_mass() > 0]
 
 
 def delay_predictor_gain(n: int, period: float, delay: float) -> tuple[np.ndarray, int, int]:

@@ -60,7 +60,8 @@ from ..plant_errors import (
     DelayWithJitter, JointFriction, error_generator, scale_body_inertias, stable_smoothing_velocity, uniform_factors,
 )
 from .config import NUM_JOINTS, KukaPlant, KukaRobot
-from .model import PEN_BODY, TABLE_URL, add_arm, make_controller_plant, pen_paper_friction, start_posture
+from .model import (PEN_BODY, TABLE_URL, add_arm, make_controller_plant, mass_bodies, pen_paper_friction,
+                    start_posture)
 from .plan import TABLE_XY, WritingPlan
 from ..sensors import JointEncoders
 from .sensing import WristForceSensor
@@ -155,10 +156,8 @@ class ExternalTorques(LeafSystem):
             # them): the gravity the model misses is the gravity of a context of the arm model whose
             # masses are the true minus the model's (one call, not two), never simulated.
             error_context = arm_model.CreateDefaultContext()
-            for b in arm_model.GetBodyIndices(arm_model.GetModelInstanceByName("iiwa14")):
-                body = arm_model.get_body(b)
-                if body.default_mass() > 0:
-                    body.SetMass(error_context, body.get_mass(true_context) - body.default_mass())
+            for body in mass_bodies(arm_model):
+                body.SetMass(error_context, body.get_mass(true_context) - body.default_mass())
             self._error_entry = self.DeclareCacheEntry(
                 description="the arm model's context at the state, its masses the true minus the model's",
                 value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(error_context.Clone()),
