@@ -174,3 +174,33 @@ def test_torque_external_is_the_jacobian_transpose_of_a_push(kuka_scenario):
     J = plant.CalcJacobianTranslationalVelocity(pc, JacobianWrtVariable.kV, plant.GetFrameByName(PEN_TIP_FRAME),
                                                 np.zeros(3), plant.world_frame(), plant.world_frame())
     np.testing.assert_allclose(s.GetOutputPort("iiwa.torque_external").Eval(ctx), J.T @ f, atol=1e-9)
+
+
+def test_torque_external_sees_a_push_on_the_elbow_applied_as_joint_torques(kuka_scenario):
+    # A push on the elbow given as generalized forces (sim.applied_generalized_force) acts on the
+    # joints as J_E^T f, which a real arm's joint torque sensors read; the oracle is Drake's
+    # Jacobian of iiwa_link_4's origin, with a pen-tip push beside it (the two add).
+    scenario, plan = kuka_scenario(settle_s=0.05, writing_s=0.5)
+    station = make_station(scenario.plant_config, plan, scenario.robot)
+    s, plant = station.diagram, station.plant
+    ctx = s.CreateDefaultContext()
+    pc = plant.GetMyMutableContextFromRoot(ctx)
+    q_up = station.q_initial.copy()
+    q_up[1] -= 0.05  # the pen off the table: no contact torque
+    plant.SetPositions(pc, station.model, q_up)
+    s.GetInputPort("iiwa.torque").FixValue(ctx, np.zeros(7))
+    W = plant.world_frame()
+    J_E = plant.CalcJacobianTranslationalVelocity(pc, JacobianWrtVariable.kV,
+                                                  plant.GetBodyByName("iiwa_link_4").body_frame(), np.zeros(3), W, W)
+    tau_elbow = J_E.T @ np.array([0.0, 10.0, -4.0])
+    s.GetInputPort("sim.applied_generalized_force").FixValue(ctx, tau_elbow)
+    np.testing.assert_allclose(s.GetOutputPort("iiwa.torque_external").Eval(ctx), tau_elbow, atol=1e-9)
+    (body, p_BQ), = station.push_points
+    push = ExternallyAppliedSpatialForce()
+    push.body_index, push.p_BoBq_B = body, p_BQ
+    f = np.array([1.0, 2.0, 0.5])
+    push.F_Bq_W = SpatialForce(np.zeros(3), f)
+    s.GetInputPort("sim.applied_spatial_force").FixValue(ctx, [push])
+    J_P = plant.CalcJacobianTranslationalVelocity(pc, JacobianWrtVariable.kV, plant.GetFrameByName(PEN_TIP_FRAME),
+                                                  np.zeros(3), W, W)
+    np.testing.assert_allclose(s.GetOutputPort("iiwa.torque_external").Eval(ctx), tau_elbow + J_P.T @ f, atol=1e-9)

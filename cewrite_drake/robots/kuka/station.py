@@ -15,6 +15,7 @@ port                        size  meaning
 ``iiwa.torque_commanded``     7   the command as received [N m]
 ``iiwa.torque_measured``      7   the joint torque the motors apply, gravity compensation included [N m]
 ``iiwa.torque_external``      7   joint torques of the contact and the pushes on the arm [N m]
+                                  (spatial pushes and ``sim.applied_generalized_force`` alike)
 ``wrist_ft.force``            3   the wrist force/torque sensor (an add-on, not stock on an iiwa):
                                   the environment's force on the pen in W [N], low-passed, the
                                   reading of its last tick
@@ -125,8 +126,10 @@ class ExternalTorques(LeafSystem):
     seen), and ``noise_std`` times the ``noise`` input (unit white noise per joint).
 
     Input ports: ``state`` (14) [q; v]; ``contact`` (7) [N m] the plant's generalized contact
-    forces on the arm; ``applied_spatial_force`` (abstract, optional) the pushes; ``noise`` (7,
-    optional) unit white noise.
+    forces on the arm; ``applied_spatial_force`` (abstract, optional) the pushes;
+    ``applied_generalized_force`` (7, optional) [N m] the joint torques of disturbances applied
+    as generalized forces (e.g. a push on the elbow: a real arm's torque sensors see it too);
+    ``noise`` (7, optional) unit white noise.
     Output port: ``torque_external`` (7) [N m].
     Cache entries: contexts of the arm model (and of the true arm) at the state's positions.
     """
@@ -142,6 +145,7 @@ class ExternalTorques(LeafSystem):
         self._contact_port = self.DeclareVectorInputPort("contact", n)
         self._forces_port = self.DeclareAbstractInputPort(
             "applied_spatial_force", AbstractValue.Make([ExternallyAppliedSpatialForce()]))
+        self._generalized_port = self.DeclareVectorInputPort("applied_generalized_force", n)
         self._noise_port = self.DeclareVectorInputPort("noise", n)
         ticket = {self.input_port_ticket(self._state_port.get_index())}
         self._context_entry = self.DeclareCacheEntry(
@@ -173,6 +177,8 @@ class ExternalTorques(LeafSystem):
         tau = np.array(self._contact_port.Eval(context))
         if self._error_entry is not None:  # the gravity the driver's model misses reads as an external torque
             tau += self._plant.CalcGravityGeneralizedForces(self._error_entry.Eval(context))
+        if self._generalized_port.HasValue(context):
+            tau += self._generalized_port.Eval(context)
         if self._noise_std and self._noise_port.HasValue(context):
             tau += self._noise_std * np.asarray(self._noise_port.Eval(context))
         if self._forces_port.HasValue(context):
@@ -392,6 +398,7 @@ def make_station(plant_config, plan: WritingPlan, section: KukaRobot, *, seed: i
     builder.ExportInput(plant.get_applied_spatial_force_input_port(), "sim.applied_spatial_force")
     builder.ConnectInput("sim.applied_spatial_force", external.GetInputPort("applied_spatial_force"))
     builder.ExportInput(plant.get_applied_generalized_force_input_port(), "sim.applied_generalized_force")
+    builder.ConnectInput("sim.applied_generalized_force", external.GetInputPort("applied_generalized_force"))
     builder.ExportOutput(external.get_output_port(), "iiwa.torque_external")
 
     # Wrist F/T sensor: the weld's reaction force, noise, a per-run bias, a first-order low-pass
