@@ -87,6 +87,16 @@ class AllegroRobot:
         lift_stiffness_N_per_m: > 0: a one-sided spring [N/m] pushing the estimated tip back down
             when it is above the paper (the grasp's tip height); 0: the tip's force along the
             paper's normal is the feedforward ``pen_force_N`` and damping only.
+        tip_integral_gain_N_per_m_s, tip_integral_plane_gain_N_per_m_s: > 0: integral action on
+            the estimated tip [N/(m s)]: a force ``b`` on the pen (at the pads' centre), along the
+            paper's normal ``db_z/dt = -gain h`` with h the tip's height above the paper (pushing
+            down only; the paper itself stops the tip below it), in its plane ``db/dt = plane
+            gain e`` with e the tip's error; ``|b|`` at most
+            ``tip_integral_limit_N`` [N]; its normal part leaks back to 0 with the time constant
+            ``tip_integral_leak_s`` [s] (the tip back on the paper). What it is for: the motors'
+            gain errors (+-20 %) of a 5 N squeeze leave ~1 N on the pen the controller does not
+            command, more than the 0.7 N paper force and the pen's weight: the pen rises off the
+            paper or drifts, and nothing but damping acts along the normal. 0: none.
         moment_after_force: the force distribution serves the tip's force first and the
             orientation hold with the share of the cones left (two shares,
             :func:`~.systems.distribute`'s ``moment``); false: one share for both.
@@ -152,6 +162,10 @@ class AllegroRobot:
     task_force_limit_N: float = 0.0
     joint_friction_feedforward_Nm: float = 0.0
     lift_stiffness_N_per_m: float = 0.0
+    tip_integral_gain_N_per_m_s: float = 0.0
+    tip_integral_plane_gain_N_per_m_s: float = 0.0
+    tip_integral_limit_N: float = 1.0
+    tip_integral_leak_s: float = 1.0
     pad_contact_noise_m: float = 3e-4
     encoder_noise_rad: float = 0.0
     encoder_resolution_rad: float = 0.0
@@ -190,12 +204,15 @@ class AllegroRobot:
                             "with a camera (camera_rate_hz > 0)")
         for name in ("camera_rate_hz", "camera_noise_m", "camera_time_constant_s", "rotation_stiffness", "rotation_error_limit_rad",
                      "task_force_limit_N", "joint_friction_feedforward_Nm", "lift_stiffness_N_per_m",
+                     "tip_integral_gain_N_per_m_s", "tip_integral_plane_gain_N_per_m_s", "tip_integral_limit_N",
                      "rotation_damping", "normal_damping",
                      "posture_kp", "posture_kd"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise UserError(f"{where}.{name} must be non-negative, got {v!r}")
         self._validate_real(where)
+        if not (isinstance(self.tip_integral_leak_s, (int, float)) and self.tip_integral_leak_s > 0):
+            raise UserError(f"{where}.tip_integral_leak_s must be positive, got {self.tip_integral_leak_s!r}")
         if self.pen_fusion not in PEN_FUSIONS:
             raise UserError(f"{where}.pen_fusion must be one of {', '.join(PEN_FUSIONS)}, got {self.pen_fusion!r}")
         if not (isinstance(self.min_pad_force_N, (int, float)) and 0 <= self.min_pad_force_N < self.max_pad_force_N):

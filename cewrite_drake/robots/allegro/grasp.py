@@ -90,12 +90,17 @@ class TripodGeometry:
 
 
 def tripod_geometry(p_WTip=(0.0, 0.0, 0.0), *, inclination_deg: float = PEN_INCLINATION_DEG,
-                    radius: float = PEN_RADIUS, preload: float = PAD_PRELOAD) -> TripodGeometry:
-    """The grasp's contact geometry for a pen of ``radius`` [m] with its tip at ``p_WTip``."""
+                    radius: float = PEN_RADIUS, preload: float = PAD_PRELOAD, contact_s=CONTACT_S,
+                    contact_phi=CONTACT_PHI) -> TripodGeometry:
+    """The grasp's contact geometry for a pen of ``radius`` [m] with its tip at ``p_WTip``; the
+    contacts ``contact_s`` [m] up the axis and ``contact_phi`` [rad] round it (k each, as
+    :data:`CONTACT_S`, :data:`CONTACT_PHI`: the shipped grasp; others for candidate grasps)."""
+    if len(contact_s) != len(contact_phi):
+        raise ValueError(f"expected as many contact heights as angles, got {len(contact_s)} and {len(contact_phi)}")
     R = R_WPn(inclination_deg)
     tip = np.asarray(p_WTip, dtype=float)
-    normals = np.array([np.cos(phi) * R[:, 0] + np.sin(phi) * R[:, 1] for phi in CONTACT_PHI])
-    on_axis = tip + np.outer(CONTACT_S, R[:, 2])
+    normals = np.array([np.cos(phi) * R[:, 0] + np.sin(phi) * R[:, 1] for phi in contact_phi])
+    on_axis = tip + np.outer(contact_s, R[:, 2])
     return TripodGeometry(p_WTip=tip, R_WPn=R, contacts=on_axis + radius * normals, normals=normals,
                           pad_centres=on_axis + (radius + PAD_RADIUS - preload) * normals)
 
@@ -314,3 +319,58 @@ def forces_in_cones(forces, normals, basis, friction: float, max_normal: float, 
     f = np.asarray(forces, dtype=float)
     return ConeProgram(len(f), np.asarray(basis).shape[1]).solve(f, normals, basis, friction, max_normal, task=task,
                                                                  share_weight=share_weight, min_normal=min_normal)
+
+
+def wrench_capacity(forces, normals, basis, task, friction: float, max_normal: float, *,
+                    min_normal: float = 0.0, largest: float = 1e3) -> float | None:
+    """The largest share a in [0, ``largest``] of the pad forces ``task`` (k, 3) [N] that can be
+    added to ``forces`` (k, 3) [N] with some internal force ``basis z`` (``basis`` (3 k, d): the
+    grasp map's null space) and every pad inside the cone ``friction`` pressing at least
+    ``min_normal`` and at most ``max_normal`` [N]; None if not even a = 0 can.
+
+    The share itself is maximised (a linear objective over the cones: one second-order cone
+    program, Drake's Clarabel), unlike :class:`ConeProgram`, which trades it against the
+    internal force's size (``share_weight``) and so reports a smaller share where holding the
+    whole of a large task needs a large internal force. With ``task = G^+ w`` for a wrench w,
+    a times w is what the grasp can carry on top of ``forces`` (:func:`grasp_capacity`).
+    """
+    f = np.asarray(forces, dtype=float)
+    t = np.asarray(task, dtype=float)
+    n = np.asarray(normals, dtype=float)
+    B = np.asarray(basis, dtype=float)
+    k, d = len(f), B.shape[1]
+    prog = MathematicalProgram()
+    x = prog.NewContinuousVariables(d + 1, "x")  # z, then the share
+    A = np.concatenate([B, t.reshape(-1, 1)], axis=1)  # (3 k, d + 1): the pad forces' change
+    NT = np.concatenate([n[:, None, :], tangent_bases(n)], axis=1)  # (k, 3, 3)
+    for i in range(k):
+        Ai, bi = NT[i] @ A[3 * i:3 * i + 3], NT[i] @ f[i]
+        # -friction (n . f) >= |T f| (n outward: the pad presses along -n)
+        prog.AddLorentzConeConstraint(np.vstack([-friction * Ai[0], Ai[1:]]), np.concatenate([[-friction * bi[0]], bi[1:]]), x)
+        prog.AddLinearConstraint(-Ai[0:1], [min_normal + bi[0]], [max_normal + bi[0]], x)
+    prog.AddBoundingBoxConstraint(0.0, float(largest), x[d])
+    prog.AddLinearCost(-1.0 * np.eye(d + 1)[d], 0.0, x)
+    result = ClarabelSolver().Solve(prog)
+    if not result.is_success():
+        return None
+    return float(result.get_x_val()[d])
+
+
+def grasp_capacity(geometry: TripodGeometry, wrench, *, friction: float, max_normal: float, paper_force_N: float,
+                   squeeze_N: float = 0.0, min_normal: float = 0.0, mass: float = PEN_MASS) -> float | None:
+    """How many times the wrench ``wrench`` (6,) [N; N m, about the contacts' centroid, in W] the
+    contacts of ``geometry`` (any k >= 3 not on a line) can carry on top of the balance of the
+    pen's weight (``mass`` [kg]) and the paper's reaction ``paper_force_N`` [N] at the tip (and the
+    internal part of an equal ``squeeze_N`` [N]), every pad inside the cone ``friction`` and
+    pressing at most ``max_normal`` [N]: :func:`wrench_capacity` of ``G^+ wrench`` (None: not even
+    the balance can be held)."""
+    o = geometry.contacts.mean(axis=0)
+    G = grasp_map(geometry.contacts, o)
+    G_pinv = np.linalg.pinv(G)
+    k = len(geometry.contacts)
+    base = -(G_pinv @ pen_wrench(geometry, o, paper_force_N=paper_force_N, mass=mass)).reshape(k, 3)
+    f_sq = squeeze_forces(geometry.normals, squeeze_N).reshape(-1)
+    internal = (f_sq - G_pinv @ (G @ f_sq)).reshape(k, 3)
+    task = (G_pinv @ np.asarray(wrench, dtype=float)).reshape(k, 3)
+    return wrench_capacity(base + internal, geometry.normals, null_space(G), task, friction, max_normal,
+                           min_normal=min_normal)

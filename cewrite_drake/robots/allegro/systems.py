@@ -288,6 +288,20 @@ def distribute(base, task, internal, normals, G, section: AllegroRobot, program:
     return external + squeeze_scale(external, internal, normals, g.friction_design, largest=LARGEST_SQUEEZE) * internal
 
 
+def integral_step(b, e, *, period: float, plane_gain: float, normal_gain: float, leak: float,
+                  limit: float) -> np.ndarray:
+    """One period [s] of the tip's integral action: the force ``b`` (3,) [N] plus ``period`` times
+    ``diag(plane_gain, plane_gain, normal_gain) e`` (gains [N/(m s)]; ``e`` (3,) [m]: the tip's
+    in-plane error and, along the paper's normal, minus its height above the paper), the normal
+    part then times ``leak`` (exp(-period / time constant): back to 0 once the tip is on the
+    paper), the whole clipped to ``limit`` [N] in magnitude (no wind-up beyond what the grasp
+    can give)."""
+    b = np.asarray(b, dtype=float) + period * np.array([plane_gain, plane_gain, normal_gain]) * np.asarray(e, dtype=float)
+    b[2] *= leak
+    size = math.sqrt(float(b @ b))
+    return b * (limit / size) if size > limit else b
+
+
 def _orthonormal(R) -> np.ndarray:
     """(3, 3) the rotation nearest a near-rotation ``R`` (3, 3) by Gram-Schmidt from its third
     column (the pen's axis) (keeps the integrated estimate a rotation; rounding only). In floats:
@@ -412,6 +426,10 @@ class ObjectImpedanceController(LeafSystem):
         self._weight = np.array([0.0, 0.0, -self._pen_mass * GRAVITY])  # the pen's weight [N]
         self._paper = np.array([0.0, 0.0, section.pen_force_N])  # the paper's reaction the grasp balances [N]
         self._estimate = self.DeclareDiscreteState(np.concatenate([X0.translation(), self._R_0.reshape(-1)]))
+        # the tip's integral action (robot.tip_integral_gain_N_per_m_s): the force b (3) [N] it adds
+        integral = section.tip_integral_gain_N_per_m_s > 0 or section.tip_integral_plane_gain_N_per_m_s > 0
+        self._bias = self.DeclareDiscreteState(3) if integral else None
+        self._leak = math.exp(-self._period / section.tip_integral_leak_s)
         if self._kalman:  # [the error state's covariance (7 x 7, row-major); the pads' common offset (1) [m]]
             self._filter = self.DeclareDiscreteState(np.concatenate([np.diag(KALMAN_PRIOR_STD ** 2).reshape(-1), [0.0]]))
             s = section.pen_slip_std_m
@@ -454,9 +472,11 @@ class ObjectImpedanceController(LeafSystem):
         tickets.add(self._velocity_ticket())
         tickets.update({self._pads_entry.ticket(), self._rolling_entry.ticket()})
         tickets.add(self.discrete_state_ticket(self._estimate))
+        if self._bias is not None:
+            tickets.add(self.discrete_state_ticket(self._bias))
         self._command_entry = self.DeclareCacheEntry(
-            description="tau (16) [N m] and the commanded pad forces (9) [N]",
-            value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros(n + 9)), calc=self._CalcCommand),
+            description="tau (16) [N m], the commanded pad forces (9) [N] and the integral action's integrand (3) [m]",
+            value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros(n + 12)), calc=self._CalcCommand),
             prerequisites_of_calc=tickets,
         )
         self.actuation_port = self.DeclareVectorOutputPort("actuation", n, self.CalcActuation)
@@ -560,8 +580,18 @@ class ObjectImpedanceController(LeafSystem):
             x, history = self.fused(x, history, self._camera_port.Eval(context), context.get_time() + self._period)
         discrete_state.set_value(self._estimate, x)
         discrete_state.set_value(self._history, history)
+        if self._bias is not None:
+            discrete_state.set_value(self._bias, self.bias_step(context.get_discrete_state(self._bias).get_value(),
+                                                                self._command_entry.Eval(context)[self._n + 9:]))
         discrete_state.set_value(self._velocity, np.concatenate([v, q]))
         return EventStatus.Succeeded()
+
+    def bias_step(self, b, e) -> np.ndarray:
+        """The integral action's force (3,) [N] one period after ``b`` for the integrand ``e``
+        (3,) [m] (:meth:`command`'s): :func:`integral_step` with the section's gains."""
+        g = self._g
+        return integral_step(b, e, period=self._period, plane_gain=g.tip_integral_plane_gain_N_per_m_s,
+                             normal_gain=g.tip_integral_gain_N_per_m_s, leak=self._leak, limit=g.tip_integral_limit_N)
 
     @staticmethod
     def _unpack_filter(f):
@@ -656,11 +686,16 @@ class ObjectImpedanceController(LeafSystem):
         entries[:, 3:] = entries[:, 3:] @ R_c.T
         return x, history
 
-    def command(self, x, q, v, q_ref, v_ref, K, D, contexts=None, pads=None, rolling=None):
+    def command(self, x, q, v, q_ref, v_ref, K, D, contexts=None, pads=None, rolling=None, bias=None):
         """(tau (16,) [N m], pad forces (3, 3) [N]) for the pen estimate ``x`` (12,) and the inputs
         (see the class doc); ``contexts``: controller-plant Contexts already at q and at q_ref;
         ``pads``, ``rolling``: :meth:`_pads` at q, v and :func:`rolling_pen_twist` of ``x`` there if
-        already computed."""
+        already computed; ``bias`` (3,) [N]: the integral action's force (:meth:`bias_step`), if any."""
+        return self._command(x, q, v, q_ref, v_ref, K, D, contexts, pads, rolling, bias)[:2]
+
+    def _command(self, x, q, v, q_ref, v_ref, K, D, contexts, pads, rolling, bias):
+        """:meth:`command` and the integral action's integrand (3,) [m]: the tip's in-plane error,
+        and min(0, paper - tip height)."""
         g = self._g
         if contexts is None:
             contexts = [self._plant.CreateDefaultContext(), self._plant.CreateDefaultContext()]
@@ -679,6 +714,9 @@ class ObjectImpedanceController(LeafSystem):
         K2, D2 = np.asarray(K).reshape(2, 2), np.asarray(D).reshape(2, 2)
         z = R[:, 2]
         force = np.array([*(K2 @ e[:2] + D2 @ edot[:2]), g.normal_damping * edot[2]])
+        integrand = np.array([e[0], e[1], min(0.0, self._z_paper - float(tip[2]))])
+        if bias is not None:
+            force += bias
         if g.lift_stiffness_N_per_m > 0 and tip[2] > self._z_paper:
             # a tip estimated above the paper is pushed back down: without it nothing but the
             # feedforward holds the tip on the paper, and a tip that lifts (moving back along the
@@ -735,21 +773,22 @@ class ObjectImpedanceController(LeafSystem):
             tau += g.joint_friction_feedforward_Nm * np.tanh(np.asarray(v_ref) / FRICTION_FEEDFORWARD_SPEED)
         r = self._ring
         tau[r] += K_RING * (q_ref[r] - q[r]) - D_RING * v[r]
-        return tau, f
+        return tau, f, integrand
 
     def _CalcCommand(self, context, value):
-        tau, f = self.command(context.get_discrete_state(self._estimate).get_value(), self._q_port.Eval(context),
-                              self.velocity(context), self._q_ref_port.Eval(context),
-                              self._v_ref_port.Eval(context), self._K_port.Eval(context), self._D_port.Eval(context),
-                              contexts=self._contexts_entry.Eval(context), pads=self._pads_entry.Eval(context),
-                              rolling=self._rolling_entry.Eval(context))
-        value.set_value(np.concatenate([tau, f.reshape(-1)]))
+        bias = None if self._bias is None else context.get_discrete_state(self._bias).get_value()
+        tau, f, integrand = self._command(
+            context.get_discrete_state(self._estimate).get_value(), self._q_port.Eval(context),
+            self.velocity(context), self._q_ref_port.Eval(context), self._v_ref_port.Eval(context),
+            self._K_port.Eval(context), self._D_port.Eval(context), self._contexts_entry.Eval(context),
+            self._pads_entry.Eval(context), self._rolling_entry.Eval(context), bias)
+        value.set_value(np.concatenate([tau, f.reshape(-1), integrand]))
 
     def CalcActuation(self, context, output):
         output.SetFromVector(self._command_entry.Eval(context)[: self._n])
 
     def CalcPadForces(self, context, output):
-        output.SetFromVector(self._command_entry.Eval(context)[self._n:])
+        output.SetFromVector(self._command_entry.Eval(context)[self._n:self._n + 9])
 
     def CalcPenEstimate(self, context, output):
         tip, R = self._unpack(context.get_discrete_state(self._estimate).get_value())
