@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import itertools
 import json
-import os
 
 import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
@@ -140,7 +139,7 @@ def main() -> None:
     fourth = {f"{s * 1e3:g} mm": {f"paper_{p:g}": pen_frame_capacity(
         grasp.tripod_geometry(contact_s=(*grasp.CONTACT_S, s), contact_phi=(*grasp.CONTACT_PHI, 0.0)), paper_N=p)
         for p in (0.7, 0.0)} for s in (0.07, 0.09, 0.11)}
-    print(json.dumps({"provenance": provenance(), "load": os.getloadavg()[0], "units": "force N, moment N m",
+    print(json.dumps({"provenance": provenance(), "units": "force N, moment N m",
                       "cases": rows, "friction": FRICTION, "max_normal_N": MAX_NORMAL,
                       "capacity": pen_frame_capacity(g, paper_N=0.7),
                       "paper": {f"{p:g} N": pen_frame_capacity(g, paper_N=p) for p in (0.35, 0.0)},
