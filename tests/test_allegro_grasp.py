@@ -6,6 +6,7 @@ results (through the diagram) for what holds the pen; the CLI for bad input.
 """
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -574,3 +575,44 @@ def test_the_kalman_pen_estimate_pulls_the_axis_onto_the_pads_and_the_tip_onto_a
     x3, _, P3, _ = c.frame_fused(x2, history2, P2, offset, frame, c._period)
     gain = np.linalg.norm(x3[:3] - tip0) / np.linalg.norm(x2[:3] - tip0)
     assert 0.0 < gain < 0.9 and np.trace(P3) < np.trace(P2)
+
+
+def test_the_tip_integral_pushes_a_pen_estimated_above_the_paper_down_and_leaves_one_on_it(physical_files):
+    """robot.tip_integral_gain_N_per_m_s (off by default): with the pen estimated 2 mm above the
+    paper, one tick's integral is ``h gain (-2 mm)`` times the leak along the normal (the closed
+    form of :func:`integral_step`), none with it on the paper; a force b in the integral's state
+    lowers the pads' net force on the pen by b (the grasp map's force rows of the commanded pad
+    forces, the rest of the command unchanged)."""
+    s = physical_scenario(physical_files)
+    s = dataclasses.replace(s, robot=dataclasses.replace(s.robot, tip_integral_gain_N_per_m_s=2000.0))
+    s.validate()
+    plan = plan_scenario(s)
+    c = find_subsystem(build_writing_diagram(s, plan).controller, "object_impedance")
+    n = c._n
+    context = c.CreateDefaultContext()
+    for i in range(c.num_input_ports()):
+        c.get_input_port(i).FixValue(context, np.zeros(c.get_input_port(i).size()))
+    for name in ("q", "q_ref"):
+        c.GetInputPort(name).FixValue(context, plan.hand.q0)
+    if c.HasInputPort("pen_camera"):
+        c.GetInputPort("pen_camera").FixValue(context, np.concatenate([[-1.0], np.zeros(6)]))
+    x0 = context.get_discrete_state(c._estimate).get_value().copy()
+
+    def command(tip_up_m, bias):
+        x = x0.copy()
+        x[2] += tip_up_m
+        context.SetDiscreteState(c._estimate, x)
+        context.SetDiscreteState(c._bias, np.asarray(bias, dtype=float))
+        value = c._command_entry.Eval(context)
+        return value[n:n + 9].reshape(3, 3), value[n + 9:]
+
+    h, leak = c._period, math.exp(-c._period / s.robot.tip_integral_leak_s)
+    _, integrand = command(0.002, [0.0, 0.0, 0.0])
+    assert integrand[2] == pytest.approx(-0.002, abs=1e-12)
+    b = c.bias_step(np.zeros(3), integrand)
+    assert b[2] == pytest.approx(h * 2000.0 * -0.002 * leak, rel=1e-12)
+    _, on_paper = command(0.0, [0.0, 0.0, 0.0])
+    assert on_paper[2] == 0.0
+    f0, _ = command(0.0, [0.0, 0.0, 0.0])
+    f1, _ = command(0.0, [0.0, 0.0, -0.2])
+    np.testing.assert_allclose(f1.sum(axis=0) - f0.sum(axis=0), [0.0, 0.0, -0.2], atol=1e-6)
