@@ -366,7 +366,9 @@ class ObjectImpedanceController(LeafSystem):
     ``D`` (4) row-major 2x2 [N/m, N s/m]; with a camera ``pen_camera`` (6) [m, unit].
     Output ports: ``actuation`` (16) [N m] (before the torque limit), ``pad_forces`` (9) the
     commanded f [N], ``pen_estimate`` (6) the estimated tip [m] and axis.
-    Discrete state: the pen estimate, p_WTip (3) [m] and R_WPn (9, row-major), updated every ``period``.
+    Discrete state: the pen estimate, p_WTip (3) [m] and R_WPn (9, row-major), updated every ``period``;
+    with ``section.tip_integral_gain_N_per_m_s`` or ``tip_integral_plane_gain_N_per_m_s`` > 0 the
+    integral action's force b (3) [N], added to the task's force F (:func:`integral_step`).
     Cache entries: the controller plant's Contexts at q and at q_ref, the pads at q, v, the command.
     """
 
