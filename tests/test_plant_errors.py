@@ -9,15 +9,12 @@ from pydrake.common import RandomDistribution, RandomGenerator
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import (
-    DiscreteTimeDelay, LinearSystem, Multiplexer, RandomSource, TrajectorySource, VectorLogSink,
-)
+from pydrake.systems.primitives import DiscreteTimeDelay, Multiplexer, RandomSource, TrajectorySource, VectorLogSink
 from pydrake.trajectories import PiecewisePolynomial
 
 from cewrite_drake.robots.kuka.model import add_arm
 from cewrite_drake.robots.plant_errors import (
-    DelayWithJitter, JointFriction, delay_weights, error_generator, jittered_delay,
-    scale_body_inertias, stable_smoothing_velocity, uniform_factors,
+    DelayWithJitter, JointFriction, error_generator, scale_body_inertias, stable_smoothing_velocity, uniform_factors,
 )
 
 
@@ -70,79 +67,6 @@ def test_joint_friction_is_the_closed_form_and_its_parameters_live_in_the_contex
         JointFriction([-1.0], [0.1])
     with pytest.raises(ValueError):
         JointFriction([1.0], [0.0])
-
-
-def _both_delays_log(n, period, delay, jitter, initial, seed, end=0.06):
-    """Run :class:`DelayWithJitter` and :func:`jittered_delay` side by side on one smooth random
-    input and one jitter source; return ``(t, y_python (n, K), y_cpp (n, K))`` at the ticks."""
-    rng = np.random.default_rng(seed)
-    builder = DiagramBuilder()
-    t = np.linspace(0.0, end, 25)
-    u = builder.AddSystem(TrajectorySource(PiecewisePolynomial.CubicShapePreserving(t, rng.normal(size=(n, 25)))))
-    a = builder.AddSystem(DelayWithJitter(n, period, delay, jitter, initial=initial))
-    b = builder.AddSystem(jittered_delay(n, period, delay, jitter, initial=initial))
-    for d in (a, b):
-        builder.Connect(u.get_output_port(), d.GetInputPort("u"))
-    if jitter > 0:
-        noise = builder.AddSystem(RandomSource(RandomDistribution.kUniform, 1, period))
-        for d in (a, b):
-            builder.Connect(noise.get_output_port(), d.GetInputPort("noise"))
-    mux = builder.AddSystem(Multiplexer([n, n]))
-    builder.Connect(a.GetOutputPort("y"), mux.get_input_port(0))
-    builder.Connect(b.GetOutputPort("y"), mux.get_input_port(1))
-    log = builder.AddSystem(VectorLogSink(2 * n, period))
-    builder.Connect(mux.get_output_port(), log.get_input_port())
-    diagram = builder.Build()
-    sim = Simulator(diagram)
-    diagram.SetRandomContext(sim.get_mutable_context(), RandomGenerator(seed))
-    sim.AdvanceTo(end)
-    data = log.FindLog(sim.get_context())
-    return data.sample_times(), data.data()[:n], data.data()[n:]
-
-
-def test_jittered_delay_is_delay_with_jitter_to_the_bit_on_generated_cases():
-    # Random sizes, periods, delays (under and over a period) and jitters (some none), initial
-    # states: the held samples give DelayWithJitter's output at every tick, to the bit.
-    rng = np.random.default_rng(7)
-    cases = [(14, 0.001, 0.001, 0.0005), (7, 0.001, 0.002, 0.001), (3, 0.001, 0.003, 0.0)]
-    for _ in range(12):
-        h = float(rng.choice([0.0005, 0.001, 0.002]))
-        delay = float(rng.uniform(0.0, 4.5 * h))
-        cases.append((int(rng.integers(1, 6)), h, delay, float(rng.uniform(0.0, delay)) if rng.uniform() < 0.8 else 0.0))
-    for seed, (n, h, delay, jitter) in enumerate(cases):
-        initial = rng.normal(size=n) if seed % 2 else None
-        t, y_py, y_cpp = _both_delays_log(n, h, delay, jitter, initial, seed)
-        assert len(t) > 20
-        assert np.array_equal(y_py, y_cpp), (n, h, delay, jitter)  # to the bit
-
-
-def _draw_after(add) -> float:
-    """The first sample of a RandomSource seeded after the systems ``add(builder)`` adds."""
-    builder = DiagramBuilder()
-    add(builder)
-    marker = builder.AddSystem(RandomSource(RandomDistribution.kUniform, 1, 0.001))
-    diagram = builder.Build()
-    context = diagram.CreateDefaultContext()
-    diagram.SetRandomContext(context, RandomGenerator(3))
-    return marker.get_output_port().Eval(marker.GetMyContextFromRoot(context))[0]
-
-
-def test_jittered_delay_leaves_the_seeds_of_later_random_sources():
-    # Its systems draw nothing in SetRandomContext, so a station's later noise sources keep their
-    # seeds; a stateful LinearSystem (the obvious shift register) draws its initial state.
-    alone = _draw_after(lambda b: None)
-    for jitter in (0.0, 0.001):
-        assert _draw_after(lambda b: b.AddSystem(jittered_delay(3, 0.001, 0.002, jitter, initial=np.ones(3)))) == alone
-    register = LinearSystem(np.zeros((3, 3)), np.eye(3), np.eye(3), np.zeros((3, 3)), 0.001)
-    assert _draw_after(lambda b: b.AddSystem(register)) != alone
-
-
-def test_delay_weights_sum_to_one_and_select_the_delayed_sample():
-    for delay, jitter, w in [(0.002, 0.001, 0.0), (0.002, 0.001, 1.0), (0.001, 0.0005, 0.5), (0.0025, 0.0, 0.3)]:
-        c = delay_weights(0.001, delay, jitter, w, taps=5)
-        assert c.sum() == pytest.approx(1.0) and np.count_nonzero(c) <= 2
-        d = max(0.0, delay + jitter * (2 * w - 1)) / 0.001
-        assert c @ np.arange(5) == pytest.approx(d)  # the weighted age is the delay in ticks
 
 
 def test_stable_smoothing_velocity_bounds_the_slope_at_rest():

@@ -18,9 +18,6 @@ and its estimator are given (those keep the nominal model and are never told the
 - :class:`DelayWithJitter`: ``y(t_k) = u(t_k - d_k)`` with ``d_k = delay + jitter * w_k``,
   ``w_k`` uniform in [-1, 1] per step (a Drake ``RandomSource`` on its ``noise`` input, seeded by
   ``SetRandomContext``), linear between the held samples: an actuation or sensing delay.
-- :func:`jittered_delay`: the same delay, to the bit, with its samples held by Drake's C++
-  ``ZeroOrderHold`` s and one Python output (:class:`DelayedSample`); the stations use it,
-  :class:`DelayWithJitter` is its specification.
 
 Units: SI (kg, kg m^2, N m, rad/s, s); shapes in each docstring.
 """
@@ -32,8 +29,7 @@ import zlib
 
 import numpy as np
 from pydrake.multibody.tree import SpatialInertia
-from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import ConstantVectorSource, Multiplexer, PassThrough, ZeroOrderHold
+from pydrake.systems.framework import BasicVector, LeafSystem
 
 
 def error_generator(seed: int, purpose: str) -> np.random.Generator:
@@ -103,9 +99,9 @@ class JointFriction(LeafSystem):
     no stiction) plus viscous ``b``. Add ``friction_torque`` to the plant's actuation input. For a
     stiff viscous term prefer the plant's own joint damping (Drake integrates it implicitly).
 
-    Parameters: one numeric parameter of the Context, ``[coulomb (n) [N m]; smoothing_velocity
-    (n) [rad/s] (> 0); viscous (n) [N m s/rad]]`` (one lookup per evaluation: the plant asks at
-    every step); defaults from the constructor, changeable per Context with :meth:`set_coefficients`.
+    Parameters (numeric parameters of the Context, index order): 0 ``coulomb`` (n) [N m],
+    1 ``smoothing_velocity`` (n) [rad/s] (> 0), 2 ``viscous`` (n) [N m s/rad]; defaults from the
+    constructor, changeable per Context with :meth:`set_coefficients`.
 
     Input port: ``state`` (2n) the plant's [q; v] of these joints [rad, rad/s].
     Output port: ``friction_torque`` (n) [N m].
@@ -119,7 +115,9 @@ class JointFriction(LeafSystem):
         b = np.zeros(n) if viscous is None else np.broadcast_to(np.asarray(viscous, dtype=float), (n,)).copy()
         check_friction(c, vs, b)
         self._n = n
-        self._coefficients = self.DeclareNumericParameter(BasicVector(np.concatenate([c, vs, b])))
+        self._coulomb = self.DeclareNumericParameter(BasicVector(c))
+        self._smoothing = self.DeclareNumericParameter(BasicVector(vs))
+        self._viscous = self.DeclareNumericParameter(BasicVector(b))
         self._state_port = self.DeclareVectorInputPort("state", 2 * n)
         self.DeclareVectorOutputPort("friction_torque", n, self.CalcFriction,
                                      prerequisites_of_calc={self.all_input_ports_ticket(),
@@ -129,17 +127,19 @@ class JointFriction(LeafSystem):
         """Set the coefficients (each (n,)) in this system's ``context``."""
         c, vs, b = (np.asarray(x, dtype=float) for x in (coulomb, smoothing_velocity, viscous))
         check_friction(c, vs, b)
-        context.get_mutable_numeric_parameter(self._coefficients).SetFromVector(np.concatenate([c, vs, b]))
+        context.get_mutable_numeric_parameter(self._coulomb).SetFromVector(c)
+        context.get_mutable_numeric_parameter(self._smoothing).SetFromVector(vs)
+        context.get_mutable_numeric_parameter(self._viscous).SetFromVector(b)
 
     def friction(self, v, coulomb, smoothing_velocity, viscous) -> np.ndarray:
         """(n,) the friction torque [N m] at joint velocities ``v`` (n,) [rad/s]."""
         return -(coulomb * np.tanh(v / smoothing_velocity) + viscous * v)
 
     def CalcFriction(self, context, output):
-        n = self._n
-        v = self._state_port.Eval(context)[n:]
-        p = context.get_numeric_parameter(self._coefficients).value()
-        output.SetFromVector(self.friction(v, p[:n], p[n:2 * n], p[2 * n:]))
+        v = self._state_port.Eval(context)[self._n:]
+        output.SetFromVector(self.friction(
+            v, context.get_numeric_parameter(self._coulomb).value(),
+            context.get_numeric_parameter(self._smoothing).value(), context.get_numeric_parameter(self._viscous).value()))
 
 
 def check_friction(coulomb, smoothing_velocity, viscous) -> None:
@@ -221,121 +221,3 @@ def check_delay(delay: float, jitter: float, period: float) -> None:
         raise ValueError(f"delay ({delay:g} s) and jitter ({jitter:g} s) must be non-negative")
     if jitter > delay:
         raise ValueError(f"the jitter ({jitter:g} s) is larger than the delay ({delay:g} s)")
-
-
-def delay_weights(period: float, delay: float, jitter: float, w: float, *, taps: int) -> np.ndarray:
-    """(taps,) the weights of :class:`DelayWithJitter`'s output on the samples ``0 .. taps - 1``
-    ticks ago (0: the input now) for a noise sample ``w`` in [0, 1]: at most two are non-zero,
-    ``1 - f`` on ``i`` ticks ago and ``f`` on ``i + 1`` (its ``CalcOutput``, written as weights)."""
-    N = max(1, int(math.ceil((delay + jitter) / period - 1e-9)))
-    s = max(0.0, delay + jitter * (2.0 * w - 1.0)) / period
-    i = min(int(math.floor(s + 1e-9)), N)
-    f = 0.0 if i == N else min(max(s - i, 0.0), 1.0)
-    c = np.zeros(taps)
-    c[i] += 1.0 - f
-    if f > 0.0:
-        c[i + 1] += f
-    return c
-
-
-class DelayedSample(LeafSystem):
-    """The output of :class:`DelayWithJitter` from held samples: ``y = (1 - f) s_i + f s_{i+1}``
-    with ``s_j`` the input of ``j`` ticks ago (``s_0 = u``) and ``(i, f)`` from the noise sample
-    w (:func:`delay_weights`), the same arithmetic as :meth:`DelayWithJitter.CalcOutput`.
-
-    Input ports: ``u`` (n) (only when the delay can be under a period); ``hold_j`` (n, or n + 1
-    with ``initial``: the sample and a flag, 1 once the hold has latched) for j = 1 .. N, the
-    sample of j ticks ago (a chain of ``ZeroOrderHold`` s, :func:`jittered_delay`); ``noise`` (1)
-    (only with a jitter). Output port: ``y`` (n). ``initial`` (n): what a hold reads before it
-    has latched (its flag 0).
-    """
-
-    def __init__(self, n: int, period: float, delay: float, jitter: float, *, with_u: bool, initial=None):
-        super().__init__()
-        check_delay(delay, jitter, period)
-        self._n, self._period = int(n), float(period)
-        self._delay, self._jitter = float(delay), float(jitter)
-        self._N = max(1, int(math.ceil((self._delay + self._jitter) / self._period - 1e-9)))
-        self._initial = None if initial is None else np.asarray(initial, dtype=float)
-        size = self._n if initial is None else self._n + 1
-        self._u_port = self.DeclareVectorInputPort("u", self._n) if with_u else None
-        self._hold_ports = [self.DeclareVectorInputPort(f"hold_{j}", size) for j in range(1, self._N + 1)]
-        self._noise_port = self.DeclareVectorInputPort("noise", 1) if self._jitter > 0 else None
-        self.DeclareVectorOutputPort("y", self._n, self.CalcOutput)
-
-    def _sample(self, context, j: int) -> np.ndarray:
-        """(n,) the input of ``j`` ticks ago (0: now)."""
-        if j == 0:
-            return self._u_port.Eval(context)
-        held = self._hold_ports[j - 1].Eval(context)
-        if self._initial is None:
-            return held
-        return held[: self._n] if held[self._n] > 0.5 else self._initial
-
-    def CalcOutput(self, context, output):
-        w = float(self._noise_port.Eval(context)[0]) if self._noise_port is not None else 0.5
-        s = max(0.0, self._delay + self._jitter * (2.0 * w - 1.0)) / self._period
-        i = min(int(math.floor(s + 1e-9)), self._N)
-        f = 0.0 if i == self._N else min(max(s - i, 0.0), 1.0)
-        y = self._sample(context, i)
-        if f > 0.0:
-            y = (1.0 - f) * y + f * self._sample(context, i + 1)
-        output.SetFromVector(y)
-
-
-def jittered_delay(n: int, period: float, delay: float, jitter: float = 0.0, *, initial=None,
-                   name: str = "delay"):
-    """:class:`DelayWithJitter` (same ports ``u`` (n), ``noise`` (1, only with a ``jitter`` > 0),
-    ``y`` (n); the same output, to the bit, at every tick) as a Diagram whose shift register is
-    Drake's C++: the last ``N`` samples of u (:class:`DelayWithJitter`'s state) in a chain of
-    ``N`` ``ZeroOrderHold`` s at ``period`` (the first holds u_{k-1}, the next u_{k-2}, ...), read
-    by :class:`DelayedSample` (one Python callback per evaluation instead of two per tick). The
-    holds start at zero; with an ``initial`` x0 they carry ``[u; 1]`` (a ``Multiplexer`` with a
-    constant 1) and a hold whose flag is still 0 reads x0. A whole-period delay without jitter
-    and without ``initial`` is the chain alone (nothing in Python).
-
-    (Not a ``LinearSystem`` shift register: its state is drawn in ``SetRandomContext``, which
-    moves the seeds of every ``RandomSource`` after it; nor weights in C++: they would round
-    differently from :class:`DelayWithJitter`, and the closed loop of a KUKA run amplifies a
-    1-ulp difference tenfold every 0.5 s.)
-
-    Raises:
-        ValueError: as :func:`check_delay`.
-    """
-    check_delay(delay, jitter, period)
-    n, h = int(n), float(period)
-    N = max(1, int(math.ceil((delay + jitter) / h - 1e-9)))
-    with_u = (delay - jitter) / h < 1.0 - 1e-9  # some delay under a period: y reads u itself
-    x0 = None if initial is None or not np.any(initial) else np.asarray(initial, dtype=float)
-    builder = DiagramBuilder()
-    u = builder.AddNamedSystem("input", PassThrough(n))
-    builder.ExportInput(u.get_input_port(), "u")
-    sample = u.get_output_port()
-    size = n
-    if x0 is not None:
-        flagged = builder.AddNamedSystem("with_flag", Multiplexer([n, 1]))
-        one = builder.AddNamedSystem("latched", ConstantVectorSource(np.ones(1)))
-        builder.Connect(sample, flagged.get_input_port(0))
-        builder.Connect(one.get_output_port(), flagged.get_input_port(1))
-        sample, size = flagged.get_output_port(), n + 1
-    holds = []
-    for k in range(1, N + 1):
-        hold = builder.AddNamedSystem(f"hold_{k}", ZeroOrderHold(h, size))
-        builder.Connect(sample, hold.get_input_port())
-        sample = hold.get_output_port()
-        holds.append(sample)
-    steps = delay / h
-    if jitter == 0.0 and x0 is None and abs(steps - round(steps)) < 1e-9 and round(steps) >= 1:
-        builder.ExportOutput(holds[int(round(steps)) - 1], "y")
-    else:
-        out = builder.AddNamedSystem("sample", DelayedSample(n, h, delay, jitter, with_u=with_u, initial=x0))
-        if with_u:
-            builder.Connect(u.get_output_port(), out.GetInputPort("u"))
-        for k, hold in enumerate(holds, start=1):
-            builder.Connect(hold, out.GetInputPort(f"hold_{k}"))
-        if jitter > 0:
-            builder.ExportInput(out.GetInputPort("noise"), "noise")
-        builder.ExportOutput(out.get_output_port(), "y")
-    diagram = builder.Build()
-    diagram.set_name(name)
-    return diagram

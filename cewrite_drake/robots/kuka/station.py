@@ -58,7 +58,7 @@ from ...errors import UserError
 from ..base import Station
 from ..models import add_welded_model
 from ..plant_errors import (
-    JointFriction, error_generator, jittered_delay, scale_body_inertias, stable_smoothing_velocity, uniform_factors,
+    DelayWithJitter, JointFriction, error_generator, scale_body_inertias, stable_smoothing_velocity, uniform_factors,
 )
 from .config import NUM_JOINTS, KukaPlant, KukaRobot
 from .model import (PEN_BODY, TABLE_URL, add_arm, make_controller_plant, mass_bodies, pen_paper_friction,
@@ -215,7 +215,7 @@ def add_torque_only_driver(builder, plant, iiwa, arm_model, *, delay_steps: int 
     command = builder.AddNamedSystem("command", PassThrough(n))
     applied = command.get_output_port()
     if jitter_s > 0:
-        delay = builder.AddNamedSystem("actuation_delay", jittered_delay(n, h, delay_s, jitter_s, name="actuation_delay"))
+        delay = builder.AddNamedSystem("actuation_delay", DelayWithJitter(n, h, delay_s, jitter_s))
         jitter = builder.AddNamedSystem("actuation_jitter", RandomSource(RandomDistribution.kUniform, 1, h))
         builder.Connect(applied, delay.GetInputPort("u"))
         builder.Connect(jitter.get_output_port(), delay.GetInputPort("noise"))
@@ -349,9 +349,8 @@ def make_station(plant_config, plan: WritingPlan, section: KukaRobot, *, seed: i
         if errors.sensing_delay_s >= plan.t[-1]:
             raise UserError(f"robot.plant.sensing_delay_s ({errors.sensing_delay_s:g} s) is longer than the run "
                             f"until the end of the writing ({plan.t[-1]:g} s)")
-        lag = builder.AddNamedSystem("sensing_delay", jittered_delay(
-            2 * n, h, errors.sensing_delay_s, errors.sensing_jitter_s, initial=np.r_[q_start, np.zeros(n)],
-            name="sensing_delay"))
+        lag = builder.AddNamedSystem("sensing_delay", DelayWithJitter(
+            2 * n, h, errors.sensing_delay_s, errors.sensing_jitter_s, initial=np.r_[q_start, np.zeros(n)]))
         builder.Connect(state, lag.GetInputPort("u"))
         if errors.sensing_jitter_s > 0:
             lag_jitter = builder.AddNamedSystem("sensing_jitter", RandomSource(RandomDistribution.kUniform, 1, h))
