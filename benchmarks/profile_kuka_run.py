@@ -18,7 +18,7 @@ simulation loop put in one bucket (issue 19, item 7):
 Unlike ``bench_kuka_speed.py``'s timer (which adds ~5 us to every callback it times) the
 sampler costs the process nothing measurable, and it sees what a timer cannot: the pybind11
 dispatch around a callback and the framework's per-system work. It needs py-spy
-(``pip install py-spy``; not a dependency of the package).
+(the ``bench`` extra: ``pip install -e ".[bench]"``; not a dependency of the package).
 
     python benchmarks/profile_kuka_run.py --out reports
 """
@@ -102,7 +102,7 @@ def main() -> None:
     args = ap.parse_args()
     spy = shutil.which("py-spy") or str(Path(sys.executable).with_name("py-spy"))
     if not Path(spy).exists():
-        print("error: py-spy not found (pip install py-spy)", file=sys.stderr)
+        print("error: py-spy not found (pip install -e \".[bench]\")", file=sys.stderr)
         raise SystemExit(2)
     load0 = load_now()
     overrides = args.set + ["recording.enabled=false"]

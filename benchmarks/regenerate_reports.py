@@ -114,7 +114,7 @@ def _steps() -> list[Step]:
              ("kuka_real_z_damping.md", "kuka_real_z_damping_10_19.md", "kuka_real_monte_carlo_bound.md", "kuka_speed.json"),
              (360, "153 s for seeds 10-19 at load 2 (957 s for seeds 0-9 at load 10), and the bound and speed benches")),
         Step("kuka_profile", (py + ["benchmarks/profile_kuka_run.py", "--out", "{reports}"],), ("kuka_profile.json",),
-             (60, "one run of kuka_write_G_real under py-spy (needs pip install py-spy), 2026-12-22 at load 6-8"),
+             (60, "one run of kuka_write_G_real under py-spy (the bench extra), 2026-12-22 at load 6-8"),
              by_hand=("kuka_speed.md",)),
         Step("kuka_real_joint_torque",
              (py + ["benchmarks/bench_kuka_real.py", "--seeds", "10", "--workers", "1", "--variants",

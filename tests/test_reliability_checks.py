@@ -11,7 +11,7 @@ import dataclasses
 import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from cewrite_drake.cli import main
@@ -58,38 +58,6 @@ def test_a_monitor_fires_once_violated_for_longer_than_its_window(window, fires_
         advance_checked(simulator, 0.5, period=0.01, check=check)
     assert e.value.check == "demo_check" and e.value.t == pytest.approx(fires_at)
     assert str(e.value) == f"simulation diverged at t = {fires_at:.3f} s: too high (check 'demo_check')"
-
-
-def test_monitors_sharing_a_port_get_its_value_and_a_firing_one_stops_the_reads():
-    # Three monitors on one port and one on two (the port is read once per check for all of them):
-    # every monitor gets its own ports' values, in order; a monitor that fires stops the check
-    # before the ports that only later monitors read are evaluated.
-    calls = {"a": 0, "b": 0}
-
-    def source(name, value):
-        system = LeafSystem()
-
-        def calc(context, output):
-            calls[name] += 1
-            output.SetFromVector([value])
-
-        system.DeclareVectorOutputPort("y", 1, calc, prerequisites_of_calc={system.time_ticket()})
-        return system
-
-    builder = DiagramBuilder()
-    a, b = builder.AddSystem(source("a", 1.0)), builder.AddSystem(source("b", 2.0))
-    simulator = Simulator(builder.Build())
-    seen = []
-    monitors = [Monitor(f"on_a_{i}", a.get_output_port(), lambda t, y, i=i: seen.append((i, float(y[0]))))
-                for i in range(3)]
-    monitors.append(Monitor("on_both", (a.get_output_port(), b.get_output_port()),
-                            lambda t, y, z: seen.append((3, float(y[0]) + float(z[0])))))
-    advance_checked(simulator, 0.05, period=0.01, check=monitor_check(monitors))
-    assert seen == [(0, 1.0), (1, 1.0), (2, 1.0), (3, 3.0)] * 5 and calls == {"a": 5, "b": 5}
-    fires = Monitor("fires", a.get_output_port(), lambda t, y: "too high")
-    with pytest.raises(DivergenceError):
-        advance_checked(simulator, 0.06, period=0.01, check=monitor_check([fires, monitors[3]]))
-    assert calls == {"a": 6, "b": 5}
 
 
 def test_the_kuka_driver_adds_its_pen_force_check(kuka_scenario):

@@ -237,22 +237,12 @@ def monitor_check(monitors, t_start: float = 0.0):
     The only bookkeeping is each monitor's last time it held (from ``t_start`` [s])."""
     monitors = list(monitors)
     last_held = [float(t_start)] * len(monitors)
-    # Each distinct port is read once per check (the shared monitors read the state three times).
-    ports = list({id(port): port for m in monitors for port in m.ports}.values())
-    slot = {id(port): k for k, port in enumerate(ports)}
-    owners = [port.get_system() for port in ports]
-    reads = [[slot[id(port)] for port in m.ports] for m in monitors]
+    systems = [[port.get_system() for port in m.ports] for m in monitors]
 
     def check(t, root_context):
-        values = [None] * len(ports)  # read on first use, in the monitors' order
-
-        def value(k):
-            if values[k] is None:
-                values[k] = ports[k].Eval(owners[k].GetMyContextFromRoot(root_context))
-            return values[k]
-
-        for i, m in enumerate(monitors):
-            detail = m.violation(t, *[value(k) for k in reads[i]])
+        for i, (m, owners) in enumerate(zip(monitors, systems)):
+            values = [port.Eval(s.GetMyContextFromRoot(root_context)) for port, s in zip(m.ports, owners)]
+            detail = m.violation(t, *values)
             if detail is None:
                 last_held[i] = t
             elif t - last_held[i] > m.window_s + 1e-9:  # (t is a sum of periods: no rounding-early firing)
