@@ -24,10 +24,13 @@ from pydrake.multibody.plant import ContactResults
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem, ValueProducer
 
+from ...numerics import grasp_kernels as kernels
+
 from .config import AllegroRobot
 from .grasp import (GRAVITY, PAD_PRELOAD, ConeProgram, cross, forces_in_cones, friction_ratio, grasp_map, internal_force_basis,
                     null_space, skew, skews, squeeze_forces)
 from .kinematics import PenKappa, pen_from_components, virtual_frame
+from .realtime import DirectConeProgram, TreeKinematics
 
 
 class VirtualFramePen(LeafSystem):
@@ -265,7 +268,7 @@ def distribute(base, task, internal, normals, G, section: AllegroRobot, program:
     whole = task if moment is None else task + moment
     if g.friction_target > 0:
         f = base + whole + internal
-        if float(np.max(friction_ratio(f, normals))) <= g.friction_target:
+        if kernels.worst_ratio(f, normals) <= g.friction_target:
             return f
         basis = null_space(G) if basis is None else basis
         solve = forces_in_cones if program is None else program.solve
@@ -284,8 +287,8 @@ def distribute(base, task, internal, normals, G, section: AllegroRobot, program:
                 return chosen[0]
             return shared[0]
     task = whole
-    external = base + task_scale(base, task, internal, normals, g.friction_limit, largest=LARGEST_SQUEEZE) * task
-    return external + squeeze_scale(external, internal, normals, g.friction_design, largest=LARGEST_SQUEEZE) * internal
+    external = base + kernels.task_scale(base, task, internal, normals, g.friction_limit, LARGEST_SQUEEZE, 12) * task
+    return external + kernels.squeeze_scale(external, internal, normals, g.friction_design, LARGEST_SQUEEZE, 12) * internal
 
 
 def _orthonormal(R) -> np.ndarray:
@@ -372,7 +375,7 @@ class ObjectImpedanceController(LeafSystem):
         self._com_s = float(com_s)
         self._ring = np.asarray(q_ring, dtype=int)
         self._g = section
-        self._program = ConeProgram(3, 3)  # the force distribution's workspace (re-used every tick)
+        self._program = DirectConeProgram(3, 3)  # the force distribution's workspace (re-used every tick)
         self._columns = []  # per finger: the joints that move its pad (from the model's Jacobian sparsity)
         self._q_port = self.DeclareVectorInputPort("q", n)
         # The joint velocities: the station's (``v``), or the controller's own low-pass of the
@@ -405,6 +408,7 @@ class ObjectImpedanceController(LeafSystem):
                                                                    self._W, self._W)
             self._columns.append(np.flatnonzero(np.abs(J).sum(axis=0) > 0))
         self._columns = np.array(self._columns)  # (3, 4): each finger moves its pad by 4 joints
+        self._kinematics = TreeKinematics(controller_plant, self._frames)  # (the pads' and gravity's, compiled)
         X0 = X_WPen0
         self._z_paper = float(X0.translation()[2])  # the grasp's tip is on the paper
         self._R_0 = X0.rotation().matrix()
@@ -502,24 +506,16 @@ class ObjectImpedanceController(LeafSystem):
     def _CalcRolling(self, context, value):
         tip, R = self._unpack(context.get_discrete_state(self._estimate).get_value())
         p, _, w_p, v_p = self._pads_entry.Eval(context)
-        value.set_value(rolling_pen_twist(p, w_p, v_p, tip, R[:, 2], self._pad_radius, self._g.rolling_normal_weight))
+        value.set_value(kernels.rolling_twist(p, w_p, v_p, tip, R[:, 2], self._pad_radius) if self._g.rolling_normal_weight == 1.0
+                        else rolling_pen_twist(p, w_p, v_p, tip, R[:, 2], self._pad_radius, self._g.rolling_normal_weight))
 
     def _reference_pads(self, ctx, v):
         """Pad centres (3, 3) [m] and their linear velocities (3, 3) [m/s] (the reference needs no rotation)."""
-        plant = self._plant
-        p = np.array([plant.CalcPointsPositions(ctx, f, np.zeros(3), self._W)[:, 0] for f in self._frames])
-        v_p = np.array([plant.CalcJacobianTranslationalVelocity(ctx, JacobianWrtVariable.kV, f, np.zeros(3), self._W,
-                                                                self._W) @ v for f in self._frames])
-        return p, v_p
+        return self._kinematics.reference_pads(self._plant.GetPositions(ctx), v)
 
     def _pads(self, ctx, v):
         """Pad centres (3, 3) [m], spatial Jacobians [3 x (6, 16)], angular and linear velocities (3, 3)."""
-        plant = self._plant
-        p = np.array([plant.CalcPointsPositions(ctx, f, np.zeros(3), self._W)[:, 0] for f in self._frames])
-        J = [plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, f, np.zeros(3), self._W, self._W)
-             for f in self._frames]
-        V = np.array([Ji @ v for Ji in J])
-        return p, J, V[:, :3], V[:, 3:]
+        return self._kinematics.pads(self._plant.GetPositions(ctx), v)
 
     @staticmethod
     def _unpack(x):
@@ -710,7 +706,7 @@ class ObjectImpedanceController(LeafSystem):
         f_sq = squeeze_forces(normals, g.squeeze_N).reshape(-1)
         F[:, 3] = G @ f_sq
         # G^+ F = G^T (G G^T)^-1 F (G (6 x 9) has full row rank: contacts not on a line)
-        split = G.T @ np.linalg.solve(G @ G.T, F)
+        split = kernels.pinv_split(G, F)
         base = split[:, 2].reshape(3, 3)
         internal = (f_sq - split[:, 3]).reshape(3, 3)
         basis = internal_force_basis(contacts)
@@ -721,16 +717,13 @@ class ObjectImpedanceController(LeafSystem):
             f = distribute(base, (split[:, 0] + split[:, 1]).reshape(3, 3), internal, normals, G, g,
                            self._program, basis)
         plant, ctx = self._plant, contexts[0]
-        tau = -plant.CalcGravityGeneralizedForces(ctx)
+        tau = -self._kinematics.gravity(plant.GetPositions(ctx))
         posture = g.posture_kp * (q_ref - q) + g.posture_kd * (v_ref - v)
         Jt = np.stack([Ji[3:] for Ji in J])  # (3 pads, 3, n)
         tau += np.einsum("kdn,kd->n", Jt, f)
         # the posture minus its part that moves the pad: J^+ J with J^+ = J^T (J J^T)^-1 (a finger's
         # 3 x 4 Jacobian, full row rank in the grasp); the three fingers in one batched solve
-        Jc = np.take_along_axis(Jt, self._columns[:, None, :], axis=2)  # (3, 3, 4)
-        pc = posture[self._columns]  # (3, 4)
-        y = np.linalg.solve(Jc @ Jc.transpose(0, 2, 1), np.einsum("kdj,kj->kd", Jc, pc)[..., None])[..., 0]
-        tau[self._columns] += pc - np.einsum("kdj,kd->kj", Jc, y)
+        tau[self._columns] += kernels.posture_in_null(Jt, self._columns, posture)
         if g.joint_friction_feedforward_Nm > 0:  # the low end of the joints' Coulomb friction, along the decoded motion
             tau += g.joint_friction_feedforward_Nm * np.tanh(np.asarray(v_ref) / FRICTION_FEEDFORWARD_SPEED)
         r = self._ring
