@@ -324,3 +324,80 @@ def rolling_twist(pads, w_pads, v_pads, p_WTip, axis, pad_radius):
     ox, oy, oz = cx - tx, cy - ty, cz - tz
     v_tip = np.array([mx - (wy * oz - wz * oy), my - (wz * ox - wx * oz), mz - (wx * oy - wy * ox)])
     return v_tip, np.array([wx, wy, wz]), contacts, normals
+
+
+@numba.njit(cache=True)
+def rotation_vector(R):
+    """``systems._rotation_vector``: the axis-angle vector (3,) of a rotation (3, 3) near the identity
+    (the log map, angle < pi)."""
+    c = min(max(0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0), -1.0), 1.0)
+    angle = math.acos(c)
+    w = np.array([0.5 * (R[2, 1] - R[1, 2]), 0.5 * (R[0, 2] - R[2, 0]), 0.5 * (R[1, 0] - R[0, 1])])
+    s = math.sin(angle)
+    return w * (angle / s) if s > 1e-9 else w
+
+
+@numba.njit(cache=True)
+def virtual_frame(tips):
+    """``kinematics.virtual_frame`` of one grasp, tips (3, 3) (thumb, index, middle) [m]: (p_WV (3,), R_WV (3, 3))."""
+    t, i, m = tips[0], tips[1], tips[2]
+    ax, ay, az = i[0] - t[0], i[1] - t[1], i[2] - t[2]
+    bx, by, bz = m[0] - t[0], m[1] - t[1], m[2] - t[2]
+    a = math.sqrt(ax * ax + ay * ay + az * az)
+    xx, xy, xz = ax / a, ay / a, az / a
+    nx, ny, nz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+    n = math.sqrt(nx * nx + ny * ny + nz * nz)
+    zx, zy, zz = nx / n, ny / n, nz / n
+    yx, yy, yz = zy * xz - zz * xy, zz * xx - zx * xz, zx * xy - zy * xx
+    origin = np.array([(t[0] + i[0] + m[0]) / 3.0, (t[1] + i[1] + m[1]) / 3.0, (t[2] + i[2] + m[2]) / 3.0])
+    R = np.empty((3, 3))
+    R[0, 0], R[0, 1], R[0, 2] = xx, yx, zx
+    R[1, 0], R[1, 1], R[1, 2] = xy, yy, zy
+    R[2, 0], R[2, 1], R[2, 2] = xz, yz, zz
+    return origin, R
+
+
+@numba.njit(cache=True)
+def grasp_map(contacts, origin):
+    """``grasp.grasp_map``: (6, 3 k) of k point contacts (k, 3) about ``origin`` (3,): force rows, then moment rows."""
+    k = contacts.shape[0]
+    G = np.zeros((6, 3 * k))
+    for i in range(k):
+        x, y, z = contacts[i, 0] - origin[0], contacts[i, 1] - origin[1], contacts[i, 2] - origin[2]
+        G[0, 3 * i], G[1, 3 * i + 1], G[2, 3 * i + 2] = 1.0, 1.0, 1.0
+        G[3, 3 * i + 1], G[3, 3 * i + 2] = -z, y
+        G[4, 3 * i], G[4, 3 * i + 2] = z, -x
+        G[5, 3 * i], G[5, 3 * i + 1] = -y, x
+    return G
+
+
+@numba.njit(cache=True)
+def internal_force_basis(contacts):
+    """``grasp.internal_force_basis``: (9, 3) the pairs of opposite unit forces along the contact
+    triangle's edges (thumb-index, thumb-middle, index-middle)."""
+    B = np.zeros((9, 3))
+    pairs = ((0, 1), (0, 2), (1, 2))
+    for k in range(3):
+        i, j = pairs[k]
+        ux, uy, uz = contacts[j, 0] - contacts[i, 0], contacts[j, 1] - contacts[i, 1], contacts[j, 2] - contacts[i, 2]
+        m = math.sqrt(ux * ux + uy * uy + uz * uz)
+        B[3 * i, k], B[3 * i + 1, k], B[3 * i + 2, k] = ux / m, uy / m, uz / m
+        B[3 * j, k], B[3 * j + 1, k], B[3 * j + 2, k] = -ux / m, -uy / m, -uz / m
+    return B
+
+
+@numba.njit(cache=True)
+def pad_torques(J, f, columns, posture):
+    """(n,) ``sum_i J_i^T f_i`` over the pads (J (k, 6, n) spatial Jacobians, their translational rows;
+    f (k, 3) [N]) plus, at each finger's ``columns``, :func:`posture_in_null` of ``posture`` (n,)."""
+    k, _, n = J.shape
+    tau = np.zeros(n)
+    for i in range(k):
+        for j in range(n):
+            tau[j] += J[i, 3, j] * f[i, 0] + J[i, 4, j] * f[i, 1] + J[i, 5, j] * f[i, 2]
+    Jt = np.ascontiguousarray(J[:, 3:, :])
+    extra = posture_in_null(Jt, columns, posture)
+    for i in range(k):
+        for j in range(columns.shape[1]):
+            tau[columns[i, j]] += extra[i, j]
+    return tau

@@ -27,8 +27,7 @@ from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem, Valu
 from ...numerics import grasp_kernels as kernels
 
 from .config import AllegroRobot
-from .grasp import (GRAVITY, PAD_PRELOAD, ConeProgram, cross, forces_in_cones, friction_ratio, grasp_map, internal_force_basis,
-                    null_space, skew, skews, squeeze_forces)
+from .grasp import (GRAVITY, PAD_PRELOAD, ConeProgram, cross, forces_in_cones, friction_ratio, null_space, skew, skews, squeeze_forces)
 from .kinematics import PenKappa, pen_from_components, virtual_frame
 from .realtime import DirectConeProgram, TreeKinematics
 
@@ -356,7 +355,7 @@ class ObjectImpedanceController(LeafSystem):
     Output ports: ``actuation`` (16) [N m] (before the torque limit), ``pad_forces`` (9) the
     commanded f [N], ``pen_estimate`` (6) the estimated tip [m] and axis.
     Discrete state: the pen estimate, p_WTip (3) [m] and R_WPn (9, row-major), updated every ``period``.
-    Cache entries: the controller plant's Contexts at q and at q_ref, the pads at q, v, the command.
+    Cache entries: the pads at q, v (compiled kinematics, :class:`~.realtime.TreeKinematics`), the rolling twist, the command.
     """
 
     def __init__(self, controller_plant, tips, *, X_WPen0, p_VTip, R_V0, pad_radius: float, pen_mass: float,
@@ -432,20 +431,11 @@ class ObjectImpedanceController(LeafSystem):
                 value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros(n)), calc=self._CalcVelocity),
                 prerequisites_of_calc={self.input_port_ticket(self._q_port.get_index()),
                                        self.discrete_state_ticket(self._velocity), self.time_ticket()})
-        self._contexts_entry = self.DeclareCacheEntry(
-            description="controller plant contexts at q and at q_ref",
-            value_producer=ValueProducer(
-                allocate=lambda: AbstractValue.Make([controller_plant.CreateDefaultContext(),
-                                                     controller_plant.CreateDefaultContext()]),
-                calc=self._CalcContexts),
-            prerequisites_of_calc={self.input_port_ticket(self._q_port.get_index()),
-                                   self.input_port_ticket(self._q_ref_port.get_index())},
-        )
         # The pads at the measured q, v: read by the estimate's update and by the command alike.
         self._pads_entry = self.DeclareCacheEntry(
             description="pad centres, spatial Jacobians, angular and linear velocities at the measured q, v",
             value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(()), calc=self._CalcPads),
-            prerequisites_of_calc={self._contexts_entry.ticket(), self._velocity_ticket()},
+            prerequisites_of_calc={self.input_port_ticket(self._q_port.get_index()), self._velocity_ticket()},
         )
         # The no-slip twist of the estimated pen: read by the estimate's update and by the command alike.
         self._rolling_entry = self.DeclareCacheEntry(
@@ -495,23 +485,14 @@ class ObjectImpedanceController(LeafSystem):
         """Has the controller ticked before (its last q known)?"""
         return context.get_time() > 0.5 * self._period
 
-    def _CalcContexts(self, context, value):
-        at_q, at_ref = value.get_mutable_value()
-        self._plant.SetPositions(at_q, self._q_port.Eval(context))
-        self._plant.SetPositions(at_ref, self._q_ref_port.Eval(context))
-
     def _CalcPads(self, context, value):
-        value.set_value(self._pads(self._contexts_entry.Eval(context)[0], self.velocity(context)))
+        value.set_value(self._kinematics.pads(self._q_port.Eval(context), self.velocity(context)))
 
     def _CalcRolling(self, context, value):
         tip, R = self._unpack(context.get_discrete_state(self._estimate).get_value())
         p, _, w_p, v_p = self._pads_entry.Eval(context)
         value.set_value(kernels.rolling_twist(p, w_p, v_p, tip, R[:, 2], self._pad_radius) if self._g.rolling_normal_weight == 1.0
                         else rolling_pen_twist(p, w_p, v_p, tip, R[:, 2], self._pad_radius, self._g.rolling_normal_weight))
-
-    def _reference_pads(self, ctx, v):
-        """Pad centres (3, 3) [m] and their linear velocities (3, 3) [m/s] (the reference needs no rotation)."""
-        return self._kinematics.reference_pads(self._plant.GetPositions(ctx), v)
 
     def _pads(self, ctx, v):
         """Pad centres (3, 3) [m], spatial Jacobians [3 x (6, 16)], angular and linear velocities (3, 3)."""
@@ -652,24 +633,19 @@ class ObjectImpedanceController(LeafSystem):
         entries[:, 3:] = entries[:, 3:] @ R_c.T
         return x, history
 
-    def command(self, x, q, v, q_ref, v_ref, K, D, contexts=None, pads=None, rolling=None):
+    def command(self, x, q, v, q_ref, v_ref, K, D, pads=None, rolling=None):
         """(tau (16,) [N m], pad forces (3, 3) [N]) for the pen estimate ``x`` (12,) and the inputs
-        (see the class doc); ``contexts``: controller-plant Contexts already at q and at q_ref;
-        ``pads``, ``rolling``: :meth:`_pads` at q, v and :func:`rolling_pen_twist` of ``x`` there if
+        (see the class doc); ``pads``, ``rolling``: :meth:`_pads` at q, v and :func:`rolling_pen_twist` of ``x`` there if
         already computed."""
         g = self._g
-        if contexts is None:
-            contexts = [self._plant.CreateDefaultContext(), self._plant.CreateDefaultContext()]
-            self._plant.SetPositions(contexts[0], q)
-            self._plant.SetPositions(contexts[1], q_ref)
         tip, R = self._unpack(x)
-        p, J, w_p, v_p = self._pads(contexts[0], v) if pads is None else pads
-        p_r, v_pr = self._reference_pads(contexts[1], v_ref)
+        p, J, w_p, v_p = self._kinematics.pads(q, v) if pads is None else pads
+        p_r, v_pr = self._kinematics.reference_pads(q_ref, v_ref)
         v_tip, w, contacts, normals = (rolling_pen_twist(p, w_p, v_p, tip, R[:, 2], self._pad_radius,
                                                          g.rolling_normal_weight) if rolling is None else rolling)
-        p_Vr, R_Vr = virtual_frame(*p_r)
+        p_Vr, R_Vr = kernels.virtual_frame(p_r)
         tip_ref = p_Vr + R_Vr @ self._p_VTip
-        v_tip_ref = v_pr.mean(axis=0)  # the reference frame's translation (its rotation is slow)
+        v_tip_ref = (v_pr[0] + v_pr[1] + v_pr[2]) / 3.0  # the reference frame's translation (its rotation is slow)
         R_ref = R_Vr @ self._R_V0T_R0  # R_Vr R_V0^T R_0
         e, edot = tip_ref - tip, v_tip_ref - v_tip
         K2, D2 = np.asarray(K).reshape(2, 2), np.asarray(D).reshape(2, 2)
@@ -684,7 +660,7 @@ class ObjectImpedanceController(LeafSystem):
             size = math.sqrt(float(force @ force))
             if size > g.task_force_limit_N:
                 force = force * (g.task_force_limit_N / size)
-        tilt = _rotation_vector(R_ref @ R.T)
+        tilt = kernels.rotation_vector(R_ref @ R.T)
         if g.rotation_error_limit_rad > 0:  # a spring that saturates: the hold asks at most what the cones can give
             size = math.sqrt(float(tilt @ tilt))
             if size > g.rotation_error_limit_rad:
@@ -698,32 +674,29 @@ class ObjectImpedanceController(LeafSystem):
         F[3:, 1] = m - (m @ z) * z
         # The wrench acts about the pads' centre: a force at the tip would need pad forces ~2.5x
         # larger (the tip is 35 mm from the contacts, which are 14 mm apart along the axis).
-        o = p.mean(axis=0)
+        o = (p[0] + p[1] + p[2]) / 3.0
         weight, paper = self._weight, self._paper
         F[:3, 2] = -(weight + paper)
         F[3:, 2] = -(cross(tip + self._com_s * z - o, weight) + cross(tip - o, paper))
-        G = grasp_map(contacts, o)
+        G = kernels.grasp_map(contacts, o)
         f_sq = squeeze_forces(normals, g.squeeze_N).reshape(-1)
         F[:, 3] = G @ f_sq
         # G^+ F = G^T (G G^T)^-1 F (G (6 x 9) has full row rank: contacts not on a line)
         split = kernels.pinv_split(G, F)
         base = split[:, 2].reshape(3, 3)
         internal = (f_sq - split[:, 3]).reshape(3, 3)
-        basis = internal_force_basis(contacts)
+        basis = kernels.internal_force_basis(contacts)
         if g.moment_after_force:  # the tip's force first, the orientation hold with what the cones leave
             f = distribute(base, split[:, 0].reshape(3, 3), internal, normals, G, g, self._program, basis,
                            moment=split[:, 1].reshape(3, 3))
         else:
             f = distribute(base, (split[:, 0] + split[:, 1]).reshape(3, 3), internal, normals, G, g,
                            self._program, basis)
-        plant, ctx = self._plant, contexts[0]
-        tau = -self._kinematics.gravity(plant.GetPositions(ctx))
+        tau = -self._kinematics.gravity(q)
         posture = g.posture_kp * (q_ref - q) + g.posture_kd * (v_ref - v)
-        Jt = np.stack([Ji[3:] for Ji in J])  # (3 pads, 3, n)
-        tau += np.einsum("kdn,kd->n", Jt, f)
-        # the posture minus its part that moves the pad: J^+ J with J^+ = J^T (J J^T)^-1 (a finger's
-        # 3 x 4 Jacobian, full row rank in the grasp); the three fingers in one batched solve
-        tau[self._columns] += kernels.posture_in_null(Jt, self._columns, posture)
+        # sum_i J_i^T f_i, and the posture minus its part that moves the pad: J^+ J with
+        # J^+ = J^T (J J^T)^-1 (a finger's 3 x 4 Jacobian, full row rank in the grasp)
+        tau += kernels.pad_torques(np.asarray(J), f, self._columns, posture)
         if g.joint_friction_feedforward_Nm > 0:  # the low end of the joints' Coulomb friction, along the decoded motion
             tau += g.joint_friction_feedforward_Nm * np.tanh(np.asarray(v_ref) / FRICTION_FEEDFORWARD_SPEED)
         r = self._ring
@@ -734,7 +707,7 @@ class ObjectImpedanceController(LeafSystem):
         tau, f = self.command(context.get_discrete_state(self._estimate).get_value(), self._q_port.Eval(context),
                               self.velocity(context), self._q_ref_port.Eval(context),
                               self._v_ref_port.Eval(context), self._K_port.Eval(context), self._D_port.Eval(context),
-                              contexts=self._contexts_entry.Eval(context), pads=self._pads_entry.Eval(context),
+                              pads=self._pads_entry.Eval(context),
                               rolling=self._rolling_entry.Eval(context))
         value.set_value(np.concatenate([tau, f.reshape(-1)]))
 
