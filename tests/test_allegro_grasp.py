@@ -22,6 +22,7 @@ from cewrite_drake.robots.allegro.config import AllegroRobot
 from cewrite_drake.robots.allegro.decoding import check_physical_grasp, decode_allegro, grasp_torques
 from cewrite_drake.robots.allegro.kinematics import TRIPOD_TIPS, writing_hand
 from cewrite_drake.robots.allegro.model import DEFAULT_GRASP, hand_plant
+from cewrite_drake.robots.allegro.realtime import DirectConeProgram
 from cewrite_drake.robots.allegro.systems import (distribute, pad_slip_velocity, rolling_pen_twist,
                                                 squeeze_scale, task_scale)
 from cewrite_drake.robots.base import find_subsystem, truth_paths
@@ -505,8 +506,8 @@ def test_a_push_that_engages_the_cone_program_gives_the_same_bytes_twice(physica
     makes the controller choose internal forces (forces_in_cones is called), and two runs give
     identical trace bytes."""
     calls = []
-    real = grasp.ConeProgram.solve
-    monkeypatch.setattr(grasp.ConeProgram, "solve", lambda *a, **k: calls.append(1) or real(*a, **k))
+    real = DirectConeProgram.solve  # (the controller's: Clarabel on the program's data directly)
+    monkeypatch.setattr(DirectConeProgram, "solve", lambda *a, **k: calls.append(1) or real(*a, **k))
     scenario = physical_scenario(physical_files, [Push(window=[0.2, 0.3], direction="fixed", vector=[0.0, 1.0, 0.0],
                                                        magnitude_N=0.5)])
     traces = [run(scenario, end_time=0.3).trace for _ in range(2)]

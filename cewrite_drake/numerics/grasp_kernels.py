@@ -401,3 +401,24 @@ def pad_torques(J, f, columns, posture):
         for j in range(columns.shape[1]):
             tau[columns[i, j]] += extra[i, j]
     return tau
+
+
+def compile_all() -> None:
+    """Compile every kernel (or load it from numba's on-disk cache: ~1 s the first time on a
+    machine, ~0.1 s after) on small valid inputs, so that no tick of a controller pays for it."""
+    n = np.array([[1.0, 0.0, 0.0], [-0.5, 0.8, 0.0], [-0.5, -0.8, 0.1]])
+    n /= np.sqrt((n * n).sum(axis=1))[:, None]
+    c = 0.004 * n + np.array([[0.0, 0.0, 0.03], [0.0, 0.0, 0.02], [0.0, 0.0, 0.04]])
+    f, B = -n, internal_force_basis(c)
+    squeeze_scale(f, f, n, 0.5, 3.0, 12)
+    task_scale(f, f, f, n, 0.5, 3.0, 12)
+    G = grasp_map(c, c[0])
+    pinv_split(G, np.ones((6, 4)))
+    J = np.zeros((3, 6, 16))
+    for i in range(3):
+        J[i, 3:, 4 * i:4 * i + 3] = np.eye(3)
+    pad_torques(J, f, np.arange(12).reshape(3, 4), np.ones(16))
+    cone_program_data(f, n, B, np.zeros(9), False, 0.5, 5.0, 0.0, 1e3)
+    rolling_twist(c + 0.012 * n, f, f, np.zeros(3), np.array([0.0, 0.0, 1.0]), 0.012)
+    rotation_vector(np.eye(3))
+    virtual_frame(c)
