@@ -4,6 +4,11 @@ against their definitions), as one call each instead of tens of small numpy call
 
 Three point contacts with friction; forces ``f`` (3, 3) are the pads' ON the pen [N], ``normals``
 (3, 3) the barrel's outward unit normals (inward force = positive normal force). No pydrake here.
+
+The kernels called from Python are compiled for one signature each, given (arrays of any
+layout), when this module is imported (or loaded from numba's on-disk cache, ``cache=True``:
+~20 s once on a machine, ~0.5 s after): a view of another array does not make the first tick
+compile a variant of its own.
 """
 
 from __future__ import annotations
@@ -13,8 +18,10 @@ import math
 import numba
 import numpy as np
 
+from .kernel_types import F1, F2, F3, I2, b1, f8, i8
 
-@numba.njit(cache=True)
+
+@numba.njit((F2, F2), cache=True)
 def friction_ratios(f, normals):
     """(k,) |tangential| / normal of each force (k, 3) (``grasp.friction_ratio`` of one set); inf where it pulls."""
     k = f.shape[0]
@@ -28,13 +35,13 @@ def friction_ratios(f, normals):
     return out
 
 
-@numba.njit(cache=True)
+@numba.njit((F2, F2), cache=True)
 def worst_ratio(f, normals) -> float:
     """max over the pads of :func:`friction_ratios`."""
     return np.max(friction_ratios(f, normals))
 
 
-@numba.njit(cache=True)
+@numba.njit((F2, F2, F2, f8, f8, i8), cache=True)
 def squeeze_scale(external, internal, normals, friction, largest, steps):
     """``systems.squeeze_scale`` (the smallest s in [1, largest] with every pad of
     ``external + s internal`` inside the cone ``friction``, by bisection; see there)."""
@@ -60,7 +67,7 @@ def _task_inside(base, task, internal, normals, friction, largest, a):
     return (worst_ratio(f + internal, normals) <= friction) or (worst_ratio(f + largest * internal, normals) <= friction)
 
 
-@numba.njit(cache=True)
+@numba.njit((F2, F2, F2, F2, f8, f8, i8), cache=True)
 def task_scale(base, task, internal, normals, friction, largest, steps):
     """``systems.task_scale`` (the largest a in [0, 1] with ``base + a task + s internal`` inside
     the cone ``friction`` at s = 1 or s = ``largest``, by bisection; see there)."""
@@ -109,7 +116,7 @@ def _solve_spd(M, R):
     return X
 
 
-@numba.njit(cache=True)
+@numba.njit((F2, F2), cache=True)
 def pinv_split(G, F):
     """``G^T (G G^T)^-1 F`` (3 k, m): the least-norm forces of the wrenches F (6, m) through the
     grasp map G (6, 3 k) of full row rank (its pseudo-inverse, columnwise)."""
@@ -132,7 +139,7 @@ def pinv_split(G, F):
     return out
 
 
-@numba.njit(cache=True)
+@numba.njit((F3, I2, F1), cache=True)
 def posture_in_null(Jt, columns, posture):
     """Per finger, the posture torque ``p`` (its 4 joints, ``columns`` (k, 4)) minus its part that moves the
     pad: ``p - J^T (J J^T)^-1 J p`` with J (3, 4) the pad's translational Jacobian ``Jt`` (k, 3, n) on
@@ -162,7 +169,7 @@ def posture_in_null(Jt, columns, posture):
     return out
 
 
-@numba.njit(cache=True)
+@numba.njit((F2,), cache=True)
 def tangent_bases(normals):
     """``grasp.tangent_bases``: (k, 2, 3) two unit vectors orthogonal to each unit normal and to each
     other (Duff et al. 2017, branch-free)."""
@@ -201,7 +208,7 @@ def _csc(M):
     return data, indices, indptr
 
 
-@numba.njit(cache=True)
+@numba.njit((F2, F2, F2, F1, b1, f8, f8, f8, f8), cache=True)
 def cone_program_data(f, normals, B, task, has_task, friction, max_normal, min_normal, share_weight):
     """The data of ``grasp.ConeProgram``'s program as Drake's ClarabelSolver hands it to Clarabel
     (see ``robots.allegro.realtime.DirectConeProgram`` for the rows' order), for the variables
@@ -278,7 +285,7 @@ def cone_program_data(f, normals, B, task, has_task, friction, max_normal, min_n
     return Bt, Pd, Pi, Pp, q, Ad, Ai, Ap, b, n_caps
 
 
-@numba.njit(cache=True)
+@numba.njit((F2, F2, F2, F1, F1, f8), cache=True)
 def rolling_twist(pads, w_pads, v_pads, p_WTip, axis, pad_radius):
     """``systems.rolling_pen_twist`` with ``normal_weight`` 1 (the same float steps: the least
     squares in closed form about the contacts' centroid, Cramer's rule; see there).
@@ -326,7 +333,7 @@ def rolling_twist(pads, w_pads, v_pads, p_WTip, axis, pad_radius):
     return v_tip, np.array([wx, wy, wz]), contacts, normals
 
 
-@numba.njit(cache=True)
+@numba.njit((F2,), cache=True)
 def rotation_vector(R):
     """``systems._rotation_vector``: the axis-angle vector (3,) of a rotation (3, 3) near the identity
     (the log map, angle < pi)."""
@@ -337,7 +344,7 @@ def rotation_vector(R):
     return w * (angle / s) if s > 1e-9 else w
 
 
-@numba.njit(cache=True)
+@numba.njit((F2,), cache=True)
 def virtual_frame(tips):
     """``kinematics.virtual_frame`` of one grasp, tips (3, 3) (thumb, index, middle) [m]: (p_WV (3,), R_WV (3, 3))."""
     t, i, m = tips[0], tips[1], tips[2]
@@ -357,7 +364,7 @@ def virtual_frame(tips):
     return origin, R
 
 
-@numba.njit(cache=True)
+@numba.njit((F2, F1), cache=True)
 def grasp_map(contacts, origin):
     """``grasp.grasp_map``: (6, 3 k) of k point contacts (k, 3) about ``origin`` (3,): force rows, then moment rows."""
     k = contacts.shape[0]
@@ -371,7 +378,7 @@ def grasp_map(contacts, origin):
     return G
 
 
-@numba.njit(cache=True)
+@numba.njit((F2,), cache=True)
 def internal_force_basis(contacts):
     """``grasp.internal_force_basis``: (9, 3) the pairs of opposite unit forces along the contact
     triangle's edges (thumb-index, thumb-middle, index-middle)."""
@@ -386,7 +393,7 @@ def internal_force_basis(contacts):
     return B
 
 
-@numba.njit(cache=True)
+@numba.njit((F3, F2, I2, F1), cache=True)
 def pad_torques(J, f, columns, posture):
     """(n,) ``sum_i J_i^T f_i`` over the pads (J (k, 6, n) spatial Jacobians, their translational rows;
     f (k, 3) [N]) plus, at each finger's ``columns``, :func:`posture_in_null` of ``posture`` (n,)."""
@@ -402,23 +409,3 @@ def pad_torques(J, f, columns, posture):
             tau[columns[i, j]] += extra[i, j]
     return tau
 
-
-def compile_all() -> None:
-    """Compile every kernel (or load it from numba's on-disk cache: ~1 s the first time on a
-    machine, ~0.1 s after) on small valid inputs, so that no tick of a controller pays for it."""
-    n = np.array([[1.0, 0.0, 0.0], [-0.5, 0.8, 0.0], [-0.5, -0.8, 0.1]])
-    n /= np.sqrt((n * n).sum(axis=1))[:, None]
-    c = 0.004 * n + np.array([[0.0, 0.0, 0.03], [0.0, 0.0, 0.02], [0.0, 0.0, 0.04]])
-    f, B = -n, internal_force_basis(c)
-    squeeze_scale(f, f, n, 0.5, 3.0, 12)
-    task_scale(f, f, f, n, 0.5, 3.0, 12)
-    G = grasp_map(c, c[0])
-    pinv_split(G, np.ones((6, 4)))
-    J = np.zeros((3, 6, 16))
-    for i in range(3):
-        J[i, 3:, 4 * i:4 * i + 3] = np.eye(3)
-    pad_torques(J, f, np.arange(12).reshape(3, 4), np.ones(16))
-    cone_program_data(f, n, B, np.zeros(9), False, 0.5, 5.0, 0.0, 1e3)
-    rolling_twist(c + 0.012 * n, f, f, np.zeros(3), np.array([0.0, 0.0, 1.0]), 0.012)
-    rotation_vector(np.eye(3))
-    virtual_frame(c)

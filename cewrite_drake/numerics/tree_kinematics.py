@@ -20,6 +20,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from .kernel_types import B2, F1, F2, F3, I1
+
 
 @numba.njit(cache=True)
 def _rot(a, q):
@@ -75,7 +77,7 @@ def body_poses(q, parent, joint, R_PF, p_PF, axis_F, R_MC, p_MC):
     return R_WB, p_WB, w, o
 
 
-@numba.njit(cache=True)
+@numba.njit((F1, F1, I1, I1, F3, F2, F2, F3, F2, B2, I1, F2, F1, F2, F1), cache=True)  # (compiled at import)
 def tree_kinematics(q, v, parent, joint, R_PF, p_PF, axis_F, R_MC, p_MC, ancestors, frame_body, p_BT,
                     mass, p_BCm, gravity):
     """Frames' origins, their spatial Jacobians and velocities, and the gravity torques at (q, v).

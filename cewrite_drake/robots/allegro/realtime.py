@@ -117,7 +117,6 @@ class TreeKinematics:
         self._args = tuple(tables[k] for k in ("parent", "joint", "R_PF", "p_PF", "axis_F", "R_MC", "p_MC", "ancestors",
                                                "frame_body", "p_BT", "mass", "p_BCm", "gravity"))
         self._zero = np.zeros(plant.num_velocities())
-        self.pads(self._zero, self._zero)  # (compiled, or loaded from numba's cache, here: not in a tick)
 
     def pads(self, q, v):
         """(p (k, 3) [m], J (k, 6, n) spatial Jacobians, w (k, 3) [rad/s], v (k, 3) [m/s]) of the frames

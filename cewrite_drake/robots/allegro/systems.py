@@ -408,7 +408,6 @@ class ObjectImpedanceController(LeafSystem):
             self._columns.append(np.flatnonzero(np.abs(J).sum(axis=0) > 0))
         self._columns = np.array(self._columns)  # (3, 4): each finger moves its pad by 4 joints
         self._kinematics = TreeKinematics(controller_plant, self._frames)  # (the pads' and gravity's, compiled)
-        kernels.compile_all()  # (here, not in the first tick)
         X0 = X_WPen0
         self._z_paper = float(X0.translation()[2])  # the grasp's tip is on the paper
         self._R_0 = X0.rotation().matrix()
