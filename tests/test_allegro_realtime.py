@@ -138,13 +138,25 @@ def _old_pad_torques(J, f, columns, posture):
     return tau
 
 
+def _lstsq_rolling_twist(pads, w_pads, v_pads, p_WTip, axis, pad_radius):
+    """rolling_pen_twist by numpy's least squares of its 9 contact equations (see its doc)."""
+    r = pads - p_WTip
+    radial = r - np.outer(r @ axis, axis)
+    normals = radial / np.linalg.norm(radial, axis=1, keepdims=True)
+    contacts = pads - pad_radius * normals
+    A = np.vstack([np.hstack([np.eye(3), -grasp.skew(c - p_WTip)]) for c in contacts])
+    b = (v_pads + np.cross(w_pads, contacts - pads)).reshape(-1)
+    x = np.linalg.lstsq(A, b, rcond=None)[0]
+    return x[:3], x[3:], contacts, normals
+
+
 #: The kernels' numpy and float predecessors (the controller's arithmetic before it was compiled).
 OLD = types.SimpleNamespace(
     worst_ratio=lambda f, n: float(np.max(grasp.friction_ratio(f, n))),
     task_scale=lambda b, t, i, n, mu, largest, steps: systems.task_scale(b, t, i, n, mu, largest=largest, steps=steps),
     squeeze_scale=lambda e, i, n, mu, largest, steps: systems.squeeze_scale(e, i, n, mu, largest=largest, steps=steps),
-    rolling_twist=lambda p, w, v, tip, axis, r: systems.rolling_pen_twist(p, w, v, tip, axis, r),
     pinv_split=lambda G, F: G.T @ np.linalg.solve(G @ G.T, F),
+    rolling_twist=_lstsq_rolling_twist,
     virtual_frame=lambda tips: virtual_frame(*tips),
     rotation_vector=systems._rotation_vector,
     grasp_map=grasp.grasp_map,
@@ -180,11 +192,6 @@ def test_each_kernel_is_the_code_it_replaces(rng):
         R = Rotation.from_rotvec(rng.normal(size=3) * rng.uniform(0.0, 2.5) / 3.0).as_matrix()
         np.testing.assert_allclose(kernels.rotation_vector(R), Rotation.from_matrix(R).as_rotvec(), atol=1e-12)
         np.testing.assert_array_equal(kernels.rotation_vector(R), systems._rotation_vector(R))
-        pads = contacts + 0.012 * normals
-        w_p, v_p = rng.normal(size=(3, 3)), rng.normal(size=(3, 3)) * 0.05
-        for got, want in zip(kernels.rolling_twist(pads, w_p, v_p, np.zeros(3), np.array([0.0, 0.0, 1.0]), 0.012),
-                             systems.rolling_pen_twist(pads, w_p, v_p, np.zeros(3), np.array([0.0, 0.0, 1.0]), 0.012)):
-            np.testing.assert_array_equal(got, want)
         J, posture = rng.normal(size=(3, 6, 16)), rng.normal(size=16)
         for i, c in enumerate(columns):  # each pad moved by its finger's joints only
             J[i][:, np.setdiff1d(np.arange(16), c)] = 0.0

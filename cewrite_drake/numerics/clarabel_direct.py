@@ -1,17 +1,17 @@
 """A small conic program solved by Clarabel directly, in the form Drake's ``ClarabelSolver`` gives it.
 
-Drake's ``Solve`` of a ``MathematicalProgram`` spends most of a small program's time turning the
-program into Clarabel's data (symbolic variables, hash maps, a result object: ~0.3 ms for the
-Allegro's 4-variable cone program, against ~0.08 ms in Clarabel itself). :func:`solve_conic`
-hands Clarabel the same data directly: ``min 1/2 x^T P x + q^T x`` s.t. ``A x + s = b``,
-``s`` in a product of cones, with Clarabel's default settings (as Drake sets them, printing
-off). Built the way Drake's ``ClarabelSolver`` builds it (rows in the same order, exact zeros
-dropped from P's upper triangle and from A, the same cones), Clarabel takes the same steps, so
-the solution is the same to the last bit (tested against Drake's ``ClarabelSolver`` on recorded
-programs, :mod:`tests.test_allegro_realtime`).
+For the Allegro's 4-variable cone program, Drake's ``Solve`` of a ``MathematicalProgram`` (with
+the coefficients' updates) took a median 0.34 ms a call on 866 recorded programs, of which
+Clarabel's own setup and solve are ~0.15 ms; the rest is turning the program into Clarabel's
+data (symbolic variables, maps, a result object). :func:`solve_conic` hands Clarabel that data
+directly: ``min 1/2 x^T P x + q^T x`` s.t. ``A x + s = b``, ``s`` in a product of cones, with
+Clarabel's default settings (as Drake sets them, printing off). Built the way Drake's
+``ClarabelSolver`` builds it (rows in the same order, exact zeros dropped from P's upper triangle
+and from A, the same cones), Clarabel takes the same steps, so the solution is Drake's to the
+last bit (tested against Drake's ``ClarabelSolver``, ``tests/test_allegro_realtime.py``).
 
 The matrices are passed as plain compressed-column triples (:class:`CSC`): building a
-``scipy.sparse.csc_matrix`` costs ~30 us a matrix, more than the solver's setup.
+``scipy.sparse.csc_matrix`` costs ~30 us a matrix, as much as a third of the solve.
 """
 
 from __future__ import annotations

@@ -33,12 +33,12 @@ Monogram notation: ``p_WT`` is the position of point T measured and expressed in
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 from pydrake.multibody.tree import JointIndex
 
+from ...numerics import grasp_kernels
 from ...numerics.frames import WritingPlane
 from . import model
 from .grasp import cross, tripod_geometry
@@ -525,7 +525,7 @@ def virtual_frame(p_thumb, p_index, p_middle):
     """
     p_thumb, p_index, p_middle = (np.asarray(p, dtype=float) for p in (p_thumb, p_index, p_middle))
     if p_thumb.shape == p_index.shape == p_middle.shape == (3,):
-        return _virtual_frame_one(p_thumb.tolist(), p_index.tolist(), p_middle.tolist())
+        return grasp_kernels.virtual_frame(np.stack([p_thumb, p_index, p_middle]))  # (one grasp: compiled)
     origin = (p_thumb + p_index + p_middle) / 3.0
     a = p_index - p_thumb
     b = p_middle - p_thumb
@@ -535,19 +535,6 @@ def virtual_frame(p_thumb, p_index, p_middle):
     y = cross(z, x)
     return origin, np.stack([x, y, z], axis=-1)
 
-
-def _virtual_frame_one(t, i, m):
-    """:func:`virtual_frame` of one grasp (three 3-lists) in floats (the controller's tick)."""
-    ax, ay, az = i[0] - t[0], i[1] - t[1], i[2] - t[2]
-    bx, by, bz = m[0] - t[0], m[1] - t[1], m[2] - t[2]
-    a = math.sqrt(ax * ax + ay * ay + az * az)
-    xx, xy, xz = ax / a, ay / a, az / a
-    nx, ny, nz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
-    n = math.sqrt(nx * nx + ny * ny + nz * nz)
-    zx, zy, zz = nx / n, ny / n, nz / n
-    yx, yy, yz = zy * xz - zz * xy, zz * xx - zx * xz, zx * xy - zy * xx
-    origin = np.array([(t[0] + i[0] + m[0]) / 3.0, (t[1] + i[1] + m[1]) / 3.0, (t[2] + i[2] + m[2]) / 3.0])
-    return origin, np.array([[xx, yx, zx], [xy, yy, zy], [xz, yz, zz]])
 
 
 def pen_from_tips(tips, p_VP) -> np.ndarray:

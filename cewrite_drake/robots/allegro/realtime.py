@@ -1,12 +1,17 @@
 """The Allegro controller's tick in the time a real hand's loop gives it (issue 20, item 4).
 
-The same arithmetic as :class:`~.systems.ObjectImpedanceController` and
-:class:`~.grasp.ConeProgram`, with fewer Python-level calls:
+The same arithmetic as :class:`~.systems.ObjectImpedanceController` computed with
+:class:`~.grasp.ConeProgram` and Drake's kinematics, in fewer and cheaper calls:
 
-* :class:`DirectConeProgram`: :class:`~.grasp.ConeProgram`'s program handed to Clarabel
-  directly (:func:`~cewrite_drake.numerics.clarabel_direct.solve_conic`), in the data Drake's
-  ``ClarabelSolver`` makes of it: the same solution to the last bit, in ~0.13 ms instead of
-  ~0.45 ms a solve (Drake's conversion of the program was three quarters of it).
+* :class:`DirectConeProgram`: :class:`~.grasp.ConeProgram`'s program, its coefficients from one
+  numba kernel (:func:`~cewrite_drake.numerics.grasp_kernels.cone_program_data`), handed to
+  Clarabel directly (:func:`~cewrite_drake.numerics.clarabel_direct.solve_conic`) in the data Drake's
+  ``ClarabelSolver`` makes of it: the same verdicts and the same forces to Clarabel's tolerance,
+  in a median 0.16 ms instead of 0.34 ms a solve (866 recorded programs of ``allegro_write_e_real``
+  seed 2).
+* :class:`TreeKinematics`: the pads' positions, spatial Jacobians and velocities and the gravity
+  torques from one compiled call (:func:`~cewrite_drake.numerics.tree_kinematics.tree_kinematics`)
+  on tables read off the controller's plant at start-up, instead of 13 pybind calls a tick.
 """
 
 from __future__ import annotations
@@ -37,12 +42,10 @@ class DirectConeProgram:
     def solve(self, forces, normals, basis, friction: float, max_normal: float, *, task=None,
               share_weight: float = 1e3, min_normal: float = 0.0) -> tuple[np.ndarray, float] | None:
         """:func:`~.grasp.forces_in_cones` (same arguments, same result)."""
-        f = np.asarray(forces, dtype=float)
-        n = np.asarray(normals, dtype=float)
-        B = np.asarray(basis, dtype=float)
-        d, k = self.d, self.k
-        if B.shape != (3 * k, d) or f.shape != (k, 3):
-            raise ValueError(f"expected forces ({k}, 3) and a basis ({3 * k}, {d}), got {f.shape}, {B.shape}")
+        f, n, B = (np.asarray(a, dtype=float) for a in (forces, normals, basis))
+        d = self.d
+        if (B.shape, f.shape) != ((3 * self.k, d), (self.k, 3)):
+            raise ValueError(f"expected forces ({self.k}, 3) and a basis ({3 * self.k}, {d}), got {f.shape}, {B.shape}")
         has_task = task is not None
         t = np.asarray(task, dtype=float).reshape(-1) if has_task else self._no_task
         Bt, Pd, Pi, Pp, c, Ad, Ai, Ap, b, n_caps = cone_program_data(f, n, B, t, has_task, float(friction),

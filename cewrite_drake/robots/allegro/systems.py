@@ -141,46 +141,9 @@ def rolling_pen_twist(pads, w_pads, v_pads, p_WTip, axis, pad_radius: float, nor
     # form about the contacts' centroid c: v_Tip = mean(v_c) - w x (c - p_WTip), and w from the 3 x 3
     # normal equations sum_i (|d_i|^2 I - d_i d_i^T) w = sum_i d_i x v_c,i, d_i = c_i - c (the 6 x 6
     # normal equations with the translation eliminated; regular for 3 contacts not on a line),
-    # solved by Cramer's rule. In floats: on 3-vectors that is ~10x fewer microseconds than numpy
-    # calls (the controller's tick).
-    tx, ty, tz = (float(a) for a in p_WTip)
-    ax, ay, az = (float(a) for a in axis)
-    contacts, normals, vcs = [], [], []
-    for (px, py, pz), (wx, wy, wz), (vx, vy, vz) in zip(np.asarray(pads, dtype=float).tolist(),
-                                                        np.asarray(w_pads, dtype=float).tolist(),
-                                                        np.asarray(v_pads, dtype=float).tolist()):
-        rx, ry, rz = px - tx, py - ty, pz - tz
-        k = rx * ax + ry * ay + rz * az
-        nx, ny, nz = rx - k * ax, ry - k * ay, rz - k * az
-        m = math.sqrt(nx * nx + ny * ny + nz * nz)
-        nx, ny, nz = nx / m, ny / m, nz / m
-        normals.append((nx, ny, nz))
-        contacts.append((px - pad_radius * nx, py - pad_radius * ny, pz - pad_radius * nz))
-        ex, ey, ez = -pad_radius * nx, -pad_radius * ny, -pad_radius * nz  # c_i - p_i
-        vcs.append((vx + wy * ez - wz * ey, vy + wz * ex - wx * ez, vz + wx * ey - wy * ex))
-    cx = (contacts[0][0] + contacts[1][0] + contacts[2][0]) / 3.0
-    cy = (contacts[0][1] + contacts[1][1] + contacts[2][1]) / 3.0
-    cz = (contacts[0][2] + contacts[1][2] + contacts[2][2]) / 3.0
-    mx = (vcs[0][0] + vcs[1][0] + vcs[2][0]) / 3.0
-    my = (vcs[0][1] + vcs[1][1] + vcs[2][1]) / 3.0
-    mz = (vcs[0][2] + vcs[1][2] + vcs[2][2]) / 3.0
-    sxx = syy = szz = sxy = sxz = syz = bx = by = bz = 0.0
-    for (qx, qy, qz), (ux, uy, uz) in zip(contacts, vcs):
-        dx, dy, dz = qx - cx, qy - cy, qz - cz
-        sxx, syy, szz = sxx + dx * dx, syy + dy * dy, szz + dz * dz
-        sxy, sxz, syz = sxy + dx * dy, sxz + dx * dz, syz + dy * dz
-        bx, by, bz = bx + dy * uz - dz * uy, by + dz * ux - dx * uz, bz + dx * uy - dy * ux
-    # M = tr(S) I - S (S = sum d d^T): symmetric
-    a11, a22, a33 = syy + szz, sxx + szz, sxx + syy
-    a12, a13, a23 = -sxy, -sxz, -syz
-    c11, c12, c13 = a22 * a33 - a23 * a23, a13 * a23 - a12 * a33, a12 * a23 - a13 * a22
-    c22, c23, c33 = a11 * a33 - a13 * a13, a12 * a13 - a11 * a23, a11 * a22 - a12 * a12
-    det = a11 * c11 + a12 * c12 + a13 * c13
-    wx, wy, wz = ((c11 * bx + c12 * by + c13 * bz) / det, (c12 * bx + c22 * by + c23 * bz) / det,
-                  (c13 * bx + c23 * by + c33 * bz) / det)
-    ox, oy, oz = cx - tx, cy - ty, cz - tz
-    v_tip = np.array([mx - (wy * oz - wz * oy), my - (wz * ox - wx * oz), mz - (wx * oy - wy * ox)])
-    return v_tip, np.array([wx, wy, wz]), np.array(contacts), np.array(normals)
+    # solved by Cramer's rule, compiled (the controller's tick).
+    return kernels.rolling_twist(*(np.asarray(a, dtype=float) for a in (pads, w_pads, v_pads, p_WTip, axis)),
+                                 float(pad_radius))
 
 
 def squeeze_scale(external, internal, normals, friction: float, *, largest: float = 3.0, steps: int = 12) -> float:
@@ -491,8 +454,7 @@ class ObjectImpedanceController(LeafSystem):
     def _CalcRolling(self, context, value):
         tip, R = self._unpack(context.get_discrete_state(self._estimate).get_value())
         p, _, w_p, v_p = self._pads_entry.Eval(context)
-        value.set_value(kernels.rolling_twist(p, w_p, v_p, tip, R[:, 2], self._pad_radius) if self._g.rolling_normal_weight == 1.0
-                        else rolling_pen_twist(p, w_p, v_p, tip, R[:, 2], self._pad_radius, self._g.rolling_normal_weight))
+        value.set_value(rolling_pen_twist(p, w_p, v_p, tip, R[:, 2], self._pad_radius, self._g.rolling_normal_weight))
 
     def _pads(self, ctx, v):
         """Pad centres (3, 3) [m], spatial Jacobians [3 x (6, 16)], angular and linear velocities (3, 3)."""
