@@ -176,7 +176,7 @@ def _steps() -> list[Step]:
         Step("allegro_real", (cw + ["sweep", "allegro_real_monte_carlo", "--out", "{runs}/allegro_real_mc", "--workers", "1",
                                     "--limit", "10", "--quiet"],
                               py + ["benchmarks/bench_allegro_tick.py", "--cost", "{runs}/e.npz", "--trajectory",
-                                    "{runs}/e_allegro.npz", "> {reports}/allegro_tick.json"]),
+                                    "{runs}/e_allegro.npz", "--seed", "2", "> {reports}/allegro_tick.json"]),
              ("allegro_tick.json",), (1500, "1338 s wall for the sweep on 1 worker (allegro_real.md), and 1e5 ticks"),
              by_hand=("allegro_real.md", "allegro_speed.md")),
     ]
