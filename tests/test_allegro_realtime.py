@@ -89,8 +89,11 @@ def test_clarabel_direct_gives_drakes_clarabel_bits(rng):
         share = ([[0, 0, 0, 1.0]], [0.0], [clarabel.ZeroConeT(1)]) if task is None else (
             [[0, 0, 0, 1.0], [0, 0, 0, -1.0]], [1.0, 0.0], [clarabel.NonnegativeConeT(1)] * 2)
         low = kw["min_normal"]
-        caps = ([r for i in range(3) for r in (nB[i], -nB[i])], [c for i in range(3) for c in (-(low + nf[i]), top + nf[i])]) \
-            if low > 0 else (list(-nB), list(top + nf))
+        if low > 0:  # per pad the lower bound's row, then the upper's
+            caps = ([r for i in range(3) for r in (nB[i], -nB[i])],
+                    [c for i in range(3) for c in (-(low + nf[i]), top + nf[i])])
+        else:
+            caps = (list(-nB), list(top + nf))
         rows = np.array(share[0] + caps[0] + list(-A.reshape(9, 4)))
         rhs = np.array(share[1] + caps[1] + list(b.reshape(-1)))
         cones = [clarabel.ZeroConeT(0), *share[2], clarabel.NonnegativeConeT(len(caps[1]))] + \
@@ -253,7 +256,8 @@ def test_the_command_is_the_one_before_it_was_compiled(rng, monkeypatch):
     new = [controller.command(*c) for c in cases]
     counted = grasp.ConeProgram.solve
     monkeypatch.setattr(grasp.ConeProgram, "solve", lambda *a, **k: results.append(counted(*a, **k)) or results[-1])
-    monkeypatch.setattr(controller, "_kinematics", _DrakeKinematics(plant, [plant.GetFrameByName(t) for t in TRIPOD_TIPS]))
+    frames = [plant.GetFrameByName(t) for t in TRIPOD_TIPS]
+    monkeypatch.setattr(controller, "_kinematics", _DrakeKinematics(plant, frames))
     monkeypatch.setattr(controller, "_program", grasp.ConeProgram(3, 3))
     monkeypatch.setattr(systems, "kernels", OLD)
     old = [controller.command(*c) for c in cases]

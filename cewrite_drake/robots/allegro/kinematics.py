@@ -536,7 +536,6 @@ def virtual_frame(p_thumb, p_index, p_middle):
     return origin, np.stack([x, y, z], axis=-1)
 
 
-
 def pen_from_tips(tips, p_VP) -> np.ndarray:
     """Pen tip P (..., 3) rigidly attached to the virtual frame: ``p_WV + R_WV p_VP``.
 

@@ -25,9 +25,9 @@ from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem, ValueProducer
 
 from ...numerics import grasp_kernels as kernels
-
 from .config import AllegroRobot
-from .grasp import (GRAVITY, PAD_PRELOAD, ConeProgram, cross, forces_in_cones, friction_ratio, null_space, skew, skews, squeeze_forces)
+from .grasp import (GRAVITY, PAD_PRELOAD, ConeProgram, cross, forces_in_cones, friction_ratio, null_space, skew, skews,
+                    squeeze_forces)
 from .kinematics import PenKappa, pen_from_components, virtual_frame
 from .realtime import DirectConeProgram, TreeKinematics
 
@@ -250,7 +250,8 @@ def distribute(base, task, internal, normals, G, section: AllegroRobot, program:
             return shared[0]
     task = whole
     external = base + kernels.task_scale(base, task, internal, normals, g.friction_limit, LARGEST_SQUEEZE, 12) * task
-    return external + kernels.squeeze_scale(external, internal, normals, g.friction_design, LARGEST_SQUEEZE, 12) * internal
+    s = kernels.squeeze_scale(external, internal, normals, g.friction_design, LARGEST_SQUEEZE, 12)
+    return external + s * internal
 
 
 def _orthonormal(R) -> np.ndarray:
@@ -318,7 +319,8 @@ class ObjectImpedanceController(LeafSystem):
     Output ports: ``actuation`` (16) [N m] (before the torque limit), ``pad_forces`` (9) the
     commanded f [N], ``pen_estimate`` (6) the estimated tip [m] and axis.
     Discrete state: the pen estimate, p_WTip (3) [m] and R_WPn (9, row-major), updated every ``period``.
-    Cache entries: the pads at q, v (compiled kinematics, :class:`~.realtime.TreeKinematics`), the rolling twist, the command.
+    Cache entries: the pads at q, v (compiled kinematics, :class:`~.realtime.TreeKinematics`), the rolling
+    twist, the command.
     """
 
     def __init__(self, controller_plant, tips, *, X_WPen0, p_VTip, R_V0, pad_radius: float, pen_mass: float,
