@@ -1,20 +1,16 @@
 """What a grasp of the pen can carry (issue 20, item 3): grasp.wrench_capacity / grasp_capacity
 against closed forms and against an independent search (studies.push_capacity: bisection on the
 feasibility of the controller's cone program), the controller's program's share against the
-capacity, candidate contact geometries, and the tip's integral action (off by default)."""
+capacity, candidate contact geometries."""
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
 import pytest
 
-from cewrite_drake.errors import UserError
 from cewrite_drake.robots.allegro import grasp
-from cewrite_drake.robots.allegro.config import AllegroRobot
-from cewrite_drake.robots.allegro.systems import integral_step
 from cewrite_drake.studies import push_capacity
 
 
@@ -105,32 +101,3 @@ def test_candidate_geometry_places_pads_on_the_barrel():
                                grasp.PEN_RADIUS + grasp.PAD_RADIUS - grasp.PAD_PRELOAD, atol=1e-12)
     with pytest.raises(ValueError):
         grasp.tripod_geometry(contact_s=(0.03, 0.04), contact_phi=(0.0,))
-
-
-def test_integral_step_is_the_sum_of_the_integrand_with_the_normal_leak_and_the_clip():
-    """N constant steps from 0: in the plane N h k e; along the normal the geometric sum
-    h k e (leak + ... + leak^N); a large integrand stops at the limit's magnitude, its direction kept."""
-    h, kp, kn, leak = 0.004, 2000.0, 5000.0, math.exp(-0.004 / 1.0)
-    e = np.array([1e-4, -2e-4, -3e-4])
-    b = np.zeros(3)
-    for _ in range(50):
-        b = integral_step(b, e, period=h, plane_gain=kp, normal_gain=kn, leak=leak, limit=10.0)
-    np.testing.assert_allclose(b[:2], 50 * h * kp * e[:2], rtol=1e-12)
-    np.testing.assert_allclose(b[2], h * kn * e[2] * sum(leak ** j for j in range(1, 51)), rtol=1e-12)
-    big = integral_step(np.zeros(3), 1e3 * e, period=h, plane_gain=kp, normal_gain=kn, leak=1.0, limit=0.5)
-    assert np.linalg.norm(big) == pytest.approx(0.5)
-    np.testing.assert_allclose(big / np.linalg.norm(big), np.array([kp, kp, kn]) * e / np.linalg.norm(np.array([kp, kp, kn]) * e))
-
-
-@pytest.mark.parametrize("key, value", [("tip_integral_gain_N_per_m_s", -1.0),
-                                        ("tip_integral_plane_gain_N_per_m_s", float("nan")),
-                                        ("tip_integral_limit_N", -0.5), ("tip_integral_leak_s", 0.0)])
-def test_integral_keys_out_of_range_are_refused_naming_the_key(key, value):
-    section = dataclasses.replace(AllegroRobot(pen="physical"), **{key: value})
-    with pytest.raises(UserError, match=key):
-        section.validate()
-
-
-def test_integral_keys_default_off():
-    s = AllegroRobot()
-    assert (s.tip_integral_gain_N_per_m_s, s.tip_integral_plane_gain_N_per_m_s) == (0.0, 0.0)

@@ -6,7 +6,6 @@ results (through the diagram) for what holds the pen; the CLI for bad input.
 """
 
 import dataclasses
-import math
 
 import numpy as np
 import pytest
@@ -23,6 +22,7 @@ from cewrite_drake.robots.allegro.config import AllegroRobot
 from cewrite_drake.robots.allegro.decoding import check_physical_grasp, decode_allegro, grasp_torques
 from cewrite_drake.robots.allegro.kinematics import TRIPOD_TIPS, writing_hand
 from cewrite_drake.robots.allegro.model import DEFAULT_GRASP, hand_plant
+from cewrite_drake.robots.allegro.realtime import DirectConeProgram
 from cewrite_drake.robots.allegro.systems import (distribute, pad_slip_velocity, rolling_pen_twist,
                                                 squeeze_scale, task_scale)
 from cewrite_drake.robots.base import find_subsystem, truth_paths
@@ -506,8 +506,8 @@ def test_a_push_that_engages_the_cone_program_gives_the_same_bytes_twice(physica
     makes the controller choose internal forces (forces_in_cones is called), and two runs give
     identical trace bytes."""
     calls = []
-    real = grasp.ConeProgram.solve
-    monkeypatch.setattr(grasp.ConeProgram, "solve", lambda *a, **k: calls.append(1) or real(*a, **k))
+    real = DirectConeProgram.solve  # (the controller's: Clarabel on the program's data directly)
+    monkeypatch.setattr(DirectConeProgram, "solve", lambda *a, **k: calls.append(1) or real(*a, **k))
     scenario = physical_scenario(physical_files, [Push(window=[0.2, 0.3], direction="fixed", vector=[0.0, 1.0, 0.0],
                                                        magnitude_N=0.5)])
     traces = [run(scenario, end_time=0.3).trace for _ in range(2)]
@@ -575,44 +575,3 @@ def test_the_kalman_pen_estimate_pulls_the_axis_onto_the_pads_and_the_tip_onto_a
     x3, _, P3, _ = c.frame_fused(x2, history2, P2, offset, frame, c._period)
     gain = np.linalg.norm(x3[:3] - tip0) / np.linalg.norm(x2[:3] - tip0)
     assert 0.0 < gain < 0.9 and np.trace(P3) < np.trace(P2)
-
-
-def test_the_tip_integral_pushes_a_pen_estimated_above_the_paper_down_and_leaves_one_on_it(physical_files):
-    """robot.tip_integral_gain_N_per_m_s (off by default): with the pen estimated 2 mm above the
-    paper, one tick's integral is ``h gain (-2 mm)`` times the leak along the normal (the closed
-    form of :func:`integral_step`), none with it on the paper; a force b in the integral's state
-    lowers the pads' net force on the pen by b (the grasp map's force rows of the commanded pad
-    forces, the rest of the command unchanged)."""
-    s = physical_scenario(physical_files)
-    s = dataclasses.replace(s, robot=dataclasses.replace(s.robot, tip_integral_gain_N_per_m_s=2000.0))
-    s.validate()
-    plan = plan_scenario(s)
-    c = find_subsystem(build_writing_diagram(s, plan).controller, "object_impedance")
-    n = c._n
-    context = c.CreateDefaultContext()
-    for i in range(c.num_input_ports()):
-        c.get_input_port(i).FixValue(context, np.zeros(c.get_input_port(i).size()))
-    for name in ("q", "q_ref"):
-        c.GetInputPort(name).FixValue(context, plan.hand.q0)
-    if c.HasInputPort("pen_camera"):
-        c.GetInputPort("pen_camera").FixValue(context, np.concatenate([[-1.0], np.zeros(6)]))
-    x0 = context.get_discrete_state(c._estimate).get_value().copy()
-
-    def command(tip_up_m, bias):
-        x = x0.copy()
-        x[2] += tip_up_m
-        context.SetDiscreteState(c._estimate, x)
-        context.SetDiscreteState(c._bias, np.asarray(bias, dtype=float))
-        value = c._command_entry.Eval(context)
-        return value[n:n + 9].reshape(3, 3), value[n + 9:]
-
-    h, leak = c._period, math.exp(-c._period / s.robot.tip_integral_leak_s)
-    _, integrand = command(0.002, [0.0, 0.0, 0.0])
-    assert integrand[2] == pytest.approx(-0.002, abs=1e-12)
-    b = c.bias_step(np.zeros(3), integrand)
-    assert b[2] == pytest.approx(h * 2000.0 * -0.002 * leak, rel=1e-12)
-    _, on_paper = command(0.0, [0.0, 0.0, 0.0])
-    assert on_paper[2] == 0.0
-    f0, _ = command(0.0, [0.0, 0.0, 0.0])
-    f1, _ = command(0.0, [0.0, 0.0, -0.2])
-    np.testing.assert_allclose(f1.sum(axis=0) - f0.sum(axis=0), [0.0, 0.0, -0.2], atol=1e-6)

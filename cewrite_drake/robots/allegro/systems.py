@@ -24,10 +24,12 @@ from pydrake.multibody.plant import ContactResults
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem, ValueProducer
 
+from ...numerics import grasp_kernels as kernels
 from .config import AllegroRobot
-from .grasp import (GRAVITY, PAD_PRELOAD, ConeProgram, cross, forces_in_cones, friction_ratio, grasp_map, internal_force_basis,
-                    null_space, skew, skews, squeeze_forces)
+from .grasp import (GRAVITY, PAD_PRELOAD, ConeProgram, cross, forces_in_cones, friction_ratio, null_space, skew, skews,
+                    squeeze_forces)
 from .kinematics import PenKappa, pen_from_components, virtual_frame
+from .realtime import DirectConeProgram, TreeKinematics
 
 
 class VirtualFramePen(LeafSystem):
@@ -139,46 +141,9 @@ def rolling_pen_twist(pads, w_pads, v_pads, p_WTip, axis, pad_radius: float, nor
     # form about the contacts' centroid c: v_Tip = mean(v_c) - w x (c - p_WTip), and w from the 3 x 3
     # normal equations sum_i (|d_i|^2 I - d_i d_i^T) w = sum_i d_i x v_c,i, d_i = c_i - c (the 6 x 6
     # normal equations with the translation eliminated; regular for 3 contacts not on a line),
-    # solved by Cramer's rule. In floats: on 3-vectors that is ~10x fewer microseconds than numpy
-    # calls (the controller's tick).
-    tx, ty, tz = (float(a) for a in p_WTip)
-    ax, ay, az = (float(a) for a in axis)
-    contacts, normals, vcs = [], [], []
-    for (px, py, pz), (wx, wy, wz), (vx, vy, vz) in zip(np.asarray(pads, dtype=float).tolist(),
-                                                        np.asarray(w_pads, dtype=float).tolist(),
-                                                        np.asarray(v_pads, dtype=float).tolist()):
-        rx, ry, rz = px - tx, py - ty, pz - tz
-        k = rx * ax + ry * ay + rz * az
-        nx, ny, nz = rx - k * ax, ry - k * ay, rz - k * az
-        m = math.sqrt(nx * nx + ny * ny + nz * nz)
-        nx, ny, nz = nx / m, ny / m, nz / m
-        normals.append((nx, ny, nz))
-        contacts.append((px - pad_radius * nx, py - pad_radius * ny, pz - pad_radius * nz))
-        ex, ey, ez = -pad_radius * nx, -pad_radius * ny, -pad_radius * nz  # c_i - p_i
-        vcs.append((vx + wy * ez - wz * ey, vy + wz * ex - wx * ez, vz + wx * ey - wy * ex))
-    cx = (contacts[0][0] + contacts[1][0] + contacts[2][0]) / 3.0
-    cy = (contacts[0][1] + contacts[1][1] + contacts[2][1]) / 3.0
-    cz = (contacts[0][2] + contacts[1][2] + contacts[2][2]) / 3.0
-    mx = (vcs[0][0] + vcs[1][0] + vcs[2][0]) / 3.0
-    my = (vcs[0][1] + vcs[1][1] + vcs[2][1]) / 3.0
-    mz = (vcs[0][2] + vcs[1][2] + vcs[2][2]) / 3.0
-    sxx = syy = szz = sxy = sxz = syz = bx = by = bz = 0.0
-    for (qx, qy, qz), (ux, uy, uz) in zip(contacts, vcs):
-        dx, dy, dz = qx - cx, qy - cy, qz - cz
-        sxx, syy, szz = sxx + dx * dx, syy + dy * dy, szz + dz * dz
-        sxy, sxz, syz = sxy + dx * dy, sxz + dx * dz, syz + dy * dz
-        bx, by, bz = bx + dy * uz - dz * uy, by + dz * ux - dx * uz, bz + dx * uy - dy * ux
-    # M = tr(S) I - S (S = sum d d^T): symmetric
-    a11, a22, a33 = syy + szz, sxx + szz, sxx + syy
-    a12, a13, a23 = -sxy, -sxz, -syz
-    c11, c12, c13 = a22 * a33 - a23 * a23, a13 * a23 - a12 * a33, a12 * a23 - a13 * a22
-    c22, c23, c33 = a11 * a33 - a13 * a13, a12 * a13 - a11 * a23, a11 * a22 - a12 * a12
-    det = a11 * c11 + a12 * c12 + a13 * c13
-    wx, wy, wz = ((c11 * bx + c12 * by + c13 * bz) / det, (c12 * bx + c22 * by + c23 * bz) / det,
-                  (c13 * bx + c23 * by + c33 * bz) / det)
-    ox, oy, oz = cx - tx, cy - ty, cz - tz
-    v_tip = np.array([mx - (wy * oz - wz * oy), my - (wz * ox - wx * oz), mz - (wx * oy - wy * ox)])
-    return v_tip, np.array([wx, wy, wz]), np.array(contacts), np.array(normals)
+    # solved by Cramer's rule, compiled (the controller's tick).
+    return kernels.rolling_twist(*(np.asarray(a, dtype=float) for a in (pads, w_pads, v_pads, p_WTip, axis)),
+                                 float(pad_radius))
 
 
 def squeeze_scale(external, internal, normals, friction: float, *, largest: float = 3.0, steps: int = 12) -> float:
@@ -265,7 +230,7 @@ def distribute(base, task, internal, normals, G, section: AllegroRobot, program:
     whole = task if moment is None else task + moment
     if g.friction_target > 0:
         f = base + whole + internal
-        if float(np.max(friction_ratio(f, normals))) <= g.friction_target:
+        if kernels.worst_ratio(f, normals) <= g.friction_target:
             return f
         basis = null_space(G) if basis is None else basis
         solve = forces_in_cones if program is None else program.solve
@@ -284,22 +249,9 @@ def distribute(base, task, internal, normals, G, section: AllegroRobot, program:
                 return chosen[0]
             return shared[0]
     task = whole
-    external = base + task_scale(base, task, internal, normals, g.friction_limit, largest=LARGEST_SQUEEZE) * task
-    return external + squeeze_scale(external, internal, normals, g.friction_design, largest=LARGEST_SQUEEZE) * internal
-
-
-def integral_step(b, e, *, period: float, plane_gain: float, normal_gain: float, leak: float,
-                  limit: float) -> np.ndarray:
-    """One period [s] of the tip's integral action: the force ``b`` (3,) [N] plus ``period`` times
-    ``diag(plane_gain, plane_gain, normal_gain) e`` (gains [N/(m s)]; ``e`` (3,) [m]: the tip's
-    in-plane error and, along the paper's normal, minus its height above the paper), the normal
-    part then times ``leak`` (exp(-period / time constant): back to 0 once the tip is on the
-    paper), the whole clipped to ``limit`` [N] in magnitude (no wind-up beyond what the grasp
-    can give)."""
-    b = np.asarray(b, dtype=float) + period * np.array([plane_gain, plane_gain, normal_gain]) * np.asarray(e, dtype=float)
-    b[2] *= leak
-    size = math.sqrt(float(b @ b))
-    return b * (limit / size) if size > limit else b
+    external = base + kernels.task_scale(base, task, internal, normals, g.friction_limit, LARGEST_SQUEEZE, 12) * task
+    s = kernels.squeeze_scale(external, internal, normals, g.friction_design, LARGEST_SQUEEZE, 12)
+    return external + s * internal
 
 
 def _orthonormal(R) -> np.ndarray:
@@ -366,10 +318,9 @@ class ObjectImpedanceController(LeafSystem):
     ``D`` (4) row-major 2x2 [N/m, N s/m]; with a camera ``pen_camera`` (6) [m, unit].
     Output ports: ``actuation`` (16) [N m] (before the torque limit), ``pad_forces`` (9) the
     commanded f [N], ``pen_estimate`` (6) the estimated tip [m] and axis.
-    Discrete state: the pen estimate, p_WTip (3) [m] and R_WPn (9, row-major), updated every ``period``;
-    with ``section.tip_integral_gain_N_per_m_s`` or ``tip_integral_plane_gain_N_per_m_s`` > 0 the
-    integral action's force b (3) [N], added to the task's force F (:func:`integral_step`).
-    Cache entries: the controller plant's Contexts at q and at q_ref, the pads at q, v, the command.
+    Discrete state: the pen estimate, p_WTip (3) [m] and R_WPn (9, row-major), updated every ``period``.
+    Cache entries: the pads at q, v (compiled kinematics, :class:`~.realtime.TreeKinematics`), the rolling
+    twist, the command.
     """
 
     def __init__(self, controller_plant, tips, *, X_WPen0, p_VTip, R_V0, pad_radius: float, pen_mass: float,
@@ -388,7 +339,7 @@ class ObjectImpedanceController(LeafSystem):
         self._com_s = float(com_s)
         self._ring = np.asarray(q_ring, dtype=int)
         self._g = section
-        self._program = ConeProgram(3, 3)  # the force distribution's workspace (re-used every tick)
+        self._program = DirectConeProgram(3, 3)  # the force distribution's workspace (re-used every tick)
         self._columns = []  # per finger: the joints that move its pad (from the model's Jacobian sparsity)
         self._q_port = self.DeclareVectorInputPort("q", n)
         # The joint velocities: the station's (``v``), or the controller's own low-pass of the
@@ -421,6 +372,7 @@ class ObjectImpedanceController(LeafSystem):
                                                                    self._W, self._W)
             self._columns.append(np.flatnonzero(np.abs(J).sum(axis=0) > 0))
         self._columns = np.array(self._columns)  # (3, 4): each finger moves its pad by 4 joints
+        self._kinematics = TreeKinematics(controller_plant, self._frames)  # (the pads' and gravity's, compiled)
         X0 = X_WPen0
         self._z_paper = float(X0.translation()[2])  # the grasp's tip is on the paper
         self._R_0 = X0.rotation().matrix()
@@ -428,10 +380,6 @@ class ObjectImpedanceController(LeafSystem):
         self._weight = np.array([0.0, 0.0, -self._pen_mass * GRAVITY])  # the pen's weight [N]
         self._paper = np.array([0.0, 0.0, section.pen_force_N])  # the paper's reaction the grasp balances [N]
         self._estimate = self.DeclareDiscreteState(np.concatenate([X0.translation(), self._R_0.reshape(-1)]))
-        # the tip's integral action (robot.tip_integral_gain_N_per_m_s): the force b (3) [N] it adds
-        integral = section.tip_integral_gain_N_per_m_s > 0 or section.tip_integral_plane_gain_N_per_m_s > 0
-        self._bias = self.DeclareDiscreteState(3) if integral else None
-        self._leak = math.exp(-self._period / section.tip_integral_leak_s)
         if self._kalman:  # [the error state's covariance (7 x 7, row-major); the pads' common offset (1) [m]]
             self._filter = self.DeclareDiscreteState(np.concatenate([np.diag(KALMAN_PRIOR_STD ** 2).reshape(-1), [0.0]]))
             s = section.pen_slip_std_m
@@ -448,20 +396,11 @@ class ObjectImpedanceController(LeafSystem):
                 value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros(n)), calc=self._CalcVelocity),
                 prerequisites_of_calc={self.input_port_ticket(self._q_port.get_index()),
                                        self.discrete_state_ticket(self._velocity), self.time_ticket()})
-        self._contexts_entry = self.DeclareCacheEntry(
-            description="controller plant contexts at q and at q_ref",
-            value_producer=ValueProducer(
-                allocate=lambda: AbstractValue.Make([controller_plant.CreateDefaultContext(),
-                                                     controller_plant.CreateDefaultContext()]),
-                calc=self._CalcContexts),
-            prerequisites_of_calc={self.input_port_ticket(self._q_port.get_index()),
-                                   self.input_port_ticket(self._q_ref_port.get_index())},
-        )
         # The pads at the measured q, v: read by the estimate's update and by the command alike.
         self._pads_entry = self.DeclareCacheEntry(
             description="pad centres, spatial Jacobians, angular and linear velocities at the measured q, v",
             value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(()), calc=self._CalcPads),
-            prerequisites_of_calc={self._contexts_entry.ticket(), self._velocity_ticket()},
+            prerequisites_of_calc={self.input_port_ticket(self._q_port.get_index()), self._velocity_ticket()},
         )
         # The no-slip twist of the estimated pen: read by the estimate's update and by the command alike.
         self._rolling_entry = self.DeclareCacheEntry(
@@ -474,11 +413,9 @@ class ObjectImpedanceController(LeafSystem):
         tickets.add(self._velocity_ticket())
         tickets.update({self._pads_entry.ticket(), self._rolling_entry.ticket()})
         tickets.add(self.discrete_state_ticket(self._estimate))
-        if self._bias is not None:
-            tickets.add(self.discrete_state_ticket(self._bias))
         self._command_entry = self.DeclareCacheEntry(
-            description="tau (16) [N m], the commanded pad forces (9) [N] and the integral action's integrand (3) [m]",
-            value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros(n + 12)), calc=self._CalcCommand),
+            description="tau (16) [N m] and the commanded pad forces (9) [N]",
+            value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros(n + 9)), calc=self._CalcCommand),
             prerequisites_of_calc=tickets,
         )
         self.actuation_port = self.DeclareVectorOutputPort("actuation", n, self.CalcActuation)
@@ -513,35 +450,17 @@ class ObjectImpedanceController(LeafSystem):
         """Has the controller ticked before (its last q known)?"""
         return context.get_time() > 0.5 * self._period
 
-    def _CalcContexts(self, context, value):
-        at_q, at_ref = value.get_mutable_value()
-        self._plant.SetPositions(at_q, self._q_port.Eval(context))
-        self._plant.SetPositions(at_ref, self._q_ref_port.Eval(context))
-
     def _CalcPads(self, context, value):
-        value.set_value(self._pads(self._contexts_entry.Eval(context)[0], self.velocity(context)))
+        value.set_value(self._kinematics.pads(self._q_port.Eval(context), self.velocity(context)))
 
     def _CalcRolling(self, context, value):
         tip, R = self._unpack(context.get_discrete_state(self._estimate).get_value())
         p, _, w_p, v_p = self._pads_entry.Eval(context)
         value.set_value(rolling_pen_twist(p, w_p, v_p, tip, R[:, 2], self._pad_radius, self._g.rolling_normal_weight))
 
-    def _reference_pads(self, ctx, v):
-        """Pad centres (3, 3) [m] and their linear velocities (3, 3) [m/s] (the reference needs no rotation)."""
-        plant = self._plant
-        p = np.array([plant.CalcPointsPositions(ctx, f, np.zeros(3), self._W)[:, 0] for f in self._frames])
-        v_p = np.array([plant.CalcJacobianTranslationalVelocity(ctx, JacobianWrtVariable.kV, f, np.zeros(3), self._W,
-                                                                self._W) @ v for f in self._frames])
-        return p, v_p
-
     def _pads(self, ctx, v):
         """Pad centres (3, 3) [m], spatial Jacobians [3 x (6, 16)], angular and linear velocities (3, 3)."""
-        plant = self._plant
-        p = np.array([plant.CalcPointsPositions(ctx, f, np.zeros(3), self._W)[:, 0] for f in self._frames])
-        J = [plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, f, np.zeros(3), self._W, self._W)
-             for f in self._frames]
-        V = np.array([Ji @ v for Ji in J])
-        return p, J, V[:, :3], V[:, 3:]
+        return self._kinematics.pads(self._plant.GetPositions(ctx), v)
 
     @staticmethod
     def _unpack(x):
@@ -582,18 +501,8 @@ class ObjectImpedanceController(LeafSystem):
             x, history = self.fused(x, history, self._camera_port.Eval(context), context.get_time() + self._period)
         discrete_state.set_value(self._estimate, x)
         discrete_state.set_value(self._history, history)
-        if self._bias is not None:
-            discrete_state.set_value(self._bias, self.bias_step(context.get_discrete_state(self._bias).get_value(),
-                                                                self._command_entry.Eval(context)[self._n + 9:]))
         discrete_state.set_value(self._velocity, np.concatenate([v, q]))
         return EventStatus.Succeeded()
-
-    def bias_step(self, b, e) -> np.ndarray:
-        """The integral action's force (3,) [N] one period after ``b`` for the integrand ``e``
-        (3,) [m] (:meth:`command`'s): :func:`integral_step` with the section's gains."""
-        g = self._g
-        return integral_step(b, e, period=self._period, plane_gain=g.tip_integral_plane_gain_N_per_m_s,
-                             normal_gain=g.tip_integral_gain_N_per_m_s, leak=self._leak, limit=g.tip_integral_limit_N)
 
     @staticmethod
     def _unpack_filter(f):
@@ -688,37 +597,24 @@ class ObjectImpedanceController(LeafSystem):
         entries[:, 3:] = entries[:, 3:] @ R_c.T
         return x, history
 
-    def command(self, x, q, v, q_ref, v_ref, K, D, contexts=None, pads=None, rolling=None, bias=None):
+    def command(self, x, q, v, q_ref, v_ref, K, D, pads=None, rolling=None):
         """(tau (16,) [N m], pad forces (3, 3) [N]) for the pen estimate ``x`` (12,) and the inputs
-        (see the class doc); ``contexts``: controller-plant Contexts already at q and at q_ref;
-        ``pads``, ``rolling``: :meth:`_pads` at q, v and :func:`rolling_pen_twist` of ``x`` there if
-        already computed; ``bias`` (3,) [N]: the integral action's force (:meth:`bias_step`), if any."""
-        return self._command(x, q, v, q_ref, v_ref, K, D, contexts, pads, rolling, bias)[:2]
-
-    def _command(self, x, q, v, q_ref, v_ref, K, D, contexts, pads, rolling, bias):
-        """:meth:`command` and the integral action's integrand (3,) [m]: the tip's in-plane error,
-        and min(0, paper - tip height)."""
+        (see the class doc); ``pads``, ``rolling``: :meth:`_pads` at q, v and :func:`rolling_pen_twist` of ``x`` there if
+        already computed."""
         g = self._g
-        if contexts is None:
-            contexts = [self._plant.CreateDefaultContext(), self._plant.CreateDefaultContext()]
-            self._plant.SetPositions(contexts[0], q)
-            self._plant.SetPositions(contexts[1], q_ref)
         tip, R = self._unpack(x)
-        p, J, w_p, v_p = self._pads(contexts[0], v) if pads is None else pads
-        p_r, v_pr = self._reference_pads(contexts[1], v_ref)
+        p, J, w_p, v_p = self._kinematics.pads(q, v) if pads is None else pads
+        p_r, v_pr = self._kinematics.reference_pads(q_ref, v_ref)
         v_tip, w, contacts, normals = (rolling_pen_twist(p, w_p, v_p, tip, R[:, 2], self._pad_radius,
                                                          g.rolling_normal_weight) if rolling is None else rolling)
-        p_Vr, R_Vr = virtual_frame(*p_r)
+        p_Vr, R_Vr = kernels.virtual_frame(p_r)
         tip_ref = p_Vr + R_Vr @ self._p_VTip
-        v_tip_ref = v_pr.mean(axis=0)  # the reference frame's translation (its rotation is slow)
+        v_tip_ref = (v_pr[0] + v_pr[1] + v_pr[2]) / 3.0  # the reference frame's translation (its rotation is slow)
         R_ref = R_Vr @ self._R_V0T_R0  # R_Vr R_V0^T R_0
         e, edot = tip_ref - tip, v_tip_ref - v_tip
         K2, D2 = np.asarray(K).reshape(2, 2), np.asarray(D).reshape(2, 2)
         z = R[:, 2]
         force = np.array([*(K2 @ e[:2] + D2 @ edot[:2]), g.normal_damping * edot[2]])
-        integrand = np.array([e[0], e[1], min(0.0, self._z_paper - float(tip[2]))])
-        if bias is not None:
-            force += bias
         if g.lift_stiffness_N_per_m > 0 and tip[2] > self._z_paper:
             # a tip estimated above the paper is pushed back down: without it nothing but the
             # feedforward holds the tip on the paper, and a tip that lifts (moving back along the
@@ -728,7 +624,7 @@ class ObjectImpedanceController(LeafSystem):
             size = math.sqrt(float(force @ force))
             if size > g.task_force_limit_N:
                 force = force * (g.task_force_limit_N / size)
-        tilt = _rotation_vector(R_ref @ R.T)
+        tilt = kernels.rotation_vector(R_ref @ R.T)
         if g.rotation_error_limit_rad > 0:  # a spring that saturates: the hold asks at most what the cones can give
             size = math.sqrt(float(tilt @ tilt))
             if size > g.rotation_error_limit_rad:
@@ -742,55 +638,48 @@ class ObjectImpedanceController(LeafSystem):
         F[3:, 1] = m - (m @ z) * z
         # The wrench acts about the pads' centre: a force at the tip would need pad forces ~2.5x
         # larger (the tip is 35 mm from the contacts, which are 14 mm apart along the axis).
-        o = p.mean(axis=0)
+        o = (p[0] + p[1] + p[2]) / 3.0
         weight, paper = self._weight, self._paper
         F[:3, 2] = -(weight + paper)
         F[3:, 2] = -(cross(tip + self._com_s * z - o, weight) + cross(tip - o, paper))
-        G = grasp_map(contacts, o)
+        G = kernels.grasp_map(contacts, o)
         f_sq = squeeze_forces(normals, g.squeeze_N).reshape(-1)
         F[:, 3] = G @ f_sq
         # G^+ F = G^T (G G^T)^-1 F (G (6 x 9) has full row rank: contacts not on a line)
-        split = G.T @ np.linalg.solve(G @ G.T, F)
+        split = kernels.pinv_split(G, F)
         base = split[:, 2].reshape(3, 3)
         internal = (f_sq - split[:, 3]).reshape(3, 3)
-        basis = internal_force_basis(contacts)
+        basis = kernels.internal_force_basis(contacts)
         if g.moment_after_force:  # the tip's force first, the orientation hold with what the cones leave
             f = distribute(base, split[:, 0].reshape(3, 3), internal, normals, G, g, self._program, basis,
                            moment=split[:, 1].reshape(3, 3))
         else:
             f = distribute(base, (split[:, 0] + split[:, 1]).reshape(3, 3), internal, normals, G, g,
                            self._program, basis)
-        plant, ctx = self._plant, contexts[0]
-        tau = -plant.CalcGravityGeneralizedForces(ctx)
+        tau = -self._kinematics.gravity(q)
         posture = g.posture_kp * (q_ref - q) + g.posture_kd * (v_ref - v)
-        Jt = np.stack([Ji[3:] for Ji in J])  # (3 pads, 3, n)
-        tau += np.einsum("kdn,kd->n", Jt, f)
-        # the posture minus its part that moves the pad: J^+ J with J^+ = J^T (J J^T)^-1 (a finger's
-        # 3 x 4 Jacobian, full row rank in the grasp); the three fingers in one batched solve
-        Jc = np.take_along_axis(Jt, self._columns[:, None, :], axis=2)  # (3, 3, 4)
-        pc = posture[self._columns]  # (3, 4)
-        y = np.linalg.solve(Jc @ Jc.transpose(0, 2, 1), np.einsum("kdj,kj->kd", Jc, pc)[..., None])[..., 0]
-        tau[self._columns] += pc - np.einsum("kdj,kd->kj", Jc, y)
+        # sum_i J_i^T f_i, and the posture minus its part that moves the pad: J^+ J with
+        # J^+ = J^T (J J^T)^-1 (a finger's 3 x 4 Jacobian, full row rank in the grasp)
+        tau += kernels.pad_torques(np.asarray(J), f, self._columns, posture)
         if g.joint_friction_feedforward_Nm > 0:  # the low end of the joints' Coulomb friction, along the decoded motion
             tau += g.joint_friction_feedforward_Nm * np.tanh(np.asarray(v_ref) / FRICTION_FEEDFORWARD_SPEED)
         r = self._ring
         tau[r] += K_RING * (q_ref[r] - q[r]) - D_RING * v[r]
-        return tau, f, integrand
+        return tau, f
 
     def _CalcCommand(self, context, value):
-        bias = None if self._bias is None else context.get_discrete_state(self._bias).get_value()
-        tau, f, integrand = self._command(
-            context.get_discrete_state(self._estimate).get_value(), self._q_port.Eval(context),
-            self.velocity(context), self._q_ref_port.Eval(context), self._v_ref_port.Eval(context),
-            self._K_port.Eval(context), self._D_port.Eval(context), self._contexts_entry.Eval(context),
-            self._pads_entry.Eval(context), self._rolling_entry.Eval(context), bias)
-        value.set_value(np.concatenate([tau, f.reshape(-1), integrand]))
+        tau, f = self.command(context.get_discrete_state(self._estimate).get_value(), self._q_port.Eval(context),
+                              self.velocity(context), self._q_ref_port.Eval(context),
+                              self._v_ref_port.Eval(context), self._K_port.Eval(context), self._D_port.Eval(context),
+                              pads=self._pads_entry.Eval(context),
+                              rolling=self._rolling_entry.Eval(context))
+        value.set_value(np.concatenate([tau, f.reshape(-1)]))
 
     def CalcActuation(self, context, output):
         output.SetFromVector(self._command_entry.Eval(context)[: self._n])
 
     def CalcPadForces(self, context, output):
-        output.SetFromVector(self._command_entry.Eval(context)[self._n:self._n + 9])
+        output.SetFromVector(self._command_entry.Eval(context)[self._n:])
 
     def CalcPenEstimate(self, context, output):
         tip, R = self._unpack(context.get_discrete_state(self._estimate).get_value())
