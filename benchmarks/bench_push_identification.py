@@ -1,7 +1,8 @@
 """Why the push study's identified damping ratio differs from the design: the fit on plants that
 differ from the model one thing at a time (issue 19, item 4); prints JSON, optionally a report.
 
-    python benchmarks/bench_push_identification.py [--seed 0] [--pushes 12] [--report reports/kuka_push_identification.md]
+    python benchmarks/bench_push_identification.py [--seed 0] [--pushes 12] [--variants WORD ...] [--set KEY=VALUE ...]
+        [--report reports/kuka_push_identification.md]
 
 One robot (``robot.plant.seed``), one pushed run (``--pushes`` times, normal and tangent
 alternating, 6 N for 0.2 s; ``bench_push_study.schedule``) and one unpushed run with its own
@@ -26,6 +27,7 @@ import numpy as np
 
 from _study import encode_once, finish_report, load_now, run_all, scratch, table
 from bench_push_study import push_times, schedule
+from cewrite_drake.errors import UserError
 from cewrite_drake.numerics.estimation import identify_second_order, undo_lowpass
 from cewrite_drake.robots.kuka.model import PEN_BODY, make_controller_plant
 from cewrite_drake.simulation.runner import plan_scenario
@@ -51,6 +53,7 @@ VARIANTS = {
     "joint Coulomb friction only, exact state": NOMINAL + [COULOMB, "robot.plant.friction_error=0.3",
                                                            "robot.estimator=perfect"],
     "shipped plant at 2 ms, exact state": ["robot.estimator=perfect"],
+    "shipped plant at 2 ms, Kalman filter (the study's)": [],
 }
 KEEP = ("time", "pen_tip", "push", "f_W", "pen_force_estimate")
 
@@ -60,6 +63,10 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0, help="the robot (robot.plant.seed)")
     ap.add_argument("--pushes", type=int, default=12)
     ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--variants", nargs="+", metavar="WORD",
+                    help="only the variants whose name contains one of these words (default: all)")
+    ap.add_argument("--set", nargs="+", default=[], metavar="KEY=VALUE", dest="overrides",
+                    help="scenario overrides for every variant (e.g. a controller setting to try)")
     ap.add_argument("--report")
     args = ap.parse_args(argv)
     if not 2 <= args.pushes <= 13 or args.seed < 0 or args.workers < 1:
@@ -74,14 +81,23 @@ def main(argv=None) -> int:
     base = ["letter.shape=''", f"letter.artifact={g}", f"log_period_s={period}", f"robot.plant.seed={args.seed}"]
     sched = schedule(push_times(args.pushes, args.seed), 0)
     pushes = [{"window": [t, t + 0.2], "direction": d, "magnitude_N": 6.0} for t, d in sched]
+    variants = {name: o for name, o in VARIANTS.items() if not args.variants or any(w in name for w in args.variants)}
+    if not variants:
+        print(f"error: no variant's name contains any of {args.variants}; variants: {', '.join(VARIANTS)}", file=sys.stderr)
+        return 2
+    try:
+        load_scenario(SCENARIO, base + args.overrides)  # a bad --set: one error line before the runs
+    except UserError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     cases = []
-    for overrides in VARIANTS.values():
-        cases += [(SCENARIO, base + overrides + ["random_seed=1000"], pushes, KEEP),
-                  (SCENARIO, base + overrides + ["random_seed=1009"], [], KEEP)]
+    for overrides in variants.values():
+        cases += [(SCENARIO, base + overrides + args.overrides + ["random_seed=1000"], pushes, KEEP),
+                  (SCENARIO, base + overrides + args.overrides + ["random_seed=1009"], [], KEEP)]
     results = run_all(cases, args.workers)
     out = {"settings": vars(args), "machine": {"load_average_1min_at_start": load0}, "errors": [], "variants": {}}
     plan = plan_scenario(load_scenario(SCENARIO, base))
-    for i, name in enumerate(VARIANTS):
+    for i, name in enumerate(variants):
         pushed, free = results[2 * i], results[2 * i + 1]
         if "trace" not in pushed or "trace" not in free:
             out["errors"].append({"case": name, "error": pushed.get("error") or free.get("error")})

@@ -41,6 +41,9 @@ def _run(capsys, *argv):
     ("robot.predictor_delay_s=-0.001", "non-negative"),
     ("robot.predictor_delay_s=0.2", "over 50 controller periods"),
     ("robot.predictor_delay_s=0.004 robot.estimator_delay_s=0.002", "leave estimator_delay_s at 0"),
+    ("robot.friction_model.coulomb_N_m=[0.5,0.5]", "7 joints"),
+    ("robot.friction_model.viscous_N_m_s_per_rad=[0.5,-0.1,0,0,0,0,0]", "non-negative"),
+    ("robot.friction_model.coulomb_velocity_rad_per_s=0", "coulomb_velocity_rad_per_s"),
 ])
 def test_bad_plant_errors_give_one_error_line_and_exit_2(tmp_path, capsys, override, message):
     out = tmp_path / "run"

@@ -135,6 +135,53 @@ def test_model_acceleration_is_drakes_forward_dynamics_under_the_torque_and_the_
         np.testing.assert_allclose(a, vdot, rtol=1e-9, atol=1e-9 * np.abs(vdot).max())
 
 
+def test_friction_compensation_is_the_closed_form_and_the_model_acceleration_of_that_arm():
+    # Oracle 1, closed form: the command with the friction model differs from the one without by
+    # (b - b_files) v + tau_c tanh(v / v_c), joint by joint.
+    # Oracle 2: the model acceleration is Drake's forward dynamics of an arm whose joint damping
+    # is b (a Context parameter) and whose Coulomb friction -tau_c tanh(v / v_c) acts as a
+    # generalized force: the arm the controller believes it drives.
+    from pydrake.multibody.math import SpatialForce
+    from pydrake.multibody.plant import ExternallyAppliedSpatialForce
+
+    plant = make_controller_plant()
+    rng = np.random.default_rng(7)
+    q0 = solve_pen_pose(plant, [0.6, 0.0, SURFACE_Z])
+    b = np.array([0.7, 0.7, 0.42, 0.42, 0.21, 0.14, 0.14])
+    c = np.array([0.8, 0.8, 0.5, 0.5, 0.3, 0.2, 0.2])
+    v_c = 0.03
+    plain = ImpedanceController(plant, period=2e-3, pen_force=2.0, q_nominal=q0)
+    ctl = ImpedanceController(plant, period=2e-3, pen_force=2.0, q_nominal=q0, joint_viscous=b, joint_coulomb=c,
+                              coulomb_velocity=v_c)
+    b_files = np.array([plant.get_joint(plant.GetJointByName(f"iiwa_joint_{i}").index()).default_damping()
+                        for i in range(1, 8)])
+    pen = plant.GetBodyByName("pen")
+    for scale in (0.01, 0.3):  # inside the tanh's linear range and out at speed
+        x = np.concatenate([q0 + 0.05 * rng.normal(size=7), scale * rng.normal(size=7)])
+        v = x[7:]
+        args = (x, [0.6, 0.01], [0.02, 0.0], [0.1, -0.1], [900.0, 50, 50, 700], [40.0, 2, 2, 30], 2.0)
+        f_W = rng.normal(size=3)
+        tau, _, a = ctl.command(*args, f_W=f_W)
+        tau0, _, _ = plain.command(*args, f_W=f_W)
+        expected = (b - b_files) * v + c * np.tanh(v / v_c)
+        np.testing.assert_allclose(tau - tau0, expected, rtol=1e-9, atol=1e-12)
+        ctx = plant.CreateDefaultContext()
+        for i, b_i in enumerate(b):
+            plant.GetJointByName(f"iiwa_joint_{i + 1}").SetDampingVector(ctx, [b_i])
+        plant.SetPositionsAndVelocities(ctx, x)
+        plant.get_actuation_input_port().FixValue(ctx, tau - plant.CalcGravityGeneralizedForces(ctx))
+        plant.get_applied_generalized_force_input_port().FixValue(ctx, -c * np.tanh(v / v_c))
+        push = ExternallyAppliedSpatialForce()
+        push.body_index = pen.index()
+        push.p_BoBq_B = p_PenTip
+        push.F_Bq_W = SpatialForce(np.zeros(3), f_W)
+        plant.get_applied_spatial_force_input_port().FixValue(ctx, [push])
+        vdot = plant.EvalTimeDerivatives(ctx).get_generalized_velocity().CopyToVector()
+        np.testing.assert_allclose(a, vdot, rtol=1e-9, atol=1e-9 * np.abs(vdot).max())
+    with pytest.raises(ValueError):
+        ImpedanceController(plant, period=2e-3, pen_force=2.0, q_nominal=q0, joint_coulomb=c[:3])
+
+
 def _free_arm_loop(plan, K: float, push: Push | None, end: float):
     """Arm + pen without table: the controller holds the plan's start point 5 cm above the table
     height; optional push on the pen tip. Returns (p0, t, pen tip (N, 3), in contact (N,))."""

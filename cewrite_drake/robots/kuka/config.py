@@ -195,6 +195,40 @@ class KukaPlant:
 
 
 @dataclass
+class KukaFrictionModel:
+    """The joint friction the controller believes the arm has, and compensates in its torque
+    (nominal values of the controller's own: it is never told the plant's draw, ``KukaPlant``).
+
+    The compensation added to the command is ``b v + tau_c tanh(v / v_c)`` per joint, at the
+    state estimate's velocity v [rad/s]. Default: the model files' viscous damping (0.5 N m s/rad
+    per joint) and no Coulomb term (the plant that is the model has exactly that).
+
+    Attributes:
+        viscous_N_m_s_per_rad: (7,) or [] the viscous damping b it cancels [N m s/rad]; []: the
+            model files' ``damping``. A joint damping cancelled beyond the true one is a negative
+            damping of the arm: cancel what the joint surely has (a lower bound), not its mean.
+        coulomb_N_m: (7,) or [] the Coulomb torque tau_c it feeds forward [N m]; []: none.
+            Below the true level the joint stays passive (the residual friction dissipates).
+        coulomb_velocity_rad_per_s: v_c, the tanh's smoothing velocity [rad/s] (> 0): below it
+            the feed-forward fades out, so that the estimate's noise at rest does not dither the
+            joints with +-tau_c.
+    """
+
+    viscous_N_m_s_per_rad: list[float] = field(default_factory=list)
+    coulomb_N_m: list[float] = field(default_factory=list)
+    coulomb_velocity_rad_per_s: float = 0.02
+
+    def validate(self, where: str) -> None:
+        for name in ("viscous_N_m_s_per_rad", "coulomb_N_m"):
+            value = getattr(self, name)
+            if len(value) not in (0, NUM_JOINTS):
+                raise UserError(f"{where}.{name} must list {NUM_JOINTS} joints or none, got {value}")
+            if not all(math.isfinite(v) and v >= 0 for v in value):
+                raise UserError(f"{where}.{name} must be finite and non-negative, got {value}")
+        check_fields(self, {"coulomb_velocity_rad_per_s": positive()}, error=lambda m: UserError(f"{where}.{m}"))
+
+
+@dataclass
 class KukaRobot:
     """A KUKA iiwa14 writing with a pen on a table, under the LQR impedance of the letter's Q_t.
 
@@ -254,6 +288,8 @@ class KukaRobot:
             a multiple of the plant's time step unless ``plant`` gives it a jitter (then any
             delay: the applied torque is interpolated between the commands).
         plant: how the simulated arm differs from the model (:class:`KukaPlant`).
+        friction_model: the joint friction the controller compensates (:class:`KukaFrictionModel`;
+            its own nominal values, never the plant's).
         force_sensor: what the pen-force regulator reads: ``wrist`` (the wrist force/torque
             sensor, an add-on) or ``joint_torque`` (the iiwa's own joint torque sensors:
             ``iiwa.torque_external`` through the pen tip's Jacobian).
@@ -294,6 +330,7 @@ class KukaRobot:
     model_mass_error: float = 0.0
     actuation_delay_s: float = 0.0
     plant: KukaPlant = field(default_factory=KukaPlant)
+    friction_model: KukaFrictionModel = field(default_factory=KukaFrictionModel)
     force_sensor: str = "wrist"
     interface: str = "in_process"
     lcm_bus: str = "default"
@@ -363,6 +400,7 @@ class KukaRobot:
         if self.force_sensor not in FORCE_SENSORS:
             raise UserError(f"{where}.force_sensor must be one of {', '.join(FORCE_SENSORS)}, got {self.force_sensor!r}")
         self.plant.validate(f"{where}.plant", self.actuation_delay_s)
+        self.friction_model.validate(f"{where}.friction_model")
         if not -0.5 <= self.model_mass_error <= 1.0:
             raise UserError(f"{where}.model_mass_error must be in [-0.5, 1], got {self.model_mass_error:g}")
         self.sensors.validate(f"{where}.sensors", self.controller_period)

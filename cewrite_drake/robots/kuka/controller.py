@@ -78,6 +78,16 @@ def reference_trajectory(plan: WritingPlan, section: KukaRobot | None = None) ->
     return PiecewisePolynomial.FirstOrderHold(t, rows.T)
 
 
+def friction_compensation(section: KukaRobot) -> dict:
+    """The :class:`.systems.ImpedanceController` arguments of ``section.friction_model``: the joint
+    friction the controller compensates, from its own nominal values (never the plant's draw):
+    ``joint_viscous`` (None: the model files' damping), ``joint_coulomb`` (None: none) and
+    ``coulomb_velocity`` [rad/s]."""
+    model = section.friction_model
+    return {"joint_viscous": model.viscous_N_m_s_per_rad or None, "joint_coulomb": model.coulomb_N_m or None,
+            "coulomb_velocity": model.coulomb_velocity_rad_per_s}
+
+
 def make_controller(plan: WritingPlan, section: KukaRobot, *, delay_step_s: float = 0.0) -> object:
     """The controller Diagram of a KUKA scenario (see the module doc).
 
@@ -100,7 +110,7 @@ def make_controller(plan: WritingPlan, section: KukaRobot, *, delay_step_s: floa
         d_z_accel=section.pen_down_damping_per_s, force_kp=section.pen_force_kp, force_ki=section.pen_force_ki, force_i_max=section.pen_force_i_max_N,
         model_context=model_context(arm, section.model_mass_error), k_z_up=pen_up.k_z_per_s2,
         d_z_up=pen_up.d_z_per_s, touch_force=pen_up.touch_force_N, force_ramp=pen_up.force_ramp_N_per_s,
-        release_tau=pen_up.release_s))
+        release_tau=pen_up.release_s, **friction_compensation(section)))
     for name, port in zip(("x_ref", "xdot_ref", "xddot_ref", "K", "D", "z_ref", "pen_phase"), reference, strict=True):
         builder.Connect(port, controller.GetInputPort(name))
     if section.force_sensor == "wrist":

@@ -65,9 +65,12 @@ class ImpedanceController(LeafSystem):
     Lambda = (J M^-1 J^T)^-1, the torque is
 
         F = Lambda (a_ff + [a_rot; 0] - Jdot v) + [0; F_xy; F_z]
-        tau = J^T F + C v + b v + (I - J^T Lambda J M^-1) M a_null,  a_null = k_null (q0 - q) - d_null v
+        tau = J^T F + C v + tau_fric(v) + (I - J^T Lambda J M^-1) M a_null,  a_null = k_null (q0 - q) - d_null v
+        tau_fric(v) = b v + tau_c tanh(v / v_c)
 
-    (b the joints' viscous damping of the model; no gravity term: the robot's driver adds its
+    (tau_fric the joint friction the controller believes the arm has and compensates, per joint:
+    ``joint_viscous`` b, default the model files' damping, and ``joint_coulomb`` tau_c, default
+    none, smoothed at ``coulomb_velocity`` v_c; its own nominal values, not the plant's; no gravity term: the robot's driver adds its
     gravity compensation -tau_g to the command, as a real iiwa in torque mode does and Drake's
     ``SimIiwaDriver`` does in ``torque_only`` mode, so the command is the torque *beyond* gravity) with F_xy = K_t (x_ref - p_xy) + D_t (xdot_ref - v_xy) (the LQR gains), a_ff = (0, xddot_ref, 0),
     a_rot = k_rot * axis_angle(R_des R_WP^T) - d_rot w (orientation hold and posture are set in
@@ -111,8 +114,8 @@ class ImpedanceController(LeafSystem):
 
     Its model also predicts the joint acceleration the torque gives (for the Kalman filter,
     :func:`.sensing.kalman_estimator`): with the driver's gravity compensation applied too,
-    ``a = M^-1 (tau - C v - b v + J_P^T f_W) = M^-1 J^T (F + [0; f_W]) + a_null`` (the terms of
-    tau cancel), one product with the
+    ``a = M^-1 (tau - C v - tau_fric(v) + J_P^T f_W) = M^-1 J^T (F + [0; f_W]) + a_null`` (the terms of
+    tau cancel: the friction its model has is the friction it compensates), one product with the
     ``M^-1 J^T`` that Lambda needs: the filter evaluates no dynamics of its own.
 
     Input ports: ``iiwa.state`` (14) the state estimate [rad, rad/s], ``x_ref`` (2), ``xdot_ref`` (2),
@@ -135,7 +138,7 @@ class ImpedanceController(LeafSystem):
         d_null: float = 6.0,
         force_kp: float = 1.0, force_ki: float = 20.0, force_i_max: float = 1.0, model_context=None,
         k_z_up: float = 400.0, d_z_up: float = 40.0, touch_force: float = 0.5, force_ramp: float = 10.0,
-        release_tau: float = 0.03,
+        release_tau: float = 0.03, joint_viscous=None, joint_coulomb=None, coulomb_velocity: float = 0.02,
     ):
         super().__init__()
         self._plant = controller_plant
@@ -161,7 +164,11 @@ class ImpedanceController(LeafSystem):
         self._f_port = self.DeclareVectorInputPort("f_W", 3)
         self._z_port = self.DeclareVectorInputPort("z_ref", 3)
         self._phase_port = self.DeclareVectorInputPort("pen_phase", 1)
-        self._damping = joint_damping(controller_plant)
+        self._damping = joint_damping(controller_plant) if joint_viscous is None else np.asarray(joint_viscous, dtype=float)
+        self._coulomb = np.zeros(n) if joint_coulomb is None else np.asarray(joint_coulomb, dtype=float)
+        self._coulomb_velocity = float(coulomb_velocity)
+        if self._damping.shape != (n,) or self._coulomb.shape != (n,) or not self._coulomb_velocity > 0:
+            raise ValueError(f"joint_viscous and joint_coulomb must be ({n},), coulomb_velocity > 0")
         context0 = controller_plant.CreateDefaultContext() if model_context is None else model_context
         # The controller plant's Context lives in this system's Context (a cache entry that
         # depends on the measured state only), not on the system: clones and parallel
@@ -221,6 +228,12 @@ class ImpedanceController(LeafSystem):
                 return 0.0, f_set * self._release_decay
             f_set = min(max(f_meas, 0.0), self._pen_force)  # the touch-down: the ramp starts at the force felt
         return 1.0, min(f_set + ramp * self._period, self._pen_force) if f_set < self._pen_force else f_set
+
+    def friction_compensation(self, v) -> np.ndarray:
+        """tau_fric(v) = b v + tau_c tanh(v / v_c) (7,) [N m] at the joint velocities v (7,) [rad/s]
+        (see the class doc)."""
+        v = np.asarray(v, dtype=float)
+        return self._damping * v + self._coulomb * np.tanh(v / self._coulomb_velocity)
 
     def torque(self, x, x_ref, xdot_ref, xddot_ref, K, D, f_cmd: float, *, plant_context=None) -> np.ndarray:
         """The commanded torque (7,) [N m] (see the class doc); arguments as :meth:`command`."""
@@ -287,7 +300,7 @@ class ImpedanceController(LeafSystem):
         a_task = np.array([k_rot * ux - d_rot * V[0], k_rot * uy - d_rot * V[1], k_rot * uz - d_rot * V[2], axx, ayy, a_z])
         F = spd_solve(J @ Minv_Jt, a_task - Jdot_v - J @ a_null)  # Lambda (a_task - Jdot v - J a_null)
         F += (0.0, 0.0, 0.0, F_x, F_y, F_z)
-        tau = J.T @ F + M @ a_null + plant.CalcBiasTerm(ctx) + self._damping * v
+        tau = J.T @ F + M @ a_null + plant.CalcBiasTerm(ctx) + self.friction_compensation(v)
         if f_W is not None:
             F[3:] += f_W
         return tau, np.array([F_x, F_y]), Minv_Jt @ F + a_null
