@@ -118,7 +118,8 @@ def main(argv=None) -> int:
                          "design_omega_rad_per_s": d["omega_rad_per_s"], "damping_ratio": jt["damping_ratio"],
                          "omega_rad_per_s": jt["omega_rad_per_s"], "damping_ratio_wrist": wr["damping_ratio"],
                          "damping_ratio_push_only": jt["damping_ratio_push_only"],
-                         "damping_ratio_equation_error": arx["damping_ratio"], "fit_rms": jt["fit_rms"]})
+                         "damping_ratio_equation_error": arx["damping_ratio"], "fit_rms": jt["fit_rms"],
+                         "stiffness_over_design": 1.0 / (jt["static_gain"] * d["stiffness_N_per_m"])})
         summary = {}
         for direction in ("normal", "tangent"):
             sel = [r for r in rows if r["direction"] == direction]
@@ -127,14 +128,17 @@ def main(argv=None) -> int:
                                   "zeta_over_design_push_only": ratio("damping_ratio_push_only"),
                                   "zeta_over_design_equation_error": ratio("damping_ratio_equation_error"),
                                   "omega_over_design": float(np.median([r["omega_rad_per_s"] / r["design_omega_rad_per_s"] for r in sel])),
+                                  "stiffness_over_design": float(np.median([r["stiffness_over_design"] for r in sel])),
                                   "fit_rms_median": float(np.median([r["fit_rms"] for r in sel])), "pushes": len(sel)}
         out["variants"][name] = {"summary": summary, "pushes": rows}
         print(name, json.dumps(summary), flush=True)
     out["wall_seconds"] = time.time() - t_start
     if args.report:
-        head = ["variant", "direction", "zeta / design", "wrist", "push only", "equation-error fit", "omega / design", "fit rms"]
+        head = ["variant", "direction", "zeta / design", "wrist", "push only", "equation-error fit", "omega / design",
+                "stiffness / design", "fit rms"]
         body = [[name, d, s[d]["zeta_over_design"], s[d]["zeta_over_design_wrist"], s[d]["zeta_over_design_push_only"],
-                 s[d]["zeta_over_design_equation_error"], s[d]["omega_over_design"], s[d]["fit_rms_median"]]
+                 s[d]["zeta_over_design_equation_error"], s[d]["omega_over_design"], s[d]["stiffness_over_design"],
+                 s[d]["fit_rms_median"]]
                 for name, v in out["variants"].items() for d, s in [(d, v["summary"]) for d in ("normal", "tangent")]]
         lines = ["# The push identification on plants that differ from the model one thing at a time", "",
                  f"One robot (robot.plant.seed={args.seed}), {args.pushes} push times, each pushed once (normal and "

@@ -290,6 +290,10 @@ class KukaRobot:
         plant: how the simulated arm differs from the model (:class:`KukaPlant`).
         friction_model: the joint friction the controller compensates (:class:`KukaFrictionModel`;
             its own nominal values, never the plant's).
+        disturbance_compensation: the fraction g in [0, 1] of the Kalman filter's disturbance
+            acceleration d (what the arm does beyond the model, the measured pen force and the
+            friction model: the friction's residual, the inertia errors) that the controller
+            cancels, tau -= g M d (a disturbance observer; ``estimator: kalman`` only; 0: none).
         force_sensor: what the pen-force regulator reads: ``wrist`` (the wrist force/torque
             sensor, an add-on) or ``joint_torque`` (the iiwa's own joint torque sensors:
             ``iiwa.torque_external`` through the pen tip's Jacobian).
@@ -331,6 +335,7 @@ class KukaRobot:
     actuation_delay_s: float = 0.0
     plant: KukaPlant = field(default_factory=KukaPlant)
     friction_model: KukaFrictionModel = field(default_factory=KukaFrictionModel)
+    disturbance_compensation: float = 0.0
     force_sensor: str = "wrist"
     interface: str = "in_process"
     lcm_bus: str = "default"
@@ -401,6 +406,11 @@ class KukaRobot:
             raise UserError(f"{where}.force_sensor must be one of {', '.join(FORCE_SENSORS)}, got {self.force_sensor!r}")
         self.plant.validate(f"{where}.plant", self.actuation_delay_s)
         self.friction_model.validate(f"{where}.friction_model")
+        if not 0.0 <= self.disturbance_compensation <= 1.0:
+            raise UserError(f"{where}.disturbance_compensation must be in [0, 1], got {self.disturbance_compensation:g}")
+        if self.disturbance_compensation > 0 and self.estimator != "kalman":
+            raise UserError(f"{where}.disturbance_compensation needs estimator: kalman (it cancels the filter's "
+                            f"disturbance estimate), got estimator: {self.estimator}")
         if not -0.5 <= self.model_mass_error <= 1.0:
             raise UserError(f"{where}.model_mass_error must be in [-0.5, 1], got {self.model_mass_error:g}")
         self.sensors.validate(f"{where}.sensors", self.controller_period)

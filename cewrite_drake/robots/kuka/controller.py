@@ -110,7 +110,7 @@ def make_controller(plan: WritingPlan, section: KukaRobot, *, delay_step_s: floa
         d_z_accel=section.pen_down_damping_per_s, force_kp=section.pen_force_kp, force_ki=section.pen_force_ki, force_i_max=section.pen_force_i_max_N,
         model_context=model_context(arm, section.model_mass_error), k_z_up=pen_up.k_z_per_s2,
         d_z_up=pen_up.d_z_per_s, touch_force=pen_up.touch_force_N, force_ramp=pen_up.force_ramp_N_per_s,
-        release_tau=pen_up.release_s, **friction_compensation(section)))
+        release_tau=pen_up.release_s, disturbance_gain=section.disturbance_compensation, **friction_compensation(section)))
     for name, port in zip(("x_ref", "xdot_ref", "xddot_ref", "K", "D", "z_ref", "pen_phase"), reference, strict=True):
         builder.Connect(port, controller.GetInputPort(name))
     if section.force_sensor == "wrist":
@@ -121,7 +121,8 @@ def make_controller(plan: WritingPlan, section: KukaRobot, *, delay_step_s: floa
         design = joint_kalman_design(period, noise_std=sensors.encoder_noise_rad, step=sensors.encoder_step_rad,
                                      bandwidth_hz=section.estimator_bandwidth_hz)
         predict = section.predictor_delay_s > 0
-        estimator = builder.AddSystem(kalman_estimator(n, design, q_initial=q_start, posterior=predict))
+        observe = section.disturbance_compensation > 0
+        estimator = builder.AddSystem(kalman_estimator(n, design, q_initial=q_start, posterior=predict or observe))
         builder.ExportInput(estimator.GetInputPort("q_measured"), STATUS_INPUTS[0])
         estimate, logged = estimator.GetOutputPort("state_estimate"), estimator.GetOutputPort("last_estimate")
         accel = controller.GetOutputPort("model_acceleration")
@@ -153,6 +154,10 @@ def make_controller(plan: WritingPlan, section: KukaRobot, *, delay_step_s: floa
                 accel = hold.get_output_port()
             builder.Connect(accel, estimator.GetInputPort("model_acceleration"))
             acted_on = estimate
+        if observe:  # the disturbance observer: the posterior's d (n) to the controller
+            pick_d = builder.AddNamedSystem("disturbance_estimate", MatrixGain(np.eye(3 * n)[2 * n:]))
+            builder.Connect(estimator.GetOutputPort("posterior"), pick_d.get_input_port())
+            builder.Connect(pick_d.get_output_port(), controller.GetInputPort("disturbance"))
     else:
         status = builder.AddNamedSystem("state_estimator", Multiplexer([n, n]))
         builder.ExportInput(status.get_input_port(0), STATUS_INPUTS[0])

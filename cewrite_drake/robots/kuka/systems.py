@@ -139,6 +139,7 @@ class ImpedanceController(LeafSystem):
         force_kp: float = 1.0, force_ki: float = 20.0, force_i_max: float = 1.0, model_context=None,
         k_z_up: float = 400.0, d_z_up: float = 40.0, touch_force: float = 0.5, force_ramp: float = 10.0,
         release_tau: float = 0.03, joint_viscous=None, joint_coulomb=None, coulomb_velocity: float = 0.02,
+        disturbance_gain: float = 0.0,
     ):
         super().__init__()
         self._plant = controller_plant
@@ -156,6 +157,10 @@ class ImpedanceController(LeafSystem):
         self._pen_up = (float(k_z_up), float(d_z_up), float(touch_force), float(force_ramp))
         self._release_decay = float(np.exp(-self._period / release_tau))
         self._state_port = self.DeclareVectorInputPort("iiwa.state", 2 * n)
+        self._disturbance_gain = float(disturbance_gain)
+        if not 0.0 <= self._disturbance_gain <= 1.0:
+            raise ValueError(f"disturbance_gain must be in [0, 1], got {disturbance_gain}")
+        self._disturbance_port = (self.DeclareVectorInputPort("disturbance", n) if self._disturbance_gain > 0 else None)
         self._x_port = self.DeclareVectorInputPort("x_ref", 2)
         self._xdot_port = self.DeclareVectorInputPort("xdot_ref", 2)
         self._xddot_port = self.DeclareVectorInputPort("xddot_ref", 2)
@@ -240,7 +245,7 @@ class ImpedanceController(LeafSystem):
         return self.command(x, x_ref, xdot_ref, xddot_ref, K, D, f_cmd, plant_context=plant_context)[0]
 
     def command(self, x, x_ref, xdot_ref, xddot_ref, K, D, f_cmd: float, *, f_W=None, plant_context=None,
-                z_ref=None):
+                z_ref=None, disturbance=None):
         """``(tau (7,) [N m], F_xy (2,) [N], a (7,) [rad/s^2])``: the commanded torque, its impedance
         force F_xy = K_t e + D_t edot (the LQR's u) and the joint acceleration the model predicts
         under tau and the force ``f_W`` (see the class doc).
@@ -256,6 +261,9 @@ class ImpedanceController(LeafSystem):
                 already ``x`` (the system's cache entry), or None to make one here.
             z_ref: pen up: (3,) the planned height, rate, acceleration [m, m/s, m/s^2] (z under
                 position control); None: pen down (z under the force regulator).
+            disturbance: (7,) the estimated disturbance acceleration d_hat [rad/s^2] (the Kalman
+                filter's), cancelled with ``disturbance_gain`` g: tau -= g M d_hat, a -= g d_hat
+                (None: none).
         """
         plant, g = self._plant, self._gains
         n = self._n
@@ -303,13 +311,21 @@ class ImpedanceController(LeafSystem):
         tau = J.T @ F + M @ a_null + plant.CalcBiasTerm(ctx) + self.friction_compensation(v)
         if f_W is not None:
             F[3:] += f_W
-        return tau, np.array([F_x, F_y]), Minv_Jt @ F + a_null
+        a = Minv_Jt @ F + a_null
+        if disturbance is not None and self._disturbance_gain > 0:
+            # The disturbance observer's cancellation, in the model acceleration too: the filter
+            # then sees the arm it drives (its d stays the disturbance, not the residual).
+            d = self._disturbance_gain * np.asarray(disturbance, dtype=float)
+            tau = tau - M @ d
+            a = a - d
+        return tau, np.array([F_x, F_y]), a
 
     def _command_now(self, context, f_cmd: float, f_W, pen_down: bool = True):
         return self.command(
             self._state_port.Eval(context), self._x_port.Eval(context), self._xdot_port.Eval(context),
             self._xddot_port.Eval(context), self._K_port.Eval(context), self._D_port.Eval(context), f_cmd,
             f_W=f_W, plant_context=self._plant_context_entry.Eval(context),
+            disturbance=None if self._disturbance_port is None else self._disturbance_port.Eval(context),
             z_ref=None if pen_down else self._z_port.Eval(context),
         )
 
