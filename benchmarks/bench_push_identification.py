@@ -8,8 +8,11 @@ One robot (``robot.plant.seed``), one pushed run (``--pushes`` times, normal and
 alternating, 6 N for 0.2 s; ``bench_push_study.schedule``) and one unpushed run with its own
 noise per variant of ``kuka_write_G_real``: the plant that is its model with the exact state,
 the same with the Kalman filter and the sensors' noise, then one error of the shipped plant at
-a time (link and pen masses; joint friction; its Coulomb part alone, the viscous left at the
-model's), and the shipped plant at 2 ms with the exact state. Each push is fitted as the study
+a time (link and pen masses; joint friction, under the shipped controller's friction model and
+under the controller before it), and the shipped plant at 2 ms with the exact state, with the
+Kalman filter (the study's), and with the controller before (no friction model, no disturbance
+observer, no state predictor). With the exact state the controller has neither observer nor
+predictor (both act on the filter's estimate). Each push is fitted as the study
 fits it (``studies.push_response_fit`` on the joint-torque force estimate, the wrist sensor beside
 it; against the design loop at the controller's period, ``studies.design_response``); also the
 equation-error fit (``numerics.estimation.identify_second_order``) on the same data, the fit the
@@ -35,25 +38,41 @@ from cewrite_drake.simulation.scenario import load_scenario
 from cewrite_drake.studies import design_response, push_response_fit
 
 SCENARIO = "kuka_write_G_real"
-#: The shipped plant's errors switched off (the plant is the model, no delay).
+#: The shipped plant's errors switched off (the plant is the model, no delay), and the controller's
+#: friction model the model files' (what that plant has: 0.5 N m s/rad, no Coulomb).
 NOMINAL = ["robot.plant.link_mass_error=0", "robot.plant.link_inertia_error=0", "robot.plant.pen_mass_error=0",
            "robot.plant.coulomb_N_m=[]", "robot.plant.viscous_N_m_s_per_rad=[]", "robot.plant.friction_error=0",
            "robot.plant.actuation_jitter_s=0", "robot.plant.sensing_delay_s=0", "robot.plant.sensing_jitter_s=0",
-           "robot.actuation_delay_s=0"]
+           "robot.actuation_delay_s=0", "robot.friction_model.coulomb_N_m=[]", "robot.friction_model.viscous_N_m_s_per_rad=[]"]
+#: The exact state: without the filter, no disturbance observer and no state predictor either.
+PERFECT = ["robot.estimator=perfect", "robot.disturbance_compensation=0", "robot.predictor_delay_s=0"]
 COULOMB = "robot.plant.coulomb_N_m=[0.8,0.8,0.5,0.5,0.3,0.2,0.2]"
 VISCOUS = "robot.plant.viscous_N_m_s_per_rad=[1.0,1.0,0.6,0.6,0.3,0.2,0.2]"
+
+
+def _listed(key: str, values) -> str:
+    return f"{key}=[{','.join(f'{v:g}' for v in values)}]"
+
+
+#: The shipped controller's friction model (for the variants whose plant has the joints' friction).
+_SHIPPED_FRICTION = load_scenario(SCENARIO).robot.friction_model
+FRICTION_MODEL = [_listed("robot.friction_model.coulomb_N_m", _SHIPPED_FRICTION.coulomb_N_m),
+                  _listed("robot.friction_model.viscous_N_m_s_per_rad", _SHIPPED_FRICTION.viscous_N_m_s_per_rad)]
+#: The controller before the friction compensation (2026-12-22, main b09908c): the model files'
+#: damping cancelled, no Coulomb term, no disturbance observer, no state predictor.
+BEFORE = ["robot.friction_model.coulomb_N_m=[]", "robot.friction_model.viscous_N_m_s_per_rad=[]",
+          "robot.disturbance_compensation=0", "robot.predictor_delay_s=0"]
 VARIANTS = {
-    "model, exact state": NOMINAL + ["robot.estimator=perfect"],
+    "model, exact state": NOMINAL + PERFECT,
     "model, Kalman filter and sensor noise": NOMINAL,
     "link and pen mass errors only, exact state": NOMINAL + [
-        "robot.plant.link_mass_error=0.1", "robot.plant.link_inertia_error=0.1", "robot.plant.pen_mass_error=0.3",
-        "robot.estimator=perfect"],
-    "joint friction only, exact state": NOMINAL + [COULOMB, VISCOUS, "robot.plant.friction_error=0.3",
-                                                   "robot.estimator=perfect"],
-    "joint Coulomb friction only, exact state": NOMINAL + [COULOMB, "robot.plant.friction_error=0.3",
-                                                           "robot.estimator=perfect"],
-    "shipped plant at 2 ms, exact state": ["robot.estimator=perfect"],
+        "robot.plant.link_mass_error=0.1", "robot.plant.link_inertia_error=0.1", "robot.plant.pen_mass_error=0.3"] + PERFECT,
+    "joint friction only, exact state": NOMINAL + [COULOMB, VISCOUS, "robot.plant.friction_error=0.3"] + FRICTION_MODEL + PERFECT,
+    "joint friction only, exact state, the controller before": NOMINAL + [COULOMB, VISCOUS, "robot.plant.friction_error=0.3"]
+    + PERFECT + BEFORE,
+    "shipped plant at 2 ms, exact state": PERFECT,
     "shipped plant at 2 ms, Kalman filter (the study's)": [],
+    "shipped plant at 2 ms, Kalman filter, the controller before": BEFORE,
 }
 KEEP = ("time", "pen_tip", "push", "f_W", "pen_force_estimate")
 

@@ -4,7 +4,8 @@
 # a 1 +- 0.5 ms sensing delay, encoder noise and joint torque sensor noise. The errors are drawn
 # from random_seed and reported in metrics.json ("plant"); the controller, its LQR design and its
 # Kalman filter keep the nominal model and are told none of them (docs/method.md, "A plant that
-# is not the model"). The control: --set robot.estimator=perfect (the exact state, same plant).
+# is not the model"). The control: --set robot.estimator=perfect robot.predictor_delay_s=0 (the exact
+# state, same plant; the state predictor propagates the filter's estimate).
 #   cewrite simulate kuka_write_G_real --out runs/kuka_G_real/
 letter:
   shape: GShape
@@ -46,6 +47,19 @@ robot: !KukaRobot
   tare_s: 0.15
   pen_up: {descent_speed_m_per_s: 0.01}   # the approach: 1 mm above the paper, down in 0.1 s
   actuation_delay_s: 0.002
+  # The controller's own nominal joint friction (docs/method.md, "The controller on the real
+  # plant"): the Coulomb levels fed forward, tanh(v / 0.02 rad/s) at the estimated velocity; the
+  # viscous damping cancelled only to 0.7 x nominal (the friction's +-30 % lower bound: never a
+  # negative net damping). Before: the model files' 0.5 N m s/rad cancelled on every joint, which
+  # the wrist joints (0.2-0.3 true) do not have.
+  friction_model:
+    coulomb_N_m: [0.8, 0.8, 0.5, 0.5, 0.3, 0.2, 0.2]
+    viscous_N_m_s_per_rad: [0.7, 0.7, 0.42, 0.42, 0.21, 0.14, 0.14]
+    coulomb_velocity_rad_per_s: 0.02
+  # The impedance acts on the filter's estimate propagated over the nominal 3 ms loop delay (2 ms
+  # actuation + 1 ms sensing; the plant's draw is never told): the delay otherwise costs the
+  # impedance ~k tau of its damping (reports/kuka_push_identification.md).
+  predictor_delay_s: 0.003
   sensors:
     encoder_noise_rad: 2.0e-5
     encoder_step_rad: 5.99211245e-6

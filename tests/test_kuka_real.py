@@ -44,6 +44,8 @@ def _run(capsys, *argv):
     ("robot.friction_model.coulomb_N_m=[0.5,0.5]", "7 joints"),
     ("robot.friction_model.viscous_N_m_s_per_rad=[0.5,-0.1,0,0,0,0,0]", "non-negative"),
     ("robot.friction_model.coulomb_velocity_rad_per_s=0", "coulomb_velocity_rad_per_s"),
+    ("robot.disturbance_compensation=1.5", "disturbance_compensation"),
+    ("robot.disturbance_compensation=0.5 robot.estimator=perfect", "needs estimator: kalman"),
 ])
 def test_bad_plant_errors_give_one_error_line_and_exit_2(tmp_path, capsys, override, message):
     out = tmp_path / "run"

@@ -182,6 +182,36 @@ def test_friction_compensation_is_the_closed_form_and_the_model_acceleration_of_
         ImpedanceController(plant, period=2e-3, pen_force=2.0, q_nominal=q0, joint_coulomb=c[:3])
 
 
+def test_disturbance_compensation_cancels_the_disturbance_in_drakes_forward_dynamics():
+    # Oracle: Drake's forward dynamics of the controller plant under the command with the
+    # cancellation of d_hat, with the disturbance torque M d_hat acting on the arm (what the filter
+    # estimated is there): the arm accelerates as the command without any disturbance says, and
+    # the model acceleration reported is that one minus g d_hat (what the filter's model adds d to).
+    plant = make_controller_plant()
+    rng = np.random.default_rng(11)
+    q0 = solve_pen_pose(plant, [0.6, 0.0, SURFACE_Z])
+    ctl = ImpedanceController(plant, period=2e-3, pen_force=2.0, q_nominal=q0, disturbance_gain=1.0)
+    half = ImpedanceController(plant, period=2e-3, pen_force=2.0, q_nominal=q0, disturbance_gain=0.5)
+    assert ctl.HasInputPort("disturbance") and not ImpedanceController(
+        plant, period=2e-3, pen_force=2.0, q_nominal=q0).HasInputPort("disturbance")
+    x = np.concatenate([q0 + 0.05 * rng.normal(size=7), 0.2 * rng.normal(size=7)])
+    d_hat = rng.normal(size=7)
+    args = (x, [0.6, 0.01], [0.02, 0.0], [0.1, -0.1], [900.0, 50, 50, 700], [40.0, 2, 2, 30], 2.0)
+    tau, _, a = ctl.command(*args, disturbance=d_hat)
+    _, _, a_free = ctl.command(*args)
+    ctx = plant.CreateDefaultContext()
+    plant.SetPositionsAndVelocities(ctx, x)
+    plant.get_actuation_input_port().FixValue(ctx, tau - plant.CalcGravityGeneralizedForces(ctx))
+    plant.get_applied_generalized_force_input_port().FixValue(ctx, plant.CalcMassMatrix(ctx) @ d_hat)
+    vdot = plant.EvalTimeDerivatives(ctx).get_generalized_velocity().CopyToVector()
+    np.testing.assert_allclose(vdot, a_free, rtol=1e-9, atol=1e-9 * np.abs(vdot).max())
+    np.testing.assert_allclose(a, a_free - d_hat, rtol=1e-9, atol=1e-12)
+    _, _, a_half = half.command(*args, disturbance=d_hat)
+    np.testing.assert_allclose(a_half, a_free - 0.5 * d_hat, rtol=1e-9, atol=1e-12)
+    with pytest.raises(ValueError):
+        ImpedanceController(plant, period=2e-3, pen_force=2.0, q_nominal=q0, disturbance_gain=1.5)
+
+
 def _free_arm_loop(plan, K: float, push: Push | None, end: float):
     """Arm + pen without table: the controller holds the plan's start point 5 cm above the table
     height; optional push on the pen tip. Returns (p0, t, pen tip (N, 3), in contact (N,))."""
