@@ -63,6 +63,12 @@ def test_the_shipped_real_scenario_turns_every_error_on():
     assert len(p.coulomb_N_m) == 7 and len(p.viscous_N_m_s_per_rad) == 7 and p.friction_error > 0
     assert s.robot.actuation_delay_s > 0 and p.actuation_jitter_s > 0 and p.sensing_delay_s > 0
     assert load_scenario("kuka_write_G_lqg").robot.plant.is_model
+    # The controller's friction model is its own nominal one: the levels the plant's draws scatter
+    # around, its viscous part below every draw (1 - friction_error of the nominal), no draw.
+    fm = s.robot.friction_model
+    assert fm.coulomb_N_m == p.coulomb_N_m
+    assert np.all(np.asarray(fm.viscous_N_m_s_per_rad) <= (1 - p.friction_error) * np.asarray(p.viscous_N_m_s_per_rad) + 1e-12)
+    assert s.robot.predictor_delay_s == s.robot.actuation_delay_s + p.sensing_delay_s  # the nominal loop delay
 
 
 def test_draws_are_seeded_bounded_and_independent_per_purpose():
@@ -255,7 +261,7 @@ def test_the_predictor_runs_in_the_controller_and_only_when_asked():
     plan = plan_scenario(s)
     names = {sys.get_name() for sys in build_writing_diagram(s, plan).controller.GetSystems()}
     assert {"past_accelerations", "state_predictor", "filter_acceleration"} <= names
-    plain = load_scenario("kuka_write_G_real", ["recording.enabled=false"])
+    plain = load_scenario("kuka_write_G_real", ["recording.enabled=false", "robot.predictor_delay_s=0"])
     assert "state_predictor" not in {sys.get_name() for sys in build_writing_diagram(plain, plan).controller.GetSystems()}
     r = run(s, plan=plan, end_time=0.6)
     assert r.metrics["contact_fraction"] > 0.9
