@@ -53,6 +53,7 @@ from scipy.stats import spearmanr
 
 from _study import encode_once, load_now, random_pushes, run_all, scratch, table, finish_report
 from cewrite_drake.artifacts import CostModel
+from cewrite_drake.errors import UserError
 from cewrite_drake.robots.kuka.model import PEN_BODY, make_controller_plant
 from cewrite_drake.robots.kuka.plan import letter_to_world
 from cewrite_drake.simulation.runner import plan_scenario
@@ -101,6 +102,8 @@ def main(argv=None) -> int:
                     help="the controller's pen-force sensor and the identification's force input (robot.force_sensor; "
                          "default: the scenario's)")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--set", nargs="+", default=[], metavar="KEY=VALUE", dest="overrides",
+                    help="scenario overrides for every run (e.g. a controller setting to try)")
     ap.add_argument("--report", help="write the Markdown tables here")
     args = ap.parse_args(argv)
     if args.pushes < 2 or args.seeds < 1 or args.workers < 1 or not args.magnitude > 0 or args.tube_pushes < 0:
@@ -109,6 +112,11 @@ def main(argv=None) -> int:
     if 9.0 / (args.pushes - 1) < 0.7:
         print(f"error: --pushes {args.pushes} puts the pushes of a run {9.0 / (args.pushes - 1):.2f} s apart, "
               "less than the 0.7 s a push needs to recover (at most 13)", file=sys.stderr)
+        return 2
+    try:
+        load_scenario(args.scenario, args.overrides)  # a bad --set: one error line before the runs
+    except UserError as e:
+        print(f"error: {e}", file=sys.stderr)
         return 2
     if any(d < 0 for d in args.delays):
         print("error: --delays must be non-negative", file=sys.stderr)
@@ -204,7 +212,7 @@ def one_delay(args, g: str, delay: float, with_baselines: bool):
     period = shipped.robot.controller_period
     # Logs at every tick: the force reading of each tick (for the identification's force).
     base = ["letter.shape=''", f"letter.artifact={g}", f"log_period_s={period}", f"robot.actuation_delay_s={delay}",
-            f"robot.force_sensor={args.sensor}"]
+            f"robot.force_sensor={args.sensor}", *args.overrides]
     if not shipped.robot.plant.is_model:
         base.append(f"robot.plant.actuation_jitter_s={delay / 2}")
     lowpass_a = float(np.exp(-2.0 * np.pi * shipped.robot.sensors.ft_cutoff_hz * period))
