@@ -4,7 +4,8 @@ import dataclasses
 
 import numpy as np
 import pytest
-from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
+from pydrake.multibody.math import SpatialForce
+from pydrake.multibody.plant import AddMultibodyPlant, ExternallyAppliedSpatialForce, MultibodyPlantConfig
 from pydrake.multibody.tree import BodyIndex, MultibodyForces
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
@@ -96,8 +97,6 @@ def test_controller_torque_at_rest_is_inverse_dynamics_of_the_pen_force():
     forces = MultibodyForces(plant)
     plant.CalcForceElementsContribution(ctx, forces)  # gravity (a force element), damping (v = 0)
     pen = plant.GetBodyByName("pen")
-    from pydrake.multibody.math import SpatialForce
-
     X_WB = plant.EvalBodyPoseInWorld(ctx, pen)
     p_BoP_W = X_WB.rotation().multiply(p_PenTip)
     F_Bo_W = SpatialForce(np.zeros(3), [0, 0, 2.0]).Shift(-p_BoP_W)
@@ -106,32 +105,36 @@ def test_controller_torque_at_rest_is_inverse_dynamics_of_the_pen_force():
     np.testing.assert_allclose(tau - plant.CalcGravityGeneralizedForces(ctx), expected, atol=1e-8)
 
 
+def _forward_acceleration(plant, ctx, x, tau, f_W, generalized=None):
+    """Drake's vdot (7,) of the controller plant at the state x under the command tau with the
+    driver's gravity compensation, the force f_W (3,) [N] at the pen tip and an optional
+    generalized force (7,) [N m] (``ctx`` may carry parameters, e.g. joint damping)."""
+    plant.SetPositionsAndVelocities(ctx, x)
+    plant.get_actuation_input_port().FixValue(ctx, tau - plant.CalcGravityGeneralizedForces(ctx))
+    if generalized is not None:
+        plant.get_applied_generalized_force_input_port().FixValue(ctx, generalized)
+    push = ExternallyAppliedSpatialForce()
+    push.body_index = plant.GetBodyByName("pen").index()
+    push.p_BoBq_B = p_PenTip
+    push.F_Bq_W = SpatialForce(np.zeros(3), f_W)
+    plant.get_applied_spatial_force_input_port().FixValue(ctx, [push])
+    return plant.EvalTimeDerivatives(ctx).get_generalized_velocity().CopyToVector()
+
+
 def test_model_acceleration_is_drakes_forward_dynamics_under_the_torque_and_the_force():
     # Oracle: Drake's continuous forward dynamics of the controller plant (gravity, Coriolis, joint
     # damping) under the commanded torque with the driver's gravity compensation and the measured
     # force applied at the pen tip.
-    from pydrake.multibody.math import SpatialForce
-    from pydrake.multibody.plant import ExternallyAppliedSpatialForce
-
     plant = make_controller_plant()
     rng = np.random.default_rng(4)
     q0 = solve_pen_pose(plant, [0.6, 0.0, SURFACE_Z])
     ctl = ImpedanceController(plant, period=2e-3, pen_force=2.0, q_nominal=q0)
-    pen = plant.GetBodyByName("pen")
     for _ in range(3):
         x = np.concatenate([q0 + 0.05 * rng.normal(size=7), 0.2 * rng.normal(size=7)])
         f_W = rng.normal(size=3)
         tau, _, a = ctl.command(x, [0.6, 0.01], [0.02, 0.0], [0.1, -0.1], [900.0, 50, 50, 700], [40.0, 2, 2, 30],
                                 2.0, f_W=f_W)
-        ctx = plant.CreateDefaultContext()
-        plant.SetPositionsAndVelocities(ctx, x)
-        plant.get_actuation_input_port().FixValue(ctx, tau - plant.CalcGravityGeneralizedForces(ctx))
-        push = ExternallyAppliedSpatialForce()
-        push.body_index = pen.index()
-        push.p_BoBq_B = p_PenTip
-        push.F_Bq_W = SpatialForce(np.zeros(3), f_W)
-        plant.get_applied_spatial_force_input_port().FixValue(ctx, [push])
-        vdot = plant.EvalTimeDerivatives(ctx).get_generalized_velocity().CopyToVector()
+        vdot = _forward_acceleration(plant, plant.CreateDefaultContext(), x, tau, f_W)
         np.testing.assert_allclose(a, vdot, rtol=1e-9, atol=1e-9 * np.abs(vdot).max())
 
 
@@ -141,9 +144,6 @@ def test_friction_compensation_is_the_closed_form_and_the_model_acceleration_of_
     # Oracle 2: the model acceleration is Drake's forward dynamics of an arm whose joint damping
     # is b (a Context parameter) and whose Coulomb friction -tau_c tanh(v / v_c) acts as a
     # generalized force: the arm the controller believes it drives.
-    from pydrake.multibody.math import SpatialForce
-    from pydrake.multibody.plant import ExternallyAppliedSpatialForce
-
     plant = make_controller_plant()
     rng = np.random.default_rng(7)
     q0 = solve_pen_pose(plant, [0.6, 0.0, SURFACE_Z])
@@ -155,7 +155,6 @@ def test_friction_compensation_is_the_closed_form_and_the_model_acceleration_of_
                               coulomb_velocity=v_c)
     b_files = np.array([plant.get_joint(plant.GetJointByName(f"iiwa_joint_{i}").index()).default_damping()
                         for i in range(1, 8)])
-    pen = plant.GetBodyByName("pen")
     for scale in (0.01, 0.3):  # inside the tanh's linear range and out at speed
         x = np.concatenate([q0 + 0.05 * rng.normal(size=7), scale * rng.normal(size=7)])
         v = x[7:]
@@ -168,15 +167,7 @@ def test_friction_compensation_is_the_closed_form_and_the_model_acceleration_of_
         ctx = plant.CreateDefaultContext()
         for i, b_i in enumerate(b):
             plant.GetJointByName(f"iiwa_joint_{i + 1}").SetDampingVector(ctx, [b_i])
-        plant.SetPositionsAndVelocities(ctx, x)
-        plant.get_actuation_input_port().FixValue(ctx, tau - plant.CalcGravityGeneralizedForces(ctx))
-        plant.get_applied_generalized_force_input_port().FixValue(ctx, -c * np.tanh(v / v_c))
-        push = ExternallyAppliedSpatialForce()
-        push.body_index = pen.index()
-        push.p_BoBq_B = p_PenTip
-        push.F_Bq_W = SpatialForce(np.zeros(3), f_W)
-        plant.get_applied_spatial_force_input_port().FixValue(ctx, [push])
-        vdot = plant.EvalTimeDerivatives(ctx).get_generalized_velocity().CopyToVector()
+        vdot = _forward_acceleration(plant, ctx, x, tau, f_W, generalized=-c * np.tanh(v / v_c))
         np.testing.assert_allclose(a, vdot, rtol=1e-9, atol=1e-9 * np.abs(vdot).max())
     with pytest.raises(ValueError):
         ImpedanceController(plant, period=2e-3, pen_force=2.0, q_nominal=q0, joint_coulomb=c[:3])
