@@ -25,9 +25,10 @@ VARIANTS = {
     "kalman + wrist F/T, on the paper from the start (shipped before 2026-12-22)": [
         "robot.force_sensor=wrist", "robot.tare_s=0"],
     "kalman + wrist F/T, with the approach": ["robot.force_sensor=wrist"],
-    "perfect state (control)": ["robot.estimator=perfect", "robot.predictor_delay_s=0"],
+    "perfect state (control)": ["robot.estimator=perfect", "robot.predictor_delay_s=0", "robot.disturbance_compensation=0"],
     "perfect state, wrist F/T on the paper (the control before 2026-12-22)": [
-        "robot.estimator=perfect", "robot.predictor_delay_s=0", "robot.force_sensor=wrist", "robot.tare_s=0"],
+        "robot.estimator=perfect", "robot.predictor_delay_s=0", "robot.disturbance_compensation=0", "robot.force_sensor=wrist",
+        "robot.tare_s=0"],
     "kalman + joint torque, untared": ["robot.tare_s=0"],
     "kalman + wrist, force kp 1": ["robot.force_sensor=wrist", "robot.tare_s=0", "robot.pen_force_kp=1.0"],
     "kalman + wrist, integral clamp 1 N": ["robot.force_sensor=wrist", "robot.tare_s=0", "robot.pen_force_i_max_N=1.0"],
@@ -37,7 +38,7 @@ VARIANTS = {
         "robot.predictor_delay_s=NOMINAL"],
     "kalman + joint torque, the controller before its friction model and predictor (main b09908c)": [
         "robot.friction_model.coulomb_N_m=[]", "robot.friction_model.viscous_N_m_s_per_rad=[]",
-        "robot.predictor_delay_s=0"],
+        "robot.predictor_delay_s=0", "robot.disturbance_compensation=0"],
 }
 
 

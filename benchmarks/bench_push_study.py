@@ -171,7 +171,8 @@ def deviation_vs_free(trace, free, t0: float, u, *, after: float = 0.4) -> float
 
 #: The study's variants beside the learned controller (the baselines), as scenario overrides
 #: (``constant_effort``'s stiffness is matched in the run, :func:`one_delay`).
-FILTERED_DIFFERENCE = ["robot.gains=learned", "robot.estimator=filtered_difference", "robot.predictor_delay_s=0"]
+FILTERED_DIFFERENCE = ["robot.gains=learned", "robot.estimator=filtered_difference", "robot.predictor_delay_s=0",
+                       "robot.disturbance_compensation=0"]
 
 
 def schedule(times, j: int) -> list[tuple[float, str]]:

@@ -4,8 +4,9 @@
 # a 1 +- 0.5 ms sensing delay, encoder noise and joint torque sensor noise. The errors are drawn
 # from random_seed and reported in metrics.json ("plant"); the controller, its LQR design and its
 # Kalman filter keep the nominal model and are told none of them (docs/method.md, "A plant that
-# is not the model"). The control: --set robot.estimator=perfect robot.predictor_delay_s=0 (the exact
-# state, same plant; the state predictor propagates the filter's estimate).
+# is not the model"). The control: --set robot.estimator=perfect robot.predictor_delay_s=0
+# robot.disturbance_compensation=0 (the exact state, same plant; the state predictor and the
+# disturbance observer act on the filter's estimate).
 #   cewrite simulate kuka_write_G_real --out runs/kuka_G_real/
 letter:
   shape: GShape
@@ -60,6 +61,10 @@ robot: !KukaRobot
   # actuation + 1 ms sensing; the plant's draw is never told): the delay otherwise costs the
   # impedance ~k tau of its damping (reports/kuka_push_identification.md).
   predictor_delay_s: 0.003
+  # Half the Kalman filter's disturbance estimate cancelled (a disturbance observer: what the
+  # friction model leaves of each robot's own friction, the inertia errors): the identified damping
+  # ratio's median error 0.15 at 2 ms (0.24 without; reports/kuka_push_study_real_2ms.md).
+  disturbance_compensation: 0.5
   sensors:
     encoder_noise_rad: 2.0e-5
     encoder_step_rad: 5.99211245e-6

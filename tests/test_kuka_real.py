@@ -267,6 +267,18 @@ def test_the_predictor_runs_in_the_controller_and_only_when_asked():
     assert r.metrics["contact_fraction"] > 0.9
 
 
+def test_the_disturbance_observer_is_wired_only_when_asked():
+    plan = None
+    for g, wired in ((0.5, True), (0.0, False)):
+        s = load_scenario("kuka_write_G_real", ["recording.enabled=false", f"robot.disturbance_compensation={g}"])
+        plan = plan or plan_scenario(s)
+        controller = build_writing_diagram(s, plan).controller
+        names = {sys.get_name() for sys in controller.GetSystems()}
+        assert ("disturbance_estimate" in names) == wired
+        impedance = next(sys for sys in controller.GetSystems() if sys.get_name() == "impedance_controller")
+        assert impedance.HasInputPort("disturbance") == wired
+
+
 def test_the_past_inputs_register_gives_the_newest_first():
     n, taps, h = 2, 3, 0.002
     reg = past_inputs(n, taps, h)
