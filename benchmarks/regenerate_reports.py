@@ -149,7 +149,7 @@ def _steps() -> list[Step]:
                     "shipped plant", "--report", "{reports}/kuka_push_identification_friction.md"]),
              ("kuka_real_friction.md", "kuka_real_friction_6_19.md", "kuka_real_delays_friction.md",
               "kuka_push_study_real_2ms.md", "kuka_push_identification_friction.md"),
-             (3000, "the walls the reports record (330-500 s each at a load of 6-10), the 2-ms study with its baselines 3 x")),
+             (4500, "the walls the reports record: 384-1196 s each at a load of 6-9")),
         Step("write_speed", (py + ["benchmarks/bench_write.py", "--scenario", "kuka_write_G_real", "--repeats", "3",
                                    "> {reports}/write_speed_kuka_write_G_real.json"],),
              ("write_speed_kuka_write_G_real.json",), (None, "three texts and three letters on kuka_write_G_real")),
