@@ -11,7 +11,10 @@ force/torque sensor) gives, and commands the joint torque beyond gravity.
   ``filtered_difference`` low-passes that velocity at ``estimator_bandwidth_hz`` (first order);
   ``kalman`` filters the positions with the arm's dynamics (:func:`.sensing.kalman_estimator`);
 * ``impedance_controller``: :class:`.systems.ImpedanceController` on its own contact-free model
-  of the arm, with the pen-force regulator on ``wrist_ft.force``.
+  of the arm, with the pen-force regulator on ``wrist_ft.force``, the joint friction of
+  ``robot.friction_model`` compensated (:func:`friction_compensation`) and, with
+  ``robot.disturbance_compensation`` g > 0, the filter's disturbance estimate d (the Kalman
+  posterior's third block, ``disturbance_estimate``) cancelled, tau -= g M d;
 
 Input ports (station ports of the same names): ``iiwa.position_measured`` (7) [rad],
 ``iiwa.velocity_estimated`` (7) [rad/s], and for the pen-force regulator either ``wrist_ft.force``
