@@ -41,6 +41,11 @@ def _run(capsys, *argv):
     ("robot.predictor_delay_s=-0.001", "non-negative"),
     ("robot.predictor_delay_s=0.2", "over 50 controller periods"),
     ("robot.predictor_delay_s=0.004 robot.estimator_delay_s=0.002", "leave estimator_delay_s at 0"),
+    ("robot.friction_model.coulomb_N_m=[0.5,0.5]", "7 joints"),
+    ("robot.friction_model.viscous_N_m_s_per_rad=[0.5,-0.1,0,0,0,0,0]", "non-negative"),
+    ("robot.friction_model.coulomb_velocity_rad_per_s=0", "coulomb_velocity_rad_per_s"),
+    ("robot.disturbance_compensation=1.5", "disturbance_compensation"),
+    ("robot.disturbance_compensation=0.5 robot.estimator=perfect", "needs estimator: kalman"),
 ])
 def test_bad_plant_errors_give_one_error_line_and_exit_2(tmp_path, capsys, override, message):
     out = tmp_path / "run"
@@ -58,6 +63,12 @@ def test_the_shipped_real_scenario_turns_every_error_on():
     assert len(p.coulomb_N_m) == 7 and len(p.viscous_N_m_s_per_rad) == 7 and p.friction_error > 0
     assert s.robot.actuation_delay_s > 0 and p.actuation_jitter_s > 0 and p.sensing_delay_s > 0
     assert load_scenario("kuka_write_G_lqg").robot.plant.is_model
+    # The controller's friction model is its own nominal one: the levels the plant's draws scatter
+    # around, its viscous part below every draw (1 - friction_error of the nominal), no draw.
+    fm = s.robot.friction_model
+    assert fm.coulomb_N_m == p.coulomb_N_m
+    assert np.all(np.asarray(fm.viscous_N_m_s_per_rad) <= (1 - p.friction_error) * np.asarray(p.viscous_N_m_s_per_rad) + 1e-12)
+    assert s.robot.predictor_delay_s == s.robot.actuation_delay_s + p.sensing_delay_s  # the nominal loop delay
 
 
 def test_draws_are_seeded_bounded_and_independent_per_purpose():
@@ -250,10 +261,22 @@ def test_the_predictor_runs_in_the_controller_and_only_when_asked():
     plan = plan_scenario(s)
     names = {sys.get_name() for sys in build_writing_diagram(s, plan).controller.GetSystems()}
     assert {"past_accelerations", "state_predictor", "filter_acceleration"} <= names
-    plain = load_scenario("kuka_write_G_real", ["recording.enabled=false"])
+    plain = load_scenario("kuka_write_G_real", ["recording.enabled=false", "robot.predictor_delay_s=0"])
     assert "state_predictor" not in {sys.get_name() for sys in build_writing_diagram(plain, plan).controller.GetSystems()}
     r = run(s, plan=plan, end_time=0.6)
     assert r.metrics["contact_fraction"] > 0.9
+
+
+def test_the_disturbance_observer_is_wired_only_when_asked():
+    plan = None
+    for g, wired in ((0.5, True), (0.0, False)):
+        s = load_scenario("kuka_write_G_real", ["recording.enabled=false", f"robot.disturbance_compensation={g}"])
+        plan = plan or plan_scenario(s)
+        controller = build_writing_diagram(s, plan).controller
+        names = {sys.get_name() for sys in controller.GetSystems()}
+        assert ("disturbance_estimate" in names) == wired
+        impedance = next(sys for sys in controller.GetSystems() if sys.get_name() == "impedance_controller")
+        assert impedance.HasInputPort("disturbance") == wired
 
 
 def test_the_past_inputs_register_gives_the_newest_first():

@@ -11,7 +11,10 @@ force/torque sensor) gives, and commands the joint torque beyond gravity.
   ``filtered_difference`` low-passes that velocity at ``estimator_bandwidth_hz`` (first order);
   ``kalman`` filters the positions with the arm's dynamics (:func:`.sensing.kalman_estimator`);
 * ``impedance_controller``: :class:`.systems.ImpedanceController` on its own contact-free model
-  of the arm, with the pen-force regulator on ``wrist_ft.force``.
+  of the arm, with the pen-force regulator on ``wrist_ft.force``, the joint friction of
+  ``robot.friction_model`` compensated (:func:`friction_compensation`) and, with
+  ``robot.disturbance_compensation`` g > 0, the filter's disturbance estimate d (the Kalman
+  posterior's third block, ``disturbance_estimate``) cancelled, tau -= g M d;
 
 Input ports (station ports of the same names): ``iiwa.position_measured`` (7) [rad],
 ``iiwa.velocity_estimated`` (7) [rad/s], and for the pen-force regulator either ``wrist_ft.force``
@@ -78,6 +81,16 @@ def reference_trajectory(plan: WritingPlan, section: KukaRobot | None = None) ->
     return PiecewisePolynomial.FirstOrderHold(t, rows.T)
 
 
+def friction_compensation(section: KukaRobot) -> dict:
+    """The :class:`.systems.ImpedanceController` arguments of ``section.friction_model``: the joint
+    friction the controller compensates, from its own nominal values (never the plant's draw):
+    ``joint_viscous`` (None: the model files' damping), ``joint_coulomb`` (None: none) and
+    ``coulomb_velocity`` [rad/s]."""
+    model = section.friction_model
+    return {"joint_viscous": model.viscous_N_m_s_per_rad or None, "joint_coulomb": model.coulomb_N_m or None,
+            "coulomb_velocity": model.coulomb_velocity_rad_per_s}
+
+
 def make_controller(plan: WritingPlan, section: KukaRobot, *, delay_step_s: float = 0.0) -> object:
     """The controller Diagram of a KUKA scenario (see the module doc).
 
@@ -100,7 +113,7 @@ def make_controller(plan: WritingPlan, section: KukaRobot, *, delay_step_s: floa
         d_z_accel=section.pen_down_damping_per_s, force_kp=section.pen_force_kp, force_ki=section.pen_force_ki, force_i_max=section.pen_force_i_max_N,
         model_context=model_context(arm, section.model_mass_error), k_z_up=pen_up.k_z_per_s2,
         d_z_up=pen_up.d_z_per_s, touch_force=pen_up.touch_force_N, force_ramp=pen_up.force_ramp_N_per_s,
-        release_tau=pen_up.release_s))
+        release_tau=pen_up.release_s, disturbance_gain=section.disturbance_compensation, **friction_compensation(section)))
     for name, port in zip(("x_ref", "xdot_ref", "xddot_ref", "K", "D", "z_ref", "pen_phase"), reference, strict=True):
         builder.Connect(port, controller.GetInputPort(name))
     if section.force_sensor == "wrist":
@@ -111,7 +124,8 @@ def make_controller(plan: WritingPlan, section: KukaRobot, *, delay_step_s: floa
         design = joint_kalman_design(period, noise_std=sensors.encoder_noise_rad, step=sensors.encoder_step_rad,
                                      bandwidth_hz=section.estimator_bandwidth_hz)
         predict = section.predictor_delay_s > 0
-        estimator = builder.AddSystem(kalman_estimator(n, design, q_initial=q_start, posterior=predict))
+        observe = section.disturbance_compensation > 0
+        estimator = builder.AddSystem(kalman_estimator(n, design, q_initial=q_start, posterior=predict or observe))
         builder.ExportInput(estimator.GetInputPort("q_measured"), STATUS_INPUTS[0])
         estimate, logged = estimator.GetOutputPort("state_estimate"), estimator.GetOutputPort("last_estimate")
         accel = controller.GetOutputPort("model_acceleration")
@@ -143,6 +157,10 @@ def make_controller(plan: WritingPlan, section: KukaRobot, *, delay_step_s: floa
                 accel = hold.get_output_port()
             builder.Connect(accel, estimator.GetInputPort("model_acceleration"))
             acted_on = estimate
+        if observe:  # the disturbance observer: the posterior's d (n) to the controller
+            pick_d = builder.AddNamedSystem("disturbance_estimate", MatrixGain(np.eye(3 * n)[2 * n:]))
+            builder.Connect(estimator.GetOutputPort("posterior"), pick_d.get_input_port())
+            builder.Connect(pick_d.get_output_port(), controller.GetInputPort("disturbance"))
     else:
         status = builder.AddNamedSystem("state_estimator", Multiplexer([n, n]))
         builder.ExportInput(status.get_input_port(0), STATUS_INPUTS[0])
