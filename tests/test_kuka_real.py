@@ -46,6 +46,7 @@ def _run(capsys, *argv):
     ("robot.friction_model.coulomb_velocity_rad_per_s=0", "coulomb_velocity_rad_per_s"),
     ("robot.disturbance_compensation=1.5", "disturbance_compensation"),
     ("robot.disturbance_compensation=0.5 robot.estimator=perfect", "needs estimator: kalman"),
+    ("robot.contact_isolation_N_m=-0.5", "non-negative"),
 ])
 def test_bad_plant_errors_give_one_error_line_and_exit_2(tmp_path, capsys, override, message):
     out = tmp_path / "run"
@@ -292,3 +293,63 @@ def test_the_past_inputs_register_gives_the_newest_first():
     last = seen[-1].reshape(taps, n)
     assert np.array_equal(last[:, 0], [4.0, 3.0, 2.0]) and np.array_equal(last[:, 1], [-4.0, -3.0, -2.0])
     assert np.array_equal(seen[0].reshape(taps, n)[1:], np.zeros((taps - 1, n)))  # zeros before the start
+
+
+def _isolation_case(threshold):
+    arm = make_controller_plant()
+    ctx = arm.CreateDefaultContext()
+    arm.SetPositions(ctx, Q_SEED)
+    W = arm.world_frame()
+    Jv = arm.CalcJacobianTranslationalVelocity(ctx, JacobianWrtVariable.kV, arm.GetFrameByName(PEN_TIP_FRAME),
+                                               np.zeros(3), W, W)
+    JE = arm.CalcJacobianTranslationalVelocity(ctx, JacobianWrtVariable.kV, arm.GetBodyByName("iiwa_link_4").body_frame(),
+                                               np.zeros(3), W, W)
+    system = JointTorqueForce(arm, PEN_TIP_FRAME, isolation_N_m=threshold, period=0.002)
+    sim_ctx = system.CreateDefaultContext()
+    system.GetInputPort("iiwa.state").FixValue(sim_ctx, np.r_[Q_SEED, np.zeros(7)])
+    return system, sim_ctx, Jv, JE
+
+
+def test_contact_isolation_passes_a_tip_force_and_holds_through_an_elbow_push():
+    # Oracles: Drake's Jacobians of the pen tip and of iiwa_link_4; the residual against numpy's
+    # lstsq; the first-order low-pass in closed form (1 - a^k of a step).
+    threshold = 0.3
+    system, ctx, Jv, JE = _isolation_case(threshold)
+    f_tip = np.array([0.4, -0.2, 2.0])
+    tau_port = system.GetInputPort("iiwa.torque_external")
+    tau_port.FixValue(ctx, Jv.T @ f_tip)
+    sim = Simulator(system, ctx)
+    sim.AdvanceTo(0.02)
+    np.testing.assert_allclose(system.GetOutputPort("f_W").Eval(ctx), f_tip, atol=1e-9)
+    assert ctx.get_discrete_state(0).get_value()[3] < 1e-9
+    tau_elbow = JE.T @ np.array([0.0, 10.0, 0.0])
+    f, *_ = np.linalg.lstsq(Jv.T, tau_elbow, rcond=None)
+    r = np.linalg.norm(tau_elbow - Jv.T @ f)
+    assert r > 3 * threshold
+    tau_port.FixValue(ctx, tau_elbow)
+    a = np.exp(-2 * np.pi * 20.0 * 0.002)
+    k = int(np.ceil(np.log(1 - threshold / r) / np.log(a)))  # the tick the filtered residual crosses
+    sim.AdvanceTo(0.02 + 0.002 * (k + 3))
+    state = ctx.get_discrete_state(0).get_value()
+    m = round(np.log(1 - state[3] / r) / np.log(a))  # the updates since the push, whole
+    assert m > k and state[3] == pytest.approx(r * (1 - a ** m), rel=1e-9) and state[3] > threshold
+    assert state[4] == pytest.approx(r, rel=1e-9)
+    # the estimate held is the tip force's from before the push (the unfiltered residual kept the
+    # rising ticks out of it), not the tip wrench's reading of the elbow torque
+    np.testing.assert_allclose(system.GetOutputPort("f_W").Eval(ctx), f_tip, atol=1e-9)
+    tau_port.FixValue(ctx, Jv.T @ (2 * f_tip))  # the push over: the filter decays, the tip force reads again
+    sim.AdvanceTo(sim.get_context().get_time() + 0.2)
+    np.testing.assert_allclose(system.GetOutputPort("f_W").Eval(ctx), 2 * f_tip, atol=1e-9)
+
+
+def test_contact_isolation_off_declares_no_state_and_reads_the_tip_wrench():
+    system, ctx, Jv, JE = _isolation_case(0.0)
+    assert ctx.num_discrete_state_groups() == 0
+    tau = JE.T @ np.array([0.0, 10.0, 0.0])
+    system.GetInputPort("iiwa.torque_external").FixValue(ctx, tau)
+    W = system._plant.world_frame()
+    arm_ctx = system._plant.CreateDefaultContext()
+    system._plant.SetPositions(arm_ctx, Q_SEED)
+    J = system._plant.CalcJacobianSpatialVelocity(arm_ctx, JacobianWrtVariable.kV, system._frame, np.zeros(3), W, W)
+    w, *_ = np.linalg.lstsq(J.T, tau, rcond=None)
+    np.testing.assert_allclose(system.GetOutputPort("f_W").Eval(ctx), w[3:], atol=1e-9)

@@ -261,6 +261,12 @@ class KukaRobot:
             is 6-8 kg at the tip; 0: only the 40 N s/m force damping): it damps the pen bouncing
             on the paper's contact stiffness (a 6-10 Hz mode that the force loop, reading the
             force after the loop's delay, undamps from about 4 ms of actuation delay on).
+        contact_isolation_N_m: with ``force_sensor: joint_torque``, the threshold [N m] on the
+            external joint torques that a force at the pen tip cannot explain (the residual of
+            their least-squares tip force, low-passed at 20 Hz); above it the torque is taken to
+            come from a contact elsewhere on the arm (an elbow push) and the pen force estimate
+            holds its last value, so the force regulator does not answer it (0: off, the
+            estimate always the tip wrench's force; :class:`.sensing.JointTorqueForce`).
         controller_period: the driver's status (and command) period, at which the impedance
             controller, its sensors and estimator tick [s] (an iiwa under FRI: 1 ms; Drake's
             ``IiwaDriver`` default: 5 ms); the LQR and the filter are designed at this step.
@@ -325,6 +331,7 @@ class KukaRobot:
     pen_force_ki: float = 20.0
     pen_force_i_max_N: float = 1.0
     pen_down_damping_per_s: float = 0.0
+    contact_isolation_N_m: float = 0.0
     controller_period: float = 0.001
     estimator: str = "perfect"
     estimator_bandwidth_hz: float = 25.0
@@ -361,7 +368,7 @@ class KukaRobot:
                 raise UserError(f"{where}.{name} must be positive, got {getattr(self, name)}")
         for name in ("velocity_weight", "pen_force_N", "pen_force_kp", "pen_force_ki", "pen_force_i_max_N",
                      "constant_stiffness_N_per_m", "actuation_delay_s", "estimator_delay_s", "predictor_delay_s",
-                     "pen_down_damping_per_s",
+                     "pen_down_damping_per_s", "contact_isolation_N_m",
                      "tare_s"):
             if not getattr(self, name) >= 0:
                 raise UserError(f"{where}.{name} must be non-negative, got {getattr(self, name)}")

@@ -189,7 +189,8 @@ def make_controller(plan: WritingPlan, section: KukaRobot, *, delay_step_s: floa
         builder.ExportInput(tare.GetInputPort("torque_external"), TORQUE_INPUT)
         builder.Connect(estimate, tare.GetInputPort("iiwa.state"))
         builder.Connect(reference[6], tare.GetInputPort("pen_phase"))
-        tip_force = builder.AddNamedSystem("joint_torque_force", JointTorqueForce(arm, PEN_TIP_FRAME))
+        tip_force = builder.AddNamedSystem("joint_torque_force", JointTorqueForce(
+            arm, PEN_TIP_FRAME, isolation_N_m=section.contact_isolation_N_m, period=period))
         builder.Connect(estimate, tip_force.GetInputPort("iiwa.state"))
         builder.Connect(tare.get_output_port(), tip_force.GetInputPort("iiwa.torque_external"))
         a = float(np.exp(-2.0 * np.pi * sensors.ft_cutoff_hz * period))

@@ -368,14 +368,27 @@ class JointTorqueForce(LeafSystem):
     the wrench ``w = (J J^T)^-1 J tau_ext`` whose ``J^T w`` is closest to the measured external
     joint torques ``tau_ext`` (J the 6 x 7 spatial Jacobian of the pen tip in W, at the
     controller's estimate of q), its translational part. A push elsewhere on the arm (the elbow)
-    reads as some tip force: the joint torques cannot tell where a force acts.
+    reads as some tip force: the joint torques cannot tell where a force acts, but they can tell
+    when no force at the tip explains them.
+
+    With ``isolation_N_m`` > 0 (contact isolation): every ``period`` the residual
+    ``r = |tau_ext - J_v^T f|`` of the least-squares pure tip force ``f`` (J_v the 3 x 7
+    translational Jacobian: the pen touches the paper and is pushed at its tip, so its wrench is a
+    force there, and 4 of the 7 torques are left to check it) is low-passed (first order,
+    ``cutoff_hz``); while it is above ``isolation_N_m`` the output holds the last estimate made
+    while both it and the unfiltered residual were below (a contact elsewhere on the arm must not
+    read as pen force; the unfiltered test keeps the few ticks the filter takes to rise out of
+    the value held).
 
     Input ports: ``iiwa.state`` (14) the state estimate [rad, rad/s]; ``iiwa.torque_external`` (7) [N m].
     Output port: ``f_W`` (3) [N].
-    Cache entry: the arm model's Context at the estimate.
+    Discrete state (with isolation): the held force (3) [N], the low-passed residual and the
+    last residual (2) [N m].
+    Cache entries: the arm model's Context at the estimate; the tip's spatial Jacobian (6, 7) there.
     """
 
-    def __init__(self, arm_model, frame_name: str):
+    def __init__(self, arm_model, frame_name: str, *, isolation_N_m: float = 0.0, period: float = 0.0,
+                 cutoff_hz: float = 20.0):
         super().__init__()
         self._plant = arm_model
         self._frame = arm_model.GetFrameByName(frame_name)
@@ -389,17 +402,53 @@ class JointTorqueForce(LeafSystem):
                                          calc=self._CalcContext),
             prerequisites_of_calc={self.input_port_ticket(self._state_port.get_index())},
         )
+        self._jacobian_entry = self.DeclareCacheEntry(
+            description="the pen tip's spatial Jacobian in W at the estimate",
+            value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros((6, n))),
+                                         calc=self._CalcJacobian),
+            prerequisites_of_calc={self._context_entry.ticket()},
+        )
+        self._threshold = float(isolation_N_m)
+        self._isolation = None
+        if self._threshold > 0:
+            self._a = float(np.exp(-2.0 * np.pi * cutoff_hz * period))
+            self._isolation = self.DeclareDiscreteState(5)
+            self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self.UpdateIsolation)
         self.DeclareVectorOutputPort("f_W", 3, self.CalcForce)
 
     def _CalcContext(self, context, value):
         self._plant.SetPositions(value.get_mutable_value(), self._state_port.Eval(context)[: self._n])
 
+    def _CalcJacobian(self, context, value):
+        W = self._plant.world_frame()
+        value.set_value(self._plant.CalcJacobianSpatialVelocity(
+            self._context_entry.Eval(context), JacobianWrtVariable.kV, self._frame, np.zeros(3), W, W))
+
     def force(self, J, tau_ext) -> np.ndarray:
         """(3,) the tip force [N] of the least-squares wrench for ``J`` (6, n) and ``tau_ext`` (n,)."""
         return spd_solve(J @ J.T, J @ np.asarray(tau_ext))[3:]
 
+    @staticmethod
+    def residual(J, tau_ext) -> float:
+        """|tau_ext - J_v^T f| [N m] for the least-squares pure tip force f (J_v: ``J``'s (6, n)
+        translational rows): the external torque no force at the tip explains."""
+        tau_ext = np.asarray(tau_ext)
+        Jv = J[3:]
+        return float(np.linalg.norm(tau_ext - Jv.T @ spd_solve(Jv @ Jv.T, Jv @ tau_ext)))
+
+    def UpdateIsolation(self, context, discrete_state):
+        J = self._jacobian_entry.Eval(context)
+        tau = self._tau_port.Eval(context)
+        x = context.get_discrete_state(self._isolation).get_value()
+        raw = self.residual(J, tau)
+        r = self._a * x[3] + (1.0 - self._a) * raw
+        held = self.force(J, tau) if max(r, raw) <= self._threshold else x[:3]
+        discrete_state.set_value(self._isolation, np.r_[held, r, raw])
+
     def CalcForce(self, context, output):
-        W = self._plant.world_frame()
-        J = self._plant.CalcJacobianSpatialVelocity(self._context_entry.Eval(context), JacobianWrtVariable.kV,
-                                                   self._frame, np.zeros(3), W, W)
-        output.SetFromVector(self.force(J, self._tau_port.Eval(context)))
+        if self._isolation is not None:
+            x = context.get_discrete_state(self._isolation).get_value()
+            if x[3] > self._threshold:
+                output.SetFromVector(x[:3])
+                return
+        output.SetFromVector(self.force(self._jacobian_entry.Eval(context), self._tau_port.Eval(context)))
