@@ -153,26 +153,42 @@ def test_the_command_is_the_torque_beyond_gravity(kuka_scenario):
     np.testing.assert_array_equal(s.GetOutputPort("iiwa.torque_commanded").Eval(ctx), command)
 
 
-def test_torque_external_is_the_jacobian_transpose_of_a_push(kuka_scenario):
-    # Oracle: J_P^T f from Drake's own Jacobian of the pen tip at the same posture.
+def _station_pen_up(kuka_scenario):
+    """The KUKA station's (station, context, plant context) with the pen 0.05 rad of joint 2 off the
+    table (no contact torque) and no command."""
     scenario, plan = kuka_scenario(settle_s=0.05, writing_s=0.5)
     station = make_station(scenario.plant_config, plan, scenario.robot)
-    s, plant = station.diagram, station.plant
-    ctx = s.CreateDefaultContext()
-    pc = plant.GetMyMutableContextFromRoot(ctx)
+    ctx = station.diagram.CreateDefaultContext()
+    pc = station.plant.GetMyMutableContextFromRoot(ctx)
     q_up = station.q_initial.copy()
-    q_up[1] -= 0.05  # the pen off the table: no contact torque
-    plant.SetPositions(pc, station.model, q_up)
-    s.GetInputPort("iiwa.torque").FixValue(ctx, np.zeros(7))
+    q_up[1] -= 0.05
+    station.plant.SetPositions(pc, station.model, q_up)
+    station.diagram.GetInputPort("iiwa.torque").FixValue(ctx, np.zeros(7))
+    return station, ctx, pc
+
+
+def _tip_push(station, f):
+    """A push of ``f`` (3,) [N] in W at the station's pen tip (its one push point)."""
     (body, p_BQ), = station.push_points
     np.testing.assert_allclose(p_BQ, p_PenTip)
     push = ExternallyAppliedSpatialForce()
     push.body_index, push.p_BoBq_B = body, p_BQ
+    push.F_Bq_W = SpatialForce(np.zeros(3), np.asarray(f, dtype=float))
+    return push
+
+
+def _jacobian(plant, pc, frame):
+    W = plant.world_frame()
+    return plant.CalcJacobianTranslationalVelocity(pc, JacobianWrtVariable.kV, frame, np.zeros(3), W, W)
+
+
+def test_torque_external_is_the_jacobian_transpose_of_a_push(kuka_scenario):
+    # Oracle: J_P^T f from Drake's own Jacobian of the pen tip at the same posture.
+    station, ctx, pc = _station_pen_up(kuka_scenario)
+    s, plant = station.diagram, station.plant
     f = np.array([3.0, -2.0, 1.0])
-    push.F_Bq_W = SpatialForce(np.zeros(3), f)
-    s.GetInputPort("sim.applied_spatial_force").FixValue(ctx, [push])
-    J = plant.CalcJacobianTranslationalVelocity(pc, JacobianWrtVariable.kV, plant.GetFrameByName(PEN_TIP_FRAME),
-                                                np.zeros(3), plant.world_frame(), plant.world_frame())
+    s.GetInputPort("sim.applied_spatial_force").FixValue(ctx, [_tip_push(station, f)])
+    J = _jacobian(plant, pc, plant.GetFrameByName(PEN_TIP_FRAME))
     np.testing.assert_allclose(s.GetOutputPort("iiwa.torque_external").Eval(ctx), J.T @ f, atol=1e-9)
 
 
@@ -180,27 +196,12 @@ def test_torque_external_sees_a_push_on_the_elbow_applied_as_joint_torques(kuka_
     # A push on the elbow given as generalized forces (sim.applied_generalized_force) acts on the
     # joints as J_E^T f, which a real arm's joint torque sensors read; the oracle is Drake's
     # Jacobian of iiwa_link_4's origin, with a pen-tip push beside it (the two add).
-    scenario, plan = kuka_scenario(settle_s=0.05, writing_s=0.5)
-    station = make_station(scenario.plant_config, plan, scenario.robot)
+    station, ctx, pc = _station_pen_up(kuka_scenario)
     s, plant = station.diagram, station.plant
-    ctx = s.CreateDefaultContext()
-    pc = plant.GetMyMutableContextFromRoot(ctx)
-    q_up = station.q_initial.copy()
-    q_up[1] -= 0.05  # the pen off the table: no contact torque
-    plant.SetPositions(pc, station.model, q_up)
-    s.GetInputPort("iiwa.torque").FixValue(ctx, np.zeros(7))
-    W = plant.world_frame()
-    J_E = plant.CalcJacobianTranslationalVelocity(pc, JacobianWrtVariable.kV,
-                                                  plant.GetBodyByName("iiwa_link_4").body_frame(), np.zeros(3), W, W)
-    tau_elbow = J_E.T @ np.array([0.0, 10.0, -4.0])
+    tau_elbow = _jacobian(plant, pc, plant.GetBodyByName("iiwa_link_4").body_frame()).T @ np.array([0.0, 10.0, -4.0])
     s.GetInputPort("sim.applied_generalized_force").FixValue(ctx, tau_elbow)
     np.testing.assert_allclose(s.GetOutputPort("iiwa.torque_external").Eval(ctx), tau_elbow, atol=1e-9)
-    (body, p_BQ), = station.push_points
-    push = ExternallyAppliedSpatialForce()
-    push.body_index, push.p_BoBq_B = body, p_BQ
     f = np.array([1.0, 2.0, 0.5])
-    push.F_Bq_W = SpatialForce(np.zeros(3), f)
-    s.GetInputPort("sim.applied_spatial_force").FixValue(ctx, [push])
-    J_P = plant.CalcJacobianTranslationalVelocity(pc, JacobianWrtVariable.kV, plant.GetFrameByName(PEN_TIP_FRAME),
-                                                  np.zeros(3), W, W)
+    s.GetInputPort("sim.applied_spatial_force").FixValue(ctx, [_tip_push(station, f)])
+    J_P = _jacobian(plant, pc, plant.GetFrameByName(PEN_TIP_FRAME))
     np.testing.assert_allclose(s.GetOutputPort("iiwa.torque_external").Eval(ctx), tau_elbow + J_P.T @ f, atol=1e-9)
