@@ -550,9 +550,7 @@ def test_the_kalman_pen_estimate_pulls_the_axis_onto_the_pads_and_the_tip_onto_a
     history = context.get_discrete_state(c._history).get_value().copy()
     P, offset = c._unpack_filter(context.get_discrete_state(c._filter).get_value())
     plant = c._plant
-    ctx = plant.CreateDefaultContext()
-    plant.SetPositions(ctx, plan_scenario(s).hand.q0)
-    pads = c._pads(ctx, np.zeros(plant.num_velocities()))[0]
+    pads = c._kinematics.pads(plan_scenario(s).hand.q0, np.zeros(plant.num_velocities()))[0]
     tip0, R0 = x0[:3], x0[3:].reshape(3, 3)
     across, along = R0[:, 0], R0[:, 2]
 

@@ -190,8 +190,9 @@ def test_each_kernel_is_the_code_it_replaces(rng):
         np.testing.assert_allclose(split, np.linalg.pinv(G) @ F, atol=1e-9 * np.abs(F).max())
         np.testing.assert_allclose(G @ split, F, atol=1e-12)
         tips = rng.normal(size=(3, 3)) * 0.03
-        for got, want in zip(kernels.virtual_frame(tips), virtual_frame(*tips)):
-            np.testing.assert_allclose(got, want, atol=1e-15)
+        # the oracle is the batched numpy branch ((1, 3) inputs), not the (3,) path that calls the kernel
+        for got, want in zip(kernels.virtual_frame(tips), virtual_frame(*(t[None] for t in tips))):
+            np.testing.assert_allclose(got, want[0], atol=1e-15)
         R = Rotation.from_rotvec(rng.normal(size=3) * rng.uniform(0.0, 2.5) / 3.0).as_matrix()
         np.testing.assert_allclose(kernels.rotation_vector(R), Rotation.from_matrix(R).as_rotvec(), atol=1e-12)
         np.testing.assert_array_equal(kernels.rotation_vector(R), systems._rotation_vector(R))

@@ -68,7 +68,7 @@ def test_the_shipped_real_scenario_turns_every_error_on():
     fm = s.robot.friction_model
     assert fm.coulomb_N_m == p.coulomb_N_m
     assert np.all(np.asarray(fm.viscous_N_m_s_per_rad) <= (1 - p.friction_error) * np.asarray(p.viscous_N_m_s_per_rad) + 1e-12)
-    assert s.robot.predictor_delay_s == s.robot.actuation_delay_s + p.sensing_delay_s  # the nominal loop delay
+    assert s.robot.predictor_delay_s == pytest.approx(s.robot.actuation_delay_s + p.sensing_delay_s)  # the nominal loop delay
 
 
 def test_draws_are_seeded_bounded_and_independent_per_purpose():

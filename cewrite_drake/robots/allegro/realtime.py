@@ -123,7 +123,7 @@ class TreeKinematics:
 
     def pads(self, q, v):
         """(p (k, 3) [m], J (k, 6, n) spatial Jacobians, w (k, 3) [rad/s], v (k, 3) [m/s]) of the frames
-        at (q, v): ``ObjectImpedanceController._pads``."""
+        at (q, v): the pads the controller reads each tick."""
         p, J, V, _ = tree_kinematics(np.asarray(q, dtype=float), np.asarray(v, dtype=float), *self._args)
         return p, J, V[:, :3], V[:, 3:]
 

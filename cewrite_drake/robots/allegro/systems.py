@@ -458,10 +458,6 @@ class ObjectImpedanceController(LeafSystem):
         p, _, w_p, v_p = self._pads_entry.Eval(context)
         value.set_value(rolling_pen_twist(p, w_p, v_p, tip, R[:, 2], self._pad_radius, self._g.rolling_normal_weight))
 
-    def _pads(self, ctx, v):
-        """Pad centres (3, 3) [m], spatial Jacobians [3 x (6, 16)], angular and linear velocities (3, 3)."""
-        return self._kinematics.pads(self._plant.GetPositions(ctx), v)
-
     @staticmethod
     def _unpack(x):
         x = np.asarray(x, dtype=float)
@@ -469,12 +465,10 @@ class ObjectImpedanceController(LeafSystem):
 
     def estimate_step(self, x, q, v, pads=None, rolling=None):
         """The pen estimate (12,) one period later, from the estimate ``x`` (12,) and the measured q, v
-        (``pads``: :meth:`_pads` at them, ``rolling``: :func:`rolling_pen_twist` of ``x`` there, if
+        (``pads``: the pads' kinematics at them, ``TreeKinematics.pads``, ``rolling``: :func:`rolling_pen_twist` of ``x`` there, if
         already computed)."""
         if pads is None:
-            ctx = self._plant.CreateDefaultContext()
-            self._plant.SetPositions(ctx, q)
-            pads = self._pads(ctx, v)
+            pads = self._kinematics.pads(q, v)
         tip, R = self._unpack(x)
         p, _, w_p, v_p = pads
         v_tip, w, _, _ = (rolling_pen_twist(p, w_p, v_p, tip, R[:, 2], self._pad_radius, self._g.rolling_normal_weight)

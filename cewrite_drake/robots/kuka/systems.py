@@ -122,7 +122,8 @@ class ImpedanceController(LeafSystem):
     ``xddot_ref`` (2), ``K`` (4), ``D`` (4), ``f_W`` (3) the wrist sensor's force on the pen [N],
     ``z_ref`` (3) the pen tip's planned height, its rate and acceleration in W [m, m/s, m/s^2]
     (read pen up only), ``pen_phase`` (1) the plan's phase (both optional: unconnected, the pen
-    stays down).
+    stays down); with ``disturbance_compensation`` > 0, ``disturbance`` (7) the Kalman filter's
+    disturbance estimate d [rad/s^2], of which that share is cancelled (``tau -= g M d``).
     Output ports: ``iiwa.torque`` (7) [N m] the command beyond gravity, held between updates (discrete state);
     ``impedance_force`` (2) F_xy [N] of the same update (the LQR's input u);
     ``model_acceleration`` (7) a [rad/s^2] of the same update.
