@@ -366,11 +366,9 @@ def grasp_capacity(geometry: TripodGeometry, wrench, *, friction: float, max_nor
     the balance can be held)."""
     o = geometry.contacts.mean(axis=0)
     G = grasp_map(geometry.contacts, o)
-    G_pinv = np.linalg.pinv(G)
     k = len(geometry.contacts)
-    base = -(G_pinv @ pen_wrench(geometry, o, paper_force_N=paper_force_N, mass=mass)).reshape(k, 3)
-    f_sq = squeeze_forces(geometry.normals, squeeze_N).reshape(-1)
-    internal = (f_sq - G_pinv @ (G @ f_sq)).reshape(k, 3)
-    task = (G_pinv @ np.asarray(wrench, dtype=float)).reshape(k, 3)
-    return wrench_capacity(base + internal, geometry.normals, null_space(G), task, friction, max_normal,
+    balance = static_forces(geometry.contacts, geometry.normals, o,
+                            pen_wrench(geometry, o, paper_force_N=paper_force_N, mass=mass), squeeze_N)
+    task = (np.linalg.pinv(G) @ np.asarray(wrench, dtype=float)).reshape(k, 3)
+    return wrench_capacity(balance, geometry.normals, null_space(G), task, friction, max_normal,
                            min_normal=min_normal)
