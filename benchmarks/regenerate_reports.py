@@ -164,7 +164,7 @@ def _steps() -> list[Step]:
                                        "--quiet"],
                                  py + ["benchmarks/sweep_reports.py", "kuka_real_monte_carlo", "{runs}/real_mc",
                                        "--out", "{reports}"]),
-             ("sweep_kuka_real_monte_carlo.md",), (2220, "200 tasks, 2217 s wall on 2 workers")),
+             ("sweep_kuka_real_monte_carlo.md",), (1900, "200 tasks, 1881 s wall on 2 workers at a load of 2-5")),
         Step("kuka_sweeps", (cw + ["sweep", "kuka_push_monte_carlo", "--out", "{runs}/mc", "--workers", "2", "--limit", "12",
                                    "--quiet"],
                              py + ["benchmarks/sweep_reports.py", "kuka_push_monte_carlo", "{runs}/mc", "--out", "{reports}"],
