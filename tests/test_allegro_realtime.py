@@ -153,6 +153,55 @@ def _lstsq_rolling_twist(pads, w_pads, v_pads, p_WTip, axis, pad_radius):
     return x[:3], x[3:], contacts, normals
 
 
+def _old_object_wrenches(tip, R, pads, contacts, normals, v_tip, w, ref_pads, v_ref_pads, K, D, p_VTip, R_V0T_R0,
+                         weight, paper, z_paper, normal_damping, lift_stiffness, task_force_limit,
+                         rotation_error_limit, rotation_stiffness, rotation_damping, com_s, squeeze_N):
+    """The numpy lines ObjectImpedanceController.command had before its wrenches were compiled."""
+    p_Vr, R_Vr = (a[0] for a in virtual_frame(*(t[None] for t in ref_pads)))
+    tip_ref = p_Vr + R_Vr @ p_VTip
+    v_tip_ref = (v_ref_pads[0] + v_ref_pads[1] + v_ref_pads[2]) / 3.0
+    R_ref = R_Vr @ R_V0T_R0
+    e, edot = tip_ref - tip, v_tip_ref - v_tip
+    K2, D2 = np.asarray(K).reshape(2, 2), np.asarray(D).reshape(2, 2)
+    z = R[:, 2]
+    force = np.array([*(K2 @ e[:2] + D2 @ edot[:2]), normal_damping * edot[2]])
+    if lift_stiffness > 0 and tip[2] > z_paper:
+        force[2] -= lift_stiffness * (tip[2] - z_paper)
+    if task_force_limit > 0 and np.linalg.norm(force) > task_force_limit:
+        force = force * (task_force_limit / np.linalg.norm(force))
+    tilt = systems._rotation_vector(R_ref @ R.T)
+    if rotation_error_limit > 0 and np.linalg.norm(tilt) > rotation_error_limit:
+        tilt = tilt * (rotation_error_limit / np.linalg.norm(tilt))
+    F = np.zeros((6, 4))
+    F[:3, 0] = force
+    m = rotation_stiffness * tilt - rotation_damping * w
+    F[3:, 1] = m - (m @ z) * z
+    o = pads.mean(axis=0)
+    F[:3, 2] = -(weight + paper)
+    F[3:, 2] = -(grasp.cross(tip + com_s * z - o, weight) + grasp.cross(tip - o, paper))
+    G = grasp.grasp_map(contacts, o)
+    f_sq = grasp.squeeze_forces(normals, squeeze_N).reshape(-1)
+    F[:, 3] = G @ f_sq
+    split = np.linalg.pinv(G) @ F
+    return np.vstack([split[:, 2], split[:, 0], split[:, 1], f_sq - split[:, 3], grasp.internal_force_basis(contacts).T])
+
+
+def _old_command_torques(J, f, columns, tau_g, q, v, q_ref, v_ref, kp, kd, friction_ff, friction_speed, ring, k_ring,
+                         d_ring):
+    """The numpy lines the command's torques were."""
+    tau = -tau_g + _old_pad_torques(J, f, columns, kp * (q_ref - q) + kd * (v_ref - v))
+    if friction_ff > 0:
+        tau += friction_ff * np.tanh(np.asarray(v_ref) / friction_speed)
+    tau[ring] += k_ring * (q_ref[ring] - q[ring]) - d_ring * v[ring]
+    return tau
+
+
+def _old_estimate_step(x, v_tip, w, period):
+    """The estimate's step in numpy and floats (systems._exp_so3, systems._orthonormal)."""
+    R = x[3:].reshape(3, 3)
+    return np.concatenate([x[:3] + v_tip * period, systems._orthonormal(systems._exp_so3(w * period) @ R).reshape(-1)])
+
+
 #: The kernels' numpy and float predecessors (the controller's arithmetic before it was compiled).
 OLD = types.SimpleNamespace(
     worst_ratio=lambda f, n: float(np.max(grasp.friction_ratio(f, n))),
@@ -165,6 +214,9 @@ OLD = types.SimpleNamespace(
     grasp_map=grasp.grasp_map,
     internal_force_basis=grasp.internal_force_basis,
     pad_torques=_old_pad_torques,
+    object_wrenches=_old_object_wrenches,
+    command_torques=_old_command_torques,
+    estimate_step=_old_estimate_step,
 )
 
 
@@ -206,6 +258,69 @@ def test_each_kernel_is_the_code_it_replaces(rng):
                                        atol=1e-11)
 
 
+def test_the_tick_kernels_are_the_lines_they_replace(rng):
+    """object_wrenches, command_torques and estimate_step against the numpy lines the controller had
+    (their branches taken: the lift spring, the task's and the tilt's limits on and off), and
+    in_cones against its definition."""
+    columns = np.array([[12, 13, 14, 15], [0, 1, 2, 3], [4, 5, 6, 7]])
+    ring = np.array([8, 9, 10, 11])
+    for i in range(200):
+        contacts, normals, _ = _random_grasp(rng)
+        pads = contacts + grasp.PAD_RADIUS * normals
+        R = Rotation.from_rotvec(rng.normal(size=3) * 0.05).as_matrix()
+        tip = rng.normal(size=3) * 1e-3
+        ref = pads + rng.normal(size=(3, 3)) * 1e-3
+        R_V0T_R0 = Rotation.from_rotvec(rng.normal(size=3) * 0.3).as_matrix()
+        K = np.diag(rng.uniform(100.0, 800.0, size=2)).reshape(-1) + rng.normal(size=4) * 10.0
+        limits = (30.0, 0.5, 0.02) if i % 2 else (0.0, 0.0, 0.0)  # lift stiffness, task force, tilt
+        args = (tip, R, pads, contacts, normals, rng.normal(size=3) * 0.01, rng.normal(size=3) * 0.1, ref,
+                rng.normal(size=(3, 3)) * 0.01, K, 0.05 * np.abs(K), rng.normal(size=3) * 0.03, R_V0T_R0,
+                np.array([0.0, 0.0, -0.15]), np.array([0.0, 0.0, 0.7]), float(rng.normal() * 1e-3), 2.0, *limits,
+                0.2, 0.004, 0.07, 1.5)
+        want = _old_object_wrenches(*args)  # (the pseudo-inverse by Cholesky there, by SVD here: G's condition ~1e3)
+        np.testing.assert_allclose(kernels.object_wrenches(*args), want, rtol=0, atol=1e-11 * np.abs(want).max())
+        J, f = rng.normal(size=(3, 6, 16)), rng.normal(size=(3, 3))
+        for k, c in enumerate(columns):
+            J[k][:, np.setdiff1d(np.arange(16), c)] = 0.0
+        q, v, q_ref, v_ref, tau_g = (rng.normal(size=16) for _ in range(5))
+        for ff in (0.0, 0.01):
+            t_args = (J, f, columns, tau_g, q, v, q_ref, v_ref, 0.5, 0.01, ff, 0.02, ring, 1.0, 0.01)
+            np.testing.assert_allclose(kernels.command_torques(*t_args), _old_command_torques(*t_args), atol=1e-12)
+        x = np.concatenate([tip, R.reshape(-1)])
+        for w in (rng.normal(size=3), np.zeros(3), rng.normal(size=3) * 1e-14):  # (the exp's small-angle branch too)
+            np.testing.assert_allclose(kernels.estimate_step(x, args[5], w, 0.004), _old_estimate_step(x, args[5], w, 0.004),
+                                       rtol=0, atol=1e-15)
+        fp = -rng.uniform(0.1, 3.0, size=(3, 1)) * normals + rng.normal(size=(3, 3)) * 0.3
+        for mu, top, low in ((0.3, 5.0, 0.0), (0.6, 2.0, 0.0), (0.9, 5.0, 0.5)):
+            fn = -(fp * normals).sum(axis=1)
+            want = bool(np.all(grasp.friction_ratio(fp, normals) <= mu) and np.all(fn <= top) and np.all(fn >= low))
+            assert kernels.in_cones(fp, normals, mu, top, low) == want
+
+
+def test_the_cone_program_in_closed_form_is_drakes(rng):
+    """Where the whole task already fits (every pad of ``forces + task`` inside its cone and caps),
+    DirectConeProgram returns z = 0, a = 1 without Clarabel: Drake's ConeProgram finds the same
+    point to its tolerance (the optimum is unique: the cost |B z|^2 - w a is least there)."""
+    program, fitting = DirectConeProgram(3, 3), 0
+    for i in range(120):
+        _, normals, B = _random_grasp(rng)
+        f = -rng.uniform(1.0, 2.0) * normals + rng.normal(size=(3, 3)) * 0.1
+        task = rng.normal(size=(3, 3)) * (0.05 if i % 2 else 0.5)
+        for kw in ({"task": task}, {"task": None}, {"task": task, "min_normal": 0.5}):
+            start = f if kw["task"] is None else f + task
+            fits = kernels.in_cones(start, normals, 0.5, 4.0, kw.get("min_normal", 0.0))
+            got, want = program.solve(f, normals, B, 0.5, 4.0, **kw), grasp.ConeProgram(3, 3).solve(f, normals, B, 0.5, 4.0,
+                                                                                                    **kw)
+            assert (got is None) == (want is None)
+            if fits:
+                fitting += 1
+                np.testing.assert_array_equal(got[0], start)
+                assert got[1] == 1.0
+                np.testing.assert_allclose(want[0], start, atol=1e-4)
+                assert want[1] == pytest.approx(1.0, abs=1e-6)
+    assert 60 < fitting < 330
+
+
 class _DrakeKinematics:
     """TreeKinematics' interface on Drake's own calls (the controller's kinematics before)."""
 
@@ -218,10 +333,10 @@ class _DrakeKinematics:
         p = np.array([plant.CalcPointsPositions(ctx, f, np.zeros(3), W)[:, 0] for f in self._frames])
         J = [plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, f, np.zeros(3), W, W) for f in self._frames]
         V = np.array([Ji @ v for Ji in J])
-        return p, J, V[:, :3], V[:, 3:]
+        return p, J, V[:, :3], V[:, 3:], plant.CalcGravityGeneralizedForces(ctx)
 
     def reference_pads(self, q, v):
-        p, _, _, v_p = self.pads(q, v)
+        p, _, _, v_p, _ = self.pads(q, v)
         return p, v_p
 
     def gravity(self, q):

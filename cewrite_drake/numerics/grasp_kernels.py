@@ -18,7 +18,7 @@ import math
 import numba
 import numpy as np
 
-from .kernel_types import F1, F2, F3, I2, b1, f8, i8
+from .kernel_types import F1, F2, F3, I1, I2, b1, f8, i8
 
 
 @numba.njit((F2, F2), cache=True)
@@ -59,6 +59,18 @@ def squeeze_scale(external, internal, normals, friction, largest, steps):
         else:
             lo = mid
     return hi
+
+
+@numba.njit((F2, F2, f8, f8, f8), cache=True)
+def in_cones(f, normals, friction, max_normal, min_normal) -> bool:
+    """Is every pad force f (k, 3) [N] inside the cone ``friction`` (:func:`friction_ratios`), its
+    normal force at most ``max_normal`` and (if ``min_normal`` > 0) at least ``min_normal`` [N]?"""
+    ratios = friction_ratios(f, normals)
+    for i in range(f.shape[0]):
+        fn = -(f[i, 0] * normals[i, 0] + f[i, 1] * normals[i, 1] + f[i, 2] * normals[i, 2])
+        if not (ratios[i] <= friction and fn <= max_normal and (min_normal <= 0 or fn >= min_normal)):
+            return False
+    return True
 
 
 @numba.njit(cache=True)
@@ -409,3 +421,177 @@ def pad_torques(J, f, columns, posture):
             tau[columns[i, j]] += extra[i, j]
     return tau
 
+
+
+@numba.njit((F1, F2, F2, F2, F2, F1, F1, F2, F2, F1, F1, F1, F2, F1, F1, f8, f8, f8, f8, f8, f8, f8, f8, f8), cache=True)
+def object_wrenches(tip, R, pads, contacts, normals, v_tip, w, ref_pads, v_ref_pads, K, D, p_VTip, R_V0T_R0, weight,
+                    paper, z_paper, normal_damping, lift_stiffness, task_force_limit, rotation_error_limit,
+                    rotation_stiffness, rotation_damping, com_s, squeeze_N):
+    """The pad forces ``ObjectImpedanceController.command`` hands ``systems.distribute`` (the
+    arithmetic that method had in numpy, in floats): the impedance's wrench on the pen about the
+    pads' centre o (``[K e_xy + D edot_xy; normal_damping edot_z]`` and the orientation hold's
+    moment across the pen's axis), the balance of its weight and the paper's reaction, the equal
+    squeeze, each split over the contacts by the grasp map's pseudo-inverse
+    ``G^+ = G^T (G G^T)^-1`` (G (6, 3 k) of full row rank: contacts not on a line).
+
+    Args:
+        tip (3,) [m], R (3, 3): the pen estimate (p_WTip, R_WPn; the axis R[:, 2]).
+        pads (3, 3) [m]: the pads' centres at the measured q; contacts, normals (3, 3), v_tip (3,)
+            [m/s], w (3,) [rad/s]: :func:`rolling_twist` of the estimate there.
+        ref_pads, v_ref_pads (3, 3): the pads' centres [m] and velocities [m/s] at q_ref, v_ref.
+        K, D (4,): the letter's 2 x 2 gains, row-major [N/m, N s/m].
+        p_VTip (3,) [m], R_V0T_R0 (3, 3): the grasp's tip in the virtual frame, R_V0^T R_0.
+        weight, paper (3,) [N]: the pen's weight, the paper's reaction at the tip.
+        z_paper: the tip's height on the paper [m]; the rest: the robot section's gains
+            (``normal_damping`` ... ``squeeze_N``; ``com_s``: the pen's centre of mass up its axis [m]).
+
+    Returns (7, 9) rows [N]: the balance's forces (base), the task force's, the task moment's,
+    the internal part of the squeeze (``f_sq - G^+ G f_sq``), then the (9, 3) internal-force basis
+    (:func:`internal_force_basis`) transposed; each row a (3, 3) of pad forces, row-major.
+    """
+    origin, R_Vr = virtual_frame(ref_pads)
+    tip_ref = np.empty(3)
+    R_ref = np.empty((3, 3))
+    for i in range(3):
+        tip_ref[i] = origin[i] + (R_Vr[i, 0] * p_VTip[0] + R_Vr[i, 1] * p_VTip[1] + R_Vr[i, 2] * p_VTip[2])
+        for j in range(3):
+            R_ref[i, j] = R_Vr[i, 0] * R_V0T_R0[0, j] + R_Vr[i, 1] * R_V0T_R0[1, j] + R_Vr[i, 2] * R_V0T_R0[2, j]
+    e = np.empty(3)
+    edot = np.empty(3)
+    for i in range(3):
+        e[i] = tip_ref[i] - tip[i]
+        edot[i] = (v_ref_pads[0, i] + v_ref_pads[1, i] + v_ref_pads[2, i]) / 3.0 - v_tip[i]
+    force = np.empty(3)
+    force[0] = (K[0] * e[0] + K[1] * e[1]) + (D[0] * edot[0] + D[1] * edot[1])
+    force[1] = (K[2] * e[0] + K[3] * e[1]) + (D[2] * edot[0] + D[3] * edot[1])
+    force[2] = normal_damping * edot[2]
+    if lift_stiffness > 0 and tip[2] > z_paper:
+        # a tip estimated above the paper is pushed back down: without it nothing but the
+        # feedforward holds the tip on the paper, and a tip that lifts (moving back along the
+        # pen's axis) asks a force forward that unloads the index pad, which lifts it more
+        force[2] -= lift_stiffness * (tip[2] - z_paper)
+    if task_force_limit > 0:  # the impedance saturates: an estimate's error of a few mm asks no more
+        size = math.sqrt(force[0] * force[0] + force[1] * force[1] + force[2] * force[2])
+        if size > task_force_limit:
+            force *= task_force_limit / size
+    E = np.empty((3, 3))  # R_ref R^T
+    for i in range(3):
+        for j in range(3):
+            E[i, j] = R_ref[i, 0] * R[j, 0] + R_ref[i, 1] * R[j, 1] + R_ref[i, 2] * R[j, 2]
+    tilt = rotation_vector(E)
+    if rotation_error_limit > 0:  # a spring that saturates: the hold asks at most what the cones can give
+        size = math.sqrt(tilt[0] * tilt[0] + tilt[1] * tilt[1] + tilt[2] * tilt[2])
+        if size > rotation_error_limit:
+            tilt = tilt * (rotation_error_limit / size)
+    z = np.array([R[0, 2], R[1, 2], R[2, 2]])
+    F = np.zeros((6, 4))
+    F[0, 0], F[1, 0], F[2, 0] = force[0], force[1], force[2]
+    m = rotation_stiffness * tilt - rotation_damping * w
+    mz = m[0] * z[0] + m[1] * z[1] + m[2] * z[2]  # (no moment about the pen's axis: the caller's comment says why)
+    for i in range(3):
+        F[3 + i, 1] = m[i] - mz * z[i]
+    o = np.empty(3)
+    for i in range(3):
+        o[i] = (pads[0, i] + pads[1, i] + pads[2, i]) / 3.0
+    a = np.empty(3)  # the weight's lever from o, then the paper's
+    c = np.empty(3)
+    for i in range(3):
+        a[i] = tip[i] + com_s * z[i] - o[i]
+        c[i] = tip[i] - o[i]
+        F[i, 2] = -(weight[i] + paper[i])
+    F[3, 2] = -((a[1] * weight[2] - a[2] * weight[1]) + (c[1] * paper[2] - c[2] * paper[1]))
+    F[4, 2] = -((a[2] * weight[0] - a[0] * weight[2]) + (c[2] * paper[0] - c[0] * paper[2]))
+    F[5, 2] = -((a[0] * weight[1] - a[1] * weight[0]) + (c[0] * paper[1] - c[1] * paper[0]))
+    G = grasp_map(contacts, o)
+    k = contacts.shape[0]
+    f_sq = np.empty(3 * k)
+    for i in range(k):
+        for j in range(3):
+            f_sq[3 * i + j] = -squeeze_N * normals[i, j]
+    for r in range(6):
+        s = 0.0
+        for j in range(3 * k):
+            s += G[r, j] * f_sq[j]
+        F[r, 3] = s
+    split = pinv_split(G, F)
+    B = internal_force_basis(contacts)
+    out = np.empty((7, 3 * k))
+    for j in range(3 * k):
+        out[0, j] = split[j, 2]
+        out[1, j] = split[j, 0]
+        out[2, j] = split[j, 1]
+        out[3, j] = f_sq[j] - split[j, 3]
+        out[4, j], out[5, j], out[6, j] = B[j, 0], B[j, 1], B[j, 2]
+    return out
+
+
+@numba.njit(cache=True)
+def exp_so3(x, y, z):
+    """``systems._exp_so3``: exp([w]x) (3, 3) of w = (x, y, z), Rodrigues (in floats, the same steps)."""
+    aa = x * x + y * y + z * z
+    angle = math.sqrt(aa)
+    out = np.empty((3, 3))
+    if angle < 1e-12:
+        out[0, 0], out[0, 1], out[0, 2] = 1.0, -z, y
+        out[1, 0], out[1, 1], out[1, 2] = z, 1.0, -x
+        out[2, 0], out[2, 1], out[2, 2] = -y, x, 1.0
+        return out
+    s = math.sin(angle) / angle
+    c = (1.0 - math.cos(angle)) / aa
+    out[0, 0], out[0, 1], out[0, 2] = 1.0 + c * (x * x - aa), c * x * y - s * z, c * x * z + s * y
+    out[1, 0], out[1, 1], out[1, 2] = c * x * y + s * z, 1.0 + c * (y * y - aa), c * y * z - s * x
+    out[2, 0], out[2, 1], out[2, 2] = c * x * z - s * y, c * y * z + s * x, 1.0 + c * (z * z - aa)
+    return out
+
+
+@numba.njit((F1, F1, F1, f8), cache=True)
+def estimate_step(x, v_tip, w, period):
+    """``ObjectImpedanceController.estimate_step``'s arithmetic: the pen estimate x (12,) [p_WTip (3)
+    [m]; R_WPn (9) row-major] moved by the twist (v_tip (3,) [m/s], w (3,) [rad/s]) over ``period``
+    [s]: ``[tip + v_tip h; orthonormal(exp([w h]x) R)]`` (``systems._orthonormal``: Gram-Schmidt from
+    the third column, the pen's axis)."""
+    h = period
+    E = exp_so3(w[0] * h, w[1] * h, w[2] * h)
+    M = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            M[i, j] = E[i, 0] * x[3 + j] + E[i, 1] * x[6 + j] + E[i, 2] * x[9 + j]
+    a0, a1, a2 = M[0, 0], M[0, 1], M[0, 2]
+    b0, b1, b2 = M[1, 0], M[1, 1], M[1, 2]
+    c0, c1, c2 = M[2, 0], M[2, 1], M[2, 2]
+    zn = math.sqrt(a2 * a2 + b2 * b2 + c2 * c2)
+    z0, z1, z2 = a2 / zn, b2 / zn, c2 / zn
+    k = a0 * z0 + b0 * z1 + c0 * z2
+    x0, x1, x2 = a0 - k * z0, b0 - k * z1, c0 - k * z2
+    xn = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+    x0, x1, x2 = x0 / xn, x1 / xn, x2 / xn
+    out = np.empty(12)
+    for i in range(3):
+        out[i] = x[i] + v_tip[i] * h
+    out[3], out[4], out[5] = x0, z1 * x2 - z2 * x1, z0
+    out[6], out[7], out[8] = x1, z2 * x0 - z0 * x2, z1
+    out[9], out[10], out[11] = x2, z0 * x1 - z1 * x0, z2
+    return out
+
+
+@numba.njit((F3, F2, I2, F1, F1, F1, F1, F1, f8, f8, f8, f8, I1, f8, f8), cache=True)
+def command_torques(J, f, columns, tau_g, q, v, q_ref, v_ref, kp, kd, friction_ff, friction_speed, ring, k_ring,
+                    d_ring):
+    """``ObjectImpedanceController.command``'s torques (n,) [N m]: ``-tau_g`` (gravity's generalized
+    force, (n,)) plus :func:`pad_torques` of the pad forces f (k, 3) [N] through the spatial
+    Jacobians J (k, 6, n) with the posture ``kp (q_ref - q) + kd (v_ref - v)`` in the fingers'
+    null spaces, plus ``friction_ff tanh(v_ref / friction_speed)`` if ``friction_ff`` > 0, plus the
+    PD ``k_ring (q_ref - q) - d_ring v`` on the joints ``ring``."""
+    n = q.shape[0]
+    posture = np.empty(n)
+    for j in range(n):
+        posture[j] = kp * (q_ref[j] - q[j]) + kd * (v_ref[j] - v[j])
+    tau = pad_torques(J, f, columns, posture)
+    for j in range(n):
+        tau[j] = -tau_g[j] + tau[j]
+    if friction_ff > 0:
+        for j in range(n):
+            tau[j] += friction_ff * math.tanh(v_ref[j] / friction_speed)
+    for r in ring:
+        tau[r] += k_ring * (q_ref[r] - q[r]) - d_ring * v[r]
+    return tau

@@ -398,7 +398,7 @@ class ObjectImpedanceController(LeafSystem):
                                        self.discrete_state_ticket(self._velocity), self.time_ticket()})
         # The pads at the measured q, v: read by the estimate's update and by the command alike.
         self._pads_entry = self.DeclareCacheEntry(
-            description="pad centres, spatial Jacobians, angular and linear velocities at the measured q, v",
+            description="pad centres, spatial Jacobians, angular and linear velocities, gravity torques at the measured q, v",
             value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(()), calc=self._CalcPads),
             prerequisites_of_calc={self.input_port_ticket(self._q_port.get_index()), self._velocity_ticket()},
         )
@@ -455,7 +455,7 @@ class ObjectImpedanceController(LeafSystem):
 
     def _CalcRolling(self, context, value):
         tip, R = self._unpack(context.get_discrete_state(self._estimate).get_value())
-        p, _, w_p, v_p = self._pads_entry.Eval(context)
+        p, _, w_p, v_p, _ = self._pads_entry.Eval(context)
         value.set_value(rolling_pen_twist(p, w_p, v_p, tip, R[:, 2], self._pad_radius, self._g.rolling_normal_weight))
 
     @staticmethod
@@ -466,14 +466,16 @@ class ObjectImpedanceController(LeafSystem):
     def estimate_step(self, x, q, v, pads=None, rolling=None):
         """The pen estimate (12,) one period later, from the estimate ``x`` (12,) and the measured q, v
         (``pads``: the pads' kinematics at them, ``TreeKinematics.pads``, ``rolling``: :func:`rolling_pen_twist` of ``x`` there, if
-        already computed)."""
+        already computed): ``[tip + v_tip h; orthonormal(exp([w h]x) R)]`` (compiled:
+        :func:`~cewrite_drake.numerics.grasp_kernels.estimate_step`)."""
         if pads is None:
             pads = self._kinematics.pads(q, v)
-        tip, R = self._unpack(x)
-        p, _, w_p, v_p = pads
-        v_tip, w, _, _ = (rolling_pen_twist(p, w_p, v_p, tip, R[:, 2], self._pad_radius, self._g.rolling_normal_weight)
-                          if rolling is None else rolling)
-        return np.concatenate([tip + v_tip * self._period, _orthonormal(_exp_so3(w * self._period) @ R).reshape(-1)])
+        x = np.asarray(x, dtype=float)
+        if rolling is None:
+            p, _, w_p, v_p, _ = pads
+            rolling = rolling_pen_twist(p, w_p, v_p, x[:3], x[3:].reshape(3, 3)[:, 2], self._pad_radius,
+                                        self._g.rolling_normal_weight)
+        return kernels.estimate_step(x, rolling[0], rolling[1], self._period)
 
     def UpdateEstimate(self, context, discrete_state):
         x = context.get_discrete_state(self._estimate).get_value()
@@ -597,68 +599,35 @@ class ObjectImpedanceController(LeafSystem):
         already computed."""
         g = self._g
         tip, R = self._unpack(x)
-        p, J, w_p, v_p = self._kinematics.pads(q, v) if pads is None else pads
+        p, J, w_p, v_p, tau_g = self._kinematics.pads(q, v) if pads is None else pads
         p_r, v_pr = self._kinematics.reference_pads(q_ref, v_ref)
         v_tip, w, contacts, normals = (rolling_pen_twist(p, w_p, v_p, tip, R[:, 2], self._pad_radius,
                                                          g.rolling_normal_weight) if rolling is None else rolling)
-        p_Vr, R_Vr = kernels.virtual_frame(p_r)
-        tip_ref = p_Vr + R_Vr @ self._p_VTip
-        v_tip_ref = (v_pr[0] + v_pr[1] + v_pr[2]) / 3.0  # the reference frame's translation (its rotation is slow)
-        R_ref = R_Vr @ self._R_V0T_R0  # R_Vr R_V0^T R_0
-        e, edot = tip_ref - tip, v_tip_ref - v_tip
-        K2, D2 = np.asarray(K).reshape(2, 2), np.asarray(D).reshape(2, 2)
-        z = R[:, 2]
-        force = np.array([*(K2 @ e[:2] + D2 @ edot[:2]), g.normal_damping * edot[2]])
-        if g.lift_stiffness_N_per_m > 0 and tip[2] > self._z_paper:
-            # a tip estimated above the paper is pushed back down: without it nothing but the
-            # feedforward holds the tip on the paper, and a tip that lifts (moving back along the
-            # pen's axis) asks a force forward that unloads the index pad, which lifts it more
-            force[2] -= g.lift_stiffness_N_per_m * (tip[2] - self._z_paper)
-        if g.task_force_limit_N > 0:  # the impedance saturates: an estimate's error of a few mm asks no more
-            size = math.sqrt(float(force @ force))
-            if size > g.task_force_limit_N:
-                force = force * (g.task_force_limit_N / size)
-        tilt = kernels.rotation_vector(R_ref @ R.T)
-        if g.rotation_error_limit_rad > 0:  # a spring that saturates: the hold asks at most what the cones can give
-            size = math.sqrt(float(tilt @ tilt))
-            if size > g.rotation_error_limit_rad:
-                tilt = tilt * (g.rotation_error_limit_rad / size)
-        # the wrenches about o the pads must carry: [task force, task moment, -w_ext, G f_squeeze]
-        F = np.zeros((6, 4))
-        F[:3, 0] = force
-        # No moment about the pen's own axis: spinning a 4 mm barrel takes tangential pad forces
-        # 1 / radius times the moment, and the spin does not move the tip.
-        m = g.rotation_stiffness * tilt - g.rotation_damping * w
-        F[3:, 1] = m - (m @ z) * z
-        # The wrench acts about the pads' centre: a force at the tip would need pad forces ~2.5x
-        # larger (the tip is 35 mm from the contacts, which are 14 mm apart along the axis).
-        o = (p[0] + p[1] + p[2]) / 3.0
-        weight, paper = self._weight, self._paper
-        F[:3, 2] = -(weight + paper)
-        F[3:, 2] = -(cross(tip + self._com_s * z - o, weight) + cross(tip - o, paper))
-        G = kernels.grasp_map(contacts, o)
-        f_sq = squeeze_forces(normals, g.squeeze_N).reshape(-1)
-        F[:, 3] = G @ f_sq
-        # G^+ F = G^T (G G^T)^-1 F (G (6 x 9) has full row rank: contacts not on a line)
-        split = kernels.pinv_split(G, F)
-        base = split[:, 2].reshape(3, 3)
-        internal = (f_sq - split[:, 3]).reshape(3, 3)
-        basis = kernels.internal_force_basis(contacts)
+        # The impedance's wrench on the pen about the pads' centre o (its force from the tip's error in
+        # the paper's x, y, damping along the normal; a moment across the pen's axis only), the
+        # balance of the pen's weight and the paper's reaction, and the equal squeeze, each split over
+        # the contacts by G^+ (one compiled call: :func:`~cewrite_drake.numerics.grasp_kernels.object_wrenches`,
+        # whose doc says each step's why). The wrench acts about the pads' centre: a force at the tip
+        # would need pad forces ~2.5x larger (the tip is 35 mm from the contacts, 14 mm apart along
+        # the axis); no moment about the pen's own axis: spinning a 4 mm barrel takes tangential pad
+        # forces 1 / radius times the moment, and the spin does not move the tip.
+        rows = kernels.object_wrenches(
+            tip, R, p, contacts, normals, v_tip, w, p_r, v_pr, np.asarray(K, dtype=float), np.asarray(D, dtype=float),
+            self._p_VTip, self._R_V0T_R0, self._weight, self._paper, self._z_paper, g.normal_damping,
+            g.lift_stiffness_N_per_m, g.task_force_limit_N, g.rotation_error_limit_rad, g.rotation_stiffness,
+            g.rotation_damping, self._com_s, g.squeeze_N)
+        base, internal, basis = rows[0].reshape(3, 3), rows[3].reshape(3, 3), rows[4:].T
         if g.moment_after_force:  # the tip's force first, the orientation hold with what the cones leave
-            f = distribute(base, split[:, 0].reshape(3, 3), internal, normals, G, g, self._program, basis,
-                           moment=split[:, 1].reshape(3, 3))
+            f = distribute(base, rows[1].reshape(3, 3), internal, normals, None, g, self._program, basis,
+                           moment=rows[2].reshape(3, 3))
         else:
-            f = distribute(base, (split[:, 0] + split[:, 1]).reshape(3, 3), internal, normals, G, g,
-                           self._program, basis)
-        tau = -self._kinematics.gravity(q)
-        posture = g.posture_kp * (q_ref - q) + g.posture_kd * (v_ref - v)
-        # sum_i J_i^T f_i, and the posture minus its part that moves the pad: J^+ J with
-        # J^+ = J^T (J J^T)^-1 (a finger's 3 x 4 Jacobian, full row rank in the grasp)
-        tau += kernels.pad_torques(np.asarray(J), f, self._columns, posture)
-        if g.joint_friction_feedforward_Nm > 0:  # the low end of the joints' Coulomb friction, along the decoded motion
-            tau += g.joint_friction_feedforward_Nm * np.tanh(np.asarray(v_ref) / FRICTION_FEEDFORWARD_SPEED)
-        r = self._ring
-        tau[r] += K_RING * (q_ref[r] - q[r]) - D_RING * v[r]
+            f = distribute(base, (rows[1] + rows[2]).reshape(3, 3), internal, normals, None, g, self._program, basis)
+        # -tau_g + sum_i J_i^T f_i + the posture minus its part that moves the pad (J^+ J, J^+ =
+        # J^T (J J^T)^-1: a finger's 3 x 4 Jacobian, full row rank in the grasp), the joints' friction
+        # feedforward (the low end of their Coulomb friction, along the decoded motion), the ring's PD
+        tau = kernels.command_torques(np.asarray(J), f, self._columns, tau_g, q, v, q_ref, v_ref, g.posture_kp,
+                                      g.posture_kd, g.joint_friction_feedforward_Nm, FRICTION_FEEDFORWARD_SPEED,
+                                      self._ring, K_RING, D_RING)
         return tau, f
 
     def _CalcCommand(self, context, value):
