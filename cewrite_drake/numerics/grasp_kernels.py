@@ -556,9 +556,9 @@ def estimate_step(x, v_tip, w, period):
     for i in range(3):
         for j in range(3):
             M[i, j] = E[i, 0] * x[3 + j] + E[i, 1] * x[6 + j] + E[i, 2] * x[9 + j]
-    a0, a1, a2 = M[0, 0], M[0, 1], M[0, 2]
-    b0, b1, b2 = M[1, 0], M[1, 1], M[1, 2]
-    c0, c1, c2 = M[2, 0], M[2, 1], M[2, 2]
+    a0, a2 = M[0, 0], M[0, 2]  # (the rows' first and third entries: Gram-Schmidt from the third column)
+    b0, b2 = M[1, 0], M[1, 2]
+    c0, c2 = M[2, 0], M[2, 2]
     zn = math.sqrt(a2 * a2 + b2 * b2 + c2 * c2)
     z0, z1, z2 = a2 / zn, b2 / zn, c2 / zn
     k = a0 * z0 + b0 * z1 + c0 * z2

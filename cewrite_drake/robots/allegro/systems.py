@@ -26,8 +26,7 @@ from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem, Valu
 
 from ...numerics import grasp_kernels as kernels
 from .config import AllegroRobot
-from .grasp import (GRAVITY, PAD_PRELOAD, ConeProgram, cross, forces_in_cones, friction_ratio, null_space, skew, skews,
-                    squeeze_forces)
+from .grasp import GRAVITY, PAD_PRELOAD, ConeProgram, cross, forces_in_cones, friction_ratio, null_space, skew, skews
 from .kinematics import PenKappa, pen_from_components, virtual_frame
 from .realtime import DirectConeProgram, TreeKinematics
 
