@@ -32,6 +32,7 @@ import numpy as np
 
 from _provenance import provenance
 from cewrite_drake.errors import DivergenceError, UserError
+from cewrite_drake.robots.allegro import realtime
 from cewrite_drake.robots.allegro.systems import ObjectImpedanceController
 from cewrite_drake.robots.base import find_subsystem
 from cewrite_drake.simulation.diagram import build_writing_diagram
@@ -95,17 +96,17 @@ def main(argv=None) -> int:
     actuation = controller.GetOutputPort("actuation")
     fixed = [controller.get_input_port(i).FixValue(context, record[0][0][i]) for i in range(controller.num_input_ports())]
     h = scenario.plant_config.time_step
-    # How many cone programs each tick solved (the distribution's Clarabel solves: 0, 1 or 2), counted
-    # by a wrapper of the controller's own ConeProgram.solve (a call and an increment a solve).
-    program = controller._program
+    # How many cone programs each tick solved (the distribution's Clarabel solves: 0, 1 or 2; a program
+    # answered in closed form is not one), counted by a wrapper of the solve the controller's
+    # DirectConeProgram calls (a call and an increment a solve).
     solves = [0]
-    solve = program.solve
+    solve = realtime.solve_conic
 
     def counted(*a, **k):
         solves[0] += 1
         return solve(*a, **k)
 
-    program.solve = counted
+    realtime.solve_conic = counted
     n_solves = np.empty(args.ticks, dtype=int)
     rng = np.random.default_rng(0)
     A, b = rng.normal(size=(40, 40)), rng.normal(size=40)
@@ -135,6 +136,7 @@ def main(argv=None) -> int:
                 gc.collect(0)
     finally:
         gc.enable()
+        realtime.solve_conic = solve
     out = {"provenance": provenance(), "scenario": args.scenario, "seed": args.seed, "ticks": args.ticks,
            "recorded_ticks": len(record), "status_period_ms": h * 1e3,
            "controller": stats(tick_ms), "peer_numpy": stats(peer_ms),
