@@ -297,6 +297,36 @@ def test_the_tick_kernels_are_the_lines_they_replace(rng):
             assert kernels.in_cones(fp, normals, mu, top, low) == want
 
 
+def test_the_compiled_blend_update_is_the_python_one(rng):
+    """blend_update against the update's Python steps (the estimate's step, the history pushed,
+    ObjectImpedanceController.fused on it) with frames that are new, already fused, older than the
+    history, and none."""
+    L, h = 18, 0.004
+    me = types.SimpleNamespace(_period=h, _L=L, _blend=0.3, _unpack=systems.ObjectImpedanceController._unpack)
+    fusions = 0
+    for i in range(300):
+        R = Rotation.from_rotvec(rng.normal(size=3) * 0.3).as_matrix()
+        x = np.concatenate([rng.normal(size=3) * 0.01, R.reshape(-1)])
+        entries = np.column_stack([rng.normal(size=(L, 3)) * 0.01, Rotation.random(L, random_state=i).as_matrix()[:, :, 2]])
+        t_next = 1.0 + h * rng.integers(0, 50)
+        history = np.concatenate([[t_next - h * rng.integers(2, 30)], entries.reshape(-1)])
+        s = t_next - h * rng.integers(0, L + 3)  # a capture time within the history, or older than it
+        frame = np.concatenate([[s], rng.normal(size=3) * 0.01, rng.normal(size=3)])
+        v_tip, w = rng.normal(size=3) * 0.01, rng.normal(size=3) * 0.2
+        want_x = _old_estimate_step(x, v_tip, w, h)
+        want_h = history.copy()
+        want_h[7:] = history[1:-6]
+        want_h[1:4], want_h[4:7] = want_x[:3], want_x[3:].reshape(3, 3)[:, 2]
+        has = i % 5 != 0
+        if has:
+            fusions += s > history[0] and round((t_next - s) / h) < L
+            want_x, want_h = systems.ObjectImpedanceController.fused(me, want_x, want_h, frame, t_next)
+        got = kernels.blend_update(x, v_tip, w, history, frame, has, t_next, h, 0.3)
+        np.testing.assert_allclose(got[:12], want_x, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(got[12:], want_h, rtol=0, atol=1e-15)
+    assert fusions > 50
+
+
 def test_the_cone_program_in_closed_form_is_drakes(rng):
     """Where the whole task already fits (every pad of ``forces + task`` inside its cone and caps),
     DirectConeProgram returns z = 0, a = 1 without Clarabel: Drake's ConeProgram finds the same

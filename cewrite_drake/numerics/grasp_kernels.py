@@ -595,3 +595,56 @@ def command_torques(J, f, columns, tau_g, q, v, q_ref, v_ref, kp, kd, friction_f
     for r in ring:
         tau[r] += k_ring * (q_ref[r] - q[r]) - d_ring * v[r]
     return tau
+
+
+@numba.njit((F1, F1, F1, F1, F1, b1, f8, f8, f8), cache=True)
+def blend_update(x, v_tip, w, history, frame, has_frame, t_next, period, blend):
+    """``ObjectImpedanceController.UpdateEstimate``'s arithmetic with ``pen_fusion: blend``: the pen
+    estimate x (12,) one step on (:func:`estimate_step` with the twist v_tip [m/s], w [rad/s]),
+    pushed onto the front of its ``history`` (1 + 6 L: the last fused frame's capture time, then L
+    entries [tip (3) [m], axis (3)], newest first), then with the tracker's ``frame`` (7,: capture
+    time [s], tip [m], axis) fused if ``has_frame`` and it is new (``ObjectImpedanceController.fused``:
+    the share ``blend`` of the way from the history's estimate at the capture time to the frame,
+    applied to the estimate and to the whole history; a frame older than the history dropped).
+    ``t_next``: the time the newest entry is for [s]. Returns [x (12); history (1 + 6 L)]."""
+    L = (history.shape[0] - 1) // 6
+    out = np.empty(12 + history.shape[0])
+    xs = estimate_step(x, v_tip, w, period)
+    out[:12] = xs
+    h = out[12:]
+    h[0] = history[0]
+    for i in range(6 * (L - 1) - 1, -1, -1):  # entries one back (newest first)
+        h[7 + i] = history[1 + i]
+    h[1], h[2], h[3] = xs[0], xs[1], xs[2]
+    h[4], h[5], h[6] = xs[5], xs[8], xs[11]  # the axis: R[:, 2]
+    if not has_frame:
+        return out
+    s = frame[0]
+    if s <= h[0]:
+        return out
+    h[0] = s
+    j = int(round((t_next - s) / period))
+    if j >= L:
+        return out
+    p = 1 + 6 * j
+    a = blend
+    d0, d1, d2 = a * (frame[1] - h[p]), a * (frame[2] - h[p + 1]), a * (frame[3] - h[p + 2])
+    m = math.sqrt(frame[4] * frame[4] + frame[5] * frame[5] + frame[6] * frame[6])
+    z0, z1, z2 = frame[4] / m, frame[5] / m, frame[6] / m
+    u0, u1, u2 = h[p + 3], h[p + 4], h[p + 5]
+    Rc = exp_so3(a * (u1 * z2 - u2 * z1), a * (u2 * z0 - u0 * z2), a * (u0 * z1 - u1 * z0))
+    R = xs[3:].reshape(3, 3)
+    out[0], out[1], out[2] = xs[0] + d0, xs[1] + d1, xs[2] + d2
+    for i in range(3):
+        for c in range(3):
+            out[3 + 3 * i + c] = Rc[i, 0] * R[0, c] + Rc[i, 1] * R[1, c] + Rc[i, 2] * R[2, c]
+    for e in range(L):
+        q = 1 + 6 * e
+        h[q] += d0
+        h[q + 1] += d1
+        h[q + 2] += d2
+        v0, v1, v2 = h[q + 3], h[q + 4], h[q + 5]  # entries[:, 3:] @ R_c^T
+        h[q + 3] = v0 * Rc[0, 0] + v1 * Rc[0, 1] + v2 * Rc[0, 2]
+        h[q + 4] = v0 * Rc[1, 0] + v1 * Rc[1, 1] + v2 * Rc[1, 2]
+        h[q + 5] = v0 * Rc[2, 0] + v1 * Rc[2, 1] + v2 * Rc[2, 2]
+    return out

@@ -359,6 +359,7 @@ class ObjectImpedanceController(LeafSystem):
         self._kalman = section.pen_fusion == "kalman"
         camera = section.camera_rate_hz > 0 and (self._kalman or self._blend > 0)
         self._camera_port = self.DeclareVectorInputPort("pen_camera", 7) if camera else None
+        self._no_frame = np.full(7, -1.0)  # (the compiled update's frame argument without a camera)
         latest = section.camera_latency_s[1] if camera else 0.0
         self._L = int(math.ceil(latest / self._period)) + 3  # estimates kept: the longest latency and a tick
         # [the last fused frame's capture time; L x (tip (3), axis (3)), newest first]
@@ -479,21 +480,30 @@ class ObjectImpedanceController(LeafSystem):
     def UpdateEstimate(self, context, discrete_state):
         x = context.get_discrete_state(self._estimate).get_value()
         q, v = self._q_port.Eval(context), self.velocity(context)
-        x = self.estimate_step(x, q, v, pads=self._pads_entry.Eval(context), rolling=self._rolling_entry.Eval(context))
+        if not self._kalman:  # the step, the history and the tracker's frame in one compiled call (see fused)
+            camera = self._camera_port is not None
+            rolling = self._rolling_entry.Eval(context)
+            out = kernels.blend_update(np.asarray(x, dtype=float), rolling[0], rolling[1],
+                                       context.get_discrete_state(self._history).get_value(),
+                                       self._camera_port.Eval(context) if camera else self._no_frame, camera,
+                                       context.get_time() + self._period, self._period, self._blend)
+            discrete_state.set_value(self._estimate, out[:12])
+            discrete_state.set_value(self._history, out[12:])
+            discrete_state.set_value(self._velocity, np.concatenate([v, q]))
+            return EventStatus.Succeeded()
+        # the Kalman filter's update (pen_fusion: kalman)
+        pads = self._pads_entry.Eval(context)
+        x = self.estimate_step(x, q, v, pads=pads, rolling=self._rolling_entry.Eval(context))
         history = context.get_discrete_state(self._history).get_value().copy()
         # newest first: the estimate at this tick's end (the time t + h)
         history[7:] = history[1:-6]
         history[1:4], history[4:7] = x[:3], x[3:].reshape(3, 3)[:, 2]
-        if self._kalman:
-            pads = self._pads_entry.Eval(context)
-            P, offset = self._unpack_filter(context.get_discrete_state(self._filter).get_value())
-            x, history, P, offset = self.pads_fused(x, history, P + self._Q, offset, pads[0] + self._period * pads[3])
-            if self._camera_port is not None:
-                x, history, P, offset = self.frame_fused(x, history, P, offset, self._camera_port.Eval(context),
-                                                         context.get_time() + self._period)
-            discrete_state.set_value(self._filter, np.concatenate([P.reshape(-1), [offset]]))
-        elif self._camera_port is not None:
-            x, history = self.fused(x, history, self._camera_port.Eval(context), context.get_time() + self._period)
+        P, offset = self._unpack_filter(context.get_discrete_state(self._filter).get_value())
+        x, history, P, offset = self.pads_fused(x, history, P + self._Q, offset, pads[0] + self._period * pads[3])
+        if self._camera_port is not None:
+            x, history, P, offset = self.frame_fused(x, history, P, offset, self._camera_port.Eval(context),
+                                                     context.get_time() + self._period)
+        discrete_state.set_value(self._filter, np.concatenate([P.reshape(-1), [offset]]))
         discrete_state.set_value(self._estimate, x)
         discrete_state.set_value(self._history, history)
         discrete_state.set_value(self._velocity, np.concatenate([v, q]))
