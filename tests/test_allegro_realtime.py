@@ -217,6 +217,7 @@ OLD = types.SimpleNamespace(
     object_wrenches=_old_object_wrenches,
     command_torques=_old_command_torques,
     estimate_step=_old_estimate_step,
+    in_cones=lambda *a: False,  # (distribute had no shortcut: the first program always solved)
 )
 
 
@@ -327,28 +328,44 @@ def test_the_compiled_blend_update_is_the_python_one(rng):
     assert fusions > 50
 
 
-def test_the_cone_program_in_closed_form_is_drakes(rng):
-    """Where the whole task already fits (every pad of ``forces + task`` inside its cone and caps),
-    DirectConeProgram returns z = 0, a = 1 without Clarabel: Drake's ConeProgram finds the same
-    point to its tolerance (the optimum is unique: the cost |B z|^2 - w a is least there)."""
-    program, fitting = DirectConeProgram(3, 3), 0
-    for i in range(120):
-        _, normals, B = _random_grasp(rng)
-        f = -rng.uniform(1.0, 2.0) * normals + rng.normal(size=(3, 3)) * 0.1
-        task = rng.normal(size=(3, 3)) * (0.05 if i % 2 else 0.5)
-        for kw in ({"task": task}, {"task": None}, {"task": task, "min_normal": 0.5}):
-            start = f if kw["task"] is None else f + task
-            fits = kernels.in_cones(start, normals, 0.5, 4.0, kw.get("min_normal", 0.0))
-            got, want = program.solve(f, normals, B, 0.5, 4.0, **kw), grasp.ConeProgram(3, 3).solve(f, normals, B, 0.5, 4.0,
-                                                                                                    **kw)
-            assert (got is None) == (want is None)
-            if fits:
-                fitting += 1
-                np.testing.assert_array_equal(got[0], start)
-                assert got[1] == 1.0
-                np.testing.assert_allclose(want[0], start, atol=1e-4)
-                assert want[1] == pytest.approx(1.0, abs=1e-6)
-    assert 60 < fitting < 330
+def test_distribute_skips_the_program_whose_answer_it_knows(rng):
+    """Where the whole task already fits the design cones, distribute solves only the target
+    program, and returns what the two programs in turn gave (the first's point where the second is
+    infeasible): the same bits, one program fewer where the target program is feasible; and the
+    first program's share there is 1 (Drake's ConeProgram: its optimum is z = 0, a = 1)."""
+    section = dataclasses.replace(AllegroRobot(), friction_design=0.4, friction_target=0.3, friction_limit=0.45)
+    program, calls, one = DirectConeProgram(3, 3), [0], 0
+    solve = program.solve
+
+    def counted(*a, **k):
+        calls[0] += 1
+        return solve(*a, **k)
+
+    program.solve = counted
+    for i in range(80):
+        contacts, normals, B = _random_grasp(rng)
+        T = grasp.tangent_bases(normals)
+        ratio = rng.uniform(0.0, 0.29, size=3)
+        ratio[i % 3] = rng.uniform(0.31, 0.39)  # one pad outside the target cone, all inside the design one
+        phi = rng.uniform(0.0, 2.0 * np.pi, size=3)
+        fn = rng.uniform(0.5, 3.0, size=3)
+        f = (-fn[:, None] * normals + (fn * ratio)[:, None] * (np.cos(phi)[:, None] * T[:, 0] + np.sin(phi)[:, None] * T[:, 1]))
+        task = rng.normal(size=(3, 3)) * 0.3
+        internal = (B @ rng.normal(size=3) * 0.2).reshape(3, 3)
+        base = f - task - internal
+        f = base + task + internal  # (as distribute sums it)
+        assert kernels.in_cones(f, normals, 0.4, section.max_pad_force_N, 0.0) and kernels.worst_ratio(f, normals) > 0.3
+        calls[0] = 0
+        got = systems.distribute(base, task, internal, normals, None, section, program, B)
+        shared = solve(base + internal, normals, B, 0.4, section.max_pad_force_N, task=task)
+        chosen = solve(f, normals, B, 0.3, section.max_pad_force_N)
+        np.testing.assert_array_equal(got, chosen[0] if chosen is not None else shared[0])
+        assert calls[0] == (1 if chosen is not None else 2)
+        one += chosen is not None
+        drake = grasp.ConeProgram(3, 3).solve(base + internal, normals, B, 0.4, section.max_pad_force_N, task=task)
+        assert drake[1] == pytest.approx(1.0, abs=1e-6)
+        np.testing.assert_allclose(drake[0], f, atol=1e-4)
+    assert 10 < one < 80
 
 
 class _DrakeKinematics:

@@ -21,7 +21,6 @@ import numpy as np
 from pydrake.multibody.tree import BodyIndex, JointIndex
 
 from ...numerics.clarabel_direct import CSC, solve_conic
-from ...numerics import grasp_kernels as kernels
 from ...numerics.grasp_kernels import cone_program_data
 from ...numerics.tree_kinematics import tree_kinematics
 
@@ -48,14 +47,6 @@ class DirectConeProgram:
         if (B.shape, f.shape) != ((3 * self.k, d), (self.k, 3)):
             raise ValueError(f"expected forces ({self.k}, 3) and a basis ({3 * self.k}, {d}), got {f.shape}, {B.shape}")
         has_task = task is not None
-        # The program's optimum in closed form where the whole task already fits: if ``f + task``
-        # (``f`` without one) is inside every cone and cap, z = 0, a = 1 is feasible and the cost
-        # ``|B z|^2 - share_weight a`` (B of full column rank) is least there and nowhere else.
-        # (Measured on allegro_write_e_real seed 2: 102 of the 158 ticks that solved two programs;
-        # Clarabel's answer there is that point to its tolerance, ~1e-4 N.)
-        start = f if not has_task else f + np.asarray(task, dtype=float).reshape(f.shape)
-        if kernels.in_cones(start, n, float(friction), float(max_normal), float(min_normal)):
-            return start, 1.0
         t = np.asarray(task, dtype=float).reshape(-1) if has_task else self._no_task
         Bt, Pd, Pi, Pp, c, Ad, Ai, Ap, b, n_caps = cone_program_data(f, n, B, t, has_task, float(friction),
                                                                      float(max_normal), float(min_normal),

@@ -217,7 +217,9 @@ def distribute(base, task, internal, normals, G, section: AllegroRobot, program:
     if that holds the whole task (share 1) can the nearest internal force inside the narrower
     ``friction_target`` exist, and only then is that program solved (the order of the checks
     does not change the result: a share below 1 at ``friction_design`` means no internal force
-    holds the whole task inside ``friction_target``).
+    holds the whole task inside ``friction_target``). Where ``base + task + internal`` is already
+    inside the ``friction_design`` cones and caps, the first program's answer is known (share 1)
+    and the target program is solved first; the first is solved only if its point is the answer.
 
     ``moment`` (3, 3): a second task (the orientation hold's pad forces), served after ``task``
     (the tip's): its share is the largest the cones leave once the whole of ``task`` is held (a
@@ -234,6 +236,17 @@ def distribute(base, task, internal, normals, G, section: AllegroRobot, program:
         basis = null_space(G) if basis is None else basis
         solve = forces_in_cones if program is None else program.solve
         low = g.min_pad_force_N
+        target_solved = False
+        if moment is None and kernels.in_cones(f, normals, g.friction_design, g.max_pad_force_N, low):
+            # The whole task fits the design cones: the first program's optimum is z = 0, a = 1 (its
+            # cost |B z|^2 - w a is least there and nowhere else), so it holds the task, and only the
+            # target program is solved. Clarabel's point of the first is wanted only if that one is
+            # infeasible (then it is returned, as below). (Measured, allegro_write_e_real seed 2:
+            # 102 of the 158 ticks that solved two programs; the same forces, one program fewer.)
+            chosen = solve(f, normals, basis, g.friction_target, g.max_pad_force_N, min_normal=low)
+            if chosen is not None:
+                return chosen[0]
+            target_solved = True
         shared = solve(base + internal, normals, basis, g.friction_design, g.max_pad_force_N, task=task, min_normal=low)
         if shared is not None:
             held = shared[1] >= 1.0 - 1e-4
@@ -243,8 +256,8 @@ def distribute(base, task, internal, normals, G, section: AllegroRobot, program:
                 if second is None:
                     return shared[0]
                 shared, held = second, second[1] >= 1.0 - 1e-4
-            if held and (chosen := solve(f, normals, basis, g.friction_target,
-                                         g.max_pad_force_N, min_normal=low)) is not None:
+            if held and not target_solved and (chosen := solve(f, normals, basis, g.friction_target,
+                                                               g.max_pad_force_N, min_normal=low)) is not None:
                 return chosen[0]
             return shared[0]
     task = whole
