@@ -7,10 +7,14 @@ the time and the discrete state of ``object_impedance`` at every controller tick
 then replayed, cycling through the record, into the controller alone (its own Context, set to
 the tick's recorded inputs, time and state: every replayed tick is one of the run's, also after
 the first pass through the record): each timed tick is what the controller does
-once per status period on a real hand and what the simulator asks of it once per plant step: the
+once per status period on a real hand: the
 command from the tick's inputs and state (the distribution's cone programs included), then the
 periodic discrete update (the pen estimate, the tracker's fusion, the velocity filter) from the
-same inputs and state, which re-uses the command's cache entries, and the new state stored. The
+same inputs and state, which re-uses the command's cache entries, and the new state stored. (The
+simulator asks for the same work once per plant step, but evaluates the command one step after
+the update that read the same encoder values, in the Context the update left: the pads'
+kinematics, the rolling twist and the filtered velocity are computed for each;
+``reports/allegro_speed.md``.) The
 inputs and the state are set in the Context outside the timed part. Beside it, in the same loop, a peer: a
 fixed numpy workload, whose tail is the machine's (load, scheduling), not the controller's. Prints
 the histogram, median, p99, p99.9, max and how many ticks took over 1 and 2 ms, for both, in wall
