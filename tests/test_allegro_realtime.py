@@ -196,10 +196,19 @@ def _old_command_torques(J, f, columns, tau_g, q, v, q_ref, v_ref, kp, kd, frict
     return tau
 
 
+def _old_orthonormal(R):
+    """Gram-Schmidt from the third column by its definition, in numpy vectors: z, then x less its z part, y = z x x."""
+    z = R[:, 2] / np.linalg.norm(R[:, 2])
+    x = R[:, 0] - (R[:, 0] @ z) * z
+    x = x / np.linalg.norm(x)
+    return np.column_stack([x, np.cross(z, x), z])
+
+
 def _old_estimate_step(x, v_tip, w, period):
-    """The estimate's step in numpy and floats (systems._exp_so3, systems._orthonormal)."""
+    """The estimate's step in numpy and floats (the rotation's exp by scipy)."""
     R = x[3:].reshape(3, 3)
-    return np.concatenate([x[:3] + v_tip * period, systems._orthonormal(systems._exp_so3(w * period) @ R).reshape(-1)])
+    return np.concatenate([x[:3] + v_tip * period,
+                           _old_orthonormal(Rotation.from_rotvec(w * period).as_matrix() @ R).reshape(-1)])
 
 
 #: The kernels' numpy and float predecessors (the controller's arithmetic before it was compiled).
@@ -291,6 +300,10 @@ def test_the_tick_kernels_are_the_lines_they_replace(rng):
         for w in (rng.normal(size=3), np.zeros(3), rng.normal(size=3) * 1e-14):  # (the exp's small-angle branch too)
             np.testing.assert_allclose(kernels.estimate_step(x, args[5], w, 0.004), _old_estimate_step(x, args[5], w, 0.004),
                                        rtol=0, atol=1e-15)
+            np.testing.assert_allclose(kernels.exp_so3(*(w * 300.0)), Rotation.from_rotvec(w * 300.0).as_matrix(),
+                                       rtol=0, atol=1e-14)
+        M = R + rng.normal(size=(3, 3)) * 1e-6
+        np.testing.assert_allclose(kernels.orthonormal(M), _old_orthonormal(M), rtol=0, atol=1e-15)
         fp = -rng.uniform(0.1, 3.0, size=(3, 1)) * normals + rng.normal(size=(3, 3)) * 0.3
         for mu, top, low in ((0.3, 5.0, 0.0), (0.6, 2.0, 0.0), (0.9, 5.0, 0.5)):
             fn = -(fp * normals).sum(axis=1)

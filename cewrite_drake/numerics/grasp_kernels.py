@@ -525,9 +525,10 @@ def object_wrenches(tip, R, pads, contacts, normals, v_tip, w, ref_pads, v_ref_p
     return out
 
 
-@numba.njit(cache=True)
+@numba.njit((f8, f8, f8), cache=True)
 def exp_so3(x, y, z):
-    """``systems._exp_so3``: exp([w]x) (3, 3) of w = (x, y, z), Rodrigues (in floats, the same steps)."""
+    """exp([w]x) (3, 3) of w = (x, y, z) [rad], Rodrigues: ``I + sin(a)/a [w]x + (1 - cos(a))/a^2
+    (w w^T - a^2 I)``, a = |w| (``I + [w]x`` below 1e-12 rad)."""
     aa = x * x + y * y + z * z
     angle = math.sqrt(aa)
     out = np.empty((3, 3))
@@ -544,19 +545,12 @@ def exp_so3(x, y, z):
     return out
 
 
-@numba.njit((F1, F1, F1, f8), cache=True)
-def estimate_step(x, v_tip, w, period):
-    """``ObjectImpedanceController.estimate_step``'s arithmetic: the pen estimate x (12,) [p_WTip (3)
-    [m]; R_WPn (9) row-major] moved by the twist (v_tip (3,) [m/s], w (3,) [rad/s]) over ``period``
-    [s]: ``[tip + v_tip h; orthonormal(exp([w h]x) R)]`` (``systems._orthonormal``: Gram-Schmidt from
-    the third column, the pen's axis)."""
-    h = period
-    E = exp_so3(w[0] * h, w[1] * h, w[2] * h)
-    M = np.empty((3, 3))
-    for i in range(3):
-        for j in range(3):
-            M[i, j] = E[i, 0] * x[3 + j] + E[i, 1] * x[6 + j] + E[i, 2] * x[9 + j]
-    a0, a2 = M[0, 0], M[0, 2]  # (the rows' first and third entries: Gram-Schmidt from the third column)
+@numba.njit((F2,), cache=True)
+def orthonormal(M):
+    """``systems._orthonormal``: (3, 3) the rotation nearest a near-rotation M (3, 3) by Gram-Schmidt
+    from its third column (the pen's axis): z = M[:, 2] / |M[:, 2]|, x = M[:, 0] less its z part,
+    normalised, y = z x x."""
+    a0, a2 = M[0, 0], M[0, 2]  # (the rows' first and third entries)
     b0, b2 = M[1, 0], M[1, 2]
     c0, c2 = M[2, 0], M[2, 2]
     zn = math.sqrt(a2 * a2 + b2 * b2 + c2 * c2)
@@ -565,12 +559,31 @@ def estimate_step(x, v_tip, w, period):
     x0, x1, x2 = a0 - k * z0, b0 - k * z1, c0 - k * z2
     xn = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
     x0, x1, x2 = x0 / xn, x1 / xn, x2 / xn
+    out = np.empty((3, 3))
+    out[0, 0], out[0, 1], out[0, 2] = x0, z1 * x2 - z2 * x1, z0
+    out[1, 0], out[1, 1], out[1, 2] = x1, z2 * x0 - z0 * x2, z1
+    out[2, 0], out[2, 1], out[2, 2] = x2, z0 * x1 - z1 * x0, z2
+    return out
+
+
+@numba.njit((F1, F1, F1, f8), cache=True)
+def estimate_step(x, v_tip, w, period):
+    """``ObjectImpedanceController.estimate_step``'s arithmetic: the pen estimate x (12,) [p_WTip (3)
+    [m]; R_WPn (9) row-major] moved by the twist (v_tip (3,) [m/s], w (3,) [rad/s]) over ``period``
+    [s]: ``[tip + v_tip h; orthonormal(exp([w h]x) R)]``."""
+    h = period
+    E = exp_so3(w[0] * h, w[1] * h, w[2] * h)
+    M = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            M[i, j] = E[i, 0] * x[3 + j] + E[i, 1] * x[6 + j] + E[i, 2] * x[9 + j]
+    R = orthonormal(M)
     out = np.empty(12)
     for i in range(3):
         out[i] = x[i] + v_tip[i] * h
-    out[3], out[4], out[5] = x0, z1 * x2 - z2 * x1, z0
-    out[6], out[7], out[8] = x1, z2 * x0 - z0 * x2, z1
-    out[9], out[10], out[11] = x2, z0 * x1 - z1 * x0, z2
+    for i in range(3):
+        for j in range(3):
+            out[3 + 3 * i + j] = R[i, j]
     return out
 
 

@@ -268,30 +268,15 @@ def distribute(base, task, internal, normals, G, section: AllegroRobot, program:
 
 def _orthonormal(R) -> np.ndarray:
     """(3, 3) the rotation nearest a near-rotation ``R`` (3, 3) by Gram-Schmidt from its third
-    column (the pen's axis) (keeps the integrated estimate a rotation; rounding only). In floats:
-    a 3 x 3 is cheaper so than as numpy calls (the controller's tick)."""
-    (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = R.tolist()  # rows
-    zn = math.sqrt(a2 * a2 + b2 * b2 + c2 * c2)
-    z0, z1, z2 = a2 / zn, b2 / zn, c2 / zn
-    k = a0 * z0 + b0 * z1 + c0 * z2
-    x0, x1, x2 = a0 - k * z0, b0 - k * z1, c0 - k * z2
-    xn = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
-    x0, x1, x2 = x0 / xn, x1 / xn, x2 / xn
-    return np.array([[x0, z1 * x2 - z2 * x1, z0], [x1, z2 * x0 - z0 * x2, z1], [x2, z0 * x1 - z1 * x0, z2]])
+    column (the pen's axis) (keeps the integrated estimate a rotation; rounding only; compiled:
+    :func:`~cewrite_drake.numerics.grasp_kernels.orthonormal`)."""
+    return kernels.orthonormal(np.asarray(R, dtype=float))
 
 
 def _exp_so3(w) -> np.ndarray:
-    """exp([w]x) (3, 3), Rodrigues: ``I + sin(a)/a [w]x + (1 - cos(a))/a^2 (w w^T - a^2 I)``, a = |w| (in floats)."""
-    x, y, z = (float(c) for c in w)
-    aa = x * x + y * y + z * z
-    angle = math.sqrt(aa)
-    if angle < 1e-12:
-        return np.array([[1.0, -z, y], [z, 1.0, -x], [-y, x, 1.0]])
-    s = math.sin(angle) / angle
-    c = (1.0 - math.cos(angle)) / aa
-    return np.array([[1.0 + c * (x * x - aa), c * x * y - s * z, c * x * z + s * y],
-                     [c * x * y + s * z, 1.0 + c * (y * y - aa), c * y * z - s * x],
-                     [c * x * z - s * y, c * y * z + s * x, 1.0 + c * (z * z - aa)]])
+    """exp([w]x) (3, 3) of a rotation vector w (3,) [rad] (Rodrigues; compiled:
+    :func:`~cewrite_drake.numerics.grasp_kernels.exp_so3`)."""
+    return kernels.exp_so3(float(w[0]), float(w[1]), float(w[2]))
 
 
 class ObjectImpedanceController(LeafSystem):
