@@ -126,6 +126,17 @@ MAX_RELATIVE_ERROR = 0.9
 FORCE_SENSORS = ("wrist", "joint_torque")
 
 
+def _check_joint_lists(section, where: str, names) -> None:
+    """Each of ``names`` in ``section``: a per-joint list of NUM_JOINTS finite, non-negative values,
+    or [] (none); anything else is one UserError naming the field."""
+    for name in names:
+        value = getattr(section, name)
+        if len(value) not in (0, NUM_JOINTS):
+            raise UserError(f"{where}.{name} must list {NUM_JOINTS} joints or none, got {value}")
+        if not all(isinstance(v, (int, float)) and math.isfinite(v) and v >= 0 for v in value):
+            raise UserError(f"{where}.{name} must be finite and non-negative, got {value}")
+
+
 @dataclass
 class KukaPlant:
     """How the simulated arm differs from the nominal model its controller, LQR design and
@@ -183,9 +194,7 @@ class KukaPlant:
             if getattr(self, name) > MAX_RELATIVE_ERROR:
                 raise UserError(f"{where}.{name} = {getattr(self, name):g} would draw a mass or friction of "
                                 f"{1 - getattr(self, name):g} times the model or less (at most {MAX_RELATIVE_ERROR:g})")
-        for name in ("coulomb_N_m", "viscous_N_m_s_per_rad"):
-            if len(getattr(self, name)) not in (0, NUM_JOINTS):
-                raise UserError(f"{where}.{name} must list {NUM_JOINTS} joints or none, got {getattr(self, name)}")
+        _check_joint_lists(self, where, ("coulomb_N_m", "viscous_N_m_s_per_rad"))
         if self.sensing_delay_s > 0.1:
             raise UserError(f"{where}.sensing_delay_s = {self.sensing_delay_s:g} s is absurd (at most 0.1 s)")
         for jitter, delay, name in ((self.actuation_jitter_s, actuation_delay_s, "actuation"),
@@ -219,12 +228,7 @@ class KukaFrictionModel:
     coulomb_velocity_rad_per_s: float = 0.02
 
     def validate(self, where: str) -> None:
-        for name in ("viscous_N_m_s_per_rad", "coulomb_N_m"):
-            value = getattr(self, name)
-            if len(value) not in (0, NUM_JOINTS):
-                raise UserError(f"{where}.{name} must list {NUM_JOINTS} joints or none, got {value}")
-            if not all(math.isfinite(v) and v >= 0 for v in value):
-                raise UserError(f"{where}.{name} must be finite and non-negative, got {value}")
+        _check_joint_lists(self, where, ("viscous_N_m_s_per_rad", "coulomb_N_m"))
         check_fields(self, {"coulomb_velocity_rad_per_s": positive()}, error=lambda m: UserError(f"{where}.{m}"))
 
 
