@@ -128,6 +128,17 @@ def test_a_short_real_run_reports_its_drawn_plant(tmp_path):
     assert m["contact_fraction"] > 0.9
 
 
+def test_the_friction_feedforward_leaves_an_arm_with_no_coulomb_friction_writing():
+    # The controller feeds forward its nominal Coulomb torque tau_c tanh(v / v_c) (0.2-0.8 N m):
+    # on joints with none it is a negative damping of up to tau_c / v_c = 40 N m s/rad near rest,
+    # bounded by tau_c. The arm must still write (the shipped plant draws 0.7-1.3x the nominal;
+    # measured on the whole letter: none, 0.1x, 0.25x and 0.5x all complete, contour 0.57-0.61 mm).
+    s = load_scenario("kuka_write_G_real", ["recording.enabled=false", "robot.plant.coulomb_N_m=[]"])
+    m = run(s, end_time=1.2).metrics
+    assert m["contact_fraction"] > 0.9
+    assert m["tracking_max_error_mm"] < 5.0
+
+
 def test_the_plant_seed_fixes_the_robot_and_leaves_the_noise_to_random_seed():
     from cewrite_drake.robots.kuka.station import make_station
     from cewrite_drake.simulation.runner import plan_scenario
