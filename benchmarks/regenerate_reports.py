@@ -195,11 +195,14 @@ def _steps() -> list[Step]:
              (None, "not measured as a whole; the physical pen runs at about 0.5 x real time (allegro_physical.md)"),
              by_hand=("allegro_results.md", "allegro_physical.md")),
         Step("allegro_real", (cw + ["sweep", "allegro_real_monte_carlo", "--out", "{runs}/allegro_real_mc", "--workers", "1",
-                                    "--limit", "10", "--quiet"],
+                                    "--quiet"],
+                              py + ["benchmarks/sweep_reports.py", "allegro_real_monte_carlo", "{runs}/allegro_real_mc",
+                                    "--out", "{reports}"],
                               py + ["benchmarks/bench_allegro_tick.py", "--cost", "{runs}/e.npz", "--trajectory",
                                     "{runs}/e_allegro.npz", "--seed", "2", "> {reports}/allegro_tick.json"],
                               py + ["benchmarks/allegro_grasp_capacity.py", "> {reports}/allegro_grasp_capacity.json"]),
-             ("allegro_tick.json", "allegro_grasp_capacity.json"), (1500, "1338 s wall for the sweep on 1 worker (allegro_real.md), and 1e5 ticks"),
+             ("sweep_allegro_real_monte_carlo.md", "allegro_tick.json", "allegro_grasp_capacity.json"),
+             (1000, "812 s wall for the 30-task sweep on 1 worker (sweep_allegro_real_monte_carlo.md), and 1e5 ticks"),
              by_hand=("allegro_real.md", "allegro_speed.md")),
     ]
 

@@ -6,9 +6,11 @@ Usage::
     python benchmarks/sweep_reports.py kuka_push_monte_carlo DIR [--out reports]
     python benchmarks/sweep_reports.py kuka_R_tool_grid DIR [--out reports]
     python benchmarks/sweep_reports.py kuka_real_monte_carlo DIR [--out reports]
+    python benchmarks/sweep_reports.py allegro_real_monte_carlo DIR [--out reports]
 
 Prints one JSON document (the summary numbers) and writes ``reports/lasa_loo.{md,json,png}``,
-``reports/sweep_kuka_push_monte_carlo.{md,png}`` or ``reports/sweep_kuka_R_tool_grid.{md,png}``.
+``reports/sweep_kuka_push_monte_carlo.{md,png}``, ``reports/sweep_kuka_R_tool_grid.{md,png}``,
+``reports/sweep_kuka_real_monte_carlo.md`` or ``reports/sweep_allegro_real_monte_carlo.md``.
 """
 
 from __future__ import annotations
@@ -307,6 +309,78 @@ def kuka_real_monte_carlo(rows, sweep, out: Path):
     return summary
 
 
+#: What ends an Allegro run with the pen out of the hand (the runner's checks' messages); any other
+#: error (the tip off the paper, the ink's coverage) leaves the pen held but the letter not written.
+PEN_LOST = ("the pen dropped", "lost the pen")
+
+
+def allegro_real_monte_carlo(rows, sweep, out: Path):
+    """Issue 20's targets on ``sweeps/allegro_real_monte_carlo.yaml``, every task counted (a
+    task that did not write the letter misses the slip and contour targets): the pen held (the
+    run ended without the pen dropped or a pad losing it), slip <= 1 mm (``pen_slip_mm``, the
+    pen's largest displacement in the grasp), the contour RMSE's median and its share <= 5 % of
+    the letter height, and the median compliant/stiff push ratio: each task's deviation per newton
+    along the push in the compliant part (``perturbations[1]``) over the stiff part's
+    (``perturbations[0]``), the tasks that wrote the letter."""
+    n = len(rows)
+    ok = [r for r in rows if r["status"] == "ok"]
+    held = [r for r in rows if r["status"] == "ok" or not any(k in r["error"] for k in PEN_LOST)]
+    contour = np.array([num(r, "contour_rmse_mm") if r["status"] == "ok" else math.inf for r in rows])
+    height_mm = np.array([1e3 * num(r, "letter_height_m") if r["status"] == "ok" else math.nan for r in rows])
+    slip = np.array([num(r, "pen_slip_mm") if r["status"] == "ok" else math.inf for r in rows])
+    compliance = [[num(r, f"perturbations[{i}].deviation_along_push_mm") / num(r, f"perturbations[{i}].magnitude_N")
+                   for i in (0, 1)] for r in ok]
+    ratio = np.array([c1 / c0 for c0, c1 in compliance]) if ok else np.array([])
+    learned = np.array([num(r, "perturbations[0].stiffness_along_push") / num(r, "perturbations[1].stiffness_along_push")
+                        for r in ok])
+    within_5pct = int(np.sum(contour <= 0.05 * height_mm)) if n else 0
+    summary = {"tasks": n, "written": len(ok), "held": len(held),
+               "held_fraction": len(held) / n if n else math.nan,
+               "slip_le_1mm_fraction": float(np.mean(slip <= 1.0)) if n else math.nan,
+               # None: over half the tasks did not write the letter (their contour counts as infinite)
+               "contour_median_mm": float(np.median(contour)) if n and np.isfinite(np.median(contour)) else None,
+               "contour_le_5pct_fraction": within_5pct / n if n else math.nan,
+               "push_ratio_median": float(np.median(ratio)) if ok else math.nan,
+               "learned_stiffness_ratio_median": float(np.median(learned)) if ok else math.nan}
+    targets = [("pen held", "held_fraction", ">= 0.95", summary["held_fraction"] >= 0.95),
+               ("slip <= 1 mm", "slip_le_1mm_fraction", ">= 0.80", summary["slip_le_1mm_fraction"] >= 0.80),
+               ("contour RMSE, median [mm]", "contour_median_mm", "<= 1",
+                summary["contour_median_mm"] is not None and summary["contour_median_mm"] <= 1.0),
+               ("contour <= 5 % of the letter height", "contour_le_5pct_fraction", ">= 0.90",
+                summary["contour_le_5pct_fraction"] >= 0.90),
+               ("compliant/stiff push ratio, median", "push_ratio_median", ">= 2", summary["push_ratio_median"] >= 2.0)]
+    summary["targets_met"] = {key: bool(met) for _, key, _, met in targets}
+    whole = n >= sweep["n_tasks"]
+    how = ("all of the spec" if whole else f"`cewrite sweep allegro_real_monte_carlo --out DIR --workers 1 --limit {n}`; "
+           "the rest run with `--resume`")
+    lines = [
+        "# Domain-randomised Monte Carlo of the Allegro on a hand that is not its model" + ("" if whole else " (sample)"), "",
+        f"Spec `sweeps/allegro_real_monte_carlo.yaml` ({sweep['n_tasks']} draws); this report: {n} tasks ({how}), "
+        f"{len(ok)} wrote the letter. Every task counts: one that did not write the letter misses the slip and "
+        "contour targets. Held: the run ended without the pen dropped or a pad losing it (a run stopped because "
+        "the tip left the paper or the ink missed the letter still held it). Slip: `pen_slip_mm`. Push ratio: "
+        "the deviation per newton along the push in the compliant part over the stiff part's, of the tasks that "
+        "wrote the letter (the learned stiffness ratio beside it).", "",
+        "| target | measured | wanted | met |", "|---|---|---|---|",
+        *[f"| {name} | {'none: over half did not write' if summary[key] is None else format(summary[key], '.3g')} "
+          f"| {want} | {'yes' if met else 'no'} |" for name, key, want, met in targets], "",
+        "| seed | outcome | contour [mm] | slip [mm] | pen estimate error max [mm] | pushes [N] | push ratio |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    ratios = iter(ratio)
+    for r in rows:
+        pushes = f"{num(r, 'perturbations[0].magnitude_N'):.2f}, {num(r, 'perturbations[1].magnitude_N'):.2f}"
+        if r["status"] == "ok":
+            lines.append(f"| {r['random_seed']} | written | {num(r, 'contour_rmse_mm'):.2f} | {num(r, 'pen_slip_mm'):.2f} "
+                         f"| {num(r, 'pen_estimate_error_max_mm'):.2f} | {pushes} | {next(ratios):.2f} |")
+        else:
+            lines.append(f"| {r['random_seed']} | {r['error'].split(':', 1)[0].replace('simulation ', '')}: "
+                         f"{r['error'].split(':', 1)[-1].split('(')[0].strip()} | | | | {pushes} | |")
+    lines.append("")
+    atomic_write_text(out / "sweep_allegro_real_monte_carlo.md", stamped("\n".join(lines)))
+    return summary
+
+
 def table_rows(rows) -> str:
     """A two-column Markdown table (quantity, value) of ``rows``."""
     def cell(v):
@@ -315,7 +389,7 @@ def table_rows(rows) -> str:
 
 
 REPORTS = {"lasa_loo": lasa_loo, "kuka_push_monte_carlo": kuka_push_monte_carlo, "kuka_R_tool_grid": kuka_R_tool_grid,
-           "kuka_real_monte_carlo": kuka_real_monte_carlo}
+           "kuka_real_monte_carlo": kuka_real_monte_carlo, "allegro_real_monte_carlo": allegro_real_monte_carlo}
 
 
 def main(argv=None) -> int:
