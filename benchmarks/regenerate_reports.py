@@ -198,8 +198,14 @@ def _steps() -> list[Step]:
                                     "--limit", "10", "--quiet"],
                               py + ["benchmarks/bench_allegro_tick.py", "--cost", "{runs}/e.npz", "--trajectory",
                                     "{runs}/e_allegro.npz", "--seed", "2", "> {reports}/allegro_tick.json"],
-                              py + ["benchmarks/allegro_grasp_capacity.py", "> {reports}/allegro_grasp_capacity.json"]),
-             ("allegro_tick.json", "allegro_grasp_capacity.json"), (1500, "1338 s wall for the sweep on 1 worker (allegro_real.md), and 1e5 ticks"),
+                              py + ["benchmarks/allegro_grasp_capacity.py", "> {reports}/allegro_grasp_capacity.json"],
+                              py + ["benchmarks/allegro_fourth_contact.py", "--trajectory", "{runs}/e_allegro.npz",
+                                    "> {reports}/allegro_fourth_contact.json"],
+                              py + ["benchmarks/allegro_ideal_support.py", "--cost", "{runs}/e.npz", "--trajectory",
+                                    "{runs}/e_allegro.npz", "--seeds", "44", "8284", "11", "22", "66", "33", "672739", "55",
+                                    "--force", "0", "0.15", "0.4", "--phi-deg", "-136", "0",
+                                    "> {reports}/allegro_ideal_support.json"]),
+             ("allegro_tick.json", "allegro_grasp_capacity.json", "allegro_fourth_contact.json", "allegro_ideal_support.json"), (1500, "1338 s wall for the sweep on 1 worker (allegro_real.md), and 1e5 ticks"),
              by_hand=("allegro_real.md", "allegro_speed.md")),
     ]
 

@@ -1,0 +1,112 @@
+"""Would a fourth contact where the ring finger reaches keep the pen? (issue 20, item 3); JSON.
+
+    python benchmarks/allegro_ideal_support.py --cost runs/e.npz --trajectory runs/e_allegro.npz \\
+        --seeds 44 8284 11 --force 0 0.5 --s 0.09 --phi-deg -136 0
+
+Before a ring-finger controller is built: each run of ``allegro_write_e_real`` (seed S: the hand's
+draws and the sensors' noise, the default pushes) gets an ideal support, a simulated force of
+``--force`` N on the pen's barrel ``--s`` m up its axis, pressing towards the axis from the side
+each ``--phi-deg`` round it (from the upper side at the grasp; -136 deg: below, where the ring's
+tip can reach, ``benchmarks/allegro_fourth_contact.py``; 0: on top, where no finger reaches), its direction kept across the pen's present
+axis (a finger that follows the barrel), applied from the end of the settle time. The controller
+is not told of it (the pen's balance takes it: the push from below high up turns the tip onto the
+paper). ``--force 0`` is the shipped run itself. Prints per run: how it ended, contour and slip.
+The force is the simulator's (``sim.applied_generalized_force`` on the pen's free body), not a
+finger's: an upper bound on what a force-controlled ring could give there.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from _provenance import provenance
+from cewrite_drake.api import DivergenceError, find_subsystem, load_scenario, run
+from cewrite_drake.robots.allegro import grasp
+from cewrite_drake.robots.allegro.model import PEN_BODY
+
+
+class IdealSupport(LeafSystem):
+    """A force ``force_N`` [N] on the pen's barrel ``s`` [m] up its axis, pressing towards the axis
+    along ``-u`` with ``u`` (3,) the unit direction fixed in W made perpendicular to the pen's
+    present axis; from ``t_on`` [s]. Input ``body_poses`` (the plant's); output
+    ``generalized_force`` (the plant's generalized forces, the pen's free body's entries only:
+    [torque about its origin, the tip; force], both in W)."""
+
+    def __init__(self, plant, *, s: float, u, force_N: float, radius: float, t_on: float):
+        super().__init__()
+        body = plant.GetBodyByName(PEN_BODY)
+        self._index = int(body.index())
+        self._v0 = body.floating_velocities_start_in_v()
+        self._n = plant.num_velocities()
+        self._s, self._u, self._F, self._r, self._t_on = float(s), np.asarray(u, dtype=float), float(force_N), float(radius), float(t_on)
+        self._poses = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+        self.DeclareVectorOutputPort("generalized_force", self._n, self.Calc)
+
+    def Calc(self, context, output: BasicVector):
+        out = np.zeros(self._n)
+        if context.get_time() >= self._t_on and self._F > 0:
+            X = self._poses.Eval(context)[self._index]
+            z = X.rotation().matrix()[:, 2]
+            w = self._u - (self._u @ z) * z
+            w /= np.linalg.norm(w)
+            r = self._s * z + self._r * w  # the point on the barrel from the tip (the body's origin)
+            f = -self._F * w
+            out[self._v0:self._v0 + 3] = grasp.cross(r, f)
+            out[self._v0 + 3:self._v0 + 6] = f
+        output.SetFromVector(out)
+
+
+def one_run(args, seed: int, force: float, phi_deg: float) -> dict:
+    scenario = load_scenario("allegro_write_e_real", [f"letter={{artifact: {args.cost}}}",
+                                                      f"robot.trajectory={args.trajectory}",
+                                                      f"seeds.simulation={seed}", "recording.enabled=false"])
+    g = grasp.tripod_geometry()
+    phi = np.deg2rad(phi_deg)
+    u = np.cos(phi) * g.R_WPn[:, 0] + np.sin(phi) * g.R_WPn[:, 1]
+
+    def extend(builder, station, ports):
+        support = builder.AddSystem(IdealSupport(find_subsystem(station, "plant"),
+                                                 s=args.s, u=u, force_N=force, radius=grasp.PEN_RADIUS,
+                                                 t_on=scenario.timing.settle_s))
+        builder.Connect(station.GetOutputPort("truth.body_poses"), support.get_input_port(0))
+        builder.Connect(support.get_output_port(0), station.GetInputPort("sim.applied_generalized_force"))
+
+    cpu0 = resource.getrusage(resource.RUSAGE_SELF).ru_utime
+    row = {"seed": seed, "force_N": force, "phi_deg": phi_deg if force > 0 else None}
+    try:
+        result = run(scenario, extend=extend, end_time=args.end_s)
+        m = result.metrics
+        row.update(outcome="held", contour_mm=m.get("contour_rmse_mm"), slip_mm=m.get("pen_slip_mm"))
+    except DivergenceError as e:
+        row.update(outcome=f"{e.check} {e.t:.2f} s")
+    row["cpu_s"] = round(resource.getrusage(resource.RUSAGE_SELF).ru_utime - cpu0, 1)
+    return row
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--cost", required=True)
+    parser.add_argument("--trajectory", required=True)
+    parser.add_argument("--seeds", type=int, nargs="+", default=[44, 8284, 11])
+    parser.add_argument("--force", type=float, nargs="+", default=[0.0, 0.5])
+    parser.add_argument("--s", type=float, default=0.09, help="m up the pen's axis")
+    parser.add_argument("--phi-deg", type=float, nargs="+", default=[-136.0], help="round the axis from the upper side")
+    parser.add_argument("--end-s", type=float, default=None, help="stop the runs here [s] (default: the letter's end)")
+    args = parser.parse_args()
+    rows = []
+    for seed in args.seeds:  # the run without a support once, then each side and force
+        rows += [one_run(args, seed, 0.0, 0.0)] if 0.0 in args.force else []
+        rows += [one_run(args, seed, force, phi) for phi in args.phi_deg for force in args.force if force > 0]
+    print(json.dumps({"provenance": provenance(), "load_1min": os.getloadavg()[0], "s_m": args.s, "runs": rows}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
