@@ -13,6 +13,13 @@ is not told of it (the pen's balance takes it: the push from below high up turns
 paper). ``--force 0`` is the shipped run itself. Prints per run: how it ended, contour and slip.
 The force is the simulator's (``sim.applied_generalized_force`` on the pen's free body), not a
 finger's: an upper bound on what a force-controlled ring could give there.
+
+``--stiffness K`` (N/m, > 0) makes the support a passive contact instead, one the decoding keeps on
+the barrel (no finger of this hand can: the decoded pen turns up to 30 deg in the hand): a
+one-sided spring from the decoded pen's barrel (the pen rigid in the virtual frame of the decoded
+pads, :func:`~cewrite_drake.robots.allegro.reach.decoded_pen_poses`, linear between the plan's
+samples) at the same place, pushing ``K (depth + --preload-m)`` along the decoded side's inward
+normal where the pen's barrel is that deep past the decoded one, nothing where it is clear.
 """
 
 from __future__ import annotations
@@ -28,9 +35,11 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from _provenance import provenance
-from cewrite_drake.api import DivergenceError, find_subsystem, load_scenario, run
+from allegro_fourth_contact import Hand
+from cewrite_drake.api import DivergenceError, find_subsystem, load_scenario, plan_scenario, run
 from cewrite_drake.robots.allegro import grasp
-from cewrite_drake.robots.allegro.model import PEN_BODY
+from cewrite_drake.robots.allegro.model import DEFAULT_GRASP, PEN_BODY
+from cewrite_drake.robots.allegro.reach import decoded_pen_poses
 
 
 class IdealSupport(LeafSystem):
@@ -40,8 +49,9 @@ class IdealSupport(LeafSystem):
     ``generalized_force`` (the plant's generalized forces, the pen's free body's entries only:
     [torque about its origin, the tip; force], both in W)."""
 
-    def __init__(self, plant, *, s: float, u, force_N: float, radius: float, t_on: float):
+    def __init__(self, plant, *, s: float, u, force_N: float, radius: float, t_on: float, follow=None):
         super().__init__()
+        self._follow = follow  # None, or (t (T,), the decoded barrel point (T, 3) [m], its side's unit normal (T, 3), K, preload)
         body = plant.GetBodyByName(PEN_BODY)
         self._index = int(body.index())
         self._v0 = body.floating_velocities_start_in_v()
@@ -52,7 +62,21 @@ class IdealSupport(LeafSystem):
 
     def Calc(self, context, output: BasicVector):
         out = np.zeros(self._n)
-        if context.get_time() >= self._t_on and self._F > 0:
+        if self._follow is not None and context.get_time() >= self._t_on:
+            ts, points, normals, k, preload = self._follow
+            t = context.get_time()
+            point = np.array([np.interp(t, ts, points[:, i]) for i in range(3)])
+            n = np.array([np.interp(t, ts, normals[:, i]) for i in range(3)])
+            n /= np.linalg.norm(n)
+            X = self._poses.Eval(context)[self._index]
+            z = X.rotation().matrix()[:, 2]
+            axis_point = X.translation() + self._s * z  # the pen's axis this far up
+            depth = float((axis_point - point) @ n) + preload  # > 0: pressed into the support
+            if depth > 0:
+                f = -k * depth * n
+                out[self._v0:self._v0 + 3] = grasp.cross(self._s * z + self._r * n, f)
+                out[self._v0 + 3:self._v0 + 6] = f
+        elif context.get_time() >= self._t_on and self._F > 0:
             X = self._poses.Eval(context)[self._index]
             z = X.rotation().matrix()[:, 2]
             w = self._u - (self._u @ z) * z
@@ -72,10 +96,19 @@ def one_run(args, seed: int, force: float, phi_deg: float) -> dict:
     phi = np.deg2rad(phi_deg)
     u = np.cos(phi) * g.R_WPn[:, 0] + np.sin(phi) * g.R_WPn[:, 1]
 
+    follow = None
+    if args.stiffness > 0 and force > 0:
+        plan = plan_scenario(scenario)
+        hand = Hand()
+        tips = np.array([hand.tips(q) for q in np.asarray(plan.trajectory.q, dtype=float)])
+        p, R = decoded_pen_poses(tips, hand.tips(np.asarray(DEFAULT_GRASP, dtype=float)), g.p_WTip, g.R_WPn)
+        normals = np.cos(phi) * R[:, :, 0] + np.sin(phi) * R[:, :, 1]
+        follow = (np.asarray(plan.t, dtype=float), p + args.s * R[:, :, 2], normals, args.stiffness, args.preload_m)
+
     def extend(builder, station, ports):
         support = builder.AddSystem(IdealSupport(find_subsystem(station, "plant"),
                                                  s=args.s, u=u, force_N=force, radius=grasp.PEN_RADIUS,
-                                                 t_on=scenario.timing.settle_s))
+                                                 t_on=scenario.timing.settle_s, follow=follow))
         builder.Connect(station.GetOutputPort("truth.body_poses"), support.get_input_port(0))
         builder.Connect(support.get_output_port(0), station.GetInputPort("sim.applied_generalized_force"))
 
@@ -99,13 +132,17 @@ def main() -> None:
     parser.add_argument("--force", type=float, nargs="+", default=[0.0, 0.5])
     parser.add_argument("--s", type=float, default=0.09, help="m up the pen's axis")
     parser.add_argument("--phi-deg", type=float, nargs="+", default=[-136.0], help="round the axis from the upper side")
+    parser.add_argument("--stiffness", type=float, default=0.0,
+                        help="> 0: a passive support carried by the decoded pen, this stiff [N/m] (--force: on/off)")
+    parser.add_argument("--preload-m", type=float, default=0.0005, help="its press at the decoded pen [m]")
     parser.add_argument("--end-s", type=float, default=None, help="stop the runs here [s] (default: the letter's end)")
     args = parser.parse_args()
     rows = []
     for seed in args.seeds:  # the run without a support once, then each side and force
         rows += [one_run(args, seed, 0.0, 0.0)] if 0.0 in args.force else []
         rows += [one_run(args, seed, force, phi) for phi in args.phi_deg for force in args.force if force > 0]
-    print(json.dumps({"provenance": provenance(), "load_1min": os.getloadavg()[0], "s_m": args.s, "runs": rows}, indent=1))
+    print(json.dumps({"provenance": provenance(), "load_1min": os.getloadavg()[0], "s_m": args.s,
+                      "stiffness_N_per_m": args.stiffness, "preload_m": args.preload_m, "runs": rows}, indent=1))
 
 
 if __name__ == "__main__":
