@@ -20,11 +20,21 @@ one-sided spring from the decoded pen's barrel (the pen rigid in the virtual fra
 pads, :func:`~cewrite_drake.robots.allegro.reach.decoded_pen_poses`, linear between the plan's
 samples) at the same place, pushing ``K (depth + --preload-m)`` along the decoded side's inward
 normal where the pen's barrel is that deep past the decoded one, nothing where it is clear.
+
+``--told``: the controller is told the support (its ``known_wrench``, in the pen's balance its cone
+program splits over the three pads), computed from its own pen estimate and reference (the
+support's depth as the estimate puts it; a constant force in its direction across the estimated
+axis), as a force-controlled fourth finger's command would be known; the support then acts from
+t = 0 (the controller has no clock to start it at the settle's end). Told a passive support, the
+controller's estimate runs away (the estimated tip moves 1.4 mm in the first tick as the pads
+close, the told force grows with it, 2 N by 8 ms, 33 N by 0.05 s at 1000 N/m): pen dropped at
+0.04-0.05 s at 300 and 1000 N/m (seed 8284).
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import resource
@@ -36,6 +46,8 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from _provenance import provenance
 from allegro_fourth_contact import Hand
+from cewrite_drake.robots.allegro import controller as controller_module
+from cewrite_drake.robots.allegro.systems import ObjectImpedanceController
 from cewrite_drake.api import DivergenceError, find_subsystem, load_scenario, plan_scenario, run
 from cewrite_drake.robots.allegro import grasp
 from cewrite_drake.robots.allegro.model import DEFAULT_GRASP, PEN_BODY
@@ -105,10 +117,29 @@ def one_run(args, seed: int, force: float, phi_deg: float) -> dict:
         normals = np.cos(phi) * R[:, :, 0] + np.sin(phi) * R[:, :, 1]
         follow = (np.asarray(plan.t, dtype=float), p + args.s * R[:, :, 2], normals, args.stiffness, args.preload_m)
 
+    def told(tip, R, tip_ref, R_ref, o):
+        """The support's wrench about o as the controller can know it: from its pen estimate
+        (tip, R) and its reference (tip_ref, R_ref), never the plant's."""
+        z = R[:, 2]
+        if follow is not None:
+            n = R_ref @ np.array([np.cos(phi), np.sin(phi), 0.0])
+            depth = float((tip + args.s * z - tip_ref - args.s * R_ref[:, 2]) @ n) + args.preload_m
+            f = -args.stiffness * max(depth, 0.0) * n
+        else:
+            n = u - (u @ z) * z
+            n /= np.linalg.norm(n)
+            f = -force * n
+        return np.concatenate([f, grasp.cross(tip + args.s * z + grasp.PEN_RADIUS * n - o, f)])
+
+    if args.told and force > 0:
+        controller_module.ObjectImpedanceController = functools.partial(ObjectImpedanceController, known_wrench=told)
+    else:
+        controller_module.ObjectImpedanceController = ObjectImpedanceController
+
     def extend(builder, station, ports):
         support = builder.AddSystem(IdealSupport(find_subsystem(station, "plant"),
                                                  s=args.s, u=u, force_N=force, radius=grasp.PEN_RADIUS,
-                                                 t_on=scenario.timing.settle_s, follow=follow))
+                                                 t_on=0.0 if args.told else scenario.timing.settle_s, follow=follow))
         builder.Connect(station.GetOutputPort("truth.body_poses"), support.get_input_port(0))
         builder.Connect(support.get_output_port(0), station.GetInputPort("sim.applied_generalized_force"))
 
@@ -135,6 +166,8 @@ def main() -> None:
     parser.add_argument("--stiffness", type=float, default=0.0,
                         help="> 0: a passive support carried by the decoded pen, this stiff [N/m] (--force: on/off)")
     parser.add_argument("--preload-m", type=float, default=0.0005, help="its press at the decoded pen [m]")
+    parser.add_argument("--told", action="store_true",
+                        help="the controller is told the support's wrench (from its estimate), in its pen's balance")
     parser.add_argument("--end-s", type=float, default=None, help="stop the runs here [s] (default: the letter's end)")
     args = parser.parse_args()
     rows = []
@@ -142,7 +175,7 @@ def main() -> None:
         rows += [one_run(args, seed, 0.0, 0.0)] if 0.0 in args.force else []
         rows += [one_run(args, seed, force, phi) for phi in args.phi_deg for force in args.force if force > 0]
     print(json.dumps({"provenance": provenance(), "load_1min": os.getloadavg()[0], "s_m": args.s,
-                      "stiffness_N_per_m": args.stiffness, "preload_m": args.preload_m, "runs": rows}, indent=1))
+                      "stiffness_N_per_m": args.stiffness, "preload_m": args.preload_m, "told": args.told, "runs": rows}, indent=1))
 
 
 if __name__ == "__main__":

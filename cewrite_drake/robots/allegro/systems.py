@@ -324,8 +324,12 @@ class ObjectImpedanceController(LeafSystem):
     """
 
     def __init__(self, controller_plant, tips, *, X_WPen0, p_VTip, R_V0, pad_radius: float, pen_mass: float,
-                 com_s: float, q_ring, period: float, section: AllegroRobot):
+                 com_s: float, q_ring, period: float, section: AllegroRobot, known_wrench=None):
         super().__init__()
+        # A study's extra wrench on the pen the controller is told of (benchmarks/allegro_ideal_support.py):
+        # known_wrench(tip, R, tip_ref, R_ref, o) -> (6,) [N; N m about o] from the estimate and the
+        # reference; None (every scenario) adds nothing.
+        self._known_wrench = known_wrench
         self._plant = controller_plant
         self._frames = [controller_plant.GetFrameByName(t) for t in tips]
         self._W = controller_plant.world_frame()
@@ -636,6 +640,8 @@ class ObjectImpedanceController(LeafSystem):
         weight, paper = self._weight, self._paper
         F[:3, 2] = -(weight + paper)
         F[3:, 2] = -(cross(tip + self._com_s * z - o, weight) + cross(tip - o, paper))
+        if self._known_wrench is not None:
+            F[:, 2] -= self._known_wrench(tip, R, tip_ref, R_ref, o)
         G = kernels.grasp_map(contacts, o)
         f_sq = squeeze_forces(normals, g.squeeze_N).reshape(-1)
         F[:, 3] = G @ f_sq
