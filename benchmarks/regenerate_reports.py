@@ -208,9 +208,13 @@ def _steps() -> list[Step]:
                               *(py + ["benchmarks/allegro_ideal_support.py", "--cost", "{runs}/e.npz", "--trajectory",
                                       "{runs}/e_allegro.npz", "--seeds", "44", "8284", "11", "22", "66", "33", "672739", "55",
                                       "--force", "1", "--phi-deg", "0", "--stiffness", k,
-                                      f"> {{reports}}/allegro_support_follow_k{k}.json"] for k in ("1000", "3000"))),
+                                      f"> {{reports}}/allegro_support_follow_k{k}.json"] for k in ("1000", "3000")),
+                              py + ["benchmarks/allegro_ideal_support.py", "--cost", "{runs}/e.npz", "--trajectory",
+                                    "{runs}/e_allegro.npz", "--seeds", "44", "8284", "11", "22", "66", "33", "672739", "55",
+                                    "--force", "0.15", "0.4", "--phi-deg", "-136", "0", "--told",
+                                    "> {reports}/allegro_support_told.json"]),
              ("allegro_tick.json", "allegro_grasp_capacity.json", "allegro_fourth_contact.json", "allegro_ideal_support.json",
-              "allegro_support_follow_k1000.json", "allegro_support_follow_k3000.json"), (2100, "1338 s wall for the sweep on 1 worker (allegro_real.md), 1e5 ticks, and ~9 min of ideal-support runs (56 runs, load 3-6)"),
+              "allegro_support_follow_k1000.json", "allegro_support_follow_k3000.json", "allegro_support_told.json"), (2500, "1338 s wall for the sweep on 1 worker (allegro_real.md), 1e5 ticks, and ~15 min of ideal-support runs (88 runs, load 3-6)"),
              by_hand=("allegro_real.md", "allegro_speed.md")),
     ]
 
