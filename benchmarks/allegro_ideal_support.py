@@ -131,6 +131,8 @@ def one_run(args, seed: int, force: float, phi_deg: float) -> dict:
             f = -force * n
         return np.concatenate([f, grasp.cross(tip + args.s * z + grasp.PEN_RADIUS * n - o, f)])
 
+    # the scenario's controller is built by the driver's make_controller: the study hands its hook
+    # to the constructor there (the package has no scenario key for a support this hand lacks)
     if args.told and force > 0:
         controller_module.ObjectImpedanceController = functools.partial(ObjectImpedanceController, known_wrench=told)
     else:
