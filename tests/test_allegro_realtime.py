@@ -154,7 +154,7 @@ def _lstsq_rolling_twist(pads, w_pads, v_pads, p_WTip, axis, pad_radius):
 
 
 def _old_object_wrenches(tip, R, pads, contacts, normals, v_tip, w, ref_pads, v_ref_pads, K, D, p_VTip, R_V0T_R0,
-                         weight, paper, z_paper, normal_damping, lift_stiffness, task_force_limit,
+                         weight, paper, told, z_paper, normal_damping, lift_stiffness, task_force_limit,
                          rotation_error_limit, rotation_stiffness, rotation_damping, com_s, squeeze_N):
     """The numpy lines ObjectImpedanceController.command had before its wrenches were compiled."""
     p_Vr, R_Vr = (a[0] for a in virtual_frame(*(t[None] for t in ref_pads)))
@@ -179,6 +179,7 @@ def _old_object_wrenches(tip, R, pads, contacts, normals, v_tip, w, ref_pads, v_
     o = pads.mean(axis=0)
     F[:3, 2] = -(weight + paper)
     F[3:, 2] = -(grasp.cross(tip + com_s * z - o, weight) + grasp.cross(tip - o, paper))
+    F[:, 2] -= told
     G = grasp.grasp_map(contacts, o)
     f_sq = grasp.squeeze_forces(normals, squeeze_N).reshape(-1)
     F[:, 3] = G @ f_sq
@@ -285,10 +286,12 @@ def test_the_tick_kernels_are_the_lines_they_replace(rng):
         limits = (30.0, 0.5, 0.02) if i % 2 else (0.0, 0.0, 0.0)  # lift stiffness, task force, tilt
         args = (tip, R, pads, contacts, normals, rng.normal(size=3) * 0.01, rng.normal(size=3) * 0.1, ref,
                 rng.normal(size=(3, 3)) * 0.01, K, 0.05 * np.abs(K), rng.normal(size=3) * 0.03, R_V0T_R0,
-                np.array([0.0, 0.0, -0.15]), np.array([0.0, 0.0, 0.7]), float(rng.normal() * 1e-3), 2.0, *limits,
+                np.array([0.0, 0.0, -0.15]), np.array([0.0, 0.0, 0.7]),
+                np.zeros(6) if i % 3 else np.concatenate([rng.normal(size=3) * 0.1, rng.normal(size=3) * 1e-3]),
+                float(rng.normal() * 1e-3), 2.0, *limits,
                 0.2, 0.004, 0.07, 1.5)
-        want = _old_object_wrenches(*args)  # (the pseudo-inverse by Cholesky there, by SVD here: G's condition ~1e3)
-        np.testing.assert_allclose(kernels.object_wrenches(*args), want, rtol=0, atol=1e-11 * np.abs(want).max())
+        want = _old_object_wrenches(*args)  # (the pseudo-inverse by Cholesky there, by SVD here: G's condition ~1e3-1e4)
+        np.testing.assert_allclose(kernels.object_wrenches(*args), want, rtol=0, atol=1e-10 * np.abs(want).max())
         J, f = rng.normal(size=(3, 6, 16)), rng.normal(size=(3, 3))
         for k, c in enumerate(columns):
             J[k][:, np.setdiff1d(np.arange(16), c)] = 0.0

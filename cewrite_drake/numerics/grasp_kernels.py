@@ -423,9 +423,10 @@ def pad_torques(J, f, columns, posture):
 
 
 
-@numba.njit((F1, F2, F2, F2, F2, F1, F1, F2, F2, F1, F1, F1, F2, F1, F1, f8, f8, f8, f8, f8, f8, f8, f8, f8), cache=True)
+@numba.njit((F1, F2, F2, F2, F2, F1, F1, F2, F2, F1, F1, F1, F2, F1, F1, F1, f8, f8, f8, f8, f8, f8, f8, f8, f8),
+            cache=True)
 def object_wrenches(tip, R, pads, contacts, normals, v_tip, w, ref_pads, v_ref_pads, K, D, p_VTip, R_V0T_R0, weight,
-                    paper, z_paper, normal_damping, lift_stiffness, task_force_limit, rotation_error_limit,
+                    paper, told, z_paper, normal_damping, lift_stiffness, task_force_limit, rotation_error_limit,
                     rotation_stiffness, rotation_damping, com_s, squeeze_N):
     """The pad forces ``ObjectImpedanceController.command`` hands ``systems.distribute`` (the
     arithmetic that method had in numpy, in floats): the impedance's wrench on the pen about the
@@ -442,6 +443,8 @@ def object_wrenches(tip, R, pads, contacts, normals, v_tip, w, ref_pads, v_ref_p
         K, D (4,): the letter's 2 x 2 gains, row-major [N/m, N s/m].
         p_VTip (3,) [m], R_V0T_R0 (3, 3): the grasp's tip in the virtual frame, R_V0^T R_0.
         weight, paper (3,) [N]: the pen's weight, the paper's reaction at the tip.
+        told (6,) [N; N m about o]: a further wrench on the pen the controller is told of (a
+            study's ``known_wrench``; zeros: none), balanced with the weight.
         z_paper: the tip's height on the paper [m]; the rest: the robot section's gains
             (``normal_damping`` ... ``squeeze_N``; ``com_s``: the pen's centre of mass up its axis [m]).
 
@@ -502,6 +505,8 @@ def object_wrenches(tip, R, pads, contacts, normals, v_tip, w, ref_pads, v_ref_p
     F[3, 2] = -((a[1] * weight[2] - a[2] * weight[1]) + (c[1] * paper[2] - c[2] * paper[1]))
     F[4, 2] = -((a[2] * weight[0] - a[0] * weight[2]) + (c[2] * paper[0] - c[0] * paper[2]))
     F[5, 2] = -((a[0] * weight[1] - a[1] * weight[0]) + (c[0] * paper[1] - c[1] * paper[0]))
+    for r in range(6):
+        F[r, 2] -= told[r]
     G = grasp_map(contacts, o)
     k = contacts.shape[0]
     f_sq = np.empty(3 * k)

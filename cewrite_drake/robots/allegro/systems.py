@@ -321,8 +321,13 @@ class ObjectImpedanceController(LeafSystem):
     """
 
     def __init__(self, controller_plant, tips, *, X_WPen0, p_VTip, R_V0, pad_radius: float, pen_mass: float,
-                 com_s: float, q_ring, period: float, section: AllegroRobot):
+                 com_s: float, q_ring, period: float, section: AllegroRobot, known_wrench=None):
         super().__init__()
+        # A study's extra wrench on the pen the controller is told of (benchmarks/allegro_ideal_support.py):
+        # known_wrench(tip, R, tip_ref, R_ref, o) -> (6,) [N; N m about o] from the estimate and the
+        # reference; None (every scenario) adds nothing.
+        self._known_wrench = known_wrench
+        self._no_wrench = np.zeros(6)  # (none told: the kernel's extra wrench)
         self._plant = controller_plant
         self._frames = [controller_plant.GetFrameByName(t) for t in tips]
         self._W = controller_plant.world_frame()
@@ -618,9 +623,14 @@ class ObjectImpedanceController(LeafSystem):
         # would need pad forces ~2.5x larger (the tip is 35 mm from the contacts, 14 mm apart along
         # the axis); no moment about the pen's own axis: spinning a 4 mm barrel takes tangential pad
         # forces 1 / radius times the moment, and the spin does not move the tip.
+        told = self._no_wrench
+        if self._known_wrench is not None:  # (a study's; from the estimate and kappa(q_ref), about o, as the kernel has them)
+            p_Vr, R_Vr = kernels.virtual_frame(p_r)
+            told = np.asarray(self._known_wrench(tip, R, p_Vr + R_Vr @ self._p_VTip, R_Vr @ self._R_V0T_R0,
+                                                 (p[0] + p[1] + p[2]) / 3.0), dtype=float)
         rows = kernels.object_wrenches(
             tip, R, p, contacts, normals, v_tip, w, p_r, v_pr, np.asarray(K, dtype=float), np.asarray(D, dtype=float),
-            self._p_VTip, self._R_V0T_R0, self._weight, self._paper, self._z_paper, g.normal_damping,
+            self._p_VTip, self._R_V0T_R0, self._weight, self._paper, told, self._z_paper, g.normal_damping,
             g.lift_stiffness_N_per_m, g.task_force_limit_N, g.rotation_error_limit_rad, g.rotation_stiffness,
             g.rotation_damping, self._com_s, g.squeeze_N)
         base, internal, basis = rows[0].reshape(3, 3), rows[3].reshape(3, 3), rows[4:].T
