@@ -39,7 +39,7 @@ import numpy as np
 from cewrite_drake.errors import UserError
 from cewrite_drake.robots.allegro.grasp import tripod_geometry
 from cewrite_drake.studies import push_capacity
-from cewrite_drake.simulation.metrics import RECOVERY_S, json_safe
+from cewrite_drake.simulation.metrics import json_safe, paired_push_deviations
 from cewrite_drake.simulation.runner import run
 from cewrite_drake.simulation.scenario import load_scenario
 
@@ -62,16 +62,12 @@ def _run(name, overrides):
 
 
 def along_push(pushed, unpushed, scenario):
-    """Per push: the largest deviation along the push [mm] of the pushed tip from the unpushed one."""
+    """Per push: the largest deviation along the push [mm] of the pushed tip from the unpushed one
+    (:func:`~cewrite_drake.simulation.metrics.paired_push_deviations`)."""
     out = []
-    t = pushed.trace["time"]
-    diff = pushed.trace["pen_tip"] - unpushed.trace["pen_tip"][: len(t)]
-    for p, m in zip(scenario.perturbations, pushed.metrics["perturbations"]):
-        sel = (t >= p.window[0]) & (t <= p.window[1] + RECOVERY_S)
-        d = pushed.trace["push"][sel]
-        unit = d[np.argmax(np.linalg.norm(d, axis=1))]
-        unit = unit / np.linalg.norm(unit)
-        dev = float(np.max(diff[sel] @ unit)) * 1e3
+    deviations = paired_push_deviations(pushed.trace, unpushed.trace, [p.window for p in scenario.perturbations])
+    for p, m, d in zip(scenario.perturbations, pushed.metrics["perturbations"], deviations):
+        dev = d["paired_deviation_along_push_mm"]
         k_design = m.get("stiffness_normal") if p.direction == "normal" else m.get("stiffness_tangent")
         out.append({"window": p.window, "magnitude_N": p.magnitude_N, "deviation_along_push_mm": dev,
                     "measured_stiffness_N_per_m": p.magnitude_N / (dev * 1e-3) if dev > 0 else None,

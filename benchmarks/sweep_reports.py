@@ -314,6 +314,12 @@ def kuka_real_monte_carlo(rows, sweep, out: Path):
 PEN_LOST = ("the pen dropped", "lost the pen")
 
 
+def _none(key: str) -> str:
+    """What a summary's None means, per key."""
+    return {"contour_median_mm": "none: over half did not write",
+            "push_ratio_median": "not measured: no task paired with a control"}.get(key, "none")
+
+
 def allegro_real_monte_carlo(rows, sweep, out: Path):
     """Issue 20's targets on ``sweeps/allegro_real_monte_carlo.yaml``, every task counted (a
     task that did not write the letter misses the slip and contour targets): the pen held (the
@@ -328,11 +334,16 @@ def allegro_real_monte_carlo(rows, sweep, out: Path):
     contour = np.array([num(r, "contour_rmse_mm") if r["status"] == "ok" else math.inf for r in rows])
     height_mm = np.array([1e3 * num(r, "letter_height_m") if r["status"] == "ok" else math.nan for r in rows])
     slip = np.array([num(r, "pen_slip_mm") if r["status"] == "ok" else math.inf for r in rows])
-    compliance = [[num(r, f"perturbations[{i}].deviation_along_push_mm") / num(r, f"perturbations[{i}].magnitude_N")
-                   for i in (0, 1)] for r in ok]
-    ratio = np.array([c1 / c0 for c0, c1 in compliance]) if ok else np.array([])
+    # The pen's deviation along each push from the task's control run (the same hand and noise
+    # without the pushes): a single run's deviation is mostly the letter's own tracking error
+    # (on allegro_ideal_monte_carlo its median ratio is 0.27 where the paired one is ~2).
+    paired = [r for r in ok if math.isfinite(num(r, "perturbations[0].paired_deviation_along_push_mm"))
+              and math.isfinite(num(r, "perturbations[1].paired_deviation_along_push_mm"))]
+    compliance = [[num(r, f"perturbations[{i}].paired_deviation_along_push_mm") / num(r, f"perturbations[{i}].magnitude_N")
+                   for i in (0, 1)] for r in paired]
+    ratio = np.array([c1 / c0 for c0, c1 in compliance])
     learned = np.array([num(r, "perturbations[0].stiffness_along_push") / num(r, "perturbations[1].stiffness_along_push")
-                        for r in ok])
+                        for r in paired])
     within_5pct = int(np.sum(contour <= 0.05 * height_mm)) if n else 0
     summary = {"tasks": n, "written": len(ok), "held": len(held),
                "held_fraction": len(held) / n if n else math.nan,
@@ -340,15 +351,18 @@ def allegro_real_monte_carlo(rows, sweep, out: Path):
                # None: over half the tasks did not write the letter (their contour counts as infinite)
                "contour_median_mm": float(np.median(contour)) if n and np.isfinite(np.median(contour)) else None,
                "contour_le_5pct_fraction": within_5pct / n if n else math.nan,
-               "push_ratio_median": float(np.median(ratio)) if ok else math.nan,
-               "learned_stiffness_ratio_median": float(np.median(learned)) if ok else math.nan}
+               "push_ratio_tasks": len(paired),
+               # None: no task has both pushes paired with a control (a spec without paired_control)
+               "push_ratio_median": float(np.median(ratio)) if paired else None,
+               "learned_stiffness_ratio_median": float(np.median(learned)) if paired else None}
     targets = [("pen held", "held_fraction", ">= 0.95", summary["held_fraction"] >= 0.95),
                ("slip <= 1 mm", "slip_le_1mm_fraction", ">= 0.80", summary["slip_le_1mm_fraction"] >= 0.80),
                ("contour RMSE, median [mm]", "contour_median_mm", "<= 1",
                 summary["contour_median_mm"] is not None and summary["contour_median_mm"] <= 1.0),
                ("contour <= 5 % of the letter height", "contour_le_5pct_fraction", ">= 0.90",
                 summary["contour_le_5pct_fraction"] >= 0.90),
-               ("compliant/stiff push ratio, median", "push_ratio_median", ">= 2", summary["push_ratio_median"] >= 2.0)]
+               ("compliant/stiff push ratio, median", "push_ratio_median", ">= 2",
+                summary["push_ratio_median"] is not None and summary["push_ratio_median"] >= 2.0)]
     summary["targets_met"] = {key: bool(met) for _, key, _, met in targets}
     whole = n >= sweep["n_tasks"]
     how = ("all of the spec" if whole else f"`cewrite sweep allegro_real_monte_carlo --out DIR --workers 1 --limit {n}`; "
@@ -359,20 +373,23 @@ def allegro_real_monte_carlo(rows, sweep, out: Path):
         f"{len(ok)} wrote the letter. Every task counts: one that did not write the letter misses the slip and "
         "contour targets. Held: the run ended without the pen dropped or a pad losing it (a run stopped because "
         "the tip left the paper or the ink missed the letter still held it). Slip: `pen_slip_mm`. Push ratio: "
-        "the deviation per newton along the push in the compliant part over the stiff part's, of the tasks that "
-        "wrote the letter (the learned stiffness ratio beside it).", "",
+        "the pen's deviation per newton along the push in the compliant part over the stiff part's, each from the "
+        "task's control run (the same hand, noise and plan without the pushes: the spec's `paired_control`), "
+        f"median over the {len(paired)} tasks that wrote the letter with both controls (their learned stiffness "
+        f"ratio's median: {summary['learned_stiffness_ratio_median'] if paired else 'none'}).", "",
         "| target | measured | wanted | met |", "|---|---|---|---|",
-        *[f"| {name} | {'none: over half did not write' if summary[key] is None else format(summary[key], '.3g')} "
+        *[f"| {name} | {_none(key) if summary[key] is None else format(summary[key], '.3g')} "
           f"| {want} | {'yes' if met else 'no'} |" for name, key, want, met in targets], "",
         "| seed | outcome | contour [mm] | slip [mm] | pen estimate error max [mm] | pushes [N] | push ratio |",
         "|---|---|---|---|---|---|---|",
     ]
-    ratios = iter(ratio)
+    ratios = dict(zip((id(r) for r in paired), ratio))
     for r in rows:
         pushes = f"{num(r, 'perturbations[0].magnitude_N'):.2f}, {num(r, 'perturbations[1].magnitude_N'):.2f}"
         if r["status"] == "ok":
             lines.append(f"| {r['random_seed']} | written | {num(r, 'contour_rmse_mm'):.2f} | {num(r, 'pen_slip_mm'):.2f} "
-                         f"| {num(r, 'pen_estimate_error_max_mm'):.2f} | {pushes} | {next(ratios):.2f} |")
+                         f"| {num(r, 'pen_estimate_error_max_mm'):.2f} | {pushes} | "
+                         f"{format(ratios[id(r)], '.2f') if id(r) in ratios else ''} |")
         else:
             lines.append(f"| {r['random_seed']} | {r['error'].split(':', 1)[0].replace('simulation ', '')}: "
                          f"{r['error'].split(':', 1)[-1].split('(')[0].strip()} | | | | {pushes} | |")

@@ -5,6 +5,7 @@
 # in a stiff and a compliant part of the letter. Each task is one full simulation (~5.5 s simulated).
 #   cewrite sweep allegro_real_monte_carlo --out runs/allegro_real_mc --workers 1
 job: simulate
+paired_control: true     # each task also runs without its pushes, to the last one's recovery: the pushes' deviations from it
 base: allegro_write_e_real
 random:
   n: 30

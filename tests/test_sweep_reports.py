@@ -19,7 +19,8 @@ def _row(seed, error="", contour=0.5, slip=0.5, d=(1.0, 3.0), f=(0.5, 0.25), k=(
            "pen_estimate_error_max_mm": "" if error else "1.0"}
     for i in (0, 1):
         row[f"perturbations[{i}].magnitude_N"] = str(f[i])
-        row[f"perturbations[{i}].deviation_along_push_mm"] = "" if error else str(d[i])
+        row[f"perturbations[{i}].paired_deviation_along_push_mm"] = "" if error else str(d[i])
+        row[f"perturbations[{i}].deviation_along_push_mm"] = "" if error else str(-d[i])  # (not the paired one)
         row[f"perturbations[{i}].stiffness_along_push"] = "" if error else str(k[i])
     return row
 
@@ -50,3 +51,13 @@ def test_a_sweep_that_meets_the_targets_says_so(tmp_path):
     assert s["held_fraction"] == 1.0 and s["contour_median_mm"] == pytest.approx(0.395)
     assert s["push_ratio_median"] == pytest.approx(2.5 + 0.1 * 9.5)
     assert all(s["targets_met"].values())
+
+
+def test_without_a_paired_control_the_push_ratio_is_not_measured(tmp_path):
+    rows = [_row(i) for i in range(3)]
+    for r in rows:
+        for i in (0, 1):
+            r[f"perturbations[{i}].paired_deviation_along_push_mm"] = ""
+    s = sweep_reports.allegro_real_monte_carlo(rows, {"n_tasks": 3}, tmp_path)
+    assert s["push_ratio_median"] is None and s["push_ratio_tasks"] == 0 and not s["targets_met"]["push_ratio_median"]
+    assert "not measured: no task paired with a control" in (tmp_path / "sweep_allegro_real_monte_carlo.md").read_text()

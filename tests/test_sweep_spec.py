@@ -1,6 +1,7 @@
 """Sweep specs, task expansion, the tasks themselves (run in process) and the results table."""
 
 import csv
+import dataclasses
 import json
 import math
 import tempfile
@@ -22,7 +23,9 @@ from cewrite_drake.sweeps import peers
 from cewrite_drake.sweeps.results import flatten, read_records, rows, write_record, write_tables
 from cewrite_drake.sweeps.spec import draw, grid_points, load_spec, shipped_sweeps
 from cewrite_drake.robots.allegro.config import VIRTUAL_REPLAY
-from cewrite_drake.sweeps.tasks import _yaml_value, execute, expand, make_letter
+from cewrite_drake.simulation.metrics import RECOVERY_S, paired_push_deviations
+from cewrite_drake.simulation.runner import run
+from cewrite_drake.sweeps.tasks import _yaml_value, execute, expand, make_letter, paired_control
 
 HELPERS = "sweep_helpers:burn"
 
@@ -320,3 +323,49 @@ def test_a_shared_letter_gives_the_metrics_of_encoding_and_decoding_in_each_task
     assert a == b
     if robot == "allegro":  # decoded in the task, or loaded: the schema's null
         assert alone["metrics"]["decode_seconds"] > 0 and shared["metrics"]["decode_seconds"] is None
+
+
+@pytest.mark.parametrize("text, words", [
+    ("job: encode\npaired_control: true\ngrid: {shape: [heee]}", "paired_control"),
+    ("job: simulate\nbase: kuka_write_G\nartifacts: true\npaired_control: true\ngrid: {random_seed: [0]}", "without artifacts"),
+])
+def test_paired_control_is_refused_where_it_cannot_run(tmp_path, text, words):
+    with pytest.raises(UserError, match=words):
+        load_spec(write_spec(tmp_path, text))
+
+
+def test_the_paired_deviation_is_the_largest_displacement_from_the_control_along_the_push():
+    """Generated traces: a control, and the pushed run the control plus a bump along the push's
+    direction (and a larger one across it, which must not count) inside one window."""
+    rng = np.random.default_rng(0)
+    t = np.arange(0.0, 2.0, 0.004)
+    control = {"time": t, "pen_tip": rng.normal(size=(len(t), 3)) * 1e-3}
+    u = np.array([0.6, 0.8, 0.0])
+    across = np.array([-0.8, 0.6, 0.0])
+    bump = np.where((t >= 1.0) & (t < 1.5), np.sin(np.pi * (t - 1.0) / 0.5), 0.0)
+    push = np.outer((t >= 1.0) & (t < 1.1), 0.3 * u)
+    pushed = {"time": t[:-10], "pen_tip": (control["pen_tip"] + np.outer(bump, 7e-4 * u + 2e-3 * across))[:-10],
+              "push": push[:-10]}
+    (d,) = paired_push_deviations(pushed, control, [[1.0, 1.1]])
+    sel = (t[:-10] >= 1.0) & (t[:-10] <= 1.1 + RECOVERY_S)
+    assert d["paired_deviation_along_push_mm"] == pytest.approx(0.7 * bump[:-10][sel].max(), rel=1e-12)
+    (late,) = paired_push_deviations(pushed, control, [[5.0, 5.1]])  # a push not in the traces
+    assert math.isnan(late["paired_deviation_along_push_mm"])
+
+
+def test_the_control_of_a_pushed_run_is_the_same_run_until_the_push():
+    """allegro_write_e (the ideal hand) with one 0.4 N push at 0.4 s, 0.9 s of it: the control
+    (the same scenario without the push, on the same plan) is bit for bit the pushed run before
+    the push, so its noise and hand are the same; the push then moves the pen along it by what
+    a tip stiffness of 100-2000 N/m allows (the design's is ~900 N/m there, the pads in series)."""
+    s = load_scenario("allegro_write_e", ["recording.enabled=false", "letter.encode_iterations=20", "robot.iterations=60",
+                                          "perturbations=[{window: [0.4, 0.5], direction: normal, magnitude_N: 0.4}]",
+                                          "checks.min_coverage=0"])
+    result = run(s, end_time=0.9)
+    before = result.trace["time"] < 0.4
+    tip_before = result.trace["pen_tip"][before].copy()
+    assert paired_control(result) == {"paired_control_error": ""}
+    dev = result.metrics["perturbations"][0]["paired_deviation_along_push_mm"]
+    assert 0.4 / 2000 * 1e3 < dev < 0.4 / 100 * 1e3, dev
+    control = run(dataclasses.replace(s, perturbations=[]), plan=result.plan, end_time=0.9)
+    assert np.array_equal(control.trace["pen_tip"][before], tip_before)

@@ -42,7 +42,8 @@ SCHEMA = {
     "coverage_tolerance_mm": "mm: the in-plane distance within which a point of the reference counts as written (checks.coverage_tolerance_m)",
     "plane_error_max_mm": "mm: largest distance of the pen tip from the paper's plane over the writing time (either side)",
     "joint_limit_violations": "count: logged samples x joints outside the model's position limits",
-    "perturbations": "list: per push, window [s], direction, magnitude_N, profile, max_deviation_mm (largest tracking error from t0 to t1 + 0.3 s), push_deviation_mm (that minus the median error in the 0.3 s before t0), push_vector (the mean unit direction of the push force over the window, in W), deviation_along_push_mm (largest displacement of the pen along push_vector from t0 to t1 + 0.3 s, relative to the median error vector of the 0.3 s before t0), and the robot's local stiffness where it has one (KUKA and the Allegro's physical pen: stiffness_normal, stiffness_tangent and stiffness_along_push [N/m], u^T K u at the window's middle)",
+    "perturbations": "list: per push, window [s], direction, magnitude_N, profile, max_deviation_mm (largest tracking error from t0 to t1 + 0.3 s), push_deviation_mm (that minus the median error in the 0.3 s before t0), push_vector (the mean unit direction of the push force over the window, in W), deviation_along_push_mm (largest displacement of the pen along push_vector from t0 to t1 + 0.3 s, relative to the median error vector of the 0.3 s before t0), the robot's local stiffness where it has one (KUKA and the Allegro's physical pen: stiffness_normal, stiffness_tangent and stiffness_along_push [N/m], u^T K u at the window's middle), and in a sweep with paired_control paired_deviation_along_push_mm (the largest displacement of the pen along the push at its peak, from t0 to t1 + 0.3 s, from the same run without its pushes: paired_push_deviations)",
+    "paired_control_error": "str: in a sweep with paired_control, why the control run (the task without its pushes) did not finish; empty when it did",
     "pen_force_min_N": "N: smallest normal contact force of the paper on the pen over the writing time",
     "realised_cost_per_s": "1/s: time mean over the writing of the LQR's running cost xbar^T Qbar_t xbar + u^T R u, with xbar the true pen tip's in-plane position and velocity error [m, m/s] at the controller's rate and u the commanded impedance force [N] (per second of writing; the LQR sums the same cost per step)",
     "realised_cost_state_per_s": "1/s: its state part xbar^T Qbar_t xbar",
@@ -269,6 +270,33 @@ def deviation_along_push(t, e_vec_mm, push_xy, t0: float, t1: float, axes) -> di
     e0 = np.median(e_vec_mm[before], axis=0) if before.any() else np.zeros(2)
     along = (e_vec_mm[sel] - e0) @ u
     return {"push_vector": (np.asarray(axes) @ u).tolist(), "deviation_along_push_mm": float(along.max())}
+
+
+def paired_push_deviations(pushed: dict, control: dict, windows) -> list[dict]:
+    """Each push's effect measured against a control run: the same scenario without its pushes
+    (the same hand, plan and sensor noise), so the letter's own tracking error cancels.
+
+    Args:
+        pushed, control: traces (``time`` (N,) [s], ``pen_tip`` (N, 3) p_WP [m], ``push`` (N, 3)
+            [N] for ``pushed``), logged at the same times; the shorter (a run that stopped early)
+            bounds both.
+        windows: per push, its ``[t0, t1]`` [s].
+
+    Returns: per push, ``paired_deviation_along_push_mm``, the largest ``(p_pushed - p_control) . u``
+    over [t0, t1 + RECOVERY_S] with u the push force's unit direction at its peak [mm]
+    (NaN when the push is not in the traces)."""
+    n = min(len(pushed["time"]), len(control["time"]))
+    t = np.asarray(pushed["time"][:n], dtype=float)
+    diff = np.asarray(pushed["pen_tip"][:n], dtype=float) - np.asarray(control["pen_tip"][:n], dtype=float)
+    force = np.asarray(pushed["push"][:n], dtype=float)
+    out = []
+    for t0, t1 in windows:
+        sel = (t >= t0) & (t <= t1 + RECOVERY_S)
+        peak = force[sel][np.argmax(np.linalg.norm(force[sel], axis=1))] if sel.any() else np.zeros(3)
+        norm = float(np.linalg.norm(peak))
+        dev = float(np.max(diff[sel] @ (peak / norm))) * 1e3 if norm > 0 else float("nan")
+        out.append({"paired_deviation_along_push_mm": dev})
+    return out
 
 
 def shared_metrics(trace: dict, letter: LetterPlan, pushes, *, lower, upper, sim_seconds: float,

@@ -9,6 +9,7 @@
     function: ""                 # python only: 'package.module:function', f(params) -> metrics dict
     peers: [mean, tangent_normal, gmr, promp]   # encode with 'heldout': models scored on the same fold
     artifacts: false             # keep each task's files (cost.npz, simulate outputs) in runs/<id>/
+    paired_control: false        # simulate: also run each task without its pushes, and measure them from it
     worker_tasks: 50             # restart each worker after this many tasks (default: 50 for simulate
                                  # and decode, whose diagrams leak ~1 MB each; never for encode, python)
     timeout_s: 3600              # a task still running after this many seconds is stopped (its worker
@@ -85,6 +86,10 @@ class SweepSpec:
         function: the python job's ``module:function``.
         peers: the encode job's peer models on a held-out demo (:data:`.tasks.PEERS`).
         artifacts: keep each task's files in ``runs/<id>/``.
+        paired_control: simulate only: each task with pushes also runs without them (its control:
+            the same hand, plan and sensors' noise) and reports per push the pen's deviation along
+            it from the control (``paired_deviation_along_push_mm``), in which the letter's own
+            tracking error cancels.
         worker_tasks: each worker process is restarted after this many tasks (0: never), between
             two tasks (see :mod:`.engine`); -1: the job's default (:data:`WORKER_TASKS`).
         timeout_s: a task running longer [s] is stopped (its worker process killed and replaced)
@@ -100,6 +105,7 @@ class SweepSpec:
     function: str = ""
     peers: list[str] = field(default_factory=list)
     artifacts: bool = False
+    paired_control: bool = False
     worker_tasks: int = -1
     timeout_s: float = DEFAULT_TIMEOUT_S
     random: RandomDraws = field(default_factory=RandomDraws)
@@ -195,6 +201,8 @@ def check_spec(spec: SweepSpec, where: str) -> None:
         if key in spec.grid:
             raise UserError(f"{where}: key {key!r} is both in the grid and drawn at random")
         _check_distribution(key, dist, where)
+    if spec.paired_control and (spec.job != "simulate" or spec.artifacts):
+        raise UserError(f"{where}: paired_control is for a simulate job without artifacts")
     if spec.worker_tasks < -1:
         raise UserError(f"{where}: worker_tasks must be a non-negative number of tasks, got {spec.worker_tasks}")
     if not (math.isfinite(spec.timeout_s) and spec.timeout_s >= 0):

@@ -29,7 +29,7 @@ from pathlib import Path
 from pydrake.common.yaml import yaml_dump_typed, yaml_load, yaml_load_typed
 
 from ..artifacts import CostModel
-from ..errors import UserError
+from ..errors import DivergenceError, UserError
 from ..files import file_digest
 from ..learning.data import lasa_shapes, load_lasa
 from ..learning.decode import DecodeSettings
@@ -37,7 +37,7 @@ from ..learning.encode import EncodeSettings, encode
 from ..learning.heldout import cost_model_gaussian, leave_one_out, mean_covariance_model, tangent_normal_model
 from ..learning.letters import LetterSource, load_cost
 from ..numerics.threads import one_blas_thread
-from ..simulation.metrics import json_safe
+from ..simulation.metrics import RECOVERY_S, json_safe, paired_push_deviations
 from ..simulation.outputs import scenario_inputs, simulate_to_folder
 from ..simulation.robots import DRIVERS, driver_for, driver_named
 from ..simulation.runner import check_bounds, run
@@ -275,7 +275,30 @@ class SimulateJob:
                 metrics = simulate_to_folder(scenario, out)
                 return metrics, _read_files(out)
             scenario = dataclasses.replace(scenario, recording=Recording(enabled=False))
-            return json_safe(run(scenario).metrics), {}
+            result = run(scenario)
+            if options.get("paired_control") and scenario.perturbations:
+                result.metrics.update(paired_control(result))
+            return json_safe(result.metrics), {}
+
+
+def paired_control(result) -> dict:
+    """The control of a pushed run ``result``: its scenario without the pushes, on the same plan
+    (the same hand, sensors' noise and letter); per push ``paired_deviation_along_push_mm`` into
+    ``result.metrics["perturbations"]`` (NaN if the control stopped before the last push's
+    recovery), and ``paired_control_error`` (empty, or why the control stopped)."""
+    windows = [p.window for p in result.scenario.perturbations]
+    # The control is needed only to the last push's recovery (a shorter run, and a control that
+    # fails later does not void the pushes it covered).
+    end = min(result.scenario.end_time, max(t1 for _, t1 in windows) + RECOVERY_S + result.scenario.log_period_s)
+    try:
+        control = run(dataclasses.replace(result.scenario, perturbations=[]), plan=result.plan, end_time=end).trace
+    except DivergenceError as e:
+        deviations, error = [{"paired_deviation_along_push_mm": float("nan")} for _ in windows], str(e)
+    else:
+        deviations, error = paired_push_deviations(result.trace, control, windows), ""
+    for m, d in zip(result.metrics["perturbations"], deviations):
+        m.update(d)
+    return {"paired_control_error": error}
 
 
 class DecodeJob:
@@ -402,7 +425,7 @@ def expand(spec: SweepSpec, *, max_tasks: int | None = None) -> list[dict]:
         raise UserError(f"{where}: the sweep has {count} tasks, more than the limit {limit}{hint}")
     points = grid_points(spec.grid, lists=lists) if spec.grid else [{}]
     draws = draw(spec)
-    options = {"artifacts": bool(spec.artifacts), "peers": list(spec.peers)}
+    options = {"artifacts": bool(spec.artifacts), "peers": list(spec.peers), "paired_control": bool(spec.paired_control)}
     # The readable part of an id names what varies (a key with one value is the same for all).
     varying = [k for k in spec.grid if len({canonical({"v": p[k]}) for p in points}) > 1]
     labelled, by_params = [], {}
