@@ -42,7 +42,9 @@ class CDPError(RuntimeError):
 class Browser:
     """A headless Chromium process and its DevTools pipe."""
 
-    def __init__(self, binary: str, *, timeout_s: float = 10.0):
+    def __init__(self, binary: str, *, timeout_s: float = 10.0, flags: tuple[str, ...] = ("--disable-gpu",)):
+        """``flags``: the browser's rendering flags (no GPU by default; a WebGL page needs
+        SwiftShader's: ``--use-gl=swiftshader --enable-unsafe-swiftshader``)."""
         self.timeout_s = timeout_s
         self._profile = tempfile.mkdtemp(prefix="cewrite-chromium-")
         to_browser_r, self._to_browser = os.pipe()
@@ -54,7 +56,7 @@ class Browser:
             os.dup2(w, 4)
 
         self.process = subprocess.Popen(
-            [binary, "--headless", "--no-sandbox", "--disable-gpu", "--no-first-run", "--no-default-browser-check",
+            [binary, "--headless", "--no-sandbox", *flags, "--no-first-run", "--no-default-browser-check",
              "--disable-extensions", "--disable-background-networking", "--disable-sync", "--mute-audio",
              "--remote-debugging-pipe", f"--user-data-dir={self._profile}", "about:blank"],
             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,

@@ -10,7 +10,8 @@ previous cewrite output; ``--out`` never holds an input):
 * ``metrics.json`` (the schema of :mod:`.metrics`), ``trace.npz`` (the logged arrays of
   :class:`~.runner.SimulationResult`), ``scenario.yaml`` (the scenario as run, paths resolved),
   ``diagram.dot`` (Graphviz source of the diagram), ``trace.png``;
-* ``recording.html`` (the Meshcat recording, self-contained) when recording is on;
+* ``recording.html`` (the Meshcat recording, self-contained) when recording is on, its closed
+  solids drawn front faces only (:func:`cull_back_faces`);
 * ``decoded.npz`` (the joint trajectory that was executed) for a robot that decodes.
 """
 
@@ -25,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 from pydrake.common.yaml import yaml_dump_typed
-from pydrake.geometry import Meshcat
+from pydrake.geometry import Box, Capsule, Cylinder, Ellipsoid, Meshcat, MeshcatVisualizerParams, Role, Sphere
 
 from ..artifacts import atomic_savez
 from ..files import atomic_write_text, staged_output_dir
@@ -63,6 +64,46 @@ def frame_letter(meshcat: Meshcat, plan, distance: float = 0.0) -> None:
     direction = np.column_stack([plane.axes, plane.normal]) @ CAMERA_DIRECTION
     eye = center + d * direction / np.linalg.norm(direction)
     meshcat.SetCameraPose(camera_in_world=eye, target_in_world=center)
+
+
+#: Drake's shapes that Meshcat draws as closed three.js solids (BoxGeometry, SphereGeometry, ...):
+#: their inside is never seen, so their back faces need not be drawn.
+CLOSED_SHAPES = (Box, Capsule, Cylinder, Ellipsoid, Sphere)
+
+#: three.js's ``THREE.FrontSide`` (``material.side``; Drake's MeshcatVisualizer gives every
+#: material ``THREE.DoubleSide``, 2).
+FRONT_SIDE = 0.0
+
+
+def visualizer_path(inspector, geometry_id, prefix: str = MeshcatVisualizerParams().prefix) -> str:
+    """The Meshcat path where Drake's ``MeshcatVisualizer`` (its ``prefix``) draws ``geometry_id``:
+    ``/drake/<prefix>/<frame>/<geometry>``, the scoped names' ``::`` as ``/`` (the world frame
+    adds no part)."""
+    frame = inspector.GetFrameId(geometry_id)
+    parts = [f"/drake/{prefix}"]
+    if frame != inspector.world_frame_id():
+        parts.append(inspector.GetName(frame))
+    parts.append(inspector.GetName(geometry_id))
+    return "/".join(parts).replace("::", "/")
+
+
+def cull_back_faces(meshcat: Meshcat, scene_graph, prefix: str = MeshcatVisualizerParams().prefix) -> list[str]:
+    """Draw only the front faces of the illustration's closed solids (:data:`CLOSED_SHAPES`) that
+    ``meshcat`` shows (``material.side`` set to :data:`FRONT_SIDE`); returns their paths.
+
+    Why: Drake draws every material double-sided, so a browser without a GPU (SwiftShader, the
+    software WebGL of headless Chromium) shades each solid's hidden back faces too, about half of
+    a frame's cost when the hand and the table fill the view (``reports/allegro_speed.md``). The
+    picture is the same: a closed solid's back faces are behind its front ones. Call it once the
+    visualizer has drawn the scene (after a run); a recording made after keeps the setting."""
+    inspector = scene_graph.model_inspector()
+    paths = []
+    for geometry_id in inspector.GetAllGeometryIds(Role.kIllustration):
+        path = visualizer_path(inspector, geometry_id, prefix)
+        if isinstance(inspector.GetShape(geometry_id), CLOSED_SHAPES) and meshcat.HasPath(path):
+            meshcat.SetProperty(path, "material.side", FRONT_SIDE)
+            paths.append(path)
+    return paths
 
 
 def write_outputs(result: SimulationResult, out_dir, *, html: str | None = None) -> list[Path]:
@@ -137,7 +178,10 @@ def simulate_to_folder(scenario: WritingScenario, out_dir, *, live: bool = False
         if meshcat is not None:
             frame_letter(meshcat, plan, scenario.recording.camera_distance_m)
 
+        scene = []  # the built diagram's SceneGraph, for the recording's culling
+
         def start(built):
+            scene.append(built.scene_graph)
             if record and built.visualizer is not None:
                 built.visualizer.StartRecording(set_transforms_while_recording=not live)
 
@@ -150,6 +194,7 @@ def simulate_to_folder(scenario: WritingScenario, out_dir, *, live: bool = False
             result.metrics.update(add_metrics(result))
         html = None
         if record and meshcat is not None:
+            cull_back_faces(meshcat, scene[0])
             meshcat.StopRecording()
             meshcat.PublishRecording()
             html = meshcat.StaticHtml()

@@ -20,6 +20,14 @@ from pydrake.systems.framework import LeafSystem
 from ..numerics.frames import WritingPlane
 
 
+#: The ink's height over the writing plane [m]. The pen tip presses into the paper (0.2-0.3 mm
+#: for the KUKA's 2 N on point contact), and the KUKA's sheet is drawn 0.2 mm over its writing
+#: surface: ink at the tip, or 0.05 mm over the plane, was hidden under the drawn paper. 0.3 mm
+#: is above both papers and far more than the depth buffer resolves at the cameras' distances
+#: (~1.5 um at 0.5 m with Meshcat's 0.01 m near plane).
+INK_LIFT_M = 3e-4
+
+
 class PerturbationInjector(LeafSystem):
     """Pushes on the pen: an ``ExternallyAppliedSpatialForce`` list during time windows.
 
@@ -104,8 +112,9 @@ class InkTrace(LeafSystem):
 
     Every ``period`` seconds the tip is sampled (a discrete update; the samples are the system's
     abstract state) while it is within ``tolerance`` of the paper; every ``piece_s`` seconds the
-    samples since the last piece become one ribbon (a triangle mesh of ``2 dot_radius`` width,
-    the piece's first point repeating the last one's end so the ink is continuous), hidden until
+    samples since the last piece become one ribbon (a triangle mesh of ``2 dot_radius`` width
+    through the tip's contact points, its projections onto the paper, ``lift`` above it; the
+    piece's first point repeating the last one's end so the ink is continuous), hidden until
     that time in a Meshcat recording: the replay draws the ink as the pen goes, one piece at a
     time, with ``end / piece_s`` objects in all (a gap in the ink starts a new strip).
 
@@ -118,6 +127,8 @@ class InkTrace(LeafSystem):
         pen_length: length of the drawn pen [m], or None for no pen (and no ``pen_base`` port).
         prefix: Meshcat path of the ink.
         piece_s: how much time one ribbon covers [s].
+        lift: height of the ink over the writing plane [m] (:data:`INK_LIFT_M`: over the
+            paper's drawn face; the pressed tip itself is below it).
 
     Input ports: ``pen_tip`` (3) p_WP [m]; with ``pen_length``: ``pen_base`` (3) [m].
     Abstract state: the samples of the current piece, a list of (p_WP (3,) or None for a gap).
@@ -125,7 +136,7 @@ class InkTrace(LeafSystem):
 
     def __init__(self, meshcat, *, plane: WritingPlane, period: float, tolerance: float = 0.002,
                  dot_radius: float = 0.0006, pen_length: float | None = None, prefix: str = "ink",
-                 piece_s: float = 0.1):
+                 piece_s: float = 0.1, lift: float | None = None):
         super().__init__()
         self._meshcat = meshcat
         self._plane = plane
@@ -134,6 +145,7 @@ class InkTrace(LeafSystem):
         self._tolerance = float(tolerance)
         self._prefix = prefix
         self._half_width = float(dot_radius)
+        self._lift = INK_LIFT_M if lift is None else float(lift)
         self._ink = Rgba(0.05, 0.1, 0.6, 1.0)
         self.pen_tip_port = self.DeclareVectorInputPort("pen_tip", 3)
         self.pen_base_port = None
@@ -145,15 +157,17 @@ class InkTrace(LeafSystem):
         self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, 0.0, self.Sample)
 
     def ribbon(self, points) -> tuple[np.ndarray, np.ndarray]:
-        """(vertices (3, 2 m), faces (3, 2 (m - 1))) of a flat strip of the ink's width on the
-        paper along ``points`` (m, 3) [m], lifted 0.05 mm off it (drawn above the paper's face)."""
-        p = np.asarray(points, dtype=float)
+        """(vertices (3, 2 m), faces (3, 2 (m - 1))) of a flat strip of the ink's width along
+        ``points`` (m, 3) [m] (pen tips) projected onto the paper, ``lift`` above it: each pair
+        of vertices is centred on a contact point, across the path."""
         n = self._plane.normal
+        p = np.asarray(points, dtype=float)
+        p = p - np.outer((p - self._plane.origin) @ n, n)  # the contact points: on the plane
         d = np.gradient(p, axis=0) if len(p) > 1 else np.zeros_like(p)
         side = np.cross(n, d)
         length = np.linalg.norm(side, axis=1, keepdims=True)
         side = np.where(length > 1e-12, side / np.maximum(length, 1e-12), 0.0)
-        p = p + 5e-5 * n
+        p = p + self._lift * n
         vertices = np.empty((2 * len(p), 3))
         vertices[0::2], vertices[1::2] = p - self._half_width * side, p + self._half_width * side
         k = np.arange(len(p) - 1)
