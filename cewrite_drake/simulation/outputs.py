@@ -89,7 +89,8 @@ def visualizer_path(inspector, geometry_id, prefix: str = MeshcatVisualizerParam
 
 def cull_back_faces(meshcat: Meshcat, scene_graph, prefix: str = MeshcatVisualizerParams().prefix) -> list[str]:
     """Draw only the front faces of the illustration's closed solids (:data:`CLOSED_SHAPES`) that
-    ``meshcat`` shows (``material.side`` set to :data:`FRONT_SIDE`); returns their paths.
+    ``meshcat`` shows (``material.side`` of the mesh at ``<path>/<object>`` set to
+    :data:`FRONT_SIDE`); returns their paths.
 
     Why: Drake draws every material double-sided, so a browser without a GPU (SwiftShader, the
     software WebGL of headless Chromium) shades each solid's hidden back faces too, about half of
@@ -101,7 +102,7 @@ def cull_back_faces(meshcat: Meshcat, scene_graph, prefix: str = MeshcatVisualiz
     for geometry_id in inspector.GetAllGeometryIds(Role.kIllustration):
         path = visualizer_path(inspector, geometry_id, prefix)
         if isinstance(inspector.GetShape(geometry_id), CLOSED_SHAPES) and meshcat.HasPath(path):
-            meshcat.SetProperty(path, "material.side", FRONT_SIDE)
+            meshcat.SetProperty(f"{path}/<object>", "material.side", FRONT_SIDE)  # the mesh, not its group
             paths.append(path)
     return paths
 
