@@ -14,7 +14,9 @@ the Allegro's and the KUKA's (the peer) alternated ``--repeats`` times, each wit
   as frames are drawn, and skips ahead when one is slow, so how many frames get drawn depends on
   the machine's load (few frames and a long longest frame: a jerky play). The DOM is dumped at
   the end of the budget and the probe's title read from it. A run over ``--limit-s`` wall seconds
-  is stopped (its process group ended) and reported as not at the end.
+  is stopped (its process group ended) and reported as not at the end. ``reached_end`` says the
+  animator stopped at its end, which a jump of virtual time does too: the animation time of its
+  last drawn frame is ``animation_time_reached_s``.
 * ``frames``: every frame of the recording drawn in turn, over the DevTools protocol
   (``tests/cdp.py``): the animation paused, then for each recorded time (``--frame-dt`` apart,
   the recording's publish period) seek, render and read one pixel back (which waits for the
