@@ -7,10 +7,11 @@ Usage::
     python benchmarks/sweep_reports.py kuka_R_tool_grid DIR [--out reports]
     python benchmarks/sweep_reports.py kuka_real_monte_carlo DIR [--out reports]
     python benchmarks/sweep_reports.py allegro_real_monte_carlo DIR [--out reports]
+    python benchmarks/sweep_reports.py allegro_ideal_monte_carlo DIR [--out reports]
 
 Prints one JSON document (the summary numbers) and writes ``reports/lasa_loo.{md,json,png}``,
 ``reports/sweep_kuka_push_monte_carlo.{md,png}``, ``reports/sweep_kuka_R_tool_grid.{md,png}``,
-``reports/sweep_kuka_real_monte_carlo.md`` or ``reports/sweep_allegro_real_monte_carlo.md``.
+``reports/sweep_kuka_real_monte_carlo.md`` or ``reports/sweep_allegro_{real,ideal}_monte_carlo.md``.
 """
 
 from __future__ import annotations
@@ -320,7 +321,8 @@ def _none(key: str) -> str:
             "push_ratio_median": "not measured: no task paired with a control"}.get(key, "none")
 
 
-def allegro_real_monte_carlo(rows, sweep, out: Path):
+def allegro_real_monte_carlo(rows, sweep, out: Path, *, name: str = "allegro_real_monte_carlo",
+                             title: str = "Domain-randomised Monte Carlo of the Allegro on a hand that is not its model"):
     """Issue 20's targets on ``sweeps/allegro_real_monte_carlo.yaml``, every task counted (a
     task that did not write the letter misses the slip and contour targets): the pen held (the
     run ended without the pen dropped or a pad losing it), slip <= 1 mm (``pen_slip_mm``, the
@@ -365,11 +367,11 @@ def allegro_real_monte_carlo(rows, sweep, out: Path):
                 summary["push_ratio_median"] is not None and summary["push_ratio_median"] >= 2.0)]
     summary["targets_met"] = {key: bool(met) for _, key, _, met in targets}
     whole = n >= sweep["n_tasks"]
-    how = ("all of the spec" if whole else f"`cewrite sweep allegro_real_monte_carlo --out DIR --workers 1 --limit {n}`; "
+    how = ("all of the spec" if whole else f"`cewrite sweep {name} --out DIR --workers 1 --limit {n}`; "
            "the rest run with `--resume`")
     lines = [
-        "# Domain-randomised Monte Carlo of the Allegro on a hand that is not its model" + ("" if whole else " (sample)"), "",
-        f"Spec `sweeps/allegro_real_monte_carlo.yaml` ({sweep['n_tasks']} draws); this report: {n} tasks ({how}), "
+        f"# {title}" + ("" if whole else " (sample)"), "",
+        f"Spec `sweeps/{name}.yaml` ({sweep['n_tasks']} draws); this report: {n} tasks ({how}), "
         f"{len(ok)} wrote the letter. Every task counts: one that did not write the letter misses the slip and "
         "contour targets. Held: the run ended without the pen dropped or a pad losing it (a run stopped because "
         "the tip left the paper or the ink missed the letter still held it). Slip: `pen_slip_mm`. Push ratio: "
@@ -394,8 +396,15 @@ def allegro_real_monte_carlo(rows, sweep, out: Path):
             lines.append(f"| {r['random_seed']} | {r['error'].split(':', 1)[0].replace('simulation ', '')}: "
                          f"{r['error'].split(':', 1)[-1].split('(')[0].strip()} | | | | {pushes} | |")
     lines.append("")
-    atomic_write_text(out / "sweep_allegro_real_monte_carlo.md", stamped("\n".join(lines)))
+    atomic_write_text(out / f"sweep_{name}.md", stamped("\n".join(lines)))
     return summary
+
+
+def allegro_ideal_monte_carlo(rows, sweep, out: Path):
+    """The control of :func:`allegro_real_monte_carlo`: the same draws on the ideal sensing and
+    the nominal hand (``sweeps/allegro_ideal_monte_carlo.yaml``), scored alike."""
+    return allegro_real_monte_carlo(rows, sweep, out, name="allegro_ideal_monte_carlo",
+                                    title="The control: the Allegro Monte Carlo's draws on the ideal sensing and the nominal hand")
 
 
 def table_rows(rows) -> str:
@@ -406,7 +415,8 @@ def table_rows(rows) -> str:
 
 
 REPORTS = {"lasa_loo": lasa_loo, "kuka_push_monte_carlo": kuka_push_monte_carlo, "kuka_R_tool_grid": kuka_R_tool_grid,
-           "kuka_real_monte_carlo": kuka_real_monte_carlo, "allegro_real_monte_carlo": allegro_real_monte_carlo}
+           "kuka_real_monte_carlo": kuka_real_monte_carlo, "allegro_real_monte_carlo": allegro_real_monte_carlo,
+           "allegro_ideal_monte_carlo": allegro_ideal_monte_carlo}
 
 
 def main(argv=None) -> int:
