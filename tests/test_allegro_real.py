@@ -73,3 +73,49 @@ def test_the_tracker_delivers_each_frame_its_latency_after_capture_and_loses_the
     assert np.all(stamps[5:25] == 0.0) and abs(stamps[25] - 0.2) < 1e-12  # the frame of 0.1 s was lost
     np.testing.assert_allclose(x[2:5], [0.1, 0.2, 0.3])
     np.testing.assert_allclose(x[5:8], X.rotation().matrix()[:, 2])
+
+
+def _filtering_controller(hz=40.0, period=0.004):
+    """The real scenario's controller with its own velocity filter and no tracker (the update
+    then reads only the encoders)."""
+    import dataclasses
+
+    from cewrite_drake.robots.allegro import grasp, systems
+    from cewrite_drake.robots.allegro.kinematics import TRIPOD_TIPS, virtual_frame, writing_hand
+    from cewrite_drake.robots.allegro.model import RING_JOINTS, hand_plant
+
+    hand = writing_hand()
+    section = dataclasses.replace(AllegroRobot(), velocity_filter_hz=hz, camera_rate_hz=0.0)
+    geometry = grasp.tripod_geometry(hand.pen_tip0)
+    _, R_V0 = virtual_frame(*hand.fk.tip_positions(hand.q0))
+    controller = systems.ObjectImpedanceController(
+        hand_plant(), TRIPOD_TIPS, X_WPen0=RigidTransform(RotationMatrix(geometry.R_WPn), geometry.p_WTip),
+        p_VTip=hand.p_VP, R_V0=R_V0, pad_radius=grasp.PAD_RADIUS, pen_mass=grasp.PEN_MASS, com_s=grasp.PEN_COM_S,
+        q_ring=RING_JOINTS, period=period, section=section)
+    return controller, hand.q0, 1.0 - np.exp(-2.0 * np.pi * hz * period)
+
+
+def test_the_velocity_filter_is_stepped_once_per_reading():
+    """The controller's own velocity: a new reading is one filter step, v_hat + alpha ((q - q_last)
+    / h - v_hat); the reading the last update filtered is v_hat again (in one process the command of a
+    tick reads the reading the update consumed a tick before: a second step gave (1 - alpha) v_hat);
+    and the update stores one filter step of every status, a repeated reading included (it decays)."""
+    controller, q0, alpha = _filtering_controller()
+    rng = np.random.default_rng(3)
+    v_hat, h = rng.normal(size=16) * 0.2, 0.004
+    ctx = controller.CreateDefaultContext()
+    ctx.SetTime(0.1)
+    ctx.SetDiscreteState(controller._velocity, np.concatenate([v_hat, q0]))
+    for port, value in (("q_ref", q0), ("v_ref", np.zeros(16)), ("K", [300.0, 0, 0, 300.0]), ("D", [5.0, 0, 0, 5.0])):
+        controller.GetInputPort(port).FixValue(ctx, np.asarray(value, dtype=float))
+    q_port = controller.GetInputPort("q")
+    q_port.FixValue(ctx, q0)  # the reading already filtered
+    assert np.array_equal(controller.velocity(ctx), v_hat)
+    stored = controller.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector(controller._velocity).get_value()
+    assert np.allclose(stored[:16], (1.0 - alpha) * v_hat, atol=1e-15) and np.array_equal(stored[16:], q0)
+    dq = rng.normal(size=16) * 1e-4  # a new reading
+    q_port.FixValue(ctx, q0 + dq)
+    expected = v_hat + alpha * (dq / h - v_hat)
+    assert np.allclose(controller.velocity(ctx), expected, atol=1e-12)
+    stored = controller.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector(controller._velocity).get_value()
+    assert np.allclose(stored[:16], expected, atol=1e-12)

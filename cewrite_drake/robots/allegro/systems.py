@@ -430,7 +430,7 @@ class ObjectImpedanceController(LeafSystem):
 
     def velocity(self, context) -> np.ndarray:
         """(n,) the joint velocities the controller uses [rad/s]: the ``v`` input, or its own
-        filter's value at this tick, ``v_hat + alpha ((q - q_last) / h - v_hat)`` (a cache entry)."""
+        filter's value at the reading on ``q`` (:meth:`_filtered_velocity`, a cache entry)."""
         if self._v_port is not None:
             return self._v_port.Eval(context)
         return self._velocity_entry.Eval(context)
@@ -439,6 +439,23 @@ class ObjectImpedanceController(LeafSystem):
         value.set_value(self._filtered_velocity(context))
 
     def _filtered_velocity(self, context) -> np.ndarray:
+        """The filter's value at the reading on ``q``: v_hat when it is the reading the last
+        update already filtered (``q_last``), else one more filter step."""
+        x = context.get_discrete_state(self._velocity).get_value()
+        n = self._n
+        if np.array_equal(self._q_port.Eval(context), x[n:]):
+            # In one process the plant's step (an unrestricted update of its sampled outputs)
+            # evaluates a tick's command before the controller's update, with the reading that
+            # update filtered one tick before: a second filter step on it would give the command
+            # (1 - alpha) v_hat, 0.37 v_hat at 40 Hz and 4 ms. On a real hand (status, command,
+            # update) the reading is new, unless a joint stays within one encoder step: then the
+            # command gets v_hat for one tick where the filter will store (1 - alpha) v_hat.
+            return x[:n].copy() if self._started(context) else np.zeros(n)
+        return self._filter_step(context)
+
+    def _filter_step(self, context) -> np.ndarray:
+        """(n,) ``v_hat + alpha ((q - q_last) / h - v_hat)`` at the reading on ``q`` [rad/s]: what
+        the update stores (every status is a new reading, a repeated one included)."""
         x = context.get_discrete_state(self._velocity).get_value()
         n = self._n
         if not self._started(context):
@@ -495,7 +512,8 @@ class ObjectImpedanceController(LeafSystem):
             x, history = self.fused(x, history, self._camera_port.Eval(context), context.get_time() + self._period)
         discrete_state.set_value(self._estimate, x)
         discrete_state.set_value(self._history, history)
-        discrete_state.set_value(self._velocity, np.concatenate([v, q]))
+        v_stored = v if self._v_port is not None else self._filter_step(context)
+        discrete_state.set_value(self._velocity, np.concatenate([v_stored, q]))
         return EventStatus.Succeeded()
 
     @staticmethod
