@@ -7,10 +7,14 @@ the time and the discrete state of ``object_impedance`` at every controller tick
 then replayed, cycling through the record, into the controller alone (its own Context, set to
 the tick's recorded inputs, time and state: every replayed tick is one of the run's, also after
 the first pass through the record): each timed tick is what the controller does
-once per status period on a real hand and what the simulator asks of it once per plant step: the
+once per status period on a real hand: the
 command from the tick's inputs and state (the distribution's cone programs included), then the
 periodic discrete update (the pen estimate, the tracker's fusion, the velocity filter) from the
-same inputs and state, which re-uses the command's cache entries, and the new state stored. The
+same inputs and state, which re-uses the command's cache entries, and the new state stored. (The
+simulator asks for the same work once per plant step, but evaluates the command one step after
+the update that read the same encoder values, in the Context the update left: the pads'
+kinematics, the rolling twist and the filtered velocity are computed for each;
+``reports/allegro_speed.md``.) The
 inputs and the state are set in the Context outside the timed part. Beside it, in the same loop, a peer: a
 fixed numpy workload, whose tail is the machine's (load, scheduling), not the controller's. Prints
 the histogram, median, p99, p99.9, max and how many ticks took over 1 and 2 ms, for both, in wall
@@ -32,6 +36,7 @@ import numpy as np
 
 from _provenance import provenance
 from cewrite_drake.errors import DivergenceError, UserError
+from cewrite_drake.robots.allegro import realtime
 from cewrite_drake.robots.allegro.systems import ObjectImpedanceController
 from cewrite_drake.robots.base import find_subsystem
 from cewrite_drake.simulation.diagram import build_writing_diagram
@@ -95,17 +100,17 @@ def main(argv=None) -> int:
     actuation = controller.GetOutputPort("actuation")
     fixed = [controller.get_input_port(i).FixValue(context, record[0][0][i]) for i in range(controller.num_input_ports())]
     h = scenario.plant_config.time_step
-    # How many cone programs each tick solved (the distribution's Clarabel solves: 0, 1 or 2), counted
-    # by a wrapper of the controller's own ConeProgram.solve (a call and an increment a solve).
-    program = controller._program
+    # How many cone programs each tick solved (the distribution's Clarabel solves: 0, 1 or 2; a program
+    # answered in closed form is not one), counted by a wrapper of the solve the controller's
+    # DirectConeProgram calls (a call and an increment a solve).
     solves = [0]
-    solve = program.solve
+    solve = realtime.solve_conic
 
     def counted(*a, **k):
         solves[0] += 1
         return solve(*a, **k)
 
-    program.solve = counted
+    realtime.solve_conic = counted
     n_solves = np.empty(args.ticks, dtype=int)
     rng = np.random.default_rng(0)
     A, b = rng.normal(size=(40, 40)), rng.normal(size=40)
@@ -135,6 +140,7 @@ def main(argv=None) -> int:
                 gc.collect(0)
     finally:
         gc.enable()
+        realtime.solve_conic = solve
     out = {"provenance": provenance(), "scenario": args.scenario, "seed": args.seed, "ticks": args.ticks,
            "recorded_ticks": len(record), "status_period_ms": h * 1e3,
            "controller": stats(tick_ms), "peer_numpy": stats(peer_ms),

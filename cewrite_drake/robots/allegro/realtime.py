@@ -122,10 +122,11 @@ class TreeKinematics:
         self._zero = np.zeros(plant.num_velocities())
 
     def pads(self, q, v):
-        """(p (k, 3) [m], J (k, 6, n) spatial Jacobians, w (k, 3) [rad/s], v (k, 3) [m/s]) of the frames
-        at (q, v): the pads the controller reads each tick."""
-        p, J, V, _ = tree_kinematics(np.asarray(q, dtype=float), np.asarray(v, dtype=float), *self._args)
-        return p, J, V[:, :3], V[:, 3:]
+        """(p (k, 3) [m], J (k, 6, n) spatial Jacobians, w (k, 3) [rad/s], v (k, 3) [m/s], tau_g (n,)
+        [N m]) of the frames at (q, v) and gravity's generalized force at q (:meth:`gravity`, from the
+        same call: the tick asked for it a second time at the same q): what the controller reads each tick."""
+        p, J, V, tau_g = tree_kinematics(np.asarray(q, dtype=float), np.asarray(v, dtype=float), *self._args)
+        return p, J, V[:, :3], V[:, 3:], tau_g
 
     def reference_pads(self, q, v):
         """(p (k, 3) [m], v (k, 3) [m/s]) the frames' origins and their velocities at (q, v)."""

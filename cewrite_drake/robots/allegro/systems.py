@@ -26,8 +26,7 @@ from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem, Valu
 
 from ...numerics import grasp_kernels as kernels
 from .config import AllegroRobot
-from .grasp import (GRAVITY, PAD_PRELOAD, ConeProgram, cross, forces_in_cones, friction_ratio, null_space, skew, skews,
-                    squeeze_forces)
+from .grasp import GRAVITY, PAD_PRELOAD, ConeProgram, cross, forces_in_cones, friction_ratio, null_space, skew, skews
 from .kinematics import PenKappa, pen_from_components, virtual_frame
 from .realtime import DirectConeProgram, TreeKinematics
 
@@ -218,7 +217,9 @@ def distribute(base, task, internal, normals, G, section: AllegroRobot, program:
     if that holds the whole task (share 1) can the nearest internal force inside the narrower
     ``friction_target`` exist, and only then is that program solved (the order of the checks
     does not change the result: a share below 1 at ``friction_design`` means no internal force
-    holds the whole task inside ``friction_target``).
+    holds the whole task inside ``friction_target``). Where ``base + task + internal`` is already
+    inside the ``friction_design`` cones and caps, the first program's answer is known (share 1)
+    and the target program is solved first; the first is solved only if its point is the answer.
 
     ``moment`` (3, 3): a second task (the orientation hold's pad forces), served after ``task``
     (the tip's): its share is the largest the cones leave once the whole of ``task`` is held (a
@@ -235,6 +236,17 @@ def distribute(base, task, internal, normals, G, section: AllegroRobot, program:
         basis = null_space(G) if basis is None else basis
         solve = forces_in_cones if program is None else program.solve
         low = g.min_pad_force_N
+        target_solved = False
+        if moment is None and kernels.in_cones(f, normals, g.friction_design, g.max_pad_force_N, low):
+            # The whole task fits the design cones: the first program's optimum is z = 0, a = 1 (its
+            # cost |B z|^2 - w a is least there and nowhere else), so it holds the task, and only the
+            # target program is solved. Clarabel's point of the first is wanted only if that one is
+            # infeasible (then it is returned, as below). (Measured, allegro_write_e_real seed 2:
+            # 102 of the 158 ticks that solved two programs; the same forces, one program fewer.)
+            chosen = solve(f, normals, basis, g.friction_target, g.max_pad_force_N, min_normal=low)
+            if chosen is not None:
+                return chosen[0]
+            target_solved = True
         shared = solve(base + internal, normals, basis, g.friction_design, g.max_pad_force_N, task=task, min_normal=low)
         if shared is not None:
             held = shared[1] >= 1.0 - 1e-4
@@ -244,8 +256,8 @@ def distribute(base, task, internal, normals, G, section: AllegroRobot, program:
                 if second is None:
                     return shared[0]
                 shared, held = second, second[1] >= 1.0 - 1e-4
-            if held and (chosen := solve(f, normals, basis, g.friction_target,
-                                         g.max_pad_force_N, min_normal=low)) is not None:
+            if held and not target_solved and (chosen := solve(f, normals, basis, g.friction_target,
+                                                               g.max_pad_force_N, min_normal=low)) is not None:
                 return chosen[0]
             return shared[0]
     task = whole
@@ -256,30 +268,15 @@ def distribute(base, task, internal, normals, G, section: AllegroRobot, program:
 
 def _orthonormal(R) -> np.ndarray:
     """(3, 3) the rotation nearest a near-rotation ``R`` (3, 3) by Gram-Schmidt from its third
-    column (the pen's axis) (keeps the integrated estimate a rotation; rounding only). In floats:
-    a 3 x 3 is cheaper so than as numpy calls (the controller's tick)."""
-    (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = R.tolist()  # rows
-    zn = math.sqrt(a2 * a2 + b2 * b2 + c2 * c2)
-    z0, z1, z2 = a2 / zn, b2 / zn, c2 / zn
-    k = a0 * z0 + b0 * z1 + c0 * z2
-    x0, x1, x2 = a0 - k * z0, b0 - k * z1, c0 - k * z2
-    xn = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
-    x0, x1, x2 = x0 / xn, x1 / xn, x2 / xn
-    return np.array([[x0, z1 * x2 - z2 * x1, z0], [x1, z2 * x0 - z0 * x2, z1], [x2, z0 * x1 - z1 * x0, z2]])
+    column (the pen's axis) (keeps the integrated estimate a rotation; rounding only; compiled:
+    :func:`~cewrite_drake.numerics.grasp_kernels.orthonormal`)."""
+    return kernels.orthonormal(np.asarray(R, dtype=float))
 
 
 def _exp_so3(w) -> np.ndarray:
-    """exp([w]x) (3, 3), Rodrigues: ``I + sin(a)/a [w]x + (1 - cos(a))/a^2 (w w^T - a^2 I)``, a = |w| (in floats)."""
-    x, y, z = (float(c) for c in w)
-    aa = x * x + y * y + z * z
-    angle = math.sqrt(aa)
-    if angle < 1e-12:
-        return np.array([[1.0, -z, y], [z, 1.0, -x], [-y, x, 1.0]])
-    s = math.sin(angle) / angle
-    c = (1.0 - math.cos(angle)) / aa
-    return np.array([[1.0 + c * (x * x - aa), c * x * y - s * z, c * x * z + s * y],
-                     [c * x * y + s * z, 1.0 + c * (y * y - aa), c * y * z - s * x],
-                     [c * x * z - s * y, c * y * z + s * x, 1.0 + c * (z * z - aa)]])
+    """exp([w]x) (3, 3) of a rotation vector w (3,) [rad] (Rodrigues; compiled:
+    :func:`~cewrite_drake.numerics.grasp_kernels.exp_so3`)."""
+    return kernels.exp_so3(float(w[0]), float(w[1]), float(w[2]))
 
 
 class ObjectImpedanceController(LeafSystem):
@@ -324,8 +321,13 @@ class ObjectImpedanceController(LeafSystem):
     """
 
     def __init__(self, controller_plant, tips, *, X_WPen0, p_VTip, R_V0, pad_radius: float, pen_mass: float,
-                 com_s: float, q_ring, period: float, section: AllegroRobot):
+                 com_s: float, q_ring, period: float, section: AllegroRobot, known_wrench=None):
         super().__init__()
+        # A study's extra wrench on the pen the controller is told of (benchmarks/allegro_ideal_support.py):
+        # known_wrench(tip, R, tip_ref, R_ref, o) -> (6,) [N; N m about o] from the estimate and the
+        # reference; None (every scenario) adds nothing.
+        self._known_wrench = known_wrench
+        self._no_wrench = np.zeros(6)  # (none told: the kernel's extra wrench)
         self._plant = controller_plant
         self._frames = [controller_plant.GetFrameByName(t) for t in tips]
         self._W = controller_plant.world_frame()
@@ -360,6 +362,7 @@ class ObjectImpedanceController(LeafSystem):
         self._kalman = section.pen_fusion == "kalman"
         camera = section.camera_rate_hz > 0 and (self._kalman or self._blend > 0)
         self._camera_port = self.DeclareVectorInputPort("pen_camera", 7) if camera else None
+        self._no_frame = np.full(7, -1.0)  # (the compiled update's frame argument without a camera)
         latest = section.camera_latency_s[1] if camera else 0.0
         self._L = int(math.ceil(latest / self._period)) + 3  # estimates kept: the longest latency and a tick
         # [the last fused frame's capture time; L x (tip (3), axis (3)), newest first]
@@ -398,7 +401,7 @@ class ObjectImpedanceController(LeafSystem):
                                        self.discrete_state_ticket(self._velocity), self.time_ticket()})
         # The pads at the measured q, v: read by the estimate's update and by the command alike.
         self._pads_entry = self.DeclareCacheEntry(
-            description="pad centres, spatial Jacobians, angular and linear velocities at the measured q, v",
+            description="pad centres, spatial Jacobians, angular and linear velocities, gravity torques at the measured q, v",
             value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(()), calc=self._CalcPads),
             prerequisites_of_calc={self.input_port_ticket(self._q_port.get_index()), self._velocity_ticket()},
         )
@@ -472,7 +475,7 @@ class ObjectImpedanceController(LeafSystem):
 
     def _CalcRolling(self, context, value):
         tip, R = self._unpack(context.get_discrete_state(self._estimate).get_value())
-        p, _, w_p, v_p = self._pads_entry.Eval(context)
+        p, _, w_p, v_p, _ = self._pads_entry.Eval(context)
         value.set_value(rolling_pen_twist(p, w_p, v_p, tip, R[:, 2], self._pad_radius, self._g.rolling_normal_weight))
 
     @staticmethod
@@ -483,33 +486,44 @@ class ObjectImpedanceController(LeafSystem):
     def estimate_step(self, x, q, v, pads=None, rolling=None):
         """The pen estimate (12,) one period later, from the estimate ``x`` (12,) and the measured q, v
         (``pads``: the pads' kinematics at them, ``TreeKinematics.pads``, ``rolling``: :func:`rolling_pen_twist` of ``x`` there, if
-        already computed)."""
+        already computed): ``[tip + v_tip h; orthonormal(exp([w h]x) R)]`` (compiled:
+        :func:`~cewrite_drake.numerics.grasp_kernels.estimate_step`)."""
         if pads is None:
             pads = self._kinematics.pads(q, v)
-        tip, R = self._unpack(x)
-        p, _, w_p, v_p = pads
-        v_tip, w, _, _ = (rolling_pen_twist(p, w_p, v_p, tip, R[:, 2], self._pad_radius, self._g.rolling_normal_weight)
-                          if rolling is None else rolling)
-        return np.concatenate([tip + v_tip * self._period, _orthonormal(_exp_so3(w * self._period) @ R).reshape(-1)])
+        x = np.asarray(x, dtype=float)
+        if rolling is None:
+            p, _, w_p, v_p, _ = pads
+            rolling = rolling_pen_twist(p, w_p, v_p, x[:3], x[3:].reshape(3, 3)[:, 2], self._pad_radius,
+                                        self._g.rolling_normal_weight)
+        return kernels.estimate_step(x, rolling[0], rolling[1], self._period)
 
     def UpdateEstimate(self, context, discrete_state):
         x = context.get_discrete_state(self._estimate).get_value()
         q, v = self._q_port.Eval(context), self.velocity(context)
-        x = self.estimate_step(x, q, v, pads=self._pads_entry.Eval(context), rolling=self._rolling_entry.Eval(context))
+        if not self._kalman:  # the step, the history and the tracker's frame in one compiled call (see fused)
+            camera = self._camera_port is not None
+            rolling = self._rolling_entry.Eval(context)
+            out = kernels.blend_update(np.asarray(x, dtype=float), rolling[0], rolling[1],
+                                       context.get_discrete_state(self._history).get_value(),
+                                       self._camera_port.Eval(context) if camera else self._no_frame, camera,
+                                       context.get_time() + self._period, self._period, self._blend)
+            discrete_state.set_value(self._estimate, out[:12])
+            discrete_state.set_value(self._history, out[12:])
+            discrete_state.set_value(self._velocity, np.concatenate([v, q]))
+            return EventStatus.Succeeded()
+        # the Kalman filter's update (pen_fusion: kalman)
+        pads = self._pads_entry.Eval(context)
+        x = self.estimate_step(x, q, v, pads=pads, rolling=self._rolling_entry.Eval(context))
         history = context.get_discrete_state(self._history).get_value().copy()
         # newest first: the estimate at this tick's end (the time t + h)
         history[7:] = history[1:-6]
         history[1:4], history[4:7] = x[:3], x[3:].reshape(3, 3)[:, 2]
-        if self._kalman:
-            pads = self._pads_entry.Eval(context)
-            P, offset = self._unpack_filter(context.get_discrete_state(self._filter).get_value())
-            x, history, P, offset = self.pads_fused(x, history, P + self._Q, offset, pads[0] + self._period * pads[3])
-            if self._camera_port is not None:
-                x, history, P, offset = self.frame_fused(x, history, P, offset, self._camera_port.Eval(context),
-                                                         context.get_time() + self._period)
-            discrete_state.set_value(self._filter, np.concatenate([P.reshape(-1), [offset]]))
-        elif self._camera_port is not None:
-            x, history = self.fused(x, history, self._camera_port.Eval(context), context.get_time() + self._period)
+        P, offset = self._unpack_filter(context.get_discrete_state(self._filter).get_value())
+        x, history, P, offset = self.pads_fused(x, history, P + self._Q, offset, pads[0] + self._period * pads[3])
+        if self._camera_port is not None:
+            x, history, P, offset = self.frame_fused(x, history, P, offset, self._camera_port.Eval(context),
+                                                     context.get_time() + self._period)
+        discrete_state.set_value(self._filter, np.concatenate([P.reshape(-1), [offset]]))
         discrete_state.set_value(self._estimate, x)
         discrete_state.set_value(self._history, history)
         v_stored = v if self._v_port is not None else self._filter_step(context)
@@ -615,68 +629,40 @@ class ObjectImpedanceController(LeafSystem):
         already computed."""
         g = self._g
         tip, R = self._unpack(x)
-        p, J, w_p, v_p = self._kinematics.pads(q, v) if pads is None else pads
+        p, J, w_p, v_p, tau_g = self._kinematics.pads(q, v) if pads is None else pads
         p_r, v_pr = self._kinematics.reference_pads(q_ref, v_ref)
         v_tip, w, contacts, normals = (rolling_pen_twist(p, w_p, v_p, tip, R[:, 2], self._pad_radius,
                                                          g.rolling_normal_weight) if rolling is None else rolling)
-        p_Vr, R_Vr = kernels.virtual_frame(p_r)
-        tip_ref = p_Vr + R_Vr @ self._p_VTip
-        v_tip_ref = (v_pr[0] + v_pr[1] + v_pr[2]) / 3.0  # the reference frame's translation (its rotation is slow)
-        R_ref = R_Vr @ self._R_V0T_R0  # R_Vr R_V0^T R_0
-        e, edot = tip_ref - tip, v_tip_ref - v_tip
-        K2, D2 = np.asarray(K).reshape(2, 2), np.asarray(D).reshape(2, 2)
-        z = R[:, 2]
-        force = np.array([*(K2 @ e[:2] + D2 @ edot[:2]), g.normal_damping * edot[2]])
-        if g.lift_stiffness_N_per_m > 0 and tip[2] > self._z_paper:
-            # a tip estimated above the paper is pushed back down: without it nothing but the
-            # feedforward holds the tip on the paper, and a tip that lifts (moving back along the
-            # pen's axis) asks a force forward that unloads the index pad, which lifts it more
-            force[2] -= g.lift_stiffness_N_per_m * (tip[2] - self._z_paper)
-        if g.task_force_limit_N > 0:  # the impedance saturates: an estimate's error of a few mm asks no more
-            size = math.sqrt(float(force @ force))
-            if size > g.task_force_limit_N:
-                force = force * (g.task_force_limit_N / size)
-        tilt = kernels.rotation_vector(R_ref @ R.T)
-        if g.rotation_error_limit_rad > 0:  # a spring that saturates: the hold asks at most what the cones can give
-            size = math.sqrt(float(tilt @ tilt))
-            if size > g.rotation_error_limit_rad:
-                tilt = tilt * (g.rotation_error_limit_rad / size)
-        # the wrenches about o the pads must carry: [task force, task moment, -w_ext, G f_squeeze]
-        F = np.zeros((6, 4))
-        F[:3, 0] = force
-        # No moment about the pen's own axis: spinning a 4 mm barrel takes tangential pad forces
-        # 1 / radius times the moment, and the spin does not move the tip.
-        m = g.rotation_stiffness * tilt - g.rotation_damping * w
-        F[3:, 1] = m - (m @ z) * z
-        # The wrench acts about the pads' centre: a force at the tip would need pad forces ~2.5x
-        # larger (the tip is 35 mm from the contacts, which are 14 mm apart along the axis).
-        o = (p[0] + p[1] + p[2]) / 3.0
-        weight, paper = self._weight, self._paper
-        F[:3, 2] = -(weight + paper)
-        F[3:, 2] = -(cross(tip + self._com_s * z - o, weight) + cross(tip - o, paper))
-        G = kernels.grasp_map(contacts, o)
-        f_sq = squeeze_forces(normals, g.squeeze_N).reshape(-1)
-        F[:, 3] = G @ f_sq
-        # G^+ F = G^T (G G^T)^-1 F (G (6 x 9) has full row rank: contacts not on a line)
-        split = kernels.pinv_split(G, F)
-        base = split[:, 2].reshape(3, 3)
-        internal = (f_sq - split[:, 3]).reshape(3, 3)
-        basis = kernels.internal_force_basis(contacts)
+        # The impedance's wrench on the pen about the pads' centre o (its force from the tip's error in
+        # the paper's x, y, damping along the normal; a moment across the pen's axis only), the
+        # balance of the pen's weight and the paper's reaction, and the equal squeeze, each split over
+        # the contacts by G^+ (one compiled call: :func:`~cewrite_drake.numerics.grasp_kernels.object_wrenches`,
+        # whose doc says each step's why). The wrench acts about the pads' centre: a force at the tip
+        # would need pad forces ~2.5x larger (the tip is 35 mm from the contacts, 14 mm apart along
+        # the axis); no moment about the pen's own axis: spinning a 4 mm barrel takes tangential pad
+        # forces 1 / radius times the moment, and the spin does not move the tip.
+        told = self._no_wrench
+        if self._known_wrench is not None:  # (a study's; from the estimate and kappa(q_ref), about o, as the kernel has them)
+            p_Vr, R_Vr = kernels.virtual_frame(p_r)
+            told = np.asarray(self._known_wrench(tip, R, p_Vr + R_Vr @ self._p_VTip, R_Vr @ self._R_V0T_R0,
+                                                 (p[0] + p[1] + p[2]) / 3.0), dtype=float)
+        rows = kernels.object_wrenches(
+            tip, R, p, contacts, normals, v_tip, w, p_r, v_pr, np.asarray(K, dtype=float), np.asarray(D, dtype=float),
+            self._p_VTip, self._R_V0T_R0, self._weight, self._paper, told, self._z_paper, g.normal_damping,
+            g.lift_stiffness_N_per_m, g.task_force_limit_N, g.rotation_error_limit_rad, g.rotation_stiffness,
+            g.rotation_damping, self._com_s, g.squeeze_N)
+        base, internal, basis = rows[0].reshape(3, 3), rows[3].reshape(3, 3), rows[4:].T
         if g.moment_after_force:  # the tip's force first, the orientation hold with what the cones leave
-            f = distribute(base, split[:, 0].reshape(3, 3), internal, normals, G, g, self._program, basis,
-                           moment=split[:, 1].reshape(3, 3))
+            f = distribute(base, rows[1].reshape(3, 3), internal, normals, None, g, self._program, basis,
+                           moment=rows[2].reshape(3, 3))
         else:
-            f = distribute(base, (split[:, 0] + split[:, 1]).reshape(3, 3), internal, normals, G, g,
-                           self._program, basis)
-        tau = -self._kinematics.gravity(q)
-        posture = g.posture_kp * (q_ref - q) + g.posture_kd * (v_ref - v)
-        # sum_i J_i^T f_i, and the posture minus its part that moves the pad: J^+ J with
-        # J^+ = J^T (J J^T)^-1 (a finger's 3 x 4 Jacobian, full row rank in the grasp)
-        tau += kernels.pad_torques(np.asarray(J), f, self._columns, posture)
-        if g.joint_friction_feedforward_Nm > 0:  # the low end of the joints' Coulomb friction, along the decoded motion
-            tau += g.joint_friction_feedforward_Nm * np.tanh(np.asarray(v_ref) / FRICTION_FEEDFORWARD_SPEED)
-        r = self._ring
-        tau[r] += K_RING * (q_ref[r] - q[r]) - D_RING * v[r]
+            f = distribute(base, (rows[1] + rows[2]).reshape(3, 3), internal, normals, None, g, self._program, basis)
+        # -tau_g + sum_i J_i^T f_i + the posture minus its part that moves the pad (J^+ J, J^+ =
+        # J^T (J J^T)^-1: a finger's 3 x 4 Jacobian, full row rank in the grasp), the joints' friction
+        # feedforward (the low end of their Coulomb friction, along the decoded motion), the ring's PD
+        tau = kernels.command_torques(np.asarray(J), f, self._columns, tau_g, q, v, q_ref, v_ref, g.posture_kp,
+                                      g.posture_kd, g.joint_friction_feedforward_Nm, FRICTION_FEEDFORWARD_SPEED,
+                                      self._ring, K_RING, D_RING)
         return tau, f
 
     def _CalcCommand(self, context, value):
