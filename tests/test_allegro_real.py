@@ -75,7 +75,7 @@ def test_the_tracker_delivers_each_frame_its_latency_after_capture_and_loses_the
     np.testing.assert_allclose(x[5:8], X.rotation().matrix()[:, 2])
 
 
-def _filtering_controller(hz=40.0, period=0.004):
+def _filtering_controller(hz=40.0, period=0.004, fusion="blend"):
     """The real scenario's controller with its own velocity filter and no tracker (the update
     then reads only the encoders)."""
     import dataclasses
@@ -85,7 +85,7 @@ def _filtering_controller(hz=40.0, period=0.004):
     from cewrite_drake.robots.allegro.model import RING_JOINTS, hand_plant
 
     hand = writing_hand()
-    section = dataclasses.replace(AllegroRobot(), velocity_filter_hz=hz, camera_rate_hz=0.0)
+    section = dataclasses.replace(AllegroRobot(), velocity_filter_hz=hz, camera_rate_hz=0.0, pen_fusion=fusion)
     geometry = grasp.tripod_geometry(hand.pen_tip0)
     _, R_V0 = virtual_frame(*hand.fk.tip_positions(hand.q0))
     controller = systems.ObjectImpedanceController(
@@ -95,12 +95,13 @@ def _filtering_controller(hz=40.0, period=0.004):
     return controller, hand.q0, 1.0 - np.exp(-2.0 * np.pi * hz * period)
 
 
-def test_the_velocity_filter_is_stepped_once_per_reading():
+@pytest.mark.parametrize("fusion", ["blend", "kalman"])
+def test_the_velocity_filter_is_stepped_once_per_reading(fusion):
     """The controller's own velocity: a new reading is one filter step, v_hat + alpha ((q - q_last)
     / h - v_hat); the reading the last update filtered is v_hat again (in one process the command of a
     tick reads the reading the update consumed a tick before: a second step gave (1 - alpha) v_hat);
     and the update stores one filter step of every status, a repeated reading included (it decays)."""
-    controller, q0, alpha = _filtering_controller()
+    controller, q0, alpha = _filtering_controller(fusion=fusion)
     rng = np.random.default_rng(3)
     v_hat, h = rng.normal(size=16) * 0.2, 0.004
     ctx = controller.CreateDefaultContext()

@@ -500,6 +500,9 @@ class ObjectImpedanceController(LeafSystem):
     def UpdateEstimate(self, context, discrete_state):
         x = context.get_discrete_state(self._estimate).get_value()
         q, v = self._q_port.Eval(context), self.velocity(context)
+        # what the velocity filter keeps: one step of this reading (v may be the value of a reading
+        # the last update filtered, see _filtered_velocity; a repeated reading still decays)
+        v_stored = v if self._v_port is not None else self._filter_step(context)
         if not self._kalman:  # the step, the history and the tracker's frame in one compiled call (see fused)
             camera = self._camera_port is not None
             rolling = self._rolling_entry.Eval(context)
@@ -509,7 +512,7 @@ class ObjectImpedanceController(LeafSystem):
                                        context.get_time() + self._period, self._period, self._blend)
             discrete_state.set_value(self._estimate, out[:12])
             discrete_state.set_value(self._history, out[12:])
-            discrete_state.set_value(self._velocity, np.concatenate([v, q]))
+            discrete_state.set_value(self._velocity, np.concatenate([v_stored, q]))
             return EventStatus.Succeeded()
         # the Kalman filter's update (pen_fusion: kalman)
         pads = self._pads_entry.Eval(context)
@@ -526,7 +529,6 @@ class ObjectImpedanceController(LeafSystem):
         discrete_state.set_value(self._filter, np.concatenate([P.reshape(-1), [offset]]))
         discrete_state.set_value(self._estimate, x)
         discrete_state.set_value(self._history, history)
-        v_stored = v if self._v_port is not None else self._filter_step(context)
         discrete_state.set_value(self._velocity, np.concatenate([v_stored, q]))
         return EventStatus.Succeeded()
 
