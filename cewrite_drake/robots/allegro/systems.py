@@ -433,7 +433,7 @@ class ObjectImpedanceController(LeafSystem):
 
     def velocity(self, context) -> np.ndarray:
         """(n,) the joint velocities the controller uses [rad/s]: the ``v`` input, or its own
-        filter's value at this tick, ``v_hat + alpha ((q - q_last) / h - v_hat)`` (a cache entry)."""
+        filter's value at the reading on ``q`` (:meth:`_filtered_velocity`, a cache entry)."""
         if self._v_port is not None:
             return self._v_port.Eval(context)
         return self._velocity_entry.Eval(context)
@@ -442,6 +442,23 @@ class ObjectImpedanceController(LeafSystem):
         value.set_value(self._filtered_velocity(context))
 
     def _filtered_velocity(self, context) -> np.ndarray:
+        """The filter's value at the reading on ``q``: v_hat when it is the reading the last
+        update already filtered (``q_last``), else one more filter step."""
+        x = context.get_discrete_state(self._velocity).get_value()
+        n = self._n
+        if np.array_equal(self._q_port.Eval(context), x[n:]):
+            # In one process the plant's step (an unrestricted update of its sampled outputs)
+            # evaluates a tick's command before the controller's update, with the reading that
+            # update filtered one tick before: a second filter step on it would give the command
+            # (1 - alpha) v_hat, 0.37 v_hat at 40 Hz and 4 ms. On a real hand (status, command,
+            # update) the reading is new, unless a joint stays within one encoder step: then the
+            # command gets v_hat for one tick where the filter will store (1 - alpha) v_hat.
+            return x[:n].copy() if self._started(context) else np.zeros(n)
+        return self._filter_step(context)
+
+    def _filter_step(self, context) -> np.ndarray:
+        """(n,) ``v_hat + alpha ((q - q_last) / h - v_hat)`` at the reading on ``q`` [rad/s]: what
+        the update stores (every status is a new reading, a repeated one included)."""
         x = context.get_discrete_state(self._velocity).get_value()
         n = self._n
         if not self._started(context):
@@ -483,6 +500,9 @@ class ObjectImpedanceController(LeafSystem):
     def UpdateEstimate(self, context, discrete_state):
         x = context.get_discrete_state(self._estimate).get_value()
         q, v = self._q_port.Eval(context), self.velocity(context)
+        # what the velocity filter keeps: one step of this reading (v may be the value of a reading
+        # the last update filtered, see _filtered_velocity; a repeated reading still decays)
+        v_stored = v if self._v_port is not None else self._filter_step(context)
         if not self._kalman:  # the step, the history and the tracker's frame in one compiled call (see fused)
             camera = self._camera_port is not None
             rolling = self._rolling_entry.Eval(context)
@@ -492,7 +512,7 @@ class ObjectImpedanceController(LeafSystem):
                                        context.get_time() + self._period, self._period, self._blend)
             discrete_state.set_value(self._estimate, out[:12])
             discrete_state.set_value(self._history, out[12:])
-            discrete_state.set_value(self._velocity, np.concatenate([v, q]))
+            discrete_state.set_value(self._velocity, np.concatenate([v_stored, q]))
             return EventStatus.Succeeded()
         # the Kalman filter's update (pen_fusion: kalman)
         pads = self._pads_entry.Eval(context)
@@ -509,7 +529,7 @@ class ObjectImpedanceController(LeafSystem):
         discrete_state.set_value(self._filter, np.concatenate([P.reshape(-1), [offset]]))
         discrete_state.set_value(self._estimate, x)
         discrete_state.set_value(self._history, history)
-        discrete_state.set_value(self._velocity, np.concatenate([v, q]))
+        discrete_state.set_value(self._velocity, np.concatenate([v_stored, q]))
         return EventStatus.Succeeded()
 
     @staticmethod
