@@ -393,8 +393,8 @@ def allegro_real_monte_carlo(rows, sweep, out: Path, *, name: str = "allegro_rea
                          f"| {num(r, 'pen_estimate_error_max_mm'):.2f} | {pushes} | "
                          f"{format(ratios[id(r)], '.2f') if id(r) in ratios else ''} |")
         else:
-            lines.append(f"| {r['random_seed']} | {r['error'].split(':', 1)[0].replace('simulation ', '')}: "
-                         f"{r['error'].split(':', 1)[-1].split('(')[0].strip()} | | | | {pushes} | |")
+            outcome = r["error"].rsplit(" (check", 1)[0].replace("simulation ", "")  # the check's name is in the text
+            lines.append(f"| {r['random_seed']} | {outcome} | | | | {pushes} | |")
     lines.append("")
     atomic_write_text(out / f"sweep_{name}.md", stamped("\n".join(lines)))
     return summary
