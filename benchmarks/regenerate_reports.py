@@ -198,6 +198,10 @@ def _steps() -> list[Step]:
                                     "--quiet"],
                               py + ["benchmarks/sweep_reports.py", "allegro_real_monte_carlo", "{runs}/allegro_real_mc",
                                     "--out", "{reports}"],
+                              cw + ["sweep", "allegro_ideal_monte_carlo", "--out", "{runs}/allegro_ideal_mc", "--workers", "1",
+                                    "--quiet"],
+                              py + ["benchmarks/sweep_reports.py", "allegro_ideal_monte_carlo", "{runs}/allegro_ideal_mc",
+                                    "--out", "{reports}"],
                               py + ["benchmarks/bench_allegro_tick.py", "--cost", "{runs}/e.npz", "--trajectory",
                                     "{runs}/e_allegro.npz", "--seed", "2", "> {reports}/allegro_tick.json"],
                               py + ["benchmarks/allegro_grasp_capacity.py", "> {reports}/allegro_grasp_capacity.json"],
@@ -215,8 +219,8 @@ def _steps() -> list[Step]:
                                     "{runs}/e_allegro.npz", "--seeds", "44", "8284", "11", "22", "66", "33", "672739", "55",
                                     "--force", "0.15", "0.4", "--phi-deg", "-136", "0", "--told",
                                     "> {reports}/allegro_support_told.json"]),
-             ("sweep_allegro_real_monte_carlo.md", "allegro_tick.json", "allegro_grasp_capacity.json", "allegro_fourth_contact.json", "allegro_ideal_support.json",
-              "allegro_support_follow_k1000.json", "allegro_support_follow_k3000.json", "allegro_support_told.json"), (2200, "812 s wall for the 30-task sweep on 1 worker (sweep_allegro_real_monte_carlo.md), 1e5 ticks, and ~15 min of ideal-support runs (88 runs, load 3-6)"),
+             ("sweep_allegro_real_monte_carlo.md", "sweep_allegro_ideal_monte_carlo.md", "allegro_tick.json", "allegro_grasp_capacity.json", "allegro_fourth_contact.json", "allegro_ideal_support.json",
+              "allegro_support_follow_k1000.json", "allegro_support_follow_k3000.json", "allegro_support_told.json"), (4700, "829 s and 1680 s wall for the two 30-task sweeps with paired controls on 1 worker, 1e5 ticks, and ~15 min of ideal-support runs (88 runs, load 3-6)"),
              by_hand=("allegro_real.md", "allegro_speed.md")),
     ]
 

@@ -19,7 +19,9 @@ random_seed: 0            # the encoding's and the decoding's seed
 # over the in-band push study at twice the speed (reports/allegro_physical.md, "Plant step").
 plant_config: {time_step: 0.002, contact_model: hydroelastic_with_fallback, discrete_contact_approximation: lagged}
 log_period_s: 0.004       # a multiple of the plant's step
-recording: {enabled: true, publish_period_s: 0.02}
+# 25 frames a second, as allegro_write_e_real: a software renderer (headless Chromium) draws every
+# frame of it in ~53 s, of a 50 fps one ~100 s (reports/allegro_recording.json)
+recording: {enabled: true, publish_period_s: 0.04}
 # The same 0.3 N push along the letter's normal on the pen's tip in a stiff (K_n ~ 1400 N/m,
 # t = 2.0 s) and a compliant (K_n ~ 210 N/m, t = 3.0 s) section.
 perturbations:
