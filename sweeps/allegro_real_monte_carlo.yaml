@@ -12,7 +12,7 @@ random:
   seed: 0
   keys:
     random_seed: {integers: [0, 1000000]}   # the hand, its sensors and their noise
-    perturbations[0].window: {uniform: [1.0, 2.4], offset: [0.0, 0.1]}
+    perturbations[0].window: {uniform: [1.85, 2.05], offset: [0.0, 0.1]}   # the letter's stiff part (K_n 1000-1600 N/m)
     perturbations[0].magnitude_N: {uniform: [0.2, 0.5]}
-    perturbations[1].window: {uniform: [2.6, 4.4], offset: [0.0, 0.1]}
+    perturbations[1].window: {uniform: [2.6, 3.15], offset: [0.0, 0.1]}    # its compliant part (K_n 200-330 N/m)
     perturbations[1].magnitude_N: {uniform: [0.2, 0.5]}
