@@ -20,6 +20,7 @@ import argparse
 import csv
 import json
 import math
+import re
 import sys
 from collections import Counter, defaultdict
 from pathlib import Path
@@ -310,9 +311,19 @@ def kuka_real_monte_carlo(rows, sweep, out: Path):
     return summary
 
 
-#: What ends an Allegro run with the pen out of the hand (the runner's checks' messages); any other
-#: error (the tip off the paper, the ink's coverage) leaves the pen held but the letter not written.
-PEN_LOST = ("the pen dropped", "lost the pen")
+#: The runner's checks that end an Allegro run with the pen out of the hand; a run another check
+#: stopped (the tip off the paper, the ink's coverage) held the pen but did not write the letter.
+#: Any other failure (a crash, a timeout, an exception) proves nothing of the pen: not held.
+PEN_LOST = ("pen_dropped", "fingertip_contact")
+
+
+def _held(row) -> bool:
+    """The run ended with the pen in the hand: written, or stopped by a check that is not a lost pen."""
+    if row["status"] == "ok":
+        return True
+    check = re.search(r"\(check '([a-z_]+)'\)$", row["error"])
+    return row["status"] == "error" and row["error"].startswith("simulation diverged") and check is not None \
+        and check.group(1) not in PEN_LOST
 
 
 def _none(key: str) -> str:
@@ -325,14 +336,14 @@ def allegro_real_monte_carlo(rows, sweep, out: Path, *, name: str = "allegro_rea
                              title: str = "Domain-randomised Monte Carlo of the Allegro on a hand that is not its model"):
     """Issue 20's targets on ``sweeps/allegro_real_monte_carlo.yaml``, every task counted (a
     task that did not write the letter misses the slip and contour targets): the pen held (the
-    run ended without the pen dropped or a pad losing it), slip <= 1 mm (``pen_slip_mm``, the
-    pen's largest displacement in the grasp), the contour RMSE's median and its share <= 5 % of
+    run ended without the pen dropped or a pad losing it, :func:`_held`), slip <= 1 mm
+    (``pen_slip_mm``, the distance slid over a pad), the contour RMSE's median and its share <= 5 % of
     the letter height, and the median compliant/stiff push ratio: each task's deviation per newton
     along the push in the compliant part (``perturbations[1]``) over the stiff part's
     (``perturbations[0]``), the tasks that wrote the letter."""
     n = len(rows)
     ok = [r for r in rows if r["status"] == "ok"]
-    held = [r for r in rows if r["status"] == "ok" or not any(k in r["error"] for k in PEN_LOST)]
+    held = [r for r in rows if _held(r)]
     contour = np.array([num(r, "contour_rmse_mm") if r["status"] == "ok" else math.inf for r in rows])
     height_mm = np.array([1e3 * num(r, "letter_height_m") if r["status"] == "ok" else math.nan for r in rows])
     slip = np.array([num(r, "pen_slip_mm") if r["status"] == "ok" else math.inf for r in rows])
@@ -343,7 +354,7 @@ def allegro_real_monte_carlo(rows, sweep, out: Path, *, name: str = "allegro_rea
               and math.isfinite(num(r, "perturbations[1].paired_deviation_along_push_mm"))]
     compliance = [[num(r, f"perturbations[{i}].paired_deviation_along_push_mm") / num(r, f"perturbations[{i}].magnitude_N")
                    for i in (0, 1)] for r in paired]
-    ratio = np.array([c1 / c0 for c0, c1 in compliance])
+    ratio = np.array([c1 / c0 if c0 != 0 else math.nan for c0, c1 in compliance])
     learned = np.array([num(r, "perturbations[0].stiffness_along_push") / num(r, "perturbations[1].stiffness_along_push")
                         for r in paired])
     within_5pct = int(np.sum(contour <= 0.05 * height_mm)) if n else 0
@@ -355,7 +366,7 @@ def allegro_real_monte_carlo(rows, sweep, out: Path, *, name: str = "allegro_rea
                "contour_le_5pct_fraction": within_5pct / n if n else math.nan,
                "push_ratio_tasks": len(paired),
                # None: no task has both pushes paired with a control (a spec without paired_control)
-               "push_ratio_median": float(np.median(ratio)) if paired else None,
+               "push_ratio_median": float(np.nanmedian(ratio)) if paired and np.isfinite(ratio).any() else None,
                "learned_stiffness_ratio_median": float(np.median(learned)) if paired else None}
     targets = [("pen held", "held_fraction", ">= 0.95", summary["held_fraction"] >= 0.95),
                ("slip <= 1 mm", "slip_le_1mm_fraction", ">= 0.80", summary["slip_le_1mm_fraction"] >= 0.80),

@@ -29,13 +29,17 @@ def test_every_task_counts_and_a_lost_pen_is_not_held(tmp_path):
     rows = [_row(1, contour=0.4, slip=0.3),                               # ratio (3/0.25)/(1/0.5) = 6
             _row(2, contour=1.2, slip=1.5, d=(2.0, 2.0), f=(0.4, 0.4)),  # ratio 1
             _row(3, contour=0.9, slip=0.9, d=(1.0, 1.0), f=(0.2, 0.4)),  # ratio 0.5
-            _row(4, "simulation diverged at t = 1.3 s: the pen dropped: its tip moved 21 mm"),
-            _row(5, "simulation diverged at t = 2.0 s: the index pad (link_3_tip) lost the pen for more than 0.1 s"),
-            _row(6, "simulation diverged at t = 5.5 s: the ink covers 41 % of the letter within 2 mm")]
-    s = sweep_reports.allegro_real_monte_carlo(rows, {"n_tasks": 6}, tmp_path)
-    assert (s["tasks"], s["written"], s["held"]) == (6, 3, 4)  # the coverage failure still holds the pen
-    assert s["slip_le_1mm_fraction"] == pytest.approx(2 / 6)
-    assert s["contour_le_5pct_fraction"] == pytest.approx(2 / 6)  # 0.4 and 0.9 mm of a 20 mm letter
+            _row(4, "simulation diverged at t = 1.3 s: the pen dropped: its tip moved 21 mm (check 'pen_dropped')"),
+            _row(5, "simulation diverged at t = 2.0 s: the index pad (link_3_tip) lost the pen for more than 0.1 s "
+                    "(check 'fingertip_contact')"),
+            _row(6, "simulation diverged at t = 5.5 s: the ink covers 41 % of the letter within 2 mm (check 'coverage')"),
+            _row(7, "the task ran longer than timeout_s = 3600 s"),
+            {**_row(8, "the worker process died (exit code -9)"), "status": "crashed"}]
+    s = sweep_reports.allegro_real_monte_carlo(rows, {"n_tasks": 8}, tmp_path)
+    # the coverage failure still holds the pen; a timeout or a crash proves nothing of it
+    assert (s["tasks"], s["written"], s["held"]) == (8, 3, 4)
+    assert s["slip_le_1mm_fraction"] == pytest.approx(2 / 8)
+    assert s["contour_le_5pct_fraction"] == pytest.approx(2 / 8)  # 0.4 and 0.9 mm of a 20 mm letter
     assert s["contour_median_mm"] is None  # [0.4, 0.9, 1.2, inf, inf, inf]: the median is infinite
     assert s["push_ratio_median"] == pytest.approx(1.0)
     assert s["learned_stiffness_ratio_median"] == pytest.approx(2.5)
