@@ -113,10 +113,11 @@ def test_the_velocity_filter_is_stepped_once_per_reading(fusion):
     q_port.FixValue(ctx, q0)  # the reading already filtered
     assert np.array_equal(controller.velocity(ctx), v_hat)
     stored = controller.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector(controller._velocity).get_value()
-    assert np.allclose(stored[:16], (1.0 - alpha) * v_hat, atol=1e-15) and np.array_equal(stored[16:], q0)
+    np.testing.assert_allclose(stored[:16], (1.0 - alpha) * v_hat, rtol=0, atol=1e-15)
+    assert np.array_equal(stored[16:], q0)
     dq = rng.normal(size=16) * 1e-4  # a new reading
     q_port.FixValue(ctx, q0 + dq)
     expected = v_hat + alpha * (dq / h - v_hat)
-    assert np.allclose(controller.velocity(ctx), expected, atol=1e-12)
+    np.testing.assert_allclose(controller.velocity(ctx), expected, rtol=0, atol=1e-12)
     stored = controller.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector(controller._velocity).get_value()
-    assert np.allclose(stored[:16], expected, atol=1e-12)
+    np.testing.assert_allclose(stored[:16], expected, rtol=0, atol=1e-12)

@@ -451,8 +451,9 @@ class ObjectImpedanceController(LeafSystem):
             # evaluates a tick's command before the controller's update, with the reading that
             # update filtered one tick before: a second filter step on it would give the command
             # (1 - alpha) v_hat, 0.37 v_hat at 40 Hz and 4 ms. On a real hand (status, command,
-            # update) the reading is new, unless a joint stays within one encoder step: then the
-            # command gets v_hat for one tick where the filter will store (1 - alpha) v_hat.
+            # update) the reading is new, unless every joint stays within one encoder step: then
+            # the command (and the update's estimate step) get v_hat for one tick where the filter
+            # stores (1 - alpha) v_hat.
             return x[:n].copy() if self._started(context) else np.zeros(n)
         return self._filter_step(context)
 
