@@ -349,7 +349,7 @@ def allegro_real_monte_carlo(rows, sweep, out: Path, *, name: str = "allegro_rea
     slip = np.array([num(r, "pen_slip_mm") if r["status"] == "ok" else math.inf for r in rows])
     # The pen's deviation along each push from the task's control run (the same hand and noise
     # without the pushes): a single run's deviation is mostly the letter's own tracking error
-    # (on allegro_ideal_monte_carlo its median ratio is 0.27 where the paired one is ~2).
+    # (allegro_ideal_monte_carlo with its first push windows: median ratio 0.27 single-run, 1.29 paired).
     paired = [r for r in ok if math.isfinite(num(r, "perturbations[0].paired_deviation_along_push_mm"))
               and math.isfinite(num(r, "perturbations[1].paired_deviation_along_push_mm"))]
     compliance = [[num(r, f"perturbations[{i}].paired_deviation_along_push_mm") / num(r, f"perturbations[{i}].magnitude_N")
